@@ -1,0 +1,23 @@
+"""scaralab: model, simulate, tune and verify the decoupling servo control of a direct-drive wafer-handling SCARA.
+
+One import gives the robot model::
+
+    import scaralab
+    robot = scaralab.paper_robot()            # or scaralab.load_robot("my_robot.toml")
+    M = scaralab.mass_matrix(robot, q)        # q = (θS, θE, θW[, z]) with any leading batch axes
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from .errors import ConfigFileError, ParameterError, ScaralabError, UnreachableError
+from .io import load_robot, save_robot
+from .model import *  # noqa: F401,F403
+from .model import __all__ as _model_all
+
+try:
+    __version__ = version("scaralab")
+except PackageNotFoundError:  # running from a source tree without installation
+    __version__ = "0+unknown"
+
+__all__ = ["__version__", "ConfigFileError", "ParameterError", "ScaralabError", "UnreachableError",
+           "load_robot", "save_robot", *_model_all]

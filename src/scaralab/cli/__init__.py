@@ -1,0 +1,1 @@
+"""Command-line interface (typer): parse, load, call one library function, save, print."""

@@ -1,0 +1,133 @@
+"""The ``scaralab`` command."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .. import __version__
+from ..errors import ScaralabError
+from ..io import load_robot
+from ..model import PAPER_ROBOT_ASSUMPTIONS, PAPER_ROBOT_SOURCES, mass_matrix, paper_robot, tool_reach
+from ..model.records import JOINT_NAMES, Robot
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="scaralab: decoupling servo control of a direct-drive wafer-handling SCARA robot.")
+
+_ROBOT_OPT = typer.Option(None, "--robot", "-r", help="Robot file (.toml/.yaml); default: the paper's Table 3 robot.")
+
+
+def _robot(path: Optional[Path]) -> Robot:
+    return paper_robot() if path is None else load_robot(path)
+
+
+def _fail(exc: Exception) -> None:
+    Console(stderr=True).print(f"[bold red]error:[/] {exc}", highlight=False)
+    raise typer.Exit(code=2)
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")) -> None:
+    if version:
+        typer.echo(__version__)
+        raise typer.Exit()
+
+
+@app.command()
+def info(robot: Optional[Path] = _ROBOT_OPT,
+         check: bool = typer.Option(True, help="Run the dynamics self-check (closed form vs Newton–Euler vs Lagrange).")
+         ) -> None:
+    """Summarise a robot: links, limits, payload, inertia range, and (by default) the dynamics self-check."""
+    from ..model.selfcheck import dynamics_self_check
+
+    try:
+        rob = _robot(robot)
+    except ScaralabError as exc:
+        _fail(exc)
+    con = Console()
+    con.print(f"[bold]robot[/] {rob.name}   reach {rob.reach:.3f} m   Z lifts {rob.total_moving_mass:.3f} kg")
+    t = Table("link", "length R [m]", "com L [m]", "inertia I [kg·m²]", "mass m [kg]")
+    for name, link in zip(JOINT_NAMES, rob.links.as_tuple()):
+        t.add_row(name, f"{link.length:g}", f"{link.com:g}", f"{link.inertia:g}", f"{link.mass:g}")
+    con.print(t)
+    t = Table("joint", "position", "velocity", "acceleration", "effort")
+    units = ("rad", "rad", "rad", "m")
+    for name, lim, u in zip(JOINT_NAMES, rob.limits.as_tuple(), units):
+        eff = "N" if u == "m" else "N·m"
+        t.add_row(name, f"[{lim.position[0]:g}, {lim.position[1]:g}] {u}", f"{lim.velocity:g} {u}/s",
+                  f"{lim.acceleration:g} {u}/s²", f"{lim.effort:g} {eff}")
+    con.print(t)
+    p = rob.payload
+    con.print(f"payload: {p.mass:g} kg at {p.offset:g} m beyond the wrist, inertia {p.inertia:g} kg·m²")
+    ext = mass_matrix(rob, np.zeros(3))
+    fold = mass_matrix(rob, np.array([0.0, rob.limits.elbow.position[1], 0.0]))
+    eig = np.linalg.eigvalsh(ext)
+    reach = tool_reach(rob)
+    con.print(f"M11 extended {ext[0, 0]:.4f} kg·m², folded {fold[0, 0]:.4f} kg·m² (×{ext[0, 0] / fold[0, 0]:.2f}); "
+              f"eigenvalue spread extended ×{eig[-1] / eig[0]:.0f}; tool reach [{reach.r_min:.3f}, {reach.r_max:.3f}] m")
+    if robot is None:
+        con.print("[bold]values from the paper[/]")
+        for k, v in PAPER_ROBOT_SOURCES.items():
+            con.print(f"  {k}: {v}", highlight=False)
+        con.print("[bold]assumptions (not given by the paper)[/]")
+        for k, v in PAPER_ROBOT_ASSUMPTIONS.items():
+            con.print(f"  {k}: {v}", highlight=False)
+    if check:
+        res = dynamics_self_check(rob)
+        status = "[green]PASS[/]" if res.passed else "[red]FAIL[/]"
+        con.print(
+            f"dynamics self-check on {res.n_states} random states (seed {res.seed}): {status}\n"
+            f"  closed form vs Newton–Euler τ: {res.tau_closed_vs_rnea:.2e}\n"
+            f"  closed form vs Lagrange τ: {res.tau_closed_vs_lagrange:.2e}, M: {res.mass_closed_vs_lagrange:.2e}, "
+            f"C: {res.coriolis_closed_vs_lagrange:.2e}   (relative; tolerance {res.tolerance:.0e})"
+        )
+        if not res.passed:
+            raise typer.Exit(code=1)
+
+
+@app.command()
+def derive(latex: bool = typer.Option(False, "--latex", help="Print LaTeX instead of plain text."),
+           robot: Optional[Path] = _ROBOT_OPT) -> None:
+    """Derive the equations of motion symbolically (Lagrange) and check them against the closed form and Newton–Euler."""
+    import sympy as sp
+
+    from ..model.lagrange import derive as lagrange_derive
+    from ..model.selfcheck import dynamics_self_check
+
+    try:
+        rob = _robot(robot)
+    except ScaralabError as exc:
+        _fail(exc)
+    model = lagrange_derive(simplify=True)
+    fmt = sp.latex if latex else sp.sstr
+    names = ("S", "E", "W", "z")
+    typer.echo("# Lagrange: M(q) q'' + C(q, q') q' + G(q) = tau,  q = (theta_S, theta_E, theta_W, z)")
+    typer.echo("# payload m_p at d_p beyond the wrist (inertia I_p); m_c = Z carriage mass")
+    for i in range(4):
+        for j in range(i, 4):
+            e = model.M[i, j]
+            if e != 0:
+                typer.echo(f"M_{names[i]}{names[j]} = {fmt(e)}")
+    for k in range(4):
+        e = sp.factor_terms(sp.collect(sp.expand((model.C * sp.Matrix(model.qd))[k]), list(model.qd)))
+        typer.echo(f"(C q')_{names[k]} = {fmt(e)}")
+    for k in range(4):
+        typer.echo(f"G_{names[k]} = {fmt(model.G[k])}")
+    res = dynamics_self_check(rob, model=model)
+    verdict = "agree" if res.passed else "DISAGREE"
+    typer.echo(
+        f"# closed form, Newton-Euler and Lagrange {verdict} on {res.n_states} random states of {rob.name}: "
+        f"max relative difference tau {max(res.tau_closed_vs_rnea, res.tau_closed_vs_lagrange):.1e}, "
+        f"M {res.mass_closed_vs_lagrange:.1e}, C {res.coriolis_closed_vs_lagrange:.1e} (tolerance {res.tolerance:.0e})"
+    )
+    if not res.passed:
+        raise typer.Exit(code=1)
+
+
+def main() -> None:
+    app()

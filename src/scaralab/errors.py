@@ -1,0 +1,68 @@
+"""Exception types shared by every layer of scaralab.
+
+Each error names the quantity, the offending value and the rule or limit it broke, so a user never has to read a
+traceback from deep inside NumPy or numba to learn what was wrong.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "ScaralabError",
+    "ParameterError",
+    "ConfigFileError",
+    "UnreachableError",
+]
+
+
+class ScaralabError(Exception):
+    """Base class of every error raised on purpose by scaralab."""
+
+
+class ParameterError(ScaralabError, ValueError):
+    """A parameter record (robot, link, limit, payload, ...) failed validation.
+
+    ``problems`` holds one ``(path, message)`` pair per broken rule, e.g. ``("links.elbow.mass", "...")``.
+    """
+
+    def __init__(self, problems: list[tuple[str, str]]):
+        self.problems = list(problems)
+        lines = [f"{path}: {msg}" if path else msg for path, msg in self.problems]
+        if len(lines) == 1:
+            text = lines[0]
+        else:
+            text = f"{len(lines)} problems:\n  " + "\n  ".join(lines)
+        super().__init__(text)
+
+
+class ConfigFileError(ScaralabError, ValueError):
+    """A configuration file could not be read: bad syntax, unknown keys, wrong types or invalid values."""
+
+    def __init__(self, path: str, message: str):
+        self.path = str(path)
+        super().__init__(f"{self.path}: {message}")
+
+
+class UnreachableError(ScaralabError, ValueError):
+    """An inverse-kinematics target lies outside the workspace annulus of the arm.
+
+    Attributes
+    ----------
+    distance : float
+        Distance of the wrist centre from the shoulder axis demanded by the target [m].
+    reach_min, reach_max : float
+        Inner and outer radius of the annulus the wrist centre can reach [m].
+    index : tuple[int, ...]
+        Batch index of the first unreachable target (``()`` for a single target).
+    """
+
+    def __init__(self, distance: float, reach_min: float, reach_max: float, index: tuple[int, ...] = ()):
+        self.distance = float(distance)
+        self.reach_min = float(reach_min)
+        self.reach_max = float(reach_max)
+        self.index = tuple(index)
+        where = f" (target at batch index {self.index})" if self.index else ""
+        side = "beyond the outer reach" if distance > reach_max else "inside the inner dead zone"
+        super().__init__(
+            f"target unreachable{where}: wrist centre would be {self.distance:.6g} m from the shoulder axis, "
+            f"{side}; reachable annulus is [{self.reach_min:.6g}, {self.reach_max:.6g}] m"
+        )

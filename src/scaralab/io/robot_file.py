@@ -1,0 +1,98 @@
+"""Robot files in TOML or YAML (see ``docs/robot-file.md``).
+
+A file holds one robot as nested tables::
+
+    name = "my-robot"
+    [links.shoulder]      # also [links.elbow], [links.wrist]
+    length = 0.25         # m
+    com = 0.073           # m, centroid from the proximal joint
+    inertia = 0.065       # kg·m², centroidal, about the vertical axis
+    mass = 6.32           # kg
+    [z_axis]
+    moving_mass = 25.0
+    stroke = 0.35
+    [limits.shoulder]     # also elbow, wrist, z
+    position = [-3.3, 3.3]
+    velocity = 6.0
+    acceleration = 30.0
+    effort = 60.0
+    [payload]             # optional
+    mass = 0.128
+    offset = 0.25
+    inertia = 0.00144
+
+Unknown keys are errors; every value is SI.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+import yaml
+
+from ..errors import ConfigFileError, ParameterError
+from ..model.records import Robot
+
+__all__ = ["load_robot", "save_robot", "read_table", "write_table"]
+
+_TOML = (".toml",)
+_YAML = (".yaml", ".yml")
+
+
+def read_table(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a TOML or YAML file (by its extension) into a plain dict, with clear errors."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in _TOML + _YAML:
+        raise ConfigFileError(str(path), f"unknown file type {suffix!r}: use .toml, .yaml or .yml")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigFileError(str(path), "no such file") from None
+    except OSError as exc:
+        raise ConfigFileError(str(path), f"cannot be read: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text) if suffix in _TOML else yaml.safe_load(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigFileError(str(path), f"invalid TOML: {exc}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigFileError(str(path), f"invalid YAML: {exc}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigFileError(str(path), f"must hold a table of keys at the top, not {type(data).__name__}")
+    return data
+
+
+def write_table(path: str | os.PathLike, data: dict[str, Any]) -> Path:
+    """Write ``data`` as TOML or YAML (by extension), atomically: a failed write leaves any old file intact."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in _TOML:
+        text = tomli_w.dumps(data)
+    elif suffix in _YAML:
+        text = yaml.safe_dump(data, sort_keys=False)
+    else:
+        raise ConfigFileError(str(path), f"unknown file type {suffix!r}: use .toml, .yaml or .yml")
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+def load_robot(path: str | os.PathLike) -> Robot:
+    """Read and validate a robot file (.toml, .yaml or .yml)."""
+    data = read_table(path)
+    try:
+        return Robot.from_dict(data)
+    except ParameterError as exc:
+        raise ConfigFileError(str(path), str(exc)) from None
+
+
+def save_robot(robot: Robot, path: str | os.PathLike) -> Path:
+    """Write ``robot`` to ``path``; :func:`load_robot` reads back an equal record."""
+    return write_table(path, robot.to_dict())

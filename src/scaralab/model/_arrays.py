@@ -1,0 +1,53 @@
+"""Input checking and broadcasting shared by the vectorised model wrappers."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["as_vectors", "broadcast_vectors", "to_rows"]
+
+
+def as_vectors(value, name: str, sizes: tuple[int, ...] = (3, 4)) -> np.ndarray:
+    """``value`` as a float64 array whose last axis has one of ``sizes``; finite, else a clear ValueError."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be an array of numbers: {exc}") from None
+    if arr.ndim == 0 or arr.shape[-1] not in sizes:
+        want = " or ".join(str(s) for s in sizes)
+        raise ValueError(f"{name} has shape {arr.shape}: its last axis must hold {want} components")
+    if not np.all(np.isfinite(arr)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise ValueError(f"{name}{list(bad)} = {arr[bad]!r}: must be finite (not NaN or Inf)")
+    return arr
+
+
+def broadcast_vectors(names_values: list[tuple[str, object]], sizes: tuple[int, ...] = (3, 4)):
+    """Check each input, require the same component count, broadcast the batch axes together.
+
+    Returns (list of arrays with a common shape (..., n), n).
+    """
+    arrays = [as_vectors(v, name, sizes) for name, v in names_values]
+    n = arrays[0].shape[-1]
+    for (name, _), arr in zip(names_values, arrays):
+        if arr.shape[-1] != n:
+            raise ValueError(
+                f"{name} has {arr.shape[-1]} components but {names_values[0][0]} has {n}: they must match"
+            )
+    try:
+        batch = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
+    except ValueError:
+        shapes = ", ".join(f"{name}{a.shape}" for (name, _), a in zip(names_values, arrays))
+        raise ValueError(f"batch shapes do not broadcast: {shapes}") from None
+    return [np.broadcast_to(a, batch + (n,)) for a in arrays], n
+
+
+def to_rows(arr: np.ndarray) -> np.ndarray:
+    """(..., n) → contiguous (N, 4) rows, zero-padding a missing z component."""
+    n = arr.shape[-1]
+    flat = arr.reshape(-1, n)
+    if n == 4:
+        return np.ascontiguousarray(flat)
+    out = np.zeros((flat.shape[0], 4))
+    out[:, :n] = flat
+    return out

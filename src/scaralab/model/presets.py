@@ -1,0 +1,64 @@
+"""Built-in robots: the paper's Table 3 wafer handler.
+
+Values from the paper (He, Mai et al., IEEE Access 7, 2019, Table 3) are marked "Table 3"; every other value is an
+assumption of the project, recorded with its reasoning in :data:`PAPER_ROBOT_ASSUMPTIONS` (and printed by
+``scaralab info``).
+"""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+
+from .records import JointLimit, Limits, Link, Links, Robot, ZAxis
+
+__all__ = ["paper_robot", "PAPER_ROBOT_ASSUMPTIONS", "PAPER_ROBOT_SOURCES"]
+
+#: Field path → where its value comes from (values taken from the paper).
+PAPER_ROBOT_SOURCES = MappingProxyType({
+    "links.*.length": "Table 3, R_i = 0.25 m each",
+    "links.*.com": "Table 3, L_i = 0.073, 0.090, 0.110 m (centroid from the proximal joint, Fig. 2)",
+    "links.*.inertia": "Table 3, I_i = 0.065, 0.056, 0.011 kg·m², taken as centroidal about the vertical axis "
+                       "(I3 = 0.011 < m3·L3² = 0.0166 kg·m² rules out an inertia about the joint)",
+    "links.*.mass": "Table 3, m_i = 6.32, 5.51, 1.37 kg",
+})
+
+#: Field path → reasoning for every value the paper does not give.
+PAPER_ROBOT_ASSUMPTIONS = MappingProxyType({
+    "z_axis.moving_mass": "25 kg: the 13.2 kg arm plus an assumed 11.8 kg carriage with the three direct-drive "
+                          "motors' housings; the paper gives no Z data",
+    "z_axis.stroke": "0.35 m: a 25-slot FOUP at 10 mm pitch (SEMI E47.1) spans 0.24 m, plus approach and lift "
+                     "margins",
+    "limits.shoulder.position": "±3.3 rad (±189°): the paper's 0 → 180° shoulder move must fit with margin",
+    "limits.elbow.position": "±3.05 rad (±175°): folds nearly flat (wrist over the shoulder) without reaching the "
+                             "θE = ±π singularity",
+    "limits.wrist.position": "±3.3 rad: as the shoulder",
+    "limits.z.position": "[0, 0.35] m: the whole stroke",
+    "limits.*.velocity": "6, 8, 10 rad/s and 0.5 m/s: typical of direct-drive wafer handlers (about 1 rev/s)",
+    "limits.*.acceleration": "30, 40, 60 rad/s² and 5 m/s²: within the torque limits below at full extension",
+    "limits.*.effort": "60, 40, 10 N·m and 600 N: peak torques of direct-drive motors sized for the Table 3 "
+                       "inertias (M11 ≈ 1.3 kg·m² extended: 30 rad/s² needs ≈ 40 N·m); Z lifts 25 kg at 5 m/s² "
+                       "above gravity with margin",
+    "payload": "none (empty blade): the paper's experiments state no wafer; use Robot.with_payload(Payload.wafer(...))",
+    "rated_payload": "1.0 kg: a blade-mounted 300 mm wafer (0.128 kg) with a generous margin for end effectors",
+    "gravity": "standard gravity 9.80665 m/s²",
+})
+
+
+def paper_robot() -> Robot:
+    """The direct-drive wafer-handling SCARA robot of the paper (Table 3 links, assumed Z axis and limits)."""
+    return Robot(
+        name="paper-table3",
+        links=Links(
+            shoulder=Link(length=0.25, com=0.073, inertia=0.065, mass=6.32),
+            elbow=Link(length=0.25, com=0.090, inertia=0.056, mass=5.51),
+            wrist=Link(length=0.25, com=0.110, inertia=0.011, mass=1.37),
+        ),
+        z_axis=ZAxis(moving_mass=25.0, stroke=0.35),
+        limits=Limits(
+            shoulder=JointLimit(position=(-3.3, 3.3), velocity=6.0, acceleration=30.0, effort=60.0),
+            elbow=JointLimit(position=(-3.05, 3.05), velocity=8.0, acceleration=40.0, effort=40.0),
+            wrist=JointLimit(position=(-3.3, 3.3), velocity=10.0, acceleration=60.0, effort=10.0),
+            z=JointLimit(position=(0.0, 0.35), velocity=0.5, acceleration=5.0, effort=600.0),
+        ),
+        rated_payload=1.0,
+    )
