@@ -53,3 +53,76 @@ payload:
   inertia: 0.0
 rated_payload: 1.0
 gravity: 9.80665
+drives:
+  shoulder:
+    motor:
+      torque_constant: 5.0
+      back_emf: 5.0
+      resistance: 1.2
+      inductance: 0.002
+      rotor_inertia: 0.004
+      peak_current: 12.0
+      continuous_current: 5.0
+      bus_voltage: 320.0
+    encoder:
+      counts: 4000000.0
+    friction:
+      viscous: 0.05
+      coulomb: 0.3
+      stribeck: 0.1
+      stribeck_velocity: 0.01
+      smoothing_velocity: 0.001
+  elbow:
+    motor:
+      torque_constant: 3.0
+      back_emf: 3.0
+      resistance: 1.5
+      inductance: 0.002
+      rotor_inertia: 0.002
+      peak_current: 13.4
+      continuous_current: 5.0
+      bus_voltage: 320.0
+    encoder:
+      counts: 4000000.0
+    friction:
+      viscous: 0.04
+      coulomb: 0.2
+      stribeck: 0.05
+      stribeck_velocity: 0.01
+      smoothing_velocity: 0.001
+  wrist:
+    motor:
+      torque_constant: 0.4
+      back_emf: 0.4
+      resistance: 2.0
+      inductance: 0.001
+      rotor_inertia: 0.0004
+      peak_current: 25.0
+      continuous_current: 8.0
+      bus_voltage: 320.0
+    encoder:
+      counts: 4000000.0
+    friction:
+      viscous: 0.01
+      coulomb: 0.05
+      stribeck: 0.02
+      stribeck_velocity: 0.01
+      smoothing_velocity: 0.001
+  z:
+    motor:
+      torque_constant: 100.0
+      back_emf: 100.0
+      resistance: 3.0
+      inductance: 0.006
+      rotor_inertia: 0.0
+      peak_current: 6.0
+      continuous_current: 3.0
+      bus_voltage: 320.0
+    encoder:
+      counts: 10000000.0
+    friction:
+      viscous: 5.0
+      coulomb: 10.0
+      stribeck: 5.0
+      stribeck_velocity: 0.01
+      smoothing_velocity: 0.001

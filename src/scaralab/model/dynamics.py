@@ -12,7 +12,7 @@ import numpy as np
 
 from . import _batch
 from ._arrays import as_vectors, broadcast_vectors, to_rows
-from .params import pack
+from .params import P_G, P_MZ, pack
 from .records import Robot
 
 __all__ = [
@@ -59,8 +59,13 @@ def gravity(robot: Robot, q) -> np.ndarray:
     q = as_vectors(q, "q")
     out = np.zeros(q.shape)
     if q.shape[-1] == 4:
-        out[..., 3] = robot.total_moving_mass * robot.gravity
+        out[..., 3] = _z_weight(robot)
     return out
+
+
+def _z_weight(robot: Robot) -> float:
+    p = pack(robot)
+    return float(p[P_MZ] * p[P_G])
 
 
 def bias_forces(robot: Robot, q, qd) -> np.ndarray:
@@ -90,7 +95,7 @@ def forward_dynamics(robot: Robot, q, qd, tau) -> np.ndarray:
     rows = to_rows(q)
     tau_rows = to_rows(tau)
     if n == 3:
-        tau_rows[:, 3] = robot.total_moving_mass * robot.gravity  # hold z: its row is not returned anyway
+        tau_rows[:, 3] = _z_weight(robot)  # hold z: its row is not returned anyway
     out = np.empty((rows.shape[0], 4))
     _batch.forward_dynamics_rows(pack(robot), rows, to_rows(qd), tau_rows, out)
     return _finish_vec(out, q.shape[:-1], n)
@@ -110,7 +115,7 @@ def potential_energy(robot: Robot, q) -> np.ndarray:
     q = as_vectors(q, "q")
     if q.shape[-1] == 3:
         return np.zeros(q.shape[:-1])
-    return robot.total_moving_mass * robot.gravity * q[..., 3]
+    return _z_weight(robot) * q[..., 3]
 
 
 def total_energy(robot: Robot, q, qd) -> np.ndarray:

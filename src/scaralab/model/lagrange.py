@@ -53,12 +53,17 @@ def symbols_for():
 
 
 def param_values(robot: Robot) -> tuple[float, ...]:
-    """Values for :func:`symbols_for` from a robot record (carriage mass = Z moving mass − arm masses)."""
+    """Values for :func:`symbols_for` from a robot record.
+
+    Rotor inertias join their links' inertias (a direct-drive rotor turns with its link, centred on the joint axis,
+    so it adds to the centroidal inertia only); carriage mass = Z moving mass − arm masses + Z forcer mass.
+    """
     s, e, w = robot.links.as_tuple()
     arm = s.mass + e.mass + w.mass
     p = robot.payload
-    return (s.length, e.length, w.length, s.com, e.com, w.com, s.inertia, e.inertia, w.inertia,
-            s.mass, e.mass, w.mass, p.mass, p.offset, p.inertia, robot.z_axis.moving_mass - arm, robot.gravity)
+    j1, j2, j3, jz = robot.rotor_inertias()
+    return (s.length, e.length, w.length, s.com, e.com, w.com, s.inertia + j1, e.inertia + j2, w.inertia + j3,
+            s.mass, e.mass, w.mass, p.mass, p.offset, p.inertia, robot.z_axis.moving_mass - arm + jz, robot.gravity)
 
 
 def derive(*, simplify: bool = False) -> LagrangeModel:

@@ -42,12 +42,16 @@ def _bodies(robot: Robot):
     links = robot.links.as_tuple()
     arm = sum(link.mass for link in links)
     carriage = robot.z_axis.moving_mass - arm
-    frames = [[(carriage, np.zeros(3), np.zeros((3, 3)))]]
-    for link in links:
+    rotors = robot.rotor_inertias()
+    frames = [[(carriage + rotors[3], np.zeros(3), np.zeros((3, 3)))]]
+    for link, rotor in zip(links, rotors[:3]):
         # Only Izz matters for torques about vertical axes; Ixx, Iyy are set to plausible values so the 3-D
         # recursion is exercised fully (they load the bearings, not the motors).
         tensor = np.diag([0.5 * link.inertia, 0.5 * link.inertia, link.inertia])
-        frames.append([(link.mass, np.array([link.com, 0.0, 0.0]), tensor)])
+        body = [(link.mass, np.array([link.com, 0.0, 0.0]), tensor)]
+        if rotor > 0:  # the direct-drive rotor turns with this link, centred on its proximal joint axis
+            body.append((0.0, np.zeros(3), np.diag([0.5 * rotor, 0.5 * rotor, rotor])))
+        frames.append(body)
     p = robot.payload
     if p.mass > 0 or p.inertia > 0:
         frames[3].append((p.mass, np.array([p.offset, 0.0, 0.0]), np.diag([0.5 * p.inertia, 0.5 * p.inertia, p.inertia])))

@@ -5,8 +5,9 @@ and the Z moving mass.  Layout (indices are module constants, so kernels and wra
 
     [R1, R2, R3, L1, L2, L3, I1, I2, I3, m1, m2, m3, mz, g]
 
-R: link lengths, L: centroid distances from the proximal joint, I: centroidal inertias, m: masses (effective link 3),
-mz: total mass lifted by the Z axis (payload included), g: gravity.
+R: link lengths, L: centroid distances from the proximal joint, I: centroidal inertias plus the rotor inertia of the
+link's own motor (a direct-drive rotor turns with its link), m: masses (effective link 3), mz: total mass the Z axis
+moves (carriage, arm, payload and Z forcer), g: gravity.
 """
 
 from __future__ import annotations
@@ -38,14 +39,15 @@ def effective_wrist(robot: Robot) -> tuple[float, float, float]:
 
 
 def pack(robot: Robot) -> np.ndarray:
-    """The kernel parameter vector of ``robot`` (payload folded into link 3)."""
+    """The kernel parameter vector of ``robot`` (payload folded into link 3, rotor inertias added)."""
     s, e = robot.links.shoulder, robot.links.elbow
     m3, l3, i3 = effective_wrist(robot)
     p = np.empty(N_PARAMS)
     p[P_R1], p[P_R2], p[P_R3] = s.length, e.length, robot.links.wrist.length
     p[P_L1], p[P_L2], p[P_L3] = s.com, e.com, l3
-    p[P_I1], p[P_I2], p[P_I3] = s.inertia, e.inertia, i3
+    j1, j2, j3, jz = robot.rotor_inertias()
+    p[P_I1], p[P_I2], p[P_I3] = s.inertia + j1, e.inertia + j2, i3 + j3
     p[P_M1], p[P_M2], p[P_M3] = s.mass, e.mass, m3
-    p[P_MZ] = robot.total_moving_mass
+    p[P_MZ] = robot.total_moving_mass + jz
     p[P_G] = robot.gravity
     return p

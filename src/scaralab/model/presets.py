@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from types import MappingProxyType
 
-from .records import JointLimit, Limits, Link, Links, Robot, ZAxis
+from .records import Drive, Drives, Encoder, Friction, JointLimit, Limits, Link, Links, Motor, Robot, ZAxis
 
 __all__ = ["paper_robot", "PAPER_ROBOT_ASSUMPTIONS", "PAPER_ROBOT_SOURCES"]
 
@@ -41,6 +41,22 @@ PAPER_ROBOT_ASSUMPTIONS = MappingProxyType({
     "payload": "none (empty blade): the paper's experiments state no wafer; use Robot.with_payload(Payload.wafer(...))",
     "rated_payload": "1.0 kg: a blade-mounted 300 mm wafer (0.128 kg) with a generous margin for end effectors",
     "gravity": "standard gravity 9.80665 m/s²",
+    "drives.*.motor.torque_constant": "5.0, 3.0, 0.4 N·m/A and 100 N/A: chosen so that the Table 2 speed-loop "
+                                      "gain P = 80 A·s/rad gives speed-loop bandwidths of 300–1200 rad/s on every "
+                                      "axis (above the 100 1/s position loop), and peak torque = effort limit",
+    "drives.*.motor.back_emf": "equal to the torque constant (SI, DC-equivalent model)",
+    "drives.*.motor.resistance": "1.2, 1.5, 2.0, 3.0 Ω: typical of direct-drive motors of this size",
+    "drives.*.motor.inductance": "2, 2, 1, 6 mH: electrical time constants 0.5–2 ms, so the Table 2 current loop "
+                                 "(P = 10 V/A) closes at 5–12·10³ rad/s, well above the speed loop",
+    "drives.*.motor.rotor_inertia": "0.004, 0.002, 0.0004 kg·m² and 0 kg (forcer included in z_axis.moving_mass), "
+                                    "in addition to the Table 3 link inertias",
+    "drives.*.motor.peak_current": "12, 13.4, 25, 6 A: peak torque = the effort limit",
+    "drives.*.motor.continuous_current": "5, 5, 8, 3 A: about 40 % of peak",
+    "drives.*.motor.bus_voltage": "320 V: a rectified 230 V mains DC bus",
+    "drives.*.encoder.counts": "4·10⁶ counts/rev on the rotary axes (paper §V); 10⁷ counts/m (0.1 µm) on Z",
+    "drives.*.friction": "viscous 0.05, 0.04, 0.01 N·m·s/rad and 5 N·s/m; Coulomb 0.3, 0.2, 0.05 N·m and 10 N; "
+                         "Stribeck 0.1, 0.05, 0.02 N·m and 5 N below 0.01 rad/s (m/s): bearing friction of "
+                         "direct-drive joints (no gears)",
 })
 
 
@@ -61,4 +77,20 @@ def paper_robot() -> Robot:
             z=JointLimit(position=(0.0, 0.35), velocity=0.5, acceleration=5.0, effort=600.0),
         ),
         rated_payload=1.0,
+        drives=Drives(
+            shoulder=_drive(5.0, 1.2, 2e-3, 0.004, 12.0, 5.0, 4e6, 0.05, 0.3, 0.1),
+            elbow=_drive(3.0, 1.5, 2e-3, 0.002, 13.4, 5.0, 4e6, 0.04, 0.2, 0.05),
+            wrist=_drive(0.4, 2.0, 1e-3, 0.0004, 25.0, 8.0, 4e6, 0.01, 0.05, 0.02),
+            z=_drive(100.0, 3.0, 6e-3, 0.0, 6.0, 3.0, 1e7, 5.0, 10.0, 5.0),
+        ),
+    )
+
+
+def _drive(kt, r, ind, rotor, ipk, icont, counts, visc, coul, strib) -> Drive:
+    return Drive(
+        motor=Motor(torque_constant=kt, back_emf=kt, resistance=r, inductance=ind, rotor_inertia=rotor,
+                    peak_current=ipk, continuous_current=icont, bus_voltage=320.0),
+        encoder=Encoder(counts=counts),
+        friction=Friction(viscous=visc, coulomb=coul, stribeck=strib, stribeck_velocity=0.01,
+                          smoothing_velocity=1e-3),
     )

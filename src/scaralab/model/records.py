@@ -27,6 +27,11 @@ __all__ = [
     "JointLimit",
     "Limits",
     "Robot",
+    "Motor",
+    "Encoder",
+    "Friction",
+    "Drive",
+    "Drives",
     "JOINT_NAMES",
     "ROTARY_NAMES",
     "replace",
@@ -230,10 +235,89 @@ class Limits(Record):
         return (self.shoulder, self.elbow, self.wrist, self.z)
 
 
+class Motor(Record):
+    """A direct-drive motor (rotary for the arm joints, linear for Z), in its DC-equivalent model.
+
+    torque_constant : N·m/A (rotary) or N/A (linear)
+    back_emf : V·s/rad (rotary) or V·s/m (linear); equals torque_constant in consistent SI units
+    resistance : winding resistance [Ω];  inductance : winding inductance [H]
+    rotor_inertia : rotor inertia about the joint axis [kg·m²] (rotary), or forcer mass [kg] (linear), added to
+        the joint on top of the link's own inertia
+    peak_current, continuous_current : [A];  bus_voltage : DC bus voltage the drive can apply [V]
+    """
+
+    torque_constant: float = Field(gt=0.0)
+    back_emf: float = Field(ge=0.0)
+    resistance: float = Field(gt=0.0)
+    inductance: float = Field(gt=0.0)
+    rotor_inertia: float = Field(default=0.0, ge=0.0)
+    peak_current: float = Field(gt=0.0)
+    continuous_current: float = Field(gt=0.0)
+    bus_voltage: float = Field(gt=0.0)
+
+    @model_validator(mode="after")
+    def _currents(self):
+        if self.continuous_current > self.peak_current:
+            raise ValueError(
+                f"continuous_current = {self.continuous_current!r} A exceeds peak_current = {self.peak_current!r} A"
+            )
+        return self
+
+    @property
+    def peak_torque(self) -> float:
+        return self.torque_constant * self.peak_current
+
+
+class Encoder(Record):
+    """Incremental position encoder: ``counts`` per revolution (rotary joints) or per metre (Z axis)."""
+
+    counts: float = Field(gt=0.0)
+
+    def quantum(self, rotary: bool) -> float:
+        """One count in SI units: rad (rotary) or m (linear)."""
+        return (2.0 * math.pi / self.counts) if rotary else (1.0 / self.counts)
+
+
+class Friction(Record):
+    """Joint friction τ_f = viscous·q̇ + (coulomb + stribeck·exp(−(q̇/stribeck_velocity)²))·tanh(q̇/smoothing_velocity).
+
+    viscous [N·m·s/rad or N·s/m], coulomb and stribeck (extra breakaway) [N·m or N], velocities [rad/s or m/s];
+    the tanh smoothing keeps the plant integrable.
+    """
+
+    viscous: float = Field(default=0.0, ge=0.0)
+    coulomb: float = Field(default=0.0, ge=0.0)
+    stribeck: float = Field(default=0.0, ge=0.0)
+    stribeck_velocity: float = Field(default=0.01, gt=0.0)
+    smoothing_velocity: float = Field(default=1e-3, gt=0.0)
+
+
+class Drive(Record):
+    """Motor, encoder and friction of one axis."""
+
+    motor: Motor
+    encoder: Encoder
+    friction: Friction = Friction()
+
+
+class Drives(Record):
+    """The drives of the four axes."""
+
+    shoulder: Drive
+    elbow: Drive
+    wrist: Drive
+    z: Drive
+
+    def as_tuple(self) -> tuple[Drive, Drive, Drive, Drive]:
+        return (self.shoulder, self.elbow, self.wrist, self.z)
+
+
 class Robot(Record):
-    """The whole 4-DOF robot: links, Z axis, limits, payload and environment.
+    """The whole 4-DOF robot: links, Z axis, limits, payload, environment and (optionally) drives.
 
     ``rated_payload`` [kg] is the largest payload the maker allows; ``gravity`` [m/s²] acts along −z.
+    ``drives`` (motors, encoders, friction) are needed by the servo simulation; their rotor inertias are part of
+    the robot's mass matrix.
     """
 
     name: str = Field(min_length=1)
@@ -243,6 +327,7 @@ class Robot(Record):
     payload: Payload = Payload()
     rated_payload: float | None = Field(default=None, gt=0.0)
     gravity: float = Field(default=STANDARD_GRAVITY, ge=0.0)
+    drives: Drives | None = None
 
     @field_validator("name")
     @classmethod
@@ -283,6 +368,15 @@ class Robot(Record):
                     f"limits.{name}.position = [{lo!r}, {hi!r}] rad spans more than two turns; "
                     "are the limits in degrees? (SI radians expected)"
                 )
+        if self.drives is not None:
+            for name, lim, drive in zip(JOINT_NAMES, self.limits.as_tuple(), self.drives.as_tuple()):
+                peak = drive.motor.peak_torque
+                if peak < lim.effort * (1 - 1e-9):
+                    unit = "N" if name == "z" else "N·m"
+                    problems.append(
+                        f"limits.{name}.effort = {lim.effort!r} {unit} exceeds what drives.{name}.motor can give "
+                        f"(torque_constant × peak_current = {peak!r} {unit})"
+                    )
         if problems:
             raise ValueError("; ".join(problems))
         return self
@@ -295,8 +389,14 @@ class Robot(Record):
 
     @property
     def total_moving_mass(self) -> float:
-        """Mass the Z drive lifts, payload included [kg]."""
+        """Mass the Z drive lifts, payload included [kg] (the Z forcer mass is added in the dynamics)."""
         return self.z_axis.moving_mass + self.payload.mass
+
+    def rotor_inertias(self) -> tuple[float, float, float, float]:
+        """Rotor inertias (kg·m²) of the three arm motors and the Z forcer mass (kg); zeros without drives."""
+        if self.drives is None:
+            return (0.0, 0.0, 0.0, 0.0)
+        return tuple(d.motor.rotor_inertia for d in self.drives.as_tuple())  # type: ignore[return-value]
 
     def with_payload(self, payload: Payload | None) -> "Robot":
         """The same robot carrying ``payload`` (``None`` for an empty blade)."""
