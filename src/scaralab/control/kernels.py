@@ -1,0 +1,124 @@
+"""Compiled controller kernels with explicit state (one servo sample or one current-loop sample at a time).
+
+These are the runtime control laws. They are called by the simulator's compiled loop and by
+:class:`scaralab.control.servo.ServoController`, through which outside code (another plant, e.g. MuJoCo) drives the
+same controller one tick at a time.  All arrays are caller-owned; nothing allocates.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+
+from ..model.kernels import inverse_dynamics_into
+from .layout import (C_ACC_ALPHA, C_DT_CURRENT, C_DT_SERVO, C_IDEAL_CURRENT, C_KIND, C_VEL_ALPHA, G_CTD, G_CTP,
+                     G_EMFF, G_IMAX, G_KCI, G_KCP, G_KE, G_KPD, G_KPI, G_KPP, G_KT, G_KVI, G_KVP, G_TF, G_VFF,
+                     G_VMAX, G_WMAX, S_ACCF, S_DF, S_EPREV, S_IC, S_ICMD, S_INIT, S_IP, S_IV, S_QPREV, S_TAUFF,
+                     S_WEST)
+
+__all__ = ["servo_step", "current_step", "clamp"]
+
+_jit = nb.njit(cache=True, nogil=True)
+
+KIND_INDEPENDENT = 0
+KIND_FEEDFORWARD = 1
+KIND_COMPUTED_TORQUE = 2
+
+
+@_jit
+def clamp(x, lim):
+    if x > lim:
+        return lim
+    if x < -lim:
+        return -lim
+    return x
+
+
+@_jit
+def _pi_antiwindup(u_unsat, lim, integ, err, dt):
+    """Saturate ``u_unsat`` to ±lim; integrate ``err`` unless that would drive the output further into saturation
+    (conditional integration).  Returns (saturated output, new integral)."""
+    u = clamp(u_unsat, lim)
+    if u == u_unsat or (u_unsat > lim and err < 0.0) or (u_unsat < -lim and err > 0.0):
+        integ = integ + err * dt
+    return u, integ
+
+
+@_jit
+def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, work):
+    """One servo sample (position + speed loops, or computed torque) for all four axes.
+
+    Updates ``state`` in place, including the current command ``state[:, S_ICMD]`` [A].
+    ``nominal`` is the controller's own (nominal) packed robot; ``work`` is (3, 4) scratch.
+    """
+    work_a = work[0]
+    work_w = work[1]
+    work_tau = work[2]
+    kind = int(cfg[C_KIND])
+    dt = cfg[C_DT_SERVO]
+    av = cfg[C_VEL_ALPHA]
+    aa = cfg[C_ACC_ALPHA]
+    # sensing: velocity estimate from encoder positions, low-passed reference acceleration
+    for j in range(4):
+        if state[j, S_INIT] == 0.0:
+            state[j, S_QPREV] = q_meas[j]
+            state[j, S_WEST] = 0.0
+            state[j, S_ACCF] = ref_qdd[j]
+            state[j, S_EPREV] = ref_q[j] - q_meas[j]
+            state[j, S_INIT] = 1.0
+        raw = (q_meas[j] - state[j, S_QPREV]) / dt
+        state[j, S_WEST] += av * (raw - state[j, S_WEST])
+        state[j, S_QPREV] = q_meas[j]
+        state[j, S_ACCF] += aa * (ref_qdd[j] - state[j, S_ACCF])
+
+    if kind == KIND_COMPUTED_TORQUE:
+        for j in range(4):
+            e = ref_q[j] - q_meas[j]
+            ed = ref_qd[j] - state[j, S_WEST]
+            work_a[j] = state[j, S_ACCF] + gains[j, G_CTP] * e + gains[j, G_CTD] * ed
+            work_w[j] = state[j, S_WEST]  # estimated velocity used by the nominal model
+        inverse_dynamics_into(nominal, q_meas, work_w, work_a, work_tau)
+        for j in range(4):
+            state[j, S_TAUFF] = work_tau[j]
+            state[j, S_ICMD] = clamp(work_tau[j] / gains[j, G_KT], gains[j, G_IMAX])
+        return
+
+    if kind == KIND_FEEDFORWARD:
+        for j in range(4):
+            work_a[j] = state[j, S_ACCF]
+        inverse_dynamics_into(nominal, ref_q, ref_qd, work_a, work_tau)
+    else:
+        for j in range(4):
+            work_tau[j] = 0.0
+
+    for j in range(4):
+        g = gains[j]
+        e = ref_q[j] - q_meas[j]
+        tf = g[G_TF]
+        state[j, S_DF] = (tf * state[j, S_DF] + g[G_KPD] * (e - state[j, S_EPREV])) / (tf + dt)
+        state[j, S_EPREV] = e
+        w_unsat = g[G_KPP] * e + g[G_KPI] * state[j, S_IP] + state[j, S_DF] + g[G_VFF] * ref_qd[j]
+        w_cmd, state[j, S_IP] = _pi_antiwindup(w_unsat, g[G_WMAX], state[j, S_IP], e, dt)
+        ev = w_cmd - state[j, S_WEST]
+        i_ff = work_tau[j] / g[G_KT]
+        i_unsat = g[G_KVP] * ev + g[G_KVI] * state[j, S_IV] + i_ff
+        i_cmd, state[j, S_IV] = _pi_antiwindup(i_unsat, g[G_IMAX], state[j, S_IV], ev, dt)
+        state[j, S_TAUFF] = work_tau[j]
+        state[j, S_ICMD] = i_cmd
+
+
+@_jit
+def current_step(cfg, gains, state, i_cmd, i_meas, v_out):
+    """One current-loop sample for all axes: PI on the current error → voltage command ``v_out`` [V].
+
+    With an ideal current loop (cfg[C_IDEAL_CURRENT] = 1) the voltage is not used and set to zero.
+    """
+    if cfg[C_IDEAL_CURRENT] != 0.0:
+        for j in range(4):
+            v_out[j] = 0.0
+        return
+    dt = cfg[C_DT_CURRENT]
+    for j in range(4):
+        g = gains[j]
+        err = i_cmd[j] - i_meas[j]
+        u_unsat = g[G_KCP] * err + g[G_KCI] * state[j, S_IC] + g[G_EMFF] * g[G_KE] * state[j, S_WEST]
+        v_out[j], state[j, S_IC] = _pi_antiwindup(u_unsat, g[G_VMAX], state[j, S_IC], err, dt)

@@ -1,0 +1,78 @@
+"""Index layout of the flat arrays that the compiled controller and plant kernels read.
+
+Kept in one module so the Python side that packs the arrays and the kernels that read them cannot disagree.
+"""
+
+from __future__ import annotations
+
+import enum
+
+__all__ = ["ControllerKind", "N_GAINS", "N_CFG", "N_STATE", "N_PLANT"]
+
+
+class ControllerKind(enum.IntEnum):
+    """Which control law the servo runs."""
+
+    #: Independent-joint cascade (position PID → speed PI → current PI): the paper's non-decoupled baseline.
+    INDEPENDENT = 0
+    #: The cascade plus the inverse-dynamics torque of the reference as current feedforward (Figs. 6–7).
+    DECOUPLED_FEEDFORWARD = 1
+    #: Computed torque / feedback linearisation with a PD outer loop (eqs. 49–51); τ becomes the current command.
+    COMPUTED_TORQUE = 2
+
+
+# per-axis gain rows: gains[axis, G_*]
+G_KPP = 0  # position P [1/s]
+G_KPI = 1  # position I [1/s²]
+G_KPD = 2  # position D [s]
+G_TF = 3  # derivative filter time constant [s]
+G_KVP = 4  # speed P [A·s/rad]
+G_KVI = 5  # speed I [A/rad]
+G_KCP = 6  # current P [V/A]
+G_KCI = 7  # current I [V/(A·s)]
+G_VFF = 8  # velocity feedforward fraction into the speed command [-]
+G_CTP = 9  # computed-torque Kp [1/s²]
+G_CTD = 10  # computed-torque Kd [1/s]
+G_KT = 11  # nominal torque constant [N·m/A]
+G_KE = 12  # nominal back-EMF constant used for voltage feedforward [V·s/rad]
+G_IMAX = 13  # current command limit [A]
+G_VMAX = 14  # voltage limit [V]
+G_WMAX = 15  # speed command limit [rad/s]
+G_EMFF = 16  # back-EMF feedforward on (1) or off (0)
+N_GAINS = 17
+
+# global controller configuration: cfg[C_*]
+C_KIND = 0
+C_DT_SERVO = 1
+C_DT_CURRENT = 2
+C_VEL_ALPHA = 3  # velocity-estimate low-pass coefficient per servo sample (1 = plain difference)
+C_ACC_ALPHA = 4  # acceleration-feedforward low-pass coefficient per servo sample (1 = no filter)
+C_IDEAL_CURRENT = 5  # 1: current follows its command instantly
+N_CFG = 6
+
+# per-axis controller state: state[axis, S_*]
+S_IP = 0  # position-loop integral
+S_EPREV = 1  # previous position error
+S_DF = 2  # filtered derivative
+S_IV = 3  # speed-loop integral
+S_QPREV = 4  # previous measured position
+S_WEST = 5  # velocity estimate
+S_ACCF = 6  # filtered reference acceleration
+S_IC = 7  # current-loop integral
+S_ICMD = 8  # latest current command of the servo loop
+S_TAUFF = 9  # latest feedforward / computed torque
+S_INIT = 10  # 0 until the first servo sample
+N_STATE = 11
+
+# per-axis plant parameters: plant[axis, P_*]
+PL_KT = 0
+PL_KE = 1
+PL_R = 2
+PL_L = 3
+PL_FV = 4
+PL_FC = 5
+PL_FS = 6
+PL_VS = 7
+PL_VSM = 8
+PL_QUANT = 9  # encoder quantum (0: ideal sensor)
+N_PLANT = 10
