@@ -32,14 +32,14 @@ limits:
     - 3.05
     velocity: 8.0
     acceleration: 40.0
-    effort: 40.0
+    effort: 24.0
   wrist:
     position:
     - -3.3
     - 3.3
     velocity: 10.0
     acceleration: 60.0
-    effort: 10.0
+    effort: 4.5
   z:
     position:
     - 0.0
@@ -56,13 +56,13 @@ gravity: 9.80665
 drives:
   shoulder:
     motor:
-      torque_constant: 5.0
-      back_emf: 5.0
+      torque_constant: 3.0
+      back_emf: 3.0
       resistance: 1.2
       inductance: 0.002
       rotor_inertia: 0.004
-      peak_current: 12.0
-      continuous_current: 5.0
+      peak_current: 20.0
+      continuous_current: 8.0
       bus_voltage: 320.0
     encoder:
       counts: 4000000.0
@@ -74,13 +74,13 @@ drives:
       smoothing_velocity: 0.001
   elbow:
     motor:
-      torque_constant: 3.0
-      back_emf: 3.0
-      resistance: 1.5
-      inductance: 0.002
+      torque_constant: 0.8
+      back_emf: 0.8
+      resistance: 0.8
+      inductance: 0.001
       rotor_inertia: 0.002
-      peak_current: 13.4
-      continuous_current: 5.0
+      peak_current: 30.0
+      continuous_current: 12.0
       bus_voltage: 320.0
     encoder:
       counts: 4000000.0
@@ -92,13 +92,13 @@ drives:
       smoothing_velocity: 0.001
   wrist:
     motor:
-      torque_constant: 0.4
-      back_emf: 0.4
-      resistance: 2.0
+      torque_constant: 0.15
+      back_emf: 0.15
+      resistance: 0.8
       inductance: 0.001
       rotor_inertia: 0.0004
-      peak_current: 25.0
-      continuous_current: 8.0
+      peak_current: 30.0
+      continuous_current: 12.0
       bus_voltage: 320.0
     encoder:
       counts: 4000000.0

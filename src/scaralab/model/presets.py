@@ -35,23 +35,28 @@ PAPER_ROBOT_ASSUMPTIONS = MappingProxyType({
     "limits.z.position": "[0, 0.35] m: the whole stroke",
     "limits.*.velocity": "6, 8, 10 rad/s and 0.5 m/s: typical of direct-drive wafer handlers (about 1 rev/s)",
     "limits.*.acceleration": "30, 40, 60 rad/s² and 5 m/s²: within the torque limits below at full extension",
-    "limits.*.effort": "60, 40, 10 N·m and 600 N: peak torques of direct-drive motors sized for the Table 3 "
-                       "inertias (M11 ≈ 1.3 kg·m² extended: 30 rad/s² needs ≈ 40 N·m); Z lifts 25 kg at 5 m/s² "
-                       "above gravity with margin",
+    "limits.*.effort": "60, 24, 4.5 N·m and 600 N: the drives' peak torques; sized for the Table 3 inertias "
+                       "(M11 ≈ 1.3 kg·m² extended: 30 rad/s² needs ≈ 40 N·m; M22 ≈ 0.29 kg·m² at 40 rad/s² "
+                       "≈ 12 N·m; M33 ≈ 0.028 kg·m² at 60 rad/s² ≈ 1.7 N·m); Z lifts 25 kg at 5 m/s² above "
+                       "gravity with margin",
     "payload": "none (empty blade): the paper's experiments state no wafer; use Robot.with_payload(Payload.wafer(...))",
     "rated_payload": "1.0 kg: a blade-mounted 300 mm wafer (0.128 kg) with a generous margin for end effectors",
     "gravity": "standard gravity 9.80665 m/s²",
-    "drives.*.motor.torque_constant": "5.0, 3.0, 0.4 N·m/A and 100 N/A: chosen so that the Table 2 speed-loop "
-                                      "gain P = 80 A·s/rad gives speed-loop bandwidths of 300–1200 rad/s on every "
-                                      "axis (above the 100 1/s position loop), and peak torque = effort limit",
+    "drives.*.motor.torque_constant": "3.0, 0.8, 0.15 N·m/A and 100 N/A: with the Table 2 speed-loop gain "
+                                      "P = 80 A·s/rad shared by all axes, the torque constant is what scales each "
+                                      "axis' loop to its inertia. Chosen so that the independent-joint speed loops "
+                                      "stay stable (checked in simulation at extended, folded and mid poses with "
+                                      "quantised encoders) against the smallest effective inertia 1/(M⁻¹)_jj "
+                                      "(0.30, 0.044, 0.012 kg·m² extended), i.e. about 180–1000 rad/s; larger "
+                                      "constants make the coupled elbow and wrist loops oscillate",
     "drives.*.motor.back_emf": "equal to the torque constant (SI, DC-equivalent model)",
-    "drives.*.motor.resistance": "1.2, 1.5, 2.0, 3.0 Ω: typical of direct-drive motors of this size",
-    "drives.*.motor.inductance": "2, 2, 1, 6 mH: electrical time constants 0.5–2 ms, so the Table 2 current loop "
-                                 "(P = 10 V/A) closes at 5–12·10³ rad/s, well above the speed loop",
+    "drives.*.motor.resistance": "1.2, 0.8, 0.8, 3.0 Ω: typical of direct-drive windings for these constants",
+    "drives.*.motor.inductance": "2, 1, 1, 6 mH: electrical time constants 1–2 ms, so the Table 2 current loop "
+                                 "(P = 10 V/A) closes at 5–11·10³ rad/s, well above the speed loop",
     "drives.*.motor.rotor_inertia": "0.004, 0.002, 0.0004 kg·m² and 0 kg (forcer included in z_axis.moving_mass), "
                                     "in addition to the Table 3 link inertias",
-    "drives.*.motor.peak_current": "12, 13.4, 25, 6 A: peak torque = the effort limit",
-    "drives.*.motor.continuous_current": "5, 5, 8, 3 A: about 40 % of peak",
+    "drives.*.motor.peak_current": "20, 30, 30, 6 A: peak torque = the effort limit",
+    "drives.*.motor.continuous_current": "8, 12, 12, 3 A: about 40 % of peak",
     "drives.*.motor.bus_voltage": "320 V: a rectified 230 V mains DC bus",
     "drives.*.encoder.counts": "4·10⁶ counts/rev on the rotary axes (paper §V); 10⁷ counts/m (0.1 µm) on Z",
     "drives.*.friction": "viscous 0.05, 0.04, 0.01 N·m·s/rad and 5 N·s/m; Coulomb 0.3, 0.2, 0.05 N·m and 10 N; "
@@ -72,15 +77,15 @@ def paper_robot() -> Robot:
         z_axis=ZAxis(moving_mass=25.0, stroke=0.35),
         limits=Limits(
             shoulder=JointLimit(position=(-3.3, 3.3), velocity=6.0, acceleration=30.0, effort=60.0),
-            elbow=JointLimit(position=(-3.05, 3.05), velocity=8.0, acceleration=40.0, effort=40.0),
-            wrist=JointLimit(position=(-3.3, 3.3), velocity=10.0, acceleration=60.0, effort=10.0),
+            elbow=JointLimit(position=(-3.05, 3.05), velocity=8.0, acceleration=40.0, effort=24.0),
+            wrist=JointLimit(position=(-3.3, 3.3), velocity=10.0, acceleration=60.0, effort=4.5),
             z=JointLimit(position=(0.0, 0.35), velocity=0.5, acceleration=5.0, effort=600.0),
         ),
         rated_payload=1.0,
         drives=Drives(
-            shoulder=_drive(5.0, 1.2, 2e-3, 0.004, 12.0, 5.0, 4e6, 0.05, 0.3, 0.1),
-            elbow=_drive(3.0, 1.5, 2e-3, 0.002, 13.4, 5.0, 4e6, 0.04, 0.2, 0.05),
-            wrist=_drive(0.4, 2.0, 1e-3, 0.0004, 25.0, 8.0, 4e6, 0.01, 0.05, 0.02),
+            shoulder=_drive(3.0, 1.2, 2e-3, 0.004, 20.0, 8.0, 4e6, 0.05, 0.3, 0.1),
+            elbow=_drive(0.8, 0.8, 1e-3, 0.002, 30.0, 12.0, 4e6, 0.04, 0.2, 0.05),
+            wrist=_drive(0.15, 0.8, 1e-3, 0.0004, 30.0, 12.0, 4e6, 0.01, 0.05, 0.02),
             z=_drive(100.0, 3.0, 6e-3, 0.0, 6.0, 3.0, 1e7, 5.0, 10.0, 5.0),
         ),
     )

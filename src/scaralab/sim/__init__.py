@@ -1,0 +1,8 @@
+"""The multi-rate simulator: scenarios, the engine, results."""
+
+from .conditions import AxisDisturbance, Conditions, Disturbances, Mismatch, nominal_robot
+from .result import Event, SimulationResult, load_result
+from .simulate import Engine, Scenario, SimulationDiverged, simulate
+
+__all__ = ["AxisDisturbance", "Conditions", "Disturbances", "Mismatch", "nominal_robot", "Event",
+           "SimulationResult", "load_result", "Engine", "Scenario", "SimulationDiverged", "simulate"]

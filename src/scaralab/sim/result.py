@@ -1,0 +1,101 @@
+"""The result of one simulation run: time series at the servo rate, events and metadata; saved in one call."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SimulationResult", "Event", "load_result"]
+
+_SERIES = ("t", "q_ref", "qd_ref", "qdd_ref", "q", "qd", "q_meas", "qd_est", "current_cmd", "torque_cmd",
+           "current", "voltage", "torque_ff", "disturbance")
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happened during a run: ``kind`` (e.g. "current_limit", "diverged"), time, axis, value."""
+
+    kind: str
+    time: float
+    axis: str
+    value: float
+    detail: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Signals sampled at every servo tick, shape (T,) for ``t`` and (T, 4) otherwise (axes θS, θE, θW, z).
+
+    q_ref, qd_ref, qdd_ref : reference; q, qd : true plant state; q_meas : encoder reading; qd_est : the
+    controller's velocity estimate; current_cmd [A] and torque_cmd = K_t·current_cmd : the active servo output;
+    current : winding current; voltage : current-loop output; torque_ff : decoupling feedforward or computed
+    torque; disturbance : injected torque.
+    """
+
+    t: np.ndarray
+    q_ref: np.ndarray
+    qd_ref: np.ndarray
+    qdd_ref: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    q_meas: np.ndarray
+    qd_est: np.ndarray
+    current_cmd: np.ndarray
+    torque_cmd: np.ndarray
+    current: np.ndarray
+    voltage: np.ndarray
+    torque_ff: np.ndarray
+    disturbance: np.ndarray
+    events: tuple[Event, ...] = ()
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking error q_ref − q of the true position, (T, 4)."""
+        return self.q_ref - self.q
+
+    @property
+    def measured_error(self) -> np.ndarray:
+        """Following error as the drive sees it, q_ref − q_meas, (T, 4)."""
+        return self.q_ref - self.q_meas
+
+    @property
+    def completed(self) -> bool:
+        return not any(e.kind == "diverged" for e in self.events)
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the run to ``path`` (.npz); atomic, so a failed write leaves an older file intact."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
+        arrays = {name: getattr(self, name) for name in _SERIES}
+        meta = {"events": [e.__dict__ for e in self.events], "metadata": self.metadata}
+        arrays["_meta"] = np.array(json.dumps(meta, default=str))
+        tmp = path.with_name(path.name + ".part")
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "SimulationResult":
+        return load_result(path)
+
+    def slice(self, n: int) -> "SimulationResult":
+        """The first ``n`` samples."""
+        kw = {f.name: getattr(self, f.name)[:n] for f in fields(self) if f.name in _SERIES}
+        return SimulationResult(**kw, events=self.events, metadata=self.metadata)
+
+
+def load_result(path: str | os.PathLike) -> SimulationResult:
+    """Read a run written by :meth:`SimulationResult.save`."""
+    with np.load(Path(path), allow_pickle=False) as data:
+        kw = {name: data[name] for name in _SERIES}
+        meta = json.loads(str(data["_meta"]))
+    events = tuple(Event(**e) for e in meta["events"])
+    return SimulationResult(**kw, events=events, metadata=meta["metadata"])

@@ -1,0 +1,200 @@
+"""``simulate``: run a scenario (robot + controller + trajectory + conditions) through the multi-rate engine."""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from .. import __version__
+from ..control.layout import G_IMAX, N_PLANT, PL_FC, PL_FS, PL_FV, PL_KE, PL_KT, PL_L, PL_QUANT, PL_R, PL_VS, PL_VSM
+from ..control.layout import G_KCI, G_KT, G_KVI, S_IC, S_ICMD, S_IV
+from ..control.layout import ControllerKind
+from ..control.servo import ServoConfig, ServoController
+from ..errors import ScaralabError
+from ..model.dynamics import gravity
+from ..model.params import pack
+from ..model.records import JOINT_NAMES, Robot
+from . import engine
+from .conditions import Conditions, Mismatch, disturbance_signal, nominal_robot
+from .result import Event, SimulationResult
+
+__all__ = ["Engine", "Scenario", "SimulationDiverged", "simulate", "ReferenceTrajectory"]
+
+
+class Engine(enum.Enum):
+    """Which implementation runs the loop."""
+
+    COMPILED = "compiled"  # numba, cached on disk
+    REFERENCE = "reference"  # the same loop source run by the Python interpreter
+
+
+class ReferenceTrajectory(Protocol):
+    """What the simulator needs of a trajectory (every :class:`scaralab.trajectory.Trajectory` has it)."""
+
+    @property
+    def duration(self) -> float: ...
+
+    def sample(self, t): ...
+
+
+class SimulationDiverged(ScaralabError, RuntimeError):
+    """The plant state became non-finite or ran away; ``result`` holds everything recorded up to then."""
+
+    def __init__(self, message: str, result: SimulationResult):
+        super().__init__(message)
+        self.result = result
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One run: the true robot, the controller, the reference, the conditions, the duration and the seed.
+
+    ``nominal`` (the controller's model) defaults to the true robot altered by ``mismatch``.
+    """
+
+    robot: Robot
+    trajectory: ReferenceTrajectory
+    servo: ServoConfig = ServoConfig()
+    conditions: Conditions = Conditions()
+    mismatch: Mismatch = Mismatch()
+    duration: float | None = None
+    seed: int = 0
+    name: str = "scenario"
+    nominal: Robot | None = None
+    spec: dict[str, Any] = field(default_factory=dict)
+
+    def run_duration(self) -> float:
+        return float(self.trajectory.duration if self.duration is None else self.duration)
+
+
+def _plant_array(robot: Robot, conditions: Conditions) -> np.ndarray:
+    if robot.drives is None:
+        raise ValueError(f"robot {robot.name!r} has no drives: the simulation needs motor, encoder and friction data")
+    plant = np.zeros((4, N_PLANT))
+    for j, d in enumerate(robot.drives.as_tuple()):
+        m, f = d.motor, d.friction
+        plant[j, PL_KT], plant[j, PL_KE], plant[j, PL_R], plant[j, PL_L] = (m.torque_constant, m.back_emf,
+                                                                            m.resistance, m.inductance)
+        if conditions.friction:
+            plant[j, PL_FV], plant[j, PL_FC], plant[j, PL_FS] = f.viscous, f.coulomb, f.stribeck
+        plant[j, PL_VS], plant[j, PL_VSM] = f.stribeck_velocity, f.smoothing_velocity
+        plant[j, PL_QUANT] = 0.0 if conditions.ideal_sensors else d.encoder.quantum(rotary=j < 3)
+    return plant
+
+
+def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> SimulationResult:
+    """Run ``scenario`` and return its :class:`SimulationResult`.
+
+    Raises :class:`SimulationDiverged` (with the partial result attached) if the run blows up.
+    """
+    if not isinstance(engine_kind, Engine):
+        raise ValueError(f"engine_kind = {engine_kind!r}: must be an Engine member")
+    robot = scenario.robot
+    cfg_s = scenario.servo
+    cond = scenario.conditions
+    duration = scenario.run_duration()
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration = {duration!r} s: must be a finite number > 0")
+    rng = np.random.default_rng(scenario.seed)
+    nominal = scenario.nominal or nominal_robot(robot, scenario.mismatch, rng)
+    ctrl = ServoController(cfg_s, nominal)
+    cfg, gains, p_nom = ctrl.arrays
+    plant = _plant_array(robot, cond)
+    p_true = pack(robot)
+
+    n_servo = int(round(duration * cfg_s.servo_rate_hz))
+    ratio = cfg_s.current_loop_ratio
+    t = np.arange(n_servo) / cfg_s.servo_rate_hz
+    ref = scenario.trajectory.sample(t)
+    ref_q, ref_qd, ref_qdd = (np.ascontiguousarray(np.asarray(a, float)) for a in (ref.q, ref.qd, ref.qdd))
+    for name, arr in (("reference q", ref_q), ("reference qd", ref_qd), ("reference qdd", ref_qdd)):
+        if arr.shape != (n_servo, 4):
+            raise ValueError(f"{name} has shape {arr.shape}: expected ({n_servo}, 4) from trajectory.sample(t)")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} holds non-finite values")
+    h = cfg_s.base_period
+    dist = disturbance_signal(cond.disturbance, n_servo * ratio, h, rng)
+
+    # initial state: the plant at rest on the reference start; loops settled (holding currents preset)
+    x = np.zeros(engine.N_X)
+    x[:4] = ref_q[0] + np.asarray(cond.initial_offset, float)
+    x[4:8] = ref_qd[0]
+    state = ctrl.initial_state().axes
+    if cond.settled_start:
+        hold_true = gravity(robot, ref_q[0])
+        hold_nom = gravity(nominal, ref_q[0])
+        for j in range(4):
+            i_hold = hold_nom[j] / gains[j, G_KT]
+            state[j, S_ICMD] = i_hold
+            # the speed-loop integrator carries what no feedforward provides (gravity on Z, for the plain cascade)
+            if cfg_s.kind is ControllerKind.INDEPENDENT and gains[j, G_KVI] > 0:
+                state[j, S_IV] = i_hold / gains[j, G_KVI]
+            x[8 + j] = hold_true[j] / plant[j, PL_KT]
+            if gains[j, G_KCI] > 0:  # current-loop integrator holding the winding's resistive voltage
+                state[j, S_IC] = plant[j, PL_R] * x[8 + j] / gains[j, G_KCI]
+    runaway = np.array([cond.runaway_factor * lim.velocity for lim in robot.limits.as_tuple()])
+    rec = np.zeros((n_servo, engine.N_CH, 4))
+    fail = np.zeros(4)
+    loop = engine.run_loop if engine_kind is Engine.COMPILED else engine.run_loop.py_func
+    wall = time.perf_counter()
+    n_done = loop(p_true, plant, cfg, gains, p_nom, state, x, ref_q, ref_qd, ref_qdd, dist, ratio, cond.substeps,
+                  cond.delay_samples, h, runaway, rec, fail)
+    wall = time.perf_counter() - wall
+
+    events = list(_limit_events(rec[:n_done], t[:n_done], gains))
+    status = int(fail[0])
+    metadata = {
+        "scenario": scenario.name,
+        "spec": scenario.spec,
+        "seed": scenario.seed,
+        "scaralab_version": __version__,
+        "engine": engine_kind.value,
+        "robot": robot.name,
+        "nominal_robot": nominal.name,
+        "controller": cfg_s.kind.name,
+        "servo_rate_hz": cfg_s.servo_rate_hz,
+        "current_loop_ratio": ratio,
+        "substeps": cond.substeps,
+        "duration": duration,
+        "wall_time_s": wall,
+        "servo_config": cfg_s.model_dump(mode="json"),
+        "conditions": cond.model_dump(mode="json"),
+        "mismatch": scenario.mismatch.model_dump(mode="json"),
+    }
+    if status != engine.STATUS_OK:
+        tick, axis, value = int(fail[1]), int(fail[2]), float(fail[3])
+        t_fail = tick * h
+        what = ("became non-finite" if status == engine.STATUS_NONFINITE
+                else f"exceeds the runaway limit ±{runaway[axis]:g}")
+        msg = (f"simulation diverged at t = {t_fail:.6g} s: {JOINT_NAMES[axis]} "
+               f"{'velocity' if status == engine.STATUS_RUNAWAY else 'state'} = {value:.6g} {what}")
+        events.append(Event("diverged", t_fail, JOINT_NAMES[axis], value, msg))
+        raise SimulationDiverged(msg, _result(rec[:n_done], t[:n_done], ref_q, ref_qd, ref_qdd, events, metadata))
+    return _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata)
+
+
+def _limit_events(rec: np.ndarray, t: np.ndarray, gains: np.ndarray):
+    for j in range(4):
+        lim = gains[j, G_IMAX]
+        hit = np.flatnonzero(np.abs(rec[:, engine.CH_ICMD, j]) >= lim * (1 - 1e-12))
+        if hit.size:
+            k = int(hit[0])
+            yield Event("current_limit", float(t[k]), JOINT_NAMES[j], float(rec[k, engine.CH_ICMD, j]),
+                        f"current command reached its limit ±{lim:g} A ({hit.size} samples in all)")
+
+
+def _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata) -> SimulationResult:
+    n = rec.shape[0]
+    c = engine
+    return SimulationResult(
+        t=t[:n].copy(), q_ref=ref_q[:n].copy(), qd_ref=ref_qd[:n].copy(), qdd_ref=ref_qdd[:n].copy(),
+        q=rec[:, c.CH_Q].copy(), qd=rec[:, c.CH_QD].copy(), q_meas=rec[:, c.CH_QM].copy(),
+        qd_est=rec[:, c.CH_WEST].copy(), current_cmd=rec[:, c.CH_ICMD].copy(), torque_cmd=rec[:, c.CH_TAU].copy(),
+        current=rec[:, c.CH_I].copy(), voltage=rec[:, c.CH_V].copy(), torque_ff=rec[:, c.CH_TAUFF].copy(),
+        disturbance=rec[:, c.CH_DIST].copy(), events=tuple(events), metadata=metadata,
+    )
