@@ -130,3 +130,14 @@ def test_table_matches_the_numbers_quoted_in_the_doc(table):
     assert table[("19", "M11")].explained_by == "backward link 2, interior angles π − θ"
     assert table[("20", "M12")].explained_by == "backward link 2"
     assert table[("43", "τ_W")].explained_by == "standard"
+
+
+def test_v11_with_the_sign_fixed_gives_the_bias(states):
+    q, qd, _ = states
+    v = pe.v_matrix_eq28_36(ROBOT, q, qd)
+    p = pe._P(ROBOT)
+    s_e, s_ew = np.sin(q[:, 1]), np.sin(q[:, 1] + q[:, 2])
+    first = (2 * p.L3 * p.R1 * p.m3 * s_ew + 2 * p.L2 * p.R1 * p.m2 * s_e + 2 * p.R1 * p.R2 * p.m3 * s_e) * qd[:, 1]
+    v[:, 0, 0] -= 2 * first  # +first → −first
+    vq = np.einsum("nij,nj->ni", v, qd)
+    np.testing.assert_allclose(vq, scaralab.bias_forces(ROBOT, q, qd), rtol=1e-10, atol=1e-12)

@@ -44,7 +44,7 @@ __all__ = [
     "TYPICAL_Q", "TYPICAL_QD", "TYPICAL_QDD", "BACKWARD_LINK2_SHIFT", "CONVENTIONS", "derived_in_convention",
     "jacobian_eq4_5", "jacobian_eq7", "newton_euler_eq14_16", "mass_matrix_eq19_27", "v_matrix_eq28_36",
     "lagrange_wrist_eq43", "control_law_eq46", "outer_loop_eq47", "error_poles_eq47", "error_poles_eq48",
-    "Erratum", "errata_table", "format_table",
+    "Erratum", "errata_table", "format_table", "indefinite_fraction",
 ]
 
 #: The pose, velocities and accelerations the errata document quotes (rad, rad/s, rad/s²).
@@ -429,6 +429,16 @@ def errata_table(robot: Robot | None = None, q=TYPICAL_Q, qd=TYPICAL_QD, qdd=TYP
     return rows
 
 
+def indefinite_fraction(robot: Robot | None = None, n: int = 100_000, seed: int = 20190409) -> tuple[float, float]:
+    """(fraction of n seeded random poses where sym(M) of eqs. 19–27 is not positive definite, its lowest eigenvalue)."""
+    from .presets import paper_robot
+    robot = paper_robot() if robot is None else robot
+    q = _sample_states(n, seed)[0]
+    m = mass_matrix_eq19_27(robot, q)
+    ev = np.linalg.eigvalsh(0.5 * (m + np.swapaxes(m, -1, -2)))[:, 0]
+    return float(np.mean(ev <= 0.0)), float(ev.min())
+
+
 def format_table(rows) -> str:
     """Markdown table of :func:`errata_table` rows."""
     out = ["| eq. | quantity | printed | derived | error | rel. | right under |",
@@ -444,6 +454,9 @@ def main() -> None:  # pragma: no cover - a report generator
     print(f"State: q = {TYPICAL_Q.tolist()} rad, q̇ = {TYPICAL_QD.tolist()} rad/s, "
           f"q̈ = {TYPICAL_QDD.tolist()} rad/s² (paper Table 3 robot)\n")
     print(format_table(errata_table()))
+    frac, low = indefinite_fraction()
+    print(f"\nsym(M) of eqs. 19–27 not positive definite on {100 * frac:.1f} % of 10⁵ seeded random poses "
+          f"(lowest eigenvalue {low:.4f} kg·m²)")
 
 
 if __name__ == "__main__":  # pragma: no cover
