@@ -6,7 +6,7 @@ import pytest
 import scaralab
 from scaralab.model import paper_equations as pe
 
-ROBOT = scaralab.paper_robot()
+ROBOT = scaralab.paper_robot(drives=False)  # the paper's equations know no motor rotors
 Q, QD, QDD = pe.TYPICAL_Q, pe.TYPICAL_QD, pe.TYPICAL_QDD
 
 

@@ -407,7 +407,7 @@ def errata_table(robot: Robot | None = None, q=TYPICAL_Q, qd=TYPICAL_QD, qdd=TYP
     states (or "none").
     """
     from .presets import paper_robot
-    robot = paper_robot() if robot is None else robot
+    robot = paper_robot(drives=False) if robot is None else robot
     q, qd, qdd = (np.asarray(a, dtype=float)[..., :3] for a in (q, qd, qdd))
     at = _quantities(robot, q, qd, qdd, lam)
     on = _quantities(robot, *_sample_states(), lam)
@@ -432,7 +432,7 @@ def errata_table(robot: Robot | None = None, q=TYPICAL_Q, qd=TYPICAL_QD, qdd=TYP
 def indefinite_fraction(robot: Robot | None = None, n: int = 100_000, seed: int = 20190409) -> tuple[float, float]:
     """(fraction of n seeded random poses where sym(M) of eqs. 19–27 is not positive definite, its lowest eigenvalue)."""
     from .presets import paper_robot
-    robot = paper_robot() if robot is None else robot
+    robot = paper_robot(drives=False) if robot is None else robot
     q = _sample_states(n, seed)[0]
     m = mass_matrix_eq19_27(robot, q)
     ev = np.linalg.eigvalsh(0.5 * (m + np.swapaxes(m, -1, -2)))[:, 0]

@@ -65,9 +65,13 @@ PAPER_ROBOT_ASSUMPTIONS = MappingProxyType({
 })
 
 
-def paper_robot() -> Robot:
-    """The direct-drive wafer-handling SCARA robot of the paper (Table 3 links, assumed Z axis and limits)."""
-    return Robot(
+def paper_robot(*, drives: bool = True) -> Robot:
+    """The direct-drive wafer-handling SCARA robot of the paper (Table 3 links, assumed Z axis, limits and drives).
+
+    ``drives=False`` gives the bare Table 3 rigid-body model (no motors: no rotor inertias), as the paper's
+    equations describe it.
+    """
+    robot = Robot(
         name="paper-table3",
         links=Links(
             shoulder=Link(length=0.25, com=0.073, inertia=0.065, mass=6.32),
@@ -89,6 +93,7 @@ def paper_robot() -> Robot:
             z=_drive(100.0, 3.0, 6e-3, 0.0, 6.0, 3.0, 1e7, 5.0, 10.0, 5.0),
         ),
     )
+    return robot if drives else robot.model_copy(update={"drives": None})
 
 
 def _drive(kt, r, ind, rotor, ipk, icont, counts, visc, coul, strib) -> Drive:
