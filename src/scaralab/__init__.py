@@ -7,17 +7,14 @@ One import gives the robot model::
     M = scaralab.mass_matrix(robot, q)        # q = (θS, θE, θW[, z]) with any leading batch axes
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
+from ._version import __version__
 from .errors import ConfigFileError, ParameterError, ScaralabError, UnreachableError
-from .io import load_robot, save_robot
+from .io import load_robot, load_scenario, save_robot
+from .sim import Scenario, SimulationResult, load_result, simulate
 from .model import *  # noqa: F401,F403
 from .model import __all__ as _model_all
 
-try:
-    __version__ = version("scaralab")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0+unknown"
 
 __all__ = ["__version__", "ConfigFileError", "ParameterError", "ScaralabError", "UnreachableError",
-           "load_robot", "save_robot", *_model_all]
+           "load_robot", "save_robot", "load_scenario", "Scenario", "SimulationResult", "load_result", "simulate",
+           *_model_all]

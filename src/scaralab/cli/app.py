@@ -10,7 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from .. import __version__
+from .._version import __version__
 from ..errors import ScaralabError
 from ..io import load_robot
 from ..model import PAPER_ROBOT_ASSUMPTIONS, PAPER_ROBOT_SOURCES, mass_matrix, paper_robot, tool_reach
@@ -127,6 +127,52 @@ def derive(latex: bool = typer.Option(False, "--latex", help="Print LaTeX instea
     )
     if not res.passed:
         raise typer.Exit(code=1)
+
+
+@app.command()
+def simulate(scenario: Path = typer.Argument(..., help="Scenario file (.toml/.yaml)."),
+             out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for result.npz and metrics.json."),
+             engine: str = typer.Option("compiled", help="compiled (numba) or reference (Python loop).")) -> None:
+    """Run a scenario file and print its tracking metrics; with --out, save the run and the metrics."""
+    import json
+
+    from ..analysis import tracking_metrics
+    from ..io import load_scenario
+    from ..sim import Engine, SimulationDiverged
+    from ..sim import simulate as run
+
+    try:
+        kind = Engine(engine)
+    except ValueError:
+        _fail(ValueError(f"--engine = {engine!r}: must be one of {', '.join(e.value for e in Engine)}"))
+    try:
+        sc = load_scenario(scenario)
+    except ScaralabError as exc:
+        _fail(exc)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    try:
+        res = run(sc, engine_kind=kind)
+    except SimulationDiverged as exc:
+        if out is not None:
+            exc.result.save(out / "result.npz")
+        _fail(exc)
+    m = tracking_metrics(res)
+    con = Console()
+    con.print(f"[bold]{sc.name}[/]: {res.metadata['controller']}, {res.t.size} servo samples, "
+              f"{res.metadata['wall_time_s'] * 1e3:.1f} ms wall ({kind.value})")
+    t = Table("axis", "max |e|", "rms e", "final e", "peak |i_cmd| [A]")
+    for j, name in enumerate(JOINT_NAMES):
+        unit, f = ("µm", 1e6) if name == "z" else ("mrad", 1e3)
+        t.add_row(name, f"{m.max_error[j] * f:.4g} {unit}", f"{m.rms_error[j] * f:.4g} {unit}",
+                  f"{m.final_error[j] * f:.4g} {unit}", f"{m.peak_current[j]:.3g}")
+    con.print(t)
+    for ev in res.events:
+        con.print(f"event: {ev.kind} on {ev.axis} at {ev.time:.4f} s ({ev.detail})", highlight=False)
+    if out is not None:
+        res.save(out / "result.npz")
+        (out / "metrics.json").write_text(json.dumps(m.as_dict(), indent=2))
+        con.print(f"saved {out / 'result.npz'} and {out / 'metrics.json'}")
 
 
 def main() -> None:

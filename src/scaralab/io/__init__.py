@@ -1,5 +1,6 @@
 """Configuration files ↔ records: the only layer that knows file formats."""
 
-from .robot_file import load_robot, read_table, save_robot
+from .robot_file import load_robot, read_table, save_robot, write_table
+from .scenario_file import load_scenario, scenario_from_dict
 
-__all__ = ["load_robot", "save_robot", "read_table"]
+__all__ = ["load_robot", "save_robot", "read_table", "write_table", "load_scenario", "scenario_from_dict"]

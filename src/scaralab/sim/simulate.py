@@ -10,7 +10,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..control.layout import G_IMAX, N_PLANT, PL_FC, PL_FS, PL_FV, PL_KE, PL_KT, PL_L, PL_QUANT, PL_R, PL_VS, PL_VSM
 from ..control.layout import G_KCI, G_KT, G_KVI, S_IC, S_ICMD, S_IV
 from ..control.layout import ControllerKind

@@ -1,0 +1,144 @@
+"""Scenario files (TOML/YAML): robot + controller + trajectory + conditions + duration + seed.
+
+See ``docs/scenario-file.md`` for the format.  Paths inside a scenario (a robot file) are relative to the scenario
+file's folder.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from ..control.layout import ControllerKind
+from ..control.servo import ServoConfig
+from ..errors import ConfigFileError, ParameterError, ScaralabError
+from ..model.presets import paper_robot
+from ..model.records import Payload, Robot
+from ..sim.conditions import Conditions, Mismatch
+from ..sim.simulate import Scenario
+from ..trajectory import TimeLaw, joint_move
+from .robot_file import load_robot, read_table
+
+__all__ = ["load_scenario", "scenario_from_dict"]
+
+_TOP_KEYS = {"name", "duration", "seed", "robot", "payload", "trajectory", "servo", "conditions", "mismatch"}
+_PRESETS = {"paper": paper_robot}
+
+
+def _check_keys(table: dict, allowed: set[str], where: str) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise ParameterError([(f"{where}.{unknown[0]}" if where else unknown[0],
+                               f"is not a known key (known: {', '.join(sorted(allowed))})")])
+
+
+def _robot(spec: dict, base: Path) -> Robot:
+    _check_keys(spec, {"preset", "file"}, "robot")
+    if ("preset" in spec) == ("file" in spec):
+        raise ParameterError([("robot", "give exactly one of 'preset' (e.g. \"paper\") or 'file'")])
+    if "preset" in spec:
+        name = spec["preset"]
+        if name not in _PRESETS:
+            raise ParameterError([("robot.preset", f"= {name!r}: unknown preset (known: {', '.join(_PRESETS)})")])
+        return _PRESETS[name]()
+    return load_robot(base / spec["file"])
+
+
+def _payload(spec: dict) -> Payload:
+    _check_keys(spec, {"wafer", "offset", "mass", "inertia"}, "payload")
+    if "wafer" in spec:
+        if "inertia" in spec:
+            raise ParameterError([("payload.inertia", "cannot be given with 'wafer' (a wafer's inertia is ½mr²)")])
+        return Payload.wafer(float(spec["wafer"]) / 1000.0, offset=float(spec.get("offset", 0.0)),
+                             mass=spec.get("mass"))
+    return Payload(**spec)
+
+
+def _trajectory(spec: dict, robot: Robot):
+    _check_keys(spec, {"kind", "start", "end", "angle_unit", "law", "move_time"}, "trajectory")
+    kind = spec.get("kind", "joint")
+    if kind != "joint":
+        raise ParameterError([("trajectory.kind", f"= {kind!r}: only \"joint\" moves are read from scenario files")])
+    unit = spec.get("angle_unit", "rad")
+    if unit not in ("rad", "deg"):
+        raise ParameterError([("trajectory.angle_unit", f"= {unit!r}: must be \"rad\" or \"deg\"")])
+    scale = math.pi / 180.0 if unit == "deg" else 1.0
+
+    def vec(key):
+        v = spec.get(key)
+        if not isinstance(v, list) or len(v) != 4:
+            raise ParameterError([(f"trajectory.{key}", f"= {v!r}: must be a list of 4 numbers (θS, θE, θW, z)")])
+        return [float(v[0]) * scale, float(v[1]) * scale, float(v[2]) * scale, float(v[3])]
+
+    law_name = str(spec.get("law", "quintic")).upper()
+    try:
+        law = TimeLaw[law_name]
+    except KeyError:
+        raise ParameterError([("trajectory.law", f"= {spec.get('law')!r}: must be one of "
+                               f"{', '.join(m.name.lower() for m in TimeLaw)}")]) from None
+    return joint_move(robot, vec("start"), vec("end"), law=law, duration=spec.get("move_time"))
+
+
+def _servo(spec: dict) -> ServoConfig:
+    spec = dict(spec)
+    if "kind" in spec and isinstance(spec["kind"], str):
+        try:
+            spec["kind"] = ControllerKind[spec["kind"].upper()]
+        except KeyError:
+            raise ParameterError([("servo.kind", f"= {spec['kind']!r}: must be one of "
+                                   f"{', '.join(k.name.lower() for k in ControllerKind)}")]) from None
+    try:
+        return ServoConfig(**spec)
+    except ParameterError as exc:
+        raise ParameterError([(f"servo.{p}" if p else "servo", m) for p, m in exc.problems]) from None
+
+
+def _section(cls, spec: dict, name: str):
+    try:
+        return cls(**spec)
+    except ParameterError as exc:
+        raise ParameterError([(f"{name}.{p}" if p else name, m) for p, m in exc.problems]) from None
+
+
+def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -> Scenario:
+    """Build a :class:`~scaralab.sim.Scenario` from a plain dict (as read from a scenario file)."""
+    base = Path(base)
+    _check_keys(data, _TOP_KEYS, "")
+    for key in ("robot", "trajectory"):
+        if key not in data:
+            raise ParameterError([(key, "is required but missing")])
+    robot = _robot(data["robot"], base)
+    if "payload" in data:
+        robot = robot.with_payload(_payload(data["payload"]))
+    traj = _trajectory(data["trajectory"], robot)
+    duration = data.get("duration")
+    if duration is not None and not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise ParameterError([("duration", f"= {duration!r}: must be a finite number of seconds > 0")])
+    seed = data.get("seed", 0)
+    if not isinstance(seed, int) or seed < 0:
+        raise ParameterError([("seed", f"= {seed!r}: must be an integer >= 0")])
+    return Scenario(
+        robot=robot,
+        trajectory=traj,
+        servo=_servo(data.get("servo", {})),
+        conditions=_section(Conditions, data.get("conditions", {}), "conditions"),
+        mismatch=_section(Mismatch, data.get("mismatch", {}), "mismatch"),
+        duration=None if duration is None else float(duration),
+        seed=seed,
+        name=str(data.get("name", "scenario")),
+        spec=data,
+    )
+
+
+def load_scenario(path: str | os.PathLike) -> Scenario:
+    """Read and validate a scenario file (.toml, .yaml or .yml)."""
+    path = Path(path)
+    data = read_table(path)
+    try:
+        return scenario_from_dict(data, base=path.parent)
+    except ConfigFileError:
+        raise
+    except (ParameterError, ScaralabError) as exc:
+        raise ConfigFileError(str(path), str(exc)) from None
