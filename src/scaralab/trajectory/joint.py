@@ -33,8 +33,9 @@ class JointMove(Trajectory):
 
     __slots__ = ("_q0", "_dq", "_profile")
 
-    def __init__(self, q_start, q_end, profile: Profile, *, label: str = "joint move", carrying: bool = False):
-        super().__init__(profile.duration, label=label, kind="joint", carrying=carrying)
+    def __init__(self, q_start, q_end, profile: Profile, *, label: str = "joint move", carrying: bool = False,
+                 kind: str = "joint"):
+        super().__init__(profile.duration, label=label, kind=kind, carrying=carrying)
         q0 = _as_q(q_start, "q_start")
         dq = _as_q(q_end, "q_end") - q0
         dq.flags.writeable = False
@@ -66,7 +67,7 @@ class RuckigMove(Trajectory):
     __slots__ = ("_tk", "_pk", "_vk", "_ak", "_jk", "_q1")
 
     def __init__(self, q_start, q_end, speed: SpeedSet, *, duration: float | None = None,
-                 label: str = "joint move", carrying: bool = False):
+                 label: str = "joint move", carrying: bool = False, kind: str = "joint"):
         from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory as RTrajectory
 
         q0 = _as_q(q_start, "q_start")
@@ -98,7 +99,7 @@ class RuckigMove(Trajectory):
             jk[i, :7] = prof.j
         for a in (tk, pk, vk, ak, jk, q1):
             a.flags.writeable = False
-        super().__init__(float(traj.duration), label=label, kind="joint", carrying=carrying)
+        super().__init__(float(traj.duration), label=label, kind=kind, carrying=carrying)
         for name, val in (("_tk", tk), ("_pk", pk), ("_vk", vk), ("_ak", ak), ("_jk", jk), ("_q1", q1)):
             object.__setattr__(self, name, val)
 
@@ -127,7 +128,8 @@ def _check_positions(robot: Robot, q: np.ndarray, name: str) -> None:
 
 
 def joint_move(robot: Robot, q_start, q_end, *, law: TimeLaw = TimeLaw.SCURVE, duration: float | None = None,
-               speed: SpeedSet | None = None, label: str = "joint move", carrying: bool = False) -> Trajectory:
+               speed: SpeedSet | None = None, label: str = "joint move", carrying: bool = False,
+               kind: str = "joint") -> Trajectory:
     """A synchronised rest-to-rest move of all four axes from ``q_start`` to ``q_end``.
 
     With ``duration=None`` the slowest axis under ``speed`` (default: the robot's velocity and acceleration
@@ -150,8 +152,8 @@ def joint_move(robot: Robot, q_start, q_end, *, law: TimeLaw = TimeLaw.SCURVE, d
     if law is TimeLaw.RUCKIG:
         if not np.any(dq):
             return JointMove(q0, q1, Profile(shape_for(TimeLaw.QUINTIC), duration or 0.0), label=label,
-                             carrying=carrying)
-        return RuckigMove(q0, q1, speed, duration=duration, label=label, carrying=carrying)
+                             carrying=carrying, kind=kind)
+        return RuckigMove(q0, q1, speed, duration=duration, label=label, carrying=carrying, kind=kind)
     jerk_of = (lambda i: speed.jerk[i]) if law is not TimeLaw.TRAPEZOID else (lambda i: None)
     profiles = [optimal_profile(law, dq[i], speed.velocity[i], speed.acceleration[i], jerk_of(i))
                 for i in range(NDOF)]
@@ -163,4 +165,4 @@ def joint_move(robot: Robot, q_start, q_end, *, law: TimeLaw = TimeLaw.SCURVE, d
     t_min = max(base.required_duration(dq[i], speed.velocity[i], speed.acceleration[i], jerk_of(i))
                 for i in range(NDOF))
     return JointMove(q0, q1, Profile(shape, t_min if duration is None else float(duration)), label=label,
-                     carrying=carrying)
+                     carrying=carrying, kind=kind)
