@@ -15,6 +15,7 @@ from ..errors import ScaralabError
 from ..io import load_robot
 from ..model import PAPER_ROBOT_ASSUMPTIONS, PAPER_ROBOT_SOURCES, mass_matrix, paper_robot, tool_reach
 from ..model.records import JOINT_NAMES, Robot
+from .plan_cmd import plan
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="scaralab: decoupling servo control of a direct-drive wafer-handling SCARA robot.")
@@ -127,6 +128,9 @@ def derive(latex: bool = typer.Option(False, "--latex", help="Print LaTeX instea
     )
     if not res.passed:
         raise typer.Exit(code=1)
+
+
+app.command("plan")(plan)
 
 
 def main() -> None:

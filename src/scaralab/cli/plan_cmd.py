@@ -1,0 +1,97 @@
+"""``scaralab plan``: plan a wafer-transfer sequence, print its segments, cycle time and limit margins."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from ..errors import ScaralabError
+from ..io import load_robot
+from ..io.stations_file import load_stations
+from ..model import paper_robot
+from ..model.records import JOINT_NAMES
+from ..trajectory import QUANTITIES, TrajectorySample, WaferGrip, plan_transfer
+
+
+def _fail(exc: Exception) -> None:
+    Console(stderr=True).print(f"[bold red]error:[/] {exc}", highlight=False)
+    raise typer.Exit(code=2)
+
+
+def save_samples(path: Path, s: TrajectorySample, labels: list[str]) -> None:
+    """Write a sampled plan: .npz (arrays t, q, qd, qdd, segment) or .csv (one row per sample)."""
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        np.savez(path, t=s.t, q=s.q, qd=s.qd, qdd=s.qdd, segment=np.array(labels))
+    elif suffix == ".csv":
+        head = ["t"] + [f"{p}_{j}" for p in ("q", "qd", "qdd") for j in JOINT_NAMES] + ["segment"]
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(",".join(head) + "\n")
+            for k in range(len(s.t)):
+                vals = [s.t[k], *s.q[k], *s.qd[k], *s.qdd[k]]
+                fh.write(",".join(f"{v:.10g}" for v in vals) + f",{labels[k]}\n")
+    else:
+        raise ScaralabError(f"{path}: unknown output type {suffix!r}: use .csv or .npz")
+
+
+def plan(stations: Path = typer.Argument(..., help="Station file (.toml/.yaml)."),
+         sequence: str = typer.Option(..., "--sequence", "-s",
+                                      help='Steps, e.g. "pick foup1:5, place chamber_a, swap chamber_a loadlock".'),
+         robot: Optional[Path] = typer.Option(None, "--robot", "-r",
+                                              help="Robot file; default: the paper's Table 3 robot."),
+         out: Optional[Path] = typer.Option(None, "--out", "-o", help="Save the sampled plan (.csv or .npz)."),
+         wafer: float = typer.Option(300.0, "--wafer", help="Wafer diameter [mm]; 0: no wafer (no slip check)."),
+         friction: float = typer.Option(0.25, "--mu", help="Wafer–pad friction coefficient μ."),
+         vacuum: float = typer.Option(0.0, "--vacuum-kpa", help="Vacuum under-pressure Δp [kPa] (0: friction only)."),
+         pad_area: float = typer.Option(0.0, "--pad-area-mm2", help="Vacuum pad area [mm²]."),
+         stretch: bool = typer.Option(True, help="Slow down the pieces that break a limit until they fit."),
+         dt: float = typer.Option(250e-6, "--dt", help="Sampling period of the saved plan [s] (controller grid)."),
+         ) -> None:
+    """Plan a transfer sequence: segments, cycle time, limit margins; optionally save the sampled plan."""
+    try:
+        rob = paper_robot() if robot is None else load_robot(robot)
+        smap, opts = load_stations(stations)
+        grip = (WaferGrip(diameter=wafer * 1e-3, friction=friction, vacuum_pressure=vacuum * 1e3,
+                          pad_area=pad_area * 1e-6) if wafer > 0 else None)
+        result = plan_transfer(rob, smap, sequence, wafer=grip, options=opts, stretch=stretch)
+    except (ScaralabError, ValueError) as exc:
+        _fail(exc)
+    con = Console()
+    t = Table("segment", "start [s]", "duration [s]", "wafer", title=f"plan on {rob.name}")
+    for seg in result.segments:
+        t.add_row(seg.label, f"{seg.t_start:.4f}", f"{seg.duration:.4f}", "carried" if seg.carrying else "")
+    con.print(t)
+    con.print(f"[bold]cycle time[/] {result.cycle_time:.4f} s")
+    rep = result.report
+    t = Table("limit", *JOINT_NAMES, "blade", title="peak / limit (1 = at the limit)")
+    for qname in QUANTITIES:
+        vals = rep.utilisation[qname]
+        cells = [f"{v:.3f}" for v in vals] + [""] if len(vals) == 4 else ["", "", "", "", f"{vals[0]:.3f}"]
+        t.add_row(qname, *cells)
+    con.print(t)
+    if grip is not None:
+        con.print(f"slip limit μ(g + Δp·A/m) = {grip.max_acceleration(rob.gravity):.3f} m/s² "
+                  f"({wafer:g} mm wafer, {grip.payload_mass * 1e3:.0f} g)")
+    if rep.violations:
+        con.print(f"[bold red]{len(rep.violations)} limit violation(s)[/]")
+        for v in rep.violations:
+            con.print(f"  {v}", highlight=False)
+    else:
+        con.print("[green]all limits met[/]")
+    if out is not None:
+        s = result.trajectory.sample_grid(dt)
+        bounds = np.array([seg.t_start for seg in result.segments])
+        idx = np.clip(np.searchsorted(bounds, s.t, side="right") - 1, 0, len(bounds) - 1)
+        labels = [result.segments[i].label for i in idx]
+        try:
+            save_samples(out, s, labels)
+        except (ScaralabError, OSError) as exc:
+            _fail(exc)
+        con.print(f"saved {len(s.t)} samples (dt = {dt:g} s) to {out}")
+    if rep.violations:
+        raise typer.Exit(code=1)

@@ -1,0 +1,158 @@
+"""Station files, transfer sequences and the ``scaralab plan`` command."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from scaralab import ConfigFileError, forward_kinematics, paper_robot
+from scaralab.cli.app import app
+from scaralab.io.stations_file import load_stations, stations_from_dict
+from scaralab.trajectory import (PlanningError, Station, StationKind, StationMap, UnreachableStationError,
+                                 WaferGrip, blade_acceleration, parse_sequence, plan_transfer)
+
+ROBOT = paper_robot()
+FAB = Path(__file__).resolve().parents[1] / "examples" / "stations" / "fab.toml"
+
+
+@pytest.fixture(scope="module")
+def fab():
+    return load_stations(FAB)
+
+
+def test_example_file_reads_and_foup_slot_heights(fab):
+    smap, opts = fab
+    foup = smap["foup1"]
+    assert foup.kind is StationKind.FOUP and foup.slots == 25
+    assert foup.angle == pytest.approx(math.pi / 2)
+    assert foup.slot_height(5) == pytest.approx(0.040 + 4 * 0.010)
+    with pytest.raises(PlanningError, match="slots 1..25"):
+        foup.slot_height(26)
+    assert opts.lift == 0.008
+
+
+def _write(tmp_path, text, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_unknown_key_names_its_path(tmp_path):
+    p = _write(tmp_path, '[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\npitch = 1\n')
+    with pytest.raises(ConfigFileError, match=r"stations\.a\.pitch: is not a known key"):
+        load_stations(p)
+
+
+@pytest.mark.parametrize("body, match", [
+    ('[stations.a]\nkind = "oven"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n', r"stations\.a\.kind"),
+    ('[stations.a]\nkind = "chamber"\nangle_deg = 0\nheight = 0.1\n', r"stations\.a\.radius: is required"),
+    ('[stations.a]\nkind = "foup"\nangle_deg = 0\nradius = 0.6\nslot1_height = 0.1\nslot_pitch = 0.01\n'
+     'slots = 0\n', r"stations\.a\.slots"),
+    ('[stations.a]\nkind = "chamber"\nangle_deg = "x"\nradius = 0.6\nheight = 0.1\n', r"angle_deg"),
+    ('[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n[transfer]\nspeed = 1\n',
+     r"transfer\.speed"),
+    ('[station.a]\n', r"station: is not a known key"),
+    ('[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n[stations.b\n', r"invalid TOML"),
+])
+def test_bad_station_files_give_clear_errors(tmp_path, body, match):
+    with pytest.raises(ConfigFileError, match=match):
+        load_stations(_write(tmp_path, body))
+
+
+def test_yaml_station_file(tmp_path):
+    p = _write(tmp_path, "stations:\n  ll:\n    kind: load_lock\n    angle_deg: -90\n    radius: 0.6\n"
+                         "    height: 0.08\n", "s.yaml")
+    smap, _ = load_stations(p)
+    assert smap["ll"].kind is StationKind.LOAD_LOCK
+
+
+def test_unreachable_station_names_station_radius_and_reach():
+    smap = StationMap((Station("far", StationKind.CHAMBER, 0.0, 0.80, 0.1),))
+    with pytest.raises(UnreachableStationError, match=r"station far.*0\.8 m.*0\.75"):
+        plan_transfer(ROBOT, smap, "pick far")
+    smap = StationMap((Station("edge", StationKind.CHAMBER, 0.0, 0.74999, 0.1),))
+    with pytest.raises(UnreachableStationError, match=r"station edge.*singularity"):
+        smap.check_reachable(ROBOT)
+    smap = StationMap((Station("high", StationKind.CHAMBER, 0.0, 0.6, 0.349),))
+    with pytest.raises(UnreachableStationError, match=r"station high.*Z axis"):
+        plan_transfer(ROBOT, smap, "pick high")
+
+
+def test_sequence_parsing_and_errors():
+    steps = parse_sequence("pick foup1:5, place chamber_a, swap chamber_a loadlock")
+    assert [(s.action, s.station, s.slot) for s in steps] == [
+        ("pick", "foup1", 5), ("place", "chamber_a", 1), ("pick", "chamber_a", 1), ("place", "loadlock", 1)]
+    for bad in ("jump foup1", "pick", "pick foup1:x", ""):
+        with pytest.raises(PlanningError):
+            parse_sequence(bad)
+
+
+def test_place_without_wafer_is_an_error(fab):
+    with pytest.raises(PlanningError, match="carries no wafer"):
+        plan_transfer(ROBOT, fab[0], "place chamber_a")
+    with pytest.raises(PlanningError, match="no station named"):
+        plan_transfer(ROBOT, fab[0], "pick nowhere")
+
+
+def test_pick_place_plan_segments_cycle_time_and_limits(fab):
+    smap, opts = fab
+    plan = plan_transfer(ROBOT, smap, "pick foup1:5, place chamber_a", options=opts, stretch=True)
+    labels = [s.label for s in plan.segments]
+    assert labels == ["pick foup1:5 / extend", "pick foup1:5 / lift", "pick foup1:5 / retract",
+                      "place chamber_a / approach", "place chamber_a / extend", "place chamber_a / lower",
+                      "place chamber_a / retract"]
+    assert plan.cycle_time == pytest.approx(plan.segments[-1].t_end)
+    assert all(a.t_end == pytest.approx(b.t_start) for a, b in zip(plan.segments, plan.segments[1:]))
+    assert plan.report.ok
+    traj = plan.trajectory
+    # the wafer centre sits exactly at each station at the end of its extend
+    for seg, st, slot in ((plan.segments[0], smap["foup1"], 5), (plan.segments[4], smap["chamber_a"], 1)):
+        x = forward_kinematics(ROBOT, traj.sample(seg.t_end).q)
+        assert x[0] == pytest.approx(st.radius * math.cos(st.angle), abs=1e-12)
+        assert x[1] == pytest.approx(st.radius * math.sin(st.angle), abs=1e-12)
+    # after the lift the blade is lift/2 above slot 5
+    z_after = traj.sample(plan.segments[1].t_end).q[3]
+    assert z_after == pytest.approx(smap["foup1"].slot_height(5) + opts.lift / 2)
+    # slip honoured with the 300 mm wafer on the controller grid while carried
+    s = traj.sample_grid(250e-6)
+    grip = WaferGrip()
+    carried = np.zeros(len(s.t), bool)
+    for seg in plan.segments:
+        if seg.carrying:
+            carried |= (s.t >= seg.t_start) & (s.t <= seg.t_end)
+    a = np.hypot(*blade_acceleration(ROBOT, s.q, s.qd, s.qdd).T)
+    assert a[carried].max() <= grip.max_acceleration(ROBOT.gravity) * (1 + 1e-6)
+    # continuity across segment boundaries
+    assert np.abs(np.diff(s.q, axis=0)).max() < 0.01
+
+
+def test_unstretched_plan_reports_the_slip_violation(fab):
+    smap, opts = fab
+    plan = plan_transfer(ROBOT, smap, "swap foup1:1 aligner", options=opts)
+    v = [x for x in plan.report.violations if x.quantity == "slip"]
+    assert v and all(x.segment.startswith(("pick", "place")) for x in v)
+
+
+def test_cli_plan_prints_and_saves(tmp_path):
+    out = tmp_path / "plan.npz"
+    res = CliRunner().invoke(app, ["plan", str(FAB), "--sequence", "pick foup1:5, place chamber_a",
+                                   "--out", str(out), "--wafer", "300"])
+    assert res.exit_code == 0, res.output
+    assert "cycle time" in res.output and "place chamber_a / lower" in res.output and "slip" in res.output
+    data = np.load(out)
+    assert data["q"].shape[1] == 4 and data["t"][1] == pytest.approx(250e-6)
+    csv = tmp_path / "plan.csv"
+    res = CliRunner().invoke(app, ["plan", str(FAB), "-s", "pick aligner", "--out", str(csv)])
+    assert res.exit_code == 0, res.output
+    assert csv.read_text().splitlines()[0].startswith("t,q_shoulder")
+
+
+def test_cli_plan_errors(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = 0.9\nheight = 0.1\n')
+    res = CliRunner().invoke(app, ["plan", str(bad), "-s", "pick a"])
+    assert res.exit_code == 2 and "station a" in res.output
+    res = CliRunner().invoke(app, ["plan", str(FAB), "-s", "pick foup1:5, place chamber_a", "--no-stretch"])
+    assert res.exit_code == 1 and "slip" in res.output
