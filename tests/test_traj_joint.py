@@ -46,9 +46,13 @@ def test_joint_move_end_points_exact_and_synchronised(law):
     # all axes at rest at both ends, and all move during the whole interval (start and finish together)
     for t in (0.0, tr.duration):
         s = tr.sample(t)
-        assert np.allclose(s.qd, 0, atol=1e-9) and np.allclose(s.qdd, 0, atol=1e-6 if law is not TimeLaw.TRAPEZOID else 1e3)
-    mid = tr.sample(np.linspace(0.02, 0.98, 50) * tr.duration)
-    assert np.all(np.abs(mid.q - Q_B) > 0)
+        assert np.allclose(s.qd, 0, atol=1e-9)
+        if law is not TimeLaw.TRAPEZOID:  # the trapezoid's acceleration jumps at both ends
+            assert np.allclose(s.qdd, 0, atol=1e-6)
+    # every moving axis is still on its way just before the end and already moving just after the start
+    near = tr.sample(np.array([0.02, 0.98]) * tr.duration)
+    assert np.all(near.q[0] != Q_A) and np.all(near.q[1] != Q_B)
+    assert np.all(np.abs(near.qd) > 0)
 
 
 @pytest.mark.parametrize("law", list(TimeLaw))

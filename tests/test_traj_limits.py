@@ -1,12 +1,10 @@
 """Limit checking (joint, torque, wafer slip) and stretching in time."""
 
-import math
-
 import numpy as np
 import pytest
 
 from scaralab import inverse_dynamics, paper_robot
-from scaralab.trajectory import (SpeedSet, TimeLaw, WaferGrip, blade_acceleration, check_limits, concatenate,
+from scaralab.trajectory import (SpeedSet, TimeLaw, WaferGrip, blade_acceleration, check_limits,
                                  folded_radius, joint_move, radial_move, stretch_to_limits, time_scaled)
 
 ROBOT = paper_robot()

@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from scaralab import ConfigFileError, forward_kinematics, paper_robot
 from scaralab.cli.app import app
-from scaralab.io.stations_file import load_stations, stations_from_dict
+from scaralab.io.stations_file import load_stations
 from scaralab.trajectory import (PlanningError, Station, StationKind, StationMap, UnreachableStationError,
                                  WaferGrip, blade_acceleration, parse_sequence, plan_transfer)
 
