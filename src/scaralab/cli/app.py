@@ -15,6 +15,7 @@ from ..errors import ScaralabError
 from ..io import load_robot
 from ..model import PAPER_ROBOT_ASSUMPTIONS, PAPER_ROBOT_SOURCES, mass_matrix, paper_robot, tool_reach
 from ..model.records import JOINT_NAMES, Robot
+from .plan_cmd import plan
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="scaralab: decoupling servo control of a direct-drive wafer-handling SCARA robot.")
@@ -173,6 +174,9 @@ def simulate(scenario: Path = typer.Argument(..., help="Scenario file (.toml/.ya
         res.save(out / "result.npz")
         (out / "metrics.json").write_text(json.dumps(m.as_dict(), indent=2))
         con.print(f"saved {out / 'result.npz'} and {out / 'metrics.json'}")
+
+
+app.command("plan")(plan)
 
 
 def main() -> None:
