@@ -23,3 +23,4 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) .pytest_cache
+	find src -name "*.nbi" -delete -o -name "*.nbc" -delete

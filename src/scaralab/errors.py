@@ -26,7 +26,8 @@ class ParameterError(ScaralabError, ValueError):
 
     def __init__(self, problems: list[tuple[str, str]]):
         self.problems = list(problems)
-        lines = [f"{path}: {msg}" if path else msg for path, msg in self.problems]
+        lines = [(f"{path} {msg}" if msg.startswith("= ") else f"{path}: {msg}") if path else msg
+                 for path, msg in self.problems]
         if len(lines) == 1:
             text = lines[0]
         else:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numba as nb
 
 from ..model.kernels import inverse_dynamics_into
-from .layout import (C_ACC_ALPHA, C_DT_CURRENT, C_DT_SERVO, C_IDEAL_CURRENT, C_KIND, C_VEL_ALPHA, G_CTD, G_CTP,
+from .layout import (C_ACC_ALPHA, C_ANTI_WINDUP, C_DT_CURRENT, C_DT_SERVO, C_IDEAL_CURRENT, C_KIND, C_VEL_ALPHA, G_CTD, G_CTP,
                      G_EMFF, G_IMAX, G_KCI, G_KCP, G_KE, G_KPD, G_KPI, G_KPP, G_KT, G_KVI, G_KVP, G_TF, G_VFF,
                      G_VMAX, G_WMAX, S_ACCF, S_DF, S_EPREV, S_IC, S_ICMD, S_INIT, S_IP, S_IV, S_QPREV, S_TAUFF,
                      S_WEST)
@@ -34,11 +34,11 @@ def clamp(x, lim):
 
 
 @_jit
-def _pi_antiwindup(u_unsat, lim, integ, err, dt):
-    """Saturate ``u_unsat`` to ±lim; integrate ``err`` unless that would drive the output further into saturation
-    (conditional integration).  Returns (saturated output, new integral)."""
+def _pi_antiwindup(u_unsat, lim, integ, err, dt, aw):
+    """Saturate ``u_unsat`` to ±lim; integrate ``err`` unless (with ``aw``) that would drive the output further into
+    saturation (conditional integration).  Returns (saturated output, new integral)."""
     u = clamp(u_unsat, lim)
-    if u == u_unsat or (u_unsat > lim and err < 0.0) or (u_unsat < -lim and err > 0.0):
+    if not aw or u == u_unsat or (u_unsat > lim and err < 0.0) or (u_unsat < -lim and err > 0.0):
         integ = integ + err * dt
     return u, integ
 
@@ -54,6 +54,7 @@ def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, work)
     work_w = work[1]
     work_tau = work[2]
     kind = int(cfg[C_KIND])
+    aw = cfg[C_ANTI_WINDUP] != 0.0
     dt = cfg[C_DT_SERVO]
     av = cfg[C_VEL_ALPHA]
     aa = cfg[C_ACC_ALPHA]
@@ -97,11 +98,11 @@ def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, work)
         state[j, S_DF] = (tf * state[j, S_DF] + g[G_KPD] * (e - state[j, S_EPREV])) / (tf + dt)
         state[j, S_EPREV] = e
         w_unsat = g[G_KPP] * e + g[G_KPI] * state[j, S_IP] + state[j, S_DF] + g[G_VFF] * ref_qd[j]
-        w_cmd, state[j, S_IP] = _pi_antiwindup(w_unsat, g[G_WMAX], state[j, S_IP], e, dt)
+        w_cmd, state[j, S_IP] = _pi_antiwindup(w_unsat, g[G_WMAX], state[j, S_IP], e, dt, aw)
         ev = w_cmd - state[j, S_WEST]
         i_ff = work_tau[j] / g[G_KT]
         i_unsat = g[G_KVP] * ev + g[G_KVI] * state[j, S_IV] + i_ff
-        i_cmd, state[j, S_IV] = _pi_antiwindup(i_unsat, g[G_IMAX], state[j, S_IV], ev, dt)
+        i_cmd, state[j, S_IV] = _pi_antiwindup(i_unsat, g[G_IMAX], state[j, S_IV], ev, dt, aw)
         state[j, S_TAUFF] = work_tau[j]
         state[j, S_ICMD] = i_cmd
 
@@ -121,4 +122,4 @@ def current_step(cfg, gains, state, i_cmd, i_meas, v_out):
         g = gains[j]
         err = i_cmd[j] - i_meas[j]
         u_unsat = g[G_KCP] * err + g[G_KCI] * state[j, S_IC] + g[G_EMFF] * g[G_KE] * state[j, S_WEST]
-        v_out[j], state[j, S_IC] = _pi_antiwindup(u_unsat, g[G_VMAX], state[j, S_IC], err, dt)
+        v_out[j], state[j, S_IC] = _pi_antiwindup(u_unsat, g[G_VMAX], state[j, S_IC], err, dt, cfg[C_ANTI_WINDUP] != 0.0)

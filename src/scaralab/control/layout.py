@@ -48,7 +48,8 @@ C_DT_CURRENT = 2
 C_VEL_ALPHA = 3  # velocity-estimate low-pass coefficient per servo sample (1 = plain difference)
 C_ACC_ALPHA = 4  # acceleration-feedforward low-pass coefficient per servo sample (1 = no filter)
 C_IDEAL_CURRENT = 5  # 1: current follows its command instantly
-N_CFG = 6
+C_ANTI_WINDUP = 6  # 1: conditional integration in every PI/PID; 0: integrators always integrate
+N_CFG = 7
 
 # per-axis controller state: state[axis, S_*]
 S_IP = 0  # position-loop integral

@@ -21,15 +21,15 @@ current PI    I        500        V/(A·s)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace as dc_replace
+from dataclasses import dataclass
 
 import numpy as np
 from pydantic import Field, model_validator
 
 from ..model.params import pack
-from ..model.records import JOINT_NAMES, Record, Robot
+from ..model.records import Record, Robot
 from . import kernels as ck
-from .layout import (C_ACC_ALPHA, C_DT_CURRENT, C_DT_SERVO, C_IDEAL_CURRENT, C_KIND, C_VEL_ALPHA, G_CTD, G_CTP,
+from .layout import (C_ACC_ALPHA, C_ANTI_WINDUP, C_DT_CURRENT, C_DT_SERVO, C_IDEAL_CURRENT, C_KIND, C_VEL_ALPHA, G_CTD, G_CTP,
                      G_EMFF, G_IMAX, G_KCI, G_KCP, G_KE, G_KPD, G_KPI, G_KPP, G_KT, G_KVI, G_KVP, G_TF, G_VFF,
                      G_VMAX, G_WMAX, N_CFG, N_GAINS, N_STATE, S_ICMD, S_TAUFF, S_WEST, ControllerKind)
 
@@ -104,6 +104,7 @@ class ServoConfig(Record):
     acceleration_filter_hz : cut-off of the low-pass on the acceleration feedforward (None: unfiltered)
     speed_command_limit : speed command limit as a multiple of each joint's velocity limit
     back_emf_feedforward : add K_e·ω̂ to the current loop's voltage
+    anti_windup : conditional integration in every loop (off: integrators run on through saturation)
     """
 
     kind: ControllerKind = ControllerKind.INDEPENDENT
@@ -116,6 +117,7 @@ class ServoConfig(Record):
     acceleration_filter_hz: float | None = Field(default=100.0, gt=0.0)
     speed_command_limit: float = Field(default=1.5, gt=0.0)
     back_emf_feedforward: bool = True
+    anti_windup: bool = True
 
     @model_validator(mode="after")
     def _filters_below_nyquist(self):
@@ -153,6 +155,7 @@ def pack_controller(config: ServoConfig, nominal: Robot) -> tuple[np.ndarray, np
     cfg[C_VEL_ALPHA] = low_pass_alpha(config.velocity_filter_hz, config.servo_period)
     cfg[C_ACC_ALPHA] = low_pass_alpha(config.acceleration_filter_hz, config.servo_period)
     cfg[C_IDEAL_CURRENT] = 1.0 if config.ideal_current_loop else 0.0
+    cfg[C_ANTI_WINDUP] = 1.0 if config.anti_windup else 0.0
     gains = np.zeros((4, N_GAINS))
     for j, (cg, pd, drive, lim) in enumerate(zip(config.cascade.as_tuple(), config.computed_torque.as_tuple(),
                                                  nominal.drives.as_tuple(), nominal.limits.as_tuple())):

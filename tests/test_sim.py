@@ -1,0 +1,248 @@
+"""Closed-loop behaviour of the servo controllers and the multi-rate simulator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import control as ct
+import numpy as np
+import pytest
+
+import scaralab
+from scaralab.control import (AxisCascadeGains, CascadeGains, ControllerKind, Measurement, Reference, ServoConfig,
+                              ServoController)
+from scaralab.io import load_scenario
+from scaralab.sim import Conditions, Engine, Mismatch, Scenario, SimulationDiverged, simulate
+from scaralab.trajectory import Hold, TimeLaw, joint_move
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOT = scaralab.paper_robot()
+POSE = np.array([0.3, 1.2, -0.7, 0.1])
+IDEAL = Conditions(ideal_sensors=True, friction=False, substeps=4)
+
+
+def ideal_servo(kind, **kw):
+    return ServoConfig(kind=kind, ideal_current_loop=True, current_loop_ratio=1, velocity_filter_hz=None,
+                       acceleration_filter_hz=None, **kw)
+
+
+@dataclass(frozen=True)
+class Ramp:
+    """A test reference: hold ``q0``, then from ``t0`` move every axis at ``rate`` (its own units per second)."""
+
+    q0: np.ndarray
+    rate: np.ndarray
+    t0: float
+    duration: float
+
+    def sample(self, t):
+        t = np.asarray(t, float)[:, None]
+        s = np.clip(t - self.t0, 0.0, None)
+        on = (t >= self.t0).astype(float)
+
+        @dataclass
+        class S:
+            q: np.ndarray
+            qd: np.ndarray
+            qdd: np.ndarray
+
+        return S(self.q0 + self.rate * s, self.rate * on * np.ones_like(t), np.zeros((t.shape[0], 4)))
+
+
+def test_computed_torque_error_obeys_pd_dynamics_with_exact_model():
+    # ë + Kd ė + Kp e = 0 with Kp = ωn², Kd = 2ζωn; critically damped (ζ = 1) from rest: e = e0 (1 + ωn t) e^{−ωn t}
+    offset = np.array([0.01, -0.008, 0.005, 0.001])
+    cond = IDEAL.model_copy(update={"initial_offset": tuple(offset)})
+    res = simulate(Scenario(robot=ROBOT, trajectory=Hold(POSE, 0.2), servo=ideal_servo(ControllerKind.COMPUTED_TORQUE),
+                            conditions=cond, duration=0.2))
+    wn = 60.0
+    t = res.t
+    expected = -offset[None, :] * ((1 + wn * t) * np.exp(-wn * t))[:, None]
+    # sampling error: the difference velocity estimate lags T/2 and the torque is held for T (ωn·T = 0.015)
+    assert np.max(np.abs(res.error - expected)) < 0.02 * np.max(np.abs(offset))
+    assert np.max(np.abs(res.error[-1])) < 1e-3 * np.max(np.abs(offset))
+
+
+def test_computed_torque_degrades_smoothly_with_model_mismatch():
+    traj = joint_move(ROBOT, [0, 0.5, -0.5, 0.1], [np.pi / 2, 1.5, 0.5, 0.1], law=TimeLaw.QUINTIC, duration=1.0)
+    peaks = []
+    for scale in (1.0, 1.1, 1.2, 1.4):
+        sc = Scenario(robot=ROBOT, trajectory=traj, servo=ideal_servo(ControllerKind.COMPUTED_TORQUE), conditions=IDEAL,
+                      mismatch=Mismatch(mass=scale, inertia=scale), duration=1.1)
+        peaks.append(np.max(np.abs(simulate(sc).error[:, :3])))
+    peaks = np.array(peaks)
+    assert peaks[0] < 1e-4  # exact model: only the sampling error remains (ZOH torque, lagging velocity)
+    assert np.all(np.diff(peaks) > 0)
+    growth = (peaks[1:] - peaks[0]) / np.array([0.1, 0.2, 0.4])
+    assert growth.max() / growth.min() < 1.5  # roughly proportional to the mismatch: no cliff
+
+
+def _z_cascade_model(g: AxisCascadeGains, kf: float, mass: float):
+    """Continuous-time prediction of the Z axis' cascade: reference position → true position."""
+    s = ct.tf("s")
+    pid = g.position_p + g.position_i / s + g.position_d * s / (g.derivative_filter * s + 1)
+    pi = g.speed_p + g.speed_i / s
+    plant_v = kf / (mass * s)  # current → velocity
+    inner = ct.feedback(pi * plant_v, 1)  # speed command → velocity
+    return ct.feedback(pid * inner / s, 1)
+
+
+@pytest.mark.parametrize("shape", ["step", "ramp"])
+def test_cascade_step_and_ramp_match_the_loop_structure(shape):
+    g = AxisCascadeGains()
+    cfg = ideal_servo(ControllerKind.INDEPENDENT)
+    mass = scaralab.model.params.pack(ROBOT)[scaralab.model.params.P_MZ]
+    kf = ROBOT.drives.z.motor.torque_constant
+    model = _z_cascade_model(g, kf, mass)
+    duration = 0.3
+    if shape == "step":
+        step = 2e-4
+        cond = IDEAL.model_copy(update={"initial_offset": (0, 0, 0, -step)})
+        traj = Hold(POSE, duration)
+        res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=cond, duration=duration))
+        _, y = ct.step_response(model, res.t)
+        predicted = POSE[3] - step + step * y
+    else:
+        rate = 0.02
+        traj = Ramp(POSE, np.array([0, 0, 0, rate]), 0.01, duration)
+        res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=IDEAL, duration=duration))
+        r = res.q_ref[:, 3] - POSE[3]
+        _, y = ct.forced_response(model, res.t, r)
+        predicted = POSE[3] + y
+        # type-1 behaviour at first: following error ≈ rate / P until the slow integrators act
+        mid = np.searchsorted(res.t, 0.1)
+        assert res.error[mid, 3] == pytest.approx(rate / g.position_p, rel=0.15)
+    scale = np.max(np.abs(predicted - predicted[0])) + 1e-12
+    assert np.max(np.abs(res.q[:, 3] - predicted)) < 0.05 * scale
+
+
+def test_anti_windup_holds_under_saturation():
+    # a 50 mm step on Z saturates the speed command (1.5·0.5 m/s) and the current (6 A) for a long approach
+    step = 0.05
+    cond = IDEAL.model_copy(update={"initial_offset": (0, 0, 0, -step)})
+    cfg = ServoConfig(kind=ControllerKind.INDEPENDENT, ideal_current_loop=True, current_loop_ratio=1)
+    res = simulate(Scenario(robot=ROBOT, trajectory=Hold(POSE, 1.0), servo=cfg, conditions=cond, duration=1.0))
+    assert any(e.kind == "current_limit" and e.axis == "z" for e in res.events)
+    speed_limit = cfg.speed_command_limit * ROBOT.limits.z.velocity
+    assert np.max(res.qd[:, 3]) < speed_limit * 1.05
+    # conditional integration against integrators that run on through the saturated 70 ms approach
+    wound = simulate(Scenario(robot=ROBOT, trajectory=Hold(POSE, 1.0), conditions=cond, duration=1.0,
+                              servo=cfg.model_copy(update={"anti_windup": False})))
+    overshoot = np.max(res.q[:, 3] - POSE[3])
+    overshoot_wound = np.max(wound.q[:, 3] - POSE[3])
+    assert overshoot < 0.05 * step
+    assert overshoot_wound > 1.15 * overshoot
+    assert abs(res.error[-1, 3]) < 1e-6
+
+
+def test_quantisation_is_visible_in_the_measured_position():
+    traj = joint_move(ROBOT, [0, 0, 0, 0.1], [0.2, 0.1, -0.1, 0.11], law=TimeLaw.QUINTIC, duration=0.2)
+    cfg = ServoConfig()
+    res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=Conditions(), duration=0.25))
+    quanta = np.array([d.encoder.quantum(rotary=j < 3) for j, d in enumerate(ROBOT.drives.as_tuple())])
+    counts = res.q_meas / quanta
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-6)
+    dq = res.q - res.q_meas
+    assert np.all(dq >= -1e-12) and np.all(dq < quanta * (1 + 1e-9))
+    assert np.any(dq[:, 0] > 0.1 * quanta[0])
+    exact = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=Conditions(ideal_sensors=True),
+                              duration=0.25))
+    np.testing.assert_array_equal(exact.q_meas, exact.q)
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_delay_of_k_samples_shifts_the_response_by_k_samples(k):
+    # open loop (all feedback gains zero): the command is the inverse-dynamics feedforward of the reference, so the
+    # plant, time-invariant and at rest, answers a k-sample-late command with a k-sample-late response
+    zero = AxisCascadeGains(position_p=0, position_i=0, position_d=0, speed_p=0, speed_i=0)
+    cfg = ideal_servo(ControllerKind.DECOUPLED_FEEDFORWARD,
+                      cascade=CascadeGains(shoulder=zero, elbow=zero, wrist=zero, z=zero))
+    move = joint_move(ROBOT, POSE, POSE + [0.3, -0.2, 0.2, 0.0], law=TimeLaw.QUINTIC, duration=0.1)
+    traj = scaralab.trajectory.concatenate(Hold(POSE, 0.01), move)
+    runs = [simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=IDEAL.model_copy(
+        update={"delay_samples": d}), duration=0.15)) for d in (0, k)]
+    base, late = runs
+    np.testing.assert_allclose(late.current_cmd[k:], base.current_cmd[:-k], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(late.q[k:], base.q[:-k], rtol=0, atol=1e-12)
+    assert not np.allclose(late.q, base.q)
+
+
+SHIPPED = sorted((ROOT / "examples" / "scenarios").glob("*.toml")) + sorted((ROOT / "benchmarks" / "scenarios").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_fast_path_equals_reference_path_on_every_shipped_scenario(path):
+    sc = load_scenario(path)
+    sc = Scenario(**{**sc.__dict__, "duration": 0.12})  # the interpreted loop is slow: its first 480 servo samples
+    fast = simulate(sc, engine_kind=Engine.COMPILED)
+    ref = simulate(sc, engine_kind=Engine.REFERENCE)
+    assert fast.metadata["engine"] == "compiled" and ref.metadata["engine"] == "reference"
+    for name in ("q", "qd", "q_meas", "qd_est", "current_cmd", "current", "voltage", "torque_ff"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=1e-12, atol=1e-13, err_msg=name)
+
+
+def test_shipped_scenarios_cover_every_controller():
+    kinds = {load_scenario(p).servo.kind for p in (ROOT / "examples" / "scenarios").glob("shoulder_180_*.toml")}
+    assert kinds == set(ControllerKind)
+
+
+def test_decoupling_reduces_the_coupled_axes_error():
+    errs = {}
+    for kind in (ControllerKind.INDEPENDENT, ControllerKind.DECOUPLED_FEEDFORWARD):
+        sc = load_scenario(ROOT / "examples" / "scenarios" / f"shoulder_180_{kind.name.lower()}.toml")
+        errs[kind] = np.max(np.abs(simulate(sc).error), axis=0)
+    ratio = errs[ControllerKind.INDEPENDENT][1:3] / errs[ControllerKind.DECOUPLED_FEEDFORWARD][1:3]
+    assert np.all(ratio > 5)  # the paper reports 4–20× on the coupled axes
+
+
+def test_divergence_names_time_axis_and_value():
+    # a reference twice as fast as the shoulder may go, with a runaway guard at 1.2× the velocity limit
+    traj = joint_move(ROBOT, [0, 0, 0, 0.1], [2.0, 0, 0, 0.1], law=TimeLaw.QUINTIC, duration=0.3)
+    with pytest.raises(SimulationDiverged) as info:
+        simulate(Scenario(robot=ROBOT, trajectory=traj, servo=ServoConfig(kind=ControllerKind.COMPUTED_TORQUE),
+                          conditions=Conditions(runaway_factor=1.2), duration=0.3))
+    msg = str(info.value)
+    assert "diverged at t = " in msg and " s:" in msg
+    assert "shoulder velocity = " in msg and "exceeds the runaway limit ±7.2" in msg
+    partial = info.value.result
+    assert 0 < partial.t.size < 1200 and not partial.completed
+
+
+def test_result_save_and_load_round_trip(tmp_path):
+    sc = load_scenario(ROOT / "examples" / "scenarios" / "shoulder_180_computed_torque.toml")
+    res = simulate(Scenario(**{**sc.__dict__, "duration": 0.05}))
+    path = res.save(tmp_path / "run.npz")
+    back = scaralab.load_result(path)
+    for name in ("t", "q_ref", "q", "qd", "q_meas", "current_cmd", "voltage"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(res, name))
+    assert back.metadata["seed"] == res.metadata["seed"] == 1
+    assert back.metadata["controller"] == "COMPUTED_TORQUE"
+    assert back.metadata["scaralab_version"] == scaralab.__version__
+
+
+def test_controller_driven_one_tick_at_a_time_reproduces_the_simulator():
+    cfg = ServoConfig(kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True, current_loop_ratio=1)
+    traj = joint_move(ROBOT, [0, 0, 0, 0.1], [0.4, -0.3, 0.2, 0.12], law=TimeLaw.QUINTIC, duration=0.05)
+    res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=Conditions(friction=False,
+                                                                                           settled_start=False),
+                            duration=0.05))
+    ctrl = ServoController(cfg, ROBOT)
+    state = ctrl.initial_state()
+    for n in range(res.t.size):
+        meas = Measurement(q=res.q_meas[n], current=np.zeros(4))
+        ref = Reference(q=res.q_ref[n], qd=res.qd_ref[n], qdd=res.qdd_ref[n])
+        cmd, new_state = ctrl.step(state, n, meas, ref)
+        np.testing.assert_allclose(cmd.current, res.current_cmd[n], rtol=1e-12, atol=1e-12)
+        assert new_state is not state
+        state = new_state
+
+
+def test_scenario_file_errors_are_clear(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[robot]\npreset = "paper"\n[trajectory]\nstart=[0,0,0,0.1]\nend=[1,0,0,0.1]\n[servo]\nkind="pid"\n')
+    with pytest.raises(scaralab.ConfigFileError, match=r"servo.kind = 'pid': must be one of independent"):
+        load_scenario(bad)
+    bad.write_text('[robot]\npreset = "paper"\n[trajectory]\nstart=[0,0,0,0.1]\nend=[1,0,0,0.1]\n[conditions]\nsubstep=2\n')
+    with pytest.raises(scaralab.ConfigFileError, match=r"conditions.substep: is not a known key"):
+        load_scenario(bad)
