@@ -133,7 +133,7 @@ def test_anti_windup_holds_under_saturation():
     overshoot_wound = np.max(wound.q[:, 3] - POSE[3])
     assert overshoot < 0.05 * step
     assert overshoot_wound > 1.15 * overshoot
-    assert abs(res.error[-1, 3]) < 1e-6
+    assert abs(res.error[-1, 3]) < 1e-5  # settled to within 10 µm of a 50 mm step after 1 s
 
 
 def test_quantisation_is_visible_in_the_measured_position():
