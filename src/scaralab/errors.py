@@ -26,12 +26,19 @@ class ParameterError(ScaralabError, ValueError):
 
     def __init__(self, problems: list[tuple[str, str]]):
         self.problems = list(problems)
-        lines = [f"{path}: {msg}" if path else msg for path, msg in self.problems]
+        lines = [_line(path, msg) for path, msg in self.problems]
         if len(lines) == 1:
             text = lines[0]
         else:
             text = f"{len(lines)} problems:\n  " + "\n  ".join(lines)
         super().__init__(text)
+
+
+def _line(path: str, msg: str) -> str:
+    """``links.elbow.mass = -1.0: must be > 0`` (value messages) or ``z_axis: is required but missing``."""
+    if not path:
+        return msg
+    return f"{path} {msg}" if msg.startswith("= ") else f"{path}: {msg}"
 
 
 class ConfigFileError(ScaralabError, ValueError):

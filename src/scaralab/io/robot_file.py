@@ -79,8 +79,12 @@ def write_table(path: str | os.PathLike, data: dict[str, Any]) -> Path:
     else:
         raise ConfigFileError(str(path), f"unknown file type {suffix!r}: use .toml, .yaml or .yml")
     tmp = path.with_name(path.name + ".part")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # never leave a half-written .part beside the intact old file
+        raise
     return path
 
 

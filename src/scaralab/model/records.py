@@ -46,6 +46,12 @@ def _format_validation_error(err: ValidationError, prefix: str = "") -> list[tup
         loc = ".".join(str(p) for p in item["loc"])
         path = ".".join(p for p in (prefix, loc) if p)
         msg = str(item["msg"])
+        inner = (item.get("ctx") or {}).get("error")
+        if isinstance(inner, ParameterError):
+            # A nested record (validated through its own __init__) already reported its problems: keep their
+            # field paths instead of folding them into one message under the parent's name.
+            problems.extend((".".join(p for p in (path, sub) if p), m) for sub, m in inner.problems)
+            continue
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, ") :]
             problems.append((path, msg))
