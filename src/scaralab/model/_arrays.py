@@ -18,7 +18,7 @@ def as_vectors(value, name: str, sizes: tuple[int, ...] = (3, 4)) -> np.ndarray:
         raise ValueError(f"{name} has shape {arr.shape}: its last axis must hold {want} components")
     if not np.all(np.isfinite(arr)):
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
-        raise ValueError(f"{name}{list(bad)} = {arr[bad]!r}: must be finite (not NaN or Inf)")
+        raise ValueError(f"{name}{list(bad)} = {float(arr[bad])!r}: must be finite (not NaN or Inf)")
     return arr
 
 
