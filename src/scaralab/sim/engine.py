@@ -57,15 +57,22 @@ CH_DIST = 9
 N_CH = 10
 
 _jit = nb.njit(cache=True, nogil=True)
+# the plant kernels are inlined into the loop at the numba IR level: as separate compiled functions, each call passed
+# a dozen arrays (with reference counting) and cost more than the dynamics it evaluates
+_jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
 
-@_jit
+@_jit_inline
 def plant_rhs(p, plant, ideal_current, x, i_cmd, v, dist, dx, wm, wb, tau, qdd):
     """dx/dt of the plant: rigid-body dynamics driven by motor torque + disturbance − friction, and the windings."""
     for j in range(4):
         w = x[4 + j]
         fr = plant[j, PL_FV] * w
-        fr += (plant[j, PL_FC] + plant[j, PL_FS] * math.exp(-(w / plant[j, PL_VS]) ** 2)) * math.tanh(w / plant[j, PL_VSM])
+        # Coulomb + Stribeck term; skipped (it is exactly zero) when both coefficients are zero, which saves an exp
+        # and a tanh per axis and RK stage in friction-free runs
+        if plant[j, PL_FC] != 0.0 or plant[j, PL_FS] != 0.0:
+            fr += ((plant[j, PL_FC] + plant[j, PL_FS] * math.exp(-(w / plant[j, PL_VS]) ** 2))
+                   * math.tanh(w / plant[j, PL_VSM]))
         if ideal_current:
             cur = i_cmd[j]
             dx[8 + j] = 0.0
@@ -79,7 +86,7 @@ def plant_rhs(p, plant, ideal_current, x, i_cmd, v, dist, dx, wm, wb, tau, qdd):
         dx[4 + j] = qdd[j]
 
 
-@_jit
+@_jit_inline
 def _rk4(p, plant, ideal, x, i_cmd, v, dist, h, k1, k2, k3, k4, xt, wm, wb, tau, qdd):
     plant_rhs(p, plant, ideal, x, i_cmd, v, dist, k1, wm, wb, tau, qdd)
     for i in range(N_X):
