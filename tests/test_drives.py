@@ -52,3 +52,10 @@ def test_effort_limit_beyond_motor_peak_torque_is_refused():
 def test_encoder_quantum():
     assert scaralab.Encoder(counts=4e6).quantum(rotary=True) == pytest.approx(2 * np.pi / 4e6)  # 1.571 µrad
     assert scaralab.Encoder(counts=1e7).quantum(rotary=False) == pytest.approx(1e-7)
+
+
+def test_link_without_inertia_about_its_joint_is_refused():
+    data = scaralab.paper_robot(drives=False).model_dump()
+    data["links"]["wrist"].update(com=0.0, inertia=0.0)
+    with pytest.raises(scaralab.ParameterError, match=r"links.wrist: inertia = 0 with com = 0 .* mass matrix is singular"):
+        scaralab.Robot(**data)

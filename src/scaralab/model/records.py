@@ -6,7 +6,8 @@ raises :class:`scaralab.errors.ParameterError` naming the field path, the value 
     links.elbow.mass = -1.0: must be > 0
 
 The records describe the robot only (Drake's "System"): they hold no state and never change after construction.
-Use ``record.model_copy(update={...})`` (re-validated through :func:`replace`) to derive a variant.
+Use :func:`replace` (or :meth:`Robot.with_payload`) to derive a validated variant; pydantic's ``model_copy``
+does not re-validate.
 """
 
 from __future__ import annotations
@@ -356,6 +357,12 @@ class Robot(Record):
             problems.append(
                 f"payload.mass = {p.mass!r} kg exceeds rated_payload = {self.rated_payload!r} kg"
             )
+        for name, link in zip(ROTARY_NAMES, self.links.as_tuple()):
+            if link.inertia_about_joint <= 0.0:
+                problems.append(
+                    f"links.{name}: inertia = 0 with com = 0 gives the link no inertia about its joint, so the mass "
+                    "matrix is singular: give it an inertia or a centroid offset > 0"
+                )
         arm = sum(link.mass for link in self.links.as_tuple())
         if self.z_axis.moving_mass < arm:
             problems.append(
