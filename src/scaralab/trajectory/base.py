@@ -165,8 +165,9 @@ class Trajectory:
         bounds = [s.t_start for s in self._segments] + [s.t_end for s in self._segments]
         return np.unique(np.clip(np.concatenate([t, bounds]), 0.0, self._duration))
 
-    def _evaluate(self, t: np.ndarray):  # pragma: no cover - overridden
-        raise NotImplementedError
+    def _evaluate(self, t: np.ndarray):  # pragma: no cover - every concrete trajectory overrides it
+        raise TypeError(f"{type(self).__name__} is a Trajectory without an _evaluate(t) method: subclass it and "
+                        "return (q, qd, qdd, qddd) arrays of shape (T, 4)")
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(duration={self._duration:.6g} s, segments={len(self._segments)})"
