@@ -30,7 +30,7 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from scaralab.model.kernels import forward_dynamics_into, inverse_dynamics_into
+from scaralab.model.kernels import forward_dynamics_scalars, inverse_dynamics_into
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -86,25 +86,25 @@ def baseline_loop(p, ref_q, ref_qd, ref_qdd, kp, kd, h, substeps, x, out_q):
             out_q[k, j] = x[j]
         inverse_dynamics_into(p, x[0:4], x[4:8], a, tau)
         for s in range(substeps):
-            forward_dynamics_into(p, x[0:4], x[4:8], tau, qdd, wm, wb)
+            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(p, x[1], x[2], x[4], x[5], x[6], tau[0], tau[1], tau[2], tau[3])
             for j in range(4):
                 k1[j] = x[4 + j]
                 k1[4 + j] = qdd[j]
             for i in range(8):
                 xt[i] = x[i] + 0.5 * hs * k1[i]
-            forward_dynamics_into(p, xt[0:4], xt[4:8], tau, qdd, wm, wb)
+            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(p, xt[1], xt[2], xt[4], xt[5], xt[6], tau[0], tau[1], tau[2], tau[3])
             for j in range(4):
                 k2[j] = xt[4 + j]
                 k2[4 + j] = qdd[j]
             for i in range(8):
                 xt[i] = x[i] + 0.5 * hs * k2[i]
-            forward_dynamics_into(p, xt[0:4], xt[4:8], tau, qdd, wm, wb)
+            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(p, xt[1], xt[2], xt[4], xt[5], xt[6], tau[0], tau[1], tau[2], tau[3])
             for j in range(4):
                 k3[j] = xt[4 + j]
                 k3[4 + j] = qdd[j]
             for i in range(8):
                 xt[i] = x[i] + hs * k3[i]
-            forward_dynamics_into(p, xt[0:4], xt[4:8], tau, qdd, wm, wb)
+            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(p, xt[1], xt[2], xt[4], xt[5], xt[6], tau[0], tau[1], tau[2], tau[3])
             for j in range(4):
                 k4[j] = xt[4 + j]
                 k4[4 + j] = qdd[j]

@@ -18,6 +18,8 @@ from .layout import (C_ACC_ALPHA, C_ANTI_WINDUP, C_DT_CURRENT, C_DT_SERVO, C_IDE
 __all__ = ["servo_step", "current_step", "clamp"]
 
 _jit = nb.njit(cache=True, nogil=True)
+# the two loop steps are inlined into the simulator's compiled loop (saves a call with a dozen arrays per tick)
+_jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
 KIND_INDEPENDENT = 0
 KIND_FEEDFORWARD = 1
@@ -43,7 +45,7 @@ def _pi_antiwindup(u_unsat, lim, integ, err, dt, aw):
     return u, integ
 
 
-@_jit
+@_jit_inline
 def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, work):
     """One servo sample (position + speed loops, or computed torque) for all four axes.
 
@@ -107,7 +109,7 @@ def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, work)
         state[j, S_ICMD] = i_cmd
 
 
-@_jit
+@_jit_inline
 def current_step(cfg, gains, state, i_cmd, i_meas, v_out):
     """One current-loop sample for all axes: PI on the current error → voltage command ``v_out`` [V].
 

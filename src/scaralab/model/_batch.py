@@ -37,9 +37,7 @@ def inverse_dynamics_rows(p, q, qd, qdd, out):
 @_pjit
 def forward_dynamics_rows(p, q, qd, tau, out):
     for i in nb.prange(q.shape[0]):
-        wm = np.empty((4, 4))
-        wb = np.empty(4)
-        k.forward_dynamics_into(p, q[i], qd[i], tau[i], out[i], wm, wb)
+        k.forward_dynamics_into(p, q[i], qd[i], tau[i], out[i])
 
 
 @_pjit

@@ -45,7 +45,7 @@ __all__ = [
     "bias_into",
     "inverse_dynamics_into",
     "forward_dynamics_into",
-    "solve_spd3_into",
+    "forward_dynamics_scalars",
     "kinetic_energy",
     "forward_kinematics_into",
     "jacobian_into",
@@ -53,9 +53,11 @@ __all__ = [
 ]
 
 _jit = nb.njit(cache=True, fastmath=False, nogil=True)
+# helpers shared by the kernels below, inlined into each so a formula exists once and costs no call
+_inline = nb.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
 
-@_jit
+@_inline
 def _constants(p):
     r1 = p[P_R1]
     r2 = p[P_R2]
@@ -74,19 +76,54 @@ def _constants(p):
     return a1, a2, a3, b12, b23, b13
 
 
-@_jit
-def mass_matrix_into(p, q, out):
-    """Write M(q) (4×4; the Z axis decoupled) into ``out``."""
-    a1, a2, a3, b12, b23, b13 = _constants(p)
-    ce = math.cos(q[1])
-    cw = math.cos(q[2])
-    cew = math.cos(q[1] + q[2])
+@_inline
+def _trig_angles(q_e, q_w):
+    """cos and sin of θE, θW and θE + θW (four transcendental calls, the sum by the addition theorem)."""
+    ce = math.cos(q_e)
+    se = math.sin(q_e)
+    cw = math.cos(q_w)
+    sw = math.sin(q_w)
+    return ce, se, cw, sw, ce * cw - se * sw, se * cw + ce * sw
+
+
+@_inline
+def _trig(q):
+    return _trig_angles(q[1], q[2])
+
+
+@_inline
+def _mass_entries(a1, a2, a3, b12, b23, b13, ce, cw, cew):
+    """The six independent entries (M11, M12, M13, M22, M23, M33) of the planar block."""
     m33 = a3
     m23 = a3 + b23 * cw
     m22 = a2 + a3 + 2.0 * b23 * cw
     m13 = a3 + b23 * cw + b13 * cew
     m12 = a2 + a3 + b12 * ce + 2.0 * b23 * cw + b13 * cew
     m11 = a1 + a2 + a3 + 2.0 * (b12 * ce + b23 * cw + b13 * cew)
+    return m11, m12, m13, m22, m23, m33
+
+
+@_inline
+def _h_coefficients(b12, b23, b13, se, sw, sew):
+    """he = −½∂M11/∂θE, hw = −½∂M11/∂θW, h3 = −∂M22/∂θW / 2: every Christoffel symbol is built from them."""
+    return b12 * se + b13 * sew, b23 * sw + b13 * sew, b23 * sw
+
+
+@_inline
+def _coriolis_vector(b13, sew, he, hw, h3, w1, w2, w3):
+    """The planar C(q, q̇)q̇."""
+    c0 = -he * (2.0 * w1 + w2) * w2 - hw * (2.0 * (w1 + w2) + w3) * w3
+    c1 = he * w1 * w1 - h3 * (2.0 * (w1 + w2) + w3) * w3
+    c2 = b13 * sew * w1 * w1 + h3 * (w1 + w2) * (w1 + w2)
+    return c0, c1, c2
+
+
+@_jit
+def mass_matrix_into(p, q, out):
+    """Write M(q) (4×4; the Z axis decoupled) into ``out``."""
+    a1, a2, a3, b12, b23, b13 = _constants(p)
+    ce, se, cw, sw, cew, sew = _trig(q)
+    m11, m12, m13, m22, m23, m33 = _mass_entries(a1, a2, a3, b12, b23, b13, ce, cw, cew)
     out[0, 0] = m11
     out[0, 1] = m12
     out[0, 2] = m13
@@ -106,23 +143,22 @@ def mass_matrix_into(p, q, out):
 def mass_matrix_partials_into(p, q, d_e, d_w):
     """Write ∂M/∂θE into ``d_e`` and ∂M/∂θW into ``d_w`` (3×3 planar blocks; M depends on no other coordinate)."""
     _, _, _, b12, b23, b13 = _constants(p)
-    se = math.sin(q[1])
-    sw = math.sin(q[2])
-    sew = math.sin(q[1] + q[2])
+    ce, se, cw, sw, cew, sew = _trig(q)
+    he, hw, h3 = _h_coefficients(b12, b23, b13, se, sw, sew)
     for i in range(3):
         for j in range(3):
             d_e[i, j] = 0.0
             d_w[i, j] = 0.0
-    d_e[0, 0] = -2.0 * (b12 * se + b13 * sew)
-    d_e[0, 1] = -(b12 * se + b13 * sew)
+    d_e[0, 0] = -2.0 * he
+    d_e[0, 1] = -he
     d_e[0, 2] = -b13 * sew
     d_e[1, 0] = d_e[0, 1]
     d_e[2, 0] = d_e[0, 2]
-    d_w[0, 0] = -2.0 * (b23 * sw + b13 * sew)
-    d_w[0, 1] = -(2.0 * b23 * sw + b13 * sew)
-    d_w[0, 2] = -(b23 * sw + b13 * sew)
-    d_w[1, 1] = -2.0 * b23 * sw
-    d_w[1, 2] = -b23 * sw
+    d_w[0, 0] = -2.0 * hw
+    d_w[0, 1] = -(h3 + hw)
+    d_w[0, 2] = -hw
+    d_w[1, 1] = -2.0 * h3
+    d_w[1, 2] = -h3
     d_w[1, 0] = d_w[0, 1]
     d_w[2, 0] = d_w[0, 2]
     d_w[2, 1] = d_w[1, 2]
@@ -135,13 +171,8 @@ def coriolis_into(p, q, qd, out):
     Γ_kij = ½(∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k); M depends on θE and θW only.
     """
     _, _, _, b12, b23, b13 = _constants(p)
-    se = math.sin(q[1])
-    sw = math.sin(q[2])
-    sew = math.sin(q[1] + q[2])
-    # h-coefficients (all Christoffel symbols are built from these three products)
-    he = b12 * se + b13 * sew  # -½ ∂M11/∂θE
-    hw = b23 * sw + b13 * sew  # -½ ∂M11/∂θW
-    h3 = b23 * sw
+    ce, se, cw, sw, cew, sew = _trig(q)
+    he, hw, h3 = _h_coefficients(b12, b23, b13, se, sw, sew)
     w1 = qd[0]
     w2 = qd[1]
     w3 = qd[2]
@@ -173,18 +204,12 @@ def gravity_into(p, q, out):
 def bias_into(p, q, qd, out):
     """Write the bias force C(q, q̇)q̇ + G(q) into ``out`` (length 4)."""
     _, _, _, b12, b23, b13 = _constants(p)
-    se = math.sin(q[1])
-    sw = math.sin(q[2])
-    sew = math.sin(q[1] + q[2])
-    he = b12 * se + b13 * sew
-    hw = b23 * sw + b13 * sew
-    h3 = b23 * sw
-    w1 = qd[0]
-    w2 = qd[1]
-    w3 = qd[2]
-    out[0] = -he * (2.0 * w1 + w2) * w2 - hw * (2.0 * (w1 + w2) + w3) * w3
-    out[1] = he * w1 * w1 - h3 * (2.0 * (w1 + w2) + w3) * w3
-    out[2] = b13 * sew * w1 * w1 + h3 * (w1 + w2) * (w1 + w2)
+    ce, se, cw, sw, cew, sew = _trig(q)
+    he, hw, h3 = _h_coefficients(b12, b23, b13, se, sw, sew)
+    c0, c1, c2 = _coriolis_vector(b13, sew, he, hw, h3, qd[0], qd[1], qd[2])
+    out[0] = c0
+    out[1] = c1
+    out[2] = c2
     out[3] = p[P_MZ] * p[P_G]
 
 
@@ -192,63 +217,61 @@ def bias_into(p, q, qd, out):
 def inverse_dynamics_into(p, q, qd, qdd, out):
     """Write τ = M(q)q̈ + C(q, q̇)q̇ + G(q) into ``out`` (length 4)."""
     a1, a2, a3, b12, b23, b13 = _constants(p)
-    ce = math.cos(q[1])
-    cw = math.cos(q[2])
-    cew = math.cos(q[1] + q[2])
-    m33 = a3
-    m23 = a3 + b23 * cw
-    m22 = a2 + a3 + 2.0 * b23 * cw
-    m13 = a3 + b23 * cw + b13 * cew
-    m12 = a2 + a3 + b12 * ce + 2.0 * b23 * cw + b13 * cew
-    m11 = a1 + a2 + a3 + 2.0 * (b12 * ce + b23 * cw + b13 * cew)
-    bias_into(p, q, qd, out)
-    out[0] += m11 * qdd[0] + m12 * qdd[1] + m13 * qdd[2]
-    out[1] += m12 * qdd[0] + m22 * qdd[1] + m23 * qdd[2]
-    out[2] += m13 * qdd[0] + m23 * qdd[1] + m33 * qdd[2]
-    out[3] += p[P_MZ] * qdd[3]
+    ce, se, cw, sw, cew, sew = _trig(q)
+    m11, m12, m13, m22, m23, m33 = _mass_entries(a1, a2, a3, b12, b23, b13, ce, cw, cew)
+    he, hw, h3 = _h_coefficients(b12, b23, b13, se, sw, sew)
+    c0, c1, c2 = _coriolis_vector(b13, sew, he, hw, h3, qd[0], qd[1], qd[2])
+    a_s = qdd[0]
+    a_e = qdd[1]
+    a_w = qdd[2]
+    out[0] = m11 * a_s + m12 * a_e + m13 * a_w + c0
+    out[1] = m12 * a_s + m22 * a_e + m23 * a_w + c1
+    out[2] = m13 * a_s + m23 * a_e + m33 * a_w + c2
+    out[3] = p[P_MZ] * (qdd[3] + p[P_G])
+
+
+@_inline
+def forward_dynamics_scalars(p, q_e, q_w, w1, w2, w3, t0, t1, t2, t3):
+    """q̈ = M⁻¹(τ − C q̇ − G) from scalars: (θE, θW, θ̇S, θ̇E, θ̇W, τ0..τ3) → (q̈0, q̈1, q̈2, q̈3).
+
+    Inlined into compiled callers (the simulator's plant), so no array is passed. The planar 3×3 system is solved
+    by its adjugate (M is symmetric positive definite and, for a physical arm, well conditioned: eigenvalue spread
+    ≈ 150 for the paper robot).
+    """
+    a1, a2, a3, b12, b23, b13 = _constants(p)
+    ce, se, cw, sw, cew, sew = _trig_angles(q_e, q_w)
+    m11, m12, m13, m22, m23, m33 = _mass_entries(a1, a2, a3, b12, b23, b13, ce, cw, cew)
+    he, hw, h3 = _h_coefficients(b12, b23, b13, se, sw, sew)
+    c0, c1, c2 = _coriolis_vector(b13, sew, he, hw, h3, w1, w2, w3)
+    r0 = t0 - c0
+    r1 = t1 - c1
+    r2 = t2 - c2
+    k00 = m22 * m33 - m23 * m23
+    k01 = m13 * m23 - m12 * m33
+    k02 = m12 * m23 - m13 * m22
+    k11 = m11 * m33 - m13 * m13
+    k12 = m12 * m13 - m11 * m23
+    k22 = m11 * m22 - m12 * m12
+    inv_det = 1.0 / (m11 * k00 + m12 * k01 + m13 * k02)
+    return ((k00 * r0 + k01 * r1 + k02 * r2) * inv_det,
+            (k01 * r0 + k11 * r1 + k12 * r2) * inv_det,
+            (k02 * r0 + k12 * r1 + k22 * r2) * inv_det,
+            t3 / p[P_MZ] - p[P_G])
 
 
 @_jit
-def solve_spd3_into(m, b, out):
-    """Solve m x = b for a symmetric positive definite 3×3 ``m`` by Cholesky (no allocation)."""
-    l11 = math.sqrt(m[0, 0])
-    l21 = m[1, 0] / l11
-    l31 = m[2, 0] / l11
-    l22 = math.sqrt(m[1, 1] - l21 * l21)
-    l32 = (m[2, 1] - l31 * l21) / l22
-    l33 = math.sqrt(m[2, 2] - l31 * l31 - l32 * l32)
-    y1 = b[0] / l11
-    y2 = (b[1] - l21 * y1) / l22
-    y3 = (b[2] - l31 * y1 - l32 * y2) / l33
-    out[2] = y3 / l33
-    out[1] = (y2 - l32 * out[2]) / l22
-    out[0] = (y1 - l21 * out[1] - l31 * out[2]) / l11
-
-
-@_jit
-def forward_dynamics_into(p, q, qd, tau, out, work_m, work_b):
-    """Write q̈ = M⁻¹(τ − C q̇ − G) into ``out``; ``work_m`` (4×4) and ``work_b`` (4) are scratch arrays."""
-    mass_matrix_into(p, q, work_m)
-    bias_into(p, q, qd, work_b)
-    for i in range(4):
-        work_b[i] = tau[i] - work_b[i]
-    solve_spd3_into(work_m, work_b, out)
-    out[3] = work_b[3] / p[P_MZ]
+def forward_dynamics_into(p, q, qd, tau, out):
+    """Write q̈ = M⁻¹(τ − C q̇ − G) into ``out`` (see :func:`forward_dynamics_scalars`)."""
+    out[0], out[1], out[2], out[3] = forward_dynamics_scalars(p, q[1], q[2], qd[0], qd[1], qd[2],
+                                                              tau[0], tau[1], tau[2], tau[3])
 
 
 @_jit
 def kinetic_energy(p, q, qd):
     """½ q̇ᵀ M(q) q̇."""
     a1, a2, a3, b12, b23, b13 = _constants(p)
-    ce = math.cos(q[1])
-    cw = math.cos(q[2])
-    cew = math.cos(q[1] + q[2])
-    m33 = a3
-    m23 = a3 + b23 * cw
-    m22 = a2 + a3 + 2.0 * b23 * cw
-    m13 = a3 + b23 * cw + b13 * cew
-    m12 = a2 + a3 + b12 * ce + 2.0 * b23 * cw + b13 * cew
-    m11 = a1 + a2 + a3 + 2.0 * (b12 * ce + b23 * cw + b13 * cew)
+    ce, se, cw, sw, cew, sew = _trig(q)
+    m11, m12, m13, m22, m23, m33 = _mass_entries(a1, a2, a3, b12, b23, b13, ce, cw, cew)
     w1 = qd[0]
     w2 = qd[1]
     w3 = qd[2]

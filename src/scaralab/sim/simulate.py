@@ -140,10 +140,15 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     runaway = np.array([cond.runaway_factor * lim.velocity for lim in robot.limits.as_tuple()])
     rec = np.zeros((n_servo, engine.N_CH, 4))
     fail = np.zeros(4)
-    loop = engine.run_loop if engine_kind is Engine.COMPILED else engine.run_loop.py_func
     wall = time.perf_counter()
-    n_done = loop(p_true, plant, cfg, gains, p_nom, state, x, ref_q, ref_qd, ref_qdd, dist, ratio, cond.substeps,
-                  cond.delay_samples, h, runaway, rec, fail)
+    friction = bool(np.any(plant[:, [PL_FC, PL_FS]] != 0.0))
+    args = (p_true, plant, cfg, gains, p_nom, state, x, ref_q, ref_qd, ref_qdd, dist, ratio, cond.substeps,
+            cond.delay_samples, h, runaway, rec, fail)
+    if engine_kind is Engine.COMPILED:
+        n_done = engine.compiled_loop(cfg_s.ideal_current_loop, friction)(*args)
+    else:
+        n_done = engine.run_loop.py_func(*args, engine.plant_rhs_for(cfg_s.ideal_current_loop, friction),
+                                         8 if cfg_s.ideal_current_loop else engine.N_X)
     wall = time.perf_counter() - wall
 
     events = list(_limit_events(rec[:n_done], t[:n_done], gains))
