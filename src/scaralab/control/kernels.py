@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numba as nb
 
-from ..model.kernels import inverse_dynamics_into
+from ..model.kernels import inverse_dynamics_scalars
 from .layout import (C_ACC_ALPHA, C_ANTI_WINDUP, C_DT_CURRENT, C_DT_SERVO, C_IDEAL_CURRENT, C_KIND, C_VEL_ALPHA, G_CTD, G_CTP,
                      G_EMFF, G_IMAX, G_KCI, G_KCP, G_KE, G_KPD, G_KPI, G_KPP, G_KT, G_KVI, G_KVP, G_TF, G_VFF,
                      G_VMAX, G_WMAX, S_ACCF, S_DF, S_EPREV, S_IC, S_ICMD, S_INIT, S_IP, S_IV, S_QPREV, S_TAUFF,
@@ -46,10 +46,12 @@ def _pi_antiwindup(u_unsat, lim, integ, err, dt, aw):
 
 
 @_jit_inline
-def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, work):
+def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, n, work):
     """One servo sample (position + speed loops, or computed torque) for all four axes.
 
-    Updates ``state`` in place, including the current command ``state[:, S_ICMD]`` [A].
+    The reference of this sample is row ``n`` of ``ref_q``, ``ref_qd``, ``ref_qdd`` (each (N, 4)): rows rather than
+    views, so no array is created per sample. Updates ``state`` in place, including the current command
+    ``state[:, S_ICMD]`` [A].
     ``nominal`` is the controller's own (nominal) packed robot; ``work`` is (3, 4) scratch.
     """
     work_a = work[0]
@@ -65,21 +67,22 @@ def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, work)
         if state[j, S_INIT] == 0.0:
             state[j, S_QPREV] = q_meas[j]
             state[j, S_WEST] = 0.0
-            state[j, S_ACCF] = ref_qdd[j]
-            state[j, S_EPREV] = ref_q[j] - q_meas[j]
+            state[j, S_ACCF] = ref_qdd[n, j]
+            state[j, S_EPREV] = ref_q[n, j] - q_meas[j]
             state[j, S_INIT] = 1.0
         raw = (q_meas[j] - state[j, S_QPREV]) / dt
         state[j, S_WEST] += av * (raw - state[j, S_WEST])
         state[j, S_QPREV] = q_meas[j]
-        state[j, S_ACCF] += aa * (ref_qdd[j] - state[j, S_ACCF])
+        state[j, S_ACCF] += aa * (ref_qdd[n, j] - state[j, S_ACCF])
 
     if kind == KIND_COMPUTED_TORQUE:
         for j in range(4):
-            e = ref_q[j] - q_meas[j]
-            ed = ref_qd[j] - state[j, S_WEST]
+            e = ref_q[n, j] - q_meas[j]
+            ed = ref_qd[n, j] - state[j, S_WEST]
             work_a[j] = state[j, S_ACCF] + gains[j, G_CTP] * e + gains[j, G_CTD] * ed
             work_w[j] = state[j, S_WEST]  # estimated velocity used by the nominal model
-        inverse_dynamics_into(nominal, q_meas, work_w, work_a, work_tau)
+        work_tau[0], work_tau[1], work_tau[2], work_tau[3] = inverse_dynamics_scalars(
+            nominal, q_meas[1], q_meas[2], work_w[0], work_w[1], work_w[2], work_a[0], work_a[1], work_a[2], work_a[3])
         for j in range(4):
             state[j, S_TAUFF] = work_tau[j]
             state[j, S_ICMD] = clamp(work_tau[j] / gains[j, G_KT], gains[j, G_IMAX])
@@ -88,23 +91,24 @@ def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, work)
     if kind == KIND_FEEDFORWARD:
         for j in range(4):
             work_a[j] = state[j, S_ACCF]
-        inverse_dynamics_into(nominal, ref_q, ref_qd, work_a, work_tau)
+        work_tau[0], work_tau[1], work_tau[2], work_tau[3] = inverse_dynamics_scalars(
+            nominal, ref_q[n, 1], ref_q[n, 2], ref_qd[n, 0], ref_qd[n, 1], ref_qd[n, 2],
+            work_a[0], work_a[1], work_a[2], work_a[3])
     else:
         for j in range(4):
             work_tau[j] = 0.0
 
     for j in range(4):
-        g = gains[j]
-        e = ref_q[j] - q_meas[j]
-        tf = g[G_TF]
-        state[j, S_DF] = (tf * state[j, S_DF] + g[G_KPD] * (e - state[j, S_EPREV])) / (tf + dt)
+        e = ref_q[n, j] - q_meas[j]
+        tf = gains[j, G_TF]
+        state[j, S_DF] = (tf * state[j, S_DF] + gains[j, G_KPD] * (e - state[j, S_EPREV])) / (tf + dt)
         state[j, S_EPREV] = e
-        w_unsat = g[G_KPP] * e + g[G_KPI] * state[j, S_IP] + state[j, S_DF] + g[G_VFF] * ref_qd[j]
-        w_cmd, state[j, S_IP] = _pi_antiwindup(w_unsat, g[G_WMAX], state[j, S_IP], e, dt, aw)
+        w_unsat = gains[j, G_KPP] * e + gains[j, G_KPI] * state[j, S_IP] + state[j, S_DF] + gains[j, G_VFF] * ref_qd[n, j]
+        w_cmd, state[j, S_IP] = _pi_antiwindup(w_unsat, gains[j, G_WMAX], state[j, S_IP], e, dt, aw)
         ev = w_cmd - state[j, S_WEST]
-        i_ff = work_tau[j] / g[G_KT]
-        i_unsat = g[G_KVP] * ev + g[G_KVI] * state[j, S_IV] + i_ff
-        i_cmd, state[j, S_IV] = _pi_antiwindup(i_unsat, g[G_IMAX], state[j, S_IV], ev, dt, aw)
+        i_ff = work_tau[j] / gains[j, G_KT]
+        i_unsat = gains[j, G_KVP] * ev + gains[j, G_KVI] * state[j, S_IV] + i_ff
+        i_cmd, state[j, S_IV] = _pi_antiwindup(i_unsat, gains[j, G_IMAX], state[j, S_IV], ev, dt, aw)
         state[j, S_TAUFF] = work_tau[j]
         state[j, S_ICMD] = i_cmd
 
@@ -121,7 +125,6 @@ def current_step(cfg, gains, state, i_cmd, i_meas, v_out):
         return
     dt = cfg[C_DT_CURRENT]
     for j in range(4):
-        g = gains[j]
         err = i_cmd[j] - i_meas[j]
-        u_unsat = g[G_KCP] * err + g[G_KCI] * state[j, S_IC] + g[G_EMFF] * g[G_KE] * state[j, S_WEST]
-        v_out[j], state[j, S_IC] = _pi_antiwindup(u_unsat, g[G_VMAX], state[j, S_IC], err, dt, cfg[C_ANTI_WINDUP] != 0.0)
+        u_unsat = gains[j, G_KCP] * err + gains[j, G_KCI] * state[j, S_IC] + gains[j, G_EMFF] * gains[j, G_KE] * state[j, S_WEST]
+        v_out[j], state[j, S_IC] = _pi_antiwindup(u_unsat, gains[j, G_VMAX], state[j, S_IC], err, dt, cfg[C_ANTI_WINDUP] != 0.0)

@@ -242,8 +242,8 @@ class ServoController:
         cur = np.asarray(measurement.current, dtype=float)
         if tick % self.config.current_loop_ratio == 0:
             ck.servo_step(self._cfg, self._gains, self._nominal, new.axes, q,
-                          np.asarray(reference.q, float), np.asarray(reference.qd, float),
-                          np.asarray(reference.qdd, float), self._work)
+                          np.asarray(reference.q, float).reshape(1, 4), np.asarray(reference.qd, float).reshape(1, 4),
+                          np.asarray(reference.qdd, float).reshape(1, 4), 0, self._work)
         i_cmd = new.axes[:, S_ICMD].copy()
         ck.current_step(self._cfg, self._gains, new.axes, i_cmd, cur, new.voltage)
         cmd = Command(current=i_cmd, torque=i_cmd * self._gains[:, G_KT], voltage=new.voltage.copy())

@@ -44,6 +44,7 @@ __all__ = [
     "gravity_into",
     "bias_into",
     "inverse_dynamics_into",
+    "inverse_dynamics_scalars",
     "forward_dynamics_into",
     "forward_dynamics_scalars",
     "kinetic_energy",
@@ -53,7 +54,8 @@ __all__ = [
 ]
 
 _jit = nb.njit(cache=True, fastmath=False, nogil=True)
-# helpers shared by the kernels below, inlined into each so a formula exists once and costs no call
+# helpers that take the parameter vector are inlined at the numba IR level (an array argument costs reference
+# counting per call); the scalar-only helpers are ordinary compiled functions, inlined by LLVM
 _inline = nb.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
 
@@ -76,7 +78,7 @@ def _constants(p):
     return a1, a2, a3, b12, b23, b13
 
 
-@_inline
+@_jit
 def _trig_angles(q_e, q_w):
     """cos and sin of θE, θW and θE + θW (four transcendental calls, the sum by the addition theorem)."""
     ce = math.cos(q_e)
@@ -91,7 +93,7 @@ def _trig(q):
     return _trig_angles(q[1], q[2])
 
 
-@_inline
+@_jit
 def _mass_entries(a1, a2, a3, b12, b23, b13, ce, cw, cew):
     """The six independent entries (M11, M12, M13, M22, M23, M33) of the planar block."""
     m33 = a3
@@ -103,13 +105,13 @@ def _mass_entries(a1, a2, a3, b12, b23, b13, ce, cw, cew):
     return m11, m12, m13, m22, m23, m33
 
 
-@_inline
+@_jit
 def _h_coefficients(b12, b23, b13, se, sw, sew):
     """he = −½∂M11/∂θE, hw = −½∂M11/∂θW, h3 = −∂M22/∂θW / 2: every Christoffel symbol is built from them."""
     return b12 * se + b13 * sew, b23 * sw + b13 * sew, b23 * sw
 
 
-@_inline
+@_jit
 def _coriolis_vector(b13, sew, he, hw, h3, w1, w2, w3):
     """The planar C(q, q̇)q̇."""
     c0 = -he * (2.0 * w1 + w2) * w2 - hw * (2.0 * (w1 + w2) + w3) * w3
@@ -213,21 +215,25 @@ def bias_into(p, q, qd, out):
     out[3] = p[P_MZ] * p[P_G]
 
 
+@_inline
+def inverse_dynamics_scalars(p, q_e, q_w, w1, w2, w3, a0, a1, a2, a3):
+    """τ = M(q)q̈ + C(q, q̇)q̇ + G(q) from scalars: (θE, θW, θ̇S, θ̇E, θ̇W, q̈0..q̈3) → (τ0, τ1, τ2, τ3)."""
+    k1, k2, k3, b12, b23, b13 = _constants(p)
+    ce, se, cw, sw, cew, sew = _trig_angles(q_e, q_w)
+    m11, m12, m13, m22, m23, m33 = _mass_entries(k1, k2, k3, b12, b23, b13, ce, cw, cew)
+    he, hw, h3 = _h_coefficients(b12, b23, b13, se, sw, sew)
+    c0, c1, c2 = _coriolis_vector(b13, sew, he, hw, h3, w1, w2, w3)
+    return (m11 * a0 + m12 * a1 + m13 * a2 + c0,
+            m12 * a0 + m22 * a1 + m23 * a2 + c1,
+            m13 * a0 + m23 * a1 + m33 * a2 + c2,
+            p[P_MZ] * (a3 + p[P_G]))
+
+
 @_jit
 def inverse_dynamics_into(p, q, qd, qdd, out):
-    """Write τ = M(q)q̈ + C(q, q̇)q̇ + G(q) into ``out`` (length 4)."""
-    a1, a2, a3, b12, b23, b13 = _constants(p)
-    ce, se, cw, sw, cew, sew = _trig(q)
-    m11, m12, m13, m22, m23, m33 = _mass_entries(a1, a2, a3, b12, b23, b13, ce, cw, cew)
-    he, hw, h3 = _h_coefficients(b12, b23, b13, se, sw, sew)
-    c0, c1, c2 = _coriolis_vector(b13, sew, he, hw, h3, qd[0], qd[1], qd[2])
-    a_s = qdd[0]
-    a_e = qdd[1]
-    a_w = qdd[2]
-    out[0] = m11 * a_s + m12 * a_e + m13 * a_w + c0
-    out[1] = m12 * a_s + m22 * a_e + m23 * a_w + c1
-    out[2] = m13 * a_s + m23 * a_e + m33 * a_w + c2
-    out[3] = p[P_MZ] * (qdd[3] + p[P_G])
+    """Write τ = M(q)q̈ + C(q, q̇)q̇ + G(q) into ``out`` (length 4; see :func:`inverse_dynamics_scalars`)."""
+    out[0], out[1], out[2], out[3] = inverse_dynamics_scalars(p, q[1], q[2], qd[0], qd[1], qd[2],
+                                                              qdd[0], qdd[1], qdd[2], qdd[3])
 
 
 @_inline

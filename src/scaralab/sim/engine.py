@@ -18,8 +18,8 @@ Order of events inside tick k:
 4. at the end of each servo period (after its last tick): divergence check — a non-finite state, or a joint
    speed beyond ``runaway`` times its velocity limit, stops the run and reports the time, the axis and the value.
 
-:func:`run_loop` is compiled by numba (cached on disk) in two variants, one per current-loop model
-(:func:`compiled_loop`); ``run_loop.py_func`` is the same source run by the Python interpreter — the reference path.
+:func:`run_loop` is compiled by numba (cached on disk) once per plant model (:func:`compiled_loop`);
+``run_loop.py_func`` is the same source run by the Python interpreter — the reference path.
 """
 
 from __future__ import annotations
@@ -30,11 +30,11 @@ import numba as nb
 import numpy as np
 
 from ..control.kernels import current_step, servo_step
-from ..control.layout import (G_KT, PL_FC, PL_FS, PL_FV, PL_KE, PL_KT, PL_L, PL_QUANT, PL_R, PL_VS, PL_VSM, S_ICMD,
+from ..control.layout import (G_KT, N_PLANT, PL_FC, PL_FS, PL_FV, PL_KE, PL_KT, PL_L, PL_QUANT, PL_R, PL_VS, PL_VSM, S_ICMD,
                               S_TAUFF, S_WEST)
 from ..model.kernels import forward_dynamics_scalars
 
-__all__ = ["run_loop", "compiled_loop", "plant_rhs_for", "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY", "N_X"]
+__all__ = ["run_loop", "compiled_loop", "plant_model", "plant_rhs", "rk4_step", "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY", "N_X"]
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -57,130 +57,127 @@ CH_DIST = 9
 N_CH = 10
 
 _jit = nb.njit(cache=True, nogil=True)
-# the plant kernels are inlined into the loop at the numba IR level: as separate compiled functions, each call passed
-# a dozen arrays (with reference counting) and cost more than the dynamics it evaluates
+# Speed rules of the loop (measured): an array crossing a compiled-function boundary costs reference counting,
+# which once was most of the loop's time. So the plant is evaluated on tuples of scalars (state, inputs, parameters),
+# the functions that carry the constant plant model down to the branches on it (run_loop, rk4_step, plant_rhs,
+# _axis) are inlined at the numba IR level so the compiler can drop the branches, and the pure scalar helpers are
+# ordinary compiled functions that LLVM inlines by itself (IR-level inlining of everything triples compile time).
 _jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
-
-@_jit_inline
-def _torque_ideal_current(plant, j, x, i_cmd, dist):
-    """Axis j: motor torque K_t·i_cmd (the current follows its command) + disturbance − viscous friction."""
-    return plant[j, PL_KT] * i_cmd[j] + dist[j] - plant[j, PL_FV] * x[4 + j]
-
-
-@_jit_inline
-def _torque_simulated_current(plant, j, x, v, dist, dx):
-    """Axis j: winding L di/dt = v − R i − K_e q̇ (written to dx); returns K_t·i + disturbance − viscous friction."""
-    w = x[4 + j]
-    cur = x[8 + j]
-    dx[8 + j] = (v[j] - plant[j, PL_R] * cur - plant[j, PL_KE] * w) / plant[j, PL_L]
-    return plant[j, PL_KT] * cur + dist[j] - plant[j, PL_FV] * w
+#: plant models (current loop × friction); run_loop is compiled once per model with the model as a constant, so no
+#: model branch is left inside the plant evaluation
+MODEL_IDEAL = 0  # ideal current loop, viscous friction only
+MODEL_IDEAL_FRICTION = 1  # ideal current loop, viscous + Coulomb/Stribeck friction
+MODEL_SIMULATED = 2  # simulated windings, viscous friction only
+MODEL_SIMULATED_FRICTION = 3  # simulated windings, viscous + Coulomb/Stribeck friction
 
 
-@_jit_inline
-def _coulomb_stribeck(plant, j, w):
-    """(F_c + F_s·exp(−(q̇/v_s)²))·tanh(q̇/v_smooth) of axis j.
+def plant_model(ideal_current: bool, friction: bool) -> int:
+    """The MODEL_* constant for a current-loop model and a friction model (Coulomb/Stribeck terms or none)."""
+    return (0 if ideal_current else 2) + (1 if friction else 0)
+
+
+@_jit
+def _coulomb_stribeck(pl, base, w):
+    """(F_c + F_s·exp(−(q̇/v_s)²))·tanh(q̇/v_smooth) of the axis whose plant row starts at ``base``.
 
     tanh is exactly ±1 in double precision beyond |u| = 19.1 and exp(−z) exactly 0 beyond z = 745.2: those
     branches skip the transcendental calls without changing a bit of the result.
     """
-    u = w / plant[j, PL_VSM]
+    u = w / pl[base + PL_VSM]
     if u > 19.5:
         t = 1.0
     elif u < -19.5:
         t = -1.0
     else:
         t = math.tanh(u)
-    z = (w / plant[j, PL_VS]) ** 2
+    z = (w / pl[base + PL_VS]) ** 2
     e = 0.0 if z > 745.2 else math.exp(-z)
-    return (plant[j, PL_FC] + plant[j, PL_FS] * e) * t
+    return (pl[base + PL_FC] + pl[base + PL_FS] * e) * t
 
 
 @_jit_inline
-def _mechanics(p, x, t0, t1, t2, t3, dx):
-    """Rigid-body part: d(q)/dt = q̇, d(q̇)/dt = forward dynamics of the true robot under joint torques t0..t3."""
-    a0, a1, a2, a3 = forward_dynamics_scalars(p, x[1], x[2], x[4], x[5], x[6], t0, t1, t2, t3)
-    dx[0] = x[4]
-    dx[1] = x[5]
-    dx[2] = x[6]
-    dx[3] = x[7]
-    dx[4] = a0
-    dx[5] = a1
-    dx[6] = a2
-    dx[7] = a3
+def _axis(model, pl, j, x, u):
+    """Joint torque and winding current derivative of axis j.
+
+    x: plant state (q0..q3, q̇0..q̇3, i0..i3); u: held inputs (current commands 0..3, voltages 4..7, disturbance
+    torques 8..11). The motor torque is K_t·i_cmd with an ideal current loop, else K_t·i with
+    L di/dt = v − R i − K_e q̇; viscous friction always, Coulomb/Stribeck with the friction models.
+    """
+    base = j * N_PLANT
+    w = x[4 + j]
+    if model == MODEL_IDEAL or model == MODEL_IDEAL_FRICTION:
+        cur = u[j]
+        didt = 0.0
+    else:
+        cur = x[8 + j]
+        didt = (u[4 + j] - pl[base + PL_R] * cur - pl[base + PL_KE] * w) / pl[base + PL_L]
+    tau = pl[base + PL_KT] * cur + u[8 + j] - pl[base + PL_FV] * w
+    if model == MODEL_IDEAL_FRICTION or model == MODEL_SIMULATED_FRICTION:
+        tau -= _coulomb_stribeck(pl, base, w)
+    return tau, didt
 
 
-# dx/dt of the plant (12 states: q, q̇, winding currents), one function per current-loop and friction model, so that
-# no model flag is tested inside the innermost evaluation (a branch there costs about 40 % of the loop's time).
-# With an ideal current loop the winding states are not integrated (their derivatives are never written).
-# Measured on the 2-core development machine: the two ideal-current variants run faster as separate compiled
-# functions, the two simulated-current ones (friction with transcendental terms) faster inlined into the loop.
+@_jit_inline
+def plant_rhs(model, pt, pl, x, u):
+    """dx/dt of the plant (a 12-tuple) for state ``x`` and held inputs ``u`` (see :func:`_axis`).
+
+    ``pt``: the true robot's packed parameters as a tuple; ``pl``: the (4, N_PLANT) plant array flattened to a
+    tuple.
+    """
+    t0, e0 = _axis(model, pl, 0, x, u)
+    t1, e1 = _axis(model, pl, 1, x, u)
+    t2, e2 = _axis(model, pl, 2, x, u)
+    t3, e3 = _axis(model, pl, 3, x, u)
+    a0, a1, a2, a3 = forward_dynamics_scalars(pt, x[1], x[2], x[4], x[5], x[6], t0, t1, t2, t3)
+    return (x[4], x[5], x[6], x[7], a0, a1, a2, a3, e0, e1, e2, e3)
+
+
 @_jit
-def plant_rhs_ideal(p, plant, x, i_cmd, v, dist, dx):
-    _mechanics(p, x, _torque_ideal_current(plant, 0, x, i_cmd, dist), _torque_ideal_current(plant, 1, x, i_cmd, dist),
-               _torque_ideal_current(plant, 2, x, i_cmd, dist), _torque_ideal_current(plant, 3, x, i_cmd, dist), dx)
+def _axpy(x, a, k):
+    """x + a·k for 12-tuples."""
+    return (x[0] + a * k[0], x[1] + a * k[1], x[2] + a * k[2], x[3] + a * k[3],
+            x[4] + a * k[4], x[5] + a * k[5], x[6] + a * k[6], x[7] + a * k[7],
+            x[8] + a * k[8], x[9] + a * k[9], x[10] + a * k[10], x[11] + a * k[11])
 
 
 @_jit
-def plant_rhs_ideal_friction(p, plant, x, i_cmd, v, dist, dx):
-    t0 = _torque_ideal_current(plant, 0, x, i_cmd, dist) - _coulomb_stribeck(plant, 0, x[4])
-    t1 = _torque_ideal_current(plant, 1, x, i_cmd, dist) - _coulomb_stribeck(plant, 1, x[5])
-    t2 = _torque_ideal_current(plant, 2, x, i_cmd, dist) - _coulomb_stribeck(plant, 2, x[6])
-    t3 = _torque_ideal_current(plant, 3, x, i_cmd, dist) - _coulomb_stribeck(plant, 3, x[7])
-    _mechanics(p, x, t0, t1, t2, t3, dx)
+def _rk4_combine(x, h, k1, k2, k3, k4):
+    """x + h/6·(k1 + 2k2 + 2k3 + k4) for 12-tuples."""
+    c = h / 6.0
+    return (x[0] + c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            x[1] + c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            x[2] + c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            x[3] + c * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+            x[4] + c * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+            x[5] + c * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+            x[6] + c * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+            x[7] + c * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+            x[8] + c * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+            x[9] + c * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+            x[10] + c * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+            x[11] + c * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]))
 
 
 @_jit_inline
-def plant_rhs_simulated(p, plant, x, i_cmd, v, dist, dx):
-    t0 = _torque_simulated_current(plant, 0, x, v, dist, dx)
-    t1 = _torque_simulated_current(plant, 1, x, v, dist, dx)
-    t2 = _torque_simulated_current(plant, 2, x, v, dist, dx)
-    t3 = _torque_simulated_current(plant, 3, x, v, dist, dx)
-    _mechanics(p, x, t0, t1, t2, t3, dx)
+def rk4_step(model, pt, pl, x, u, h):
+    """One classical RK4 step of length ``h`` of the plant state tuple ``x`` with inputs ``u`` held."""
+    k1 = plant_rhs(model, pt, pl, x, u)
+    k2 = plant_rhs(model, pt, pl, _axpy(x, 0.5 * h, k1), u)
+    k3 = plant_rhs(model, pt, pl, _axpy(x, 0.5 * h, k2), u)
+    k4 = plant_rhs(model, pt, pl, _axpy(x, h, k3), u)
+    return _rk4_combine(x, h, k1, k2, k3, k4)
 
 
 @_jit_inline
-def plant_rhs_simulated_friction(p, plant, x, i_cmd, v, dist, dx):
-    t0 = _torque_simulated_current(plant, 0, x, v, dist, dx) - _coulomb_stribeck(plant, 0, x[4])
-    t1 = _torque_simulated_current(plant, 1, x, v, dist, dx) - _coulomb_stribeck(plant, 1, x[5])
-    t2 = _torque_simulated_current(plant, 2, x, v, dist, dx) - _coulomb_stribeck(plant, 2, x[6])
-    t3 = _torque_simulated_current(plant, 3, x, v, dist, dx) - _coulomb_stribeck(plant, 3, x[7])
-    _mechanics(p, x, t0, t1, t2, t3, dx)
-
-
-def plant_rhs_for(ideal_current: bool, friction: bool):
-    """The plant derivative for a current-loop model and a friction model (Coulomb/Stribeck terms or none)."""
-    if ideal_current:
-        return plant_rhs_ideal_friction if friction else plant_rhs_ideal
-    return plant_rhs_simulated_friction if friction else plant_rhs_simulated
-
-
-@_jit_inline
-def _rk4(rhs, n_x, p, plant, x, i_cmd, v, dist, h, k1, k2, k3, k4, xt):
-    """One classical RK4 step of the first ``n_x`` plant states with inputs held."""
-    rhs(p, plant, x, i_cmd, v, dist, k1)
-    for i in range(n_x):
-        xt[i] = x[i] + 0.5 * h * k1[i]
-    rhs(p, plant, xt, i_cmd, v, dist, k2)
-    for i in range(n_x):
-        xt[i] = x[i] + 0.5 * h * k2[i]
-    rhs(p, plant, xt, i_cmd, v, dist, k3)
-    for i in range(n_x):
-        xt[i] = x[i] + h * k3[i]
-    rhs(p, plant, xt, i_cmd, v, dist, k4)
-    for i in range(n_x):
-        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-
-
-@_jit_inline
-def run_loop(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-             delay, h, runaway, rec, fail, rhs, n_x):
+def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
+             delay, h, runaway, rec, fail, model):
     """Simulate ``ref_q.shape[0]`` servo samples. Returns the number of servo samples recorded.
 
     ``x`` (plant state) and ``ctrl_state`` are advanced in place; ``rec`` (n_servo, N_CH, 4) receives the
-    signals; on divergence ``fail`` = [status, tick, axis, value] and the run stops. ``rhs`` is the plant
-    derivative (:func:`plant_rhs_for`) and ``n_x`` the number of states it integrates (8 with an ideal current
-    loop, 12 with simulated windings).
+    signals; on divergence ``fail`` = [status, tick, axis, value] and the run stops. ``pt`` and ``pl`` are the
+    true robot's packed parameters and the plant array ``plant`` as tuples; ``model`` is a MODEL_* constant
+    (:func:`plant_model`).
     """
     n_servo = ref_q.shape[0]
     ideal = cfg[5] != 0.0
@@ -194,11 +191,6 @@ def run_loop(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
         for d in range(line.shape[0]):
             line[d, j] = ctrl_state[j, S_ICMD]
         i_act[j] = ctrl_state[j, S_ICMD]
-    k1 = np.zeros(N_X)
-    k2 = np.zeros(N_X)
-    k3 = np.zeros(N_X)
-    k4 = np.zeros(N_X)
-    xt = np.zeros(N_X)
     hs = h / substeps
     for n in range(n_servo):
         for sub in range(ratio):
@@ -207,7 +199,7 @@ def run_loop(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
                 for j in range(4):
                     qj = plant[j, PL_QUANT]
                     qm[j] = math.floor(x[j] / qj) * qj if qj > 0.0 else x[j]
-                servo_step(cfg, gains, nominal, ctrl_state, qm, ref_q[n], ref_qd[n], ref_qdd[n], work)
+                servo_step(cfg, gains, nominal, ctrl_state, qm, ref_q, ref_qd, ref_qdd, n, work)
                 slot = n % line.shape[0]
                 for j in range(4):
                     if delay > 0:
@@ -227,13 +219,18 @@ def run_loop(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
                     rec[n, 9, j] = dist[k, j]
             for j in range(4):
                 i_meas[j] = i_act[j] if ideal else x[8 + j]
-            current_step(cfg, gains, ctrl_state, i_act, i_meas, v)
+            if not ideal:  # with an ideal current loop the voltage stays zero
+                current_step(cfg, gains, ctrl_state, i_act, i_meas, v)
             if sub == 0:
                 for j in range(4):
                     rec[n, 6, j] = i_meas[j]
                     rec[n, 7, j] = v[j]
+            u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
+                 dist[k, 0], dist[k, 1], dist[k, 2], dist[k, 3])
+            xs = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
             for s in range(substeps):
-                _rk4(rhs, n_x, p_true, plant, x, i_act, v, dist[k], hs, k1, k2, k3, k4, xt)
+                xs = rk4_step(model, pt, pl, xs, u, hs)
+            x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11] = xs
         for i in range(N_X):
             if not math.isfinite(x[i]):
                 fail[0] = STATUS_NONFINITE
@@ -251,39 +248,40 @@ def run_loop(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
     return n_servo
 
 
-# The loop compiled once per plant model: each wrapper hands run_loop its plant derivative as a compile-time
-# constant, so the compiler can inline it into the RK4 stages.
+# The loop compiled once per plant model, the model a constant in each, so the compiler drops the model branches
+# from the plant evaluation.
 @_jit
-def _loop_ideal(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
+def _loop_ideal(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
                 delay, h, runaway, rec, fail):
-    return run_loop(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-                    delay, h, runaway, rec, fail, plant_rhs_ideal, 8)
+    return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
+                    delay, h, runaway, rec, fail, MODEL_IDEAL)
 
 
 @_jit
-def _loop_ideal_friction(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
+def _loop_ideal_friction(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
                          substeps, delay, h, runaway, rec, fail):
-    return run_loop(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-                    delay, h, runaway, rec, fail, plant_rhs_ideal_friction, 8)
+    return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
+                    delay, h, runaway, rec, fail, MODEL_IDEAL_FRICTION)
 
 
 @_jit
-def _loop_simulated(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
+def _loop_simulated(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
                     substeps, delay, h, runaway, rec, fail):
-    return run_loop(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-                    delay, h, runaway, rec, fail, plant_rhs_simulated, N_X)
+    return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
+                    delay, h, runaway, rec, fail, MODEL_SIMULATED)
 
 
 @_jit
-def _loop_simulated_friction(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
+def _loop_simulated_friction(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
                              substeps, delay, h, runaway, rec, fail):
-    return run_loop(p_true, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-                    delay, h, runaway, rec, fail, plant_rhs_simulated_friction, N_X)
+    return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
+                    delay, h, runaway, rec, fail, MODEL_SIMULATED_FRICTION)
 
 
-def compiled_loop(ideal_current: bool, friction: bool):
-    """The compiled loop for a current-loop model and a friction model (Coulomb/Stribeck terms present or not);
-    same arguments as :func:`run_loop` without ``rhs``."""
-    if ideal_current:
-        return _loop_ideal_friction if friction else _loop_ideal
-    return _loop_simulated_friction if friction else _loop_simulated
+_COMPILED = (_loop_ideal, _loop_ideal_friction, _loop_simulated, _loop_simulated_friction)
+
+
+def compiled_loop(model: int):
+    """The compiled loop for a plant model (:func:`plant_model`); same arguments as :func:`run_loop` without
+    ``model``."""
+    return _COMPILED[model]

@@ -141,14 +141,13 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     rec = np.zeros((n_servo, engine.N_CH, 4))
     fail = np.zeros(4)
     wall = time.perf_counter()
-    friction = bool(np.any(plant[:, [PL_FC, PL_FS]] != 0.0))
-    args = (p_true, plant, cfg, gains, p_nom, state, x, ref_q, ref_qd, ref_qdd, dist, ratio, cond.substeps,
-            cond.delay_samples, h, runaway, rec, fail)
+    model = engine.plant_model(cfg_s.ideal_current_loop, bool(np.any(plant[:, [PL_FC, PL_FS]] != 0.0)))
+    args = (tuple(float(v) for v in p_true), tuple(float(v) for v in plant.ravel()), plant, cfg, gains, p_nom, state,
+            x, ref_q, ref_qd, ref_qdd, dist, ratio, cond.substeps, cond.delay_samples, h, runaway, rec, fail)
     if engine_kind is Engine.COMPILED:
-        n_done = engine.compiled_loop(cfg_s.ideal_current_loop, friction)(*args)
+        n_done = engine.compiled_loop(model)(*args)
     else:
-        n_done = engine.run_loop.py_func(*args, engine.plant_rhs_for(cfg_s.ideal_current_loop, friction),
-                                         8 if cfg_s.ideal_current_loop else engine.N_X)
+        n_done = engine.run_loop.py_func(*args, model)
     wall = time.perf_counter() - wall
 
     events = list(_limit_events(rec[:n_done], t[:n_done], gains))
