@@ -28,8 +28,13 @@ def _time(fn, repeats: int = REPEATS) -> dict:
         t0 = time.perf_counter()
         fn()
         samples.append(time.perf_counter() - t0)
-    return {"median_s": statistics.median(samples), "min_s": min(samples), "max_s": max(samples),
-            "repeats": repeats, "samples_s": samples}
+    return {
+        "median_s": statistics.median(samples),
+        "min_s": min(samples),
+        "max_s": max(samples),
+        "repeats": repeats,
+        "samples_s": samples,
+    }
 
 
 def _states(rng, n):

@@ -51,8 +51,13 @@ ZETA = 1.0
 
 
 def _stats(samples: list[float]) -> dict:
-    return {"median_s": statistics.median(samples), "min_s": min(samples), "max_s": max(samples),
-            "repeats": len(samples), "samples_s": samples}
+    return {
+        "median_s": statistics.median(samples),
+        "min_s": min(samples),
+        "max_s": max(samples),
+        "repeats": len(samples),
+        "samples_s": samples,
+    }
 
 
 def _quintic_reference(q0, q1, move_time, n, dt):
@@ -65,8 +70,7 @@ def _quintic_reference(q0, q1, move_time, n, dt):
     acc = ((60 * s - 180 * s**2 + 120 * s**3) / move_time**2)[:, None]
     moving = (np.arange(n) * dt < move_time)[:, None]
     q = np.asarray(q0, float)[None, :] + d * pos
-    return (np.ascontiguousarray(q), np.ascontiguousarray(d * vel * moving),
-            np.ascontiguousarray(d * acc * moving))
+    return (np.ascontiguousarray(q), np.ascontiguousarray(d * vel * moving), np.ascontiguousarray(d * acc * moving))
 
 
 @nb.njit(cache=True, nogil=True)
@@ -75,8 +79,6 @@ def baseline_loop(p, ref_q, ref_qd, ref_qdd, kp, kd, h, substeps, x, out_q):
     a = np.zeros(4)
     tau = np.zeros(4)
     qdd = np.zeros(4)
-    wm = np.zeros((4, 4))
-    wb = np.zeros(4)
     k1 = np.zeros(8)
     k2 = np.zeros(8)
     k3 = np.zeros(8)
@@ -89,25 +91,33 @@ def baseline_loop(p, ref_q, ref_qd, ref_qdd, kp, kd, h, substeps, x, out_q):
             out_q[k, j] = x[j]
         inverse_dynamics_into(p, x[0:4], x[4:8], a, tau)
         for s in range(substeps):
-            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(p, x[1], x[2], x[4], x[5], x[6], tau[0], tau[1], tau[2], tau[3])
+            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(
+                p, x[1], x[2], x[4], x[5], x[6], tau[0], tau[1], tau[2], tau[3]
+            )
             for j in range(4):
                 k1[j] = x[4 + j]
                 k1[4 + j] = qdd[j]
             for i in range(8):
                 xt[i] = x[i] + 0.5 * hs * k1[i]
-            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(p, xt[1], xt[2], xt[4], xt[5], xt[6], tau[0], tau[1], tau[2], tau[3])
+            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(
+                p, xt[1], xt[2], xt[4], xt[5], xt[6], tau[0], tau[1], tau[2], tau[3]
+            )
             for j in range(4):
                 k2[j] = xt[4 + j]
                 k2[4 + j] = qdd[j]
             for i in range(8):
                 xt[i] = x[i] + 0.5 * hs * k2[i]
-            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(p, xt[1], xt[2], xt[4], xt[5], xt[6], tau[0], tau[1], tau[2], tau[3])
+            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(
+                p, xt[1], xt[2], xt[4], xt[5], xt[6], tau[0], tau[1], tau[2], tau[3]
+            )
             for j in range(4):
                 k3[j] = xt[4 + j]
                 k3[4 + j] = qdd[j]
             for i in range(8):
                 xt[i] = x[i] + hs * k3[i]
-            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(p, xt[1], xt[2], xt[4], xt[5], xt[6], tau[0], tau[1], tau[2], tau[3])
+            qdd[0], qdd[1], qdd[2], qdd[3] = forward_dynamics_scalars(
+                p, xt[1], xt[2], xt[4], xt[5], xt[6], tau[0], tau[1], tau[2], tau[3]
+            )
             for j in range(4):
                 k4[j] = xt[4 + j]
                 k4[4 + j] = qdd[j]
@@ -209,8 +219,10 @@ def run() -> dict:
     results = {"baseline": base, "ct_ideal": ct, "cascade_full": casc, "cascade_friction": fric, "cli_warm": cli}
     return {
         "benchmark": "sim",
-        "target": (f"ct_ideal loop <= {CT_RATIO_TARGET}x the hand-written numba baseline; cascade_full loop <= "
-                   f"{CASCADE_RATIO_TARGET}x; CLI warm start < {CLI_TARGET_S} s"),
+        "target": (
+            f"ct_ideal loop <= {CT_RATIO_TARGET}x the hand-written numba baseline; cascade_full loop <= "
+            f"{CASCADE_RATIO_TARGET}x; CLI warm start < {CLI_TARGET_S} s"
+        ),
         "numba_threads": nb.get_num_threads(),
         "results": results,
         "pass": all(r.get("pass", True) for r in results.values()),

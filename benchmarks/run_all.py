@@ -40,8 +40,9 @@ def _cpu_model() -> str:
 
 def _git_revision() -> str | None:
     try:
-        out = subprocess.run(["git", "-C", str(ROOT), "describe", "--always", "--dirty"], capture_output=True,
-                             text=True, timeout=10)
+        out = subprocess.run(
+            ["git", "-C", str(ROOT), "describe", "--always", "--dirty"], capture_output=True, text=True, timeout=10
+        )
         return out.stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
         return None
@@ -68,7 +69,7 @@ def machine_info() -> dict:
 
 
 def discover() -> dict[str, Path]:
-    return {p.stem[len("bench_"):]: p for p in sorted(HERE.glob("bench_*.py"))}
+    return {p.stem[len("bench_") :]: p for p in sorted(HERE.glob("bench_*.py"))}
 
 
 def _load(name: str, path: Path):
@@ -96,8 +97,10 @@ def main(argv: list[str]) -> int:
         out.write_text(json.dumps(result, indent=2) + "\n")
         for case, r in result.get("results", {}).items():
             verdict = "" if "pass" not in r else ("  PASS" if r["pass"] else "  FAIL")
-            print(f"  {case:18s} n={r.get('n_states', '?'):>8}  median {r['median_s']:.4f} s  "
-                  f"(min {r['min_s']:.4f}, max {r['max_s']:.4f}){verdict}")
+            print(
+                f"  {case:18s} n={r.get('n_states', '?'):>8}  median {r['median_s']:.4f} s  "
+                f"(min {r['min_s']:.4f}, max {r['max_s']:.4f}){verdict}"
+            )
         print(f"  -> {out.relative_to(ROOT)}")
         ok = ok and result.get("pass", True)
     return 0 if ok else 1

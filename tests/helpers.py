@@ -14,7 +14,9 @@ def max_rel_error(actual, expected) -> float:
     actual = np.asarray(actual, float)
     expected = np.asarray(expected, float)
     assert actual.shape == expected.shape, (actual.shape, expected.shape)
-    comp = expected.reshape(-1, *expected.shape[-2:]) if expected.ndim >= 3 else expected.reshape(-1, expected.shape[-1])
+    comp = (
+        expected.reshape(-1, *expected.shape[-2:]) if expected.ndim >= 3 else expected.reshape(-1, expected.shape[-1])
+    )
     act = actual.reshape(comp.shape)
     scale = np.max(np.abs(comp), axis=0)
     floor = max(float(np.max(scale)) * 1e-4, 1e-300)

@@ -15,8 +15,17 @@ LIMITS = Limits(
 )
 
 
-def make_robot(lengths, com_fractions, inertia_fractions, masses, *, carriage=1.0, payload=(0.0, 0.0, 0.0),
-               gravity=9.80665, name="random") -> Robot:
+def make_robot(
+    lengths,
+    com_fractions,
+    inertia_fractions,
+    masses,
+    *,
+    carriage=1.0,
+    payload=(0.0, 0.0, 0.0),
+    gravity=9.80665,
+    name="random",
+) -> Robot:
     """A robot from dimensionless choices: com = fraction·length, inertia = fraction·m·length².
 
     ``payload`` = (mass, offset fraction of R3, inertia fraction of mass·R3²); Z moving mass = carriage + arm.
@@ -80,5 +89,12 @@ def robots(draw, *, payload: bool | None = None) -> Robot:
     masses = [draw(st.floats(0.05, 30.0)) for _ in range(3)]
     carry = draw(st.booleans()) if payload is None else payload
     pay = (draw(st.floats(0.001, 5.0)), draw(_unit), draw(st.floats(0.0, 0.3))) if carry else (0.0, 0.0, 0.0)
-    return make_robot(lengths, coms, inertias, masses, carriage=draw(st.floats(0.0, 50.0)), payload=pay,
-                      gravity=draw(st.floats(0.0, 20.0)))
+    return make_robot(
+        lengths,
+        coms,
+        inertias,
+        masses,
+        carriage=draw(st.floats(0.0, 50.0)),
+        payload=pay,
+        gravity=draw(st.floats(0.0, 20.0)),
+    )

@@ -26,8 +26,15 @@ def test_three_derivations_agree_with_drives():
 
 
 def _motor(**kw):
-    base = dict(torque_constant=1.0, back_emf=1.0, resistance=1.0, inductance=1e-3, peak_current=10.0,
-                continuous_current=5.0, bus_voltage=300.0)
+    base = dict(
+        torque_constant=1.0,
+        back_emf=1.0,
+        resistance=1.0,
+        inductance=1e-3,
+        peak_current=10.0,
+        continuous_current=5.0,
+        bus_voltage=300.0,
+    )
     base.update(kw)
     return scaralab.Motor(**base)
 
@@ -44,8 +51,9 @@ def test_motor_validation_messages():
 def test_effort_limit_beyond_motor_peak_torque_is_refused():
     data = scaralab.paper_robot().model_dump()
     data["drives"]["elbow"]["motor"].update(peak_current=20.0, continuous_current=8.0)
-    with pytest.raises(scaralab.ParameterError,
-                       match=r"limits.elbow.effort = 24.0 N·m exceeds what drives.elbow.motor can give"):
+    with pytest.raises(
+        scaralab.ParameterError, match=r"limits.elbow.effort = 24.0 N·m exceeds what drives.elbow.motor can give"
+    ):
         scaralab.Robot(**data)
 
 
@@ -57,5 +65,7 @@ def test_encoder_quantum():
 def test_link_without_inertia_about_its_joint_is_refused():
     data = scaralab.paper_robot(drives=False).model_dump()
     data["links"]["wrist"].update(com=0.0, inertia=0.0)
-    with pytest.raises(scaralab.ParameterError, match=r"links.wrist: inertia = 0 with com = 0 .* mass matrix is singular"):
+    with pytest.raises(
+        scaralab.ParameterError, match=r"links.wrist: inertia = 0 with com = 0 .* mass matrix is singular"
+    ):
         scaralab.Robot(**data)

@@ -8,14 +8,27 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import max_rel_error
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from helpers import max_rel_error
 from robots import random_robots, random_states, robots
-from scaralab.model import (Link, Links, Payload, replace, bias_forces, coriolis_matrix, forward_dynamics, gravity, inverse_dynamics,
-                            mass_matrix, paper_robot, rnea)
-from scaralab.model import lagrange, params
+
+from scaralab.model import (
+    Link,
+    Links,
+    Payload,
+    bias_forces,
+    coriolis_matrix,
+    forward_dynamics,
+    gravity,
+    inverse_dynamics,
+    lagrange,
+    mass_matrix,
+    paper_robot,
+    params,
+    replace,
+    rnea,
+)
 from scaralab.model.selfcheck import dynamics_self_check
 
 RTOL = 1e-12
@@ -69,17 +82,27 @@ def test_self_check_passes_and_is_deterministic(lagrange_model, robot):
     a = dynamics_self_check(robot, n_states=50, seed=3, model=lagrange_model)
     b = dynamics_self_check(robot, n_states=50, seed=3, model=lagrange_model)
     assert a.passed and a == b
-    assert max(a.tau_closed_vs_rnea, a.tau_closed_vs_lagrange, a.mass_closed_vs_lagrange,
-               a.coriolis_closed_vs_lagrange) <= 1e-12
+    assert (
+        max(a.tau_closed_vs_rnea, a.tau_closed_vs_lagrange, a.mass_closed_vs_lagrange, a.coriolis_closed_vs_lagrange)
+        <= 1e-12
+    )
 
 
 def test_self_check_fails_on_a_wrong_model(lagrange_model, robot):
     # The check must be able to fail: a Lagrange model with the wrist inertia doubled disagrees.
     i3 = lagrange.symbols_for()[8]
     wrong = lagrange.LagrangeModel(
-        lagrange_model.q, lagrange_model.qd, lagrange_model.qdd, lagrange_model.params, lagrange_model.kinetic,
-        lagrange_model.potential, lagrange_model.M.subs(i3, 2 * i3), lagrange_model.C, lagrange_model.G,
-        lagrange_model.tau.subs(i3, 2 * i3))
+        lagrange_model.q,
+        lagrange_model.qd,
+        lagrange_model.qdd,
+        lagrange_model.params,
+        lagrange_model.kinetic,
+        lagrange_model.potential,
+        lagrange_model.M.subs(i3, 2 * i3),
+        lagrange_model.C,
+        lagrange_model.G,
+        lagrange_model.tau.subs(i3, 2 * i3),
+    )
     assert not dynamics_self_check(robot, n_states=20, model=wrong).passed
 
 
@@ -115,8 +138,11 @@ def test_payload_is_folded_into_link_three(robot):
     w = loaded.links.wrist
     equivalent = replace(
         robot,
-        links=Links(shoulder=robot.links.shoulder, elbow=robot.links.elbow,
-                    wrist=Link(length=w.length, com=l3, inertia=i3, mass=m3)).model_dump(),
+        links=Links(
+            shoulder=robot.links.shoulder,
+            elbow=robot.links.elbow,
+            wrist=Link(length=w.length, com=l3, inertia=i3, mass=m3),
+        ).model_dump(),
         z_axis={"moving_mass": robot.z_axis.moving_mass + 0.5, "stroke": robot.z_axis.stroke},
     )
     np.testing.assert_allclose(params.pack(equivalent), params.pack(loaded), rtol=1e-15)
@@ -129,9 +155,22 @@ def test_payload_is_folded_into_link_three(robot):
 def test_pack_layout(robot):
     p = params.pack(robot)
     assert p.shape == (params.N_PARAMS,)
-    expected = {params.P_R1: 0.25, params.P_R2: 0.25, params.P_R3: 0.25, params.P_L1: 0.073, params.P_L2: 0.090,
-                params.P_L3: 0.110, params.P_I1: 0.065, params.P_I2: 0.056, params.P_I3: 0.011, params.P_M1: 6.32,
-                params.P_M2: 5.51, params.P_M3: 1.37, params.P_MZ: 25.0, params.P_G: 9.80665}
+    expected = {
+        params.P_R1: 0.25,
+        params.P_R2: 0.25,
+        params.P_R3: 0.25,
+        params.P_L1: 0.073,
+        params.P_L2: 0.090,
+        params.P_L3: 0.110,
+        params.P_I1: 0.065,
+        params.P_I2: 0.056,
+        params.P_I3: 0.011,
+        params.P_M1: 6.32,
+        params.P_M2: 5.51,
+        params.P_M3: 1.37,
+        params.P_MZ: 25.0,
+        params.P_G: 9.80665,
+    }
     assert sorted(expected) == list(range(params.N_PARAMS))
     for i, v in expected.items():
         # L3 passes through the (empty) payload folding (m3·L3 + 0)/m3: equal to rounding

@@ -6,11 +6,20 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from robots import random_robots, random_states, robots
 from scipy.integrate import solve_ivp
 
-from robots import random_robots, random_states, robots
-from scaralab.model import (bias_forces, coriolis_matrix, forward_dynamics, gravity, inverse_dynamics,
-                            kinetic_energy, mass_matrix, potential_energy, total_energy)
+from scaralab.model import (
+    bias_forces,
+    coriolis_matrix,
+    forward_dynamics,
+    gravity,
+    inverse_dynamics,
+    kinetic_energy,
+    mass_matrix,
+    potential_energy,
+    total_energy,
+)
 
 SEEDED_ROBOTS = random_robots(seed=77, n=8)
 
@@ -67,6 +76,7 @@ def test_gravity_zero_in_plane_and_mz_g_on_z(robot):
     np.testing.assert_allclose(rest, g, rtol=1e-15, atol=0)
     # payload adds to the lifted mass
     from scaralab.model import Payload
+
     loaded = robot.with_payload(Payload.wafer(0.300, offset=0.2))
     np.testing.assert_allclose(gravity(loaded, q)[:, 3], (25.0 + 0.128) * 9.80665, rtol=1e-15)
 
@@ -76,8 +86,9 @@ def test_kinetic_energy_is_half_qd_m_qd(rob):
     q, qd, _ = random_states(np.random.default_rng(15), 40)
     expected = 0.5 * np.einsum("...i,...ij,...j->...", qd, mass_matrix(rob, q), qd)
     np.testing.assert_allclose(kinetic_energy(rob, q, qd), expected, rtol=1e-13)
-    np.testing.assert_allclose(total_energy(rob, q, qd), expected + rob.total_moving_mass * rob.gravity * q[:, 3],
-                               rtol=1e-13)
+    np.testing.assert_allclose(
+        total_energy(rob, q, qd), expected + rob.total_moving_mass * rob.gravity * q[:, 3], rtol=1e-13
+    )
     np.testing.assert_array_equal(potential_energy(rob, q[:, :3]), 0.0)
 
 
@@ -91,8 +102,16 @@ def test_energy_conserved_in_free_planar_motion(robot, rob_index):
     def rhs(_t, x):
         return np.concatenate([x[3:], forward_dynamics(rob, x[:3], x[3:], zero)])
 
-    sol = solve_ivp(rhs, (0.0, 1.0), np.concatenate([q0, qd0]), method="DOP853", rtol=1e-11, atol=1e-12,
-                    dense_output=False, t_eval=np.linspace(0.0, 1.0, 21))
+    sol = solve_ivp(
+        rhs,
+        (0.0, 1.0),
+        np.concatenate([q0, qd0]),
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-12,
+        dense_output=False,
+        t_eval=np.linspace(0.0, 1.0, 21),
+    )
     assert sol.success
     e = kinetic_energy(rob, sol.y[:3].T, sol.y[3:].T)
     drift = np.max(np.abs(e - e[0])) / e[0]
@@ -105,8 +124,14 @@ def test_energy_changes_when_torque_does_work(robot):
     # the conservation test can fail: a constant shoulder torque adds energy τ·Δθ
     tau = np.array([1.0, 0.0, 0.0])
     q0, qd0 = np.array([0.0, 1.0, 0.0]), np.zeros(3)
-    sol = solve_ivp(lambda t, x: np.concatenate([x[3:], forward_dynamics(robot, x[:3], x[3:], tau)]),
-                    (0.0, 0.5), np.concatenate([q0, qd0]), method="DOP853", rtol=1e-11, atol=1e-12)
+    sol = solve_ivp(
+        lambda t, x: np.concatenate([x[3:], forward_dynamics(robot, x[:3], x[3:], tau)]),
+        (0.0, 0.5),
+        np.concatenate([q0, qd0]),
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-12,
+    )
     e = kinetic_energy(robot, sol.y[:3, -1], sol.y[3:, -1])
     assert e == pytest.approx(1.0 * (sol.y[0, -1] - q0[0]), rel=1e-8)
 
@@ -128,8 +153,9 @@ def test_batch_shapes(robot, batch, n):
     # each batch element equals the single-state result
     flat_q, flat_qd, flat_qdd = (a.reshape(-1, n) for a in (q, qd, qdd))
     for i in range(flat_q.shape[0]):
-        np.testing.assert_array_equal(tau.reshape(-1, n)[i], inverse_dynamics(robot, flat_q[i], flat_qd[i],
-                                                                                  flat_qdd[i]))
+        np.testing.assert_array_equal(
+            tau.reshape(-1, n)[i], inverse_dynamics(robot, flat_q[i], flat_qd[i], flat_qdd[i])
+        )
 
 
 def test_time_by_batch_broadcasting(robot):

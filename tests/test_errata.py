@@ -34,7 +34,8 @@ def test_printed_m11_differs_from_derived():
     assert m_d[0, 0] == pytest.approx(1.0182, abs=1e-4)
     # extended arm: the printed M11 gives the folded-arm value
     assert pe.mass_matrix_eq19_27(ROBOT, np.zeros(3))[0, 0] == pytest.approx(
-        scaralab.mass_matrix(ROBOT, np.array([0.0, np.pi, 0.0]))[0, 0], rel=1e-12)
+        scaralab.mass_matrix(ROBOT, np.array([0.0, np.pi, 0.0]))[0, 0], rel=1e-12
+    )
 
 
 def test_backward_link2_convention_explains_row_one_and_newton_euler(states):
@@ -42,12 +43,14 @@ def test_backward_link2_convention_explains_row_one_and_newton_euler(states):
     d = pe.derived_in_convention(ROBOT, q, qd, qdd, "backward link 2")
     m_p = pe.mass_matrix_eq19_27(ROBOT, q)
     np.testing.assert_allclose(m_p[:, 0, :2], d["M"][:, 0, :2], rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(pe.newton_euler_eq14_16(ROBOT, q, qd, qdd, fix_typos=True), d["tau"],
-                               rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(
+        pe.newton_euler_eq14_16(ROBOT, q, qd, qdd, fix_typos=True), d["tau"], rtol=1e-10, atol=1e-12
+    )
     # ... and the same as negating R2 and L2 at the printed angles
     # Records reject negative lengths, so flip R2 and L2 in the kernel parameter vector.
     from scaralab.model import kernels
     from scaralab.model.params import P_L2, P_R2, pack
+
     pv = pack(ROBOT)
     pv[P_R2] *= -1
     pv[P_L2] *= -1
@@ -122,9 +125,16 @@ def test_eq46_with_v_times_theta_is_not_the_forward_dynamics():
 
 
 def test_table_matches_the_numbers_quoted_in_the_doc(table):
-    quoted = {("19", "M11"): -0.4191, ("20", "M12"): -0.2672, ("22", "M21"): -0.4478,
-              ("14", "n_S"): -1.148, ("15", "n_E"): -0.7278, ("16", "n_W"): -0.1364,
-              ("4", "J[1,2] (cos for sin)"): 0.2369, ("28–36", "(V θ̇)₁ vs (C θ̇)₁"): -0.3415}
+    quoted = {
+        ("19", "M11"): -0.4191,
+        ("20", "M12"): -0.2672,
+        ("22", "M21"): -0.4478,
+        ("14", "n_S"): -1.148,
+        ("15", "n_E"): -0.7278,
+        ("16", "n_W"): -0.1364,
+        ("4", "J[1,2] (cos for sin)"): 0.2369,
+        ("28–36", "(V θ̇)₁ vs (C θ̇)₁"): -0.3415,
+    }
     for key, err in quoted.items():
         assert table[key].error == pytest.approx(err, abs=6e-4), key
     assert table[("19", "M11")].explained_by == "backward link 2, interior angles π − θ"

@@ -6,11 +6,22 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from robots import make_robot, random_robots, random_states
+
 from scaralab.errors import UnreachableError
-from scaralab.model import (Elbow, WorkspaceAnnulus, forward_kinematics, inverse_kinematics, jacobian, jacobian_dot,
-                            joint_positions, singularity_measure, tool_reach, workspace_annulus, wrap_angle)
+from scaralab.model import (
+    Elbow,
+    WorkspaceAnnulus,
+    forward_kinematics,
+    inverse_kinematics,
+    jacobian,
+    jacobian_dot,
+    joint_positions,
+    singularity_measure,
+    tool_reach,
+    workspace_annulus,
+    wrap_angle,
+)
 
 PI = np.pi
 # R1 ≠ R2 ≠ R3 so that a swapped length shows up; annulus of the wrist centre [0.1, 0.5] m
@@ -55,8 +66,9 @@ def test_joint_positions_end_at_the_tool_point():
     pts = joint_positions(UNEQUAL, qs)
     assert pts.shape == (20, 4, 2)
     np.testing.assert_allclose(pts[:, 3], forward_kinematics(UNEQUAL, qs)[:, :2], atol=1e-14)
-    np.testing.assert_allclose(np.linalg.norm(np.diff(pts, axis=-2), axis=-1), np.broadcast_to([0.3, 0.2, 0.15],
-                               (20, 3)), rtol=1e-14)
+    np.testing.assert_allclose(
+        np.linalg.norm(np.diff(pts, axis=-2), axis=-1), np.broadcast_to([0.3, 0.2, 0.15], (20, 3)), rtol=1e-14
+    )
 
 
 @pytest.mark.parametrize("rob", [UNEQUAL, *SEEDED], ids=lambda r: f"R1={r.links.shoulder.length:.3g}")
@@ -104,8 +116,13 @@ def test_ik_of_fk_is_identity_on_both_branches(data, elbow, index):
 
 
 @settings(max_examples=80)
-@given(r=st.floats(0.0, 1.0), ang=st.floats(-PI, PI), phi=st.floats(-PI, PI), z=st.floats(0.0, 0.35),
-       elbow=st.sampled_from(list(Elbow)))
+@given(
+    r=st.floats(0.0, 1.0),
+    ang=st.floats(-PI, PI),
+    phi=st.floats(-PI, PI),
+    z=st.floats(0.0, 0.35),
+    elbow=st.sampled_from(list(Elbow)),
+)
 def test_fk_of_ik_is_identity_for_reachable_poses(r, ang, phi, z, elbow):
     ann = workspace_annulus(UNEQUAL)
     rho = ann.r_min + 1e-6 + r * (ann.r_max - ann.r_min - 2e-6)  # wrist centre strictly inside the annulus
@@ -147,8 +164,7 @@ def test_ik_wraps_angles_without_near_and_follows_near_along_a_path():
     assert np.max(np.abs(np.diff(q, axis=0))) < 0.1  # no 2π jumps
     # near= shifts by whole turns only
     far = np.array([7.0, 1.0, -9.0])
-    np.testing.assert_allclose(inverse_kinematics(UNEQUAL, forward_kinematics(UNEQUAL, far), near=far), far,
-                               atol=1e-12)
+    np.testing.assert_allclose(inverse_kinematics(UNEQUAL, forward_kinematics(UNEQUAL, far), near=far), far, atol=1e-12)
 
 
 def test_ik_rejects_a_non_enum_elbow():
@@ -219,5 +235,6 @@ def test_workspace_annulus_and_tool_reach(robot):
 
 
 def test_wrap_angle():
-    np.testing.assert_allclose(wrap_angle([0.0, PI, -PI, 3 * PI, 2 * PI + 0.1, -0.1]),
-                               [0.0, PI, PI, PI, 0.1, -0.1], atol=1e-15)
+    np.testing.assert_allclose(
+        wrap_angle([0.0, PI, -PI, 3 * PI, 2 * PI + 0.1, -0.1]), [0.0, PI, PI, PI, 0.1, -0.1], atol=1e-15
+    )

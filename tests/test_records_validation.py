@@ -76,8 +76,9 @@ def test_joint_position_limits_out_of_order(position):
 @pytest.mark.parametrize("position", [[-0.01, 0.3], [0.0, 0.36]])
 def test_z_limits_outside_the_stroke(position):
     err = _errors(lambda d: d["limits"]["z"].update(position=position))
-    assert str(err) == (f"limits.z.position = [{position[0]!r}, {position[1]!r}] m must lie within the stroke "
-                        "[0, 0.35] m")
+    assert str(err) == (
+        f"limits.z.position = [{position[0]!r}, {position[1]!r}] m must lie within the stroke [0, 0.35] m"
+    )
 
 
 def test_limits_in_degrees_are_caught():
@@ -93,8 +94,9 @@ def test_limits_in_degrees_are_caught():
 
 def test_payload_beyond_the_blade():
     err = _errors(lambda d: d.update(payload={"mass": 0.128, "offset": 0.26, "inertia": 0.0}))
-    assert str(err) == ("payload.offset = 0.26 m puts the payload centroid beyond the blade: "
-                        "must be <= links.wrist.length = 0.25 m")
+    assert str(err) == (
+        "payload.offset = 0.26 m puts the payload centroid beyond the blade: must be <= links.wrist.length = 0.25 m"
+    )
 
 
 def test_payload_above_rated():
@@ -145,7 +147,10 @@ def test_wrong_type_names_the_value():
 def test_other_scalar_rules():
     assert str(_errors(lambda d: d.update(gravity=-9.8))) == "gravity = -9.8: must be >= 0"
     assert str(_errors(lambda d: d.update(rated_payload=0.0))) == "rated_payload = 0.0: must be > 0"
-    assert str(_errors(lambda d: d["limits"]["shoulder"].update(effort=0.0))) == "limits.shoulder.effort = 0.0: must be > 0"
+    assert (
+        str(_errors(lambda d: d["limits"]["shoulder"].update(effort=0.0)))
+        == "limits.shoulder.effort = 0.0: must be > 0"
+    )
     assert str(_errors(lambda d: d["z_axis"].update(stroke=-0.35))) == "z_axis.stroke = -0.35: must be > 0"
     assert "must not start or end with white space" in str(_errors(lambda d: d.update(name="paper ")))
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from robots import random_robots, robots
+
 from scaralab.errors import ConfigFileError
 from scaralab.io import load_robot, read_table, save_robot
 from scaralab.io.robot_file import write_table
@@ -22,8 +22,11 @@ LOADED = paper_robot().with_payload(Payload.wafer(0.300, offset=0.21))
 
 
 @pytest.mark.parametrize("suffix", [".toml", ".yaml", ".yml"])
-@pytest.mark.parametrize("rob", [paper_robot(), LOADED, *random_robots(seed=9, n=3)],
-                         ids=["paper", "paper+wafer", "random0", "random1", "random2"])
+@pytest.mark.parametrize(
+    "rob",
+    [paper_robot(), LOADED, *random_robots(seed=9, n=3)],
+    ids=["paper", "paper+wafer", "random0", "random1", "random2"],
+)
 def test_round_trip_is_exact(tmp_path, suffix, rob):
     path = save_robot(rob, tmp_path / f"robot{suffix}")
     assert path == tmp_path / f"robot{suffix}"

@@ -10,8 +10,15 @@ import numpy as np
 import pytest
 
 import scaralab
-from scaralab.control import (AxisCascadeGains, CascadeGains, ControllerKind, Measurement, Reference, ServoConfig,
-                              ServoController)
+from scaralab.control import (
+    AxisCascadeGains,
+    CascadeGains,
+    ControllerKind,
+    Measurement,
+    Reference,
+    ServoConfig,
+    ServoController,
+)
 from scaralab.io import load_scenario
 from scaralab.sim import Conditions, Engine, Mismatch, Scenario, SimulationDiverged, simulate
 from scaralab.trajectory import Hold, TimeLaw, joint_move
@@ -23,8 +30,14 @@ IDEAL = Conditions(ideal_sensors=True, friction=False, substeps=4)
 
 
 def ideal_servo(kind, **kw):
-    return ServoConfig(kind=kind, ideal_current_loop=True, current_loop_ratio=1, velocity_filter_hz=None,
-                       acceleration_filter_hz=None, **kw)
+    return ServoConfig(
+        kind=kind,
+        ideal_current_loop=True,
+        current_loop_ratio=1,
+        velocity_filter_hz=None,
+        acceleration_filter_hz=None,
+        **kw,
+    )
 
 
 @dataclass(frozen=True)
@@ -54,8 +67,15 @@ def test_computed_torque_error_obeys_pd_dynamics_with_exact_model():
     # ë + Kd ė + Kp e = 0 with Kp = ωn², Kd = 2ζωn; critically damped (ζ = 1) from rest: e = e0 (1 + ωn t) e^{−ωn t}
     offset = np.array([0.01, -0.008, 0.005, 0.001])
     cond = IDEAL.model_copy(update={"initial_offset": tuple(offset)})
-    res = simulate(Scenario(robot=ROBOT, trajectory=Hold(POSE, 0.2), servo=ideal_servo(ControllerKind.COMPUTED_TORQUE),
-                            conditions=cond, duration=0.2))
+    res = simulate(
+        Scenario(
+            robot=ROBOT,
+            trajectory=Hold(POSE, 0.2),
+            servo=ideal_servo(ControllerKind.COMPUTED_TORQUE),
+            conditions=cond,
+            duration=0.2,
+        )
+    )
     wn = 60.0
     t = res.t
     expected = -offset[None, :] * ((1 + wn * t) * np.exp(-wn * t))[:, None]
@@ -68,8 +88,14 @@ def test_computed_torque_degrades_smoothly_with_model_mismatch():
     traj = joint_move(ROBOT, [0, 0.5, -0.5, 0.1], [np.pi / 2, 1.5, 0.5, 0.1], law=TimeLaw.QUINTIC, duration=1.0)
     peaks = []
     for scale in (1.0, 1.1, 1.2, 1.4):
-        sc = Scenario(robot=ROBOT, trajectory=traj, servo=ideal_servo(ControllerKind.COMPUTED_TORQUE), conditions=IDEAL,
-                      mismatch=Mismatch(mass=scale, inertia=scale), duration=1.1)
+        sc = Scenario(
+            robot=ROBOT,
+            trajectory=traj,
+            servo=ideal_servo(ControllerKind.COMPUTED_TORQUE),
+            conditions=IDEAL,
+            mismatch=Mismatch(mass=scale, inertia=scale),
+            duration=1.1,
+        )
         peaks.append(np.max(np.abs(simulate(sc).error[:, :3])))
     peaks = np.array(peaks)
     assert peaks[0] < 1e-4  # exact model: only the sampling error remains (ZOH torque, lagging velocity)
@@ -127,8 +153,15 @@ def test_anti_windup_holds_under_saturation():
     speed_limit = cfg.speed_command_limit * ROBOT.limits.z.velocity
     assert np.max(res.qd[:, 3]) < speed_limit * 1.05
     # conditional integration against integrators that run on through the saturated 70 ms approach
-    wound = simulate(Scenario(robot=ROBOT, trajectory=Hold(POSE, 1.0), conditions=cond, duration=1.0,
-                              servo=cfg.model_copy(update={"anti_windup": False})))
+    wound = simulate(
+        Scenario(
+            robot=ROBOT,
+            trajectory=Hold(POSE, 1.0),
+            conditions=cond,
+            duration=1.0,
+            servo=cfg.model_copy(update={"anti_windup": False}),
+        )
+    )
     overshoot = np.max(res.q[:, 3] - POSE[3])
     overshoot_wound = np.max(wound.q[:, 3] - POSE[3])
     assert overshoot < 0.05 * step
@@ -146,8 +179,9 @@ def test_quantisation_is_visible_in_the_measured_position():
     dq = res.q - res.q_meas
     assert np.all(dq >= -1e-12) and np.all(dq < quanta * (1 + 1e-9))
     assert np.any(dq[:, 0] > 0.1 * quanta[0])
-    exact = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=Conditions(ideal_sensors=True),
-                              duration=0.25))
+    exact = simulate(
+        Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=Conditions(ideal_sensors=True), duration=0.25)
+    )
     np.testing.assert_array_equal(exact.q_meas, exact.q)
 
 
@@ -156,19 +190,32 @@ def test_delay_of_k_samples_shifts_the_response_by_k_samples(k):
     # open loop (all feedback gains zero): the command is the inverse-dynamics feedforward of the reference, so the
     # plant, time-invariant and at rest, answers a k-sample-late command with a k-sample-late response
     zero = AxisCascadeGains(position_p=0, position_i=0, position_d=0, speed_p=0, speed_i=0)
-    cfg = ideal_servo(ControllerKind.DECOUPLED_FEEDFORWARD,
-                      cascade=CascadeGains(shoulder=zero, elbow=zero, wrist=zero, z=zero))
+    cfg = ideal_servo(
+        ControllerKind.DECOUPLED_FEEDFORWARD, cascade=CascadeGains(shoulder=zero, elbow=zero, wrist=zero, z=zero)
+    )
     move = joint_move(ROBOT, POSE, POSE + [0.3, -0.2, 0.2, 0.0], law=TimeLaw.QUINTIC, duration=0.1)
     traj = scaralab.trajectory.concatenate(Hold(POSE, 0.01), move)
-    runs = [simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=IDEAL.model_copy(
-        update={"delay_samples": d}), duration=0.15)) for d in (0, k)]
+    runs = [
+        simulate(
+            Scenario(
+                robot=ROBOT,
+                trajectory=traj,
+                servo=cfg,
+                conditions=IDEAL.model_copy(update={"delay_samples": d}),
+                duration=0.15,
+            )
+        )
+        for d in (0, k)
+    ]
     base, late = runs
     np.testing.assert_allclose(late.current_cmd[k:], base.current_cmd[:-k], rtol=0, atol=1e-12)
     np.testing.assert_allclose(late.q[k:], base.q[:-k], rtol=0, atol=1e-12)
     assert not np.allclose(late.q, base.q)
 
 
-SHIPPED = sorted((ROOT / "examples" / "scenarios").glob("*.toml")) + sorted((ROOT / "benchmarks" / "scenarios").glob("*.toml"))
+SHIPPED = sorted((ROOT / "examples" / "scenarios").glob("*.toml")) + sorted(
+    (ROOT / "benchmarks" / "scenarios").glob("*.toml")
+)
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
@@ -200,8 +247,15 @@ def test_divergence_names_time_axis_and_value():
     # a reference twice as fast as the shoulder may go, with a runaway guard at 1.2× the velocity limit
     traj = joint_move(ROBOT, [0, 0, 0, 0.1], [2.0, 0, 0, 0.1], law=TimeLaw.QUINTIC, duration=0.3)
     with pytest.raises(SimulationDiverged) as info:
-        simulate(Scenario(robot=ROBOT, trajectory=traj, servo=ServoConfig(kind=ControllerKind.COMPUTED_TORQUE),
-                          conditions=Conditions(runaway_factor=1.2), duration=0.3))
+        simulate(
+            Scenario(
+                robot=ROBOT,
+                trajectory=traj,
+                servo=ServoConfig(kind=ControllerKind.COMPUTED_TORQUE),
+                conditions=Conditions(runaway_factor=1.2),
+                duration=0.3,
+            )
+        )
     msg = str(info.value)
     assert "diverged at t = " in msg and " s:" in msg
     assert "shoulder velocity = " in msg and "exceeds the runaway limit ±7.2" in msg
@@ -224,9 +278,15 @@ def test_result_save_and_load_round_trip(tmp_path):
 def test_controller_driven_one_tick_at_a_time_reproduces_the_simulator():
     cfg = ServoConfig(kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True, current_loop_ratio=1)
     traj = joint_move(ROBOT, [0, 0, 0, 0.1], [0.4, -0.3, 0.2, 0.12], law=TimeLaw.QUINTIC, duration=0.05)
-    res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=Conditions(friction=False,
-                                                                                           settled_start=False),
-                            duration=0.05))
+    res = simulate(
+        Scenario(
+            robot=ROBOT,
+            trajectory=traj,
+            servo=cfg,
+            conditions=Conditions(friction=False, settled_start=False),
+            duration=0.05,
+        )
+    )
     ctrl = ServoController(cfg, ROBOT)
     state = ctrl.initial_state()
     for n in range(res.t.size):
@@ -243,6 +303,49 @@ def test_scenario_file_errors_are_clear(tmp_path):
     bad.write_text('[robot]\npreset = "paper"\n[trajectory]\nstart=[0,0,0,0.1]\nend=[1,0,0,0.1]\n[servo]\nkind="pid"\n')
     with pytest.raises(scaralab.ConfigFileError, match=r"servo.kind = 'pid': must be one of independent"):
         load_scenario(bad)
-    bad.write_text('[robot]\npreset = "paper"\n[trajectory]\nstart=[0,0,0,0.1]\nend=[1,0,0,0.1]\n[conditions]\nsubstep=2\n')
+    bad.write_text(
+        '[robot]\npreset = "paper"\n[trajectory]\nstart=[0,0,0,0.1]\nend=[1,0,0,0.1]\n[conditions]\nsubstep=2\n'
+    )
     with pytest.raises(scaralab.ConfigFileError, match=r"conditions.substep: is not a known key"):
         load_scenario(bad)
+
+
+def test_acceleration_feedforward_reduces_the_cascade_following_error():
+    # Z axis (decoupled, mass m, force constant K_f): the natural acceleration feedforward is m / K_f [A·s²/m]
+    mass = scaralab.model.params.pack(ROBOT)[scaralab.model.params.P_MZ]
+    kf = ROBOT.drives.z.motor.torque_constant
+    traj = joint_move(ROBOT, POSE, POSE + [0, 0, 0, 0.05], law=TimeLaw.QUINTIC, duration=0.2)
+    peaks = []
+    for aff in (0.0, mass / kf):
+        gz = AxisCascadeGains(velocity_feedforward=1.0, acceleration_feedforward=aff)
+        cfg = ideal_servo(ControllerKind.INDEPENDENT, cascade=CascadeGains(z=gz))
+        res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=IDEAL, duration=0.25))
+        peaks.append(np.max(np.abs(res.error[:, 3])))
+    assert peaks[1] < 0.2 * peaks[0]
+
+
+def test_a_pure_python_run_equals_the_compiled_run(tmp_path):
+    # NUMBA_DISABLE_JIT=1 runs every kernel (dynamics, controller, loop) in the interpreter: nothing compiled
+    import json
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "run.py"
+    script.write_text(
+        "import json, sys, numpy as np\n"
+        "from scaralab.io import load_scenario\n"
+        "from scaralab.sim import Scenario, simulate\n"
+        f"sc = load_scenario({str(ROOT / 'examples' / 'scenarios' / 'shoulder_180_computed_torque.toml')!r})\n"
+        "sc = Scenario(**{**sc.__dict__, 'duration': 0.01})\n"
+        "r = simulate(sc)\n"
+        "json.dump({'q': r.q.tolist(), 'i': r.current_cmd.tolist()}, sys.stdout)\n"
+    )
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    py = json.loads(out.stdout)
+    sc = load_scenario(ROOT / "examples" / "scenarios" / "shoulder_180_computed_torque.toml")
+    fast = simulate(Scenario(**{**sc.__dict__, "duration": 0.01}))
+    np.testing.assert_allclose(np.array(py["q"]), fast.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.array(py["i"]), fast.current_cmd, rtol=0, atol=1e-10)

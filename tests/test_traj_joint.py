@@ -6,8 +6,16 @@ from hypothesis import given, seed, settings
 from hypothesis import strategies as st
 
 from scaralab import paper_robot
-from scaralab.trajectory import (DoubleSShape, PlanningError, QuinticShape, SpeedSet, TimeLaw, TrapezoidShape,
-                                 joint_move, optimal_profile)
+from scaralab.trajectory import (
+    DoubleSShape,
+    PlanningError,
+    QuinticShape,
+    SpeedSet,
+    TimeLaw,
+    TrapezoidShape,
+    joint_move,
+    optimal_profile,
+)
 
 ROBOT = paper_robot()
 Q_A = np.array([0.0, 0.0, 0.0, 0.05])
@@ -19,12 +27,15 @@ def _fd_errors(traj, n=300, h=1e-6):
     a, b, c = traj.sample(t), traj.sample(t + h), traj.sample(t - h)
     scale_v = max(1.0, np.abs(a.qd).max())
     scale_a = max(1.0, np.abs(a.qdd).max())
-    return (np.abs((b.q - c.q) / (2 * h) - a.qd).max() / scale_v,
-            np.abs((b.qd - c.qd) / (2 * h) - a.qdd).max() / scale_a)
+    return (
+        np.abs((b.q - c.q) / (2 * h) - a.qd).max() / scale_v,
+        np.abs((b.qd - c.qd) / (2 * h) - a.qdd).max() / scale_a,
+    )
 
 
-@pytest.mark.parametrize("shape", [QuinticShape(), TrapezoidShape(0.2), TrapezoidShape(0.5), DoubleSShape(0.1, 0.3),
-                                   DoubleSShape(0.25, 0.5)])
+@pytest.mark.parametrize(
+    "shape", [QuinticShape(), TrapezoidShape(0.2), TrapezoidShape(0.5), DoubleSShape(0.1, 0.3), DoubleSShape(0.25, 0.5)]
+)
 def test_shape_boundary_values_and_peaks(shape):
     tau = np.linspace(0, 1, 20001)
     f, f1, f2, f3 = shape.evaluate(tau)

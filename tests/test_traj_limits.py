@@ -4,8 +4,18 @@ import numpy as np
 import pytest
 
 from scaralab import inverse_dynamics, paper_robot
-from scaralab.trajectory import (SpeedSet, TimeLaw, WaferGrip, blade_acceleration, check_limits,
-                                 folded_radius, joint_move, radial_move, stretch_to_limits, time_scaled)
+from scaralab.trajectory import (
+    SpeedSet,
+    TimeLaw,
+    WaferGrip,
+    blade_acceleration,
+    check_limits,
+    folded_radius,
+    joint_move,
+    radial_move,
+    stretch_to_limits,
+    time_scaled,
+)
 
 ROBOT = paper_robot()
 WAFER = WaferGrip(diameter=0.300, friction=0.25)
@@ -78,8 +88,11 @@ def test_torque_utilisation_matches_inverse_dynamics():
 def test_position_violation_is_reported_not_stretched():
     # a radial move planned on the paper robot, checked against a copy with a tighter elbow range
     from scaralab import replace
+
     lim = ROBOT.limits
-    tight = replace(ROBOT, limits=replace(lim, elbow=replace(lim.elbow, position=(-2.0, 2.0)).model_dump()).model_dump())
+    tight = replace(
+        ROBOT, limits=replace(lim, elbow=replace(lim.elbow, position=(-2.0, 2.0)).model_dump()).model_dump()
+    )
     m = radial_move(ROBOT, 0.0, folded_radius(ROBOT), 0.6, z=0.1)
     rep = check_limits(tight, m)
     assert any(v.quantity == "position" and v.axis == "elbow" for v in rep.violations)

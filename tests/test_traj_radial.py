@@ -8,8 +8,15 @@ from hypothesis import given, seed, settings
 from hypothesis import strategies as st
 
 from scaralab import forward_kinematics, paper_robot
-from scaralab.trajectory import (PlanningError, TimeLaw, concatenate, extended_pose, folded_pose, folded_radius,
-                                 radial_move)
+from scaralab.trajectory import (
+    PlanningError,
+    TimeLaw,
+    concatenate,
+    extended_pose,
+    folded_pose,
+    folded_radius,
+    radial_move,
+)
 
 ROBOT = paper_robot()
 R_FOLD = folded_radius(ROBOT)
@@ -41,6 +48,7 @@ def test_radial_derivatives_are_exact_against_finite_differences():
     # and the tool's Cartesian velocity is the path speed along the line
     r, rd, rdd, _ = m.path(t)
     from scaralab import jacobian
+
     xd = np.einsum("tij,tj->ti", jacobian(ROBOT, a.q[:, :3]), a.qd[:, :3])
     assert np.allclose(xd[:, 0], rd * math.cos(0.3), atol=1e-9)
     assert np.allclose(xd[:, 2], 0.0, atol=1e-9)
@@ -49,8 +57,7 @@ def test_radial_derivatives_are_exact_against_finite_differences():
 def test_radial_end_points_exact_and_at_rest():
     m = radial_move(ROBOT, 1.0, R_FOLD, 0.6, z=0.2)
     assert np.array_equal(m.sample(0.0).q, m.start)
-    assert np.allclose(forward_kinematics(ROBOT, m.end)[:2], [0.6 * math.cos(1.0), 0.6 * math.sin(1.0)],
-                       atol=1e-15)
+    assert np.allclose(forward_kinematics(ROBOT, m.end)[:2], [0.6 * math.cos(1.0), 0.6 * math.sin(1.0)], atol=1e-15)
     for t in (0.0, m.duration):
         s = m.sample(t)
         assert np.allclose(s.qd, 0, atol=1e-12) and np.allclose(s.qdd, 0, atol=1e-9)

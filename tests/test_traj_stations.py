@@ -10,8 +10,17 @@ from typer.testing import CliRunner
 from scaralab import ConfigFileError, forward_kinematics, paper_robot
 from scaralab.cli.app import app
 from scaralab.io.stations_file import load_stations
-from scaralab.trajectory import (PlanningError, Station, StationKind, StationMap, UnreachableStationError,
-                                 WaferGrip, blade_acceleration, parse_sequence, plan_transfer)
+from scaralab.trajectory import (
+    PlanningError,
+    Station,
+    StationKind,
+    StationMap,
+    UnreachableStationError,
+    WaferGrip,
+    blade_acceleration,
+    parse_sequence,
+    plan_transfer,
+)
 
 ROBOT = paper_robot()
 FAB = Path(__file__).resolve().parents[1] / "examples" / "stations" / "fab.toml"
@@ -45,25 +54,36 @@ def test_unknown_key_names_its_path(tmp_path):
         load_stations(p)
 
 
-@pytest.mark.parametrize("body, match", [
-    ('[stations.a]\nkind = "oven"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n', r"stations\.a\.kind"),
-    ('[stations.a]\nkind = "chamber"\nangle_deg = 0\nheight = 0.1\n', r"stations\.a\.radius: is required"),
-    ('[stations.a]\nkind = "foup"\nangle_deg = 0\nradius = 0.6\nslot1_height = 0.1\nslot_pitch = 0.01\n'
-     'slots = 0\n', r"stations\.a\.slots"),
-    ('[stations.a]\nkind = "chamber"\nangle_deg = "x"\nradius = 0.6\nheight = 0.1\n', r"angle_deg"),
-    ('[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n[transfer]\nspeed = 1\n',
-     r"transfer\.speed"),
-    ('[station.a]\n', r"station: is not a known key"),
-    ('[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n[stations.b\n', r"invalid TOML"),
-])
+@pytest.mark.parametrize(
+    "body, match",
+    [
+        ('[stations.a]\nkind = "oven"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n', r"stations\.a\.kind"),
+        ('[stations.a]\nkind = "chamber"\nangle_deg = 0\nheight = 0.1\n', r"stations\.a\.radius: is required"),
+        (
+            '[stations.a]\nkind = "foup"\nangle_deg = 0\nradius = 0.6\nslot1_height = 0.1\nslot_pitch = 0.01\n'
+            "slots = 0\n",
+            r"stations\.a\.slots",
+        ),
+        ('[stations.a]\nkind = "chamber"\nangle_deg = "x"\nradius = 0.6\nheight = 0.1\n', r"angle_deg"),
+        (
+            '[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n[transfer]\nspeed = 1\n',
+            r"transfer\.speed",
+        ),
+        ("[station.a]\n", r"station: is not a known key"),
+        ('[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n[stations.b\n', r"invalid TOML"),
+    ],
+)
 def test_bad_station_files_give_clear_errors(tmp_path, body, match):
     with pytest.raises(ConfigFileError, match=match):
         load_stations(_write(tmp_path, body))
 
 
 def test_yaml_station_file(tmp_path):
-    p = _write(tmp_path, "stations:\n  ll:\n    kind: load_lock\n    angle_deg: -90\n    radius: 0.6\n"
-                         "    height: 0.08\n", "s.yaml")
+    p = _write(
+        tmp_path,
+        "stations:\n  ll:\n    kind: load_lock\n    angle_deg: -90\n    radius: 0.6\n    height: 0.08\n",
+        "s.yaml",
+    )
     smap, _ = load_stations(p)
     assert smap["ll"].kind is StationKind.LOAD_LOCK
 
@@ -83,7 +103,11 @@ def test_unreachable_station_names_station_radius_and_reach():
 def test_sequence_parsing_and_errors():
     steps = parse_sequence("pick foup1:5, place chamber_a, swap chamber_a loadlock")
     assert [(s.action, s.station, s.slot) for s in steps] == [
-        ("pick", "foup1", 5), ("place", "chamber_a", 1), ("pick", "chamber_a", 1), ("place", "loadlock", 1)]
+        ("pick", "foup1", 5),
+        ("place", "chamber_a", 1),
+        ("pick", "chamber_a", 1),
+        ("place", "loadlock", 1),
+    ]
     for bad in ("jump foup1", "pick", "pick foup1:x", ""):
         with pytest.raises(PlanningError):
             parse_sequence(bad)
@@ -100,9 +124,15 @@ def test_pick_place_plan_segments_cycle_time_and_limits(fab):
     smap, opts = fab
     plan = plan_transfer(ROBOT, smap, "pick foup1:5, place chamber_a", options=opts, stretch=True)
     labels = [s.label for s in plan.segments]
-    assert labels == ["pick foup1:5 / extend", "pick foup1:5 / lift", "pick foup1:5 / retract",
-                      "place chamber_a / approach", "place chamber_a / extend", "place chamber_a / lower",
-                      "place chamber_a / retract"]
+    assert labels == [
+        "pick foup1:5 / extend",
+        "pick foup1:5 / lift",
+        "pick foup1:5 / retract",
+        "place chamber_a / approach",
+        "place chamber_a / extend",
+        "place chamber_a / lower",
+        "place chamber_a / retract",
+    ]
     assert plan.cycle_time == pytest.approx(plan.segments[-1].t_end)
     assert all(a.t_end == pytest.approx(b.t_start) for a, b in zip(plan.segments, plan.segments[1:]))
     assert plan.report.ok
@@ -137,8 +167,9 @@ def test_unstretched_plan_reports_the_slip_violation(fab):
 
 def test_cli_plan_prints_and_saves(tmp_path):
     out = tmp_path / "plan.npz"
-    res = CliRunner().invoke(app, ["plan", str(FAB), "--sequence", "pick foup1:5, place chamber_a",
-                                   "--out", str(out), "--wafer", "300"])
+    res = CliRunner().invoke(
+        app, ["plan", str(FAB), "--sequence", "pick foup1:5, place chamber_a", "--out", str(out), "--wafer", "300"]
+    )
     assert res.exit_code == 0, res.output
     assert "cycle time" in res.output and "place chamber_a / lower" in res.output and "slip" in res.output
     data = np.load(out)

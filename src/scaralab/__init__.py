@@ -10,11 +10,22 @@ One import gives the robot model::
 from ._version import __version__
 from .errors import ConfigFileError, ParameterError, ScaralabError, UnreachableError
 from .io import load_robot, load_scenario, save_robot
-from .sim import Scenario, SimulationResult, load_result, simulate
 from .model import *  # noqa: F401,F403
 from .model import __all__ as _model_all
+from .sim import Scenario, SimulationResult, load_result, simulate
 
-
-__all__ = ["__version__", "ConfigFileError", "ParameterError", "ScaralabError", "UnreachableError",
-           "load_robot", "save_robot", "load_scenario", "Scenario", "SimulationResult", "load_result", "simulate",
-           *_model_all]
+__all__ = [
+    "__version__",
+    "ConfigFileError",
+    "ParameterError",
+    "ScaralabError",
+    "UnreachableError",
+    "load_robot",
+    "save_robot",
+    "load_scenario",
+    "Scenario",
+    "SimulationResult",
+    "load_result",
+    "simulate",
+    *_model_all,
+]

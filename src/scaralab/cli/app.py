@@ -17,8 +17,11 @@ from ..model import PAPER_ROBOT_ASSUMPTIONS, PAPER_ROBOT_SOURCES, mass_matrix, p
 from ..model.records import JOINT_NAMES, Robot
 from .plan_cmd import plan
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="scaralab: decoupling servo control of a direct-drive wafer-handling SCARA robot.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="scaralab: decoupling servo control of a direct-drive wafer-handling SCARA robot.",
+)
 
 _ROBOT_OPT = typer.Option(None, "--robot", "-r", help="Robot file (.toml/.yaml); default: the paper's Table 3 robot.")
 
@@ -40,9 +43,10 @@ def _root(version: bool = typer.Option(False, "--version", help="Print the versi
 
 
 @app.command()
-def info(robot: Optional[Path] = _ROBOT_OPT,
-         check: bool = typer.Option(True, help="Run the dynamics self-check (closed form vs Newton–Euler vs Lagrange).")
-         ) -> None:
+def info(
+    robot: Optional[Path] = _ROBOT_OPT,
+    check: bool = typer.Option(True, help="Run the dynamics self-check (closed form vs Newton–Euler vs Lagrange)."),
+) -> None:
     """Summarise a robot: links, limits, payload, inertia range, and (by default) the dynamics self-check."""
     from ..model.selfcheck import dynamics_self_check
 
@@ -60,8 +64,13 @@ def info(robot: Optional[Path] = _ROBOT_OPT,
     units = ("rad", "rad", "rad", "m")
     for name, lim, u in zip(JOINT_NAMES, rob.limits.as_tuple(), units):
         eff = "N" if u == "m" else "N·m"
-        t.add_row(name, f"[{lim.position[0]:g}, {lim.position[1]:g}] {u}", f"{lim.velocity:g} {u}/s",
-                  f"{lim.acceleration:g} {u}/s²", f"{lim.effort:g} {eff}")
+        t.add_row(
+            name,
+            f"[{lim.position[0]:g}, {lim.position[1]:g}] {u}",
+            f"{lim.velocity:g} {u}/s",
+            f"{lim.acceleration:g} {u}/s²",
+            f"{lim.effort:g} {eff}",
+        )
     con.print(t)
     p = rob.payload
     con.print(f"payload: {p.mass:g} kg at {p.offset:g} m beyond the wrist, inertia {p.inertia:g} kg·m²")
@@ -69,8 +78,10 @@ def info(robot: Optional[Path] = _ROBOT_OPT,
     fold = mass_matrix(rob, np.array([0.0, rob.limits.elbow.position[1], 0.0]))
     eig = np.linalg.eigvalsh(ext)
     reach = tool_reach(rob)
-    con.print(f"M11 extended {ext[0, 0]:.4f} kg·m², folded {fold[0, 0]:.4f} kg·m² (×{ext[0, 0] / fold[0, 0]:.2f}); "
-              f"eigenvalue spread extended ×{eig[-1] / eig[0]:.0f}; tool reach [{reach.r_min:.3f}, {reach.r_max:.3f}] m")
+    con.print(
+        f"M11 extended {ext[0, 0]:.4f} kg·m², folded {fold[0, 0]:.4f} kg·m² (×{ext[0, 0] / fold[0, 0]:.2f}); "
+        f"eigenvalue spread extended ×{eig[-1] / eig[0]:.0f}; tool reach [{reach.r_min:.3f}, {reach.r_max:.3f}] m"
+    )
     if robot is None:
         con.print("[bold]values from the paper[/]")
         for k, v in PAPER_ROBOT_SOURCES.items():
@@ -92,9 +103,11 @@ def info(robot: Optional[Path] = _ROBOT_OPT,
 
 
 @app.command()
-def derive(latex: bool = typer.Option(False, "--latex", help="Print LaTeX instead of plain text."),
-           robot: Optional[Path] = _ROBOT_OPT) -> None:
-    """Derive the equations of motion symbolically (Lagrange) and check them against the closed form and Newton–Euler."""
+def derive(
+    latex: bool = typer.Option(False, "--latex", help="Print LaTeX instead of plain text."),
+    robot: Optional[Path] = _ROBOT_OPT,
+) -> None:
+    """Derive the equations of motion symbolically (Lagrange); check them against the closed form and Newton–Euler."""
     import sympy as sp
 
     from ..model.lagrange import derive as lagrange_derive
@@ -131,9 +144,11 @@ def derive(latex: bool = typer.Option(False, "--latex", help="Print LaTeX instea
 
 
 @app.command()
-def simulate(scenario: Path = typer.Argument(..., help="Scenario file (.toml/.yaml)."),
-             out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for result.npz and metrics.json."),
-             engine: str = typer.Option("compiled", help="compiled (numba) or reference (Python loop).")) -> None:
+def simulate(
+    scenario: Path = typer.Argument(..., help="Scenario file (.toml/.yaml)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for result.npz and metrics.json."),
+    engine: str = typer.Option("compiled", help="compiled (numba) or reference (Python loop)."),
+) -> None:
     """Run a scenario file and print its tracking metrics; with --out, save the run and the metrics."""
     import json
 
@@ -160,13 +175,20 @@ def simulate(scenario: Path = typer.Argument(..., help="Scenario file (.toml/.ya
         _fail(exc)
     m = tracking_metrics(res)
     con = Console()
-    con.print(f"[bold]{sc.name}[/]: {res.metadata['controller']}, {res.t.size} servo samples, "
-              f"{res.metadata['wall_time_s'] * 1e3:.1f} ms wall ({kind.value})")
+    con.print(
+        f"[bold]{sc.name}[/]: {res.metadata['controller']}, {res.t.size} servo samples, "
+        f"{res.metadata['wall_time_s'] * 1e3:.1f} ms wall ({kind.value})"
+    )
     t = Table("axis", "max |e|", "rms e", "final e", "peak |i_cmd| [A]")
     for j, name in enumerate(JOINT_NAMES):
         unit, f = ("µm", 1e6) if name == "z" else ("mrad", 1e3)
-        t.add_row(name, f"{m.max_error[j] * f:.4g} {unit}", f"{m.rms_error[j] * f:.4g} {unit}",
-                  f"{m.final_error[j] * f:.4g} {unit}", f"{m.peak_current[j]:.3g}")
+        t.add_row(
+            name,
+            f"{m.max_error[j] * f:.4g} {unit}",
+            f"{m.rms_error[j] * f:.4g} {unit}",
+            f"{m.final_error[j] * f:.4g} {unit}",
+            f"{m.peak_current[j]:.3g}",
+        )
     con.print(t)
     for ev in res.events:
         con.print(f"event: {ev.kind} on {ev.axis} at {ev.time:.4f} s ({ev.detail})", highlight=False)

@@ -39,25 +39,29 @@ def save_samples(path: Path, s: TrajectorySample, labels: list[str]) -> None:
         raise ScaralabError(f"{path}: unknown output type {suffix!r}: use .csv or .npz")
 
 
-def plan(stations: Path = typer.Argument(..., help="Station file (.toml/.yaml)."),
-         sequence: str = typer.Option(..., "--sequence", "-s",
-                                      help='Steps, e.g. "pick foup1:5, place chamber_a, swap chamber_a loadlock".'),
-         robot: Optional[Path] = typer.Option(None, "--robot", "-r",
-                                              help="Robot file; default: the paper's Table 3 robot."),
-         out: Optional[Path] = typer.Option(None, "--out", "-o", help="Save the sampled plan (.csv or .npz)."),
-         wafer: float = typer.Option(300.0, "--wafer", help="Wafer diameter [mm]; 0: no wafer (no slip check)."),
-         friction: float = typer.Option(0.25, "--mu", help="Wafer–pad friction coefficient μ."),
-         vacuum: float = typer.Option(0.0, "--vacuum-kpa", help="Vacuum under-pressure Δp [kPa] (0: friction only)."),
-         pad_area: float = typer.Option(0.0, "--pad-area-mm2", help="Vacuum pad area [mm²]."),
-         stretch: bool = typer.Option(True, help="Slow down the pieces that break a limit until they fit."),
-         dt: float = typer.Option(250e-6, "--dt", help="Sampling period of the saved plan [s] (controller grid)."),
-         ) -> None:
+def plan(
+    stations: Path = typer.Argument(..., help="Station file (.toml/.yaml)."),
+    sequence: str = typer.Option(
+        ..., "--sequence", "-s", help='Steps, e.g. "pick foup1:5, place chamber_a, swap chamber_a loadlock".'
+    ),
+    robot: Optional[Path] = typer.Option(None, "--robot", "-r", help="Robot file; default: the paper's Table 3 robot."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Save the sampled plan (.csv or .npz)."),
+    wafer: float = typer.Option(300.0, "--wafer", help="Wafer diameter [mm]; 0: no wafer (no slip check)."),
+    friction: float = typer.Option(0.25, "--mu", help="Wafer–pad friction coefficient μ."),
+    vacuum: float = typer.Option(0.0, "--vacuum-kpa", help="Vacuum under-pressure Δp [kPa] (0: friction only)."),
+    pad_area: float = typer.Option(0.0, "--pad-area-mm2", help="Vacuum pad area [mm²]."),
+    stretch: bool = typer.Option(True, help="Slow down the pieces that break a limit until they fit."),
+    dt: float = typer.Option(250e-6, "--dt", help="Sampling period of the saved plan [s] (controller grid)."),
+) -> None:
     """Plan a transfer sequence: segments, cycle time, limit margins; optionally save the sampled plan."""
     try:
         rob = paper_robot() if robot is None else load_robot(robot)
         smap, opts = load_stations(stations)
-        grip = (WaferGrip(diameter=wafer * 1e-3, friction=friction, vacuum_pressure=vacuum * 1e3,
-                          pad_area=pad_area * 1e-6) if wafer > 0 else None)
+        grip = (
+            WaferGrip(diameter=wafer * 1e-3, friction=friction, vacuum_pressure=vacuum * 1e3, pad_area=pad_area * 1e-6)
+            if wafer > 0
+            else None
+        )
         result = plan_transfer(rob, smap, sequence, wafer=grip, options=opts, stretch=stretch)
     except (ScaralabError, ValueError) as exc:
         _fail(exc)
@@ -75,8 +79,10 @@ def plan(stations: Path = typer.Argument(..., help="Station file (.toml/.yaml)."
         t.add_row(qname, *cells)
     con.print(t)
     if grip is not None:
-        con.print(f"slip limit μ(g + Δp·A/m) = {grip.max_acceleration(rob.gravity):.3f} m/s² "
-                  f"({wafer:g} mm wafer, {grip.payload_mass * 1e3:.0f} g)")
+        con.print(
+            f"slip limit μ(g + Δp·A/m) = {grip.max_acceleration(rob.gravity):.3f} m/s² "
+            f"({wafer:g} mm wafer, {grip.payload_mass * 1e3:.0f} g)"
+        )
     if rep.violations:
         con.print(f"[bold red]{len(rep.violations)} limit violation(s)[/]")
         for v in rep.violations:

@@ -10,10 +10,44 @@ from __future__ import annotations
 import numba as nb
 
 from ..model.kernels import inverse_dynamics_scalars
-from .layout import (C_ACC_ALPHA, C_ANTI_WINDUP, C_DT_CURRENT, C_DT_SERVO, C_IDEAL_CURRENT, C_KIND, C_VEL_ALPHA, G_CTD, G_CTP,
-                     G_EMFF, G_IMAX, G_KCI, G_KCP, G_KE, G_KPD, G_KPI, G_KPP, G_KT, G_KVI, G_KVP, G_TF, G_VFF,
-                     G_VMAX, G_WMAX, S_ACCF, S_DF, S_EPREV, S_IC, S_ICMD, S_INIT, S_IP, S_IV, S_QPREV, S_TAUFF,
-                     S_WEST)
+from .layout import (
+    C_ACC_ALPHA,
+    C_ANTI_WINDUP,
+    C_DT_CURRENT,
+    C_DT_SERVO,
+    C_IDEAL_CURRENT,
+    C_KIND,
+    C_VEL_ALPHA,
+    G_AFF,
+    G_CTD,
+    G_CTP,
+    G_EMFF,
+    G_IMAX,
+    G_KCI,
+    G_KCP,
+    G_KE,
+    G_KPD,
+    G_KPI,
+    G_KPP,
+    G_KT,
+    G_KVI,
+    G_KVP,
+    G_TF,
+    G_VFF,
+    G_VMAX,
+    G_WMAX,
+    S_ACCF,
+    S_DF,
+    S_EPREV,
+    S_IC,
+    S_ICMD,
+    S_INIT,
+    S_IP,
+    S_IV,
+    S_QPREV,
+    S_TAUFF,
+    S_WEST,
+)
 
 __all__ = ["servo_step", "current_step", "clamp"]
 
@@ -82,7 +116,8 @@ def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, n, wo
             work_a[j] = state[j, S_ACCF] + gains[j, G_CTP] * e + gains[j, G_CTD] * ed
             work_w[j] = state[j, S_WEST]  # estimated velocity used by the nominal model
         work_tau[0], work_tau[1], work_tau[2], work_tau[3] = inverse_dynamics_scalars(
-            nominal, q_meas[1], q_meas[2], work_w[0], work_w[1], work_w[2], work_a[0], work_a[1], work_a[2], work_a[3])
+            nominal, q_meas[1], q_meas[2], work_w[0], work_w[1], work_w[2], work_a[0], work_a[1], work_a[2], work_a[3]
+        )
         for j in range(4):
             state[j, S_TAUFF] = work_tau[j]
             state[j, S_ICMD] = clamp(work_tau[j] / gains[j, G_KT], gains[j, G_IMAX])
@@ -92,8 +127,17 @@ def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, n, wo
         for j in range(4):
             work_a[j] = state[j, S_ACCF]
         work_tau[0], work_tau[1], work_tau[2], work_tau[3] = inverse_dynamics_scalars(
-            nominal, ref_q[n, 1], ref_q[n, 2], ref_qd[n, 0], ref_qd[n, 1], ref_qd[n, 2],
-            work_a[0], work_a[1], work_a[2], work_a[3])
+            nominal,
+            ref_q[n, 1],
+            ref_q[n, 2],
+            ref_qd[n, 0],
+            ref_qd[n, 1],
+            ref_qd[n, 2],
+            work_a[0],
+            work_a[1],
+            work_a[2],
+            work_a[3],
+        )
     else:
         for j in range(4):
             work_tau[j] = 0.0
@@ -103,10 +147,12 @@ def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, n, wo
         tf = gains[j, G_TF]
         state[j, S_DF] = (tf * state[j, S_DF] + gains[j, G_KPD] * (e - state[j, S_EPREV])) / (tf + dt)
         state[j, S_EPREV] = e
-        w_unsat = gains[j, G_KPP] * e + gains[j, G_KPI] * state[j, S_IP] + state[j, S_DF] + gains[j, G_VFF] * ref_qd[n, j]
+        w_unsat = (
+            gains[j, G_KPP] * e + gains[j, G_KPI] * state[j, S_IP] + state[j, S_DF] + gains[j, G_VFF] * ref_qd[n, j]
+        )
         w_cmd, state[j, S_IP] = _pi_antiwindup(w_unsat, gains[j, G_WMAX], state[j, S_IP], e, dt, aw)
         ev = w_cmd - state[j, S_WEST]
-        i_ff = work_tau[j] / gains[j, G_KT]
+        i_ff = work_tau[j] / gains[j, G_KT] + gains[j, G_AFF] * state[j, S_ACCF]
         i_unsat = gains[j, G_KVP] * ev + gains[j, G_KVI] * state[j, S_IV] + i_ff
         i_cmd, state[j, S_IV] = _pi_antiwindup(i_unsat, gains[j, G_IMAX], state[j, S_IV], ev, dt, aw)
         state[j, S_TAUFF] = work_tau[j]
@@ -126,5 +172,11 @@ def current_step(cfg, gains, state, i_cmd, i_meas, v_out):
     dt = cfg[C_DT_CURRENT]
     for j in range(4):
         err = i_cmd[j] - i_meas[j]
-        u_unsat = gains[j, G_KCP] * err + gains[j, G_KCI] * state[j, S_IC] + gains[j, G_EMFF] * gains[j, G_KE] * state[j, S_WEST]
-        v_out[j], state[j, S_IC] = _pi_antiwindup(u_unsat, gains[j, G_VMAX], state[j, S_IC], err, dt, cfg[C_ANTI_WINDUP] != 0.0)
+        u_unsat = (
+            gains[j, G_KCP] * err
+            + gains[j, G_KCI] * state[j, S_IC]
+            + gains[j, G_EMFF] * gains[j, G_KE] * state[j, S_WEST]
+        )
+        v_out[j], state[j, S_IC] = _pi_antiwindup(
+            u_unsat, gains[j, G_VMAX], state[j, S_IC], err, dt, cfg[C_ANTI_WINDUP] != 0.0
+        )

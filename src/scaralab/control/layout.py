@@ -39,7 +39,8 @@ G_IMAX = 13  # current command limit [A]
 G_VMAX = 14  # voltage limit [V]
 G_WMAX = 15  # speed command limit [rad/s]
 G_EMFF = 16  # back-EMF feedforward on (1) or off (0)
-N_GAINS = 17
+G_AFF = 17  # acceleration feedforward into the current command [A·s²/rad]
+N_GAINS = 18
 
 # global controller configuration: cfg[C_*]
 C_KIND = 0

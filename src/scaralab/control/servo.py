@@ -29,12 +29,55 @@ from pydantic import Field, model_validator
 from ..model.params import pack
 from ..model.records import Record, Robot
 from . import kernels as ck
-from .layout import (C_ACC_ALPHA, C_ANTI_WINDUP, C_DT_CURRENT, C_DT_SERVO, C_IDEAL_CURRENT, C_KIND, C_VEL_ALPHA, G_CTD, G_CTP,
-                     G_EMFF, G_IMAX, G_KCI, G_KCP, G_KE, G_KPD, G_KPI, G_KPP, G_KT, G_KVI, G_KVP, G_TF, G_VFF,
-                     G_VMAX, G_WMAX, N_CFG, N_GAINS, N_STATE, S_ICMD, S_TAUFF, S_WEST, ControllerKind)
+from .layout import (
+    C_ACC_ALPHA,
+    C_ANTI_WINDUP,
+    C_DT_CURRENT,
+    C_DT_SERVO,
+    C_IDEAL_CURRENT,
+    C_KIND,
+    C_VEL_ALPHA,
+    G_AFF,
+    G_CTD,
+    G_CTP,
+    G_EMFF,
+    G_IMAX,
+    G_KCI,
+    G_KCP,
+    G_KE,
+    G_KPD,
+    G_KPI,
+    G_KPP,
+    G_KT,
+    G_KVI,
+    G_KVP,
+    G_TF,
+    G_VFF,
+    G_VMAX,
+    G_WMAX,
+    N_CFG,
+    N_GAINS,
+    N_STATE,
+    S_ICMD,
+    S_TAUFF,
+    S_WEST,
+    ControllerKind,
+)
 
-__all__ = ["AxisCascadeGains", "CascadeGains", "AxisPD", "ComputedTorqueGains", "ServoConfig", "ServoController",
-           "ControllerState", "Measurement", "Reference", "Command", "ControllerKind", "low_pass_alpha"]
+__all__ = [
+    "AxisCascadeGains",
+    "CascadeGains",
+    "AxisPD",
+    "ComputedTorqueGains",
+    "ServoConfig",
+    "ServoController",
+    "ControllerState",
+    "Measurement",
+    "Reference",
+    "Command",
+    "ControllerKind",
+    "low_pass_alpha",
+]
 
 
 class AxisCascadeGains(Record):
@@ -49,6 +92,12 @@ class AxisCascadeGains(Record):
     current_p: float = Field(default=10.0, ge=0.0)
     current_i: float = Field(default=500.0, ge=0.0)
     velocity_feedforward: float = Field(default=0.0, ge=0.0, le=1.0)
+    acceleration_feedforward: float = Field(
+        default=0.0,
+        ge=0.0,
+        description="A·s²/rad: current per rad/s² of the "
+        "(low-passed) reference acceleration; J_axis/K_t is the natural value",
+    )
 
 
 class CascadeGains(Record):
@@ -124,7 +173,9 @@ class ServoConfig(Record):
         for name in ("velocity_filter_hz", "acceleration_filter_hz"):
             fc = getattr(self, name)
             if fc is not None and fc >= self.servo_rate_hz / 2:
-                raise ValueError(f"{name} = {fc!r} Hz must be below the servo Nyquist rate {self.servo_rate_hz / 2!r} Hz")
+                raise ValueError(
+                    f"{name} = {fc!r} Hz must be below the servo Nyquist rate {self.servo_rate_hz / 2!r} Hz"
+                )
         return self
 
     @property
@@ -157,12 +208,19 @@ def pack_controller(config: ServoConfig, nominal: Robot) -> tuple[np.ndarray, np
     cfg[C_IDEAL_CURRENT] = 1.0 if config.ideal_current_loop else 0.0
     cfg[C_ANTI_WINDUP] = 1.0 if config.anti_windup else 0.0
     gains = np.zeros((4, N_GAINS))
-    for j, (cg, pd, drive, lim) in enumerate(zip(config.cascade.as_tuple(), config.computed_torque.as_tuple(),
-                                                 nominal.drives.as_tuple(), nominal.limits.as_tuple())):
+    for j, (cg, pd, drive, lim) in enumerate(
+        zip(
+            config.cascade.as_tuple(),
+            config.computed_torque.as_tuple(),
+            nominal.drives.as_tuple(),
+            nominal.limits.as_tuple(),
+        )
+    ):
         g = gains[j]
         g[G_KPP], g[G_KPI], g[G_KPD], g[G_TF] = cg.position_p, cg.position_i, cg.position_d, cg.derivative_filter
         g[G_KVP], g[G_KVI], g[G_KCP], g[G_KCI] = cg.speed_p, cg.speed_i, cg.current_p, cg.current_i
         g[G_VFF] = cg.velocity_feedforward
+        g[G_AFF] = cg.acceleration_feedforward
         g[G_CTP], g[G_CTD] = pd.kp, pd.kd
         m = drive.motor
         g[G_KT], g[G_KE] = m.torque_constant, m.back_emf
@@ -241,9 +299,18 @@ class ServoController:
         q = np.asarray(measurement.q, dtype=float)
         cur = np.asarray(measurement.current, dtype=float)
         if tick % self.config.current_loop_ratio == 0:
-            ck.servo_step(self._cfg, self._gains, self._nominal, new.axes, q,
-                          np.asarray(reference.q, float).reshape(1, 4), np.asarray(reference.qd, float).reshape(1, 4),
-                          np.asarray(reference.qdd, float).reshape(1, 4), 0, self._work)
+            ck.servo_step(
+                self._cfg,
+                self._gains,
+                self._nominal,
+                new.axes,
+                q,
+                np.asarray(reference.q, float).reshape(1, 4),
+                np.asarray(reference.qd, float).reshape(1, 4),
+                np.asarray(reference.qdd, float).reshape(1, 4),
+                0,
+                self._work,
+            )
         i_cmd = new.axes[:, S_ICMD].copy()
         ck.current_step(self._cfg, self._gains, new.axes, i_cmd, cur, new.voltage)
         cmd = Command(current=i_cmd, torque=i_cmd * self._gains[:, G_KT], voltage=new.voltage.copy())

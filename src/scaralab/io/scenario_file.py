@@ -30,8 +30,14 @@ _PRESETS = {"paper": paper_robot}
 def _check_keys(table: dict, allowed: set[str], where: str) -> None:
     unknown = sorted(set(table) - allowed)
     if unknown:
-        raise ParameterError([(f"{where}.{unknown[0]}" if where else unknown[0],
-                               f"is not a known key (known: {', '.join(sorted(allowed))})")])
+        raise ParameterError(
+            [
+                (
+                    f"{where}.{unknown[0]}" if where else unknown[0],
+                    f"is not a known key (known: {', '.join(sorted(allowed))})",
+                )
+            ]
+        )
 
 
 def _robot(spec: dict, base: Path) -> Robot:
@@ -51,8 +57,9 @@ def _payload(spec: dict) -> Payload:
     if "wafer" in spec:
         if "inertia" in spec:
             raise ParameterError([("payload.inertia", "cannot be given with 'wafer' (a wafer's inertia is ½mr²)")])
-        return Payload.wafer(float(spec["wafer"]) / 1000.0, offset=float(spec.get("offset", 0.0)),
-                             mass=spec.get("mass"))
+        return Payload.wafer(
+            float(spec["wafer"]) / 1000.0, offset=float(spec.get("offset", 0.0)), mass=spec.get("mass")
+        )
     return Payload(**spec)
 
 
@@ -60,10 +67,10 @@ def _trajectory(spec: dict, robot: Robot):
     _check_keys(spec, {"kind", "start", "end", "angle_unit", "law", "move_time"}, "trajectory")
     kind = spec.get("kind", "joint")
     if kind != "joint":
-        raise ParameterError([("trajectory.kind", f"= {kind!r}: only \"joint\" moves are read from scenario files")])
+        raise ParameterError([("trajectory.kind", f'= {kind!r}: only "joint" moves are read from scenario files')])
     unit = spec.get("angle_unit", "rad")
     if unit not in ("rad", "deg"):
-        raise ParameterError([("trajectory.angle_unit", f"= {unit!r}: must be \"rad\" or \"deg\"")])
+        raise ParameterError([("trajectory.angle_unit", f'= {unit!r}: must be "rad" or "deg"')])
     scale = math.pi / 180.0 if unit == "deg" else 1.0
 
     def vec(key):
@@ -76,8 +83,9 @@ def _trajectory(spec: dict, robot: Robot):
     try:
         law = TimeLaw[law_name]
     except KeyError:
-        raise ParameterError([("trajectory.law", f"= {spec.get('law')!r}: must be one of "
-                               f"{', '.join(m.name.lower() for m in TimeLaw)}")]) from None
+        raise ParameterError(
+            [("trajectory.law", f"= {spec.get('law')!r}: must be one of {', '.join(m.name.lower() for m in TimeLaw)}")]
+        ) from None
     return joint_move(robot, vec("start"), vec("end"), law=law, duration=spec.get("move_time"))
 
 
@@ -87,8 +95,14 @@ def _servo(spec: dict) -> ServoConfig:
         try:
             spec["kind"] = ControllerKind[spec["kind"].upper()]
         except KeyError:
-            raise ParameterError([("servo.kind", f"= {spec['kind']!r}: must be one of "
-                                   f"{', '.join(k.name.lower() for k in ControllerKind)}")]) from None
+            raise ParameterError(
+                [
+                    (
+                        "servo.kind",
+                        f"= {spec['kind']!r}: must be one of {', '.join(k.name.lower() for k in ControllerKind)}",
+                    )
+                ]
+            ) from None
     try:
         return ServoConfig(**spec)
     except ParameterError as exc:

@@ -31,9 +31,7 @@ def broadcast_vectors(names_values: list[tuple[str, object]], sizes: tuple[int, 
     n = arrays[0].shape[-1]
     for (name, _), arr in zip(names_values, arrays):
         if arr.shape[-1] != n:
-            raise ValueError(
-                f"{name} has {arr.shape[-1]} components but {names_values[0][0]} has {n}: they must match"
-            )
+            raise ValueError(f"{name} has {arr.shape[-1]} components but {names_values[0][0]} has {n}: they must match")
     try:
         batch = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
     except ValueError:

@@ -33,9 +33,8 @@ from __future__ import annotations
 import math
 
 import numba as nb
-import numpy as np
 
-from .params import (P_G, P_I1, P_I2, P_I3, P_L1, P_L2, P_L3, P_M1, P_M2, P_M3, P_MZ, P_R1, P_R2, P_R3)
+from .params import P_G, P_I1, P_I2, P_I3, P_L1, P_L2, P_L3, P_M1, P_M2, P_M3, P_MZ, P_R1, P_R2, P_R3
 
 __all__ = [
     "mass_matrix_into",
@@ -223,17 +222,20 @@ def inverse_dynamics_scalars(p, q_e, q_w, w1, w2, w3, a0, a1, a2, a3):
     m11, m12, m13, m22, m23, m33 = _mass_entries(k1, k2, k3, b12, b23, b13, ce, cw, cew)
     he, hw, h3 = _h_coefficients(b12, b23, b13, se, sw, sew)
     c0, c1, c2 = _coriolis_vector(b13, sew, he, hw, h3, w1, w2, w3)
-    return (m11 * a0 + m12 * a1 + m13 * a2 + c0,
-            m12 * a0 + m22 * a1 + m23 * a2 + c1,
-            m13 * a0 + m23 * a1 + m33 * a2 + c2,
-            p[P_MZ] * (a3 + p[P_G]))
+    return (
+        m11 * a0 + m12 * a1 + m13 * a2 + c0,
+        m12 * a0 + m22 * a1 + m23 * a2 + c1,
+        m13 * a0 + m23 * a1 + m33 * a2 + c2,
+        p[P_MZ] * (a3 + p[P_G]),
+    )
 
 
 @_jit
 def inverse_dynamics_into(p, q, qd, qdd, out):
     """Write τ = M(q)q̈ + C(q, q̇)q̇ + G(q) into ``out`` (length 4; see :func:`inverse_dynamics_scalars`)."""
-    out[0], out[1], out[2], out[3] = inverse_dynamics_scalars(p, q[1], q[2], qd[0], qd[1], qd[2],
-                                                              qdd[0], qdd[1], qdd[2], qdd[3])
+    out[0], out[1], out[2], out[3] = inverse_dynamics_scalars(
+        p, q[1], q[2], qd[0], qd[1], qd[2], qdd[0], qdd[1], qdd[2], qdd[3]
+    )
 
 
 @_inline
@@ -259,17 +261,20 @@ def forward_dynamics_scalars(p, q_e, q_w, w1, w2, w3, t0, t1, t2, t3):
     k12 = m12 * m13 - m11 * m23
     k22 = m11 * m22 - m12 * m12
     inv_det = 1.0 / (m11 * k00 + m12 * k01 + m13 * k02)
-    return ((k00 * r0 + k01 * r1 + k02 * r2) * inv_det,
-            (k01 * r0 + k11 * r1 + k12 * r2) * inv_det,
-            (k02 * r0 + k12 * r1 + k22 * r2) * inv_det,
-            t3 / p[P_MZ] - p[P_G])
+    return (
+        (k00 * r0 + k01 * r1 + k02 * r2) * inv_det,
+        (k01 * r0 + k11 * r1 + k12 * r2) * inv_det,
+        (k02 * r0 + k12 * r1 + k22 * r2) * inv_det,
+        t3 / p[P_MZ] - p[P_G],
+    )
 
 
 @_jit
 def forward_dynamics_into(p, q, qd, tau, out):
     """Write q̈ = M⁻¹(τ − C q̇ − G) into ``out`` (see :func:`forward_dynamics_scalars`)."""
-    out[0], out[1], out[2], out[3] = forward_dynamics_scalars(p, q[1], q[2], qd[0], qd[1], qd[2],
-                                                              tau[0], tau[1], tau[2], tau[3])
+    out[0], out[1], out[2], out[3] = forward_dynamics_scalars(
+        p, q[1], q[2], qd[0], qd[1], qd[2], tau[0], tau[1], tau[2], tau[3]
+    )
 
 
 @_jit

@@ -62,8 +62,25 @@ def param_values(robot: Robot) -> tuple[float, ...]:
     arm = s.mass + e.mass + w.mass
     p = robot.payload
     j1, j2, j3, jz = robot.rotor_inertias()
-    return (s.length, e.length, w.length, s.com, e.com, w.com, s.inertia + j1, e.inertia + j2, w.inertia + j3,
-            s.mass, e.mass, w.mass, p.mass, p.offset, p.inertia, robot.z_axis.moving_mass - arm + jz, robot.gravity)
+    return (
+        s.length,
+        e.length,
+        w.length,
+        s.com,
+        e.com,
+        w.com,
+        s.inertia + j1,
+        e.inertia + j2,
+        w.inertia + j3,
+        s.mass,
+        e.mass,
+        w.mass,
+        p.mass,
+        p.offset,
+        p.inertia,
+        robot.z_axis.moving_mass - arm + jz,
+        robot.gravity,
+    )
 
 
 def derive(*, simplify: bool = False) -> LagrangeModel:
@@ -119,10 +136,14 @@ def derive(*, simplify: bool = False) -> LagrangeModel:
     C = sp.zeros(n, n)
     for k in range(n):
         for j in range(n):
-            C[k, j] = sp.expand(sum(
-                sp.Rational(1, 2) * (sp.diff(M[k, j], q[i]) + sp.diff(M[k, i], q[j]) - sp.diff(M[i, j], q[k])) * qd[i]
-                for i in range(n)
-            ))
+            C[k, j] = sp.expand(
+                sum(
+                    sp.Rational(1, 2)
+                    * (sp.diff(M[k, j], q[i]) + sp.diff(M[k, i], q[j]) - sp.diff(M[i, j], q[k]))
+                    * qd[i]
+                    for i in range(n)
+                )
+            )
     G = sp.Matrix([sp.diff(pot_s, qi) for qi in q])
     return LagrangeModel(q, qd, qdd, params, kin_s, pot_s, M, C, G, sp.Matrix(tau))
 

@@ -54,7 +54,9 @@ def _bodies(robot: Robot):
         frames.append(body)
     p = robot.payload
     if p.mass > 0 or p.inertia > 0:
-        frames[3].append((p.mass, np.array([p.offset, 0.0, 0.0]), np.diag([0.5 * p.inertia, 0.5 * p.inertia, p.inertia])))
+        frames[3].append(
+            (p.mass, np.array([p.offset, 0.0, 0.0]), np.diag([0.5 * p.inertia, 0.5 * p.inertia, p.inertia]))
+        )
     return frames
 
 

@@ -37,14 +37,30 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import (P_I1, P_I2, P_I3, P_L1, P_L2, P_L3, P_M1, P_M2, P_M3, P_R1, P_R2, P_R3, pack)
+from .params import P_I1, P_I2, P_I3, P_L1, P_L2, P_L3, P_M1, P_M2, P_M3, P_R1, P_R2, P_R3, pack
 from .records import Robot
 
 __all__ = [
-    "TYPICAL_Q", "TYPICAL_QD", "TYPICAL_QDD", "BACKWARD_LINK2_SHIFT", "CONVENTIONS", "derived_in_convention",
-    "jacobian_eq4_5", "jacobian_eq7", "newton_euler_eq14_16", "mass_matrix_eq19_27", "v_matrix_eq28_36",
-    "lagrange_wrist_eq43", "control_law_eq46", "outer_loop_eq47", "error_poles_eq47", "error_poles_eq48",
-    "Erratum", "errata_table", "format_table", "indefinite_fraction",
+    "TYPICAL_Q",
+    "TYPICAL_QD",
+    "TYPICAL_QDD",
+    "BACKWARD_LINK2_SHIFT",
+    "CONVENTIONS",
+    "derived_in_convention",
+    "jacobian_eq4_5",
+    "jacobian_eq7",
+    "newton_euler_eq14_16",
+    "mass_matrix_eq19_27",
+    "v_matrix_eq28_36",
+    "lagrange_wrist_eq43",
+    "control_law_eq46",
+    "outer_loop_eq47",
+    "error_poles_eq47",
+    "error_poles_eq48",
+    "Erratum",
+    "errata_table",
+    "format_table",
+    "indefinite_fraction",
 ]
 
 #: The pose, velocities and accelerations the errata document quotes (rad, rad/s, rad/s²).
@@ -83,6 +99,7 @@ def _trig(q):
 # Kinematics
 # --------------------------------------------------------------------------------------------------------------
 
+
 def jacobian_eq4_5(robot: Robot, q) -> np.ndarray:
     """The position Jacobian ∂(x_T, y_T)/∂(θS, θE, θW) read off eqs. (4) and (5) as printed, (..., 2, 3).
 
@@ -95,8 +112,8 @@ def jacobian_eq4_5(robot: Robot, q) -> np.ndarray:
     c, ce, cew = np.cos(ts), np.cos(ts + te), np.cos(ts + te + tw)
     j = np.zeros(np.shape(ts) + (2, 3))
     j[..., 0, 0] = -P.R3 * sew - P.R2 * se - P.R1 * s
-    j[..., 0, 1] = -P.R3 * cew - P.R2 * ce          # printed with cos (should be sin)
-    j[..., 0, 2] = -P.R3 * cew                      # printed with cos (should be sin)
+    j[..., 0, 1] = -P.R3 * cew - P.R2 * ce  # printed with cos (should be sin)
+    j[..., 0, 2] = -P.R3 * cew  # printed with cos (should be sin)
     j[..., 1, 0] = P.R3 * cew + P.R2 * ce + P.R1 * c
     j[..., 1, 1] = P.R3 * cew + P.R2 * ce
     j[..., 1, 2] = P.R3 * cew
@@ -123,6 +140,7 @@ def jacobian_eq7(robot: Robot, q) -> np.ndarray:
 # Dynamics
 # --------------------------------------------------------------------------------------------------------------
 
+
 def newton_euler_eq14_16(robot: Robot, q, qd, qdd, *, fix_typos: bool = False) -> np.ndarray:
     """Joint torques (n_S, n_E, n_W) of eqs. (14), (15), (16) as printed, (..., 3).
 
@@ -138,37 +156,79 @@ def newton_euler_eq14_16(robot: Robot, q, qd, qdd, *, fix_typos: bool = False) -
     dS, dE, dW = qd[..., 0], qd[..., 1], qd[..., 2]
     aS, aE, aW = qdd[..., 0], qdd[..., 1], qdd[..., 2]
 
-    n_s = ((I1 + I2 + I3 + m1 * L1**2 + m2 * L2**2 + m2 * R1**2 + m3 * L3**2 + m3 * R1**2
-            + m3 * R2**2 + 2 * m3 * L3 * R1 * cEW - 2 * m2 * L2 * R1 * cE
-            - 2 * m3 * L3 * R2 * cW - 2 * m3 * R2 * R1 * cE) * aS
-           + (I2 + I3 + m2 * L2**2 + m3 * L3**2 + m3 * R2**2 + m3 * L3 * R1 * cEW
-              - m2 * L2 * R1 * cE - 2 * m3 * L3 * R2 * cW - m3 * R2 * R1 * cE) * aE
-           + (I3 + m3 * L3**2 + m3 * L3 * R1 * cEW - m3 * L3 * R2 * cW) * aW
-           + (-m3 * L3 * R1 * sEW + m2 * L2 * R1 * sE + m3 * R2 * R1 * sE) * dE**2
-           + (-m3 * L3 * R1 * sEW + m3 * L3 * R2 * sW) * dW**2           # printed "θ_W²": read θ̇_W²
-           + (-2 * m3 * L3 * R1 * sEW + 2 * m2 * L2 * R1 * sE + 2 * m3 * R2 * R1 * sE) * dS * dE
-           + (-2 * m3 * L3 * R1 * sEW + 2 * m3 * L3 * R2 * sW) * dS * dW
-           + (-2 * m3 * L3 * R1 * sEW + 2 * m3 * L3 * R2 * sW) * dE * dW)
+    n_s = (
+        (
+            I1
+            + I2
+            + I3
+            + m1 * L1**2
+            + m2 * L2**2
+            + m2 * R1**2
+            + m3 * L3**2
+            + m3 * R1**2
+            + m3 * R2**2
+            + 2 * m3 * L3 * R1 * cEW
+            - 2 * m2 * L2 * R1 * cE
+            - 2 * m3 * L3 * R2 * cW
+            - 2 * m3 * R2 * R1 * cE
+        )
+        * aS
+        + (
+            I2
+            + I3
+            + m2 * L2**2
+            + m3 * L3**2
+            + m3 * R2**2
+            + m3 * L3 * R1 * cEW
+            - m2 * L2 * R1 * cE
+            - 2 * m3 * L3 * R2 * cW
+            - m3 * R2 * R1 * cE
+        )
+        * aE
+        + (I3 + m3 * L3**2 + m3 * L3 * R1 * cEW - m3 * L3 * R2 * cW) * aW
+        + (-m3 * L3 * R1 * sEW + m2 * L2 * R1 * sE + m3 * R2 * R1 * sE) * dE**2
+        + (-m3 * L3 * R1 * sEW + m3 * L3 * R2 * sW) * dW**2  # printed "θ_W²": read θ̇_W²
+        + (-2 * m3 * L3 * R1 * sEW + 2 * m2 * L2 * R1 * sE + 2 * m3 * R2 * R1 * sE) * dS * dE
+        + (-2 * m3 * L3 * R1 * sEW + 2 * m3 * L3 * R2 * sW) * dS * dW
+        + (-2 * m3 * L3 * R1 * sEW + 2 * m3 * L3 * R2 * sW) * dE * dW
+    )
 
-    n_e = ((I2 + I3 + m3 * L3**2 + m3 * R2**2 + m2 * L2**2 - 2 * m3 * L3 * R2 * cW + m3 * L3 * R1 * cEW
-            - m3 * R2 * R1 * cE - m2 * L2 * R1 * cE) * aS
-           + (I2 + I3 + m3 * L3**2 + m3 * R2**2 + m2 * L2**2 - 2 * m3 * L3 * R2 * cW) * aE
-           + (I3 + m3 * L3**2 - m3 * L3 * R2 * cW) * aW
-           + (m3 * L3 * R1 * sEW - m3 * R2 * R1 * sE - m2 * L2 * R1 * sE) * dS**2
-           + m3 * L3 * R2 * sW * dW**2
-           + 2 * m3 * L3 * R2 * sW * dS * dW
-           + 2 * m3 * L3 * R2 * sW * dE * dW)
+    n_e = (
+        (
+            I2
+            + I3
+            + m3 * L3**2
+            + m3 * R2**2
+            + m2 * L2**2
+            - 2 * m3 * L3 * R2 * cW
+            + m3 * L3 * R1 * cEW
+            - m3 * R2 * R1 * cE
+            - m2 * L2 * R1 * cE
+        )
+        * aS
+        + (I2 + I3 + m3 * L3**2 + m3 * R2**2 + m2 * L2**2 - 2 * m3 * L3 * R2 * cW) * aE
+        + (I3 + m3 * L3**2 - m3 * L3 * R2 * cW) * aW
+        + (m3 * L3 * R1 * sEW - m3 * R2 * R1 * sE - m2 * L2 * R1 * sE) * dS**2
+        + m3 * L3 * R2 * sW * dW**2
+        + 2 * m3 * L3 * R2 * sW * dS * dW
+        + 2 * m3 * L3 * R2 * sW * dE * dW
+    )
 
-    n_w = ((I3 + m3 * L3**2 - m3 * L3 * R2 * cW + m3 * L3 * R1 * cEW) * aS
-           + (I3 + m3 * L3**2 - m3 * L3 * R2 * cW) * aE
-           + (I3 + m3 * L3**2) * aW
-           + (-m3 * L3 * R2 * sW + m3 * L3 * R1 * sEW) * dS**2
-           + (-m3 * L3 * R2 * sW) * dE**2)
+    n_w = (
+        (I3 + m3 * L3**2 - m3 * L3 * R2 * cW + m3 * L3 * R1 * cEW) * aS
+        + (I3 + m3 * L3**2 - m3 * L3 * R2 * cW) * aE
+        + (I3 + m3 * L3**2) * aW
+        + (-m3 * L3 * R2 * sW + m3 * L3 * R1 * sEW) * dS**2
+        + (-m3 * L3 * R2 * sW) * dE**2
+    )
     if fix_typos:
         n_w = n_w + (-2 * m3 * L3 * R2 * sW) * dS * dE
     else:
-        n_w = (n_w + (I3 + m3 * L3**2 - m3 * L3 * R2 * cW) * dE     # the repeated term with a single dot
-               + (-2 * m3 * L3 * R2 * sW) * dE * dE)                 # printed θ̇_E θ̇_E
+        n_w = (
+            n_w
+            + (I3 + m3 * L3**2 - m3 * L3 * R2 * cW) * dE  # the repeated term with a single dot
+            + (-2 * m3 * L3 * R2 * sW) * dE * dE
+        )  # printed θ̇_E θ̇_E
     return np.stack(np.broadcast_arrays(n_s, n_e, n_w), axis=-1)
 
 
@@ -182,13 +242,21 @@ def mass_matrix_eq19_27(robot: Robot, q, *, m21_sign: float = -1.0) -> np.ndarra
     R1, R2, L1, L2, L3 = P.R1, P.R2, P.L1, P.L2, P.L3
     cE, cW, cEW, *_ = _trig(q)
     m = np.zeros(np.shape(cE) + (3, 3))
-    m[..., 0, 0] = ((I1 + I2 + I3) + m1 * L1**2 + m2 * (L2**2 + R1**2 - 2 * L2 * R1 * cE)
-                    + m3 * (L3**2 + R2**2 + R1**2 - 2 * L3 * R2 * cW + 2 * L3 * R1 * cEW - 2 * R2 * R1 * cE))
-    m[..., 0, 1] = ((I2 + I3) + m2 * (L2**2 - L2 * R1 * cE)
-                    + m3 * (L3**2 + R2**2 - 2 * L3 * R2 * cW + L3 * R1 * cEW - R2 * R1 * cE))
+    m[..., 0, 0] = (
+        (I1 + I2 + I3)
+        + m1 * L1**2
+        + m2 * (L2**2 + R1**2 - 2 * L2 * R1 * cE)
+        + m3 * (L3**2 + R2**2 + R1**2 - 2 * L3 * R2 * cW + 2 * L3 * R1 * cEW - 2 * R2 * R1 * cE)
+    )
+    m[..., 0, 1] = (
+        (I2 + I3) + m2 * (L2**2 - L2 * R1 * cE) + m3 * (L3**2 + R2**2 - 2 * L3 * R2 * cW + L3 * R1 * cEW - R2 * R1 * cE)
+    )
     m[..., 0, 2] = I3 + m3 * (L3**2 + L3 * R2 * cW + L3 * R1 * cEW)
-    m[..., 1, 0] = ((I2 + I3) + m2 * (L2**2 + L2 * R1 * cE)
-                    + m21_sign * m3 * (L3**2 + R2**2 + 2 * L3 * R2 * cW + L3 * R1 * cEW + R2 * R1 * cE))
+    m[..., 1, 0] = (
+        (I2 + I3)
+        + m2 * (L2**2 + L2 * R1 * cE)
+        + m21_sign * m3 * (L3**2 + R2**2 + 2 * L3 * R2 * cW + L3 * R1 * cEW + R2 * R1 * cE)
+    )
     m[..., 1, 1] = (I2 + I3) + m2 * L2**2 + m3 * (L3**2 + R2**2 + 2 * L3 * R2 * cW)
     m[..., 1, 2] = I3 + m3 * (L3**2 + L3 * R2 * cW)
     m[..., 2, 0] = I3 + m3 * L3**2 + m3 * L3 * R2 * cW + m3 * L3 * R1 * cEW
@@ -205,11 +273,13 @@ def v_matrix_eq28_36(robot: Robot, q, qd) -> np.ndarray:
     qd = np.asarray(qd, dtype=float)
     dS, dE, dW = qd[..., 0], qd[..., 1], qd[..., 2]
     v = np.zeros(np.broadcast_shapes(np.shape(sE), np.shape(dS)) + (3, 3))
-    v[..., 0, 0] = ((2 * L3 * R1 * m3 * sEW + 2 * L2 * R1 * m2 * sE + 2 * R1 * R2 * m3 * sE) * dE
-                    - (2 * L3 * R1 * m3 * sEW + 2 * L3 * R2 * m3 * sW) * dW)
+    v[..., 0, 0] = (2 * L3 * R1 * m3 * sEW + 2 * L2 * R1 * m2 * sE + 2 * R1 * R2 * m3 * sE) * dE - (
+        2 * L3 * R1 * m3 * sEW + 2 * L3 * R2 * m3 * sW
+    ) * dW
     v[..., 0, 1] = (-L3 * R1 * m3 * sEW - L2 * R1 * m2 * sE - R1 * R2 * m3 * sE) * dE
-    v[..., 0, 2] = ((-2 * L3 * R1 * m3 * sEW - 2 * L3 * R2 * m3 * sW) * dE
-                    + (-L3 * R1 * m3 * sEW - L3 * R2 * m3 * sW) * dW)
+    v[..., 0, 2] = (-2 * L3 * R1 * m3 * sEW - 2 * L3 * R2 * m3 * sW) * dE + (
+        -L3 * R1 * m3 * sEW - L3 * R2 * m3 * sW
+    ) * dW
     v[..., 1, 0] = (L3 * R1 * m3 * sEW + L2 * R1 * m2 * sE + R1 * R2 * m3 * sE) * dS
     v[..., 1, 1] = -2 * L3 * R2 * m3 * sW * dW
     v[..., 1, 2] = -2 * L3 * R2 * m3 * sW * dS - L3 * R2 * m3 * sW * dW
@@ -228,15 +298,20 @@ def lagrange_wrist_eq43(robot: Robot, q, qd, qdd) -> np.ndarray:
     qdd = np.asarray(qdd, dtype=float)
     dS, dE = qd[..., 0], qd[..., 1]
     aS, aE, aW = qdd[..., 0], qdd[..., 1], qdd[..., 2]
-    return ((I3 + m3 * L3**2 + m3 * L3 * R2 * cW + m3 * L3 * R1 * cEW) * aS
-            + (I3 + m3 * L3**2 + m3 * L3 * R2 * cW) * aE + (I3 + m3 * L3**2) * aW
-            + (m3 * L3 * R1 * sEW + m3 * L3 * R2 * sW) * dS**2
-            + m3 * L3 * R2 * sW * dE**2 + 2 * m3 * L3 * R2 * sW * dS * dE)
+    return (
+        (I3 + m3 * L3**2 + m3 * L3 * R2 * cW + m3 * L3 * R1 * cEW) * aS
+        + (I3 + m3 * L3**2 + m3 * L3 * R2 * cW) * aE
+        + (I3 + m3 * L3**2) * aW
+        + (m3 * L3 * R1 * sEW + m3 * L3 * R2 * sW) * dS**2
+        + m3 * L3 * R2 * sW * dE**2
+        + 2 * m3 * L3 * R2 * sW * dS * dE
+    )
 
 
 # --------------------------------------------------------------------------------------------------------------
 # Control law
 # --------------------------------------------------------------------------------------------------------------
+
 
 def control_law_eq46(robot: Robot, q, qd, tau, *, velocity_product: bool = False) -> np.ndarray:
     """u = θ̈ = M⁻¹(τ − V θ − G) of eq. (46) with the printed M and V and G = 0 (eq. 45), (..., 3).
@@ -270,6 +345,7 @@ def error_poles_eq48(lam: float) -> np.ndarray:
 # --------------------------------------------------------------------------------------------------------------
 # The comparison the errata document quotes
 # --------------------------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Erratum:
@@ -311,17 +387,23 @@ def derived_in_convention(robot: Robot, q_p, qd_p, qdd_p, convention: str) -> di
     """The derived model (M, C, C q̇, τ, J) written in the paper's coordinates under ``convention``."""
     from .dynamics import bias_forces, coriolis_matrix, inverse_dynamics, mass_matrix
     from .kinematics import jacobian
+
     a, c = CONVENTIONS[convention]
     q, qd, qdd = a * q_p + c, a * qd_p, a * qdd_p
     aa = a[:, None] * a[None, :]
-    return dict(M=aa * mass_matrix(robot, q), C=aa * coriolis_matrix(robot, q, qd),
-                b=a * bias_forces(robot, q, qd), tau=a * inverse_dynamics(robot, q, qd, qdd),
-                J=jacobian(robot, q) * a[None, :])
+    return dict(
+        M=aa * mass_matrix(robot, q),
+        C=aa * coriolis_matrix(robot, q, qd),
+        b=a * bias_forces(robot, q, qd),
+        tau=a * inverse_dynamics(robot, q, qd, qdd),
+        J=jacobian(robot, q) * a[None, :],
+    )
 
 
 def _quantities(robot: Robot, q, qd, qdd, lam: float):
     """name → (eq, printed, {convention: derived}, unit), vectorised over leading axes."""
     from .dynamics import mass_matrix
+
     ds = {name: derived_in_convention(robot, q, qd, qdd, name) for name in CONVENTIONS}
     d = ds["standard"]
     zero = np.zeros(q.shape[:-1])
@@ -338,16 +420,39 @@ def _quantities(robot: Robot, q, qd, qdd, lam: float):
     put("J7", "7", np.abs(j7 - d["J"][..., :2, :]).max(axis=(-2, -1)), lambda v: zero, "m")
     mp = mass_matrix_eq19_27(robot, q)
     mp_plus = mass_matrix_eq19_27(robot, q, m21_sign=+1.0)
-    for (i, k), no in {(0, 0): "19", (0, 1): "20", (0, 2): "21", (1, 0): "22", (1, 1): "23", (1, 2): "24",
-                       (2, 0): "25", (2, 1): "26", (2, 2): "27"}.items():
+    for (i, k), no in {
+        (0, 0): "19",
+        (0, 1): "20",
+        (0, 2): "21",
+        (1, 0): "22",
+        (1, 1): "23",
+        (1, 2): "24",
+        (2, 0): "25",
+        (2, 1): "26",
+        (2, 2): "27",
+    }.items():
         put(f"M{i + 1}{k + 1}", no, mp[..., i, k], lambda v, i=i, k=k: v["M"][..., i, k], "kg·m²")
     put("M21+", "22", mp_plus[..., 1, 0], lambda v: v["M"][..., 1, 0], "kg·m²")
     out["M12-M21"] = ("19–27", mp[..., 0, 1] - mp[..., 1, 0], only, "kg·m²")
-    put("minEigSym", "19–27", np.linalg.eigvalsh(0.5 * (mp + np.swapaxes(mp, -1, -2)))[..., 0],
-        lambda v: np.linalg.eigvalsh(v["M"])[..., 0], "kg·m²")
+    put(
+        "minEigSym",
+        "19–27",
+        np.linalg.eigvalsh(0.5 * (mp + np.swapaxes(mp, -1, -2)))[..., 0],
+        lambda v: np.linalg.eigvalsh(v["M"])[..., 0],
+        "kg·m²",
+    )
     vp = v_matrix_eq28_36(robot, q, qd)
-    for (i, k), no in {(0, 0): "28", (0, 1): "29", (0, 2): "30", (1, 0): "31", (1, 1): "32", (1, 2): "33",
-                       (2, 0): "34", (2, 1): "35", (2, 2): "36"}.items():
+    for (i, k), no in {
+        (0, 0): "28",
+        (0, 1): "29",
+        (0, 2): "30",
+        (1, 0): "31",
+        (1, 1): "32",
+        (1, 2): "33",
+        (2, 0): "34",
+        (2, 1): "35",
+        (2, 2): "36",
+    }.items():
         put(f"V{i + 1}{k + 1}", no, vp[..., i, k], lambda v, i=i, k=k: v["C"][..., i, k], "kg·m²/s")
     vq = _mv(vp, qd)
     for i in range(3):
@@ -355,8 +460,12 @@ def _quantities(robot: Robot, q, qd, qdd, lam: float):
     # Ṁ − 2V skew-symmetric?  Ṁ by a central difference of the derived M along q̇ (V is meant for the derived M).
     h = 1e-6
     mdot = (mass_matrix(robot, q + h * qd) - mass_matrix(robot, q - h * qd)) / (2 * h)
-    out["skewV"] = ("28–36", np.abs(0.5 * (mdot - 2 * vp + np.swapaxes(mdot - 2 * vp, -1, -2))).max(axis=(-2, -1)),
-                    only, "kg·m²/s")
+    out["skewV"] = (
+        "28–36",
+        np.abs(0.5 * (mdot - 2 * vp + np.swapaxes(mdot - 2 * vp, -1, -2))).max(axis=(-2, -1)),
+        only,
+        "kg·m²/s",
+    )
     ne = newton_euler_eq14_16(robot, q, qd, qdd)
     nef = newton_euler_eq14_16(robot, q, qd, qdd, fix_typos=True)
     for i, (no, name) in enumerate((("14", "n_S"), ("15", "n_E"), ("16", "n_W"))):
@@ -379,18 +488,28 @@ def _quantities(robot: Robot, q, qd, qdd, lam: float):
 
 
 _LABELS = {
-    "J12": "J[1,2] (cos for sin)", "J13": "J[1,3] (cos for sin)", "xdot": "ẋ_T = J[1,:]·θ̇",
+    "J12": "J[1,2] (cos for sin)",
+    "J13": "J[1,3] (cos for sin)",
+    "xdot": "ẋ_T = J[1,:]·θ̇",
     "J7": "max |J₇ − J| with the column separator restored",
-    "M21+": "M21 read as '+ m3(…)'", "M12-M21": "M12 − M21 (asymmetry)",
+    "M21+": "M21 read as '+ m3(…)'",
+    "M12-M21": "M12 − M21 (asymmetry)",
     "minEigSym": "smallest eigenvalue of sym(M)",
-    "Vqd1": "(V θ̇)₁ vs (C θ̇)₁", "Vqd2": "(V θ̇)₂ vs (C θ̇)₂", "Vqd3": "(V θ̇)₃ vs (C θ̇)₃",
+    "Vqd1": "(V θ̇)₁ vs (C θ̇)₁",
+    "Vqd2": "(V θ̇)₂ vs (C θ̇)₂",
+    "Vqd3": "(V θ̇)₃ vs (C θ̇)₃",
     "skewV": "max |sym(Ṁ − 2V)| (0 if skew)",
-    "n_W fixed": "n_W with its two typos fixed", "tau_W": "τ_W", "eq44": "n_W (16) − τ_W (43)",
-    "u46theta1": "u₁, V·θ (derived M, C)", "u46theta2": "u₂, V·θ (derived M, C)",
+    "n_W fixed": "n_W with its two typos fixed",
+    "tau_W": "τ_W",
+    "eq44": "n_W (16) − τ_W (43)",
+    "u46theta1": "u₁, V·θ (derived M, C)",
+    "u46theta2": "u₂, V·θ (derived M, C)",
     "u46theta3": "u₃, V·θ (derived M, C)",
-    "u46printed1": "u₁, V·θ̇ (printed M, V)", "u46printed2": "u₂, V·θ̇ (printed M, V)",
+    "u46printed1": "u₁, V·θ̇ (printed M, V)",
+    "u46printed2": "u₂, V·θ̇ (printed M, V)",
     "u46printed3": "u₃, V·θ̇ (printed M, V)",
-    "pole slow": "slow error pole, λ = 20/s", "pole fast": "fast error pole, λ = 20/s",
+    "pole slow": "slow error pole, λ = 20/s",
+    "pole fast": "fast error pole, λ = 20/s",
 }
 
 
@@ -407,6 +526,7 @@ def errata_table(robot: Robot | None = None, q=TYPICAL_Q, qd=TYPICAL_QD, qdd=TYP
     states (or "none").
     """
     from .presets import paper_robot
+
     robot = paper_robot(drives=False) if robot is None else robot
     q, qd, qdd = (np.asarray(a, dtype=float)[..., :3] for a in (q, qd, qdd))
     at = _quantities(robot, q, qd, qdd, lam)
@@ -419,8 +539,7 @@ def errata_table(robot: Robot | None = None, q=TYPICAL_Q, qd=TYPICAL_QD, qdd=TYP
         if key == "J7":
             right = ["standard"] if np.all(p_s <= 1e-12) else []
         elif key not in never and not key.startswith("u46"):
-            right = [name for name, v in d_s.items()
-                     if np.all(np.abs(p_s - v) <= 1e-9 * np.maximum(1.0, np.abs(v)))]
+            right = [name for name, v in d_s.items() if np.all(np.abs(p_s - v) <= 1e-9 * np.maximum(1.0, np.abs(v)))]
         expl = ", ".join(right) if right else "none"
         label = _LABELS.get(key, key)
         if key.startswith("V") and len(key) == 3:
@@ -430,8 +549,9 @@ def errata_table(robot: Robot | None = None, q=TYPICAL_Q, qd=TYPICAL_QD, qdd=TYP
 
 
 def indefinite_fraction(robot: Robot | None = None, n: int = 100_000, seed: int = 20190409) -> tuple[float, float]:
-    """(fraction of n seeded random poses where sym(M) of eqs. 19–27 is not positive definite, its lowest eigenvalue)."""
+    """(fraction of n seeded random poses where sym(M) of eqs. 19–27 is not positive definite, lowest eigenvalue)."""
     from .presets import paper_robot
+
     robot = paper_robot(drives=False) if robot is None else robot
     q = _sample_states(n, seed)[0]
     m = mass_matrix_eq19_27(robot, q)
@@ -441,22 +561,27 @@ def indefinite_fraction(robot: Robot | None = None, n: int = 100_000, seed: int 
 
 def format_table(rows) -> str:
     """Markdown table of :func:`errata_table` rows."""
-    out = ["| eq. | quantity | printed | derived | error | rel. | right under |",
-           "|---|---|---:|---:|---:|---:|---|"]
+    out = ["| eq. | quantity | printed | derived | error | rel. | right under |", "|---|---|---:|---:|---:|---:|---|"]
     for r in rows:
         rel = "—" if not np.isfinite(r.relative) else f"{100 * r.relative:.1f} %"
-        out.append(f"| {r.eq} | {r.quantity} | {r.printed:.6g} | {r.derived:.6g} | {r.error:+.4g} {r.unit} | "
-                   f"{rel} | {r.explained_by} |")
+        out.append(
+            f"| {r.eq} | {r.quantity} | {r.printed:.6g} | {r.derived:.6g} | {r.error:+.4g} {r.unit} | "
+            f"{rel} | {r.explained_by} |"
+        )
     return "\n".join(out)
 
 
 def main() -> None:  # pragma: no cover - a report generator
-    print(f"State: q = {TYPICAL_Q.tolist()} rad, q̇ = {TYPICAL_QD.tolist()} rad/s, "
-          f"q̈ = {TYPICAL_QDD.tolist()} rad/s² (paper Table 3 robot)\n")
+    print(
+        f"State: q = {TYPICAL_Q.tolist()} rad, q̇ = {TYPICAL_QD.tolist()} rad/s, "
+        f"q̈ = {TYPICAL_QDD.tolist()} rad/s² (paper Table 3 robot)\n"
+    )
     print(format_table(errata_table()))
     frac, low = indefinite_fraction()
-    print(f"\nsym(M) of eqs. 19–27 not positive definite on {100 * frac:.1f} % of 10⁵ seeded random poses "
-          f"(lowest eigenvalue {low:.4f} kg·m²)")
+    print(
+        f"\nsym(M) of eqs. 19–27 not positive definite on {100 * frac:.1f} % of 10⁵ seeded random poses "
+        f"(lowest eigenvalue {low:.4f} kg·m²)"
+    )
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -16,8 +16,25 @@ import numpy as np
 
 from .records import Robot
 
-__all__ = ["N_PARAMS", "pack", "effective_wrist", "P_R1", "P_R2", "P_R3", "P_L1", "P_L2", "P_L3",
-           "P_I1", "P_I2", "P_I3", "P_M1", "P_M2", "P_M3", "P_MZ", "P_G"]
+__all__ = [
+    "N_PARAMS",
+    "pack",
+    "effective_wrist",
+    "P_R1",
+    "P_R2",
+    "P_R3",
+    "P_L1",
+    "P_L2",
+    "P_L3",
+    "P_I1",
+    "P_I2",
+    "P_I3",
+    "P_M1",
+    "P_M2",
+    "P_M3",
+    "P_MZ",
+    "P_G",
+]
 
 P_R1, P_R2, P_R3 = 0, 1, 2
 P_L1, P_L2, P_L3 = 3, 4, 5

@@ -354,9 +354,7 @@ class Robot(Record):
                 f"must be <= links.wrist.length = {wrist.length!r} m"
             )
         if self.rated_payload is not None and p.mass > self.rated_payload:
-            problems.append(
-                f"payload.mass = {p.mass!r} kg exceeds rated_payload = {self.rated_payload!r} kg"
-            )
+            problems.append(f"payload.mass = {p.mass!r} kg exceeds rated_payload = {self.rated_payload!r} kg")
         for name, link in zip(ROTARY_NAMES, self.links.as_tuple()):
             if link.inertia_about_joint <= 0.0:
                 problems.append(

@@ -28,8 +28,15 @@ class SelfCheck:
 
     @property
     def passed(self) -> bool:
-        return max(self.tau_closed_vs_rnea, self.tau_closed_vs_lagrange, self.mass_closed_vs_lagrange,
-                   self.coriolis_closed_vs_lagrange) <= self.tolerance
+        return (
+            max(
+                self.tau_closed_vs_rnea,
+                self.tau_closed_vs_lagrange,
+                self.mass_closed_vs_lagrange,
+                self.coriolis_closed_vs_lagrange,
+            )
+            <= self.tolerance
+        )
 
 
 def random_states(rng: np.random.Generator, n: int, robot: Robot):
@@ -50,8 +57,9 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b)) / scale)
 
 
-def dynamics_self_check(robot: Robot, *, n_states: int = 200, seed: int = 0, tolerance: float = 1e-12,
-                        model: LagrangeModel | None = None) -> SelfCheck:
+def dynamics_self_check(
+    robot: Robot, *, n_states: int = 200, seed: int = 0, tolerance: float = 1e-12, model: LagrangeModel | None = None
+) -> SelfCheck:
     """Compare the three derivations on ``n_states`` seeded random states of ``robot``."""
     rng = np.random.default_rng(seed)
     q, qd, qdd = random_states(rng, n_states, robot)

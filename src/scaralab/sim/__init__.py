@@ -4,5 +4,17 @@ from .conditions import AxisDisturbance, Conditions, Disturbances, Mismatch, nom
 from .result import Event, SimulationResult, load_result
 from .simulate import Engine, Scenario, SimulationDiverged, simulate
 
-__all__ = ["AxisDisturbance", "Conditions", "Disturbances", "Mismatch", "nominal_robot", "Event",
-           "SimulationResult", "load_result", "Engine", "Scenario", "SimulationDiverged", "simulate"]
+__all__ = [
+    "AxisDisturbance",
+    "Conditions",
+    "Disturbances",
+    "Mismatch",
+    "nominal_robot",
+    "Event",
+    "SimulationResult",
+    "load_result",
+    "Engine",
+    "Scenario",
+    "SimulationDiverged",
+    "simulate",
+]

@@ -74,8 +74,11 @@ class Mismatch(Record):
 
     @property
     def is_exact(self) -> bool:
-        return (self.mass == self.inertia == self.com == self.torque_constant == 1.0 and self.random_spread == 0.0
-                and self.payload_known)
+        return (
+            self.mass == self.inertia == self.com == self.torque_constant == 1.0
+            and self.random_spread == 0.0
+            and self.payload_known
+        )
 
 
 def nominal_robot(true: Robot, mismatch: Mismatch, rng: np.random.Generator) -> Robot:
@@ -90,8 +93,12 @@ def nominal_robot(true: Robot, mismatch: Mismatch, rng: np.random.Generator) -> 
     links = {}
     for name, link in zip(("shoulder", "elbow", "wrist"), true.links.as_tuple()):
         com = min(link.com * mismatch.com * f(), link.length)
-        links[name] = dict(length=link.length, com=com, inertia=link.inertia * mismatch.inertia * f(),
-                           mass=link.mass * mismatch.mass * f())
+        links[name] = dict(
+            length=link.length,
+            com=com,
+            inertia=link.inertia * mismatch.inertia * f(),
+            mass=link.mass * mismatch.mass * f(),
+        )
     data = true.model_dump()
     data["links"] = links
     arm = sum(v["mass"] for v in links.values())

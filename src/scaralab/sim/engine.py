@@ -30,11 +30,36 @@ import numba as nb
 import numpy as np
 
 from ..control.kernels import current_step, servo_step
-from ..control.layout import (G_KT, N_PLANT, PL_FC, PL_FS, PL_FV, PL_KE, PL_KT, PL_L, PL_QUANT, PL_R, PL_VS, PL_VSM, S_ICMD,
-                              S_TAUFF, S_WEST)
+from ..control.layout import (
+    G_KT,
+    N_PLANT,
+    PL_FC,
+    PL_FS,
+    PL_FV,
+    PL_KE,
+    PL_KT,
+    PL_L,
+    PL_QUANT,
+    PL_R,
+    PL_VS,
+    PL_VSM,
+    S_ICMD,
+    S_TAUFF,
+    S_WEST,
+)
 from ..model.kernels import forward_dynamics_scalars
 
-__all__ = ["run_loop", "compiled_loop", "plant_model", "plant_rhs", "rk4_step", "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY", "N_X"]
+__all__ = [
+    "run_loop",
+    "compiled_loop",
+    "plant_model",
+    "plant_rhs",
+    "rk4_step",
+    "STATUS_OK",
+    "STATUS_NONFINITE",
+    "STATUS_RUNAWAY",
+    "N_X",
+]
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -136,27 +161,40 @@ def plant_rhs(model, pt, pl, x, u):
 @_jit
 def _axpy(x, a, k):
     """x + a·k for 12-tuples."""
-    return (x[0] + a * k[0], x[1] + a * k[1], x[2] + a * k[2], x[3] + a * k[3],
-            x[4] + a * k[4], x[5] + a * k[5], x[6] + a * k[6], x[7] + a * k[7],
-            x[8] + a * k[8], x[9] + a * k[9], x[10] + a * k[10], x[11] + a * k[11])
+    return (
+        x[0] + a * k[0],
+        x[1] + a * k[1],
+        x[2] + a * k[2],
+        x[3] + a * k[3],
+        x[4] + a * k[4],
+        x[5] + a * k[5],
+        x[6] + a * k[6],
+        x[7] + a * k[7],
+        x[8] + a * k[8],
+        x[9] + a * k[9],
+        x[10] + a * k[10],
+        x[11] + a * k[11],
+    )
 
 
 @_jit
 def _rk4_combine(x, h, k1, k2, k3, k4):
     """x + h/6·(k1 + 2k2 + 2k3 + k4) for 12-tuples."""
     c = h / 6.0
-    return (x[0] + c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-            x[1] + c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-            x[2] + c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-            x[3] + c * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-            x[4] + c * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-            x[5] + c * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-            x[6] + c * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
-            x[7] + c * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
-            x[8] + c * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
-            x[9] + c * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
-            x[10] + c * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
-            x[11] + c * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]))
+    return (
+        x[0] + c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        x[1] + c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        x[2] + c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        x[3] + c * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        x[4] + c * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+        x[5] + c * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+        x[6] + c * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+        x[7] + c * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+        x[8] + c * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+        x[9] + c * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+        x[10] + c * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+        x[11] + c * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
+    )
 
 
 @_jit_inline
@@ -170,8 +208,28 @@ def rk4_step(model, pt, pl, x, u, h):
 
 
 @_jit_inline
-def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-             delay, h, runaway, rec, fail, model):
+def run_loop(
+    pt,
+    pl,
+    plant,
+    cfg,
+    gains,
+    nominal,
+    ctrl_state,
+    x,
+    ref_q,
+    ref_qd,
+    ref_qdd,
+    dist,
+    ratio,
+    substeps,
+    delay,
+    h,
+    runaway,
+    rec,
+    fail,
+    model,
+):
     """Simulate ``ref_q.shape[0]`` servo samples. Returns the number of servo samples recorded.
 
     ``x`` (plant state) and ``ctrl_state`` are advanced in place; ``rec`` (n_servo, N_CH, 4) receives the
@@ -225,8 +283,20 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
                 for j in range(4):
                     rec[n, 6, j] = i_meas[j]
                     rec[n, 7, j] = v[j]
-            u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
-                 dist[k, 0], dist[k, 1], dist[k, 2], dist[k, 3])
+            u = (
+                i_act[0],
+                i_act[1],
+                i_act[2],
+                i_act[3],
+                v[0],
+                v[1],
+                v[2],
+                v[3],
+                dist[k, 0],
+                dist[k, 1],
+                dist[k, 2],
+                dist[k, 3],
+            )
             xs = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
             for s in range(substeps):
                 xs = rk4_step(model, pt, pl, xs, u, hs)
@@ -251,31 +321,187 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
 # The loop compiled once per plant model, the model a constant in each, so the compiler drops the model branches
 # from the plant evaluation.
 @_jit
-def _loop_ideal(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-                delay, h, runaway, rec, fail):
-    return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-                    delay, h, runaway, rec, fail, MODEL_IDEAL)
+def _loop_ideal(
+    pt,
+    pl,
+    plant,
+    cfg,
+    gains,
+    nominal,
+    ctrl_state,
+    x,
+    ref_q,
+    ref_qd,
+    ref_qdd,
+    dist,
+    ratio,
+    substeps,
+    delay,
+    h,
+    runaway,
+    rec,
+    fail,
+):
+    return run_loop(
+        pt,
+        pl,
+        plant,
+        cfg,
+        gains,
+        nominal,
+        ctrl_state,
+        x,
+        ref_q,
+        ref_qd,
+        ref_qdd,
+        dist,
+        ratio,
+        substeps,
+        delay,
+        h,
+        runaway,
+        rec,
+        fail,
+        MODEL_IDEAL,
+    )
 
 
 @_jit
-def _loop_ideal_friction(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
-                         substeps, delay, h, runaway, rec, fail):
-    return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-                    delay, h, runaway, rec, fail, MODEL_IDEAL_FRICTION)
+def _loop_ideal_friction(
+    pt,
+    pl,
+    plant,
+    cfg,
+    gains,
+    nominal,
+    ctrl_state,
+    x,
+    ref_q,
+    ref_qd,
+    ref_qdd,
+    dist,
+    ratio,
+    substeps,
+    delay,
+    h,
+    runaway,
+    rec,
+    fail,
+):
+    return run_loop(
+        pt,
+        pl,
+        plant,
+        cfg,
+        gains,
+        nominal,
+        ctrl_state,
+        x,
+        ref_q,
+        ref_qd,
+        ref_qdd,
+        dist,
+        ratio,
+        substeps,
+        delay,
+        h,
+        runaway,
+        rec,
+        fail,
+        MODEL_IDEAL_FRICTION,
+    )
 
 
 @_jit
-def _loop_simulated(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
-                    substeps, delay, h, runaway, rec, fail):
-    return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-                    delay, h, runaway, rec, fail, MODEL_SIMULATED)
+def _loop_simulated(
+    pt,
+    pl,
+    plant,
+    cfg,
+    gains,
+    nominal,
+    ctrl_state,
+    x,
+    ref_q,
+    ref_qd,
+    ref_qdd,
+    dist,
+    ratio,
+    substeps,
+    delay,
+    h,
+    runaway,
+    rec,
+    fail,
+):
+    return run_loop(
+        pt,
+        pl,
+        plant,
+        cfg,
+        gains,
+        nominal,
+        ctrl_state,
+        x,
+        ref_q,
+        ref_qd,
+        ref_qdd,
+        dist,
+        ratio,
+        substeps,
+        delay,
+        h,
+        runaway,
+        rec,
+        fail,
+        MODEL_SIMULATED,
+    )
 
 
 @_jit
-def _loop_simulated_friction(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
-                             substeps, delay, h, runaway, rec, fail):
-    return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-                    delay, h, runaway, rec, fail, MODEL_SIMULATED_FRICTION)
+def _loop_simulated_friction(
+    pt,
+    pl,
+    plant,
+    cfg,
+    gains,
+    nominal,
+    ctrl_state,
+    x,
+    ref_q,
+    ref_qd,
+    ref_qdd,
+    dist,
+    ratio,
+    substeps,
+    delay,
+    h,
+    runaway,
+    rec,
+    fail,
+):
+    return run_loop(
+        pt,
+        pl,
+        plant,
+        cfg,
+        gains,
+        nominal,
+        ctrl_state,
+        x,
+        ref_q,
+        ref_qd,
+        ref_qdd,
+        dist,
+        ratio,
+        substeps,
+        delay,
+        h,
+        runaway,
+        rec,
+        fail,
+        MODEL_SIMULATED_FRICTION,
+    )
 
 
 _COMPILED = (_loop_ideal, _loop_ideal_friction, _loop_simulated, _loop_simulated_friction)

@@ -12,8 +12,22 @@ import numpy as np
 
 __all__ = ["SimulationResult", "Event", "load_result"]
 
-_SERIES = ("t", "q_ref", "qd_ref", "qdd_ref", "q", "qd", "q_meas", "qd_est", "current_cmd", "torque_cmd",
-           "current", "voltage", "torque_ff", "disturbance")
+_SERIES = (
+    "t",
+    "q_ref",
+    "qd_ref",
+    "qdd_ref",
+    "q",
+    "qd",
+    "q_meas",
+    "qd_est",
+    "current_cmd",
+    "torque_cmd",
+    "current",
+    "voltage",
+    "torque_ff",
+    "disturbance",
+)
 
 
 @dataclass(frozen=True)

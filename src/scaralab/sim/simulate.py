@@ -11,9 +11,27 @@ from typing import Any, Protocol
 import numpy as np
 
 from .._version import __version__
-from ..control.layout import G_IMAX, N_PLANT, PL_FC, PL_FS, PL_FV, PL_KE, PL_KT, PL_L, PL_QUANT, PL_R, PL_VS, PL_VSM
-from ..control.layout import G_KCI, G_KT, G_KVI, S_IC, S_ICMD, S_IV
-from ..control.layout import ControllerKind
+from ..control.layout import (
+    G_IMAX,
+    G_KCI,
+    G_KT,
+    G_KVI,
+    N_PLANT,
+    PL_FC,
+    PL_FS,
+    PL_FV,
+    PL_KE,
+    PL_KT,
+    PL_L,
+    PL_QUANT,
+    PL_R,
+    PL_VS,
+    PL_VSM,
+    S_IC,
+    S_ICMD,
+    S_IV,
+    ControllerKind,
+)
 from ..control.servo import ServoConfig, ServoController
 from ..errors import ScaralabError
 from ..model.dynamics import gravity
@@ -78,8 +96,12 @@ def _plant_array(robot: Robot, conditions: Conditions) -> np.ndarray:
     plant = np.zeros((4, N_PLANT))
     for j, d in enumerate(robot.drives.as_tuple()):
         m, f = d.motor, d.friction
-        plant[j, PL_KT], plant[j, PL_KE], plant[j, PL_R], plant[j, PL_L] = (m.torque_constant, m.back_emf,
-                                                                            m.resistance, m.inductance)
+        plant[j, PL_KT], plant[j, PL_KE], plant[j, PL_R], plant[j, PL_L] = (
+            m.torque_constant,
+            m.back_emf,
+            m.resistance,
+            m.inductance,
+        )
         if conditions.friction:
             plant[j, PL_FV], plant[j, PL_FC], plant[j, PL_FS] = f.viscous, f.coulomb, f.stribeck
         plant[j, PL_VS], plant[j, PL_VSM] = f.stribeck_velocity, f.smoothing_velocity
@@ -142,8 +164,27 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     fail = np.zeros(4)
     wall = time.perf_counter()
     model = engine.plant_model(cfg_s.ideal_current_loop, bool(np.any(plant[:, [PL_FC, PL_FS]] != 0.0)))
-    args = (tuple(float(v) for v in p_true), tuple(float(v) for v in plant.ravel()), plant, cfg, gains, p_nom, state,
-            x, ref_q, ref_qd, ref_qdd, dist, ratio, cond.substeps, cond.delay_samples, h, runaway, rec, fail)
+    args = (
+        tuple(float(v) for v in p_true),
+        tuple(float(v) for v in plant.ravel()),
+        plant,
+        cfg,
+        gains,
+        p_nom,
+        state,
+        x,
+        ref_q,
+        ref_qd,
+        ref_qdd,
+        dist,
+        ratio,
+        cond.substeps,
+        cond.delay_samples,
+        h,
+        runaway,
+        rec,
+        fail,
+    )
     if engine_kind is Engine.COMPILED:
         n_done = engine.compiled_loop(model)(*args)
     else:
@@ -173,10 +214,15 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     if status != engine.STATUS_OK:
         tick, axis, value = int(fail[1]), int(fail[2]), float(fail[3])
         t_fail = tick * h
-        what = ("became non-finite" if status == engine.STATUS_NONFINITE
-                else f"exceeds the runaway limit ±{runaway[axis]:g}")
-        msg = (f"simulation diverged at t = {t_fail:.6g} s: {JOINT_NAMES[axis]} "
-               f"{'velocity' if status == engine.STATUS_RUNAWAY else 'state'} = {value:.6g} {what}")
+        what = (
+            "became non-finite"
+            if status == engine.STATUS_NONFINITE
+            else f"exceeds the runaway limit ±{runaway[axis]:g}"
+        )
+        msg = (
+            f"simulation diverged at t = {t_fail:.6g} s: {JOINT_NAMES[axis]} "
+            f"{'velocity' if status == engine.STATUS_RUNAWAY else 'state'} = {value:.6g} {what}"
+        )
         events.append(Event("diverged", t_fail, JOINT_NAMES[axis], value, msg))
         raise SimulationDiverged(msg, _result(rec[:n_done], t[:n_done], ref_q, ref_qd, ref_qdd, events, metadata))
     return _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata)
@@ -188,17 +234,33 @@ def _limit_events(rec: np.ndarray, t: np.ndarray, gains: np.ndarray):
         hit = np.flatnonzero(np.abs(rec[:, engine.CH_ICMD, j]) >= lim * (1 - 1e-12))
         if hit.size:
             k = int(hit[0])
-            yield Event("current_limit", float(t[k]), JOINT_NAMES[j], float(rec[k, engine.CH_ICMD, j]),
-                        f"current command reached its limit ±{lim:g} A ({hit.size} samples in all)")
+            yield Event(
+                "current_limit",
+                float(t[k]),
+                JOINT_NAMES[j],
+                float(rec[k, engine.CH_ICMD, j]),
+                f"current command reached its limit ±{lim:g} A ({hit.size} samples in all)",
+            )
 
 
 def _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata) -> SimulationResult:
     n = rec.shape[0]
     c = engine
     return SimulationResult(
-        t=t[:n].copy(), q_ref=ref_q[:n].copy(), qd_ref=ref_qd[:n].copy(), qdd_ref=ref_qdd[:n].copy(),
-        q=rec[:, c.CH_Q].copy(), qd=rec[:, c.CH_QD].copy(), q_meas=rec[:, c.CH_QM].copy(),
-        qd_est=rec[:, c.CH_WEST].copy(), current_cmd=rec[:, c.CH_ICMD].copy(), torque_cmd=rec[:, c.CH_TAU].copy(),
-        current=rec[:, c.CH_I].copy(), voltage=rec[:, c.CH_V].copy(), torque_ff=rec[:, c.CH_TAUFF].copy(),
-        disturbance=rec[:, c.CH_DIST].copy(), events=tuple(events), metadata=metadata,
+        t=t[:n].copy(),
+        q_ref=ref_q[:n].copy(),
+        qd_ref=ref_qd[:n].copy(),
+        qdd_ref=ref_qdd[:n].copy(),
+        q=rec[:, c.CH_Q].copy(),
+        qd=rec[:, c.CH_QD].copy(),
+        q_meas=rec[:, c.CH_QM].copy(),
+        qd_est=rec[:, c.CH_WEST].copy(),
+        current_cmd=rec[:, c.CH_ICMD].copy(),
+        torque_cmd=rec[:, c.CH_TAU].copy(),
+        current=rec[:, c.CH_I].copy(),
+        voltage=rec[:, c.CH_V].copy(),
+        torque_ff=rec[:, c.CH_TAUFF].copy(),
+        disturbance=rec[:, c.CH_DIST].copy(),
+        events=tuple(events),
+        metadata=metadata,
     )

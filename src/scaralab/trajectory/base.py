@@ -24,8 +24,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["TrajectorySample", "Segment", "Extrema", "Trajectory", "Hold", "Concatenation", "TimeScaled",
-           "concatenate", "time_scaled", "grid_times"]
+__all__ = [
+    "TrajectorySample",
+    "Segment",
+    "Extrema",
+    "Trajectory",
+    "Hold",
+    "Concatenation",
+    "TimeScaled",
+    "concatenate",
+    "time_scaled",
+    "grid_times",
+]
 
 NDOF = 4
 
@@ -100,8 +110,15 @@ class Trajectory:
 
     __slots__ = ("_duration", "_segments", "_cache")
 
-    def __init__(self, duration: float, segments: tuple[Segment, ...] | None = None, *, label: str = "move",
-                 kind: str = "move", carrying: bool = False):
+    def __init__(
+        self,
+        duration: float,
+        segments: tuple[Segment, ...] | None = None,
+        *,
+        label: str = "move",
+        kind: str = "move",
+        carrying: bool = False,
+    ):
         duration = float(duration)
         if not (duration >= 0 and math.isfinite(duration)):
             raise ValueError(f"duration = {duration!r} s: must be a finite number >= 0")
@@ -131,11 +148,20 @@ class Trajectory:
         q, qd, qdd, qddd = self._evaluate(tc)
         outside = (flat < 0.0) | (flat > self._duration)
         if np.any(outside):
-            qd = qd.copy(); qdd = qdd.copy(); qddd = qddd.copy()
-            qd[outside] = 0.0; qdd[outside] = 0.0; qddd[outside] = 0.0
+            qd = qd.copy()
+            qdd = qdd.copy()
+            qddd = qddd.copy()
+            qd[outside] = 0.0
+            qdd[outside] = 0.0
+            qddd[outside] = 0.0
         shape = t_in.shape + (NDOF,)
-        return TrajectorySample(t_in.copy() if t_in.ndim else t_in[()], q.reshape(shape), qd.reshape(shape),
-                                qdd.reshape(shape), qddd.reshape(shape))
+        return TrajectorySample(
+            t_in.copy() if t_in.ndim else t_in[()],
+            q.reshape(shape),
+            qd.reshape(shape),
+            qdd.reshape(shape),
+            qddd.reshape(shape),
+        )
 
     def sample_grid(self, dt: float) -> TrajectorySample:
         """Sample on t_k = k·dt, k = 0 … ceil(duration/dt)."""
@@ -146,8 +172,9 @@ class Trajectory:
         key = ("extrema", dt)
         if key not in self._cache:
             s = self.sample(self._dense_times(dt))
-            self._cache[key] = Extrema(s.q.min(0), s.q.max(0), np.abs(s.qd).max(0), np.abs(s.qdd).max(0),
-                                       np.abs(s.qddd).max(0))
+            self._cache[key] = Extrema(
+                s.q.min(0), s.q.max(0), np.abs(s.qd).max(0), np.abs(s.qdd).max(0), np.abs(s.qddd).max(0)
+            )
         return self._cache[key]
 
     @property
@@ -166,8 +193,10 @@ class Trajectory:
         return np.unique(np.clip(np.concatenate([t, bounds]), 0.0, self._duration))
 
     def _evaluate(self, t: np.ndarray):  # pragma: no cover - every concrete trajectory overrides it
-        raise TypeError(f"{type(self).__name__} is a Trajectory without an _evaluate(t) method: subclass it and "
-                        "return (q, qd, qdd, qddd) arrays of shape (T, 4)")
+        raise TypeError(
+            f"{type(self).__name__} is a Trajectory without an _evaluate(t) method: subclass it and "
+            "return (q, qd, qdd, qddd) arrays of shape (T, 4)"
+        )
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(duration={self._duration:.6g} s, segments={len(self._segments)})"

@@ -27,8 +27,16 @@ from .base import NDOF, Trajectory
 from .joint import PlanningError
 from .laws import Profile, SpeedSet, TimeLaw, optimal_profile
 
-__all__ = ["folded_pose", "extended_pose", "radial_pose", "folded_radius", "RadialMove", "radial_move",
-           "DEFAULT_FOLD_MARGIN", "DEFAULT_SINGULARITY_MARGIN"]
+__all__ = [
+    "folded_pose",
+    "extended_pose",
+    "radial_pose",
+    "folded_radius",
+    "RadialMove",
+    "radial_move",
+    "DEFAULT_FOLD_MARGIN",
+    "DEFAULT_SINGULARITY_MARGIN",
+]
 
 #: How far the folded pose keeps the elbow from its position limit [rad].
 DEFAULT_FOLD_MARGIN = 0.05
@@ -53,20 +61,29 @@ def folded_radius(robot: Robot, *, margin: float = DEFAULT_FOLD_MARGIN, elbow: E
     return r3 + d
 
 
-def radial_pose(robot: Robot, angle: float, radius: float, z: float, *, elbow: Elbow = Elbow.POSITIVE,
-                near=None) -> np.ndarray:
+def radial_pose(
+    robot: Robot, angle: float, radius: float, z: float, *, elbow: Elbow = Elbow.POSITIVE, near=None
+) -> np.ndarray:
     """Joint vector with the tool point at ``radius`` on the line at ``angle`` [rad], blade heading = angle."""
     pose = np.array([radius * math.cos(angle), radius * math.sin(angle), angle, z])
     try:
         q = inverse_kinematics(robot, pose, elbow=elbow, near=near if near is not None else [angle, 0, 0, z])
     except UnreachableError as exc:
-        raise PlanningError(f"tool radius {radius:.6g} m at {math.degrees(angle):.6g}° is unreachable "
-                            f"with the blade pointing along the line: {exc}") from None
+        raise PlanningError(
+            f"tool radius {radius:.6g} m at {math.degrees(angle):.6g}° is unreachable "
+            f"with the blade pointing along the line: {exc}"
+        ) from None
     return q
 
 
-def folded_pose(robot: Robot, angle: float = 0.0, z: float | None = None, *, margin: float = DEFAULT_FOLD_MARGIN,
-                elbow: Elbow = Elbow.POSITIVE) -> np.ndarray:
+def folded_pose(
+    robot: Robot,
+    angle: float = 0.0,
+    z: float | None = None,
+    *,
+    margin: float = DEFAULT_FOLD_MARGIN,
+    elbow: Elbow = Elbow.POSITIVE,
+) -> np.ndarray:
     """The folded pose facing ``angle``: elbow at ±(limit − margin), wrist over the shoulder, blade along the line.
 
     ``z`` defaults to the bottom of the Z axis's position limits.
@@ -86,15 +103,36 @@ class RadialMove(Trajectory):
 
     __slots__ = ("_robot", "_angle", "_r0", "_r1", "_z", "_elbow", "_profile", "_q0", "_q1")
 
-    def __init__(self, robot: Robot, angle: float, r0: float, r1: float, z: float, profile: Profile, *,
-                 elbow: Elbow = Elbow.POSITIVE, near=None, label: str = "radial move", carrying: bool = False,
-                 singularity_margin: float = DEFAULT_SINGULARITY_MARGIN):
+    def __init__(
+        self,
+        robot: Robot,
+        angle: float,
+        r0: float,
+        r1: float,
+        z: float,
+        profile: Profile,
+        *,
+        elbow: Elbow = Elbow.POSITIVE,
+        near=None,
+        label: str = "radial move",
+        carrying: bool = False,
+        singularity_margin: float = DEFAULT_SINGULARITY_MARGIN,
+    ):
         check_radial_path(robot, angle, r0, r1, margin=singularity_margin)
         super().__init__(profile.duration, label=label, kind="radial", carrying=carrying)
         q0 = radial_pose(robot, angle, r0, z, elbow=elbow, near=near)
         q1 = radial_pose(robot, angle, r1, z, elbow=elbow, near=q0)
-        for name, val in (("_robot", robot), ("_angle", float(angle)), ("_r0", float(r0)), ("_r1", float(r1)),
-                          ("_z", float(z)), ("_elbow", elbow), ("_profile", profile), ("_q0", q0), ("_q1", q1)):
+        for name, val in (
+            ("_robot", robot),
+            ("_angle", float(angle)),
+            ("_r0", float(r0)),
+            ("_r1", float(r1)),
+            ("_z", float(z)),
+            ("_elbow", elbow),
+            ("_profile", profile),
+            ("_q0", q0),
+            ("_q1", q1),
+        ):
             if isinstance(val, np.ndarray):
                 val.flags.writeable = False
             object.__setattr__(self, name, val)
@@ -125,8 +163,10 @@ class RadialMove(Trajectory):
         qd3 = np.linalg.solve(J, xd[..., None])[..., 0]
         Jd = jacobian_dot(self._robot, q[:, :3], qd3)
         qdd3 = np.linalg.solve(J, (xdd - np.einsum("tij,tj->ti", Jd, qd3))[..., None])[..., 0]
-        qd = np.zeros((n, NDOF)); qdd = np.zeros((n, NDOF))
-        qd[:, :3] = qd3; qdd[:, :3] = qdd3
+        qd = np.zeros((n, NDOF))
+        qdd = np.zeros((n, NDOF))
+        qd[:, :3] = qd3
+        qdd[:, :3] = qdd3
         if self.duration > 0:
             q[t <= 0.0] = self._q0
             q[t >= self.duration] = self._q1
@@ -146,8 +186,9 @@ class RadialMove(Trajectory):
         return q, qd, qdd, qddd
 
 
-def check_radial_path(robot: Robot, angle: float, r0: float, r1: float, *,
-                      margin: float = DEFAULT_SINGULARITY_MARGIN) -> None:
+def check_radial_path(
+    robot: Robot, angle: float, r0: float, r1: float, *, margin: float = DEFAULT_SINGULARITY_MARGIN
+) -> None:
     """Raise :class:`PlanningError` if the radial path [r0, r1] is unreachable or passes near a singularity."""
     r1_, r2_, r3 = (link.length for link in robot.links.as_tuple())
     lo, hi = sorted((float(r0), float(r1)))
@@ -159,24 +200,40 @@ def check_radial_path(robot: Robot, angle: float, r0: float, r1: float, *,
         raise PlanningError(
             f"radial path at {deg:.6g}° from r = {r0:.6g} m to {r1:.6g} m is unreachable with the blade along the "
             f"line: the wrist centre would be {d_min:.6g}..{d_max:.6g} m from the shoulder, reachable "
-            f"[{abs(r1_ - r2_):.6g}, {r1_ + r2_:.6g}] m (tool radius [{r3 + abs(r1_ - r2_):.6g}, {r3 + r1_ + r2_:.6g}] m)")
+            f"[{abs(r1_ - r2_):.6g}, {r1_ + r2_:.6g}] m "
+            f"(tool radius [{r3 + abs(r1_ - r2_):.6g}, {r3 + r1_ + r2_:.6g}] m)"
+        )
     te_small, _ = _elbow_angle_of_radius(robot, r3 + d_max)  # stretched end: θE nearest 0
     te_big, _ = _elbow_angle_of_radius(robot, r3 + d_min)  # folded end: θE nearest π
     if te_small < margin:
         raise PlanningError(
             f"radial path at {deg:.6g}° from r = {r0:.6g} m to {r1:.6g} m comes within {te_small:.3g} rad of the "
-            f"stretched singularity θE = 0 (at tool radius {r3 + r1_ + r2_:.6g} m); keep |θE| >= {margin:g} rad")
+            f"stretched singularity θE = 0 (at tool radius {r3 + r1_ + r2_:.6g} m); keep |θE| >= {margin:g} rad"
+        )
     if te_big > math.pi - margin:
         raise PlanningError(
             f"radial path at {deg:.6g}° from r = {r0:.6g} m to {r1:.6g} m comes within {math.pi - te_big:.3g} rad of "
             f"the folded singularity θE = ±π (wrist over the shoulder near tool radius {r3:.6g} m); "
-            f"keep |θE| <= π − {margin:g} rad")
+            f"keep |θE| <= π − {margin:g} rad"
+        )
 
 
-def radial_move(robot: Robot, angle: float, r_start: float, r_end: float, *, z: float,
-                law: TimeLaw = TimeLaw.SCURVE, speed: SpeedSet | None = None, duration: float | None = None,
-                elbow: Elbow = Elbow.POSITIVE, near=None, label: str = "radial move", carrying: bool = False,
-                singularity_margin: float = DEFAULT_SINGULARITY_MARGIN) -> RadialMove:
+def radial_move(
+    robot: Robot,
+    angle: float,
+    r_start: float,
+    r_end: float,
+    *,
+    z: float,
+    law: TimeLaw = TimeLaw.SCURVE,
+    speed: SpeedSet | None = None,
+    duration: float | None = None,
+    elbow: Elbow = Elbow.POSITIVE,
+    near=None,
+    label: str = "radial move",
+    carrying: bool = False,
+    singularity_margin: float = DEFAULT_SINGULARITY_MARGIN,
+) -> RadialMove:
     """Straight extend/retract of the blade along the line at ``angle`` [rad] from tool radius r_start to r_end [m].
 
     The time law of r(t) is the shortest of ``law`` under ``speed.linear_velocity / linear_acceleration /
@@ -190,5 +247,16 @@ def radial_move(robot: Robot, angle: float, r_start: float, r_end: float, *, z: 
     prof = optimal_profile(path_law, r_end - r_start, speed.linear_velocity, speed.linear_acceleration, jerk)
     if duration is not None:
         prof = Profile(prof.shape, float(duration))
-    return RadialMove(robot, angle, r_start, r_end, z, prof, elbow=elbow, near=near, label=label, carrying=carrying,
-                      singularity_margin=singularity_margin)
+    return RadialMove(
+        robot,
+        angle,
+        r_start,
+        r_end,
+        z,
+        prof,
+        elbow=elbow,
+        near=near,
+        label=label,
+        carrying=carrying,
+        singularity_margin=singularity_margin,
+    )

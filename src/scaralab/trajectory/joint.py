@@ -33,8 +33,16 @@ class JointMove(Trajectory):
 
     __slots__ = ("_q0", "_dq", "_profile")
 
-    def __init__(self, q_start, q_end, profile: Profile, *, label: str = "joint move", carrying: bool = False,
-                 kind: str = "joint"):
+    def __init__(
+        self,
+        q_start,
+        q_end,
+        profile: Profile,
+        *,
+        label: str = "joint move",
+        carrying: bool = False,
+        kind: str = "joint",
+    ):
         super().__init__(profile.duration, label=label, kind=kind, carrying=carrying)
         q0 = _as_q(q_start, "q_start")
         dq = _as_q(q_end, "q_end") - q0
@@ -66,9 +74,19 @@ class RuckigMove(Trajectory):
 
     __slots__ = ("_tk", "_pk", "_vk", "_ak", "_jk", "_q1")
 
-    def __init__(self, q_start, q_end, speed: SpeedSet, *, duration: float | None = None,
-                 label: str = "joint move", carrying: bool = False, kind: str = "joint"):
-        from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory as RTrajectory
+    def __init__(
+        self,
+        q_start,
+        q_end,
+        speed: SpeedSet,
+        *,
+        duration: float | None = None,
+        label: str = "joint move",
+        carrying: bool = False,
+        kind: str = "joint",
+    ):
+        from ruckig import InputParameter, Result, Ruckig, Synchronization
+        from ruckig import Trajectory as RTrajectory
 
         q0 = _as_q(q_start, "q_start")
         q1 = _as_q(q_end, "q_end")
@@ -89,7 +107,10 @@ class RuckigMove(Trajectory):
         res = Ruckig(NDOF).calculate(inp, traj)
         if res not in (Result.Working, Result.Finished):
             raise PlanningError(f"ruckig could not plan {q0.tolist()} -> {q1.tolist()}: {res}")
-        tk = np.zeros((NDOF, 8)); pk = np.zeros((NDOF, 8)); vk = np.zeros((NDOF, 8)); ak = np.zeros((NDOF, 8))
+        tk = np.zeros((NDOF, 8))
+        pk = np.zeros((NDOF, 8))
+        vk = np.zeros((NDOF, 8))
+        ak = np.zeros((NDOF, 8))
         jk = np.zeros((NDOF, 8))
         for i, prof in enumerate(traj.profiles[0]):
             if prof.brake.duration > 0 or prof.accel.duration > 0:
@@ -127,9 +148,18 @@ def _check_positions(robot: Robot, q: np.ndarray, name: str) -> None:
             raise PlanningError(f"{name}: {jn} = {q[i]:.6g} lies outside its position limits [{lo:g}, {hi:g}]")
 
 
-def joint_move(robot: Robot, q_start, q_end, *, law: TimeLaw = TimeLaw.SCURVE, duration: float | None = None,
-               speed: SpeedSet | None = None, label: str = "joint move", carrying: bool = False,
-               kind: str = "joint") -> Trajectory:
+def joint_move(
+    robot: Robot,
+    q_start,
+    q_end,
+    *,
+    law: TimeLaw = TimeLaw.SCURVE,
+    duration: float | None = None,
+    speed: SpeedSet | None = None,
+    label: str = "joint move",
+    carrying: bool = False,
+    kind: str = "joint",
+) -> Trajectory:
     """A synchronised rest-to-rest move of all four axes from ``q_start`` to ``q_end``.
 
     With ``duration=None`` the slowest axis under ``speed`` (default: the robot's velocity and acceleration
@@ -151,18 +181,25 @@ def joint_move(robot: Robot, q_start, q_end, *, law: TimeLaw = TimeLaw.SCURVE, d
     dq = q1 - q0
     if law is TimeLaw.RUCKIG:
         if not np.any(dq):
-            return JointMove(q0, q1, Profile(shape_for(TimeLaw.QUINTIC), duration or 0.0), label=label,
-                             carrying=carrying, kind=kind)
+            return JointMove(
+                q0, q1, Profile(shape_for(TimeLaw.QUINTIC), duration or 0.0), label=label, carrying=carrying, kind=kind
+            )
         return RuckigMove(q0, q1, speed, duration=duration, label=label, carrying=carrying, kind=kind)
     jerk_of = (lambda i: speed.jerk[i]) if law is not TimeLaw.TRAPEZOID else (lambda i: None)
-    profiles = [optimal_profile(law, dq[i], speed.velocity[i], speed.acceleration[i], jerk_of(i))
-                for i in range(NDOF)]
+    profiles = [optimal_profile(law, dq[i], speed.velocity[i], speed.acceleration[i], jerk_of(i)) for i in range(NDOF)]
     slowest = max(range(NDOF), key=lambda i: profiles[i].duration)
     shape = profiles[slowest].shape
     if profiles[slowest].duration == 0:
         shape = shape_for(law)
     base = Profile(shape, 1.0)
-    t_min = max(base.required_duration(dq[i], speed.velocity[i], speed.acceleration[i], jerk_of(i))
-                for i in range(NDOF))
-    return JointMove(q0, q1, Profile(shape, t_min if duration is None else float(duration)), label=label,
-                     carrying=carrying, kind=kind)
+    t_min = max(
+        base.required_duration(dq[i], speed.velocity[i], speed.acceleration[i], jerk_of(i)) for i in range(NDOF)
+    )
+    return JointMove(
+        q0,
+        q1,
+        Profile(shape, t_min if duration is None else float(duration)),
+        label=label,
+        carrying=carrying,
+        kind=kind,
+    )

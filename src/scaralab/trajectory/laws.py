@@ -21,8 +21,16 @@ import numpy as np
 
 from ..model.records import JOINT_NAMES, Robot
 
-__all__ = ["TimeLaw", "QuinticShape", "TrapezoidShape", "DoubleSShape", "Profile", "SpeedSet", "optimal_profile",
-           "shape_for"]
+__all__ = [
+    "TimeLaw",
+    "QuinticShape",
+    "TrapezoidShape",
+    "DoubleSShape",
+    "Profile",
+    "SpeedSet",
+    "optimal_profile",
+    "shape_for",
+]
 
 
 class TimeLaw(enum.Enum):
@@ -115,7 +123,10 @@ class DoubleSShape:
         d2 = ta - 2 * tj
         v2, s2 = v1 + a * d2, s1 + v1 * d2 + 0.5 * a * d2**2
         s3 = 0.5 * v * ta
-        f = np.empty_like(x); f1 = np.empty_like(x); f2 = np.empty_like(x); f3 = np.empty_like(x)
+        f = np.empty_like(x)
+        f1 = np.empty_like(x)
+        f2 = np.empty_like(x)
+        f3 = np.empty_like(x)
         p1 = x < tj
         p2 = (~p1) & (x < ta - tj)
         p3 = (~p1) & (~p2) & (x < ta)
@@ -162,8 +173,9 @@ class Profile:
         f, f1, f2, f3 = self.shape.evaluate(np.clip(t / T, 0.0, 1.0))
         return f, f1 / T, f2 / T**2, f3 / T**3
 
-    def required_duration(self, distance: float, velocity: float, acceleration: float,
-                          jerk: float | None = None) -> float:
+    def required_duration(
+        self, distance: float, velocity: float, acceleration: float, jerk: float | None = None
+    ) -> float:
         """Shortest duration of this shape covering ``distance`` within the bounds."""
         return _shape_time(self.shape, abs(distance), velocity, acceleration, jerk)
 
@@ -178,8 +190,9 @@ def _shape_time(shape, d, v, a, j):
     return T
 
 
-def optimal_profile(law: TimeLaw, distance: float, velocity: float, acceleration: float,
-                    jerk: float | None = None) -> Profile:
+def optimal_profile(
+    law: TimeLaw, distance: float, velocity: float, acceleration: float, jerk: float | None = None
+) -> Profile:
     """The shortest profile of ``law`` (QUINTIC, TRAPEZOID or SCURVE) moving |distance| within the bounds."""
     d = abs(float(distance))
     if law is TimeLaw.QUINTIC:
@@ -223,8 +236,11 @@ def optimal_profile(law: TimeLaw, distance: float, velocity: float, acceleration
 
 def shape_for(law: TimeLaw):
     """A default shape of ``law`` (used when only a duration is given)."""
-    return {TimeLaw.QUINTIC: QuinticShape(), TimeLaw.TRAPEZOID: TrapezoidShape(0.25),
-            TimeLaw.SCURVE: DoubleSShape(0.125, 0.25)}[law]
+    return {
+        TimeLaw.QUINTIC: QuinticShape(),
+        TimeLaw.TRAPEZOID: TrapezoidShape(0.25),
+        TimeLaw.SCURVE: DoubleSShape(0.125, 0.25),
+    }[law]
 
 
 @dataclass(frozen=True)
@@ -258,21 +274,41 @@ class SpeedSet:
                 raise ValueError(f"SpeedSet.{field_name} = {x!r}: must be a finite number > 0")
 
     @classmethod
-    def from_robot(cls, robot: Robot, *, velocity_scale: float = 1.0, acceleration_scale: float | None = None,
-                   jerk_time: float = 0.02, linear_velocity: float = 1.0, linear_acceleration: float = 5.0,
-                   linear_jerk: float | None = None, name: str = "unloaded") -> "SpeedSet":
+    def from_robot(
+        cls,
+        robot: Robot,
+        *,
+        velocity_scale: float = 1.0,
+        acceleration_scale: float | None = None,
+        jerk_time: float = 0.02,
+        linear_velocity: float = 1.0,
+        linear_acceleration: float = 5.0,
+        linear_jerk: float | None = None,
+        name: str = "unloaded",
+    ) -> "SpeedSet":
         """A fraction of ``robot``'s joint limits; jerk = acceleration / ``jerk_time`` (the ramp time of q̈)."""
         acceleration_scale = velocity_scale if acceleration_scale is None else acceleration_scale
         lims = robot.limits.as_tuple()
         acc = tuple(acceleration_scale * lim.acceleration for lim in lims)
-        return cls(velocity=tuple(velocity_scale * lim.velocity for lim in lims), acceleration=acc,
-                   jerk=tuple(a / jerk_time for a in acc), linear_velocity=linear_velocity,
-                   linear_acceleration=linear_acceleration,
-                   linear_jerk=linear_acceleration / jerk_time if linear_jerk is None else linear_jerk, name=name)
+        return cls(
+            velocity=tuple(velocity_scale * lim.velocity for lim in lims),
+            acceleration=acc,
+            jerk=tuple(a / jerk_time for a in acc),
+            linear_velocity=linear_velocity,
+            linear_acceleration=linear_acceleration,
+            linear_jerk=linear_acceleration / jerk_time if linear_jerk is None else linear_jerk,
+            name=name,
+        )
 
     def scaled(self, factor: float) -> "SpeedSet":
         """The same set played ``factor`` times slower (velocity /k, acceleration /k², jerk /k³)."""
         k = float(factor)
-        return SpeedSet(tuple(v / k for v in self.velocity), tuple(a / k**2 for a in self.acceleration),
-                        tuple(j / k**3 for j in self.jerk), self.linear_velocity / k,
-                        self.linear_acceleration / k**2, self.linear_jerk / k**3, self.name)
+        return SpeedSet(
+            tuple(v / k for v in self.velocity),
+            tuple(a / k**2 for a in self.acceleration),
+            tuple(j / k**3 for j in self.jerk),
+            self.linear_velocity / k,
+            self.linear_acceleration / k**2,
+            self.linear_jerk / k**3,
+            self.name,
+        )

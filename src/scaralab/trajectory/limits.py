@@ -82,8 +82,10 @@ class LimitViolation:
     limit: float
 
     def __str__(self) -> str:
-        return (f"{self.segment}: {self.axis} {self.quantity} = {self.value:.6g} exceeds the limit {self.limit:.6g} "
-                f"at t = {self.time:.4f} s")
+        return (
+            f"{self.segment}: {self.axis} {self.quantity} = {self.value:.6g} exceeds the limit {self.limit:.6g} "
+            f"at t = {self.time:.4f} s"
+        )
 
 
 @dataclass(frozen=True)
@@ -113,12 +115,15 @@ def _segment_times(traj: Trajectory, seg, dt: float) -> np.ndarray:
     return np.unique(np.concatenate([t, [seg.t_start, seg.t_end]]))
 
 
-def check_limits(robot: Robot, traj: Trajectory, *, wafer: WaferGrip | None = None, dt: float = 1e-3,
-                 tol: float = 1e-9) -> LimitReport:
+def check_limits(
+    robot: Robot, traj: Trajectory, *, wafer: WaferGrip | None = None, dt: float = 1e-3, tol: float = 1e-9
+) -> LimitReport:
     """Check ``traj`` against the robot's joint limits, torques and (for carrying segments) the wafer-slip limit."""
     lims = robot.limits.as_tuple()
-    lo = np.array([lim.position[0] for lim in lims]); hi = np.array([lim.position[1] for lim in lims])
-    vmax = np.array([lim.velocity for lim in lims]); amax = np.array([lim.acceleration for lim in lims])
+    lo = np.array([lim.position[0] for lim in lims])
+    hi = np.array([lim.position[1] for lim in lims])
+    vmax = np.array([lim.velocity for lim in lims])
+    amax = np.array([lim.acceleration for lim in lims])
     emax = np.array([lim.effort for lim in lims])
     empty = robot.with_payload(None)
     loaded = empty.with_payload(wafer.payload(robot)) if wafer is not None else empty
@@ -181,8 +186,9 @@ def _stretch_one(robot, piece, wafer, dt, max_iter=40):
     return (piece if k == 1.0 else time_scaled(piece, k)), k
 
 
-def stretch_to_limits(robot: Robot, traj: Trajectory, *, wafer: WaferGrip | None = None,
-                      dt: float = 1e-3) -> tuple[Trajectory, LimitReport]:
+def stretch_to_limits(
+    robot: Robot, traj: Trajectory, *, wafer: WaferGrip | None = None, dt: float = 1e-3
+) -> tuple[Trajectory, LimitReport]:
     """Slow ``traj`` down until it meets velocity, acceleration, torque and slip limits.
 
     Each piece of a concatenated sequence is stretched by its own factor (only the pieces that need it get slower).

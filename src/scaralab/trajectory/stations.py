@@ -32,8 +32,17 @@ from .joint import PlanningError, joint_move
 from .laws import SpeedSet, TimeLaw
 from .limits import LimitReport, WaferGrip, check_limits, stretch_to_limits
 
-__all__ = ["StationKind", "Station", "StationMap", "TransferOptions", "TransferStep", "TransferPlan",
-           "parse_sequence", "plan_transfer", "UnreachableStationError"]
+__all__ = [
+    "StationKind",
+    "Station",
+    "StationMap",
+    "TransferOptions",
+    "TransferStep",
+    "TransferPlan",
+    "parse_sequence",
+    "plan_transfer",
+    "UnreachableStationError",
+]
 
 
 class UnreachableStationError(PlanningError):
@@ -159,8 +168,10 @@ def parse_sequence(text: str) -> tuple[TransferStep, ...]:
             steps.append(_step("pick", args[0], item))
             steps.append(_step("place", args[1], item))
         else:
-            raise PlanningError(f"sequence item {item!r}: expected 'pick STATION[:SLOT]', 'place STATION[:SLOT]' "
-                                "or 'swap FROM[:SLOT] TO[:SLOT]'")
+            raise PlanningError(
+                f"sequence item {item!r}: expected 'pick STATION[:SLOT]', 'place STATION[:SLOT]' "
+                "or 'swap FROM[:SLOT] TO[:SLOT]'"
+            )
     if not steps:
         raise PlanningError("the sequence is empty")
     return tuple(steps)
@@ -190,18 +201,21 @@ def _check_station(robot: Robot, s: Station, options: TransferOptions) -> None:
     if s.radius > r_max or s.radius < r3 + abs(r1 - r2):
         raise UnreachableStationError(
             f"station {s.name} ({s.kind.value}) at radius {s.radius:.6g} m is unreachable: the blade, held along "
-            f"the line, reaches tool radii {r3 + abs(r1 - r2):.6g}..{r_max:.6g} m (reach {reach.r_max:.6g} m)")
+            f"the line, reaches tool radii {r3 + abs(r1 - r2):.6g}..{r_max:.6g} m (reach {reach.r_max:.6g} m)"
+        )
     try:
         check_radial_path(robot, s.angle, r_in, s.radius)
     except PlanningError as exc:
-        raise UnreachableStationError(f"station {s.name} ({s.kind.value}) at radius {s.radius:.6g} m "
-                                      f"(reach {reach.r_max:.6g} m): {exc}") from None
+        raise UnreachableStationError(
+            f"station {s.name} ({s.kind.value}) at radius {s.radius:.6g} m (reach {reach.r_max:.6g} m): {exc}"
+        ) from None
     zlo, zhi = robot.limits.z.position
     heights = (s.slot_height(1) - options.lift / 2, s.slot_height(s.slots) + options.lift / 2)
     if heights[0] < zlo or heights[1] > zhi:
         raise UnreachableStationError(
             f"station {s.name} ({s.kind.value}) needs z {heights[0]:.6g}..{heights[1]:.6g} m, outside the Z "
-            f"axis's limits [{zlo:g}, {zhi:g}] m")
+            f"axis's limits [{zlo:g}, {zhi:g}] m"
+        )
 
 
 @dataclass(frozen=True)
@@ -224,8 +238,9 @@ class TransferPlan:
 
 def _speeds(robot, options):
     un = options.unloaded or SpeedSet.from_robot(robot)
-    lo = options.loaded or SpeedSet.from_robot(robot, velocity_scale=0.6, acceleration_scale=0.33,
-                                               linear_velocity=0.6, linear_acceleration=1.5, name="loaded")
+    lo = options.loaded or SpeedSet.from_robot(
+        robot, velocity_scale=0.6, acceleration_scale=0.33, linear_velocity=0.6, linear_acceleration=1.5, name="loaded"
+    )
     return un, lo
 
 
@@ -238,8 +253,10 @@ def _branch_within_limits(robot: Robot, q, ref, *, what: str) -> np.ndarray:
         cands = [q[i] + 2 * math.pi * k for k in range(-3, 4)]
         ok = [c for c in cands if lo <= c <= hi]
         if not ok:
-            raise PlanningError(f"{what} needs {('shoulder', 'elbow', 'wrist')[i]} = {math.remainder(q[i], 2 * math.pi):.4g} "
-                                f"rad (mod 2π), outside its position limits [{lo:g}, {hi:g}]")
+            raise PlanningError(
+                f"{what} needs {('shoulder', 'elbow', 'wrist')[i]} = {math.remainder(q[i], 2 * math.pi):.4g} "
+                f"rad (mod 2π), outside its position limits [{lo:g}, {hi:g}]"
+            )
         target = q[i] if ref is None else ref[i]
         q[i] = min(ok, key=lambda c: abs(c - target))
     return q
@@ -251,9 +268,17 @@ def _z_move(robot, q, z_to, speed, law, *, label, carrying):
     return joint_move(robot, q, q1, law=law, speed=speed, label=label, carrying=carrying, kind="lift")
 
 
-def plan_transfer(robot: Robot, stations: StationMap, sequence, *, wafer: WaferGrip | None = WaferGrip(),
-                  options: TransferOptions = TransferOptions(), start=None, stretch: bool = False,
-                  dt: float = 1e-3) -> TransferPlan:
+def plan_transfer(
+    robot: Robot,
+    stations: StationMap,
+    sequence,
+    *,
+    wafer: WaferGrip | None = WaferGrip(),
+    options: TransferOptions = TransferOptions(),
+    start=None,
+    stretch: bool = False,
+    dt: float = 1e-3,
+) -> TransferPlan:
     """Plan ``sequence`` (text or steps) as one trajectory; check it against every limit; optionally stretch.
 
     ``start`` is the initial joint vector (default: folded, facing the first station, at its approach height).
@@ -283,26 +308,58 @@ def plan_transfer(robot: Robot, stations: StationMap, sequence, *, wafer: WaferG
         else:
             raise PlanningError(f"{lab}: unknown action {step.action!r}")
         speed_in = lo if carrying else un
-        q_front = _branch_within_limits(robot, radial_pose(robot, st.angle, r_in, z_in, elbow=options.elbow),
-                                        q, what=f"{lab}: the retracted pose in front of station {st.name}")
+        q_front = _branch_within_limits(
+            robot,
+            radial_pose(robot, st.angle, r_in, z_in, elbow=options.elbow),
+            q,
+            what=f"{lab}: the retracted pose in front of station {st.name}",
+        )
         if q is None:
             q = q_front.copy()
-        pieces.append(joint_move(robot, q, q_front, law=law, speed=speed_in, label=f"{lab} / approach",
-                                 carrying=carrying))
-        ext = radial_move(robot, st.angle, r_in, st.radius, z=z_in, law=law, speed=speed_in, elbow=options.elbow,
-                          near=q_front, label=f"{lab} / extend", carrying=carrying)
+        pieces.append(
+            joint_move(robot, q, q_front, law=law, speed=speed_in, label=f"{lab} / approach", carrying=carrying)
+        )
+        ext = radial_move(
+            robot,
+            st.angle,
+            r_in,
+            st.radius,
+            z=z_in,
+            law=law,
+            speed=speed_in,
+            elbow=options.elbow,
+            near=q_front,
+            label=f"{lab} / extend",
+            carrying=carrying,
+        )
         pieces.append(ext)
         q_at = ext.end
         carrying_after = step.action == "pick"
-        pieces.append(_z_move(robot, q_at, z_out, lo, law, label=f"{lab} / {'lift' if carrying_after else 'lower'}",
-                              carrying=True))
+        pieces.append(
+            _z_move(
+                robot, q_at, z_out, lo, law, label=f"{lab} / {'lift' if carrying_after else 'lower'}", carrying=True
+            )
+        )
         if options.dwell > 0:
-            qz = q_at.copy(); qz[3] = z_out
+            qz = q_at.copy()
+            qz[3] = z_out
             pieces.append(Hold(qz, options.dwell, label=f"{lab} / dwell", carrying=carrying_after))
         carrying = carrying_after
-        q_at = q_at.copy(); q_at[3] = z_out
-        back = radial_move(robot, st.angle, st.radius, r_in, z=z_out, law=law, speed=lo if carrying else un,
-                           elbow=options.elbow, near=q_at, label=f"{lab} / retract", carrying=carrying)
+        q_at = q_at.copy()
+        q_at[3] = z_out
+        back = radial_move(
+            robot,
+            st.angle,
+            st.radius,
+            r_in,
+            z=z_out,
+            law=law,
+            speed=lo if carrying else un,
+            elbow=options.elbow,
+            near=q_at,
+            label=f"{lab} / retract",
+            carrying=carrying,
+        )
         pieces.append(back)
         q = back.end
     kept = [p for p in pieces if p.duration > 0] or pieces[:1]
