@@ -318,31 +318,12 @@ def run_loop(
     return n_servo
 
 
-# The loop compiled once per plant model, the model a constant in each, so the compiler drops the model branches
-# from the plant evaluation.
-@_jit
-def _loop_ideal(
-    pt,
-    pl,
-    plant,
-    cfg,
-    gains,
-    nominal,
-    ctrl_state,
-    x,
-    ref_q,
-    ref_qd,
-    ref_qdd,
-    dist,
-    ratio,
-    substeps,
-    delay,
-    h,
-    runaway,
-    rec,
-    fail,
-):
-    return run_loop(
+def _compile_for(model: int):
+    """run_loop compiled with ``model`` a constant, so the compiler drops the model branches from the plant
+    evaluation (numba caches each variant on disk)."""
+
+    @_jit
+    def loop(
         pt,
         pl,
         plant,
@@ -362,149 +343,36 @@ def _loop_ideal(
         runaway,
         rec,
         fail,
-        MODEL_IDEAL,
-    )
+    ):
+        return run_loop(
+            pt,
+            pl,
+            plant,
+            cfg,
+            gains,
+            nominal,
+            ctrl_state,
+            x,
+            ref_q,
+            ref_qd,
+            ref_qdd,
+            dist,
+            ratio,
+            substeps,
+            delay,
+            h,
+            runaway,
+            rec,
+            fail,
+            model,
+        )
+
+    return loop
 
 
-@_jit
-def _loop_ideal_friction(
-    pt,
-    pl,
-    plant,
-    cfg,
-    gains,
-    nominal,
-    ctrl_state,
-    x,
-    ref_q,
-    ref_qd,
-    ref_qdd,
-    dist,
-    ratio,
-    substeps,
-    delay,
-    h,
-    runaway,
-    rec,
-    fail,
-):
-    return run_loop(
-        pt,
-        pl,
-        plant,
-        cfg,
-        gains,
-        nominal,
-        ctrl_state,
-        x,
-        ref_q,
-        ref_qd,
-        ref_qdd,
-        dist,
-        ratio,
-        substeps,
-        delay,
-        h,
-        runaway,
-        rec,
-        fail,
-        MODEL_IDEAL_FRICTION,
-    )
-
-
-@_jit
-def _loop_simulated(
-    pt,
-    pl,
-    plant,
-    cfg,
-    gains,
-    nominal,
-    ctrl_state,
-    x,
-    ref_q,
-    ref_qd,
-    ref_qdd,
-    dist,
-    ratio,
-    substeps,
-    delay,
-    h,
-    runaway,
-    rec,
-    fail,
-):
-    return run_loop(
-        pt,
-        pl,
-        plant,
-        cfg,
-        gains,
-        nominal,
-        ctrl_state,
-        x,
-        ref_q,
-        ref_qd,
-        ref_qdd,
-        dist,
-        ratio,
-        substeps,
-        delay,
-        h,
-        runaway,
-        rec,
-        fail,
-        MODEL_SIMULATED,
-    )
-
-
-@_jit
-def _loop_simulated_friction(
-    pt,
-    pl,
-    plant,
-    cfg,
-    gains,
-    nominal,
-    ctrl_state,
-    x,
-    ref_q,
-    ref_qd,
-    ref_qdd,
-    dist,
-    ratio,
-    substeps,
-    delay,
-    h,
-    runaway,
-    rec,
-    fail,
-):
-    return run_loop(
-        pt,
-        pl,
-        plant,
-        cfg,
-        gains,
-        nominal,
-        ctrl_state,
-        x,
-        ref_q,
-        ref_qd,
-        ref_qdd,
-        dist,
-        ratio,
-        substeps,
-        delay,
-        h,
-        runaway,
-        rec,
-        fail,
-        MODEL_SIMULATED_FRICTION,
-    )
-
-
-_COMPILED = (_loop_ideal, _loop_ideal_friction, _loop_simulated, _loop_simulated_friction)
+_COMPILED = tuple(
+    _compile_for(m) for m in (MODEL_IDEAL, MODEL_IDEAL_FRICTION, MODEL_SIMULATED, MODEL_SIMULATED_FRICTION)
+)
 
 
 def compiled_loop(model: int):
