@@ -238,7 +238,7 @@ def run_loop(
     (:func:`plant_model`).
     """
     n_servo = ref_q.shape[0]
-    ideal = cfg[5] != 0.0
+    ideal = model == MODEL_IDEAL or model == MODEL_IDEAL_FRICTION
     qm = np.zeros(4)
     i_meas = np.zeros(4)
     i_act = np.zeros(4)
@@ -266,23 +266,22 @@ def run_loop(
                     else:
                         i_act[j] = ctrl_state[j, S_ICMD]
                 for j in range(4):
-                    rec[n, 0, j] = x[j]
-                    rec[n, 1, j] = x[4 + j]
-                    rec[n, 2, j] = qm[j]
-                    rec[n, 3, j] = ctrl_state[j, S_WEST]
-                    rec[n, 4, j] = i_act[j]
-                    rec[n, 5, j] = i_act[j] * gains[j, G_KT]
-                    rec[n, 7, j] = v[j]
-                    rec[n, 8, j] = ctrl_state[j, S_TAUFF]
-                    rec[n, 9, j] = dist[k, j]
+                    rec[n, CH_Q, j] = x[j]
+                    rec[n, CH_QD, j] = x[4 + j]
+                    rec[n, CH_QM, j] = qm[j]
+                    rec[n, CH_WEST, j] = ctrl_state[j, S_WEST]
+                    rec[n, CH_ICMD, j] = i_act[j]
+                    rec[n, CH_TAU, j] = i_act[j] * gains[j, G_KT]
+                    rec[n, CH_TAUFF, j] = ctrl_state[j, S_TAUFF]
+                    rec[n, CH_DIST, j] = dist[k, j]
             for j in range(4):
                 i_meas[j] = i_act[j] if ideal else x[8 + j]
             if not ideal:  # with an ideal current loop the voltage stays zero
                 current_step(cfg, gains, ctrl_state, i_act, i_meas, v)
             if sub == 0:
                 for j in range(4):
-                    rec[n, 6, j] = i_meas[j]
-                    rec[n, 7, j] = v[j]
+                    rec[n, CH_I, j] = i_meas[j]
+                    rec[n, CH_V, j] = v[j]
             u = (
                 i_act[0],
                 i_act[1],
