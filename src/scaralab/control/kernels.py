@@ -47,6 +47,7 @@ from .layout import (
     S_QPREV,
     S_TAUFF,
     S_WEST,
+    ControllerKind,
 )
 
 __all__ = ["servo_step", "current_step", "clamp"]
@@ -55,9 +56,9 @@ _jit = nb.njit(cache=True, nogil=True)
 # the two loop steps are inlined into the simulator's compiled loop (saves a call with a dozen arrays per tick)
 _jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
-KIND_INDEPENDENT = 0
-KIND_FEEDFORWARD = 1
-KIND_COMPUTED_TORQUE = 2
+KIND_INDEPENDENT = int(ControllerKind.INDEPENDENT)
+KIND_FEEDFORWARD = int(ControllerKind.DECOUPLED_FEEDFORWARD)
+KIND_COMPUTED_TORQUE = int(ControllerKind.COMPUTED_TORQUE)
 
 
 @_jit
@@ -83,8 +84,8 @@ def _pi_antiwindup(u_unsat, lim, integ, err, dt, aw):
 def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, n, work):
     """One servo sample (position + speed loops, or computed torque) for all four axes.
 
-    The reference of this sample is row ``n`` of ``ref_q``, ``ref_qd``, ``ref_qdd`` (each (N, 4)): rows rather than
-    views, so no array is created per sample. Updates ``state`` in place, including the current command
+    The reference of this sample is row ``n`` of ``ref_q``, ``ref_qd``, ``ref_qdd`` (each (N, 4); indexing them
+    directly creates no array per sample). Updates ``state`` in place, including the current command
     ``state[:, S_ICMD]`` [A].
     ``nominal`` is the controller's own (nominal) packed robot; ``work`` is (3, 4) scratch.
     """
