@@ -91,7 +91,14 @@ class AxisCascadeGains(Record):
     speed_i: float = Field(default=10.0, ge=0.0)
     current_p: float = Field(default=10.0, ge=0.0)
     current_i: float = Field(default=500.0, ge=0.0)
-    velocity_feedforward: float = Field(default=0.0, ge=0.0, le=1.0)
+    velocity_feedforward: float | None = Field(
+        default=None,
+        ge=0.0,
+        le=1.0,
+        description="fraction of the reference velocity added to the speed command; None: 1 with the decoupling "
+        "feedforward (whose torque would otherwise be fought by a speed loop commanded to rest), 0 for the plain "
+        "cascade (the paper's baseline)",
+    )
     acceleration_feedforward: float = Field(
         default=0.0,
         ge=0.0,
@@ -219,7 +226,10 @@ def pack_controller(config: ServoConfig, nominal: Robot) -> tuple[np.ndarray, np
         g = gains[j]
         g[G_KPP], g[G_KPI], g[G_KPD], g[G_TF] = cg.position_p, cg.position_i, cg.position_d, cg.derivative_filter
         g[G_KVP], g[G_KVI], g[G_KCP], g[G_KCI] = cg.speed_p, cg.speed_i, cg.current_p, cg.current_i
-        g[G_VFF] = cg.velocity_feedforward
+        if cg.velocity_feedforward is not None:
+            g[G_VFF] = cg.velocity_feedforward
+        else:
+            g[G_VFF] = 1.0 if config.kind is ControllerKind.DECOUPLED_FEEDFORWARD else 0.0
         g[G_AFF] = cg.acceleration_feedforward
         g[G_CTP], g[G_CTD] = pd.kp, pd.kd
         m = drive.motor
