@@ -177,7 +177,8 @@ def simulate(
     con = Console()
     con.print(
         f"[bold]{sc.name}[/]: {res.metadata['controller']}, {res.t.size} servo samples, "
-        f"{res.metadata['wall_time_s'] * 1e3:.1f} ms wall ({kind.value})"
+        f"loop {res.metadata['wall_time_s'] * 1e3:.1f} ms ({kind.value}; the first run in a process includes loading "
+        "the compiled loop)"
     )
     t = Table("axis", "max |e|", "rms e", "final e", "peak |i_cmd| [A]")
     for j, name in enumerate(JOINT_NAMES):
