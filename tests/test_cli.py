@@ -103,3 +103,9 @@ def test_version_and_no_arguments():
     assert result.output.strip() == scaralab.__version__
     result = runner.invoke(app, [])
     assert "info" in result.output and "derive" in result.output
+
+
+def test_errata_command_prints_the_table():
+    result = CliRunner().invoke(app, ["errata"])
+    assert result.exit_code == 0, result.output
+    assert "| 19 |" in result.output and "not positive definite" in result.output

@@ -144,6 +144,30 @@ def derive(
 
 
 @app.command()
+def errata() -> None:
+    """Print the paper's printed equations against the derived model (the numbers of docs/errata.md)."""
+    from ..model.paper_equations import (
+        TYPICAL_Q,
+        TYPICAL_QD,
+        TYPICAL_QDD,
+        errata_table,
+        format_table,
+        indefinite_fraction,
+    )
+
+    typer.echo(
+        f"State: q = {TYPICAL_Q.tolist()} rad, q̇ = {TYPICAL_QD.tolist()} rad/s, "
+        f"q̈ = {TYPICAL_QDD.tolist()} rad/s² (paper Table 3 robot)\n"
+    )
+    typer.echo(format_table(errata_table()))
+    frac, low = indefinite_fraction()
+    typer.echo(
+        f"\nsym(M) of eqs. 19–27 not positive definite on {100 * frac:.1f} % of 10⁵ seeded random poses "
+        f"(lowest eigenvalue {low:.4f} kg·m²)"
+    )
+
+
+@app.command()
 def simulate(
     scenario: Path = typer.Argument(..., help="Scenario file (.toml/.yaml)."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for result.npz and metrics.json."),

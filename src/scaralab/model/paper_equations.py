@@ -569,20 +569,3 @@ def format_table(rows) -> str:
             f"{rel} | {r.explained_by} |"
         )
     return "\n".join(out)
-
-
-def main() -> None:  # pragma: no cover - a report generator
-    print(
-        f"State: q = {TYPICAL_Q.tolist()} rad, q̇ = {TYPICAL_QD.tolist()} rad/s, "
-        f"q̈ = {TYPICAL_QDD.tolist()} rad/s² (paper Table 3 robot)\n"
-    )
-    print(format_table(errata_table()))
-    frac, low = indefinite_fraction()
-    print(
-        f"\nsym(M) of eqs. 19–27 not positive definite on {100 * frac:.1f} % of 10⁵ seeded random poses "
-        f"(lowest eigenvalue {low:.4f} kg·m²)"
-    )
-
-
-if __name__ == "__main__":  # pragma: no cover
-    main()
