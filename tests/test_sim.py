@@ -349,3 +349,20 @@ def test_a_pure_python_run_equals_the_compiled_run(tmp_path):
     fast = simulate(Scenario(**{**sc.__dict__, "duration": 0.01}))
     np.testing.assert_allclose(np.array(py["q"]), fast.q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.array(py["i"]), fast.current_cmd, rtol=0, atol=1e-10)
+
+
+def test_nominal_robot_under_mismatch_is_seeded_and_complete():
+    from scaralab.sim import nominal_robot
+
+    carrying = ROBOT.with_payload(scaralab.Payload.wafer(0.300, offset=0.25))
+    mm = Mismatch(mass=1.1, random_spread=0.05, payload_known=False, torque_constant=0.9)
+    a = nominal_robot(carrying, mm, np.random.default_rng(7))
+    b = nominal_robot(carrying, mm, np.random.default_rng(7))
+    c = nominal_robot(carrying, mm, np.random.default_rng(8))
+    assert a == b and a != c
+    assert a.payload.mass == 0.0 and carrying.payload.mass == pytest.approx(0.128)
+    for true_link, nom_link in zip(carrying.links.as_tuple(), a.links.as_tuple()):
+        assert 1.1 * 0.95 <= nom_link.mass / true_link.mass <= 1.1 * 1.05
+    assert a.drives.elbow.motor.torque_constant == pytest.approx(0.9 * carrying.drives.elbow.motor.torque_constant)
+    assert a.name == "paper-table3-nominal"
+    assert nominal_robot(carrying, Mismatch(), np.random.default_rng(0)) is carrying

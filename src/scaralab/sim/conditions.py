@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from ..model.records import Record, Robot, replace
+from ..model.records import Record, Robot
 
 __all__ = ["AxisDisturbance", "Disturbances", "Conditions", "Mismatch", "disturbance_signal", "nominal_robot"]
 
@@ -109,8 +109,10 @@ def nominal_robot(true: Robot, mismatch: Mismatch, rng: np.random.Generator) -> 
         for name in ("shoulder", "elbow", "wrist", "z"):
             motor = data["drives"][name]["motor"]
             motor["torque_constant"] *= mismatch.torque_constant
-            motor["peak_current"] /= min(mismatch.torque_constant, 1.0)  # nominal peak torque never below limit
-    return type(true)(**data) if data else replace(true)
+            # a smaller nominal constant keeps the nominal peak torque at the effort limit (the record requires it)
+            motor["peak_current"] /= min(mismatch.torque_constant, 1.0)
+    data["name"] = f"{true.name}-nominal"
+    return type(true)(**data)
 
 
 def disturbance_signal(dist: Disturbances, n_ticks: int, h: float, rng: np.random.Generator) -> np.ndarray:
