@@ -220,8 +220,7 @@ SHIPPED = sorted((ROOT / "examples" / "scenarios").glob("*.toml")) + sorted(
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
 def test_fast_path_equals_reference_path_on_every_shipped_scenario(path):
-    sc = load_scenario(path)
-    sc = Scenario(**{**sc.__dict__, "duration": 0.12})  # the interpreted loop is slow: its first 480 servo samples
+    sc = load_scenario(path)  # the whole run: the interpreted loop still calls the compiled plant and servo steps
     fast = simulate(sc, engine_kind=Engine.COMPILED)
     ref = simulate(sc, engine_kind=Engine.REFERENCE)
     assert fast.metadata["engine"] == "compiled" and ref.metadata["engine"] == "reference"
