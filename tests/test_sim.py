@@ -365,3 +365,12 @@ def test_nominal_robot_under_mismatch_is_seeded_and_complete():
     assert a.drives.elbow.motor.torque_constant == pytest.approx(0.9 * carrying.drives.elbow.motor.torque_constant)
     assert a.name == "paper-table3-nominal"
     assert nominal_robot(carrying, Mismatch(), np.random.default_rng(0)) is carrying
+
+
+def test_bad_durations_are_refused_with_the_limit():
+    with pytest.raises(ValueError, match=r"duration = 1e-05 s is shorter than one servo period \(0.00025 s"):
+        simulate(Scenario(robot=ROBOT, trajectory=Hold(POSE, 0.1), duration=1e-5))
+    with pytest.raises(ValueError, match=r"duration = nan s: must be a finite number > 0"):
+        simulate(Scenario(robot=ROBOT, trajectory=Hold(POSE, 0.1), duration=float("nan")))
+    with pytest.raises(ValueError, match=r"robot 'paper-table3' has no drives"):
+        simulate(Scenario(robot=scaralab.paper_robot(drives=False), trajectory=Hold(POSE, 0.1)))

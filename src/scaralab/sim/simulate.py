@@ -130,6 +130,11 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     p_true = pack(robot)
 
     n_servo = int(round(duration * cfg_s.servo_rate_hz))
+    if n_servo < 1:
+        raise ValueError(
+            f"duration = {duration!r} s is shorter than one servo period ({cfg_s.servo_period!r} s at "
+            f"{cfg_s.servo_rate_hz!r} Hz)"
+        )
     ratio = cfg_s.current_loop_ratio
     t = np.arange(n_servo) / cfg_s.servo_rate_hz
     ref = scenario.trajectory.sample(t)
