@@ -374,3 +374,13 @@ def test_bad_durations_are_refused_with_the_limit():
         simulate(Scenario(robot=ROBOT, trajectory=Hold(POSE, 0.1), duration=float("nan")))
     with pytest.raises(ValueError, match=r"robot 'paper-table3' has no drives"):
         simulate(Scenario(robot=scaralab.paper_robot(drives=False), trajectory=Hold(POSE, 0.1)))
+
+
+def test_radial_scenario_keeps_the_blade_on_its_line():
+    sc = load_scenario(ROOT / "examples" / "scenarios" / "radial_extend_decoupled_feedforward.toml")
+    assert sc.robot.payload.mass == pytest.approx(0.128)
+    res = simulate(sc)
+    pose = scaralab.forward_kinematics(ROBOT, res.q[:, :3])
+    # the reference runs along x = 0 (90°); the tracked tool point stays within a few µm of it
+    assert np.max(np.abs(pose[:, 0])) < 20e-6
+    assert np.max(np.abs(pose[:, 2] - np.pi / 2)) < 2e-4  # heading held to 0.2 mrad (peak 45 µrad)

@@ -18,7 +18,7 @@ from ..model.presets import paper_robot
 from ..model.records import Payload, Robot
 from ..sim.conditions import Conditions, Mismatch
 from ..sim.simulate import Scenario
-from ..trajectory import TimeLaw, joint_move
+from ..trajectory import TimeLaw, joint_move, radial_move
 from .robot_file import load_robot, read_table
 
 __all__ = ["load_scenario", "scenario_from_dict"]
@@ -63,11 +63,39 @@ def _payload(spec: dict) -> Payload:
     return Payload(**spec)
 
 
+def _law(spec: dict):
+    law_name = str(spec.get("law", "quintic")).upper()
+    try:
+        return TimeLaw[law_name]
+    except KeyError:
+        raise ParameterError(
+            [("trajectory.law", f"= {spec.get('law')!r}: must be one of {', '.join(m.name.lower() for m in TimeLaw)}")]
+        ) from None
+
+
+def _number(spec: dict, key: str) -> float:
+    v = spec.get(key)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ParameterError([(f"trajectory.{key}", f"= {v!r}: must be a finite number")])
+    return float(v)
+
+
 def _trajectory(spec: dict, robot: Robot):
-    _check_keys(spec, {"kind", "start", "end", "angle_unit", "law", "move_time"}, "trajectory")
     kind = spec.get("kind", "joint")
+    if kind == "radial":
+        _check_keys(spec, {"kind", "angle_deg", "r_start", "r_end", "z", "law", "move_time"}, "trajectory")
+        return radial_move(
+            robot,
+            math.radians(_number(spec, "angle_deg")),
+            _number(spec, "r_start"),
+            _number(spec, "r_end"),
+            z=_number(spec, "z"),
+            law=_law(spec),
+            duration=spec.get("move_time"),
+        )
     if kind != "joint":
-        raise ParameterError([("trajectory.kind", f'= {kind!r}: only "joint" moves are read from scenario files')])
+        raise ParameterError([("trajectory.kind", f'= {kind!r}: must be "joint" or "radial"')])
+    _check_keys(spec, {"kind", "start", "end", "angle_unit", "law", "move_time"}, "trajectory")
     unit = spec.get("angle_unit", "rad")
     if unit not in ("rad", "deg"):
         raise ParameterError([("trajectory.angle_unit", f'= {unit!r}: must be "rad" or "deg"')])
@@ -79,14 +107,7 @@ def _trajectory(spec: dict, robot: Robot):
             raise ParameterError([(f"trajectory.{key}", f"= {v!r}: must be a list of 4 numbers (θS, θE, θW, z)")])
         return [float(v[0]) * scale, float(v[1]) * scale, float(v[2]) * scale, float(v[3])]
 
-    law_name = str(spec.get("law", "quintic")).upper()
-    try:
-        law = TimeLaw[law_name]
-    except KeyError:
-        raise ParameterError(
-            [("trajectory.law", f"= {spec.get('law')!r}: must be one of {', '.join(m.name.lower() for m in TimeLaw)}")]
-        ) from None
-    return joint_move(robot, vec("start"), vec("end"), law=law, duration=spec.get("move_time"))
+    return joint_move(robot, vec("start"), vec("end"), law=_law(spec), duration=spec.get("move_time"))
 
 
 def _servo(spec: dict) -> ServoConfig:
