@@ -384,3 +384,17 @@ def test_radial_scenario_keeps_the_blade_on_its_line():
     # the reference runs along x = 0 (90°); the tracked tool point stays within a few µm of it
     assert np.max(np.abs(pose[:, 0])) < 20e-6
     assert np.max(np.abs(pose[:, 2] - np.pi / 2)) < 2e-4  # heading held to 0.2 mrad (peak 45 µrad)
+
+
+def test_external_plant_example_matches_the_built_in_simulator():
+    # examples/external_plant.py drives ServoController against its own NumPy RK4 plant; the built-in engine, set
+    # up alike (no friction, ideal current loop, one RK4 step per 250 µs, loops not pre-settled), must agree
+    import runpy
+
+    example = runpy.run_path(str(ROOT / "examples" / "external_plant.py"))
+    peak_external = example["run"](0.2)
+    cfg = ServoConfig(kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True, current_loop_ratio=1)
+    traj = joint_move(ROBOT, [0.0, 0.5, -0.5, 0.1], [0.6, 1.2, -0.2, 0.1], law=TimeLaw.QUINTIC, duration=0.4)
+    cond = Conditions(friction=False, settled_start=False, substeps=1)
+    res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=cond, duration=0.2))
+    np.testing.assert_allclose(peak_external, np.max(np.abs(res.error), axis=0), rtol=1e-6, atol=1e-12)
