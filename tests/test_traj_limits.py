@@ -98,3 +98,19 @@ def test_position_violation_is_reported_not_stretched():
     assert any(v.quantity == "position" and v.axis == "elbow" for v in rep.violations)
     _, rep2 = stretch_to_limits(tight, m)
     assert any(v.quantity == "position" for v in rep2.violations)
+
+
+def test_lowering_while_carrying_lowers_the_slip_limit():
+    # the same horizontal move, once level and once while the blade drops: the drop's downward acceleration
+    # unloads the pads, so only the dropping move slips (a_xy > μ (g + a_z))
+    q0 = np.array([0.0, 1.2, -0.6, 0.20])
+    level = joint_move(ROBOT, q0, q0 + [0.5, 0.0, 0.0, 0.0], law=TimeLaw.QUINTIC, duration=0.6, carrying=True)
+    drop = joint_move(ROBOT, q0, q0 + [0.5, 0.0, 0.0, -0.1], law=TimeLaw.QUINTIC, duration=0.6, carrying=True)
+    s = level.sample_grid(1e-3)
+    peak = np.hypot(*blade_acceleration(ROBOT, s.q, s.qd, s.qdd).T).max()
+    grip = WaferGrip(friction=1.05 * peak / ROBOT.gravity)  # level move just inside the limit
+    assert check_limits(ROBOT, level, wafer=grip).ok
+    rep = check_limits(ROBOT, drop, wafer=grip)
+    slips = [v for v in rep.violations if v.quantity == "slip"]
+    assert slips and slips[0].limit < grip.max_acceleration(ROBOT.gravity)
+    assert grip.max_acceleration(ROBOT.gravity, -ROBOT.gravity) == pytest.approx(0.0)  # free fall: no grip

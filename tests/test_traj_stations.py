@@ -153,7 +153,8 @@ def test_pick_place_plan_segments_cycle_time_and_limits(fab):
         if seg.carrying:
             carried |= (s.t >= seg.t_start) & (s.t <= seg.t_end)
     a = np.hypot(*blade_acceleration(ROBOT, s.q, s.qd, s.qdd).T)
-    assert a[carried].max() <= grip.max_acceleration(ROBOT.gravity) * (1 + 1e-6)
+    lim = grip.max_acceleration(ROBOT.gravity, s.qdd[:, 3])  # normal force changes with the lift's acceleration
+    assert np.all(a[carried] <= lim[carried] * (1 + 1e-6))
     # continuity across segment boundaries
     assert np.abs(np.diff(s.q, axis=0)).max() < 0.01
 

@@ -80,8 +80,8 @@ def plan(
     con.print(t)
     if grip is not None:
         con.print(
-            f"slip limit μ(g + Δp·A/m) = {grip.max_acceleration(rob.gravity):.3f} m/s² "
-            f"({wafer:g} mm wafer, {grip.payload_mass * 1e3:.0f} g)"
+            f"slip limit μ(g + a_z + Δp·A/m) = {float(grip.max_acceleration(rob.gravity)):.3f} m/s² with the blade "
+            f"level (a_z = 0) ({wafer:g} mm wafer, {grip.payload_mass * 1e3:.0f} g)"
         )
     if rep.violations:
         con.print(f"[bold red]{len(rep.violations)} limit violation(s)[/]")

@@ -60,10 +60,16 @@ class WaferGrip:
         """The wafer as a payload centred on the tool point (R3 beyond the wrist axis)."""
         return Payload.wafer(self.diameter, offset=robot.links.wrist.length, mass=self.mass)
 
-    def max_acceleration(self, gravity: float) -> float:
-        """Largest horizontal blade acceleration before the wafer slips: μ (g + Δp·A/m) [m/s²]."""
+    def max_acceleration(self, gravity: float, vertical_acceleration=0.0):
+        """Largest horizontal blade acceleration before the wafer slips: μ (g + a_z + Δp·A/m) [m/s²].
+
+        ``vertical_acceleration`` a_z (up positive; scalar or array) changes the normal force: a blade accelerating
+        downward at g would let the wafer float. The result is ≤ 0 where the wafer would leave the pads.
+        """
         m = self.payload_mass
-        return self.friction * (gravity + self.vacuum_pressure * self.pad_area / m)
+        return self.friction * (
+            gravity + np.asarray(vertical_acceleration, float) + self.vacuum_pressure * self.pad_area / m
+        )
 
     @property
     def payload_mass(self) -> float:
@@ -127,7 +133,6 @@ def check_limits(
     emax = np.array([lim.effort for lim in lims])
     empty = robot.with_payload(None)
     loaded = empty.with_payload(wafer.payload(robot)) if wafer is not None else empty
-    slip_lim = wafer.max_acceleration(robot.gravity) if wafer is not None else math.inf
     util = {q: np.zeros(4) for q in QUANTITIES[:4]}
     util["slip"] = np.zeros(1)
     viol: list[LimitViolation] = []
@@ -135,8 +140,9 @@ def check_limits(
 
     def worst(seg, name, axis, values, limit, t, excess):
         i = int(np.argmax(excess))
-        if excess[i] > tol * max(1.0, abs(limit)):
-            viol.append(LimitViolation(seg.label, float(t[i]), axis, name, float(values[i]), float(limit)))
+        lim_i = float(limit[i]) if np.ndim(limit) else float(limit)
+        if excess[i] > tol * max(1.0, abs(lim_i)):
+            viol.append(LimitViolation(seg.label, float(t[i]), axis, name, float(values[i]), lim_i))
 
     for seg in traj.segments:
         t = _segment_times(traj, seg, dt)
@@ -158,7 +164,10 @@ def check_limits(
         if carrying:
             a = blade_acceleration(robot, s.q, s.qd, s.qdd)
             an = np.hypot(a[:, 0], a[:, 1])
-            util["slip"] = np.maximum(util["slip"], an.max() / slip_lim)
+            # the Z axis' acceleration changes the normal force on the pads, hence the friction limit
+            slip_lim = wafer.max_acceleration(robot.gravity, s.qdd[:, 3])
+            ratio = np.where(slip_lim > 0, an / np.where(slip_lim > 0, slip_lim, 1.0), np.inf)
+            util["slip"] = np.maximum(util["slip"], ratio.max())
             worst(seg, "slip", "blade", an, slip_lim, t, an - slip_lim)
     return LimitReport({k: tuple(float(x) for x in v) for k, v in util.items()}, tuple(viol))
 
