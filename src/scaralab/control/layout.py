@@ -1,4 +1,4 @@
-"""Index layout of the flat arrays that the compiled controller and plant kernels read.
+"""Index layout of the flat arrays that the compiled controller kernels read.
 
 Kept in one module so the Python side that packs the arrays and the kernels that read them cannot disagree.
 """
@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ["ControllerKind", "N_GAINS", "N_CFG", "N_STATE", "N_PLANT"]
+__all__ = ["ControllerKind", "N_GAINS", "N_CFG", "N_STATE"]
 
 
 class ControllerKind(enum.IntEnum):
@@ -65,16 +65,3 @@ S_ICMD = 8  # latest current command of the servo loop
 S_TAUFF = 9  # latest feedforward / computed torque
 S_INIT = 10  # 0 until the first servo sample
 N_STATE = 11
-
-# per-axis plant parameters: plant[axis, P_*]
-PL_KT = 0
-PL_KE = 1
-PL_R = 2
-PL_L = 3
-PL_FV = 4
-PL_FC = 5
-PL_FS = 6
-PL_VS = 7
-PL_VSM = 8
-PL_QUANT = 9  # encoder quantum (0: ideal sensor)
-N_PLANT = 10

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import Field, model_validator
 
+from ..model.dynamics import gravity
 from ..model.params import pack
 from ..model.records import Record, Robot
 from . import kernels as ck
@@ -58,7 +59,9 @@ from .layout import (
     N_CFG,
     N_GAINS,
     N_STATE,
+    S_IC,
     S_ICMD,
+    S_IV,
     S_TAUFF,
     S_WEST,
     ControllerKind,
@@ -302,7 +305,26 @@ class ServoController:
         return self._cfg.copy(), self._gains.copy(), self._nominal.copy()
 
     def initial_state(self) -> ControllerState:
+        """All loop memories zero: the drive just enabled."""
         return ControllerState(np.zeros((4, N_STATE)), np.zeros(4))
+
+    def settled_state(self, q, *, voltage=None) -> ControllerState:
+        """The loops in their steady state holding the pose ``q`` (as a drive enabled well before the move).
+
+        The current command is the nominal holding current G(q)/K_t; the plain cascade's speed-loop integrator
+        carries it (the feedforward laws supply it themselves); the current-loop integrators hold ``voltage``
+        [V per axis] (the winding's resistive drop, which only the plant knows; default zero).
+        """
+        state = self.initial_state()
+        hold = gravity(self.nominal, np.asarray(q, float)) / self._gains[:, G_KT]
+        state.axes[:, S_ICMD] = hold
+        if self.config.kind is ControllerKind.INDEPENDENT:
+            ki = self._gains[:, G_KVI]
+            state.axes[:, S_IV] = np.where(ki > 0, hold / np.where(ki > 0, ki, 1.0), 0.0)
+        if voltage is not None:
+            kc = self._gains[:, G_KCI]
+            state.axes[:, S_IC] = np.where(kc > 0, np.asarray(voltage, float) / np.where(kc > 0, kc, 1.0), 0.0)
+        return state
 
     def step(self, state: ControllerState, tick: int, measurement: Measurement, reference: Reference):
         new = state.copy()

@@ -1,7 +1,7 @@
 """Scenario files (TOML/YAML): robot + controller + trajectory + conditions + duration + seed.
 
-See ``docs/scenario-file.md`` for the format.  Paths inside a scenario (a robot file) are relative to the scenario
-file's folder.
+See the "Scenario files" section of ``docs/simulation.md`` for the format. Paths inside a scenario (a robot file)
+are relative to the scenario file's folder.
 """
 
 from __future__ import annotations
@@ -63,14 +63,17 @@ def _payload(spec: dict) -> Payload:
     return Payload(**spec)
 
 
-def _law(spec: dict):
-    law_name = str(spec.get("law", "quintic")).upper()
+def _member(enum_cls, value, path: str):
+    """The member of ``enum_cls`` named ``value`` (any letter case), or a ParameterError listing the names."""
     try:
-        return TimeLaw[law_name]
+        return enum_cls[str(value).upper()]
     except KeyError:
-        raise ParameterError(
-            [("trajectory.law", f"= {spec.get('law')!r}: must be one of {', '.join(m.name.lower() for m in TimeLaw)}")]
-        ) from None
+        names = ", ".join(m.name.lower() for m in enum_cls)
+        raise ParameterError([(path, f"= {value!r}: must be one of {names}")]) from None
+
+
+def _law(spec: dict):
+    return _member(TimeLaw, spec.get("law", "quintic"), "trajectory.law")
 
 
 def _number(spec: dict, key: str) -> float:
@@ -112,22 +115,9 @@ def _trajectory(spec: dict, robot: Robot):
 
 def _servo(spec: dict) -> ServoConfig:
     spec = dict(spec)
-    if "kind" in spec and isinstance(spec["kind"], str):
-        try:
-            spec["kind"] = ControllerKind[spec["kind"].upper()]
-        except KeyError:
-            raise ParameterError(
-                [
-                    (
-                        "servo.kind",
-                        f"= {spec['kind']!r}: must be one of {', '.join(k.name.lower() for k in ControllerKind)}",
-                    )
-                ]
-            ) from None
-    try:
-        return ServoConfig(**spec)
-    except ParameterError as exc:
-        raise ParameterError([(f"servo.{p}" if p else "servo", m) for p, m in exc.problems]) from None
+    if isinstance(spec.get("kind"), str):
+        spec["kind"] = _member(ControllerKind, spec["kind"], "servo.kind")
+    return _section(ServoConfig, spec, "servo")
 
 
 def _section(cls, spec: dict, name: str):
@@ -175,5 +165,5 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         return scenario_from_dict(data, base=path.parent)
     except ConfigFileError:
         raise
-    except (ParameterError, ScaralabError) as exc:
+    except ScaralabError as exc:
         raise ConfigFileError(str(path), str(exc)) from None

@@ -420,17 +420,8 @@ def _quantities(robot: Robot, q, qd, qdd, lam: float):
     put("J7", "7", np.abs(j7 - d["J"][..., :2, :]).max(axis=(-2, -1)), lambda v: zero, "m")
     mp = mass_matrix_eq19_27(robot, q)
     mp_plus = mass_matrix_eq19_27(robot, q, m21_sign=+1.0)
-    for (i, k), no in {
-        (0, 0): "19",
-        (0, 1): "20",
-        (0, 2): "21",
-        (1, 0): "22",
-        (1, 1): "23",
-        (1, 2): "24",
-        (2, 0): "25",
-        (2, 1): "26",
-        (2, 2): "27",
-    }.items():
+    for i, k in np.ndindex(3, 3):  # eqs. 19–27, row by row
+        no = str(19 + 3 * i + k)
         put(f"M{i + 1}{k + 1}", no, mp[..., i, k], lambda v, i=i, k=k: v["M"][..., i, k], "kg·m²")
     put("M21+", "22", mp_plus[..., 1, 0], lambda v: v["M"][..., 1, 0], "kg·m²")
     out["M12-M21"] = ("19–27", mp[..., 0, 1] - mp[..., 1, 0], only, "kg·m²")
@@ -442,17 +433,8 @@ def _quantities(robot: Robot, q, qd, qdd, lam: float):
         "kg·m²",
     )
     vp = v_matrix_eq28_36(robot, q, qd)
-    for (i, k), no in {
-        (0, 0): "28",
-        (0, 1): "29",
-        (0, 2): "30",
-        (1, 0): "31",
-        (1, 1): "32",
-        (1, 2): "33",
-        (2, 0): "34",
-        (2, 1): "35",
-        (2, 2): "36",
-    }.items():
+    for i, k in np.ndindex(3, 3):  # eqs. 28–36, row by row
+        no = str(28 + 3 * i + k)
         put(f"V{i + 1}{k + 1}", no, vp[..., i, k], lambda v, i=i, k=k: v["C"][..., i, k], "kg·m²/s")
     vq = _mv(vp, qd)
     for i in range(3):

@@ -30,28 +30,15 @@ import numba as nb
 import numpy as np
 
 from ..control.kernels import current_step, servo_step
-from ..control.layout import (
-    G_KT,
-    N_PLANT,
-    PL_FC,
-    PL_FS,
-    PL_FV,
-    PL_KE,
-    PL_KT,
-    PL_L,
-    PL_QUANT,
-    PL_R,
-    PL_VS,
-    PL_VSM,
-    S_ICMD,
-    S_TAUFF,
-    S_WEST,
-)
+from ..control.layout import G_KT, S_ICMD, S_TAUFF, S_WEST
 from ..model.kernels import forward_dynamics_scalars
+from ..model.params import pack
+from ..model.records import Robot
 
 __all__ = [
     "run_loop",
     "compiled_loop",
+    "plant_arrays",
     "plant_model",
     "plant_rhs",
     "rk4_step",
@@ -67,6 +54,19 @@ STATUS_RUNAWAY = 2
 
 #: plant state: q (4), q̇ (4), winding currents (4)
 N_X = 12
+
+# per-axis plant parameters: plant[axis, PL_*]
+PL_KT = 0
+PL_KE = 1
+PL_R = 2
+PL_L = 3
+PL_FV = 4
+PL_FC = 5
+PL_FS = 6
+PL_VS = 7
+PL_VSM = 8
+PL_QUANT = 9  # encoder quantum (0: ideal sensor)
+N_PLANT = 10
 
 # recorded channels at servo rate: rec[n, CH_*, axis]
 CH_Q = 0
@@ -100,6 +100,34 @@ MODEL_SIMULATED_FRICTION = 3  # simulated windings, viscous + Coulomb/Stribeck f
 def plant_model(ideal_current: bool, friction: bool) -> int:
     """The MODEL_* constant for a current-loop model and a friction model (Coulomb/Stribeck terms or none)."""
     return (0 if ideal_current else 2) + (1 if friction else 0)
+
+
+def plant_arrays(robot: Robot, *, friction: bool, ideal_sensors: bool, ideal_current: bool):
+    """What the loop needs of the true robot: (pt, pl, plant, model).
+
+    ``plant`` is the (4, N_PLANT) per-axis array (motor, friction, encoder quantum; friction zeroed without
+    ``friction``, quantum zero with ``ideal_sensors``), ``pt`` and ``pl`` the packed dynamics parameters and
+    ``plant`` as tuples, ``model`` the MODEL_* constant that selects the compiled loop.
+    """
+    if robot.drives is None:
+        raise ValueError(f"robot {robot.name!r} has no drives: the simulation needs motor, encoder and friction data")
+    plant = np.zeros((4, N_PLANT))
+    for j, d in enumerate(robot.drives.as_tuple()):
+        m, f = d.motor, d.friction
+        plant[j, PL_KT], plant[j, PL_KE], plant[j, PL_R], plant[j, PL_L] = (
+            m.torque_constant,
+            m.back_emf,
+            m.resistance,
+            m.inductance,
+        )
+        if friction:
+            plant[j, PL_FV], plant[j, PL_FC], plant[j, PL_FS] = f.viscous, f.coulomb, f.stribeck
+        plant[j, PL_VS], plant[j, PL_VSM] = f.stribeck_velocity, f.smoothing_velocity
+        plant[j, PL_QUANT] = 0.0 if ideal_sensors else d.encoder.quantum(rotary=j < 3)
+    model = plant_model(ideal_current, bool(np.any(plant[:, [PL_FC, PL_FS]] != 0.0)))
+    pt = tuple(float(v) for v in pack(robot))
+    pl = tuple(float(v) for v in plant.ravel())
+    return pt, pl, plant, model
 
 
 @_jit
@@ -207,29 +235,11 @@ def rk4_step(model, pt, pl, x, u, h):
     return _rk4_combine(x, h, k1, k2, k3, k4)
 
 
+# fmt: off
 @_jit_inline
-def run_loop(
-    pt,
-    pl,
-    plant,
-    cfg,
-    gains,
-    nominal,
-    ctrl_state,
-    x,
-    ref_q,
-    ref_qd,
-    ref_qdd,
-    dist,
-    ratio,
-    substeps,
-    delay,
-    h,
-    runaway,
-    rec,
-    fail,
-    model,
-):
+def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
+             h, runaway, rec, fail, model):
+    # fmt: on
     """Simulate ``ref_q.shape[0]`` servo samples. Returns the number of servo samples recorded.
 
     ``x`` (plant state) and ``ctrl_state`` are advanced in place; ``rec`` (n_servo, N_CH, 4) receives the
@@ -282,20 +292,10 @@ def run_loop(
                 for j in range(4):
                     rec[n, CH_I, j] = i_meas[j]
                     rec[n, CH_V, j] = v[j]
-            u = (
-                i_act[0],
-                i_act[1],
-                i_act[2],
-                i_act[3],
-                v[0],
-                v[1],
-                v[2],
-                v[3],
-                dist[k, 0],
-                dist[k, 1],
-                dist[k, 2],
-                dist[k, 3],
-            )
+            # fmt: off
+            u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
+                 dist[k, 0], dist[k, 1], dist[k, 2], dist[k, 3])
+            # fmt: on
             xs = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
             for s in range(substeps):
                 xs = rk4_step(model, pt, pl, xs, u, hs)
@@ -321,50 +321,13 @@ def _compile_for(model: int):
     """run_loop compiled with ``model`` a constant, so the compiler drops the model branches from the plant
     evaluation (numba caches each variant on disk)."""
 
+    # fmt: off
     @_jit
-    def loop(
-        pt,
-        pl,
-        plant,
-        cfg,
-        gains,
-        nominal,
-        ctrl_state,
-        x,
-        ref_q,
-        ref_qd,
-        ref_qdd,
-        dist,
-        ratio,
-        substeps,
-        delay,
-        h,
-        runaway,
-        rec,
-        fail,
-    ):
-        return run_loop(
-            pt,
-            pl,
-            plant,
-            cfg,
-            gains,
-            nominal,
-            ctrl_state,
-            x,
-            ref_q,
-            ref_qd,
-            ref_qdd,
-            dist,
-            ratio,
-            substeps,
-            delay,
-            h,
-            runaway,
-            rec,
-            fail,
-            model,
-        )
+    def loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
+             h, runaway, rec, fail):
+        return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
+                        substeps, delay, h, runaway, rec, fail, model)
+    # fmt: on
 
     return loop
 

@@ -11,31 +11,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from .._version import __version__
-from ..control.layout import (
-    G_IMAX,
-    G_KCI,
-    G_KT,
-    G_KVI,
-    N_PLANT,
-    PL_FC,
-    PL_FS,
-    PL_FV,
-    PL_KE,
-    PL_KT,
-    PL_L,
-    PL_QUANT,
-    PL_R,
-    PL_VS,
-    PL_VSM,
-    S_IC,
-    S_ICMD,
-    S_IV,
-    ControllerKind,
-)
+from ..control.layout import G_IMAX
 from ..control.servo import ServoConfig, ServoController
 from ..errors import ScaralabError
 from ..model.dynamics import gravity
-from ..model.params import pack
 from ..model.records import JOINT_NAMES, Robot
 from . import engine
 from .conditions import Conditions, Mismatch, disturbance_signal, nominal_robot
@@ -90,25 +69,6 @@ class Scenario:
         return float(self.trajectory.duration if self.duration is None else self.duration)
 
 
-def _plant_array(robot: Robot, conditions: Conditions) -> np.ndarray:
-    if robot.drives is None:
-        raise ValueError(f"robot {robot.name!r} has no drives: the simulation needs motor, encoder and friction data")
-    plant = np.zeros((4, N_PLANT))
-    for j, d in enumerate(robot.drives.as_tuple()):
-        m, f = d.motor, d.friction
-        plant[j, PL_KT], plant[j, PL_KE], plant[j, PL_R], plant[j, PL_L] = (
-            m.torque_constant,
-            m.back_emf,
-            m.resistance,
-            m.inductance,
-        )
-        if conditions.friction:
-            plant[j, PL_FV], plant[j, PL_FC], plant[j, PL_FS] = f.viscous, f.coulomb, f.stribeck
-        plant[j, PL_VS], plant[j, PL_VSM] = f.stribeck_velocity, f.smoothing_velocity
-        plant[j, PL_QUANT] = 0.0 if conditions.ideal_sensors else d.encoder.quantum(rotary=j < 3)
-    return plant
-
-
 def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> SimulationResult:
     """Run ``scenario`` and return its :class:`SimulationResult`.
 
@@ -126,8 +86,9 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     nominal = scenario.nominal or nominal_robot(robot, scenario.mismatch, rng)
     ctrl = ServoController(cfg_s, nominal)
     cfg, gains, p_nom = ctrl.arrays
-    plant = _plant_array(robot, cond)
-    p_true = pack(robot)
+    pt, pl, plant, model = engine.plant_arrays(
+        robot, friction=cond.friction, ideal_sensors=cond.ideal_sensors, ideal_current=cfg_s.ideal_current_loop
+    )
 
     n_servo = int(round(duration * cfg_s.servo_rate_hz))
     if n_servo < 1:
@@ -151,27 +112,20 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     x = np.zeros(engine.N_X)
     x[:4] = ref_q[0] + np.asarray(cond.initial_offset, float)
     x[4:8] = ref_qd[0]
-    state = ctrl.initial_state().axes
     if cond.settled_start:
-        hold_true = gravity(robot, ref_q[0])
-        hold_nom = gravity(nominal, ref_q[0])
-        for j in range(4):
-            i_hold = hold_nom[j] / gains[j, G_KT]
-            state[j, S_ICMD] = i_hold
-            # the speed-loop integrator carries what no feedforward provides (gravity on Z, for the plain cascade)
-            if cfg_s.kind is ControllerKind.INDEPENDENT and gains[j, G_KVI] > 0:
-                state[j, S_IV] = i_hold / gains[j, G_KVI]
-            x[8 + j] = hold_true[j] / plant[j, PL_KT]
-            if gains[j, G_KCI] > 0:  # current-loop integrator holding the winding's resistive voltage
-                state[j, S_IC] = plant[j, PL_R] * x[8 + j] / gains[j, G_KCI]
+        # the winding carries the true holding current, at the resistive voltage the current loop then holds
+        motors = [d.motor for d in robot.drives.as_tuple()]
+        x[8:12] = gravity(robot, ref_q[0]) / [m.torque_constant for m in motors]
+        state = ctrl.settled_state(ref_q[0], voltage=x[8:12] * [m.resistance for m in motors]).axes
+    else:
+        state = ctrl.initial_state().axes
     runaway = np.array([cond.runaway_factor * lim.velocity for lim in robot.limits.as_tuple()])
     rec = np.zeros((n_servo, engine.N_CH, 4))
     fail = np.zeros(4)
     wall = time.perf_counter()
-    model = engine.plant_model(cfg_s.ideal_current_loop, bool(np.any(plant[:, [PL_FC, PL_FS]] != 0.0)))
     args = (
-        tuple(float(v) for v in p_true),
-        tuple(float(v) for v in plant.ravel()),
+        pt,
+        pl,
         plant,
         cfg,
         gains,
