@@ -27,8 +27,8 @@ Readings taken where the print is ambiguous (each is also noted at the function 
 * eq. 32: "θ_W" (no dot) read as θ̇_W.
 * eq. 46: "V(θ, θ̇) θ" is kept as printed (V multiplies the angles); ``velocity_product=True`` uses θ̇.
 
-:func:`errata_table` evaluates every comparison the errata document quotes; ``python -m
-scaralab.model.paper_equations`` prints it as Markdown.
+:func:`errata_table` evaluates every comparison the errata document quotes; ``scaralab errata`` prints it as
+Markdown.
 """
 
 from __future__ import annotations
