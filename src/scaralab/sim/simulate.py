@@ -159,6 +159,7 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
         "scaralab_version": __version__,
         "engine": engine_kind.value,
         "robot": robot.name,
+        "robot_record": robot.to_dict(),
         "nominal_robot": nominal.name,
         "controller": cfg_s.kind.name,
         "servo_rate_hz": cfg_s.servo_rate_hz,
