@@ -18,6 +18,7 @@ from scaralab.control import (
     Reference,
     ServoConfig,
     ServoController,
+    Table2Reading,
 )
 from scaralab.io import load_scenario
 from scaralab.sim import Conditions, Engine, Mismatch, Scenario, SimulationDiverged, simulate
@@ -114,10 +115,11 @@ def _z_cascade_model(g: AxisCascadeGains, kf: float, mass: float):
     return ct.feedback(pid * inner / s, 1)
 
 
+@pytest.mark.parametrize("reading", [Table2Reading.SERIES, Table2Reading.PARALLEL])
 @pytest.mark.parametrize("shape", ["step", "ramp"])
-def test_cascade_step_and_ramp_match_the_loop_structure(shape):
-    g = AxisCascadeGains()
-    cfg = ideal_servo(ControllerKind.INDEPENDENT)
+def test_cascade_step_and_ramp_match_the_loop_structure(shape, reading):
+    g = AxisCascadeGains.table2(reading)
+    cfg = ideal_servo(ControllerKind.INDEPENDENT).model_copy(update={"cascade": CascadeGains(z=g)})
     mass = scaralab.model.params.pack(ROBOT)[scaralab.model.params.P_MZ]
     kf = ROBOT.drives.z.motor.torque_constant
     model = _z_cascade_model(g, kf, mass)
@@ -136,9 +138,10 @@ def test_cascade_step_and_ramp_match_the_loop_structure(shape):
         r = res.q_ref[:, 3] - POSE[3]
         _, y = ct.forced_response(model, res.t, r)
         predicted = POSE[3] + y
-        # type-1 behaviour at first: following error ≈ rate / P until the slow integrators act
-        mid = np.searchsorted(res.t, 0.1)
-        assert res.error[mid, 3] == pytest.approx(rate / g.position_p, rel=0.15)
+        if reading is Table2Reading.PARALLEL:
+            # type-1 behaviour at first: following error ≈ rate / P until the slow integrators (0.1 rad/s) act
+            mid = np.searchsorted(res.t, 0.1)
+            assert res.error[mid, 3] == pytest.approx(rate / g.position_p, rel=0.15)
     scale = np.max(np.abs(predicted - predicted[0])) + 1e-12
     assert np.max(np.abs(res.q[:, 3] - predicted)) < 0.05 * scale
 

@@ -59,7 +59,7 @@ drives:
       torque_constant: 3.0
       back_emf: 3.0
       resistance: 1.2
-      inductance: 0.002
+      inductance: 0.0024
       rotor_inertia: 0.004
       peak_current: 20.0
       continuous_current: 8.0
@@ -77,7 +77,7 @@ drives:
       torque_constant: 0.8
       back_emf: 0.8
       resistance: 0.8
-      inductance: 0.001
+      inductance: 0.0016
       rotor_inertia: 0.002
       peak_current: 30.0
       continuous_current: 12.0
@@ -95,7 +95,7 @@ drives:
       torque_constant: 0.15
       back_emf: 0.15
       resistance: 0.8
-      inductance: 0.001
+      inductance: 0.0016
       rotor_inertia: 0.0004
       peak_current: 30.0
       continuous_current: 12.0

@@ -12,7 +12,9 @@ from .servo import (
     Reference,
     ServoConfig,
     ServoController,
+    Table2Reading,
     low_pass_alpha,
+    table2_gains,
 )
 
 __all__ = [
@@ -27,5 +29,7 @@ __all__ = [
     "Reference",
     "ServoConfig",
     "ServoController",
+    "Table2Reading",
     "low_pass_alpha",
+    "table2_gains",
 ]

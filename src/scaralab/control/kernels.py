@@ -18,8 +18,10 @@ from .layout import (
     C_IDEAL_CURRENT,
     C_KIND,
     C_VEL_ALPHA,
+    C_VEL_MEASURED,
     G_AFF,
     G_CTD,
+    G_CTI,
     G_CTP,
     G_EMFF,
     G_IMAX,
@@ -81,12 +83,13 @@ def _pi_antiwindup(u_unsat, lim, integ, err, dt, aw):
 
 
 @_jit_inline
-def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, n, work):
+def servo_step(cfg, gains, nominal, state, q_meas, qd_meas, ref_q, ref_qd, ref_qdd, n, work):
     """One servo sample (position + speed loops, or computed torque) for all four axes.
 
     The reference of this sample is row ``n`` of ``ref_q``, ``ref_qd``, ``ref_qdd`` (each (N, 4); indexing them
     directly creates no array per sample). Updates ``state`` in place, including the current command
-    ``state[:, S_ICMD]`` [A].
+    ``state[:, S_ICMD]`` [A]. ``qd_meas`` is a measured joint velocity, read only with cfg[C_VEL_MEASURED] = 1
+    (an ideal velocity sensor); otherwise the velocity is estimated from the encoder positions.
     ``nominal`` is the controller's own (nominal) packed robot; ``work`` is (3, 4) scratch.
     """
     work_a = work[0]
@@ -97,16 +100,20 @@ def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, n, wo
     dt = cfg[C_DT_SERVO]
     av = cfg[C_VEL_ALPHA]
     aa = cfg[C_ACC_ALPHA]
-    # sensing: velocity estimate from encoder positions, low-passed reference acceleration
+    measured = cfg[C_VEL_MEASURED] != 0.0
+    # sensing: velocity estimate from encoder positions (or the measured velocity), low-passed reference acceleration
     for j in range(4):
         if state[j, S_INIT] == 0.0:
             state[j, S_QPREV] = q_meas[j]
-            state[j, S_WEST] = 0.0
+            state[j, S_WEST] = qd_meas[j] if measured else 0.0
             state[j, S_ACCF] = ref_qdd[n, j]
             state[j, S_EPREV] = ref_q[n, j] - q_meas[j]
             state[j, S_INIT] = 1.0
-        raw = (q_meas[j] - state[j, S_QPREV]) / dt
-        state[j, S_WEST] += av * (raw - state[j, S_WEST])
+        if measured:
+            state[j, S_WEST] = qd_meas[j]
+        else:
+            raw = (q_meas[j] - state[j, S_QPREV]) / dt
+            state[j, S_WEST] += av * (raw - state[j, S_WEST])
         state[j, S_QPREV] = q_meas[j]
         state[j, S_ACCF] += aa * (ref_qdd[n, j] - state[j, S_ACCF])
 
@@ -114,14 +121,18 @@ def servo_step(cfg, gains, nominal, state, q_meas, ref_q, ref_qd, ref_qdd, n, wo
         for j in range(4):
             e = ref_q[n, j] - q_meas[j]
             ed = ref_qd[n, j] - state[j, S_WEST]
-            work_a[j] = state[j, S_ACCF] + gains[j, G_CTP] * e + gains[j, G_CTD] * ed
+            work_a[j] = state[j, S_ACCF] + gains[j, G_CTP] * e + gains[j, G_CTD] * ed + gains[j, G_CTI] * state[j, S_IP]
             work_w[j] = state[j, S_WEST]  # estimated velocity used by the nominal model
         work_tau[0], work_tau[1], work_tau[2], work_tau[3] = inverse_dynamics_scalars(
             nominal, q_meas[1], q_meas[2], work_w[0], work_w[1], work_w[2], work_a[0], work_a[1], work_a[2], work_a[3]
         )
         for j in range(4):
+            i_unsat = work_tau[j] / gains[j, G_KT]
             state[j, S_TAUFF] = work_tau[j]
-            state[j, S_ICMD] = clamp(work_tau[j] / gains[j, G_KT], gains[j, G_IMAX])
+            # the integral (used from the next sample on) stops while the current saturates in its direction
+            state[j, S_ICMD], state[j, S_IP] = _pi_antiwindup(
+                i_unsat, gains[j, G_IMAX], state[j, S_IP], ref_q[n, j] - q_meas[j], dt, aw
+            )
         return
 
     if kind == KIND_FEEDFORWARD:

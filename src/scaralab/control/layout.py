@@ -40,7 +40,8 @@ G_VMAX = 14  # voltage limit [V]
 G_WMAX = 15  # speed command limit [rad/s]
 G_EMFF = 16  # back-EMF feedforward on (1) or off (0)
 G_AFF = 17  # acceleration feedforward into the current command [A·s²/rad]
-N_GAINS = 18
+G_CTI = 18  # computed-torque integral gain Ki [1/s³]
+N_GAINS = 19
 
 # global controller configuration: cfg[C_*]
 C_KIND = 0
@@ -50,10 +51,11 @@ C_VEL_ALPHA = 3  # velocity-estimate low-pass coefficient per servo sample (1 = 
 C_ACC_ALPHA = 4  # acceleration-feedforward low-pass coefficient per servo sample (1 = no filter)
 C_IDEAL_CURRENT = 5  # 1: current follows its command instantly
 C_ANTI_WINDUP = 6  # 1: conditional integration in every PI/PID; 0: integrators always integrate
-N_CFG = 7
+C_VEL_MEASURED = 7  # 1: the velocity is measured (qd_meas, unfiltered); 0: estimated from encoder differences
+N_CFG = 8
 
 # per-axis controller state: state[axis, S_*]
-S_IP = 0  # position-loop integral
+S_IP = 0  # position-loop integral (computed torque: integral of the position error)
 S_EPREV = 1  # previous position error
 S_DF = 2  # filtered derivative
 S_IV = 3  # speed-loop integral

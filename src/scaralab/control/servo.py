@@ -1,27 +1,40 @@
 """Servo controller configuration (gains with their units) and the runtime controller with explicit state.
 
-Units of the paper's Table 2 gains are not stated there; the project takes them as follows (SI, per axis; for the
-Z axis read m for rad):
+The paper's Table 2 gives one set of gains for all three rotary axes — position PID P = 100, I = 10, D = 10; speed
+PI P = 80, I = 10; current PI P = 10, I = 500 (the last two rows mislabelled "speed loop") — without units or the
+form of the PID. The kernels run the *parallel* form u = K_p·e + K_i·∫e + K_d·ė; :class:`Table2Reading` turns the
+printed numbers into parallel gains under each plausible reading, and :func:`table2_gains` builds them. The default
+(:attr:`Table2Reading.SERIES`) reads every I as an integral *rate* 1/T_i [1/s] of the ideal form P·(e + I·∫e), so
+K_i = P·I, and D = 10 as a derivative gain of 10 ms:
 
-=====================  =========  ==========================================================================
-gain                   Table 2    unit taken
-=====================  =========  ==========================================================================
-position PID  P        100        1/s — speed command [rad/s] per rad of position error
-position PID  I        10         1/s²
-position PID  D        10         ms (0.01 s) — a D of 10 s would multiply the speed-loop gain by 11 and, with
-                                  any realistic current loop, destabilise it; 10 ms adds 1 %
-speed PI      P        80         A·s/rad — current command [A] per rad/s of speed error
-speed PI      I        10         A/rad
-current PI    P        10         V/A (Ω) — voltage command per A of current error (the paper's table labels
-                                  these rows "speed loop"; they are the current loop)
-current PI    I        500        V/(A·s)
-=====================  =========  ==========================================================================
+=====================  =========  ===============  ==========================================================
+gain                   Table 2    parallel value   unit
+=====================  =========  ===============  ==========================================================
+position PID  P        100        100              1/s — speed command [rad/s] per rad of position error
+position PID  I        10         1000             1/s² (I = 1/T_i = 10 /s, zero at 10 rad/s)
+position PID  D        10         0.010            s (10 ms)
+speed PI      P        80         80               A·s/rad — current command [A] per rad/s of speed error
+speed PI      I        10         800              A/rad (zero at 10 rad/s)
+current PI    P        10         10               V/A (Ω) — voltage per A of current error
+current PI    I        500        5000             V/(A·s) (zero at 500 rad/s = R/L of a 2 ms winding)
+=====================  =========  ===============  ==========================================================
+
+Why this reading (measured by the reproduction's units appendix, ``scaralab reproduce``; the numbers are in its
+report): it is the only one under which both the independent and the decoupled cascade reach steady state within
+about 2 s of the start of the paper's 1.5 s shoulder move (Section V), and the only one that puts the current PI's
+zero on a realistic winding pole — the usual design, K_p/K_i = L/R, so the paper robot's assumed windings have
+L/R = 2 ms. Read as a plain gain (I = 10 /s²), the position integrator's zero sits at 0.1 rad/s and the error after
+a move decays with τ ≈ 10 s; read as an integral time in ms, or with D = 10 s, or with D as T_d = 10 ms inside the
+ideal form (K_d = P·T_d = 1 s), the loops on the assumed drives settle into sustained oscillation of hundreds of
+encoder counts. The Z axis uses the same gains (for Z read m for rad, N for N·m).
 """
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -38,8 +51,10 @@ from .layout import (
     C_IDEAL_CURRENT,
     C_KIND,
     C_VEL_ALPHA,
+    C_VEL_MEASURED,
     G_AFF,
     G_CTD,
+    G_CTI,
     G_CTP,
     G_EMFF,
     G_IMAX,
@@ -68,6 +83,8 @@ from .layout import (
 )
 
 __all__ = [
+    "Table2Reading",
+    "table2_gains",
     "AxisCascadeGains",
     "CascadeGains",
     "AxisPD",
@@ -83,17 +100,84 @@ __all__ = [
 ]
 
 
-class AxisCascadeGains(Record):
-    """Gains of one axis' cascade (units in the module docstring); defaults are the paper's Table 2."""
+class Table2Reading(enum.Enum):
+    """Readings of the paper's unit-less Table 2 gains (P, I, D of each loop) as parallel-form gains.
 
-    position_p: float = Field(default=100.0, ge=0.0)
-    position_i: float = Field(default=10.0, ge=0.0)
-    position_d: float = Field(default=0.010, ge=0.0)
+    ``I`` and ``D`` below are the printed numbers; every reading keeps P as printed.
+    """
+
+    #: I as an integral rate 1/T_i of the ideal form P·(e + I∫e): K_i = P·I; D = 10 ms as a parallel gain (default)
+    SERIES = "series"
+    #: the ideal form throughout: K_i = P·I and D as a derivative time T_d in ms, K_d = P·D·1 ms (= 1 s)
+    SERIES_TD = "series_td"
+    #: I as a plain parallel gain, K_i = I; D in ms, K_d = D·1 ms (the project's first reading)
+    PARALLEL = "parallel"
+    #: I as a plain parallel gain; D in seconds, K_d = D·1 s
+    PARALLEL_D_SECONDS = "parallel_d_seconds"
+    #: I as an integral time T_i in ms, K_i = P/(I·1 ms); D = 10 ms as a parallel gain
+    INTEGRAL_TIME_MS = "integral_time_ms"
+
+
+#: The printed Table 2 values (the same on every axis).
+TABLE2 = MappingProxyType(
+    {
+        "position_p": 100.0,
+        "position_i": 10.0,
+        "position_d": 10.0,
+        "speed_p": 80.0,
+        "speed_i": 10.0,
+        "current_p": 10.0,
+        "current_i": 500.0,
+    }
+)
+
+
+def table2_gains(reading: "Table2Reading" = Table2Reading.SERIES) -> dict[str, float]:
+    """The parallel-form gains (the fields of :class:`AxisCascadeGains`) of Table 2 under ``reading``."""
+    if not isinstance(reading, Table2Reading):
+        raise ValueError(f"reading = {reading!r}: must be a Table2Reading member")
+    t = TABLE2
+    ms = 1e-3
+
+    def integral(p: float, i: float) -> float:
+        if reading in (Table2Reading.SERIES, Table2Reading.SERIES_TD):
+            return p * i
+        if reading is Table2Reading.INTEGRAL_TIME_MS:
+            return p / (i * ms)
+        return i
+
+    if reading is Table2Reading.SERIES_TD:
+        kd = t["position_p"] * t["position_d"] * ms
+    elif reading is Table2Reading.PARALLEL_D_SECONDS:
+        kd = t["position_d"]
+    else:
+        kd = t["position_d"] * ms
+    return {
+        "position_p": t["position_p"],
+        "position_i": integral(t["position_p"], t["position_i"]),
+        "position_d": kd,
+        "speed_p": t["speed_p"],
+        "speed_i": integral(t["speed_p"], t["speed_i"]),
+        "current_p": t["current_p"],
+        "current_i": integral(t["current_p"], t["current_i"]),
+    }
+
+
+_DEFAULT = table2_gains(Table2Reading.SERIES)
+
+
+class AxisCascadeGains(Record):
+    """Gains of one axis' cascade in parallel form (units in the module docstring); defaults are the paper's Table 2
+    under the default reading (:func:`table2_gains`)."""
+
+    position_p: float = Field(default=_DEFAULT["position_p"], ge=0.0)
+    position_i: float = Field(default=_DEFAULT["position_i"], ge=0.0)
+    position_d: float = Field(default=_DEFAULT["position_d"], ge=0.0)
     derivative_filter: float = Field(default=0.5e-3, gt=0.0, description="time constant of the D filter [s]")
-    speed_p: float = Field(default=80.0, ge=0.0)
-    speed_i: float = Field(default=10.0, ge=0.0)
-    current_p: float = Field(default=10.0, ge=0.0)
-    current_i: float = Field(default=500.0, ge=0.0)
+    speed_p: float = Field(default=_DEFAULT["speed_p"], ge=0.0)
+    speed_i: float = Field(default=_DEFAULT["speed_i"], ge=0.0)
+    current_p: float = Field(default=_DEFAULT["current_p"], ge=0.0)
+    current_i: float = Field(default=_DEFAULT["current_i"], ge=0.0)
     velocity_feedforward: float | None = Field(
         default=None,
         ge=0.0,
@@ -109,6 +193,11 @@ class AxisCascadeGains(Record):
         "(low-passed) reference acceleration; J_axis/K_t is the natural value",
     )
 
+    @classmethod
+    def table2(cls, reading: Table2Reading = Table2Reading.SERIES, **changes) -> "AxisCascadeGains":
+        """Table 2 under ``reading``, with any field overridden by ``changes``."""
+        return cls(**{**table2_gains(reading), **changes})
+
 
 class CascadeGains(Record):
     shoulder: AxisCascadeGains = AxisCascadeGains()
@@ -121,13 +210,27 @@ class CascadeGains(Record):
 
 
 class AxisPD(Record):
-    """PD outer loop of computed torque on one axis: ë + Kd·ė + Kp·e = 0 with Kp = ωn², Kd = 2ζωn.
+    """PD (optionally PID) outer loop of computed torque on one axis: v = Kp·e + Kd·ė + Ki·∫e, so that with an exact
+    model ë + Kd·ė + Kp·e (+ Ki·∫e) = 0, with Kp = ωn², Kd = 2ζωn.
 
     The paper's eq. 47 in its corrected form (u = q̈d + 2λė + λ²e) is ωn = λ, ζ = 1: see :meth:`critical`.
+    ``integral`` Ki [1/s³] removes the static error that a model error leaves (e.g. Z gravity with a wrong mass);
+    the error dynamics s³ + Kd s² + Kp s + Ki is stable for 0 ≤ Ki < Kp·Kd. The integral stops while the current
+    command saturates in its direction (anti-windup).
     """
 
     natural_frequency: float = Field(default=60.0, gt=0.0, description="ωn [rad/s]")
     damping: float = Field(default=1.0, gt=0.0, description="ζ [-]")
+    integral: float = Field(default=0.0, ge=0.0, description="Ki [1/s³]")
+
+    @model_validator(mode="after")
+    def _integral_stable(self):
+        if self.integral >= self.kp * self.kd:
+            raise ValueError(
+                f"integral = {self.integral!r} 1/s³ must be < Kp·Kd = {self.kp * self.kd!r} 1/s³ "
+                "(Routh–Hurwitz limit of the error dynamics s³ + Kd s² + Kp s + Ki)"
+            )
+        return self
 
     @classmethod
     def critical(cls, lam: float) -> "AxisPD":
@@ -217,6 +320,7 @@ def pack_controller(config: ServoConfig, nominal: Robot) -> tuple[np.ndarray, np
     cfg[C_ACC_ALPHA] = low_pass_alpha(config.acceleration_filter_hz, config.servo_period)
     cfg[C_IDEAL_CURRENT] = 1.0 if config.ideal_current_loop else 0.0
     cfg[C_ANTI_WINDUP] = 1.0 if config.anti_windup else 0.0
+    cfg[C_VEL_MEASURED] = 0.0  # set by the caller that has a velocity sensor (ServoController.step, simulate)
     gains = np.zeros((4, N_GAINS))
     for j, (cg, pd, drive, lim) in enumerate(
         zip(
@@ -234,7 +338,7 @@ def pack_controller(config: ServoConfig, nominal: Robot) -> tuple[np.ndarray, np
         else:
             g[G_VFF] = 1.0 if config.kind is ControllerKind.DECOUPLED_FEEDFORWARD else 0.0
         g[G_AFF] = cg.acceleration_feedforward
-        g[G_CTP], g[G_CTD] = pd.kp, pd.kd
+        g[G_CTP], g[G_CTD], g[G_CTI] = pd.kp, pd.kd, pd.integral
         m = drive.motor
         g[G_KT], g[G_KE] = m.torque_constant, m.back_emf
         g[G_IMAX] = min(m.peak_current, lim.effort / m.torque_constant)
@@ -246,10 +350,13 @@ def pack_controller(config: ServoConfig, nominal: Robot) -> tuple[np.ndarray, np
 
 @dataclass(frozen=True)
 class Measurement:
-    """What the controller sees at a tick: encoder positions (SI, already quantised) and measured currents [A]."""
+    """What the controller sees at a tick: encoder positions (SI, already quantised), measured currents [A] and,
+    from an ideal velocity sensor only, joint velocities ``qd`` (None: the controller estimates the velocity from
+    encoder differences, as a drive does)."""
 
     q: np.ndarray
     current: np.ndarray
+    qd: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -297,6 +404,8 @@ class ServoController:
         self.config = config
         self.nominal = nominal
         self._cfg, self._gains, self._nominal = pack_controller(config, nominal)
+        self._cfg_measured = self._cfg.copy()
+        self._cfg_measured[C_VEL_MEASURED] = 1.0
         self._work = np.zeros((3, 4))
 
     @property
@@ -331,12 +440,14 @@ class ServoController:
         q = np.asarray(measurement.q, dtype=float)
         cur = np.asarray(measurement.current, dtype=float)
         if tick % self.config.current_loop_ratio == 0:
+            measured = measurement.qd is not None
             ck.servo_step(
-                self._cfg,
+                self._cfg_measured if measured else self._cfg,
                 self._gains,
                 self._nominal,
                 new.axes,
                 q,
+                np.asarray(measurement.qd if measured else q, dtype=float),
                 np.asarray(reference.q, float).reshape(1, 4),
                 np.asarray(reference.qd, float).reshape(1, 4),
                 np.asarray(reference.qdd, float).reshape(1, 4),

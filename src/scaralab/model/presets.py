@@ -55,8 +55,10 @@ PAPER_ROBOT_ASSUMPTIONS = MappingProxyType(
         "constants make the coupled elbow and wrist loops oscillate",
         "drives.*.motor.back_emf": "equal to the torque constant (SI, DC-equivalent model)",
         "drives.*.motor.resistance": "1.2, 0.8, 0.8, 3.0 Ω: typical of direct-drive windings for these constants",
-        "drives.*.motor.inductance": "2, 1, 1, 6 mH: electrical time constants 1–2 ms, so the Table 2 current loop "
-        "(P = 10 V/A) closes at 5–11·10³ rad/s, well above the speed loop",
+        "drives.*.motor.inductance": "2.4, 1.6, 1.6, 6 mH: electrical time constant L/R = 2 ms on every axis, "
+        "so the Table 2 current PI (P = 10 V/A, I = 500 /s read as an integral rate: zero at 500 rad/s) "
+        "cancels the winding's pole, as the usual design does (K_p/K_i = L/R), and the loop closes at "
+        "P/L = 4.2, 6.3, 6.3 and 1.7·10³ rad/s, well above the speed loop",
         "drives.*.motor.rotor_inertia": "0.004, 0.002, 0.0004 kg·m² and 0 kg (forcer included in z_axis.moving_mass), "
         "in addition to the Table 3 link inertias",
         "drives.*.motor.peak_current": "20, 30, 30, 6 A: peak torque = the effort limit",
@@ -92,9 +94,9 @@ def paper_robot(*, drives: bool = True) -> Robot:
         ),
         rated_payload=1.0,
         drives=Drives(
-            shoulder=_drive(3.0, 1.2, 2e-3, 0.004, 20.0, 8.0, 4e6, 0.05, 0.3, 0.1),
-            elbow=_drive(0.8, 0.8, 1e-3, 0.002, 30.0, 12.0, 4e6, 0.04, 0.2, 0.05),
-            wrist=_drive(0.15, 0.8, 1e-3, 0.0004, 30.0, 12.0, 4e6, 0.01, 0.05, 0.02),
+            shoulder=_drive(3.0, 1.2, 2.4e-3, 0.004, 20.0, 8.0, 4e6, 0.05, 0.3, 0.1),
+            elbow=_drive(0.8, 0.8, 1.6e-3, 0.002, 30.0, 12.0, 4e6, 0.04, 0.2, 0.05),
+            wrist=_drive(0.15, 0.8, 1.6e-3, 0.0004, 30.0, 12.0, 4e6, 0.01, 0.05, 0.02),
             z=_drive(100.0, 3.0, 6e-3, 0.0, 6.0, 3.0, 1e7, 5.0, 10.0, 5.0),
         ),
     )

@@ -38,6 +38,8 @@ class Conditions(Record):
     """How the run is made.
 
     ideal_sensors : the controller sees the true position (no encoder quantisation)
+    ideal_velocity : the controller reads the true joint velocity (an ideal velocity sensor) instead of estimating
+        it from encoder differences; with ``ideal_sensors`` this makes the sensing ideal
     friction : joint friction of the plant on/off (the controller never knows it)
     delay_samples : computation delay of the servo output, in servo samples
     substeps : RK4 steps per base tick (one current-loop period)
@@ -47,6 +49,7 @@ class Conditions(Record):
     """
 
     ideal_sensors: bool = False
+    ideal_velocity: bool = False
     friction: bool = True
     delay_samples: int = Field(default=0, ge=0)
     substeps: int = Field(default=1, ge=1)
@@ -60,7 +63,10 @@ class Mismatch(Record):
     """How the controller's *nominal* robot differs from the plant's *true* one.
 
     Factors multiply every link's mass / centroidal inertia / centroid distance; ``random_spread`` s draws a
-    further independent factor U(1 − s, 1 + s) per quantity from the scenario seed. ``payload_known = False``
+    further independent factor U(1 − s, 1 + s) per quantity from the scenario seed. A uniform factor k on mass and
+    inertia alike (com 1) only scales the rigid-body M, C and G by k: the model's coupling *ratios* stay exact, so
+    it is a gain error, not a coupling error; use ``random_spread`` (per-link, per-quantity factors) to perturb the
+    coupling. ``payload_known = False``
     gives the controller an empty blade while the plant carries the payload. ``torque_constant`` scales the
     nominal motor constants.
     """

@@ -7,7 +7,8 @@ RK4 steps with the controller outputs and the disturbance held (zero-order hold)
 Order of events inside tick k:
 
 1. servo tick only (k mod r = 0), sample n = k / r:
-   a. the encoders sample the true position q(t_k) (quantised: floor(q/quantum)·quantum);
+   a. the encoders sample the true position q(t_k) (quantised: floor(q/quantum)·quantum); an ideal velocity
+      sensor (``Conditions.ideal_velocity``) reads the true velocity q̇(t_k);
    b. the servo loop (position + speed PID/PI, or computed torque) reads the reference at t_k and computes a new
       current command, which enters the computation-delay line; the command that leaves the line (computed
       ``delay`` samples earlier; with ``delay`` = 0, the new one) becomes the active command;
@@ -250,6 +251,7 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
     n_servo = ref_q.shape[0]
     ideal = model == MODEL_IDEAL or model == MODEL_IDEAL_FRICTION
     qm = np.zeros(4)
+    wm = np.zeros(4)
     i_meas = np.zeros(4)
     i_act = np.zeros(4)
     v = np.zeros(4)
@@ -267,7 +269,8 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
                 for j in range(4):
                     qj = plant[j, PL_QUANT]
                     qm[j] = math.floor(x[j] / qj) * qj if qj > 0.0 else x[j]
-                servo_step(cfg, gains, nominal, ctrl_state, qm, ref_q, ref_qd, ref_qdd, n, work)
+                    wm[j] = x[4 + j]  # read only by an ideal velocity sensor (cfg[C_VEL_MEASURED])
+                servo_step(cfg, gains, nominal, ctrl_state, qm, wm, ref_q, ref_qd, ref_qdd, n, work)
                 slot = n % line.shape[0]
                 for j in range(4):
                     if delay > 0:

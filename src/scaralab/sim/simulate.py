@@ -11,7 +11,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from .._version import __version__
-from ..control.layout import G_IMAX
+from ..control.layout import C_VEL_MEASURED, G_IMAX
 from ..control.servo import ServoConfig, ServoController
 from ..errors import ScaralabError
 from ..model.dynamics import gravity
@@ -86,6 +86,7 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     nominal = scenario.nominal or nominal_robot(robot, scenario.mismatch, rng)
     ctrl = ServoController(cfg_s, nominal)
     cfg, gains, p_nom = ctrl.arrays
+    cfg[C_VEL_MEASURED] = 1.0 if cond.ideal_velocity else 0.0
     pt, pl, plant, model = engine.plant_arrays(
         robot, friction=cond.friction, ideal_sensors=cond.ideal_sensors, ideal_current=cfg_s.ideal_current_loop
     )
