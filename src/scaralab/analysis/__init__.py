@@ -1,5 +1,24 @@
-"""Pure metric functions on simulation results."""
+"""Pure metric functions on simulation results, and comparisons of runs."""
 
-from .metrics import TrackingMetrics, tracking_metrics
+from .compare import Comparison, compare_runs
+from .metrics import (
+    AXIS_METRIC_FIELDS,
+    AxisMetrics,
+    RunMetrics,
+    TrackingMetrics,
+    ratios,
+    run_metrics,
+    tracking_metrics,
+)
 
-__all__ = ["TrackingMetrics", "tracking_metrics"]
+__all__ = [
+    "TrackingMetrics",
+    "tracking_metrics",
+    "AxisMetrics",
+    "RunMetrics",
+    "AXIS_METRIC_FIELDS",
+    "run_metrics",
+    "ratios",
+    "Comparison",
+    "compare_runs",
+]

@@ -15,6 +15,7 @@ from ..errors import ScaralabError
 from ..io import load_robot
 from ..model import PAPER_ROBOT_ASSUMPTIONS, PAPER_ROBOT_SOURCES, mass_matrix, paper_robot, tool_reach
 from ..model.records import JOINT_NAMES, Robot
+from .compare_cmd import compare
 from .plan_cmd import plan
 
 app = typer.Typer(
@@ -224,6 +225,7 @@ def simulate(
 
 
 app.command("plan")(plan)
+app.command("compare")(compare)
 
 
 def main() -> None:

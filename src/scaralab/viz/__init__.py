@@ -1,0 +1,26 @@
+"""Figures: one style (``plot_style``), fixed controller colours, and plot functions returning matplotlib Figures."""
+
+from .plots import (
+    ANGLE_UNITS,
+    figure_png_bytes,
+    plot_curves,
+    plot_errors,
+    plot_metric_bars,
+    plot_response,
+    save_figure,
+)
+from .style import CONTROLLER_COLOURS, colour_for, colours, plot_style
+
+__all__ = [
+    "ANGLE_UNITS",
+    "CONTROLLER_COLOURS",
+    "colour_for",
+    "colours",
+    "plot_style",
+    "plot_errors",
+    "plot_response",
+    "plot_metric_bars",
+    "plot_curves",
+    "save_figure",
+    "figure_png_bytes",
+]

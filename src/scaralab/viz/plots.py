@@ -1,0 +1,305 @@
+"""Figures of runs and metrics. Each function takes data and returns a :class:`matplotlib.figure.Figure`.
+
+The figures are built on ``matplotlib.figure.Figure`` directly (no pyplot, no window, no global state): save them
+with :func:`save_figure` or :func:`figure_png_bytes`. Rotary axes are drawn in the unit asked for, the Z axis
+always in µm (error) or mm (position).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..model.records import JOINT_NAMES
+from ..sim.result import SimulationResult
+from .style import REFERENCE_COLOUR, colours, plot_style
+
+__all__ = [
+    "ANGLE_UNITS",
+    "plot_errors",
+    "plot_response",
+    "plot_metric_bars",
+    "plot_curves",
+    "save_figure",
+    "figure_png_bytes",
+]
+
+#: Factor from rad to each unit accepted for rotary axes.
+ANGLE_UNITS: dict[str, float] = {
+    "rad": 1.0,
+    "mrad": 1e3,
+    "µrad": 1e6,
+    "urad": 1e6,
+    "deg": 180.0 / math.pi,
+    "arcsec": 180.0 / math.pi * 3600.0,
+}
+_Z_ERROR = ("µm", 1e6)
+_Z_POSITION = ("mm", 1e3)
+
+
+def _axis_indices(axes: Sequence[str]) -> list[int]:
+    if isinstance(axes, str):
+        axes = (axes,)
+    if len(axes) == 0:
+        raise ValueError("axes is empty: name at least one of " + ", ".join(JOINT_NAMES))
+    out = []
+    for a in axes:
+        if a not in JOINT_NAMES:
+            raise ValueError(f"axes entry {a!r}: must be one of {', '.join(JOINT_NAMES)}")
+        out.append(JOINT_NAMES.index(a))
+    return out
+
+
+def _angle_unit(unit: str) -> float:
+    if unit not in ANGLE_UNITS:
+        raise ValueError(f"unit = {unit!r}: must be one of {', '.join(ANGLE_UNITS)}")
+    return ANGLE_UNITS[unit]
+
+
+_REPEATS = ("-", "-.", ":", (0, (5, 1, 1, 1)))  # line styles of runs that share a colour (same controller)
+
+
+def _styles(cols: dict[str, str]) -> dict[str, object]:
+    seen: dict[str, int] = {}
+    out = {}
+    for label, c in cols.items():
+        out[label] = _REPEATS[seen.get(c, 0) % len(_REPEATS)]
+        seen[c] = seen.get(c, 0) + 1
+    return out
+
+
+def _runs(results: Mapping[str, SimulationResult]) -> tuple[list[str], list[SimulationResult], dict[str, str]]:
+    if not isinstance(results, Mapping) or len(results) == 0:
+        raise ValueError("results: must be a non-empty mapping label -> SimulationResult")
+    labels = [str(k) for k in results]
+    runs = list(results.values())
+    for label, r in zip(labels, runs):
+        if not isinstance(r, SimulationResult):
+            raise ValueError(f"results[{label!r}] is a {type(r).__name__}: must be a SimulationResult")
+    hints = [r.metadata.get("controller") if isinstance(r.metadata, dict) else None for r in runs]
+    return labels, runs, colours(labels, [str(h) if h else None for h in hints])
+
+
+def _log_axis(ax, values: list[np.ndarray]) -> None:
+    if any(np.any(v > 0) for v in values):
+        ax.set_yscale("log", nonpositive="mask")
+
+
+def _finish(fig: Figure, title: str) -> Figure:
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_errors(
+    results: Mapping[str, SimulationResult],
+    *,
+    axes: Sequence[str] = ("shoulder", "elbow", "wrist"),
+    title: str = "",
+    unit: str = "mrad",
+    log: bool = False,
+) -> Figure:
+    """Tracking error q_ref − q against time, one subplot per axis, one line per labelled run.
+
+    ``unit`` is that of the rotary axes (``ANGLE_UNITS``); Z is in µm. With ``log=True`` the subplots show |e| on
+    a log scale (errors of different controllers differ 10–1000×); zero samples are left out there.
+    """
+    labels, runs, cols = _runs(results)
+    styles = _styles(cols)
+    idx = _axis_indices(axes)
+    factor = _angle_unit(unit)
+    with plot_style():
+        fig = Figure(figsize=(8.0, 1.2 + 2.0 * len(idx)), layout="constrained")
+        subs = fig.subplots(len(idx), 1, sharex=True, squeeze=False)[:, 0]
+        for ax, j in zip(subs, idx):
+            u, f = _Z_ERROR if JOINT_NAMES[j] == "z" else (unit, factor)
+            drawn = []
+            for label, r in zip(labels, runs):
+                e = r.error[:, j] * f
+                if log:
+                    e = np.abs(e)
+                drawn.append(e)
+                ax.plot(r.t, e, color=cols[label], linestyle=styles[label], label=label)
+            if log:
+                _log_axis(ax, drawn)
+                ax.set_ylabel(f"|{JOINT_NAMES[j]} error| [{u}]")
+            else:
+                ax.axhline(0.0, color=REFERENCE_COLOUR, linewidth=0.6)
+                ax.set_ylabel(f"{JOINT_NAMES[j]} error [{u}]")
+        subs[-1].set_xlabel("time [s]")
+        subs[0].legend(loc="best")
+        return _finish(fig, title)
+
+
+def plot_response(
+    results: Mapping[str, SimulationResult],
+    *,
+    axes: Sequence[str] = ("shoulder", "elbow", "wrist"),
+    title: str = "",
+) -> Figure:
+    """Per axis (columns) two rows: position against time (reference dashed, then each run) in deg, and the
+    tracking error below in mrad (Z: mm and µm)."""
+    labels, runs, cols = _runs(results)
+    styles = _styles(cols)
+    idx = _axis_indices(axes)
+    deg, mrad = ANGLE_UNITS["deg"], ANGLE_UNITS["mrad"]
+    with plot_style():
+        fig = Figure(figsize=(3.4 * len(idx) + 1.0, 5.2), layout="constrained")
+        grid = fig.subplots(2, len(idx), sharex=True, squeeze=False)
+        for col, j in enumerate(idx):
+            name = JOINT_NAMES[j]
+            (pu, pf), (eu, ef) = (_Z_POSITION, _Z_ERROR) if name == "z" else (("deg", deg), ("mrad", mrad))
+            top, bottom = grid[0, col], grid[1, col]
+            ref0 = runs[0]
+            top.plot(ref0.t, ref0.q_ref[:, j] * pf, "--", color=REFERENCE_COLOUR, label="reference")
+            for label, r in zip(labels[1:], runs[1:]):
+                same = r.q_ref.shape == ref0.q_ref.shape and np.allclose(r.q_ref[:, j], ref0.q_ref[:, j])
+                if not same:
+                    top.plot(r.t, r.q_ref[:, j] * pf, "--", color=cols[label], label=f"{label} reference")
+            for label, r in zip(labels, runs):
+                top.plot(r.t, r.q[:, j] * pf, color=cols[label], linestyle=styles[label], label=label, alpha=0.9)
+                bottom.plot(r.t, r.error[:, j] * ef, color=cols[label], linestyle=styles[label], label=label)
+            bottom.axhline(0.0, color=REFERENCE_COLOUR, linewidth=0.6)
+            top.set_title(name)
+            top.set_ylabel(f"{name} position [{pu}]")
+            bottom.set_ylabel(f"{name} error [{eu}]")
+            bottom.set_xlabel("time [s]")
+        grid[0, 0].legend(loc="best")
+        return _finish(fig, title)
+
+
+def plot_metric_bars(
+    table: Mapping[str, Mapping[str, float]],
+    *,
+    ylabel: str,
+    title: str = "",
+    log: bool = True,
+) -> Figure:
+    """Grouped bars of ``table[label][group]`` (e.g. label = run, group = axis): one group per axis name, one bar
+    per label. NaN values (and, on the log scale, values ≤ 0) get no bar. ``ylabel`` should carry the unit."""
+    if not isinstance(table, Mapping) or len(table) == 0:
+        raise ValueError("table: must be a non-empty mapping label -> {group: value}")
+    labels = [str(k) for k in table]
+    groups: list[str] = []
+    for row in table.values():
+        for g in row:
+            if g not in groups:
+                groups.append(g)
+    if not groups:
+        raise ValueError("table has no values: every row is empty")
+    cols = colours(labels)
+    width = 0.8 / len(labels)
+    x = np.arange(len(groups), dtype=float)
+    with plot_style():
+        fig = Figure(
+            figsize=(max(5.0, 1.2 + 1.1 * len(groups) * max(1, len(labels)) ** 0.5), 3.6), layout="constrained"
+        )
+        ax = fig.subplots()
+        rows = []
+        for label, row in zip(labels, table.values()):
+            v = np.array([float(row.get(g, math.nan)) for g in groups])
+            rows.append(np.where(v > 0, v, np.nan) if log else v)
+        if log and any(np.any(v > 0) for v in rows):
+            ax.set_yscale("log", nonpositive="clip")  # before the bars, so they are drawn up from the axis floor
+        for k, (label, v) in enumerate(zip(labels, rows)):
+            ax.bar(x - 0.4 + width * (k + 0.5), v, width=width * 0.92, color=cols[label], label=label)
+        ax.set_xticks(x, groups)
+        ax.set_ylabel(ylabel)
+        ax.grid(axis="x", visible=False)
+        ax.legend(loc="best")
+        return _finish(fig, title)
+
+
+def _band_pair(name: str, pair, n: int) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        low, high = pair
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: must be a pair (low, high)") from None
+    low = np.broadcast_to(np.asarray(low, dtype=float), (n,))
+    high = np.broadcast_to(np.asarray(high, dtype=float), (n,))
+    return low, high
+
+
+def plot_curves(
+    x,
+    curves: Mapping[str, object],
+    *,
+    xlabel: str,
+    ylabel: str,
+    title: str = "",
+    logy: bool = False,
+    bands: Mapping[str, tuple[object, object]] | None = None,
+    reference_band: tuple | None = None,
+) -> Figure:
+    """Lines ``curves[label]`` against ``x`` (one axes), with optional shaded ``bands[label] = (low, high)``
+    (e.g. the min–max over seeds, in the colour of the curve of the same label) and an optional horizontal
+    ``reference_band = (low, high[, legend label])`` (e.g. a range a paper reports; default label "reference").
+    The labels should carry the units."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 1 or x.size == 0:
+        raise ValueError(f"x has shape {x.shape}: must be a non-empty 1-D array")
+    n = x.size
+    if not isinstance(curves, Mapping) or len(curves) == 0:
+        raise ValueError("curves: must be a non-empty mapping label -> array")
+    ys = {}
+    for label, y in curves.items():
+        y = np.asarray(y, dtype=float)
+        if y.shape != (n,):
+            raise ValueError(f"curves[{label!r}] has shape {y.shape}: must be ({n},) like x")
+        ys[str(label)] = y
+    bands = dict(bands or {})
+    cols = colours(list(ys) + [str(k) for k in bands if str(k) not in ys])
+    with plot_style():
+        fig = Figure(figsize=(6.4, 4.0), layout="constrained")
+        ax = fig.subplots()
+        if reference_band is not None:
+            if not isinstance(reference_band, (tuple, list)) or len(reference_band) not in (2, 3):
+                raise ValueError("reference_band: must be (low, high) or (low, high, label)")
+            lo, hi = float(reference_band[0]), float(reference_band[1])
+            rlabel = str(reference_band[2]) if len(reference_band) == 3 else "reference"
+            ax.axhspan(lo, hi, color=REFERENCE_COLOUR, alpha=0.12, linewidth=0, label=rlabel)
+        for label, pair in bands.items():
+            low, high = _band_pair(f"bands[{label!r}]", pair, n)
+            key = str(label)
+            ax.fill_between(
+                x, low, high, color=cols[key], alpha=0.2, linewidth=0, label=None if key in ys else f"{key} range"
+            )
+        for label, y in ys.items():
+            ax.plot(x, y, color=cols[label], marker="o" if n <= 30 else None, markersize=3.5, label=label)
+        if logy:
+            ax.set_yscale("log", nonpositive="mask")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.legend(loc="best")
+        return _finish(fig, title)
+
+
+def _stem(stem: str | Path) -> Path:
+    stem = Path(stem)
+    return stem.with_suffix("") if stem.suffix.lower() in (".png", ".svg") else stem
+
+
+def save_figure(fig: Figure, stem: str | Path) -> tuple[Path, Path]:
+    """Write ``stem.png`` (120 dpi) and ``stem.svg`` (a trailing .png/.svg on ``stem`` is dropped; missing folders
+    are created); returns both paths. The figure stays open and usable."""
+    base = _stem(stem)
+    base.parent.mkdir(parents=True, exist_ok=True)
+    png = base.with_name(base.name + ".png")
+    svg = base.with_name(base.name + ".svg")
+    with plot_style():
+        fig.savefig(png, format="png", dpi=120, metadata={"Software": None})
+        fig.savefig(svg, format="svg", metadata={"Date": None, "Creator": None})
+    return png, svg
+
+
+def figure_png_bytes(fig: Figure, *, dpi: float = 120) -> bytes:
+    """The figure as PNG bytes."""
+    buf = io.BytesIO()
+    with plot_style():
+        fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
+    return buf.getvalue()

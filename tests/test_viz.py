@@ -1,0 +1,215 @@
+"""Figures (``scaralab.viz``): structure, units in the labels, files that decode, no global state left behind."""
+
+from __future__ import annotations
+
+import io
+import xml.etree.ElementTree as ET
+
+import matplotlib as mpl
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+import scaralab
+from scaralab.sim.result import SimulationResult
+from scaralab.viz import (
+    CONTROLLER_COLOURS,
+    colour_for,
+    colours,
+    figure_png_bytes,
+    plot_curves,
+    plot_errors,
+    plot_metric_bars,
+    plot_response,
+    plot_style,
+    save_figure,
+)
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def synthetic(scale: float, controller: str) -> SimulationResult:
+    t = np.arange(401) * 2.5e-3
+    q_ref = np.zeros((t.size, 4))
+    q_ref[:, 0] = np.pi * np.clip(t, 0, 0.5) / 0.5
+    q_ref[:, 3] = 0.1
+    e = scale * np.stack([np.sin(7 * t), np.cos(5 * t), 0.5 * np.sin(3 * t), 1e-3 * t], -1)
+    z = np.zeros((t.size, 4))
+    return SimulationResult(
+        t=t,
+        q_ref=q_ref,
+        qd_ref=z,
+        qdd_ref=z,
+        q=q_ref - e,
+        qd=z,
+        q_meas=q_ref - e,
+        qd_est=z,
+        current_cmd=z,
+        torque_cmd=z,
+        current=z,
+        voltage=z,
+        torque_ff=z,
+        disturbance=z,
+        metadata={"controller": controller, "robot_record": scaralab.paper_robot().to_dict()},
+    )
+
+
+@pytest.fixture(scope="module")
+def runs() -> dict[str, SimulationResult]:
+    return {"independent": synthetic(1e-3, "INDEPENDENT"), "decoupled": synthetic(1e-5, "DECOUPLED_FEEDFORWARD")}
+
+
+def decodes(path) -> None:
+    data = path.read_bytes()
+    assert data[:8] == PNG_SIGNATURE
+    img = mpimg.imread(path)
+    assert img.ndim == 3 and img.shape[0] > 0 and img.shape[1] > 0
+
+
+def test_plot_errors_one_subplot_per_axis_with_units(runs):
+    fig = plot_errors(runs, title="errors")
+    assert isinstance(fig, Figure)
+    axs = fig.get_axes()
+    assert len(axs) == 3
+    for ax, name in zip(axs, ("shoulder", "elbow", "wrist")):
+        assert ax.get_ylabel() == f"{name} error [mrad]"
+        assert len(ax.get_lines()) == 3  # two runs and the zero line
+        assert ax.yaxis.get_gridlines()[0].get_visible()  # grid on
+    assert axs[-1].get_xlabel() == "time [s]"
+    legend = axs[0].get_legend()
+    assert legend is not None and [t.get_text() for t in legend.get_texts()] == ["independent", "decoupled"]
+    assert fig._suptitle.get_text() == "errors"
+    # the data are in mrad
+    y = axs[0].get_lines()[0].get_ydata()
+    assert np.max(np.abs(y)) == pytest.approx(np.max(np.abs(runs["independent"].error[:, 0])) * 1e3)
+
+
+def test_plot_errors_log_scale_units_and_z(runs):
+    fig = plot_errors(runs, axes=("shoulder", "z"), unit="µrad", log=True)
+    a, z = fig.get_axes()
+    assert a.get_yscale() == "log" and z.get_yscale() == "log"
+    assert a.get_ylabel() == "|shoulder error| [µrad]"
+    assert z.get_ylabel() == "|z error| [µm]"
+    assert np.all(np.asarray(a.get_lines()[0].get_ydata()) >= 0)
+
+
+def test_plot_errors_refuses_bad_arguments(runs):
+    with pytest.raises(ValueError, match="unit = 'furlong'"):
+        plot_errors(runs, unit="furlong")
+    with pytest.raises(ValueError, match="axes entry 'knee'"):
+        plot_errors(runs, axes=("knee",))
+    with pytest.raises(ValueError, match="non-empty mapping"):
+        plot_errors({})
+
+
+def test_known_controllers_keep_their_colours(runs):
+    fig = plot_errors(runs)
+    lines = fig.get_axes()[0].get_lines()
+    assert mpl.colors.to_hex(lines[0].get_color()) == CONTROLLER_COLOURS["independent"]
+    # "decoupled" is not a controller name, but the run's metadata says DECOUPLED_FEEDFORWARD
+    assert mpl.colors.to_hex(lines[1].get_color()) == CONTROLLER_COLOURS["decoupled_feedforward"]
+    assert colour_for("shoulder-180-computed_torque") == CONTROLLER_COLOURS["computed_torque"]
+    assert colour_for("Decoupled Feedforward") == CONTROLLER_COLOURS["decoupled_feedforward"]
+    assert colour_for("HINF") == CONTROLLER_COLOURS["hinf"]
+    c = colours(["a", "independent", "b"])
+    assert c["independent"] == CONTROLLER_COLOURS["independent"]
+    assert c["a"] != c["b"] and {c["a"], c["b"]}.isdisjoint(CONTROLLER_COLOURS.values())
+
+
+def test_plot_response_two_rows_per_axis(runs):
+    fig = plot_response(runs, axes=("shoulder", "elbow", "z"), title="response")
+    axs = fig.get_axes()
+    assert len(axs) == 6
+    tops, bottoms = axs[:3], axs[3:]
+    for ax in tops:
+        assert ax.get_ylabel().endswith(("[deg]", "[mm]"))
+    for ax in bottoms:
+        assert ax.get_ylabel().endswith(("[mrad]", "[µm]"))
+        assert ax.get_xlabel() == "time [s]"
+    assert tops[0].get_ylabel() == "shoulder position [deg]" and tops[2].get_ylabel() == "z position [mm]"
+    ref = tops[0].get_lines()[0]
+    assert ref.get_linestyle() == "--" and ref.get_label() == "reference"
+    assert np.max(ref.get_ydata()) == pytest.approx(180.0)
+    assert tops[0].get_legend() is not None
+
+
+def test_plot_metric_bars_groups_by_axis():
+    table = {
+        "independent": {"shoulder": 10.0, "elbow": 1.0, "wrist": 0.5},
+        "decoupled_feedforward": {"shoulder": 0.5, "elbow": 0.1, "wrist": float("nan")},
+    }
+    fig = plot_metric_bars(table, ylabel="peak error [mrad]", title="peak")
+    (ax,) = fig.get_axes()
+    assert ax.get_yscale() == "log"
+    assert ax.get_ylabel() == "peak error [mrad]"
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["shoulder", "elbow", "wrist"]
+    assert len(ax.patches) == 6
+    # the bars are drawn on the log scale: the rendered image holds both controllers' colours
+    img = mpimg.imread(io.BytesIO(figure_png_bytes(fig)), format="png")[..., :3]
+    for label in table:
+        rgb = np.array(mpl.colors.to_rgb(CONTROLLER_COLOURS[label]))
+        assert np.sum(np.all(np.abs(img - rgb) < 0.02, axis=-1)) > 500, label
+    low, high = ax.get_ylim()
+    assert low <= 0.1 and high >= 10.0
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == list(table)
+    lin = plot_metric_bars(table, ylabel="peak error [mrad]", log=False).get_axes()[0]
+    assert lin.get_yscale() == "linear"
+    with pytest.raises(ValueError, match="table"):
+        plot_metric_bars({}, ylabel="x [1]")
+
+
+def test_plot_curves_with_bands_and_reference_band():
+    x = np.array([0.5, 1.0, 2.0, 4.0])
+    curves = {"peak ratio": np.array([2.0, 5.0, 9.0, 12.0]), "rms ratio": np.array([1.5, 4.0, 7.0, 10.0])}
+    bands = {"peak ratio": (curves["peak ratio"] * 0.8, curves["peak ratio"] * 1.2)}
+    fig = plot_curves(
+        x,
+        curves,
+        xlabel="payload [kg]",
+        ylabel="error ratio [-]",
+        title="ratios",
+        logy=True,
+        bands=bands,
+        reference_band=(4.0, 20.0, "paper: 4–20×"),
+    )
+    (ax,) = fig.get_axes()
+    assert ax.get_xlabel() == "payload [kg]" and ax.get_ylabel() == "error ratio [-]"
+    assert ax.get_yscale() == "log"
+    assert len(ax.get_lines()) == 2
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "paper: 4–20×" in texts and "peak ratio" in texts and "rms ratio" in texts
+    assert len(ax.collections) == 1  # the min–max band
+    fig = plot_curves(x, curves, xlabel="x [m]", ylabel="y [m]", reference_band=(1.0, 2.0))
+    assert "reference" in [t.get_text() for t in fig.get_axes()[0].get_legend().get_texts()]
+    with pytest.raises(ValueError, match=r"curves\['bad'\] has shape \(3,\)"):
+        plot_curves(x, {"bad": [1, 2, 3]}, xlabel="x [m]", ylabel="y [m]")
+    with pytest.raises(ValueError, match="reference_band"):
+        plot_curves(x, curves, xlabel="x [m]", ylabel="y [m]", reference_band=(1.0,))
+
+
+def test_save_figure_writes_png_and_svg(runs, tmp_path):
+    fig = plot_errors(runs)
+    png, svg = save_figure(fig, tmp_path / "sub" / "errors")
+    assert png == tmp_path / "sub" / "errors.png" and svg == tmp_path / "sub" / "errors.svg"
+    decodes(png)
+    root = ET.parse(svg).getroot()
+    assert root.tag.endswith("svg")
+    # a stem given with .png is the same stem; the figure stays usable after saving
+    png2, svg2 = save_figure(fig, tmp_path / "errors.png")
+    assert png2.name == "errors.png" and svg2.name == "errors.svg"
+    decodes(png2)
+    data = figure_png_bytes(fig)
+    assert data[:8] == PNG_SIGNATURE
+    img = mpimg.imread(io.BytesIO(data), format="png")
+    assert img.shape[0] > 0 and img.shape[1] > 0
+
+
+def test_style_is_local(tmp_path):
+    before = dict(mpl.rcParams)
+    with plot_style():
+        assert mpl.rcParams["axes.grid"] is True
+    runs = {"a": synthetic(1e-4, "INDEPENDENT")}
+    save_figure(plot_response(runs), tmp_path / "r")
+    after = dict(mpl.rcParams)
+    assert {k: v for k, v in after.items() if before.get(k) != v} == {}
