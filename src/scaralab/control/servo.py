@@ -39,7 +39,7 @@ from types import MappingProxyType
 import numpy as np
 from pydantic import Field, model_validator
 
-from ..model.dynamics import gravity
+from ..model.dynamics import gravity, mass_matrix
 from ..model.params import pack
 from ..model.records import Record, Robot
 from . import kernels as ck
@@ -76,6 +76,7 @@ from .layout import (
     N_STATE,
     S_IC,
     S_ICMD,
+    S_IP,
     S_IV,
     S_TAUFF,
     S_WEST,
@@ -348,6 +349,12 @@ def pack_controller(config: ServoConfig, nominal: Robot) -> tuple[np.ndarray, np
     return cfg, gains, pack(nominal)
 
 
+def _safe_div(num, den) -> np.ndarray:
+    """num / den where den ≠ 0, else 0 (an integrator with zero gain carries nothing)."""
+    num, den = np.broadcast_arrays(np.asarray(num, float), np.asarray(den, float))
+    return np.divide(num, den, out=np.zeros(num.shape), where=den != 0)
+
+
 @dataclass(frozen=True)
 class Measurement:
     """What the controller sees at a tick: encoder positions (SI, already quantised), measured currents [A] and,
@@ -417,22 +424,32 @@ class ServoController:
         """All loop memories zero: the drive just enabled."""
         return ControllerState(np.zeros((4, N_STATE)), np.zeros(4))
 
-    def settled_state(self, q, *, voltage=None) -> ControllerState:
+    def settled_state(self, q, *, current=None, voltage=None) -> ControllerState:
         """The loops in their steady state holding the pose ``q`` (as a drive enabled well before the move).
 
-        The current command is the nominal holding current G(q)/K_t; the plain cascade's speed-loop integrator
-        carries it (the feedforward laws supply it themselves); the current-loop integrators hold ``voltage``
-        [V per axis] (the winding's resistive drop, which only the plant knows; default zero).
+        ``current`` [A per axis] is the holding current the arm really needs (the plant's G(q)/K_t, which only the
+        plant knows; default: the nominal G(q)/K_t). The current command equals it, and the integrators carry
+        whatever part of it the law does not supply by itself: the whole of it in the plain cascade's speed loop,
+        the difference from the nominal Ĝ/K̂_t in the decoupled cascade's speed loop, and in computed torque the
+        difference from Ĝ as the outer loop's integral (axes with an integral gain). The current-loop integrators
+        hold ``voltage`` [V per axis] (the winding's resistive drop; default zero).
         """
         state = self.initial_state()
-        hold = gravity(self.nominal, np.asarray(q, float)) / self._gains[:, G_KT]
+        q = np.asarray(q, float)
+        kt = self._gains[:, G_KT]
+        g_nom = gravity(self.nominal, q)
+        hold = g_nom / kt if current is None else np.asarray(current, float)
         state.axes[:, S_ICMD] = hold
-        if self.config.kind is ControllerKind.INDEPENDENT:
-            ki = self._gains[:, G_KVI]
-            state.axes[:, S_IV] = np.where(ki > 0, hold / np.where(ki > 0, ki, 1.0), 0.0)
+        kind = self.config.kind
+        if kind is ControllerKind.COMPUTED_TORQUE:
+            m_diag = np.diagonal(mass_matrix(self.nominal, q))
+            ki = self._gains[:, G_CTI]
+            state.axes[:, S_IP] = _safe_div(hold * kt - g_nom, m_diag * ki)
+        else:
+            supplied = g_nom / kt if kind is ControllerKind.DECOUPLED_FEEDFORWARD else 0.0
+            state.axes[:, S_IV] = _safe_div(hold - supplied, self._gains[:, G_KVI])
         if voltage is not None:
-            kc = self._gains[:, G_KCI]
-            state.axes[:, S_IC] = np.where(kc > 0, np.asarray(voltage, float) / np.where(kc > 0, kc, 1.0), 0.0)
+            state.axes[:, S_IC] = _safe_div(np.asarray(voltage, float), self._gains[:, G_KCI])
         return state
 
     def step(self, state: ControllerState, tick: int, measurement: Measurement, reference: Reference):

@@ -117,7 +117,7 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
         # the winding carries the true holding current, at the resistive voltage the current loop then holds
         motors = [d.motor for d in robot.drives.as_tuple()]
         x[8:12] = gravity(robot, ref_q[0]) / [m.torque_constant for m in motors]
-        state = ctrl.settled_state(ref_q[0], voltage=x[8:12] * [m.resistance for m in motors]).axes
+        state = ctrl.settled_state(ref_q[0], current=x[8:12], voltage=x[8:12] * [m.resistance for m in motors]).axes
     else:
         state = ctrl.initial_state().axes
     runaway = np.array([cond.runaway_factor * lim.velocity for lim in robot.limits.as_tuple()])
@@ -167,6 +167,7 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
         "current_loop_ratio": ratio,
         "substeps": cond.substeps,
         "duration": duration,
+        "move_time": float(scenario.trajectory.duration),
         "wall_time_s": wall,
         "servo_config": cfg_s.model_dump(mode="json"),
         "conditions": cond.model_dump(mode="json"),

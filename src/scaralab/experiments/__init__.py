@@ -1,0 +1,32 @@
+"""The paper's experiments, run on a robot: decoupled against non-decoupled servo control, fairly compared.
+
+``reproduce(robot)`` runs them and returns a :class:`Reproduction` (data only); ``scaralab.report`` writes it to disk.
+"""
+
+from .paper import (
+    CONTROLLERS,
+    PAPER_REPORTED,
+    Feedforward,
+    Move,
+    Reproduction,
+    ReproductionSpec,
+    Run,
+    ideal_conditions,
+    paper_moves,
+    realistic_conditions,
+    reproduce,
+)
+
+__all__ = [
+    "CONTROLLERS",
+    "PAPER_REPORTED",
+    "Feedforward",
+    "Move",
+    "Reproduction",
+    "ReproductionSpec",
+    "Run",
+    "ideal_conditions",
+    "paper_moves",
+    "realistic_conditions",
+    "reproduce",
+]

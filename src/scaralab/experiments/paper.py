@@ -1,0 +1,496 @@
+"""The paper's experiments (He, Mai et al., IEEE Access 7, 2019), reproduced on a robot and compared fairly.
+
+Two moves:
+
+* ``folded_to_extended`` — the simulation study of Section IV (Figs. 11–13): folded (wrist over the shoulder, the
+  blade along +x) to fully extended along +x, "the most critical" move, where coupling and inertia matter most;
+* ``shoulder_0_180`` — the experiment of Section V (Figs. 15–17): the shoulder turns 0 → 180° while the elbow and
+  wrist hold (they are disturbed only through the coupling), followed by ``settle_time`` of holding.
+
+Controllers (:data:`CONTROLLERS`): the independent-joint cascade (the paper's non-decoupled baseline), the same
+cascade plus the inverse-dynamics decoupling feedforward, and computed torque with a PID outer loop whose bandwidth
+is matched axis by axis to the cascade's closed position loop (:func:`scaralab.synthesis.matched_computed_torque`).
+
+Fairness rule: a compared pair differs only in what is compared. Both cascades run one :class:`Feedforward`
+setting at a time — ``NONE`` (the paper's structure as drawn) or ``VELOCITY`` (q̇_d into both speed commands, as a
+drive runs) — and neither has an acceleration feedforward of its own; the headline ratio (independent ÷
+decoupled) is taken under ``VELOCITY``. The attribution separates what velocity feedforward alone buys, what
+decoupling alone buys, and both together, each against the same baseline run (independent, ``NONE``).
+
+Conditions: ``realistic`` (the default; :func:`realistic_conditions`) quantised encoders, velocity estimated from
+them, simulated 16 kHz current loops, joint friction, one servo sample of computation delay and a seeded model
+mismatch of the controller's nominal robot; ``ideal`` (:func:`ideal_conditions`) for contrast. Nothing here is
+tuned to land on the paper's figures: the report states the conditions and where the results fall.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import platform
+import time
+from dataclasses import dataclass, field, replace
+from importlib import metadata as _md
+from typing import Callable
+
+import numpy as np
+from pydantic import Field
+
+from .._version import __version__
+from ..analysis.metrics import RunMetrics, run_metrics
+from ..control.layout import ControllerKind
+from ..control.servo import AxisCascadeGains, AxisPD, CascadeGains, ComputedTorqueGains, ServoConfig, Table2Reading
+from ..model.records import JOINT_NAMES, Record, Robot
+from ..sim.conditions import Conditions, Mismatch
+from ..sim.result import SimulationResult
+from ..sim.simulate import Scenario, SimulationDiverged, simulate
+from ..synthesis.bandwidth import matched_computed_torque
+from ..trajectory import TimeLaw, joint_move
+from ..trajectory.base import Trajectory
+from ..trajectory.limits import stretch_to_limits
+
+__all__ = [
+    "CONTROLLERS",
+    "PAPER_REPORTED",
+    "Feedforward",
+    "Move",
+    "ReproductionSpec",
+    "Run",
+    "SweepPoint",
+    "Reproduction",
+    "paper_moves",
+    "realistic_conditions",
+    "ideal_conditions",
+    "reproduce",
+]
+
+#: Controllers compared, in report order (the robust H∞ outer loop joins this list).
+CONTROLLERS: tuple[str, ...] = ("independent", "decoupled_feedforward", "computed_torque")
+_KIND = {
+    "independent": ControllerKind.INDEPENDENT,
+    "decoupled_feedforward": ControllerKind.DECOUPLED_FEEDFORWARD,
+    "computed_torque": ControllerKind.COMPUTED_TORQUE,
+}
+_ROTARY = JOINT_NAMES[:3]
+
+#: What the paper reports, for the side-by-side table (values as printed).
+PAPER_REPORTED = {
+    "folded_to_extended": {
+        "source": "Section IV, Figs. 11–13 (Simulink simulation)",
+        "decoupled_peak_error_rad": {"shoulder": 0.1, "elbow": 0.001, "wrist": 0.007},
+    },
+    "shoulder_0_180": {
+        "source": "Section V, Figs. 15–17 (experiment on the robot)",
+        "ratio_range": {"shoulder": (4.0, 8.0), "elbow": (20.0, 20.0), "wrist": (4.0, 8.0)},
+        "overall_ratio_range": (4.0, 20.0),
+        "steady_state_s": 2.0,
+        "note": "both controllers reach steady state in about 2 s with roughly equal response speed; the elbow "
+        "error falls by as much as 20×, shoulder and wrist by roughly 4–8×",
+    },
+}
+
+
+class Feedforward(enum.Enum):
+    """The velocity-feedforward setting shared by both cascades of a compared pair."""
+
+    NONE = "none"  #: no feedforward into the speed loop in either cascade (the paper's structure as drawn)
+    VELOCITY = "velocity"  #: q̇_d into the speed command of both cascades (as a drive runs)
+
+
+class ReproductionSpec(Record):
+    """How the reproduction is run; every number is stated in the report.
+
+    seed : seed of the model mismatch (and of every run's scenario)
+    settle_time : how long each run continues after its move ends [s]
+    model_spread : U(1 − s, 1 + s) factor on every link mass, inertia and centroid of the controller's model
+    torque_constant_error : relative error of the controller's torque constants (−0.05: 5 % low)
+    delay_samples : computation delay of the servo output [servo samples]
+    settle_counts, settle_hold : in position = inside ±settle_counts encoder counts for settle_hold seconds
+    acceleration_filter_hz : low-pass on the acceleration feedforward (the paper's filter, Section IV)
+    sensitivity_spreads, sensitivity_seeds : model errors of the sensitivity study and seeds per spread
+    filter_cutoffs_hz : cut-offs of the filter study (None: no filter)
+    readings : Table 2 readings of the units appendix
+    """
+
+    seed: int = Field(default=1, ge=0)
+    settle_time: float = Field(default=2.0, gt=0.0)
+    model_spread: float = Field(default=0.10, ge=0.0, lt=1.0)
+    torque_constant_error: float = Field(default=-0.05, gt=-1.0, lt=1.0)
+    delay_samples: int = Field(default=1, ge=0)
+    settle_counts: float = Field(default=20.0, gt=0.0)
+    settle_hold: float = Field(default=0.05, gt=0.0)
+    acceleration_filter_hz: float | None = Field(default=100.0, gt=0.0)
+    sensitivity_spreads: tuple[float, ...] = (0.0, 0.025, 0.05, 0.10, 0.15, 0.20, 0.25, 0.30)
+    sensitivity_seeds: int = Field(default=5, ge=1)
+    filter_cutoffs_hz: tuple[float | None, ...] = (None, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0)
+    readings: tuple[Table2Reading, ...] = tuple(Table2Reading)
+
+    @classmethod
+    def quick(cls, **changes) -> "ReproductionSpec":
+        """Shorter runs and coarser studies (for CI and a first look)."""
+        base = dict(
+            settle_time=0.4,
+            sensitivity_spreads=(0.0, 0.1, 0.3),
+            sensitivity_seeds=1,
+            filter_cutoffs_hz=(None, 20.0, 100.0),
+            readings=(Table2Reading.SERIES, Table2Reading.PARALLEL),
+        )
+        return cls(**{**base, **changes})
+
+    @property
+    def mismatch(self) -> Mismatch:
+        return Mismatch(random_spread=self.model_spread, torque_constant=1.0 + self.torque_constant_error)
+
+
+def realistic_conditions(spec: ReproductionSpec) -> Conditions:
+    """Quantised encoders, estimated velocity, friction, ``spec.delay_samples`` of computation delay."""
+    return Conditions(ideal_sensors=False, ideal_velocity=False, friction=True, delay_samples=spec.delay_samples)
+
+
+def ideal_conditions() -> Conditions:
+    """Exact position and velocity sensing, no friction, no delay (and, in the servo, an ideal current loop)."""
+    return Conditions(ideal_sensors=True, ideal_velocity=True, friction=False, delay_samples=0)
+
+
+@dataclass(frozen=True)
+class Move:
+    """One of the paper's moves on a given robot: the reference, what it stands for, and the run length."""
+
+    name: str
+    title: str
+    paper_figures: str
+    trajectory: Trajectory
+    settle_time: float
+
+    @property
+    def q_start(self) -> np.ndarray:
+        return np.asarray(self.trajectory.sample(np.array([0.0])).q[0], float)
+
+    @property
+    def q_end(self) -> np.ndarray:
+        return np.asarray(self.trajectory.sample(np.array([self.trajectory.duration])).q[0], float)
+
+    @property
+    def move_time(self) -> float:
+        return float(self.trajectory.duration)
+
+    @property
+    def duration(self) -> float:
+        return self.move_time + self.settle_time
+
+
+def paper_moves(robot: Robot, *, settle_time: float = 2.0) -> tuple[Move, Move]:
+    """The two moves on ``robot``: quintic, 1.0 s folded → extended and 1.5 s shoulder 0 → 180°, slowed down only
+    if the robot's own limits need it, with the fold and the shoulder turn kept inside its joint ranges."""
+    lim = robot.limits
+    z = float(np.clip(0.1, *lim.z.position))
+    fold = min(math.radians(170.0), lim.elbow.position[1] - 0.05)
+    wrist = max(-fold, lim.wrist.position[0] + 0.05)
+    turn = min(math.pi, lim.shoulder.position[1] - 0.05)
+    folded = joint_move(
+        robot, [0.0, fold, wrist, z], [0.0, 0.0, 0.0, z], law=TimeLaw.QUINTIC, duration=1.0, label="fold-extend"
+    )
+    shoulder = joint_move(
+        robot, [0.0, 0.0, 0.0, z], [turn, 0.0, 0.0, z], law=TimeLaw.QUINTIC, duration=1.5, label="shoulder turn"
+    )
+    folded, _ = stretch_to_limits(robot, folded)
+    shoulder, _ = stretch_to_limits(robot, shoulder)
+    return (
+        Move(
+            "folded_to_extended",
+            f"Folded → extended (elbow {math.degrees(fold):.0f}° → 0°, wrist {math.degrees(wrist):.0f}° → 0°)",
+            "Figs. 11–13",
+            folded,
+            settle_time,
+        ),
+        Move(
+            "shoulder_0_180",
+            f"Shoulder 0 → {math.degrees(turn):.0f}°, elbow and wrist holding",
+            "Figs. 15–17",
+            shoulder,
+            settle_time,
+        ),
+    )
+
+
+@dataclass(frozen=True)
+class Run:
+    """One simulated run of the reproduction, with the metrics computed from its time series."""
+
+    experiment: str
+    conditions: str  # "realistic" or "ideal"
+    feedforward: Feedforward | None  # None for computed torque (which tracks q̇_d by its own law)
+    controller: str
+    scenario: Scenario
+    result: SimulationResult
+    metrics: RunMetrics
+
+    @property
+    def key(self) -> str:
+        ff = self.feedforward.value if self.feedforward is not None else "law"
+        return f"{self.conditions}_{ff}_{self.controller}"
+
+    def peak(self) -> np.ndarray:
+        return np.array([self.metrics.axes[a].peak_error_rad for a in JOINT_NAMES])
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One point of a sensitivity study: the independent ÷ decoupled peak-error ratio per axis (NaN if a run
+    diverged, with the message in ``failure``)."""
+
+    experiment: str
+    study: str  # "model_error", "filter" or "units"
+    value: float | str | None  # spread, cut-off [Hz] (None: off), or the Table 2 reading
+    seed: int
+    ratio: tuple[float, float, float, float]
+    independent: RunMetrics | None = None
+    decoupled: RunMetrics | None = None
+    failure: str = ""
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """Everything the reproduction ran and measured (data only: :mod:`scaralab.report` writes it to disk)."""
+
+    spec: ReproductionSpec
+    robot: Robot
+    moves: tuple[Move, ...]
+    runs: tuple[Run, ...]
+    sweeps: tuple[SweepPoint, ...]
+    computed_torque_design: dict[str, dict[str, dict[str, float]]]
+    versions: dict[str, str]
+    wall_time_s: float
+    quick: bool = False
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def run(
+        self,
+        experiment: str,
+        controller: str,
+        *,
+        conditions: str = "realistic",
+        feedforward: Feedforward | None = Feedforward.VELOCITY,
+    ) -> Run:
+        ff = None if controller == "computed_torque" else feedforward
+        for r in self.runs:
+            if (r.experiment, r.controller, r.conditions, r.feedforward) == (experiment, controller, conditions, ff):
+                return r
+        raise KeyError(f"no run {experiment}/{conditions}/{ff}/{controller}")
+
+    def ratios(
+        self, experiment: str, *, conditions: str = "realistic", feedforward: Feedforward = Feedforward.VELOCITY
+    ) -> dict[str, dict[str, float]]:
+        """Independent ÷ controller peak error per axis, the independent cascade run with ``feedforward`` (for the
+        decoupled cascade the same setting: the fairness rule)."""
+        base = self.run(experiment, "independent", conditions=conditions, feedforward=feedforward).peak()
+        out = {}
+        for c in CONTROLLERS[1:]:
+            other = self.run(experiment, c, conditions=conditions, feedforward=feedforward).peak()
+            out[c] = dict(zip(JOINT_NAMES, (_ratio(b, o) for b, o in zip(base, other))))
+        return out
+
+    def attribution(self, experiment: str) -> dict[str, dict[str, float]]:
+        """Peak-error reduction factors per axis under realistic conditions, all against the same baseline run
+        (independent cascade, no feedforward): velocity feedforward alone, decoupling alone, both; and decoupling
+        given velocity feedforward (both ÷ velocity feedforward alone, the headline ratio)."""
+        base = self.run(experiment, "independent", feedforward=Feedforward.NONE).peak()
+        vff = self.run(experiment, "independent", feedforward=Feedforward.VELOCITY).peak()
+        dec = self.run(experiment, "decoupled_feedforward", feedforward=Feedforward.NONE).peak()
+        both = self.run(experiment, "decoupled_feedforward", feedforward=Feedforward.VELOCITY).peak()
+
+        def f(num, den):
+            return dict(zip(JOINT_NAMES, (_ratio(a, b) for a, b in zip(num, den))))
+
+        return {
+            "velocity_feedforward_alone": f(base, vff),
+            "decoupling_alone": f(base, dec),
+            "both": f(base, both),
+            "decoupling_given_velocity_feedforward": f(vff, both),
+        }
+
+    def sweep(self, experiment: str, study: str) -> list[SweepPoint]:
+        return [p for p in self.sweeps if p.experiment == experiment and p.study == study]
+
+
+def _ratio(a: float, b: float) -> float:
+    if b > 0:
+        return float(a / b)
+    return math.inf if a > 0 else math.nan
+
+
+def _cascade(reading: Table2Reading, ff: Feedforward) -> CascadeGains:
+    g = AxisCascadeGains.table2(reading, velocity_feedforward=1.0 if ff is Feedforward.VELOCITY else 0.0)
+    return CascadeGains(shoulder=g, elbow=g, wrist=g, z=g)
+
+
+def _ct_gains(robot: Robot, reading: Table2Reading, q) -> tuple[ComputedTorqueGains, dict[str, dict[str, float]]]:
+    """Computed torque matched in closed-loop bandwidth to the cascade at pose ``q``, with the cascade's position
+    integral rate (K_i/K_p = I of the position PID) so that both loops have integral action alike."""
+    cascade = _cascade(reading, Feedforward.NONE)
+    pd, bws = matched_computed_torque(robot, cascade, q)
+    axes, design = {}, {}
+    for name, p, g in zip(JOINT_NAMES, pd.as_tuple(), cascade.as_tuple()):
+        rate = g.position_i / g.position_p if g.position_p > 0 else 0.0
+        axes[name] = AxisPD(natural_frequency=p.natural_frequency, damping=p.damping, integral=rate * p.kp)
+        design[name] = {
+            "cascade_bandwidth_rad_s": bws[name],
+            "natural_frequency_rad_s": p.natural_frequency,
+            "damping": p.damping,
+            "integral_per_s3": rate * p.kp,
+        }
+    return ComputedTorqueGains(**axes), design
+
+
+@dataclass(frozen=True)
+class _Job:
+    experiment: str
+    conditions: str
+    feedforward: Feedforward | None
+    controller: str
+    scenario: Scenario
+    keep: bool  # a main run (kept with its time series) or a sweep run (metrics only)
+    study: str = ""
+    value: float | str | None = None
+
+
+def _scenario(move, robot, servo, conditions, mismatch, seed, name) -> Scenario:
+    return Scenario(
+        robot=robot,
+        trajectory=move.trajectory,
+        servo=servo,
+        conditions=conditions,
+        mismatch=mismatch,
+        duration=move.duration,
+        seed=seed,
+        name=name,
+    )
+
+
+def _plan(robot: Robot, spec: ReproductionSpec, moves) -> tuple[list[_Job], dict]:
+    jobs: list[_Job] = []
+    design = {}
+    real, ideal = realistic_conditions(spec), ideal_conditions()
+    reading = Table2Reading.SERIES
+    for mv in moves:
+        ct_gains, design[mv.name] = _ct_gains(robot, reading, mv.q_start)
+
+        def servo(ctrl, ff, *, ideal_current=False, rd=reading, acc=spec.acceleration_filter_hz, gains=ct_gains):
+            return ServoConfig(
+                kind=_KIND[ctrl],
+                cascade=_cascade(rd, ff or Feedforward.VELOCITY),
+                computed_torque=gains,
+                ideal_current_loop=ideal_current,
+                acceleration_filter_hz=acc,
+            )
+
+        for cond_name, cond, mism, ideal_current in (
+            ("realistic", real, spec.mismatch, False),
+            ("ideal", ideal, Mismatch(), True),
+        ):
+            for ctrl in CONTROLLERS:
+                ffs = (None,) if ctrl == "computed_torque" else (Feedforward.NONE, Feedforward.VELOCITY)
+                for ff in ffs:
+                    if cond_name == "ideal" and ff is Feedforward.NONE:
+                        continue  # the contrast is shown under the headline setting only
+                    name = f"{mv.name}/{cond_name}/{ff.value if ff else 'law'}/{ctrl}"
+                    sc = _scenario(mv, robot, servo(ctrl, ff, ideal_current=ideal_current), cond, mism, spec.seed, name)
+                    jobs.append(_Job(mv.name, cond_name, ff, ctrl, sc, True))
+        vel = Feedforward.VELOCITY
+        # sensitivity to model error: independent ÷ decoupled over spreads and seeds (same seed for both runs)
+        for s in spec.sensitivity_spreads:
+            mism = Mismatch(random_spread=s, torque_constant=1.0 + spec.torque_constant_error)
+            for k in range(spec.sensitivity_seeds):
+                seed = spec.seed + 1000 + k
+                for ctrl in CONTROLLERS[:2]:
+                    sc = _scenario(mv, robot, servo(ctrl, vel), real, mism, seed, f"{mv.name}/spread {s:g}/seed {seed}")
+                    jobs.append(_Job(mv.name, "realistic", vel, ctrl, sc, False, "model_error", s))
+        # sensitivity to the acceleration-feedforward filter (the independent cascade does not read it: its
+        # baseline is the main realistic run, identical by construction, so only the decoupled runs are made)
+        for fc in spec.filter_cutoffs_hz:
+            name = f"{mv.name}/filter {fc if fc is not None else 'off'}"
+            sc = _scenario(mv, robot, servo("decoupled_feedforward", vel, acc=fc), real, spec.mismatch, spec.seed, name)
+            jobs.append(_Job(mv.name, "realistic", vel, "decoupled_feedforward", sc, False, "filter", fc))
+        # units appendix: each Table 2 reading, both cascades, headline setting (motor data unchanged)
+        for rd in spec.readings:
+            for ctrl in CONTROLLERS[:2]:
+                sc = _scenario(
+                    mv, robot, servo(ctrl, vel, rd=rd), real, spec.mismatch, spec.seed, f"{mv.name}/{rd.value}"
+                )
+                jobs.append(_Job(mv.name, "realistic", vel, ctrl, sc, False, "units", rd.value))
+    return jobs, design
+
+
+def versions() -> dict[str, str]:
+    """Versions of scaralab, Python and the libraries that shape the numbers."""
+    out = {"scaralab": __version__, "python": platform.python_version(), "platform": platform.platform()}
+    for pkg in ("numpy", "scipy", "numba", "control", "matplotlib", "pydantic"):
+        try:
+            out[pkg] = _md.version(pkg)
+        except _md.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+ProgressFn = Callable[[int, int, str], None]
+
+
+def reproduce(
+    robot: Robot,
+    spec: ReproductionSpec | None = None,
+    *,
+    quick: bool = False,
+    progress: ProgressFn | None = None,
+) -> Reproduction:
+    """Run the paper's experiments on ``robot`` (see the module docstring) and return what was measured.
+
+    ``spec`` defaults to :class:`ReproductionSpec` (or its :meth:`~ReproductionSpec.quick` variant with
+    ``quick``). ``progress(done, total, label)`` is called before each run. A main run that diverges raises
+    :class:`~scaralab.sim.SimulationDiverged`; a sweep run that diverges is recorded as a failed point.
+    """
+    if robot.drives is None:
+        raise ValueError(f"robot {robot.name!r} has no drives: the reproduction needs motor, encoder and friction data")
+    if spec is None:
+        spec = ReproductionSpec.quick() if quick else ReproductionSpec()
+    wall = time.perf_counter()
+    moves = paper_moves(robot, settle_time=spec.settle_time)
+    jobs, design = _plan(robot, spec, moves)
+    runs: list[Run] = []
+    pending: dict[tuple, RunMetrics | str] = {}
+    sweeps: list[SweepPoint] = []
+    for i, job in enumerate(jobs):
+        if progress is not None:
+            progress(i, len(jobs), job.scenario.name)
+        if job.keep:
+            res = simulate(job.scenario)
+            m = run_metrics(res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold)
+            runs.append(Run(job.experiment, job.conditions, job.feedforward, job.controller, job.scenario, res, m))
+            continue
+        try:
+            res = simulate(job.scenario)
+            got: RunMetrics | str = run_metrics(
+                res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold
+            )
+        except SimulationDiverged as exc:
+            got = str(exc)
+        pending[(job.experiment, job.study, job.value, job.scenario.seed, job.controller)] = got
+    if progress is not None:
+        progress(len(jobs), len(jobs), "done")
+    partial = Reproduction(spec, robot, moves, tuple(runs), (), design, versions(), 0.0, quick)
+    for (exp, study, value, seed, ctrl), got in pending.items():
+        if ctrl != "decoupled_feedforward":
+            continue
+        if study == "filter":
+            base: RunMetrics | str = partial.run(exp, "independent").metrics
+        else:
+            base = pending[(exp, study, value, seed, "independent")]
+        sweeps.append(_point(exp, study, value, seed, base, got))
+    return replace(partial, sweeps=tuple(sweeps), wall_time_s=time.perf_counter() - wall)
+
+
+def _point(exp, study, value, seed, base: RunMetrics | str, other: RunMetrics | str) -> SweepPoint:
+    if isinstance(base, str) or isinstance(other, str):
+        failure = base if isinstance(base, str) else other
+        return SweepPoint(exp, study, value, seed, (math.nan,) * 4, None, None, str(failure))
+    r = tuple(_ratio(base.axes[a].peak_error_rad, other.axes[a].peak_error_rad) for a in JOINT_NAMES)
+    return SweepPoint(exp, study, value, seed, r, base, other)
