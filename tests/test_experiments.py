@@ -1,0 +1,488 @@
+"""The paper's experiments (``scaralab.experiments``): fair pairs, ratios and attribution recomputed from the time
+series, the stated conditions visible in the runs, the moves, the settled start under model mismatch, the sweeps and
+the spec's validation.
+
+One quick reproduction (about 1 s) is run per module and shared by the tests that read it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import scaralab
+from scaralab.analysis import run_metrics
+from scaralab.control import AxisPD, ComputedTorqueGains, ControllerKind, ServoConfig
+from scaralab.experiments.paper import (
+    CONTROLLERS,
+    Feedforward,
+    Reproduction,
+    ReproductionSpec,
+    paper_moves,
+    reproduce,
+)
+from scaralab.model.records import JOINT_NAMES, replace
+from scaralab.sim import Conditions, Mismatch, Scenario, simulate
+from scaralab.sim.conditions import nominal_robot
+from scaralab.trajectory import Hold
+
+ROBOT = scaralab.paper_robot()
+ROTARY = JOINT_NAMES[:3]
+EXPERIMENTS = ("folded_to_extended", "shoulder_0_180")
+Q_ROT = 2 * math.pi / 4e6  # one count of the paper robot's rotary encoders [rad]
+REL = 1e-12
+
+
+@pytest.fixture(scope="module")
+def rep() -> Reproduction:
+    return reproduce(ROBOT, quick=True)
+
+
+def peak(run) -> np.ndarray:
+    """Peak |q_ref − q| per axis, straight from the time series."""
+    return np.abs(run.result.error).max(axis=0)
+
+
+def ratio(a: float, b: float) -> float:
+    """a ÷ b with the reproduction's conventions for a zero denominator (inf, or NaN for 0 ÷ 0)."""
+    if b > 0:
+        return a / b
+    return math.inf if a > 0 else math.nan
+
+
+def ratio_dict(num: np.ndarray, den: np.ndarray) -> dict[str, float]:
+    return {name: ratio(float(a), float(b)) for name, a, b in zip(JOINT_NAMES, num, den)}
+
+
+def assert_ratios_equal(got: dict[str, float], expected: dict[str, float]):
+    assert set(got) == set(JOINT_NAMES)
+    for name in JOINT_NAMES:
+        g, e = got[name], expected[name]
+        if math.isnan(e):
+            assert math.isnan(g), name
+        else:
+            assert g == pytest.approx(e, rel=REL), name
+
+
+def servo_dump_without_kind(run) -> dict:
+    return run.scenario.servo.model_copy(update={"kind": ControllerKind.INDEPENDENT}).model_dump()
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# 1. Fairness rule: a compared pair differs only in the controller kind
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+@pytest.mark.parametrize(
+    "conditions, ff",
+    [("realistic", Feedforward.VELOCITY), ("realistic", Feedforward.NONE), ("ideal", Feedforward.VELOCITY)],
+)
+def test_compared_pair_differs_only_in_the_controller_kind(rep, exp, conditions, ff):
+    ind = rep.run(exp, "independent", conditions=conditions, feedforward=ff)
+    dec = rep.run(exp, "decoupled_feedforward", conditions=conditions, feedforward=ff)
+    a, b = ind.scenario, dec.scenario
+    assert a.servo.kind is ControllerKind.INDEPENDENT
+    assert b.servo.kind is ControllerKind.DECOUPLED_FEEDFORWARD
+    assert a.robot == b.robot
+    assert a.trajectory is b.trajectory
+    t = ind.result.t
+    assert np.array_equal(t, dec.result.t)
+    sa, sb = a.trajectory.sample(t), b.trajectory.sample(t)
+    for name in ("q", "qd", "qdd"):
+        assert np.array_equal(np.asarray(getattr(sa, name)), np.asarray(getattr(sb, name)))
+    assert np.array_equal(ind.result.q_ref, dec.result.q_ref)
+    assert a.conditions == b.conditions
+    assert a.mismatch == b.mismatch
+    assert a.seed == b.seed
+    assert a.duration == b.duration
+    assert a.nominal is None and b.nominal is None
+    assert servo_dump_without_kind(ind) == servo_dump_without_kind(dec)
+    # the feedforward setting is explicit on both (None would mean 0 for one kind and 1 for the other)
+    want = 1.0 if ff is Feedforward.VELOCITY else 0.0
+    for sc in (a, b):
+        for g in sc.servo.cascade.as_tuple():
+            assert g.velocity_feedforward == want
+            assert g.acceleration_feedforward == 0.0
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+@pytest.mark.parametrize(
+    "conditions, ff",
+    [("realistic", Feedforward.VELOCITY), ("realistic", Feedforward.NONE), ("ideal", Feedforward.VELOCITY)],
+)
+def test_ratios_are_the_pairs_peak_errors_divided(rep, exp, conditions, ff):
+    got = rep.ratios(exp, conditions=conditions, feedforward=ff)
+    assert set(got) == set(CONTROLLERS[1:])
+    base = peak(rep.run(exp, "independent", conditions=conditions, feedforward=ff))
+    for ctrl in CONTROLLERS[1:]:
+        other = peak(rep.run(exp, ctrl, conditions=conditions, feedforward=ff))
+        assert_ratios_equal(got[ctrl], ratio_dict(base, other))
+
+
+def test_default_ratios_use_velocity_feedforward_and_realistic_conditions(rep):
+    for exp in EXPERIMENTS:
+        default = rep.ratios(exp)
+        explicit = rep.ratios(exp, conditions="realistic", feedforward=Feedforward.VELOCITY)
+        for ctrl in CONTROLLERS[1:]:
+            assert_ratios_equal(default[ctrl], explicit[ctrl])
+        assert rep.run(exp, "independent") is rep.run(
+            exp, "independent", conditions="realistic", feedforward=Feedforward.VELOCITY
+        )
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# 2. Headline: decoupling helps on every rotary axis under realistic conditions
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_decoupling_reduces_the_peak_error_on_every_rotary_axis(rep, exp):
+    r = rep.ratios(exp)["decoupled_feedforward"]
+    for axis in ROTARY:
+        assert r[axis] > 1.0, (axis, r)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# 3. Attribution: all against the same baseline run, and the factors multiply
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_attribution_recomputed_from_the_four_runs(rep, exp):
+    att = rep.attribution(exp)
+    assert set(att) == {
+        "velocity_feedforward_alone",
+        "decoupling_alone",
+        "both",
+        "decoupling_given_velocity_feedforward",
+    }
+    runs = {
+        (ctrl, ff): rep.run(exp, ctrl, conditions="realistic", feedforward=ff)
+        for ctrl in CONTROLLERS[:2]
+        for ff in Feedforward
+    }
+    baseline = runs["independent", Feedforward.NONE]
+    assert baseline.conditions == "realistic" and baseline.feedforward is Feedforward.NONE
+    assert baseline.scenario.servo.kind is ControllerKind.INDEPENDENT
+    base = peak(baseline)
+    vff = peak(runs["independent", Feedforward.VELOCITY])
+    dec = peak(runs["decoupled_feedforward", Feedforward.NONE])
+    both = peak(runs["decoupled_feedforward", Feedforward.VELOCITY])
+    assert_ratios_equal(att["velocity_feedforward_alone"], ratio_dict(base, vff))
+    assert_ratios_equal(att["decoupling_alone"], ratio_dict(base, dec))
+    assert_ratios_equal(att["both"], ratio_dict(base, both))
+    assert_ratios_equal(att["decoupling_given_velocity_feedforward"], ratio_dict(vff, both))
+    # the headline ratio is the last factor
+    assert_ratios_equal(att["decoupling_given_velocity_feedforward"], rep.ratios(exp)["decoupled_feedforward"])
+    for axis in ROTARY:
+        product = att["velocity_feedforward_alone"][axis] * att["decoupling_given_velocity_feedforward"][axis]
+        assert att["both"][axis] == pytest.approx(product, rel=REL), axis
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# 4. Metrics of each kept run are those of its time series
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def test_run_metrics_equal_those_recomputed_from_the_time_series(rep):
+    assert len(rep.runs) == 2 * 8  # per move: 5 realistic (2 cascades × 2 settings + CT), 3 ideal
+    assert len({(r.experiment, r.key) for r in rep.runs}) == len(rep.runs)
+    for run in rep.runs:
+        again = run_metrics(
+            run.result, rep.robot, settle_counts=rep.spec.settle_counts, settle_hold=rep.spec.settle_hold
+        )
+        assert run.metrics.as_dict() == again.as_dict(), run.key  # as_dict: NaN (never settled) compares equal
+        assert np.array_equal(run.peak(), peak(run)), run.key
+        for j, axis in enumerate(JOINT_NAMES):
+            assert run.metrics.axes[axis].peak_error_rad == float(peak(run)[j])
+        assert run.metrics.settle_counts == rep.spec.settle_counts
+        assert run.metrics.settle_hold_s == rep.spec.settle_hold
+        mv = next(m for m in rep.moves if m.name == run.experiment)
+        assert run.metrics.move_end_s == pytest.approx(mv.move_time, rel=REL)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# 5. The stated conditions are the ones the runs had
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def test_realistic_runs_have_quantised_encoders_current_loop_friction_delay_and_mismatch(rep):
+    spec = rep.spec
+    quanta = np.array([d.encoder.quantum(rotary=j < 3) for j, d in enumerate(rep.robot.drives.as_tuple())])
+    assert quanta[:3] == pytest.approx([Q_ROT] * 3, rel=REL)
+    realistic = [r for r in rep.runs if r.conditions == "realistic"]
+    assert len(realistic) == 2 * 5
+    for run in realistic:
+        res, sc = run.result, run.scenario
+        counts = res.q_meas / quanta
+        assert np.max(np.abs(counts - np.round(counts))) < 1e-6, run.key  # whole counts up to float rounding
+        dev = np.abs(res.q_meas - res.q)
+        assert np.max(dev[:, :3]) > 0.0, run.key  # the quantisation is seen
+        assert np.all(dev <= quanta * (1 + 1e-6) + 1e-15), run.key  # ... and is at most one count
+        assert not np.array_equal(res.qd_est, res.qd), run.key  # velocity estimated, not measured
+        assert np.max(np.abs(res.current - res.current_cmd)) > 1e-3, run.key  # simulated current loop
+        assert sc.servo.ideal_current_loop is False
+        assert sc.conditions.ideal_sensors is False and sc.conditions.ideal_velocity is False
+        assert sc.conditions.friction is True
+        assert sc.conditions.delay_samples == spec.delay_samples == 1
+        assert res.metadata["conditions"]["delay_samples"] == spec.delay_samples
+        assert res.metadata["conditions"]["friction"] is True
+        assert sc.mismatch == spec.mismatch
+        assert sc.mismatch.random_spread == spec.model_spread > 0
+        assert sc.mismatch.torque_constant == pytest.approx(1.0 + spec.torque_constant_error)
+        assert res.metadata["mismatch"] == spec.mismatch.model_dump(mode="json")
+        assert res.metadata["nominal_robot"] != rep.robot.name
+        assert res.metadata["seed"] == sc.seed == spec.seed
+        nominal = nominal_robot(rep.robot, sc.mismatch, np.random.default_rng(sc.seed))
+        assert nominal != rep.robot
+        assert nominal.name == res.metadata["nominal_robot"]
+        assert [lk.mass for lk in nominal.links.as_tuple()] != [lk.mass for lk in rep.robot.links.as_tuple()]
+        for nd, td in zip(nominal.drives.as_tuple(), rep.robot.drives.as_tuple()):
+            assert nd.motor.torque_constant == pytest.approx(td.motor.torque_constant * 0.95, rel=REL)
+    assert any(d.friction.coulomb > 0 for d in rep.robot.drives.as_tuple())  # friction on means something
+
+
+def test_ideal_runs_have_ideal_sensing_no_friction_and_the_exact_model(rep):
+    ideal = [r for r in rep.runs if r.conditions == "ideal"]
+    assert len(ideal) == 2 * 3
+    assert {r.feedforward for r in ideal} == {Feedforward.VELOCITY, None}
+    for run in ideal:
+        res, sc = run.result, run.scenario
+        assert np.array_equal(res.q_meas, res.q), run.key
+        assert np.array_equal(res.qd_est, res.qd), run.key
+        assert np.array_equal(res.current, res.current_cmd), run.key  # ideal current loop
+        assert sc.servo.ideal_current_loop is True
+        assert sc.conditions.ideal_sensors is True and sc.conditions.ideal_velocity is True
+        assert sc.conditions.friction is False
+        assert sc.conditions.delay_samples == 0
+        assert sc.mismatch.is_exact
+        assert res.metadata["nominal_robot"] == rep.robot.name
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# 6. The moves
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def sample(move, n=801):
+    t = np.linspace(0.0, move.move_time, n)
+    return np.asarray(move.trajectory.sample(t).q, float)
+
+
+def test_paper_moves_on_the_paper_robot():
+    folded, shoulder = paper_moves(ROBOT, settle_time=0.7)
+    assert folded.name == "folded_to_extended" and shoulder.name == "shoulder_0_180"
+    fold = math.radians(170.0)
+    np.testing.assert_allclose(folded.q_start, [0.0, fold, -fold, 0.1], atol=1e-12)
+    np.testing.assert_allclose(folded.q_end, [0.0, 0.0, 0.0, 0.1], atol=1e-12)
+    np.testing.assert_allclose(shoulder.q_start, [0.0, 0.0, 0.0, 0.1], atol=1e-12)
+    np.testing.assert_allclose(shoulder.q_end, [math.pi, 0.0, 0.0, 0.1], atol=1e-12)
+    q = sample(shoulder)
+    assert np.all(q[:, 1:] == q[0, 1:])  # elbow, wrist and Z references hold
+    assert np.all(np.diff(q[:, 0]) >= -1e-15)  # the shoulder turns one way
+    # the paper's move times (the paper robot's limits do not need them slowed down)
+    assert folded.move_time == pytest.approx(1.0)
+    assert shoulder.move_time == pytest.approx(1.5)
+    for mv in (folded, shoulder):
+        assert mv.settle_time == 0.7
+        assert mv.duration == pytest.approx(mv.move_time + 0.7, rel=REL)
+
+
+def test_reproduction_runs_last_move_time_plus_settle_time(rep):
+    assert [m.name for m in rep.moves] == list(EXPERIMENTS)
+    for mv in rep.moves:
+        assert mv.duration == pytest.approx(mv.move_time + rep.spec.settle_time, rel=REL)
+    for run in rep.runs:
+        mv = next(m for m in rep.moves if m.name == run.experiment)
+        assert run.scenario.trajectory is mv.trajectory
+        assert run.scenario.duration == mv.duration
+        assert run.result.t.size == round(mv.duration * run.scenario.servo.servo_rate_hz)
+
+
+def test_paper_moves_stay_inside_smaller_joint_ranges():
+    lim = ROBOT.limits
+    small = replace(
+        ROBOT,
+        limits=replace(
+            lim,
+            shoulder=replace(lim.shoulder, position=(-2.0, 2.0)),
+            elbow=replace(lim.elbow, position=(-2.5, 2.5)),
+        ),
+    )
+    assert small.limits.shoulder.position == (-2.0, 2.0)
+    folded, shoulder = paper_moves(small)
+    q = sample(shoulder)
+    assert np.all(q[:, 0] >= -2.0) and np.all(q[:, 0] <= 2.0)
+    assert shoulder.q_end[0] < 2.0
+    assert shoulder.q_end[0] > 1.8  # still turns as far as the range allows (less a margin)
+    qf = sample(folded)
+    assert np.all(np.abs(qf[:, 1]) <= 2.5)
+    assert folded.q_start[1] < 2.5 and folded.q_start[2] == pytest.approx(-folded.q_start[1])
+    # on the paper robot the same moves are the full 180° and 170°
+    assert paper_moves(ROBOT)[1].q_end[0] == pytest.approx(math.pi)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# 7. Settled start under model mismatch: the integrators carry the true holding current
+# ---------------------------------------------------------------------------------------------------------------
+
+CT_GAINS = ComputedTorqueGains(**{name: AxisPD(natural_frequency=60.0, integral=0.5 * 60.0**3) for name in JOINT_NAMES})
+
+
+@pytest.mark.parametrize(
+    "kind", [ControllerKind.INDEPENDENT, ControllerKind.DECOUPLED_FEEDFORWARD, ControllerKind.COMPUTED_TORQUE]
+)
+@pytest.mark.parametrize("ideal_current", [False, True])
+def test_settled_start_holds_z_against_gravity_under_model_mismatch(kind, ideal_current):
+    pose = np.array([0.3, 1.2, -0.7, 0.1])
+    mismatch = Mismatch(mass=0.9, torque_constant=0.95)
+
+    def run(settled: bool):
+        sc = Scenario(
+            robot=ROBOT,
+            trajectory=Hold(pose, 0.2),
+            servo=ServoConfig(kind=kind, computed_torque=CT_GAINS, ideal_current_loop=ideal_current),
+            conditions=Conditions(ideal_sensors=True, ideal_velocity=True, friction=False, settled_start=settled),
+            mismatch=mismatch,
+            duration=0.2,
+        )
+        return simulate(sc)
+
+    res = run(True)
+    assert res.metadata["nominal_robot"] != ROBOT.name  # the controller's model is wrong
+    assert abs(res.current[0, 3]) > 0.5  # Z carries gravity
+    assert np.max(np.abs(res.error[:, 3])) < 1e-9
+    # contrast: started from zero loop memories the same hold sags by micrometres, so the check above has teeth
+    assert np.max(np.abs(run(False).error[:, 3])) > 1e-6
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# 8. Sweep points
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def metrics_ratio(point) -> dict[str, float]:
+    num = np.array([point.independent.axes[a].peak_error_rad for a in JOINT_NAMES])
+    den = np.array([point.decoupled.axes[a].peak_error_rad for a in JOINT_NAMES])
+    return ratio_dict(num, den)
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_model_error_points_cover_every_spread_and_seed(rep, exp):
+    spec = rep.spec
+    pts = rep.sweep(exp, "model_error")
+    assert len(pts) == len(spec.sensitivity_spreads) * spec.sensitivity_seeds
+    for s in spec.sensitivity_spreads:
+        at = [p for p in pts if p.value == s]
+        assert len(at) == spec.sensitivity_seeds, s
+        assert len({p.seed for p in at}) == spec.sensitivity_seeds, s
+    for p in pts:
+        assert p.failure == ""
+        assert p.independent is not None and p.decoupled is not None
+        assert_ratios_equal(dict(zip(JOINT_NAMES, p.ratio)), metrics_ratio(p))
+        for a in ROTARY:
+            assert p.independent.axes[a].peak_error_rad > 0
+    # the model error reaches the decoupled cascade (its feedforward reads the nominal model)
+    assert len({p.decoupled.axes["elbow"].peak_error_rad for p in pts}) == len(pts)
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_filter_points_use_the_main_independent_run_as_baseline(rep, exp):
+    spec = rep.spec
+    pts = rep.sweep(exp, "filter")
+    assert [p.value for p in pts] == list(spec.filter_cutoffs_hz)
+    main = rep.run(exp, "independent")
+    for p in pts:
+        assert p.failure == ""
+        assert p.independent.as_dict() == main.metrics.as_dict()
+        assert p.seed == spec.seed
+        assert_ratios_equal(dict(zip(JOINT_NAMES, p.ratio)), metrics_ratio(p))
+    # the point at the main run's cut-off is the main comparison (same scenario, deterministic simulation)
+    at_main = next(p for p in pts if p.value == spec.acceleration_filter_hz)
+    assert at_main.decoupled.as_dict() == rep.run(exp, "decoupled_feedforward").metrics.as_dict()
+    assert_ratios_equal(dict(zip(JOINT_NAMES, at_main.ratio)), rep.ratios(exp)["decoupled_feedforward"])
+    # and the cut-off matters
+    assert len({p.decoupled.axes["shoulder"].peak_error_rad for p in pts}) == len(pts)
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_units_points_cover_every_reading(rep, exp):
+    pts = rep.sweep(exp, "units")
+    assert sorted(p.value for p in pts) == sorted(rd.value for rd in rep.spec.readings)
+    for p in pts:
+        assert p.failure == ""
+        assert_ratios_equal(dict(zip(JOINT_NAMES, p.ratio)), metrics_ratio(p))
+    # the main runs use the default reading (SERIES): its point repeats the main comparison
+    series = next(p for p in pts if p.value == "series")
+    assert series.independent.as_dict() == rep.run(exp, "independent").metrics.as_dict()
+    assert series.decoupled.as_dict() == rep.run(exp, "decoupled_feedforward").metrics.as_dict()
+    parallel = next(p for p in pts if p.value == "parallel")
+    assert parallel.independent.as_dict() != series.independent.as_dict()
+
+
+def test_sweeps_hold_only_the_three_studies(rep):
+    spec = rep.spec
+    per_move = len(spec.sensitivity_spreads) * spec.sensitivity_seeds + len(spec.filter_cutoffs_hz) + len(spec.readings)
+    assert len(rep.sweeps) == 2 * per_move
+    assert {p.study for p in rep.sweeps} == {"model_error", "filter", "units"}
+    assert {p.experiment for p in rep.sweeps} == set(EXPERIMENTS)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# 9. Validation
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "changes, field",
+    [
+        ({"model_spread": 1.5}, "model_spread"),
+        ({"model_spread": -0.1}, "model_spread"),
+        ({"settle_time": 0.0}, "settle_time"),
+        ({"delay_samples": -1}, "delay_samples"),
+        ({"sensitivity_seeds": 0}, "sensitivity_seeds"),
+        ({"torque_constant_error": -1.0}, "torque_constant_error"),
+        ({"settle_counts": 0.0}, "settle_counts"),
+        ({"acceleration_filter_hz": -5.0}, "acceleration_filter_hz"),
+        ({"no_such_setting": 1}, "no_such_setting"),
+    ],
+)
+def test_reproduction_spec_rejects_bad_values_by_name(changes, field):
+    with pytest.raises(scaralab.ParameterError, match=field):
+        ReproductionSpec(**changes)
+    with pytest.raises(scaralab.ParameterError, match=field):
+        ReproductionSpec.quick(**changes)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="ReproductionSpec does not validate the sweep values: sensitivity_spreads and filter_cutoffs_hz accept "
+    "values outside what model_spread / acceleration_filter_hz allow; reproduce then fails naming the inner "
+    "Mismatch.random_spread / ServoConfig.acceleration_filter_hz field instead of the spec's",
+)
+@pytest.mark.parametrize(
+    "changes, field",
+    [
+        ({"sensitivity_spreads": (0.1, 1.5)}, "sensitivity_spreads"),
+        ({"filter_cutoffs_hz": (None, -5.0)}, "filter_cutoffs_hz"),
+    ],
+)
+def test_reproduction_spec_rejects_bad_sweep_values_by_name(changes, field):
+    with pytest.raises(scaralab.ParameterError, match=field):
+        ReproductionSpec(**changes)
+
+
+def test_quick_spec_is_coarser_and_keeps_changes():
+    q = ReproductionSpec.quick(seed=7)
+    assert q.seed == 7
+    assert q.settle_time < ReproductionSpec().settle_time
+    assert q.sensitivity_seeds == 1
+    assert q.mismatch == Mismatch(random_spread=0.10, torque_constant=0.95)
+
+
+def test_reproduce_refuses_a_robot_without_drives():
+    with pytest.raises(ValueError, match="drives"):
+        reproduce(scaralab.paper_robot(drives=False), quick=True)
