@@ -14,7 +14,7 @@ import pytest
 
 import scaralab
 from scaralab.analysis import run_metrics
-from scaralab.control import AxisPD, ComputedTorqueGains, ControllerKind, ServoConfig
+from scaralab.control import AxisPD, ComputedTorqueGains, ControllerKind, ServoConfig, Table2Reading
 from scaralab.experiments.paper import (
     CONTROLLERS,
     Feedforward,
@@ -457,17 +457,14 @@ def test_reproduction_spec_rejects_bad_values_by_name(changes, field):
         ReproductionSpec.quick(**changes)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="ReproductionSpec does not validate the sweep values: sensitivity_spreads and filter_cutoffs_hz accept "
-    "values outside what model_spread / acceleration_filter_hz allow; reproduce then fails naming the inner "
-    "Mismatch.random_spread / ServoConfig.acceleration_filter_hz field instead of the spec's",
-)
 @pytest.mark.parametrize(
     "changes, field",
     [
         ({"sensitivity_spreads": (0.1, 1.5)}, "sensitivity_spreads"),
+        ({"sensitivity_spreads": (0.1, 0.1)}, "sensitivity_spreads"),
         ({"filter_cutoffs_hz": (None, -5.0)}, "filter_cutoffs_hz"),
+        ({"filter_cutoffs_hz": (3000.0,)}, "filter_cutoffs_hz"),
+        ({"readings": (Table2Reading.SERIES, Table2Reading.SERIES)}, "readings"),
     ],
 )
 def test_reproduction_spec_rejects_bad_sweep_values_by_name(changes, field):

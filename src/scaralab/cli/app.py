@@ -17,6 +17,7 @@ from ..model import PAPER_ROBOT_ASSUMPTIONS, PAPER_ROBOT_SOURCES, mass_matrix, p
 from ..model.records import JOINT_NAMES, Robot
 from .compare_cmd import compare
 from .plan_cmd import plan
+from .reproduce_cmd import reproduce
 
 app = typer.Typer(
     add_completion=False,
@@ -225,6 +226,7 @@ def simulate(
 
 
 app.command("plan")(plan)
+app.command("reproduce")(reproduce)
 app.command("compare")(compare)
 
 

@@ -29,12 +29,12 @@ import enum
 import math
 import platform
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from importlib import metadata as _md
 from typing import Callable
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from .._version import __version__
 from ..analysis.metrics import RunMetrics, run_metrics
@@ -97,6 +97,18 @@ class Feedforward(enum.Enum):
     VELOCITY = "velocity"  #: q̇_d into the speed command of both cascades (as a drive runs)
 
 
+_NYQUIST_HZ = ServoConfig().servo_rate_hz / 2
+
+
+def _distinct(values: tuple, what: str) -> tuple:
+    seen = []
+    for v in values:
+        if v in seen:
+            raise ValueError(f"holds the {what} {v!r} twice: every value must be distinct")
+        seen.append(v)
+    return values
+
+
 class ReproductionSpec(Record):
     """How the reproduction is run; every number is stated in the report.
 
@@ -124,6 +136,34 @@ class ReproductionSpec(Record):
     sensitivity_seeds: int = Field(default=5, ge=1)
     filter_cutoffs_hz: tuple[float | None, ...] = (None, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0)
     readings: tuple[Table2Reading, ...] = tuple(Table2Reading)
+
+    @field_validator("sensitivity_spreads")
+    @classmethod
+    def _spreads(cls, v):
+        for s in v:
+            if not (0.0 <= s < 1.0):
+                raise ValueError(f"holds {s!r}: every spread must be >= 0 and < 1")
+        return _distinct(v, "spread")
+
+    @field_validator("filter_cutoffs_hz")
+    @classmethod
+    def _cutoffs(cls, v):
+        for fc in v:
+            if fc is not None and not (0.0 < fc < _NYQUIST_HZ):
+                raise ValueError(f"holds {fc!r}: every cut-off must be > 0 and < {_NYQUIST_HZ:g} Hz (servo Nyquist)")
+        return _distinct(v, "cut-off")
+
+    @field_validator("readings")
+    @classmethod
+    def _readings(cls, v):
+        return _distinct(v, "reading")
+
+    @field_validator("acceleration_filter_hz")
+    @classmethod
+    def _filter(cls, v):
+        if v is not None and v >= _NYQUIST_HZ:
+            raise ValueError(f"= {v!r}: must be < {_NYQUIST_HZ:g} Hz (servo Nyquist)")
+        return v
 
     @classmethod
     def quick(cls, **changes) -> "ReproductionSpec":
@@ -262,7 +302,7 @@ class Reproduction:
     versions: dict[str, str]
     wall_time_s: float
     quick: bool = False
-    notes: tuple[str, ...] = field(default_factory=tuple)
+    runs_simulated: int = 0
 
     def run(
         self,
@@ -485,7 +525,7 @@ def reproduce(
         else:
             base = pending[(exp, study, value, seed, "independent")]
         sweeps.append(_point(exp, study, value, seed, base, got))
-    return replace(partial, sweeps=tuple(sweeps), wall_time_s=time.perf_counter() - wall)
+    return replace(partial, sweeps=tuple(sweeps), wall_time_s=time.perf_counter() - wall, runs_simulated=len(jobs))
 
 
 def _point(exp, study, value, seed, base: RunMetrics | str, other: RunMetrics | str) -> SweepPoint:

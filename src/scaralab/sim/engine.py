@@ -39,6 +39,7 @@ from ..model.records import Robot
 __all__ = [
     "run_loop",
     "compiled_loop",
+    "loop_cache_present",
     "plant_arrays",
     "plant_model",
     "plant_rhs",
@@ -338,6 +339,15 @@ def _compile_for(model: int):
 _COMPILED = tuple(
     _compile_for(m) for m in (MODEL_IDEAL, MODEL_IDEAL_FRICTION, MODEL_SIMULATED, MODEL_SIMULATED_FRICTION)
 )
+
+
+def loop_cache_present() -> bool:
+    """Whether numba's disk cache holds a compiled loop (a first run on a machine compiles it, about 15 s per plant
+    model; later processes load it)."""
+    from pathlib import Path
+
+    cache = Path(__file__).with_name("__pycache__")
+    return any(cache.glob("engine._compile_for.locals.loop-*.nbi"))
 
 
 def compiled_loop(model: int):

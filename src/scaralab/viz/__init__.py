@@ -3,6 +3,7 @@
 from .plots import (
     ANGLE_UNITS,
     figure_png_bytes,
+    figure_png_svg_bytes,
     plot_curves,
     plot_errors,
     plot_metric_bars,
@@ -23,4 +24,5 @@ __all__ = [
     "plot_curves",
     "save_figure",
     "figure_png_bytes",
+    "figure_png_svg_bytes",
 ]

@@ -27,6 +27,7 @@ __all__ = [
     "plot_curves",
     "save_figure",
     "figure_png_bytes",
+    "figure_png_svg_bytes",
 ]
 
 #: Factor from rad to each unit accepted for rotary axes.
@@ -303,3 +304,14 @@ def figure_png_bytes(fig: Figure, *, dpi: float = 120) -> bytes:
     with plot_style():
         fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
     return buf.getvalue()
+
+
+def figure_png_svg_bytes(fig: Figure, *, dpi: float = 120) -> tuple[bytes, bytes]:
+    """The figure as PNG and SVG bytes, laid out once: the layout found for the PNG is frozen for the SVG (the
+    constrained-layout pass is about half of a figure's drawing time). The figure keeps the frozen layout."""
+    png = figure_png_bytes(fig, dpi=dpi)
+    fig.set_layout_engine("none")
+    buf = io.BytesIO()
+    with plot_style():
+        fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
+    return png, buf.getvalue()

@@ -24,7 +24,7 @@ REFERENCE_COLOUR = "#333333"
 _RC = {
     "figure.dpi": 100,
     "savefig.dpi": 120,
-    "savefig.bbox": "tight",
+    # no "savefig.bbox": "tight": the figures use constrained layout, and a tight bbox would draw each one twice
     "font.size": 9.0,
     "axes.titlesize": 10.0,
     "axes.labelsize": 9.0,

@@ -1,0 +1,114 @@
+"""``scaralab reproduce``: the paper's experiments on the default robot (or a robot file), written as a report."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from ..errors import ScaralabError
+from ..model.records import JOINT_NAMES
+
+
+def _fail(exc: Exception) -> None:
+    Console(stderr=True, soft_wrap=True).print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
+    raise typer.Exit(code=2)
+
+
+def _ratio(r: float) -> str:
+    if math.isnan(r):
+        return "—"
+    return "> 10⁴" if math.isinf(r) or r > 1e4 else f"{r:.3g}×"
+
+
+def _check_out(out: Path) -> None:
+    """Refuse an output folder that cannot be written before any run starts."""
+    if out.exists() and not out.is_dir():
+        raise ScaralabError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".scaralab-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ScaralabError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+
+
+def reproduce(
+    robot: Optional[Path] = typer.Option(
+        None, "--robot", "-r", help="Robot file (.toml/.yaml); default: the paper's Table 3 robot."
+    ),
+    out: Path = typer.Option(Path("reproduction"), "--out", "-o", help="Folder for the report, metrics and runs."),
+    quick: bool = typer.Option(False, "--quick", help="Shorter holds and coarser studies (for CI and a first look)."),
+    seed: int = typer.Option(1, "--seed", min=0, help="Seed of the model mismatch."),
+) -> None:
+    """Reproduce the paper: decoupled vs non-decoupled control on its two moves, fairly compared; write a report."""
+    from ..experiments import ReproductionSpec
+    from ..experiments import reproduce as run_reproduction
+    from ..io import load_robot
+    from ..model import paper_robot
+    from ..report import write_reproduction
+    from ..sim.engine import loop_cache_present
+    from ..sim.simulate import SimulationDiverged
+
+    con = Console()
+    try:
+        rob = paper_robot() if robot is None else load_robot(robot)
+        _check_out(out)
+        spec = ReproductionSpec.quick(seed=seed) if quick else ReproductionSpec(seed=seed)
+    except ScaralabError as exc:
+        _fail(exc)
+    if not loop_cache_present():
+        con.print(
+            "First run on this machine: the simulation loop is being compiled (about a minute; it is cached on disk "
+            "for every later run).",
+            highlight=False,
+        )
+    wall = time.perf_counter()
+    try:
+        with Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TextColumn("{task.fields[run]}"),
+            console=con,
+            transient=True,
+        ) as bar:
+            task = bar.add_task("simulating", total=None, run="")
+
+            def progress(done: int, total: int, label: str) -> None:
+                bar.update(task, completed=done, total=total, run=escape(label))
+
+            rep = run_reproduction(rob, spec, quick=quick, progress=progress)
+            bar.update(task, description="writing the report", run="figures, metrics, runs")
+            files = write_reproduction(rep, out)
+    except SimulationDiverged as exc:
+        _fail(exc)
+    except (ScaralabError, ValueError, OSError) as exc:
+        _fail(exc)
+    t = Table(
+        "experiment",
+        "controller",
+        *(f"{a} ratio" for a in JOINT_NAMES[:3]),
+        title="peak following error, independent ÷ controller (realistic conditions, velocity feedforward in both "
+        "cascades); the paper reports 4–20×",
+    )
+    for mv in rep.moves:
+        ratios = rep.ratios(mv.name)
+        for ctrl, r in ratios.items():
+            t.add_row(mv.name, ctrl, *(_ratio(r[a]) for a in JOINT_NAMES[:3]))
+    con.print(t)
+    con.print(
+        f"{rep.runs_simulated} runs simulated ({len(rep.runs)} kept with their time series) in "
+        f"{rep.wall_time_s:.1f} s; total {time.perf_counter() - wall:.1f} s",
+        highlight=False,
+    )
+    con.print(f"report: {escape(str(files.html))}  (also {escape(str(files.markdown))}, metrics.json, metrics.csv)")

@@ -1,0 +1,173 @@
+"""The reproduction as plain data: the ``metrics.json`` document and the ``metrics.csv`` rows.
+
+``metrics.json`` layout (other tools read it; non-finite numbers are written as null)::
+
+    {"experiments": {NAME: {"title", "paper_figures", "move": {...},
+        "controllers": {CTRL: {"feedforward", "run", "tool_peak_error_um", ..., "axes": {AXIS: {metric: value}}}},
+        "ratios": {CTRL: {AXIS: independent peak error / CTRL peak error}},
+        "settings": {FF: {"controllers": {...}, "ratios": {...}}},
+        "ideal": {"controllers": {...}, "ratios": {...}},
+        "computed_torque_design": {AXIS: {...}}}},
+     "attribution": {NAME: {"baseline": ..., "velocity_feedforward_alone": {AXIS}, "decoupling_alone": {AXIS},
+                            "both": {AXIS}, "decoupling_given_velocity_feedforward": {AXIS}}},
+     "sensitivity": {"model_error": {NAME: [...]}, "filter": {NAME: [...]}},
+     "units_appendix": {NAME: [...]},
+     "paper": {...}, "conditions": {...}, "spec": {...}, "versions": {...}, "wall_time_s": ...}
+
+``controllers`` and ``ratios`` at the top of an experiment are those of the default (realistic) conditions under the
+headline feedforward setting (velocity feedforward in both cascades), so they obey the fairness rule.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from ..analysis.metrics import AXIS_METRIC_FIELDS, RunMetrics
+from ..experiments.paper import (
+    CONTROLLERS,
+    PAPER_REPORTED,
+    Feedforward,
+    Reproduction,
+    Run,
+    SweepPoint,
+    ideal_conditions,
+    realistic_conditions,
+)
+from ..model.records import JOINT_NAMES
+
+__all__ = ["metrics_document", "metrics_rows", "run_path", "json_number"]
+
+
+def json_number(v: Any) -> Any:
+    """A float for JSON: NaN and ±inf become None."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _clean(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    return json_number(obj)
+
+
+def run_path(run: Run) -> str:
+    """Where a kept run's result is saved, relative to the report folder."""
+    return f"runs/{run.experiment}/{run.key}.npz"
+
+
+def _run_entry(run: Run) -> dict:
+    d = run.metrics.as_dict()
+    return {
+        "feedforward": run.feedforward.value if run.feedforward is not None else "law",
+        "conditions": run.conditions,
+        "run": run_path(run),
+        "seed": run.scenario.seed,
+        **{k: v for k, v in d.items() if k != "axes"},
+        "axes": d["axes"],
+    }
+
+
+def _block(rep: Reproduction, exp: str, conditions: str, ff: Feedforward) -> dict:
+    return {
+        "controllers": {c: _run_entry(rep.run(exp, c, conditions=conditions, feedforward=ff)) for c in CONTROLLERS},
+        "ratios": rep.ratios(exp, conditions=conditions, feedforward=ff),
+    }
+
+
+def _sweep_entry(p: SweepPoint) -> dict:
+    out: dict[str, Any] = {"value": p.value, "seed": p.seed, "ratio": dict(zip(JOINT_NAMES, p.ratio))}
+    for name, m in (("independent", p.independent), ("decoupled_feedforward", p.decoupled)):
+        if isinstance(m, RunMetrics):
+            out[f"{name}_peak_error_rad"] = {a: m.axes[a].peak_error_rad for a in JOINT_NAMES}
+            out[f"{name}_settling_time_s"] = {a: m.axes[a].settling_time_s for a in JOINT_NAMES}
+    if p.failure:
+        out["failure"] = p.failure
+    return out
+
+
+def metrics_document(rep: Reproduction) -> dict:
+    """The ``metrics.json`` document of a reproduction (see the module docstring)."""
+    experiments = {}
+    attribution = {}
+    for mv in rep.moves:
+        head = _block(rep, mv.name, "realistic", Feedforward.VELOCITY)
+        experiments[mv.name] = {
+            "title": mv.title,
+            "paper_figures": mv.paper_figures,
+            "move": {
+                "q_start": mv.q_start.tolist(),
+                "q_end": mv.q_end.tolist(),
+                "move_time_s": mv.move_time,
+                "run_time_s": mv.duration,
+                "law": "quintic",
+            },
+            "headline_feedforward": Feedforward.VELOCITY.value,
+            **head,
+            "settings": {ff.value: _block(rep, mv.name, "realistic", ff) for ff in Feedforward},
+            "ideal": _block(rep, mv.name, "ideal", Feedforward.VELOCITY),
+            "computed_torque_design": rep.computed_torque_design[mv.name],
+        }
+        attribution[mv.name] = {
+            "baseline": "independent cascade, no velocity feedforward, realistic conditions",
+            "measure": "baseline peak error / peak error of the configuration",
+            **rep.attribution(mv.name),
+        }
+    spec = rep.spec
+    doc = {
+        "experiments": experiments,
+        "attribution": attribution,
+        "sensitivity": {
+            "model_error": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "model_error")] for mv in rep.moves},
+            "filter": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "filter")] for mv in rep.moves},
+        },
+        "units_appendix": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "units")] for mv in rep.moves},
+        "paper": PAPER_REPORTED,
+        "conditions": {
+            "realistic": {
+                **realistic_conditions(spec).model_dump(mode="json"),
+                "current_loop": "simulated windings, current PI at 16 kHz",
+                "mismatch": spec.mismatch.model_dump(mode="json"),
+            },
+            "ideal": {
+                **ideal_conditions().model_dump(mode="json"),
+                "current_loop": "ideal (current follows its command)",
+                "mismatch": "none (exact model)",
+            },
+            "settle_counts": spec.settle_counts,
+            "settle_hold_s": spec.settle_hold,
+        },
+        "spec": spec.model_dump(mode="json"),
+        "robot": rep.robot.name,
+        "quick": rep.quick,
+        "versions": rep.versions,
+        "wall_time_s": rep.wall_time_s,
+    }
+    return _clean(doc)
+
+
+#: Columns of ``metrics.csv``, in order.
+CSV_COLUMNS = ("experiment", "conditions", "feedforward", "controller", "axis", *AXIS_METRIC_FIELDS, "run")
+
+
+def metrics_rows(rep: Reproduction) -> list[dict]:
+    """One row per kept run and axis (every metric of :class:`~scaralab.analysis.AxisMetrics`)."""
+    rows = []
+    for run in rep.runs:
+        for axis in JOINT_NAMES:
+            m = run.metrics.axes[axis]
+            rows.append(
+                {
+                    "experiment": run.experiment,
+                    "conditions": run.conditions,
+                    "feedforward": run.feedforward.value if run.feedforward is not None else "law",
+                    "controller": run.controller,
+                    "axis": axis,
+                    **{f: getattr(m, f) for f in AXIS_METRIC_FIELDS},
+                    "run": run_path(run),
+                }
+            )
+    return rows

@@ -1,0 +1,617 @@
+"""Write a :class:`~scaralab.experiments.Reproduction` to a self-contained folder.
+
+``report.html`` (figures embedded, opens offline), ``report.md`` with ``figures/*.png|svg`` beside it,
+``metrics.json`` and ``metrics.csv`` (layout in :mod:`scaralab.report.document`), ``config.json`` (the full
+configuration of every kept run) and ``runs/<experiment>/<run>.npz`` (every kept run, so any time-series figure can
+be redrawn; the sweeps' figures are drawn from ``metrics.json``). Every file is written atomically (a temporary
+name, then a rename), so a failed write leaves the previous file intact.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..experiments.paper import CONTROLLERS, PAPER_REPORTED, Feedforward, Reproduction, Run
+from ..model.records import JOINT_NAMES
+from ..viz import figure_png_svg_bytes, plot_curves, plot_errors, plot_metric_bars, plot_response
+from . import page as pg
+from .document import CSV_COLUMNS, metrics_document, metrics_rows, run_path
+
+__all__ = ["ReportFiles", "write_reproduction", "report_blocks", "reproduction_figures"]
+
+_ROT = JOINT_NAMES[:3]
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    """Paths written by :func:`write_reproduction`."""
+
+    folder: Path
+    html: Path
+    markdown: Path
+    metrics_json: Path
+    metrics_csv: Path
+    config_json: Path
+    runs: tuple[Path, ...]
+    figures: tuple[Path, ...]
+
+
+def _atomic_write(path: Path, data: bytes) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+    os.replace(tmp, path)
+    return path
+
+
+# --------------------------------------------------------------------------------------------------- formatting
+
+
+def _f(x, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    if isinstance(x, float) and math.isinf(x):
+        return "∞"
+    if x == 0:
+        return "0"
+    return f"{x:.{digits}g}"
+
+
+def _ratio(r: float) -> str:
+    if r is None or math.isnan(r):
+        return "—"
+    if math.isinf(r) or r > 1e4:
+        return "> 10⁴"
+    return f"{r:.3g}×"
+
+
+def _settle(t: float) -> str:
+    return "not within the run" if math.isnan(t) else f"{t:.3f} s"
+
+
+def _quantum(rep: Reproduction, axis: str) -> float:
+    j = JOINT_NAMES.index(axis)
+    return rep.robot.drives.as_tuple()[j].encoder.quantum(rotary=j < 3)
+
+
+# ----------------------------------------------------------------------------------------------------- figures
+
+
+def reproduction_figures(rep: Reproduction) -> dict[str, tuple[object, str]]:
+    """name → (matplotlib Figure, caption), in report order."""
+    figs: dict[str, tuple[object, str]] = {}
+    vel = Feedforward.VELOCITY
+    for mv in rep.moves:
+        ind = rep.run(mv.name, "independent")
+        dec = rep.run(mv.name, "decoupled_feedforward")
+        pair = {"independent": ind.result, "decoupled_feedforward": dec.result}
+        cond = "realistic conditions, velocity feedforward in both cascades"
+        if mv.name == "shoulder_0_180":
+            fig = plot_response(pair, title=f"{mv.title}: response and error ({mv.paper_figures} analogue)")
+            cap = (
+                f"{mv.paper_figures} analogue: position (top; reference dashed) and tracking error (bottom) of each "
+                f"rotary axis, independent vs decoupled cascade ({cond}); the move ends at {mv.move_time:.2f} s and "
+                f"the run holds for {mv.settle_time:.1f} s after it."
+            )
+        else:
+            fig = plot_errors(pair, title=f"{mv.title}: angle error ({mv.paper_figures} analogue)")
+            cap = (
+                f"{mv.paper_figures} analogue: tracking error of each rotary axis, decoupled vs non-decoupled "
+                f"({cond}); the move ends at {mv.move_time:.2f} s."
+            )
+        figs[f"{mv.name}_paper"] = (fig, cap)
+        allc = {c: rep.run(mv.name, c).result for c in CONTROLLERS}
+        figs[f"{mv.name}_controllers"] = (
+            plot_errors(allc, log=True, title=f"{mv.title}: all controllers, |error| (log scale)"),
+            f"{mv.title}: |tracking error| of every controller on a log scale ({cond}; computed torque with its "
+            "bandwidth-matched PID outer loop).",
+        )
+        ideal = {c: rep.run(mv.name, c, conditions="ideal").result for c in CONTROLLERS}
+        figs[f"{mv.name}_ideal"] = (
+            plot_errors(ideal, log=True, title=f"{mv.title}: ideal conditions, |error| (log scale)"),
+            f"{mv.title} under ideal conditions for contrast (exact model, exact position and velocity, no friction, "
+            "no delay, ideal current loop).",
+        )
+        att_runs = {
+            "baseline: independent, no feedforward": rep.run(mv.name, "independent", feedforward=Feedforward.NONE),
+            "velocity feedforward alone": rep.run(mv.name, "independent", feedforward=vel),
+            "decoupling alone": rep.run(mv.name, "decoupled_feedforward", feedforward=Feedforward.NONE),
+            "both": rep.run(mv.name, "decoupled_feedforward", feedforward=vel),
+        }
+        table = {k: {a: r.metrics.axes[a].peak_error_rad * 1e3 for a in _ROT} for k, r in att_runs.items()}
+        figs[f"{mv.name}_attribution"] = (
+            plot_metric_bars(table, ylabel="peak |error| [mrad]", title=f"{mv.title}: attribution"),
+            f"{mv.title}: peak error of the four cascade configurations of the attribution (realistic conditions).",
+        )
+        pts = [p for p in rep.sweep(mv.name, "model_error")]
+        spreads = sorted({float(p.value) for p in pts})
+        if spreads:
+            med, lo, hi = {}, {}, {}
+            for j, a in enumerate(_ROT):
+                vals = [[p.ratio[j] for p in pts if p.value == s] for s in spreads]
+                med[a] = np.array([np.nanmedian(v) if np.any(np.isfinite(v)) else np.nan for v in vals])
+                lo[a] = np.array([np.nanmin(v) if np.any(np.isfinite(v)) else np.nan for v in vals])
+                hi[a] = np.array([np.nanmax(v) if np.any(np.isfinite(v)) else np.nan for v in vals])
+            seeds = rep.spec.sensitivity_seeds
+            fig = plot_curves(
+                np.array(spreads) * 100,
+                med,
+                xlabel="model error: spread of link masses, inertias, centroids [± %]",
+                ylabel="independent ÷ decoupled peak error [-]",
+                title=f"{mv.title}: decoupling gain vs model error",
+                logy=True,
+                bands={a: (lo[a], hi[a]) for a in _ROT} if seeds > 1 else None,
+                reference_band=(4.0, 20.0, "paper: 4–20×"),
+            )
+            figs[f"{mv.name}_model_error"] = (
+                fig,
+                f"{mv.title}: peak-error ratio per axis against the model error (median over {seeds} seeds"
+                + (", band: min–max" if seeds > 1 else "")
+                + f"; torque-constant error {rep.spec.torque_constant_error:+.0%} throughout; realistic conditions, "
+                "velocity feedforward in both cascades). Shaded: the paper's 4–20×.",
+            )
+        fpts = rep.sweep(mv.name, "filter")
+        finite = [p for p in fpts if p.value is not None]
+        if finite:
+            x = np.array([float(p.value) for p in finite])
+            order = np.argsort(x)
+            curves = {a: np.array([finite[i].ratio[j] for i in order]) for j, a in enumerate(_ROT)}
+            fig = plot_curves(
+                x[order],
+                curves,
+                xlabel="acceleration-feedforward low-pass cut-off [Hz]",
+                ylabel="independent ÷ decoupled peak error [-]",
+                title=f"{mv.title}: decoupling gain vs feedforward filter",
+                logy=True,
+            )
+            ax = fig.axes[0]
+            ax.set_xscale("log")
+            off = [p for p in fpts if p.value is None]
+            if off:
+                for j, line in enumerate(ax.get_lines()[: len(_ROT)]):
+                    ax.axhline(off[0].ratio[j], color=line.get_color(), linestyle=":", linewidth=1.0)
+            figs[f"{mv.name}_filter"] = (
+                fig,
+                f"{mv.title}: peak-error ratio per axis against the cut-off of the low-pass on the acceleration "
+                "feedforward (the paper's filter); dotted lines: no filter. Realistic conditions, seed "
+                f"{rep.spec.seed}.",
+            )
+    return figs
+
+
+# ------------------------------------------------------------------------------------------------------ tables
+
+
+def _metrics_table(rep: Reproduction, exp: str, *, conditions: str, caption: str) -> pg.Table:
+    rows = []
+    for c in CONTROLLERS:
+        r = rep.run(exp, c, conditions=conditions)
+        for a in _ROT:
+            m = r.metrics.axes[a]
+            q = _quantum(rep, a)
+            rows.append(
+                (
+                    c,
+                    a,
+                    _f(m.peak_error_rad * 1e3),
+                    _f(m.peak_error_counts, 4),
+                    _f(m.peak_error_um),
+                    _f(m.rms_error_rad * 1e3),
+                    _f(m.end_error_rad / q, 2),
+                    _f(m.overshoot_rad / q, 3),
+                    _settle(m.settling_time_s),
+                    _f(m.peak_torque_nm),
+                    _f(m.rms_torque_nm),
+                    _f(m.peak_current_a),
+                )
+            )
+    header = (
+        "controller",
+        "axis",
+        "peak |e| [mrad]",
+        "peak |e| [counts]",
+        "peak at tool [µm]",
+        "RMS e [mrad]",
+        "end e [counts]",
+        "overshoot [counts]",
+        "settling",
+        "peak τ [N·m]",
+        "RMS τ [N·m]",
+        "peak i [A]",
+    )
+    return pg.Table(header, tuple(rows), caption)
+
+
+def _ratio_rows(rep: Reproduction, exp: str, conditions: str, ff: Feedforward) -> list[tuple[str, ...]]:
+    r = rep.ratios(exp, conditions=conditions, feedforward=ff)
+    return [(c, *(_ratio(r[c][a]) for a in _ROT)) for c in CONTROLLERS[1:]]
+
+
+def _attribution_table(rep: Reproduction, exp: str) -> pg.Table:
+    att = rep.attribution(exp)
+    names = {
+        "velocity_feedforward_alone": "velocity feedforward alone (independent + q̇_d)",
+        "decoupling_alone": "decoupling alone (decoupled, no q̇_d)",
+        "both": "both (decoupled + q̇_d)",
+        "decoupling_given_velocity_feedforward": "decoupling given velocity feedforward (headline)",
+    }
+    rows = tuple((names[k], *(_ratio(att[k][a]) for a in _ROT)) for k in names)
+    return pg.Table(
+        ("configuration", *_ROT),
+        rows,
+        "Peak-error reduction factors against the same baseline run (independent cascade, no velocity feedforward, "
+        "realistic conditions); the last row is both ÷ velocity feedforward alone.",
+    )
+
+
+def _sweep_table(rep: Reproduction, exp: str, study: str, label: str) -> pg.Table:
+    rows = []
+    for p in rep.sweep(exp, study):
+        v = "off" if p.value is None else (f"{float(p.value) * 100:g} %" if study == "model_error" else str(p.value))
+        if study == "filter" and p.value is not None:
+            v = f"{float(p.value):g} Hz"
+        rows.append((v, str(p.seed), *(_ratio(x) for x in p.ratio[:3]), p.failure or ""))
+    return pg.Table((label, "seed", *_ROT, "note"), tuple(rows))
+
+
+def _units_table(rep: Reproduction) -> pg.Table:
+    rows = []
+    for mv in rep.moves:
+        for p in rep.sweep(mv.name, "units"):
+            for name, m in (("independent", p.independent), ("decoupled_feedforward", p.decoupled)):
+                if m is None:
+                    rows.append((mv.name, str(p.value), name, "diverged", "", "", p.failure))
+                    continue
+                pk = "/".join(_f(m.axes[a].peak_error_rad * 1e3) for a in _ROT)
+                st = "/".join(
+                    "—" if math.isnan(m.axes[a].settling_time_s) else f"{m.axes[a].settling_time_s:.2f}" for a in _ROT
+                )
+                end = "/".join(_f(abs(m.axes[a].end_error_rad) / _quantum(rep, a), 2) for a in _ROT)
+                rows.append((mv.name, str(p.value), name, pk, st, end, ""))
+            rows.append((mv.name, str(p.value), "ratio", "/".join(_ratio(x) for x in p.ratio[:3]), "", "", ""))
+    return pg.Table(
+        (
+            "experiment",
+            "Table 2 reading",
+            "controller",
+            "peak |e| S/E/W [mrad]",
+            "settling S/E/W [s] (— : not within the run)",
+            "|end e| S/E/W [counts]",
+            "note",
+        ),
+        tuple(rows),
+        "Each reading of the unstated Table 2 units, both cascades, velocity feedforward in both, realistic "
+        "conditions (motor data unchanged).",
+    )
+
+
+# ------------------------------------------------------------------------------------------------------- text
+
+
+def _headline(rep: Reproduction, exp: str) -> str:
+    r = rep.ratios(exp)["decoupled_feedforward"]
+    return " / ".join(_ratio(r[a]) for a in _ROT)
+
+
+def report_blocks(rep: Reproduction) -> list[pg.Block]:
+    """The report's content, rendered to both Markdown and HTML."""
+    spec = rep.spec
+    mis = spec.mismatch
+    names = [mv.name for mv in rep.moves]
+    b: list[pg.Block] = [pg.Heading("scaralab: the paper reproduced — decoupled vs non-decoupled servo control", 1)]
+    b.append(
+        pg.Para(
+            "He, Mai et al., Dynamic Modeling, Simulation, and Experimental Verification of a Wafer Handling SCARA "
+            "Robot With Decoupling Servo Control, IEEE Access 7 (2019). Robot: "
+            f"{rep.robot.name}. scaralab {rep.versions.get('scaralab')}, seed {spec.seed}"
+            + (", QUICK run (shorter holds, coarser studies)" if rep.quick else "")
+            + f". The {rep.runs_simulated} simulated runs took {rep.wall_time_s:.1f} s."
+        )
+    )
+    b.append(pg.Heading("Summary", 2))
+    fe = "folded_to_extended"
+    sh = "shoulder_0_180"
+    b.append(
+        pg.Para(
+            "Peak following-error ratio, independent cascade ÷ decoupled cascade (shoulder / elbow / wrist), under "
+            "the default realistic conditions below, both cascades with the same velocity feedforward and no "
+            f"acceleration feedforward of their own: {_headline(rep, sh)} on the shoulder 0 → 180° move (the "
+            f"paper's experiment, Figs. 15–17) and {_headline(rep, fe)} on the folded → extended move (the paper's "
+            "simulation study, Figs. 11–13). The paper reports 4–20×: elbow about 20×, shoulder and wrist "
+            "roughly 4–8×."
+        )
+    )
+    att = rep.attribution(sh)
+    b.append(
+        pg.Para(
+            "Most of what a naive comparison attributes to decoupling comes from velocity feedforward, which a "
+            "decoupled drive needs (otherwise its speed loop, commanded to rest, fights the feedforward torque): on "
+            f"the shoulder move, velocity feedforward alone cuts the moving shoulder's peak error "
+            f"{_ratio(att['velocity_feedforward_alone']['shoulder'])}, decoupling alone the held elbow's "
+            f"{_ratio(att['decoupling_alone']['elbow'])} and the wrist's {_ratio(att['decoupling_alone']['wrist'])}, "
+            f"both together {_ratio(att['both']['shoulder'])} / {_ratio(att['both']['elbow'])} / "
+            f"{_ratio(att['both']['wrist'])}. The headline ratio compares like with like: decoupling given velocity "
+            "feedforward in both."
+        )
+    )
+    b.append(
+        pg.Table(
+            ("experiment / controller", *_ROT),
+            tuple(
+                (f"{exp}: {row[0]}", *row[1:])
+                for exp in names
+                for row in _ratio_rows(rep, exp, "realistic", Feedforward.VELOCITY)
+            ),
+            "Ratios independent ÷ controller, peak error, realistic conditions, velocity feedforward in both cascades.",
+        )
+    )
+
+    b.append(pg.Heading("Conditions", 2))
+    b.append(
+        pg.Bullets(
+            (
+                "Realistic (default): 4·10⁶-count encoders (quantised position, 1.571 µrad a count; velocity "
+                "estimated from encoder differences through a 1.5 kHz low-pass), simulated windings with 16 kHz "
+                f"current PI loops, joint friction (viscous, Coulomb, Stribeck), {spec.delay_samples} servo sample "
+                f"of computation delay, and a seeded model mismatch of the controller's nominal robot: every link "
+                f"mass, inertia and centroid scaled by an independent factor U(1 ± {mis.random_spread:g}), torque "
+                f"constants {mis.torque_constant - 1:+.0%}. Friction is never in the controller's model.",
+                "Ideal (contrast): exact position and velocity, ideal current loop, no friction, no delay, exact "
+                "model.",
+                "Servo: 4 kHz position/speed loops, Table 2 gains on every axis under the series reading (integral "
+                "rates, K_i = P·I; D = 10 ms; see Appendix A), acceleration feedforward low-passed at "
+                f"{_f(spec.acceleration_filter_hz)} Hz (the paper's filter).",
+                "Computed torque: τ = M̂(q)(q̈_d + K_p e + K_d ė + K_i∫e) + Ĉq̇ + Ĝ with ζ = 1 and ωn chosen axis by "
+                "axis so that its closed loop has the same −3 dB bandwidth as the cascade's position loop at the "
+                "start pose (M_jj, ideal current loop), and the cascade's integral rate K_i/K_p = 10 /s.",
+                f"In position: inside ±{spec.settle_counts:g} encoder counts, held for {spec.settle_hold * 1e3:g} "
+                "ms; settling times count from the end of the move.",
+                "Each move is a quintic rest-to-rest reference; both cascades of a pair see the same reference, the "
+                "same conditions, the same mismatch draw (same seed) and the same gains; they differ only in the "
+                "decoupling feedforward.",
+            )
+        )
+    )
+    ct_rows = []
+    for exp, design in rep.computed_torque_design.items():
+        for a in _ROT:
+            d = design[a]
+            ct_rows.append(
+                (exp, a, _f(d["cascade_bandwidth_rad_s"]), _f(d["natural_frequency_rad_s"]), _f(d["integral_per_s3"]))
+            )
+    b.append(
+        pg.Table(
+            ("experiment", "axis", "cascade bandwidth [rad/s]", "computed-torque ωn [rad/s]", "K_i [1/s³]"),
+            tuple(ct_rows),
+            "Computed torque matched to the cascade (T = L/(1+L) of each, −3 dB).",
+        )
+    )
+
+    for mv in rep.moves:
+        b.append(pg.Heading(f"{mv.title} ({mv.paper_figures})", 2))
+        b.append(
+            pg.Para(
+                f"Quintic move of {mv.move_time:.2f} s from q = {np.round(mv.q_start, 4).tolist()} to "
+                f"{np.round(mv.q_end, 4).tolist()} (rad, rad, rad, m), run for {mv.duration:.2f} s."
+            )
+        )
+        b.append(pg.FigureRef(f"{mv.name}_paper", ""))
+        b.append(pg.FigureRef(f"{mv.name}_controllers", ""))
+        b.append(
+            _metrics_table(
+                rep,
+                mv.name,
+                conditions="realistic",
+                caption="Realistic conditions, velocity feedforward in both cascades. Counts are encoder counts "
+                "(1.571 µrad); 'at tool' multiplies each joint's error by its lever arm to the tool point.",
+            )
+        )
+        for ff in Feedforward:
+            b.append(
+                pg.Table(
+                    ("controller", *_ROT),
+                    tuple(_ratio_rows(rep, mv.name, "realistic", ff)),
+                    f"Ratios independent ÷ controller, feedforward setting '{ff.value}' in both cascades "
+                    "(computed torque uses q̇_d in its own law).",
+                )
+            )
+        b.append(pg.Heading("Attribution", 3))
+        b.append(_attribution_table(rep, mv.name))
+        b.append(pg.FigureRef(f"{mv.name}_attribution", ""))
+        b.append(pg.Heading("Ideal conditions", 3))
+        b.append(pg.FigureRef(f"{mv.name}_ideal", ""))
+        b.append(_metrics_table(rep, mv.name, conditions="ideal", caption="Ideal conditions."))
+        b.append(
+            pg.Table(
+                ("controller", *_ROT),
+                tuple(_ratio_rows(rep, mv.name, "ideal", Feedforward.VELOCITY)),
+                "Ratios under ideal conditions: with an exact model decoupling is limited only by the sampling and "
+                "the acceleration filter.",
+            )
+        )
+
+    b.append(pg.Heading("Sensitivity", 2))
+    b.append(
+        pg.Para(
+            "The paper's 4–20× depends on how well the controller's model matches the arm: decoupling removes the "
+            "coupling only as far as M̂, Ĉ and Ĝ are right. The model-error study redraws the mismatch per seed at "
+            "each spread (the torque-constant error stays), both cascades with the same seed. The filter study "
+            "varies the cut-off of the low-pass on the acceleration feedforward, including no filter; the "
+            "independent cascade does not read that signal, so its run is the main one."
+        )
+    )
+    for mv in rep.moves:
+        b.append(pg.FigureRef(f"{mv.name}_model_error", ""))
+        b.append(pg.FigureRef(f"{mv.name}_filter", ""))
+        b.append(_sweep_table(rep, mv.name, "model_error", "model error"))
+        b.append(_sweep_table(rep, mv.name, "filter", "cut-off"))
+
+    b.append(pg.Heading("Against the paper", 2))
+    b.extend(_paper_comparison(rep))
+
+    b.append(pg.Heading("Appendix A: the units of Table 2", 2))
+    b.append(
+        pg.Para(
+            "Table 2 prints P, I, D without units or the PID form. The readings measured here: 'series' (default) "
+            "reads each I as an integral rate 1/T_i of the ideal form P·(e + I∫e), so K_i = P·I (position 1000 /s², "
+            "speed 800 A/rad, current 5000 V/(A·s)), and D = 10 ms; 'series_td' the ideal form throughout, "
+            "K_d = P·T_d = 1 s; 'parallel' I as a plain gain (position 10 /s², current 500 V/(A·s)), D = 10 ms; "
+            "'parallel_d_seconds' the same with D = 10 s; 'integral_time_ms' I as an integral time in ms "
+            "(K_i = P/T_i). The default is the reading under which both cascades reach steady state within about "
+            "2 s of the start of the move, as the paper says, and the only one whose current PI zero (I = 500 /s) "
+            "sits on a realistic winding pole (L/R = 2 ms, the usual K_p/K_i = L/R design); the paper robot's "
+            "windings are assumed so. Under 'parallel' the position integrator's zero is at 0.1 rad/s: without "
+            "velocity feedforward the error after a move decays with τ ≈ 10 s."
+        )
+    )
+    b.append(_units_table(rep))
+
+    b.append(pg.Heading("Appendix B: configuration, versions, files", 2))
+    b.append(
+        pg.Bullets(
+            (
+                "metrics.json / metrics.csv: every metric of every kept run, the ratios, attribution and sweeps.",
+                "runs/<experiment>/<conditions>_<feedforward>_<controller>.npz: the time series of every kept run "
+                "(scaralab.load_result; scaralab compare).",
+                "config.json: the full configuration of every kept run (servo, conditions, mismatch, seed).",
+                "Versions: " + ", ".join(f"{k} {v}" for k, v in rep.versions.items()),
+                f"Specification: {json.dumps(spec.model_dump(mode='json'))}",
+            )
+        )
+    )
+    for r in rep.runs:
+        b.append(pg.Details(f"{r.experiment} / {r.key}", json.dumps(_run_config(r), indent=1)))
+    return b
+
+
+def _paper_comparison(rep: Reproduction) -> list[pg.Block]:
+    fe = rep.run("folded_to_extended", "decoupled_feedforward")
+    paper_fe = PAPER_REPORTED["folded_to_extended"]["decoupled_peak_error_rad"]
+    r = rep.ratios("shoulder_0_180")["decoupled_feedforward"]
+    ind = rep.run("shoulder_0_180", "independent")
+    dec = rep.run("shoulder_0_180", "decoupled_feedforward")
+    move = rep.moves[1].move_time
+
+    def steady(run: Run) -> str:
+        ts = [run.metrics.axes[a].settling_time_s for a in _ROT]
+        if any(math.isnan(t) for t in ts):
+            return "not all axes within the run"
+        return f"{move + max(ts):.2f} s"
+
+    rows = [
+        (
+            "decoupled peak error, folded → extended (Figs. 11–13), shoulder",
+            f"≈ {paper_fe['shoulder']} rad",
+            f"{fe.metrics.axes['shoulder'].peak_error_rad:.2g} rad",
+        ),
+        ("… elbow", f"≈ {paper_fe['elbow']} rad", f"{fe.metrics.axes['elbow'].peak_error_rad:.2g} rad"),
+        ("… wrist", f"≈ {paper_fe['wrist']} rad", f"{fe.metrics.axes['wrist'].peak_error_rad:.2g} rad"),
+        ("error reduction, shoulder move (Figs. 15–17), shoulder", "4–8×", _ratio(r["shoulder"])),
+        ("… elbow", "≈ 20×", _ratio(r["elbow"])),
+        ("… wrist", "4–8×", _ratio(r["wrist"])),
+        ("steady state (from the start), independent", "≈ 2 s", steady(ind)),
+        ("steady state (from the start), decoupled", "≈ 2 s, similar speed", steady(dec)),
+    ]
+    out: list[pg.Block] = [pg.Table(("quantity", "paper", "this reproduction (realistic)"), tuple(rows))]
+    lo, hi = 4.0, 20.0
+    inside = [a for a in _ROT if lo <= r[a] <= hi]
+    out.append(
+        pg.Bullets(
+            (
+                f"Ratios: {', '.join(inside) if inside else 'no axis'} of the shoulder move fall inside the paper's "
+                "4–20×. The ratio is set mostly by the model error (see the sensitivity figures): with an exact "
+                "model it reaches tens to thousands of times (ideal conditions), so the paper's range corresponds "
+                "to a model that is off by several per cent, as a CAD-based model is. The conditions here were not "
+                "tuned to land on the paper's numbers: the spread (±10 %) and the torque-constant error (−5 %) are "
+                "stated assumptions.",
+                "Simulated peak errors (Figs. 11–13): the paper's 0.1 rad shoulder error with decoupling would be "
+                "5.7° — 75 mm at the tool — which no stable reading of Table 2 on this model produces; its printed "
+                "equations and unstated Simulink drive data (errata in docs/errata.md) leave its simulation "
+                "unreproducible in absolute terms. The ratios, which the paper reports from its experiment, are the "
+                "comparable quantity.",
+                "Settling: with the default reading both cascades are in position within a fraction of a second of "
+                "the move's end, which with the 1.5 s move is 'steady state in about 2 s' from the start; without "
+                "velocity feedforward under the 'parallel' reading the shoulder would take tens of seconds "
+                "(Appendix A).",
+                "Computed torque, matched in reference bandwidth, is much softer against disturbances than the "
+                "cascade, whose speed loop adds stiffness: under realistic conditions friction and model error "
+                "leave it with larger errors than either cascade, while under ideal conditions it tracks best. The "
+                "paper does not report computed torque alone.",
+            )
+        )
+    )
+    return out
+
+
+def _run_config(r: Run) -> dict:
+    md = r.result.metadata
+    return {
+        "scenario": md.get("scenario"),
+        "seed": md.get("seed"),
+        "duration": md.get("duration"),
+        "move_time": md.get("move_time"),
+        "controller": md.get("controller"),
+        "servo_config": md.get("servo_config"),
+        "conditions": md.get("conditions"),
+        "mismatch": md.get("mismatch"),
+        "nominal_robot": md.get("nominal_robot"),
+        "robot": md.get("robot"),
+        "run": run_path(r),
+    }
+
+
+# -------------------------------------------------------------------------------------------------------- write
+
+
+def write_reproduction(rep: Reproduction, out: str | os.PathLike) -> ReportFiles:
+    """Write the whole reproduction into folder ``out`` (created if missing) and return the paths written."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = []
+    for r in rep.runs:
+        path = out / run_path(r)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        runs.append(r.result.save(path))
+    figs = reproduction_figures(rep)
+    # figures come with their captions; a figure without data (e.g. a study left empty) is left out
+    blocks = [
+        pg.FigureRef(b.name, figs[b.name][1]) if isinstance(b, pg.FigureRef) else b
+        for b in report_blocks(rep)
+        if not (isinstance(b, pg.FigureRef) and b.name not in figs)
+    ]
+    images: dict[str, bytes] = {}
+    fig_paths = []
+    for name, (fig, _) in figs.items():
+        png, svg = figure_png_svg_bytes(fig)
+        images[name] = png
+        fig_paths.append(_atomic_write(out / "figures" / f"{name}.png", png))
+        fig_paths.append(_atomic_write(out / "figures" / f"{name}.svg", svg))
+    doc = metrics_document(rep)
+    mj = _atomic_write(out / "metrics.json", json.dumps(doc, indent=1, allow_nan=False).encode())
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
+    w.writeheader()
+    for row in metrics_rows(rep):
+        w.writerow(row)
+    mc = _atomic_write(out / "metrics.csv", buf.getvalue().encode())
+    cj = _atomic_write(
+        out / "config.json",
+        json.dumps(
+            {"spec": rep.spec.model_dump(mode="json"), "runs": [_run_config(r) for r in rep.runs]},
+            indent=1,
+            default=str,
+        ).encode(),
+    )
+    title = "scaralab: the paper reproduced"
+    md = _atomic_write(out / "report.md", pg.to_markdown(blocks).encode())
+    ht = _atomic_write(out / "report.html", pg.to_html(blocks, images, title=title).encode())
+    return ReportFiles(out, ht, md, mj, mc, cj, tuple(runs), tuple(fig_paths))
