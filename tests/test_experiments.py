@@ -411,21 +411,27 @@ def test_filter_points_use_the_main_independent_run_as_baseline(rep, exp):
 @pytest.mark.parametrize("exp", EXPERIMENTS)
 def test_units_points_cover_every_reading(rep, exp):
     pts = rep.sweep(exp, "units")
-    assert sorted(p.value for p in pts) == sorted(rd.value for rd in rep.spec.readings)
+    expected = sorted((rd.value, ff.value) for rd in rep.spec.readings for ff in Feedforward)
+    assert sorted((p.value, p.feedforward.value) for p in pts) == expected
     for p in pts:
         assert p.failure == ""
         assert_ratios_equal(dict(zip(JOINT_NAMES, p.ratio)), metrics_ratio(p))
-    # the main runs use the default reading (SERIES): its point repeats the main comparison
-    series = next(p for p in pts if p.value == "series")
-    assert series.independent.as_dict() == rep.run(exp, "independent").metrics.as_dict()
-    assert series.decoupled.as_dict() == rep.run(exp, "decoupled_feedforward").metrics.as_dict()
-    parallel = next(p for p in pts if p.value == "parallel")
-    assert parallel.independent.as_dict() != series.independent.as_dict()
+    # the main runs use the default reading (SERIES): its points repeat the main comparison of each setting
+    for ff in Feedforward:
+        series = next(p for p in pts if p.value == "series" and p.feedforward is ff)
+        assert series.independent.as_dict() == rep.run(exp, "independent", feedforward=ff).metrics.as_dict()
+        assert series.decoupled.as_dict() == rep.run(exp, "decoupled_feedforward", feedforward=ff).metrics.as_dict()
+        parallel = next(p for p in pts if p.value == "parallel" and p.feedforward is ff)
+        assert parallel.independent.as_dict() != series.independent.as_dict()
 
 
 def test_sweeps_hold_only_the_three_studies(rep):
     spec = rep.spec
-    per_move = len(spec.sensitivity_spreads) * spec.sensitivity_seeds + len(spec.filter_cutoffs_hz) + len(spec.readings)
+    per_move = (
+        len(spec.sensitivity_spreads) * spec.sensitivity_seeds
+        + len(spec.filter_cutoffs_hz)
+        + len(spec.readings) * len(Feedforward)
+    )
     assert len(rep.sweeps) == 2 * per_move
     assert {p.study for p in rep.sweeps} == {"model_error", "filter", "units"}
     assert {p.experiment for p in rep.sweeps} == set(EXPERIMENTS)
@@ -483,3 +489,83 @@ def test_quick_spec_is_coarser_and_keeps_changes():
 def test_reproduce_refuses_a_robot_without_drives():
     with pytest.raises(ValueError, match="drives"):
         reproduce(scaralab.paper_robot(drives=False), quick=True)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The units appendix: the claims made for the default Table 2 reading (control/servo.py, docs/simulation.md).
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def units_rep() -> Reproduction:
+    spec = ReproductionSpec.quick(
+        readings=tuple(Table2Reading), settle_time=2.0, sensitivity_spreads=(0.1,), filter_cutoffs_hz=(100.0,)
+    )
+    return reproduce(ROBOT, spec)
+
+
+def _units(rep: Reproduction, exp: str, reading: Table2Reading, ff: Feedforward):
+    (p,) = [q for q in rep.sweep(exp, "units") if q.value == reading.value and q.feedforward is ff]
+    return p
+
+
+@pytest.mark.parametrize("ff", list(Feedforward))
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_default_reading_settles_within_half_a_second_of_every_move(units_rep, exp, ff):
+    p = _units(units_rep, exp, Table2Reading.SERIES, ff)
+    for m in (p.independent, p.decoupled):
+        times = [m.axes[a].settling_time_s for a in ROTARY]
+        assert all(math.isfinite(t) and t < 0.55 for t in times), times
+
+
+def test_parallel_reading_settles_only_with_velocity_feedforward(units_rep):
+    with_ff = _units(units_rep, "shoulder_0_180", Table2Reading.PARALLEL, Feedforward.VELOCITY)
+    assert all(math.isfinite(with_ff.independent.axes[a].settling_time_s) for a in ROTARY)
+    without = _units(units_rep, "shoulder_0_180", Table2Reading.PARALLEL, Feedforward.NONE)
+    end = abs(without.independent.axes["shoulder"].end_error_rad) / Q_ROT
+    assert end > 500  # about 1500 counts left 2 s after the move
+    assert math.isnan(without.independent.axes["shoulder"].settling_time_s)
+
+
+def test_parallel_reading_tail_decays_with_a_time_constant_of_seconds():
+    (_, move) = paper_moves(ROBOT, settle_time=2.0)
+    g = scaralab.control.AxisCascadeGains.table2(Table2Reading.PARALLEL, velocity_feedforward=0.0)
+    servo = ServoConfig(
+        kind=ControllerKind.INDEPENDENT, cascade=scaralab.control.CascadeGains(shoulder=g, elbow=g, wrist=g, z=g)
+    )
+    spec = ReproductionSpec()
+    res = simulate(
+        Scenario(
+            robot=ROBOT,
+            trajectory=move.trajectory,
+            servo=servo,
+            mismatch=spec.mismatch,
+            conditions=Conditions(delay_samples=1),
+            duration=move.duration,
+            seed=spec.seed,
+        )
+    )
+    e = np.abs(res.error[:, 0])
+    t1, t2 = np.searchsorted(res.t, [move.move_time + 1.0, move.move_time + 2.0 - 1e-3])
+    # e(t+1 s)/e(t) = exp(−1/τ): τ ≈ 10 s gives 0.90; require τ > 4 s
+    assert e[t2] / e[t1] > math.exp(-1 / 4.0)
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_series_td_reading_leaves_a_limit_cycle(units_rep, exp):
+    p = _units(units_rep, exp, Table2Reading.SERIES_TD, Feedforward.VELOCITY)
+    assert any(math.isnan(p.independent.axes[a].settling_time_s) for a in ROTARY)
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_d_in_seconds_leaves_an_oscillation_of_hundreds_of_counts(units_rep, exp):
+    p = _units(units_rep, exp, Table2Reading.PARALLEL_D_SECONDS, Feedforward.VELOCITY)
+    for m in (p.independent, p.decoupled):
+        assert max(abs(m.axes[a].end_error_rad) / Q_ROT for a in ROTARY) > 200
+        assert all(math.isnan(m.axes[a].settling_time_s) for a in ROTARY)
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_integral_time_reading_drives_the_wrist_far_off(units_rep, exp):
+    p = _units(units_rep, exp, Table2Reading.INTEGRAL_TIME_MS, Feedforward.VELOCITY)
+    assert p.independent.axes["wrist"].peak_error_rad > 0.1

@@ -19,14 +19,18 @@ current PI    P        10         10               V/A (Ω) — voltage per A of
 current PI    I        500        5000             V/(A·s) (zero at 500 rad/s = R/L of a 2 ms winding)
 =====================  =========  ===============  ==========================================================
 
-Why this reading (measured by the reproduction's units appendix, ``scaralab reproduce``; the numbers are in its
-report): it is the only one under which both the independent and the decoupled cascade reach steady state within
-about 2 s of the start of the paper's 1.5 s shoulder move (Section V), and the only one that puts the current PI's
-zero on a realistic winding pole — the usual design, K_p/K_i = L/R, so the paper robot's assumed windings have
-L/R = 2 ms. Read as a plain gain (I = 10 /s²), the position integrator's zero sits at 0.1 rad/s and the error after
-a move decays with τ ≈ 10 s; read as an integral time in ms, or with D = 10 s, or with D as T_d = 10 ms inside the
-ideal form (K_d = P·T_d = 1 s), the loops on the assumed drives settle into sustained oscillation of hundreds of
-encoder counts. The Z axis uses the same gains (for Z read m for rad, N for N·m).
+Why this reading (measured by the reproduction's units appendix, ``scaralab reproduce``, on both of the paper's
+moves under realistic conditions; ``tests/test_experiments.py`` pins each claim): it is the only reading under
+which both the independent and the decoupled cascade are in position within about 0.5 s of the end of a move with
+or without velocity feedforward — with the paper's 1.5 s shoulder move, steady state in about 2 s, as its
+Section V says — and it puts the current PI's zero (500 rad/s) on the pole of a 2 ms winding, the usual design
+K_p/K_i = L/R (the paper robot's windings are assumed so). Read as a plain gain (``PARALLEL``), the position
+integrator's zero sits at 0.1 rad/s: with velocity feedforward the loops still settle, but without it (the paper's
+structure as drawn) the error after a move decays with τ ≈ 10 s, about 1500 counts left 2 s after the move, and
+the current PI's zero at 50 rad/s would need 20 ms windings. D as T_d = 10 ms inside the ideal form
+(``SERIES_TD``, K_d = P·T_d = 1 s) leaves a limit cycle of tens of counts that never settles; D = 10 s
+(``PARALLEL_D_SECONDS``) one of thousands of counts; I as an integral time in ms (``INTEGRAL_TIME_MS``) drives the
+wrist into errors of 0.3 rad. The Z axis uses the same gains (for Z read m for rad, N for N·m).
 """
 
 from __future__ import annotations

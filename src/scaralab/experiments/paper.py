@@ -287,6 +287,7 @@ class SweepPoint:
     independent: RunMetrics | None = None
     decoupled: RunMetrics | None = None
     failure: str = ""
+    feedforward: Feedforward = Feedforward.VELOCITY  # the setting shared by both cascades of the point
 
 
 @dataclass(frozen=True)
@@ -451,13 +452,13 @@ def _plan(robot: Robot, spec: ReproductionSpec, moves) -> tuple[list[_Job], dict
             name = f"{mv.name}/filter {fc if fc is not None else 'off'}"
             sc = _scenario(mv, robot, servo("decoupled_feedforward", vel, acc=fc), real, spec.mismatch, spec.seed, name)
             jobs.append(_Job(mv.name, "realistic", vel, "decoupled_feedforward", sc, False, "filter", fc))
-        # units appendix: each Table 2 reading, both cascades, headline setting (motor data unchanged)
+        # units appendix: each Table 2 reading, both cascades, both feedforward settings (motor data unchanged)
         for rd in spec.readings:
-            for ctrl in CONTROLLERS[:2]:
-                sc = _scenario(
-                    mv, robot, servo(ctrl, vel, rd=rd), real, spec.mismatch, spec.seed, f"{mv.name}/{rd.value}"
-                )
-                jobs.append(_Job(mv.name, "realistic", vel, ctrl, sc, False, "units", rd.value))
+            for ff in Feedforward:
+                for ctrl in CONTROLLERS[:2]:
+                    name = f"{mv.name}/{rd.value}/{ff.value}"
+                    sc = _scenario(mv, robot, servo(ctrl, ff, rd=rd), real, spec.mismatch, spec.seed, name)
+                    jobs.append(_Job(mv.name, "realistic", ff, ctrl, sc, False, "units", rd.value))
     return jobs, design
 
 
@@ -513,24 +514,24 @@ def reproduce(
             )
         except SimulationDiverged as exc:
             got = str(exc)
-        pending[(job.experiment, job.study, job.value, job.scenario.seed, job.controller)] = got
+        pending[(job.experiment, job.study, job.value, job.scenario.seed, job.feedforward, job.controller)] = got
     if progress is not None:
         progress(len(jobs), len(jobs), "done")
     partial = Reproduction(spec, robot, moves, tuple(runs), (), design, versions(), 0.0, quick)
-    for (exp, study, value, seed, ctrl), got in pending.items():
+    for (exp, study, value, seed, ff, ctrl), got in pending.items():
         if ctrl != "decoupled_feedforward":
             continue
         if study == "filter":
             base: RunMetrics | str = partial.run(exp, "independent").metrics
         else:
-            base = pending[(exp, study, value, seed, "independent")]
-        sweeps.append(_point(exp, study, value, seed, base, got))
+            base = pending[(exp, study, value, seed, ff, "independent")]
+        sweeps.append(_point(exp, study, value, seed, ff, base, got))
     return replace(partial, sweeps=tuple(sweeps), wall_time_s=time.perf_counter() - wall, runs_simulated=len(jobs))
 
 
-def _point(exp, study, value, seed, base: RunMetrics | str, other: RunMetrics | str) -> SweepPoint:
+def _point(exp, study, value, seed, ff, base: RunMetrics | str, other: RunMetrics | str) -> SweepPoint:
     if isinstance(base, str) or isinstance(other, str):
         failure = base if isinstance(base, str) else other
-        return SweepPoint(exp, study, value, seed, (math.nan,) * 4, None, None, str(failure))
+        return SweepPoint(exp, study, value, seed, (math.nan,) * 4, None, None, str(failure), ff)
     r = tuple(_ratio(base.axes[a].peak_error_rad, other.axes[a].peak_error_rad) for a in JOINT_NAMES)
-    return SweepPoint(exp, study, value, seed, r, base, other)
+    return SweepPoint(exp, study, value, seed, r, base, other, "", ff)

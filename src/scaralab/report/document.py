@@ -79,7 +79,12 @@ def _block(rep: Reproduction, exp: str, conditions: str, ff: Feedforward) -> dic
 
 
 def _sweep_entry(p: SweepPoint) -> dict:
-    out: dict[str, Any] = {"value": p.value, "seed": p.seed, "ratio": dict(zip(JOINT_NAMES, p.ratio))}
+    out: dict[str, Any] = {
+        "value": p.value,
+        "seed": p.seed,
+        "feedforward": p.feedforward.value,
+        "ratio": dict(zip(JOINT_NAMES, p.ratio)),
+    }
     for name, m in (("independent", p.independent), ("decoupled_feedforward", p.decoupled)):
         if isinstance(m, RunMetrics):
             out[f"{name}_peak_error_rad"] = {a: m.axes[a].peak_error_rad for a in JOINT_NAMES}

@@ -269,19 +269,31 @@ def _units_table(rep: Reproduction) -> pg.Table:
         for p in rep.sweep(mv.name, "units"):
             for name, m in (("independent", p.independent), ("decoupled_feedforward", p.decoupled)):
                 if m is None:
-                    rows.append((mv.name, str(p.value), name, "diverged", "", "", p.failure))
+                    rows.append((mv.name, str(p.value), p.feedforward.value, name, "diverged", "", "", p.failure))
                     continue
                 pk = "/".join(_f(m.axes[a].peak_error_rad * 1e3) for a in _ROT)
                 st = "/".join(
                     "—" if math.isnan(m.axes[a].settling_time_s) else f"{m.axes[a].settling_time_s:.2f}" for a in _ROT
                 )
                 end = "/".join(_f(abs(m.axes[a].end_error_rad) / _quantum(rep, a), 2) for a in _ROT)
-                rows.append((mv.name, str(p.value), name, pk, st, end, ""))
-            rows.append((mv.name, str(p.value), "ratio", "/".join(_ratio(x) for x in p.ratio[:3]), "", "", ""))
+                rows.append((mv.name, str(p.value), p.feedforward.value, name, pk, st, end, ""))
+            rows.append(
+                (
+                    mv.name,
+                    str(p.value),
+                    p.feedforward.value,
+                    "ratio",
+                    "/".join(_ratio(x) for x in p.ratio[:3]),
+                    "",
+                    "",
+                    "",
+                )
+            )
     return pg.Table(
         (
             "experiment",
             "Table 2 reading",
+            "velocity feedforward",
             "controller",
             "peak |e| S/E/W [mrad]",
             "settling S/E/W [s] (— : not within the run)",
@@ -289,8 +301,8 @@ def _units_table(rep: Reproduction) -> pg.Table:
             "note",
         ),
         tuple(rows),
-        "Each reading of the unstated Table 2 units, both cascades, velocity feedforward in both, realistic "
-        "conditions (motor data unchanged).",
+        "Each reading of the unstated Table 2 units, both cascades, each feedforward setting, realistic conditions "
+        "(motor data unchanged).",
     )
 
 
@@ -466,11 +478,14 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
             "speed 800 A/rad, current 5000 V/(A·s)), and D = 10 ms; 'series_td' the ideal form throughout, "
             "K_d = P·T_d = 1 s; 'parallel' I as a plain gain (position 10 /s², current 500 V/(A·s)), D = 10 ms; "
             "'parallel_d_seconds' the same with D = 10 s; 'integral_time_ms' I as an integral time in ms "
-            "(K_i = P/T_i). The default is the reading under which both cascades reach steady state within about "
-            "2 s of the start of the move, as the paper says, and the only one whose current PI zero (I = 500 /s) "
-            "sits on a realistic winding pole (L/R = 2 ms, the usual K_p/K_i = L/R design); the paper robot's "
-            "windings are assumed so. Under 'parallel' the position integrator's zero is at 0.1 rad/s: without "
-            "velocity feedforward the error after a move decays with τ ≈ 10 s."
+            "(K_i = P/T_i). The default is the only reading under which both cascades are in position within about "
+            "0.5 s of the end of either move, with or without velocity feedforward (steady state in about 2 s from "
+            "the start of the 1.5 s shoulder move, as the paper says), and the only one whose current PI zero "
+            "(I = 500 /s) sits on a realistic winding pole (L/R = 2 ms, the usual K_p/K_i = L/R design); the paper "
+            "robot's windings are assumed so. Under 'parallel' the position integrator's zero is at 0.1 rad/s: with "
+            "velocity feedforward the loops settle, without it (the paper's structure as drawn) the error after a "
+            "move decays with τ ≈ 10 s. 'series_td' leaves a limit cycle of tens of counts, 'parallel_d_seconds' one "
+            "of thousands, and 'integral_time_ms' drives the wrist into errors of tenths of a radian."
         )
     )
     b.append(_units_table(rep))
