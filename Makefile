@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/scaralab info
+	$(VENV)/bin/scaralab reproduce --out reproduction
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks examples

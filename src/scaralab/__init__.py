@@ -7,7 +7,9 @@ One import gives the robot model::
     M = scaralab.mass_matrix(robot, q)        # q = (θS, θE, θW[, z]) with any leading batch axes
 
 and the rest of the toolkit: ``scaralab.trajectory`` (moves, stations, limits), ``scaralab.control`` (servo
-laws), ``scaralab.simulate`` with ``scaralab.load_scenario`` (the simulator), ``scaralab.analysis`` (metrics).
+laws), ``scaralab.synthesis`` (gains from specs), ``scaralab.simulate`` with ``scaralab.load_scenario`` (the
+simulator), ``scaralab.analysis`` (metrics), ``scaralab.experiments`` (the paper's experiments),
+``scaralab.report`` (the reproduction's report) and ``scaralab.viz`` (figures).
 """
 
 from . import analysis, control, trajectory  # subpackages, for scaralab.<name> access
@@ -36,3 +38,16 @@ __all__ = [
     "trajectory",
     *_model_all,
 ]
+
+
+# Subpackages loaded on first use (``scaralab.experiments`` …): they bring matplotlib and python-control, which a
+# plain ``import scaralab`` (and the CLI's start) need not pay for.
+_LAZY = ("experiments", "report", "synthesis", "viz")
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,223 @@
+"""``scaralab reproduce`` end to end (quick), and what it writes: the report pages, the figures, metrics.json and
+metrics.csv against the saved runs, the atomic writes and the refusals before any run."""
+
+from __future__ import annotations
+
+import base64
+import csv
+import io
+import json
+import math
+import re
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import scaralab
+from scaralab.analysis import AXIS_METRIC_FIELDS, run_metrics
+from scaralab.cli.app import app
+from scaralab.experiments import Feedforward, reproduce
+from scaralab.model.records import JOINT_NAMES
+from scaralab.report import page
+from scaralab.report.reproduction import _atomic_write
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory) -> tuple[Path, str]:
+    folder = tmp_path_factory.mktemp("reproduction")
+    result = runner.invoke(app, ["reproduce", "--quick", "--out", str(folder)])
+    assert result.exit_code == 0, result.output
+    return folder, result.output
+
+
+def test_reproduce_writes_every_promised_file(out):
+    folder, output = out
+    for name in ("report.html", "report.md", "metrics.json", "metrics.csv", "config.json"):
+        assert (folder / name).stat().st_size > 0, name
+    runs = sorted((folder / "runs").rglob("*.npz"))
+    assert len(runs) == 16  # 2 moves × (realistic: 2 cascades × 2 settings + computed torque; ideal: 3)
+    assert sorted(p.name for p in (folder / "figures").glob("*.png")) == sorted(
+        p.with_suffix(".png").name for p in (folder / "figures").glob("*.svg")
+    )
+    assert not list(folder.rglob("*.part"))  # no temporary file left behind
+    assert "report:" in output and "report.html" in output
+    assert "decoupled_fee" in output and "shoulder ratio" in output
+
+
+def test_every_embedded_image_decodes(out):
+    folder, _ = out
+    html = (folder / "report.html").read_text()
+    uris = re.findall(r'src="data:image/png;base64,([^"]+)"', html)
+    assert len(uris) >= 10
+    for data in uris:
+        img = mpimg.imread(io.BytesIO(base64.b64decode(data)), format="png")
+        assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100
+    assert "http://" not in html.replace("http://www.w3.org", "") and "https://" not in html  # opens offline
+
+
+def test_markdown_figures_exist_beside_the_report(out):
+    folder, _ = out
+    md = (folder / "report.md").read_text()
+    refs = re.findall(r"\]\((figures/[^)]+)\)", md)
+    assert refs and all((folder / r).is_file() for r in refs)
+    for svg in (folder / "figures").glob("*.svg"):
+        assert svg.read_text().lstrip().startswith("<?xml")
+
+
+def _run_entries(doc):
+    for exp, e in doc["experiments"].items():
+        blocks = [("realistic", e["settings"][ff.value]) for ff in Feedforward] + [("ideal", e["ideal"])]
+        for _, block in blocks:
+            for ctrl, entry in block["controllers"].items():
+                yield exp, ctrl, entry
+
+
+def test_metrics_json_equals_metrics_recomputed_from_the_saved_runs(out):
+    folder, _ = out
+    doc = json.loads((folder / "metrics.json").read_text())
+    robot = scaralab.paper_robot()
+    spec = doc["spec"]
+    seen = set()
+    for exp, ctrl, entry in _run_entries(doc):
+        res = scaralab.load_result(folder / entry["run"])
+        m = run_metrics(res, robot, settle_counts=spec["settle_counts"], settle_hold=spec["settle_hold"]).as_dict()
+        assert m["axes"] == entry["axes"], (exp, ctrl, entry["run"])
+        assert m["tool_peak_error_um"] == entry["tool_peak_error_um"]
+        peak = np.abs(res.error).max(axis=0)
+        for j, a in enumerate(JOINT_NAMES):
+            assert entry["axes"][a]["peak_error_rad"] == peak[j]
+        seen.add(entry["run"])
+    assert len(seen) == 16
+
+
+def test_metrics_json_layout_and_fair_ratios(out):
+    folder, _ = out
+    doc = json.loads((folder / "metrics.json").read_text())
+    assert {"experiments", "attribution", "conditions", "versions", "sensitivity", "units_appendix"} <= set(doc)
+    for name in ("shoulder_0_180", "folded_to_extended"):
+        e = doc["experiments"][name]
+        assert set(e["controllers"]) >= {"independent", "decoupled_feedforward", "computed_torque"}
+        for c, entry in e["controllers"].items():
+            assert set(entry["axes"]) == set(JOINT_NAMES)
+            assert {"peak_error_rad", "rms_error_rad", "end_error_rad", "settling_time_s", "peak_torque_nm"} <= set(
+                entry["axes"]["elbow"]
+            )
+        # headline ratios: independent and decoupled under the same (velocity) feedforward setting
+        assert (
+            e["controllers"]["independent"]["feedforward"] == e["controllers"]["decoupled_feedforward"]["feedforward"]
+        )
+        ind = e["controllers"]["independent"]["axes"]
+        for c, ratios in e["ratios"].items():
+            for a in ("shoulder", "elbow", "wrist"):
+                expected = ind[a]["peak_error_rad"] / e["controllers"][c]["axes"][a]["peak_error_rad"]
+                assert ratios[a] == pytest.approx(expected, rel=1e-12)
+                if c == "decoupled_feedforward":
+                    assert ratios[a] > 1.0
+        att = doc["attribution"][name]
+        for a in ("shoulder", "elbow", "wrist"):
+            both = att["both"][a]
+            assert both == pytest.approx(
+                att["velocity_feedforward_alone"][a] * att["decoupling_given_velocity_feedforward"][a], rel=1e-12
+            )
+    assert doc["versions"]["scaralab"] == scaralab.__version__
+    assert doc["conditions"]["realistic"]["delay_samples"] == 1
+
+
+def test_metrics_csv_matches_metrics_json(out):
+    folder, _ = out
+    doc = json.loads((folder / "metrics.json").read_text())
+    rows = list(csv.DictReader((folder / "metrics.csv").open()))
+    assert len(rows) == 16 * 4
+    by_run = {(r["run"], r["axis"]): r for r in rows}
+    for _, _, entry in _run_entries(doc):
+        for a in JOINT_NAMES:
+            row = by_run[(entry["run"], a)]
+            for f in AXIS_METRIC_FIELDS:
+                v = entry["axes"][a][f]
+                if v is None:
+                    assert math.isnan(float(row[f])) or math.isinf(float(row[f]))
+                else:
+                    assert float(row[f]) == pytest.approx(v, rel=1e-15, abs=0)
+
+
+def test_report_states_conditions_and_the_paper_values(out):
+    folder, _ = out
+    md = (folder / "report.md").read_text()
+    for text in (
+        "Realistic (default)",
+        "4·10⁶-count encoders",
+        "computation delay",
+        "U(1 ± 0.1)",
+        "Ideal (contrast)",
+        "4–20×",
+        "Appendix A: the units of Table 2",
+        "Figs. 11–13",
+        "Figs. 15–17",
+        "QUICK run",
+    ):
+        assert text in md, text
+
+
+def test_compare_reads_the_saved_runs(out, tmp_path):
+    folder, _ = out
+    a = folder / "runs" / "shoulder_0_180" / "realistic_velocity_independent.npz"
+    b = folder / "runs" / "shoulder_0_180" / "realistic_velocity_decoupled_feedforward.npz"
+    plot = tmp_path / "cmp.png"
+    result = runner.invoke(app, ["compare", str(a), str(b), "--plot", str(plot)])
+    assert result.exit_code == 0, result.output
+    assert plot.is_file()
+
+
+def test_reproduce_refuses_an_unwritable_out_before_running(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    result = runner.invoke(app, ["reproduce", "--quick", "--out", str(blocker)])
+    assert result.exit_code == 2
+    assert "exists and is not a folder" in result.output
+    result = runner.invoke(app, ["reproduce", "--quick", "--out", str(blocker / "sub")])
+    assert result.exit_code == 2
+    assert "cannot write there" in result.output
+
+
+def test_reproduce_refuses_a_bad_robot_file(tmp_path):
+    bad = tmp_path / "robot.toml"
+    bad.write_text("name = 3\n")
+    result = runner.invoke(app, ["reproduce", "--quick", "--robot", str(bad), "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2
+    assert "error:" in result.output
+
+
+def test_atomic_write_keeps_the_old_file_when_a_write_fails(tmp_path, monkeypatch):
+    target = tmp_path / "metrics.json"
+    target.write_text("old")
+
+    def boom(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr("scaralab.report.reproduction.os.replace", boom)
+    with pytest.raises(OSError):
+        _atomic_write(target, b"new")
+    assert target.read_text() == "old"
+    assert not (tmp_path / "metrics.json.part").exists()
+
+
+def test_page_renderers_escape_text():
+    blocks = [page.Heading("a < b", 2), page.Para("x & y"), page.Table(("h|1",), (("v|1",),), "cap")]
+    html = page.to_html(blocks, {}, title="t")
+    assert "a &lt; b" in html and "x &amp; y" in html
+    md = page.to_markdown(blocks)
+    assert "h\\|1" in md and "v\\|1" in md
+
+
+def test_reproduce_runs_on_a_robot_file():
+    robot = scaralab.load_robot(Path(__file__).resolve().parents[1] / "examples" / "robots" / "paper.toml")
+    spec = scaralab.experiments.ReproductionSpec.quick(
+        sensitivity_spreads=(0.1,), filter_cutoffs_hz=(100.0,), readings=(scaralab.control.Table2Reading.SERIES,)
+    )
+    rep = reproduce(robot, spec)
+    assert all(rep.ratios(e)["decoupled_feedforward"][a] > 1 for e in ("shoulder_0_180",) for a in JOINT_NAMES[:3])
