@@ -16,6 +16,7 @@ import scaralab
 from scaralab.analysis import run_metrics
 from scaralab.control import AxisPD, ComputedTorqueGains, ControllerKind, ServoConfig, Table2Reading
 from scaralab.experiments.paper import (
+    CONDITION_NAMES,
     CONTROLLERS,
     Feedforward,
     Reproduction,
@@ -425,15 +426,16 @@ def test_units_points_cover_every_reading(rep, exp):
         assert parallel.independent.as_dict() != series.independent.as_dict()
 
 
-def test_sweeps_hold_only_the_three_studies(rep):
+def test_sweeps_hold_only_the_four_studies(rep):
     spec = rep.spec
     per_move = (
         len(spec.sensitivity_spreads) * spec.sensitivity_seeds
         + len(spec.filter_cutoffs_hz)
+        + len(CONDITION_NAMES)
         + len(spec.readings) * len(Feedforward)
     )
     assert len(rep.sweeps) == 2 * per_move
-    assert {p.study for p in rep.sweeps} == {"model_error", "filter", "units"}
+    assert {p.study for p in rep.sweeps} == {"model_error", "filter", "conditions", "units"}
     assert {p.experiment for p in rep.sweeps} == set(EXPERIMENTS)
 
 
@@ -569,3 +571,41 @@ def test_d_in_seconds_leaves_an_oscillation_of_hundreds_of_counts(units_rep, exp
 def test_integral_time_reading_drives_the_wrist_far_off(units_rep, exp):
     p = _units(units_rep, exp, Table2Reading.INTEGRAL_TIME_MS, Feedforward.VELOCITY)
     assert p.independent.axes["wrist"].peak_error_rad > 0.1
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Which condition limits the ratio; computed torque against friction (claims of the report's text).
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_conditions_study_switches_on_one_condition_at_a_time(rep, exp):
+    pts = rep.sweep(exp, "conditions")
+    assert [p.value for p in pts] == list(CONDITION_NAMES)
+    for p in pts:
+        assert p.failure == ""
+        assert_ratios_equal(dict(zip(JOINT_NAMES, p.ratio)), metrics_ratio(p))
+    # the ideal case limited by one condition: each single condition leaves a ratio of at least that of all of them
+    real = rep.ratios(exp)["decoupled_feedforward"]
+    for j, a in enumerate(ROTARY):
+        assert min(p.ratio[j] for p in pts) >= 0.9 * real[a]
+
+
+def test_friction_caps_the_ratio_of_the_moving_shoulder(rep):
+    (p,) = [q for q in rep.sweep("shoulder_0_180", "conditions") if q.value == "friction"]
+    ideal = rep.ratios("shoulder_0_180", conditions="ideal")["decoupled_feedforward"]
+    assert p.ratio[0] < 0.5 * ideal["shoulder"]
+
+
+def test_computed_torque_hunts_against_friction_and_settles_without_it(rep):
+    sc = rep.run("folded_to_extended", "computed_torque").scenario
+    duration = sc.trajectory.duration + 1.0
+
+    def tail_error(friction: bool) -> float:
+        cond = sc.conditions.model_copy(update={"friction": friction})
+        res = simulate(Scenario(**{**sc.__dict__, "conditions": cond, "duration": duration}))
+        tail = res.t >= res.t[-1] - 0.3
+        return float(np.abs(res.error[tail, :3]).max() / Q_ROT)
+
+    assert tail_error(True) > 100  # hundreds of counts of stick-slip, 0.7–1 s after the move
+    assert tail_error(False) < 5  # within a few counts

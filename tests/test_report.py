@@ -46,7 +46,7 @@ def test_reproduce_writes_every_promised_file(out):
     )
     assert not list(folder.rglob("*.part"))  # no temporary file left behind
     assert "report:" in output and "report.html" in output
-    assert "decoupled_fee" in output and "shoulder ratio" in output
+    assert "decoupled_feedforward" in output and "shoulder_0_180" in output and "4–20×" in output
 
 
 def test_every_embedded_image_decodes(out):

@@ -94,18 +94,16 @@ def reproduce(
         _fail(exc)
     except (ScaralabError, ValueError, OSError) as exc:
         _fail(exc)
-    t = Table(
-        "experiment",
-        "controller",
-        *(f"{a} ratio" for a in JOINT_NAMES[:3]),
-        title="peak following error, independent ÷ controller (realistic conditions, velocity feedforward in both "
+    con.print(
+        "peak following error, independent ÷ controller (realistic conditions, velocity feedforward in both "
         "cascades); the paper reports 4–20×",
+        highlight=False,
     )
     for mv in rep.moves:
-        ratios = rep.ratios(mv.name)
-        for ctrl, r in ratios.items():
-            t.add_row(mv.name, ctrl, *(_ratio(r[a]) for a in JOINT_NAMES[:3]))
-    con.print(t)
+        t = Table("controller", *JOINT_NAMES[:3], title=mv.name, title_justify="left")
+        for ctrl, r in rep.ratios(mv.name).items():
+            t.add_row(ctrl, *(_ratio(r[a]) for a in JOINT_NAMES[:3]))
+        con.print(t)
     con.print(
         f"{rep.runs_simulated} runs simulated ({len(rep.runs)} kept with their time series) in "
         f"{rep.wall_time_s:.1f} s; total {time.perf_counter() - wall:.1f} s",

@@ -4,6 +4,7 @@
 """
 
 from .paper import (
+    CONDITION_NAMES,
     CONTROLLERS,
     PAPER_REPORTED,
     Feedforward,
@@ -18,6 +19,7 @@ from .paper import (
 )
 
 __all__ = [
+    "CONDITION_NAMES",
     "CONTROLLERS",
     "PAPER_REPORTED",
     "Feedforward",

@@ -51,6 +51,7 @@ from ..trajectory.limits import stretch_to_limits
 
 __all__ = [
     "CONTROLLERS",
+    "CONDITION_NAMES",
     "PAPER_REPORTED",
     "Feedforward",
     "Move",
@@ -280,8 +281,8 @@ class SweepPoint:
     diverged, with the message in ``failure``)."""
 
     experiment: str
-    study: str  # "model_error", "filter" or "units"
-    value: float | str | None  # spread, cut-off [Hz] (None: off), or the Table 2 reading
+    study: str  # "model_error", "filter", "conditions" or "units"
+    value: float | str | None  # spread, cut-off [Hz] (None: off), the condition switched on, or the Table 2 reading
     seed: int
     ratio: tuple[float, float, float, float]
     independent: RunMetrics | None = None
@@ -383,6 +384,31 @@ def _ct_gains(robot: Robot, reading: Table2Reading, q) -> tuple[ComputedTorqueGa
     return ComputedTorqueGains(**axes), design
 
 
+#: The realistic conditions, one at a time, in report order (the study "conditions").
+CONDITION_NAMES: tuple[str, ...] = (
+    "encoders",
+    "current_loop",
+    "friction",
+    "delay",
+    "torque_constant_error",
+    "link_parameter_error",
+)
+
+
+def _one_condition_at_a_time(spec: ReproductionSpec) -> dict[str, tuple[Conditions, Mismatch, bool]]:
+    """name → (conditions, mismatch, ideal current loop) of the ideal case with one realistic condition on."""
+    ideal = ideal_conditions()
+    exact = Mismatch()
+    return {
+        "encoders": (ideal.model_copy(update={"ideal_sensors": False, "ideal_velocity": False}), exact, True),
+        "current_loop": (ideal, exact, False),
+        "friction": (ideal.model_copy(update={"friction": True}), exact, True),
+        "delay": (ideal.model_copy(update={"delay_samples": spec.delay_samples}), exact, True),
+        "torque_constant_error": (ideal, Mismatch(torque_constant=1.0 + spec.torque_constant_error), True),
+        "link_parameter_error": (ideal, Mismatch(random_spread=spec.model_spread), True),
+    }
+
+
 @dataclass(frozen=True)
 class _Job:
     experiment: str
@@ -452,6 +478,19 @@ def _plan(robot: Robot, spec: ReproductionSpec, moves) -> tuple[list[_Job], dict
             name = f"{mv.name}/filter {fc if fc is not None else 'off'}"
             sc = _scenario(mv, robot, servo("decoupled_feedforward", vel, acc=fc), real, spec.mismatch, spec.seed, name)
             jobs.append(_Job(mv.name, "realistic", vel, "decoupled_feedforward", sc, False, "filter", fc))
+        # which realistic condition limits the ratio: the ideal case with one condition switched on at a time
+        for cname, (cond, mism, ideal_current) in _one_condition_at_a_time(spec).items():
+            for ctrl in CONTROLLERS[:2]:
+                sc = _scenario(
+                    mv,
+                    robot,
+                    servo(ctrl, vel, ideal_current=ideal_current),
+                    cond,
+                    mism,
+                    spec.seed,
+                    f"{mv.name}/only {cname}",
+                )
+                jobs.append(_Job(mv.name, "ideal+" + cname, vel, ctrl, sc, False, "conditions", cname))
         # units appendix: each Table 2 reading, both cascades, both feedforward settings (motor data unchanged)
         for rd in spec.readings:
             for ff in Feedforward:

@@ -257,14 +257,66 @@ def _attribution_table(rep: Reproduction, exp: str) -> pg.Table:
     )
 
 
-def _sweep_table(rep: Reproduction, exp: str, study: str, label: str) -> pg.Table:
+def _model_error_summary(rep: Reproduction, exp: str) -> dict[float, dict[str, tuple[float, float, float]]]:
+    """spread → axis → (median, min, max) of the ratio over the seeds (NaN-aware)."""
+    out: dict[float, dict[str, tuple[float, float, float]]] = {}
+    pts = rep.sweep(exp, "model_error")
+    for s_ in sorted({float(p.value) for p in pts}):
+        row = {}
+        for j, a in enumerate(_ROT):
+            v = np.array([p.ratio[j] for p in pts if float(p.value) == s_], float)
+            v = v[np.isfinite(v)]
+            row[a] = (float(np.median(v)), float(v.min()), float(v.max())) if v.size else (math.nan,) * 3
+        out[s_] = row
+    return out
+
+
+def _model_error_table(rep: Reproduction, exp: str) -> pg.Table:
     rows = []
-    for p in rep.sweep(exp, study):
-        v = "off" if p.value is None else (f"{float(p.value) * 100:g} %" if study == "model_error" else str(p.value))
-        if study == "filter" and p.value is not None:
-            v = f"{float(p.value):g} Hz"
-        rows.append((v, str(p.seed), *(_ratio(x) for x in p.ratio[:3]), p.failure or ""))
-    return pg.Table((label, "seed", *_ROT, "note"), tuple(rows))
+    for s_, row in _model_error_summary(rep, exp).items():
+        rows.append(
+            (f"± {s_ * 100:g} %", *(f"{_ratio(m)} ({_f(lo)}–{_f(hi)})" for m, lo, hi in (row[a] for a in _ROT)))
+        )
+    failures = [p.failure for p in rep.sweep(exp, "model_error") if p.failure]
+    cap = f"Ratio per axis, median (min–max) over {rep.spec.sensitivity_seeds} seeds."
+    if failures:
+        cap += f" {len(failures)} runs diverged: {failures[0]}"
+    return pg.Table(("model error", *_ROT), tuple(rows), cap)
+
+
+def _filter_table(rep: Reproduction, exp: str) -> pg.Table:
+    pts = sorted(rep.sweep(exp, "filter"), key=lambda p: math.inf if p.value is None else float(p.value))
+    rows = tuple(
+        ("off" if p.value is None else f"{float(p.value):g} Hz", *(_ratio(x) for x in p.ratio[:3]), p.failure)
+        for p in pts
+    )
+    return pg.Table(("cut-off", *_ROT, "note"), rows, "Ratio per axis against the feedforward filter's cut-off.")
+
+
+def _conditions_table(rep: Reproduction) -> pg.Table:
+    rows = []
+    for mv in rep.moves:
+        ideal = rep.ratios(mv.name, conditions="ideal")["decoupled_feedforward"]
+        real = rep.ratios(mv.name)["decoupled_feedforward"]
+        rows.append((mv.name, "ideal (none on)", *(_ratio(ideal[a]) for a in _ROT)))
+        for p in rep.sweep(mv.name, "conditions"):
+            rows.append((mv.name, f"only {str(p.value).replace('_', ' ')}", *(_ratio(x) for x in p.ratio[:3])))
+        rows.append((mv.name, "realistic (all on)", *(_ratio(real[a]) for a in _ROT)))
+    return pg.Table(
+        ("experiment", "conditions", *_ROT),
+        tuple(rows),
+        "Independent ÷ decoupled peak error, velocity feedforward in both cascades, starting from the ideal case and "
+        "switching one realistic condition on at a time.",
+    )
+
+
+def _limiting_condition(rep: Reproduction, exp: str, axis: str) -> tuple[str, float]:
+    j = _ROT.index(axis)
+    pts = [p for p in rep.sweep(exp, "conditions") if math.isfinite(p.ratio[j])]
+    if not pts:
+        return "—", math.nan
+    p = min(pts, key=lambda q: q.ratio[j])
+    return str(p.value).replace("_", " "), p.ratio[j]
 
 
 def _units_table(rep: Reproduction) -> pg.Table:
@@ -468,8 +520,18 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
     for mv in rep.moves:
         b.append(pg.FigureRef(f"{mv.name}_model_error", ""))
         b.append(pg.FigureRef(f"{mv.name}_filter", ""))
-        b.append(_sweep_table(rep, mv.name, "model_error", "model error"))
-        b.append(_sweep_table(rep, mv.name, "filter", "cut-off"))
+        b.append(_model_error_table(rep, mv.name))
+        b.append(_filter_table(rep, mv.name))
+    b.append(pg.Heading("What limits the ratio", 3))
+    b.append(
+        pg.Para(
+            "The ideal case with one realistic condition switched on at a time shows which one holds the decoupling "
+            "gain down. Friction, which neither controller models, acts on both cascades alike and so caps the "
+            "ratio of the axes it loads; model and torque-constant errors leave coupling that the feedforward does "
+            "not cancel."
+        )
+    )
+    b.append(_conditions_table(rep))
 
     b.append(pg.Heading("Against the paper", 2))
     b.extend(_paper_comparison(rep))
@@ -543,32 +605,76 @@ def _paper_comparison(rep: Reproduction) -> list[pg.Block]:
     out: list[pg.Block] = [pg.Table(("quantity", "paper", "this reproduction (realistic)"), tuple(rows))]
     lo, hi = 4.0, 20.0
     inside = [a for a in _ROT if lo <= r[a] <= hi]
+    ideal = rep.ratios("shoulder_0_180", conditions="ideal")["decoupled_feedforward"]
+    limits = {a: _limiting_condition(rep, "shoulder_0_180", a) for a in _ROT}
+    summary = _model_error_summary(rep, "shoulder_0_180")
+    spreads = sorted(summary)
+    trend = ""
+    if len(spreads) >= 2:
+        s0, s1 = spreads[0], spreads[-1]
+        trend = (
+            " Against the model error (median over seeds), the shoulder move's ratio goes from "
+            + " / ".join(_ratio(summary[s0][a][0]) for a in _ROT)
+            + f" at ± {s0 * 100:g} % to "
+            + " / ".join(_ratio(summary[s1][a][0]) for a in _ROT)
+            + f" at ± {s1 * 100:g} % (shoulder / elbow / wrist)."
+        )
     out.append(
         pg.Bullets(
             (
                 f"Ratios: {', '.join(inside) if inside else 'no axis'} of the shoulder move fall inside the paper's "
-                "4–20×. The ratio is set mostly by the model error (see the sensitivity figures): with an exact "
-                "model it reaches tens to thousands of times (ideal conditions), so the paper's range corresponds "
-                "to a model that is off by several per cent, as a CAD-based model is. The conditions here were not "
-                "tuned to land on the paper's numbers: the spread (±10 %) and the torque-constant error (−5 %) are "
-                "stated assumptions.",
+                f"4–20×; the elbow's {_ratio(r['elbow'])} is below the paper's ≈ 20×. Under ideal conditions the "
+                "ratios are " + " / ".join(_ratio(ideal[a]) for a in _ROT) + ", bounded there by the 100 Hz "
+                "feedforward filter and the sampling. Of the realistic conditions taken one at a time, the one that "
+                "holds each axis lowest is "
+                + ", ".join(f"{a}: {limits[a][0]} ({_ratio(limits[a][1])})" for a in _ROT)
+                + "."
+                + trend
+                + " The conditions were not tuned to land on the paper's numbers: the ±10 % spread "
+                "and the −5 % torque-constant error are stated assumptions about a CAD-based model and catalogue "
+                "motor data, and the friction is the robot file's.",
                 "Simulated peak errors (Figs. 11–13): the paper's 0.1 rad shoulder error with decoupling would be "
-                "5.7° — 75 mm at the tool — which no stable reading of Table 2 on this model produces; its printed "
+                "5.7° — 75 mm at the tool — which no stable reading of Table 2 on this model produces (the largest, "
+                "with the 'parallel' reading and no velocity feedforward, is tens of mrad: Appendix A); its printed "
                 "equations and unstated Simulink drive data (errata in docs/errata.md) leave its simulation "
                 "unreproducible in absolute terms. The ratios, which the paper reports from its experiment, are the "
                 "comparable quantity.",
                 "Settling: with the default reading both cascades are in position within a fraction of a second of "
-                "the move's end, which with the 1.5 s move is 'steady state in about 2 s' from the start; without "
-                "velocity feedforward under the 'parallel' reading the shoulder would take tens of seconds "
-                "(Appendix A).",
-                "Computed torque, matched in reference bandwidth, is much softer against disturbances than the "
-                "cascade, whose speed loop adds stiffness: under realistic conditions friction and model error "
-                "leave it with larger errors than either cascade, while under ideal conditions it tracks best. The "
-                "paper does not report computed torque alone.",
+                "the move's end, which with the 1.5 s move is 'steady state in about 2 s' from the start, as the "
+                "paper says; under the 'parallel' reading without velocity feedforward the error left after the "
+                "move decays with τ ≈ 10 s (Appendix A).",
+                _filter_sentence(rep),
+                "Computed torque, matched to the cascade in reference bandwidth, is much softer against disturbances: "
+                "the cascade's speed loop adds stiffness. Under realistic conditions its PID outer loop hunts "
+                "against Coulomb and Stribeck friction (a stick-slip cycle of hundreds of counts after the move; "
+                "with friction off it settles within a few counts), so it ends up worse than both cascades there, "
+                "while under ideal conditions it tracks best. The paper does not report computed torque alone.",
             )
         )
     )
     return out
+
+
+def _filter_sentence(rep: Reproduction) -> str:
+    """How the feedforward filter's cut-off moves the ratio, relative to no filter, over both moves and axes."""
+    rel = []
+    for mv in rep.moves:
+        pts = rep.sweep(mv.name, "filter")
+        off = [p for p in pts if p.value is None]
+        if not off:
+            continue
+        for p in pts:
+            if p.value is not None:
+                rel.extend(p.ratio[j] / off[0].ratio[j] for j in range(3) if off[0].ratio[j] > 0)
+    rel = [r for r in rel if math.isfinite(r)]
+    if not rel:
+        return "Feedforward filter: not studied in this run."
+    return (
+        "Feedforward filter: over the cut-offs studied, the ratio is "
+        f"{min(rel):.2f}–{max(rel):.2f} times the unfiltered one (both moves, all axes): on this rigid model, which "
+        "has no structural resonance, the filter buys nothing and a low cut-off costs decoupling by delaying the "
+        "feedforward; the paper adds it against motor noise from high-frequency dynamics the model does not have."
+    )
 
 
 def _run_config(r: Run) -> dict:

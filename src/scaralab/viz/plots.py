@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import math
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -86,14 +87,23 @@ def _runs(results: Mapping[str, SimulationResult]) -> tuple[list[str], list[Simu
     return labels, runs, colours(labels, [str(h) if h else None for h in hints])
 
 
+#: decades shown below the largest value on a log-scale error axis (errors at numerical zero, 1e-18 rad, would
+#: otherwise stretch the axis over twenty decades)
+LOG_DECADES = 6
+
+
 def _log_axis(ax, values: list[np.ndarray]) -> None:
-    if any(np.any(v > 0) for v in values):
+    top = max((float(np.nanmax(v)) for v in values if np.any(v > 0)), default=0.0)
+    if top > 0:
         ax.set_yscale("log", nonpositive="mask")
+        ax.set_ylim(top * 10.0**-LOG_DECADES, top * 2.0)
 
 
 def _finish(fig: Figure, title: str) -> Figure:
     if title:
-        fig.suptitle(title)
+        # wrapped to the figure's width (constrained layout makes room for the lines, but never shrinks them)
+        chars = max(20, int(fig.get_figwidth() * 10))
+        fig.suptitle("\n".join(textwrap.wrap(title, width=chars)))
     return fig
 
 
