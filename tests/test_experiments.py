@@ -432,10 +432,11 @@ def test_sweeps_hold_only_the_four_studies(rep):
         len(spec.sensitivity_spreads) * spec.sensitivity_seeds
         + len(spec.filter_cutoffs_hz)
         + len(CONDITION_NAMES)
+        + 1  # the ideal case without the feedforward filter
         + len(spec.readings) * len(Feedforward)
     )
     assert len(rep.sweeps) == 2 * per_move
-    assert {p.study for p in rep.sweeps} == {"model_error", "filter", "conditions", "units"}
+    assert {p.study for p in rep.sweeps} == {"model_error", "filter", "ideal_filter", "conditions", "units"}
     assert {p.experiment for p in rep.sweeps} == set(EXPERIMENTS)
 
 
@@ -609,3 +610,14 @@ def test_computed_torque_hunts_against_friction_and_settles_without_it(rep):
 
     assert tail_error(True) > 100  # hundreds of counts of stick-slip, 0.7–1 s after the move
     assert tail_error(False) < 5  # within a few counts
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_the_filter_bounds_the_ideal_ratio(rep, exp):
+    # under ideal conditions the 100 Hz acceleration filter is what holds decoupling to tens of times: without it,
+    # hundreds (the report's claim)
+    (p,) = rep.sweep(exp, "ideal_filter")
+    assert p.independent.as_dict() == rep.run(exp, "independent", conditions="ideal").metrics.as_dict()
+    ideal = rep.ratios(exp, conditions="ideal")["decoupled_feedforward"]
+    for j, a in enumerate(ROTARY):
+        assert p.ratio[j] > 100 and p.ratio[j] > 5 * ideal[a]

@@ -281,7 +281,7 @@ class SweepPoint:
     diverged, with the message in ``failure``)."""
 
     experiment: str
-    study: str  # "model_error", "filter", "conditions" or "units"
+    study: str  # "model_error", "filter", "ideal_filter", "conditions" or "units"
     value: float | str | None  # spread, cut-off [Hz] (None: off), the condition switched on, or the Table 2 reading
     seed: int
     ratio: tuple[float, float, float, float]
@@ -491,6 +491,18 @@ def _plan(robot: Robot, spec: ReproductionSpec, moves) -> tuple[list[_Job], dict
                     f"{mv.name}/only {cname}",
                 )
                 jobs.append(_Job(mv.name, "ideal+" + cname, vel, ctrl, sc, False, "conditions", cname))
+        # the ideal case without the feedforward filter: what the filter alone costs (its baseline, the ideal
+        # independent cascade, does not read the filtered signal)
+        sc = _scenario(
+            mv,
+            robot,
+            servo("decoupled_feedforward", vel, ideal_current=True, acc=None),
+            ideal,
+            Mismatch(),
+            spec.seed,
+            f"{mv.name}/ideal, no filter",
+        )
+        jobs.append(_Job(mv.name, "ideal", vel, "decoupled_feedforward", sc, False, "ideal_filter", None))
         # units appendix: each Table 2 reading, both cascades, both feedforward settings (motor data unchanged)
         for rd in spec.readings:
             for ff in Feedforward:
@@ -560,8 +572,9 @@ def reproduce(
     for (exp, study, value, seed, ff, ctrl), got in pending.items():
         if ctrl != "decoupled_feedforward":
             continue
-        if study == "filter":
-            base: RunMetrics | str = partial.run(exp, "independent").metrics
+        if study in ("filter", "ideal_filter"):
+            cond = "ideal" if study == "ideal_filter" else "realistic"
+            base: RunMetrics | str = partial.run(exp, "independent", conditions=cond).metrics
         else:
             base = pending[(exp, study, value, seed, ff, "independent")]
         sweeps.append(_point(exp, study, value, seed, ff, base, got))

@@ -10,7 +10,8 @@
         "computed_torque_design": {AXIS: {...}}}},
      "attribution": {NAME: {"baseline": ..., "velocity_feedforward_alone": {AXIS}, "decoupling_alone": {AXIS},
                             "both": {AXIS}, "decoupling_given_velocity_feedforward": {AXIS}}},
-     "sensitivity": {"model_error": {NAME: [...]}, "filter": {NAME: [...]}, "conditions": {NAME: [...]}},
+     "sensitivity": {"model_error": {NAME: [...]}, "filter": {NAME: [...]}, "conditions": {NAME: [...]},
+                     "ideal_filter": {NAME: [...]}},
      "units_appendix": {NAME: [...]},
      "paper": {...}, "conditions": {...}, "spec": {...}, "versions": {...}, "wall_time_s": ...}
 
@@ -129,6 +130,9 @@ def metrics_document(rep: Reproduction) -> dict:
             "model_error": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "model_error")] for mv in rep.moves},
             "filter": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "filter")] for mv in rep.moves},
             "conditions": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "conditions")] for mv in rep.moves},
+            "ideal_filter": {
+                mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "ideal_filter")] for mv in rep.moves
+            },
         },
         "units_appendix": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "units")] for mv in rep.moves},
         "paper": PAPER_REPORTED,

@@ -606,6 +606,7 @@ def _paper_comparison(rep: Reproduction) -> list[pg.Block]:
     lo, hi = 4.0, 20.0
     inside = [a for a in _ROT if lo <= r[a] <= hi]
     ideal = rep.ratios("shoulder_0_180", conditions="ideal")["decoupled_feedforward"]
+    unfiltered = rep.sweep("shoulder_0_180", "ideal_filter")
     limits = {a: _limiting_condition(rep, "shoulder_0_180", a) for a in _ROT}
     summary = _model_error_summary(rep, "shoulder_0_180")
     spreads = sorted(summary)
@@ -624,8 +625,14 @@ def _paper_comparison(rep: Reproduction) -> list[pg.Block]:
             (
                 f"Ratios: {', '.join(inside) if inside else 'no axis'} of the shoulder move fall inside the paper's "
                 f"4–20×; the elbow's {_ratio(r['elbow'])} is below the paper's ≈ 20×. Under ideal conditions the "
-                "ratios are " + " / ".join(_ratio(ideal[a]) for a in _ROT) + ", bounded there by the 100 Hz "
-                "feedforward filter and the sampling. Of the realistic conditions taken one at a time, the one that "
+                "ratios are " + " / ".join(_ratio(ideal[a]) for a in _ROT) + ", bounded there by the "
+                f"{_f(rep.spec.acceleration_filter_hz)} Hz feedforward filter"
+                + (
+                    " (without it: " + " / ".join(_ratio(x) for x in unfiltered[0].ratio[:3]) + ")"
+                    if unfiltered
+                    else ""
+                )
+                + ". Of the realistic conditions taken one at a time, the one that "
                 "holds each axis lowest is "
                 + ", ".join(f"{a}: {limits[a][0]} ({_ratio(limits[a][1])})" for a in _ROT)
                 + "."
