@@ -199,3 +199,52 @@ def test_bandwidth_inputs_are_checked():
         cascade_bandwidth(AxisCascadeGains(), -1.0, 3.0)
     with pytest.raises(ValueError, match="bandwidth = nan rad/s"):
         matched_pd(float("nan"))
+
+
+def test_a_uniform_mass_and_inertia_factor_only_scales_the_rigid_body_model():
+    # the bare Table 3 robot (no rotors, no payload): M̂ = k·M, Ĉ = k·C exactly, so the coupling ratios are exact
+    from scaralab.sim.conditions import nominal_robot
+
+    bare = scaralab.paper_robot(drives=False)
+    k = 1.2
+    nom = nominal_robot(bare, Mismatch(mass=k, inertia=k), np.random.default_rng(0))
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-3, 3, (50, 4))
+    qd = rng.uniform(-2, 2, (50, 4))
+    m, m_nom = scaralab.mass_matrix(bare, q), scaralab.mass_matrix(nom, q)
+    np.testing.assert_allclose(m_nom[..., :3, :3], k * m[..., :3, :3], rtol=1e-12)
+    np.testing.assert_allclose(
+        scaralab.coriolis_matrix(nom, q, qd)[..., :3, :3],
+        k * scaralab.coriolis_matrix(bare, q, qd)[..., :3, :3],
+        rtol=1e-12,
+        atol=1e-15,
+    )
+    # a seeded spread changes the coupling ratios themselves
+    spread = nominal_robot(bare, Mismatch(random_spread=0.2), np.random.default_rng(0))
+    m_s = scaralab.mass_matrix(spread, q)
+    assert np.max(np.abs(m_s[..., 0, 1] / m_s[..., 0, 0] - m[..., 0, 1] / m[..., 0, 0])) > 1e-2
+
+
+def test_computed_torque_coupling_error_grows_with_the_seeded_spread():
+    # decoupling under a coupling error (seeded per-link spread, not a uniform gain factor): the held axes' error
+    # grows with the spread, from the sampling floor at zero
+    traj = joint_move(ROBOT, [0, 0.5, -0.5, 0.1], [np.pi / 2, 0.5, -0.5, 0.1], law=TimeLaw.QUINTIC, duration=1.0)
+    servo = ServoConfig(
+        kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True, current_loop_ratio=1, acceleration_filter_hz=None
+    )
+    cond = Conditions(ideal_sensors=True, ideal_velocity=True, friction=False, substeps=2)
+    peaks = []
+    for s in (0.0, 0.05, 0.1, 0.2):
+        sc = Scenario(
+            robot=ROBOT,
+            trajectory=traj,
+            servo=servo,
+            conditions=cond,
+            mismatch=Mismatch(random_spread=s),
+            duration=1.1,
+            seed=4,
+        )
+        peaks.append(np.abs(simulate(sc).error[:, 1:3]).max())
+    assert peaks[0] < 1e-5  # the sampling floor (torque held over a servo period)
+    assert np.all(np.diff(peaks) > 0)
+    assert peaks[-1] > 10 * peaks[0]

@@ -221,3 +221,9 @@ def test_reproduce_runs_on_a_robot_file():
     )
     rep = reproduce(robot, spec)
     assert all(rep.ratios(e)["decoupled_feedforward"][a] > 1 for e in ("shoulder_0_180",) for a in JOINT_NAMES[:3])
+
+
+def test_reproduce_rejects_a_bad_settling_window(tmp_path):
+    result = runner.invoke(app, ["reproduce", "--quick", "--settle-counts", "-1", "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2
+    assert "settle_counts = -1.0: must be > 0" in result.output

@@ -48,6 +48,10 @@ def reproduce(
     out: Path = typer.Option(Path("reproduction"), "--out", "-o", help="Folder for the report, metrics and runs."),
     quick: bool = typer.Option(False, "--quick", help="Shorter holds and coarser studies (for CI and a first look)."),
     seed: int = typer.Option(1, "--seed", min=0, help="Seed of the model mismatch."),
+    settle_counts: float = typer.Option(
+        20.0, "--settle-counts", help="In position: inside ±this many encoder counts …"
+    ),
+    settle_hold: float = typer.Option(0.05, "--settle-hold", help="… held for this long (s)."),
 ) -> None:
     """Reproduce the paper: decoupled vs non-decoupled control on its two moves, fairly compared; write a report."""
     from ..experiments import ReproductionSpec
@@ -62,7 +66,8 @@ def reproduce(
     try:
         rob = paper_robot() if robot is None else load_robot(robot)
         _check_out(out)
-        spec = ReproductionSpec.quick(seed=seed) if quick else ReproductionSpec(seed=seed)
+        opts = dict(seed=seed, settle_counts=settle_counts, settle_hold=settle_hold)
+        spec = ReproductionSpec.quick(**opts) if quick else ReproductionSpec(**opts)
     except ScaralabError as exc:
         _fail(exc)
     if not loop_cache_present():

@@ -64,11 +64,11 @@ class Mismatch(Record):
 
     Factors multiply every link's mass / centroidal inertia / centroid distance; ``random_spread`` s draws a
     further independent factor U(1 − s, 1 + s) per quantity from the scenario seed. A uniform factor k on mass and
-    inertia alike (com 1) only scales the rigid-body M, C and G by k: the model's coupling *ratios* stay exact, so
-    it is a gain error, not a coupling error; use ``random_spread`` (per-link, per-quantity factors) to perturb the
-    coupling. ``payload_known = False``
-    gives the controller an empty blade while the plant carries the payload. ``torque_constant`` scales the
-    nominal motor constants.
+    inertia alike (com 1) scales the links' share of M, C and G by k (rotor inertias and payload stay as they are):
+    the links' coupling *ratios* stay exact, so it is mostly a gain error, not a coupling error; use
+    ``random_spread`` (per-link, per-quantity factors) to perturb the coupling (``tests/test_fidelity.py``).
+    ``payload_known = False`` gives the controller an empty blade while the plant carries the payload.
+    ``torque_constant`` scales the nominal motor constants.
     """
 
     mass: float = Field(default=1.0, gt=0.0)
