@@ -13,6 +13,8 @@ Cases (each timed ``REPEATS`` times after one untimed warm-up call; median, min 
   current loops".
 * ``cascade_friction`` — ``scenarios/cascade_friction.toml``: the same with the paper robot's Coulomb and
   Stribeck friction (a tanh and an exp per axis and RK4 stage while a joint is slow); reported, no target.
+* ``ct_ideal_outer8`` — the same scenario with an 8th-order state-space outer loop on every axis (the PD through
+  four high-frequency biquads), loop time; target ≤ 1.5 × ``ct_ideal`` (issue "PD plus robust").
 * ``cli_warm`` — ``python -m scaralab simulate scenarios/ct_ideal.toml`` as a subprocess, once untimed to fill the
   numba disk cache, then ``CLI_REPEATS`` timed runs (whole process wall time).
 
@@ -41,6 +43,7 @@ REPEATS = 9
 CLI_REPEATS = 5
 CT_RATIO_TARGET = 1.5
 CASCADE_RATIO_TARGET = 3.0
+SS8_RATIO_TARGET = 1.5
 CLI_TARGET_S = 2.0
 
 N_SERVO = 12000
@@ -157,11 +160,35 @@ def _time_baseline() -> tuple[dict, float]:
     return r, r["median_s"]
 
 
-def _time_simulate(path: Path) -> dict:
+def _eighth_order_outer(dt: float):
+    """An 8th-order outer loop for the speed case: the ωn = 60 rad/s PD through four high-frequency biquads
+    (each (s² + 2·0.5·ω s + ω²)/(s² + 2·0.7·ω s + ω²) at 600, 900, 1400 and 1900 Hz), e and ė in."""
+    import control as ct
+
+    from scaralab.control import OuterLoops
+    from scaralab.synthesis import outer_loop
+
+    s = ct.tf("s")
+    f = 1
+    for hz in (600.0, 900.0, 1400.0, 1900.0):
+        w = 2 * math.pi * hz
+        f = f * (s**2 + 2 * 0.5 * w * s + w**2) / (s**2 + 2 * 0.7 * w * s + w**2)
+    k = ct.ss(f) * ct.ss([], [], [], [[WN**2, 2 * ZETA * WN]])
+    loop = outer_loop(k, dt, inputs="position_velocity", label="pd-8th-order")
+    assert loop.order == 8, loop.order
+    return OuterLoops(shoulder=loop, elbow=loop, wrist=loop, z=loop)
+
+
+def _time_simulate(path: Path, *, outer_order8: bool = False) -> dict:
+    import dataclasses
+
     import scaralab
     from scaralab.io.scenario_file import load_scenario
 
     sc = load_scenario(path)
+    if outer_order8:
+        servo = sc.servo.model_copy(update={"outer": _eighth_order_outer(sc.servo.servo_period)})
+        sc = dataclasses.replace(sc, servo=servo)
     t0 = time.perf_counter()
     res = scaralab.simulate(sc)  # warm-up: cache load / type dispatch in this process
     first_call = time.perf_counter() - t0
@@ -213,15 +240,27 @@ def run() -> dict:
     casc["ratio_to_baseline"] = casc["median_s"] / base_s
     casc["target_ratio"] = CASCADE_RATIO_TARGET
     casc["pass"] = casc["ratio_to_baseline"] <= CASCADE_RATIO_TARGET
+    ss8 = _time_simulate(HERE / "scenarios" / "ct_ideal.toml", outer_order8=True)
+    ss8["ratio_to_ct_ideal"] = ss8["median_s"] / ct["median_s"]
+    ss8["target_ratio"] = SS8_RATIO_TARGET
+    ss8["pass"] = ss8["ratio_to_ct_ideal"] <= SS8_RATIO_TARGET
     fric = _time_simulate(HERE / "scenarios" / "cascade_friction.toml")
     fric["ratio_to_baseline"] = fric["median_s"] / base_s
     cli = _time_cli(HERE / "scenarios" / "ct_ideal.toml")
-    results = {"baseline": base, "ct_ideal": ct, "cascade_full": casc, "cascade_friction": fric, "cli_warm": cli}
+    results = {
+        "baseline": base,
+        "ct_ideal": ct,
+        "ct_ideal_outer8": ss8,
+        "cascade_full": casc,
+        "cascade_friction": fric,
+        "cli_warm": cli,
+    }
     return {
         "benchmark": "sim",
         "target": (
             f"ct_ideal loop <= {CT_RATIO_TARGET}x the hand-written numba baseline; cascade_full loop <= "
-            f"{CASCADE_RATIO_TARGET}x; CLI warm start < {CLI_TARGET_S} s"
+            f"{CASCADE_RATIO_TARGET}x; ct_ideal with 8th-order state-space outer loops <= {SS8_RATIO_TARGET}x "
+            f"ct_ideal; CLI warm start < {CLI_TARGET_S} s"
         ),
         "numba_threads": nb.get_num_threads(),
         "results": results,

@@ -34,10 +34,16 @@ from .layout import (
     G_KT,
     G_KVI,
     G_KVP,
+    G_OUTER_N,
+    G_SS_A,
+    G_SS_B,
+    G_SS_C,
+    G_SS_D,
     G_TF,
     G_VFF,
     G_VMAX,
     G_WMAX,
+    OUTER_MAX_ORDER,
     S_ACCF,
     S_DF,
     S_EPREV,
@@ -46,6 +52,7 @@ from .layout import (
     S_INIT,
     S_IP,
     S_IV,
+    S_OUTER,
     S_QPREV,
     S_TAUFF,
     S_WEST,
@@ -73,11 +80,17 @@ def clamp(x, lim):
 
 
 @_jit
+def _saturated_against(u_unsat, lim, err, aw):
+    """With anti-windup ``aw``: the output saturates and integrating ``err`` would drive it further in."""
+    return aw and ((u_unsat > lim and err >= 0.0) or (u_unsat < -lim and err <= 0.0))
+
+
+@_jit
 def _pi_antiwindup(u_unsat, lim, integ, err, dt, aw):
     """Saturate ``u_unsat`` to ±lim; integrate ``err`` unless (with ``aw``) that would drive the output further into
     saturation (conditional integration).  Returns (saturated output, new integral)."""
     u = clamp(u_unsat, lim)
-    if not aw or u == u_unsat or (u_unsat > lim and err < 0.0) or (u_unsat < -lim and err > 0.0):
+    if not _saturated_against(u_unsat, lim, err, aw):
         integ = integ + err * dt
     return u, integ
 
@@ -90,7 +103,12 @@ def servo_step(cfg, gains, nominal, state, q_meas, qd_meas, ref_q, ref_qd, ref_q
     directly creates no array per sample). Updates ``state`` in place, including the current command
     ``state[:, S_ICMD]`` [A]. ``qd_meas`` is a measured joint velocity, read only with cfg[C_VEL_MEASURED] = 1
     (an ideal velocity sensor); otherwise the velocity is estimated from the encoder positions.
-    ``nominal`` is the controller's own (nominal) packed robot; ``work`` is (3, 4) scratch.
+    ``nominal`` is the controller's own (nominal) packed robot; ``work`` is (N_WORK, 4) scratch.
+
+    Computed torque's outer loop is, per axis, either the PD/PID gains or a discrete state-space block of order
+    n = gains[j, G_OUTER_N] driven by u = (e, ė): v = C x + D u, x⁺ = A x + B u. With anti-windup on, the block's
+    state (like the PID's integral) does not advance while the current command saturates in the direction the
+    error pushes.
     """
     work_a = work[0]
     work_w = work[1]
@@ -121,18 +139,26 @@ def servo_step(cfg, gains, nominal, state, q_meas, qd_meas, ref_q, ref_qd, ref_q
         for j in range(4):
             e = ref_q[n, j] - q_meas[j]
             ed = ref_qd[n, j] - state[j, S_WEST]
-            work_a[j] = state[j, S_ACCF] + gains[j, G_CTP] * e + gains[j, G_CTD] * ed + gains[j, G_CTI] * state[j, S_IP]
+            order = int(gains[j, G_OUTER_N])
+            if order == 0:
+                v = gains[j, G_CTP] * e + gains[j, G_CTD] * ed + gains[j, G_CTI] * state[j, S_IP]
+            else:
+                v = _outer_output(gains, state, j, order, e, ed)
+            work_a[j] = state[j, S_ACCF] + v
             work_w[j] = state[j, S_WEST]  # estimated velocity used by the nominal model
         work_tau[0], work_tau[1], work_tau[2], work_tau[3] = inverse_dynamics_scalars(
             nominal, q_meas[1], q_meas[2], work_w[0], work_w[1], work_w[2], work_a[0], work_a[1], work_a[2], work_a[3]
         )
         for j in range(4):
+            e = ref_q[n, j] - q_meas[j]
             i_unsat = work_tau[j] / gains[j, G_KT]
             state[j, S_TAUFF] = work_tau[j]
             # the integral (used from the next sample on) stops while the current saturates in its direction
-            state[j, S_ICMD], state[j, S_IP] = _pi_antiwindup(
-                i_unsat, gains[j, G_IMAX], state[j, S_IP], ref_q[n, j] - q_meas[j], dt, aw
-            )
+            state[j, S_ICMD], state[j, S_IP] = _pi_antiwindup(i_unsat, gains[j, G_IMAX], state[j, S_IP], e, dt, aw)
+            order = int(gains[j, G_OUTER_N])
+            if order > 0 and not _saturated_against(i_unsat, gains[j, G_IMAX], e, aw):
+                # the state-space block advances exactly when the integral does (conditional integration)
+                _outer_advance(gains, state, work, j, order, e, ref_qd[n, j] - state[j, S_WEST])
         return
 
     if kind == KIND_FEEDFORWARD:
@@ -169,6 +195,28 @@ def servo_step(cfg, gains, nominal, state, q_meas, qd_meas, ref_q, ref_qd, ref_q
         i_cmd, state[j, S_IV] = _pi_antiwindup(i_unsat, gains[j, G_IMAX], state[j, S_IV], ev, dt, aw)
         state[j, S_TAUFF] = work_tau[j]
         state[j, S_ICMD] = i_cmd
+
+
+@_jit
+def _outer_output(gains, state, j, order, e, ed):
+    """v = C x + D (e, ė) of axis j's state-space outer loop."""
+    v = gains[j, G_SS_D] * e + gains[j, G_SS_D + 1] * ed
+    for i in range(order):
+        v += gains[j, G_SS_C + i] * state[j, S_OUTER + i]
+    return v
+
+
+@_jit
+def _outer_advance(gains, state, work, j, order, e, ed):
+    """x ← A x + B (e, ė) for axis j's state-space outer loop (the new state is built in rows 3… of ``work``)."""
+    for i in range(order):
+        acc = gains[j, G_SS_B + 2 * i] * e + gains[j, G_SS_B + 2 * i + 1] * ed
+        row = G_SS_A + i * OUTER_MAX_ORDER
+        for k in range(order):
+            acc += gains[j, row + k] * state[j, S_OUTER + k]
+        work[3 + i // 4, i % 4] = acc
+    for i in range(order):
+        state[j, S_OUTER + i] = work[3 + i // 4, i % 4]
 
 
 @_jit_inline

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ["ControllerKind", "N_GAINS", "N_CFG", "N_STATE"]
+__all__ = ["ControllerKind", "N_GAINS", "N_CFG", "N_STATE", "N_WORK", "OUTER_MAX_ORDER"]
 
 
 class ControllerKind(enum.IntEnum):
@@ -41,7 +41,16 @@ G_WMAX = 15  # speed command limit [rad/s]
 G_EMFF = 16  # back-EMF feedforward on (1) or off (0)
 G_AFF = 17  # acceleration feedforward into the current command [A·s²/rad]
 G_CTI = 18  # computed-torque integral gain Ki [1/s³]
-N_GAINS = 19
+# computed torque's outer loop as a discrete state-space block x⁺ = A x + B u, v = C x + D u with u = (e, ė), of
+# order n ≤ OUTER_MAX_ORDER (n = 0: the PD/PID gains above); its matrices, row-major, follow at G_SS:
+G_OUTER_N = 19  # order n of the state-space outer loop (0: none)
+OUTER_MAX_ORDER = 12
+G_SS = 20
+G_SS_A = G_SS  # A[i, k] at G_SS_A + i·OUTER_MAX_ORDER + k
+G_SS_B = G_SS_A + OUTER_MAX_ORDER * OUTER_MAX_ORDER  # B[i, m] at G_SS_B + 2·i + m
+G_SS_C = G_SS_B + 2 * OUTER_MAX_ORDER  # C[i] at G_SS_C + i
+G_SS_D = G_SS_C + OUTER_MAX_ORDER  # D[m] at G_SS_D + m
+N_GAINS = G_SS_D + 2
 
 # global controller configuration: cfg[C_*]
 C_KIND = 0
@@ -66,4 +75,6 @@ S_IC = 7  # current-loop integral
 S_ICMD = 8  # latest current command of the servo loop
 S_TAUFF = 9  # latest feedforward / computed torque
 S_INIT = 10  # 0 until the first servo sample
-N_STATE = 11
+S_OUTER = 11  # first of OUTER_MAX_ORDER slots: the state x of the state-space outer loop
+N_STATE = S_OUTER + OUTER_MAX_ORDER
+N_WORK = 3 + (OUTER_MAX_ORDER + 3) // 4  # rows of the (N_WORK, 4) scratch of servo_step

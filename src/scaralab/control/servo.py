@@ -71,6 +71,11 @@ from .layout import (
     G_KT,
     G_KVI,
     G_KVP,
+    G_OUTER_N,
+    G_SS_A,
+    G_SS_B,
+    G_SS_C,
+    G_SS_D,
     G_TF,
     G_VFF,
     G_VMAX,
@@ -78,6 +83,8 @@ from .layout import (
     N_CFG,
     N_GAINS,
     N_STATE,
+    N_WORK,
+    OUTER_MAX_ORDER,
     S_IC,
     S_ICMD,
     S_IP,
@@ -94,6 +101,8 @@ __all__ = [
     "CascadeGains",
     "AxisPD",
     "ComputedTorqueGains",
+    "AxisOuterLoop",
+    "OuterLoops",
     "ServoConfig",
     "ServoController",
     "ControllerState",
@@ -261,6 +270,74 @@ class ComputedTorqueGains(Record):
         return (self.shoulder, self.elbow, self.wrist, self.z)
 
 
+class AxisOuterLoop(Record):
+    """Computed torque's outer loop on one axis as a discrete state-space block at the servo rate.
+
+    x⁺ = A x + B u, v = C x + D u with u = (e, ė) — the position error [rad or m] and the velocity error (reference
+    velocity minus the controller's velocity estimate) — and v the acceleration command [rad/s² or m/s²] in
+    τ = M̂(q)(q̈_d + v) + ĉ + ĝ. Order n ≤ 12 (A n×n, B n×2, C 1×n given as n numbers, D 2 numbers); ``dt`` is the
+    sample time the block was discretised for and must equal the servo period. Build one from any python-control
+    system with :func:`scaralab.synthesis.outer_loop`; ``label`` says what it is (e.g. "hinf", "pd").
+    """
+
+    a: tuple[tuple[float, ...], ...] = ()
+    b: tuple[tuple[float, float], ...] = ()
+    c: tuple[float, ...] = ()
+    d: tuple[float, float] = (0.0, 0.0)
+    dt: float = Field(gt=0.0)
+    label: str = "statespace"
+
+    @model_validator(mode="after")
+    def _shapes(self):
+        n = len(self.a)
+        if n > OUTER_MAX_ORDER:
+            raise ValueError(f"order = {n}: must be <= {OUTER_MAX_ORDER}")
+        for i, row in enumerate(self.a):
+            if len(row) != n:
+                raise ValueError(f"a[{i}] has {len(row)} entries: A must be {n}×{n}")
+        if len(self.b) != n:
+            raise ValueError(f"b has {len(self.b)} rows: must be {n} (one per state) of 2 (e, ė)")
+        if len(self.c) != n:
+            raise ValueError(f"c has {len(self.c)} entries: must be {n} (one per state)")
+        values = [x for row in self.a for x in row] + [x for row in self.b for x in row] + [*self.c, *self.d]
+        if not all(math.isfinite(x) for x in values):
+            raise ValueError("holds non-finite entries: every matrix entry must be finite")
+        if n:
+            rho = float(np.max(np.abs(np.linalg.eigvals(np.array(self.a, float)))))
+            if rho > 1.0 + 1e-9:
+                raise ValueError(
+                    f"A has spectral radius {rho:.6g} > 1: an unstable controller (a marginally stable integrator, "
+                    "radius 1, is allowed)"
+                )
+        return self
+
+    @property
+    def order(self) -> int:
+        return len(self.a)
+
+    def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A (n, n), B (n, 2), C (1, n), D (1, 2)) as arrays."""
+        n = self.order
+        return (
+            np.array(self.a, float).reshape(n, n),
+            np.array(self.b, float).reshape(n, 2),
+            np.array(self.c, float).reshape(1, n),
+            np.array(self.d, float).reshape(1, 2),
+        )
+
+
+class OuterLoops(Record):
+    """State-space outer loops of computed torque per axis (None: that axis uses its PD/PID gains)."""
+
+    shoulder: AxisOuterLoop | None = None
+    elbow: AxisOuterLoop | None = None
+    wrist: AxisOuterLoop | None = None
+    z: AxisOuterLoop | None = None
+
+    def as_tuple(self):
+        return (self.shoulder, self.elbow, self.wrist, self.z)
+
+
 class ServoConfig(Record):
     """Everything the servo needs besides the robot: law, gains, rates and signal filters.
 
@@ -272,11 +349,14 @@ class ServoConfig(Record):
     speed_command_limit : speed command limit as a multiple of each joint's velocity limit
     back_emf_feedforward : add K_e·ω̂ to the current loop's voltage
     anti_windup : conditional integration in every loop (off: integrators run on through saturation)
+    outer : computed torque's state-space outer loops (:class:`OuterLoops`); an axis without one uses its
+        ``computed_torque`` PD/PID gains
     """
 
     kind: ControllerKind = ControllerKind.INDEPENDENT
     cascade: CascadeGains = CascadeGains()
     computed_torque: ComputedTorqueGains = ComputedTorqueGains()
+    outer: OuterLoops = OuterLoops()
     servo_rate_hz: float = Field(default=4000.0, gt=0.0)
     current_loop_ratio: int = Field(default=4, ge=1)
     ideal_current_loop: bool = False
@@ -285,6 +365,16 @@ class ServoConfig(Record):
     speed_command_limit: float = Field(default=1.5, gt=0.0)
     back_emf_feedforward: bool = True
     anti_windup: bool = True
+
+    @model_validator(mode="after")
+    def _outer_at_the_servo_rate(self):
+        for name, loop in zip(("shoulder", "elbow", "wrist", "z"), self.outer.as_tuple()):
+            if loop is not None and abs(loop.dt - self.servo_period) > 1e-12 * self.servo_period:
+                raise ValueError(
+                    f"outer.{name}.dt = {loop.dt!r} s must equal the servo period {self.servo_period!r} s "
+                    f"(the block was discretised for another rate)"
+                )
+        return self
 
     @model_validator(mode="after")
     def _filters_below_nyquist(self):
@@ -344,6 +434,18 @@ def pack_controller(config: ServoConfig, nominal: Robot) -> tuple[np.ndarray, np
             g[G_VFF] = 1.0 if config.kind is ControllerKind.DECOUPLED_FEEDFORWARD else 0.0
         g[G_AFF] = cg.acceleration_feedforward
         g[G_CTP], g[G_CTD], g[G_CTI] = pd.kp, pd.kd, pd.integral
+        loop = config.outer.as_tuple()[j]
+        if loop is not None and loop.order > 0:
+            a, b, c, d = loop.matrices()
+            n = loop.order
+            g[G_OUTER_N] = n
+            g[G_SS_A : G_SS_A + OUTER_MAX_ORDER * OUTER_MAX_ORDER].reshape(OUTER_MAX_ORDER, OUTER_MAX_ORDER)[:n, :n] = a
+            g[G_SS_B : G_SS_B + 2 * OUTER_MAX_ORDER].reshape(OUTER_MAX_ORDER, 2)[:n] = b
+            g[G_SS_C : G_SS_C + n] = c[0]
+            g[G_SS_D : G_SS_D + 2] = d[0]
+        elif loop is not None:  # a static gain block: v = D u
+            g[G_OUTER_N] = 0
+            g[G_CTP], g[G_CTD], g[G_CTI] = loop.d[0], loop.d[1], 0.0
         m = drive.motor
         g[G_KT], g[G_KE] = m.torque_constant, m.back_emf
         g[G_IMAX] = min(m.peak_current, lim.effort / m.torque_constant)
@@ -417,7 +519,7 @@ class ServoController:
         self._cfg, self._gains, self._nominal = pack_controller(config, nominal)
         self._cfg_measured = self._cfg.copy()
         self._cfg_measured[C_VEL_MEASURED] = 1.0
-        self._work = np.zeros((3, 4))
+        self._work = np.zeros((N_WORK, 4))
 
     @property
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -31,7 +31,7 @@ import numba as nb
 import numpy as np
 
 from ..control.kernels import current_step, servo_step
-from ..control.layout import G_KT, S_ICMD, S_TAUFF, S_WEST
+from ..control.layout import G_KT, N_WORK, S_ICMD, S_TAUFF, S_WEST
 from ..model.kernels import forward_dynamics_scalars
 from ..model.params import pack
 from ..model.records import Robot
@@ -256,7 +256,7 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
     i_meas = np.zeros(4)
     i_act = np.zeros(4)
     v = np.zeros(4)
-    work = np.zeros((3, 4))
+    work = np.zeros((N_WORK, 4))
     line = np.zeros((max(delay, 1), 4))  # computation-delay line: slot n % delay holds the command of n − delay
     for j in range(4):
         for d in range(line.shape[0]):

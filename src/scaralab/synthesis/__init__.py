@@ -1,5 +1,16 @@
 """Offline controller design: gains from specifications. Returns design records; never runs a loop."""
 
 from .bandwidth import cascade_bandwidth, cascade_open_loop, matched_computed_torque, matched_pd, pd_bandwidth
+from .discrete import DISCRETISATIONS, OuterLoopError, outer_loop, pd_outer_loop
 
-__all__ = ["cascade_bandwidth", "cascade_open_loop", "matched_computed_torque", "matched_pd", "pd_bandwidth"]
+__all__ = [
+    "DISCRETISATIONS",
+    "OuterLoopError",
+    "cascade_bandwidth",
+    "cascade_open_loop",
+    "matched_computed_torque",
+    "matched_pd",
+    "outer_loop",
+    "pd_bandwidth",
+    "pd_outer_loop",
+]
