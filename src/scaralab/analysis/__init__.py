@@ -1,6 +1,7 @@
 """Pure metric functions on simulation results, and comparisons of runs."""
 
 from .compare import Comparison, compare_runs
+from .loops import AxisLoop, LoopAnalysis, Margins, MimoLoops, PoseSweep, loop_analysis, pose_sweep, stability_margins
 from .metrics import (
     AXIS_METRIC_FIELDS,
     AxisMetrics,
@@ -21,4 +22,12 @@ __all__ = [
     "ratios",
     "Comparison",
     "compare_runs",
+    "loop_analysis",
+    "pose_sweep",
+    "stability_margins",
+    "LoopAnalysis",
+    "AxisLoop",
+    "MimoLoops",
+    "Margins",
+    "PoseSweep",
 ]

@@ -15,6 +15,7 @@ from ..errors import ScaralabError
 from ..io import load_robot
 from ..model import PAPER_ROBOT_ASSUMPTIONS, PAPER_ROBOT_SOURCES, mass_matrix, paper_robot, tool_reach
 from ..model.records import JOINT_NAMES, Robot
+from .analyze_cmd import analyze
 from .compare_cmd import compare
 from .plan_cmd import plan
 from .reproduce_cmd import reproduce
@@ -228,6 +229,7 @@ def simulate(
 app.command("plan")(plan)
 app.command("reproduce")(reproduce)
 app.command("compare")(compare)
+app.command("analyze")(analyze)
 
 
 def main() -> None:

@@ -1,5 +1,12 @@
 """Figures: one style (``plot_style``), fixed controller colours, and plot functions returning matplotlib Figures."""
 
+from .loop_plots import (
+    plot_loop_bode,
+    plot_margins_vs_pose,
+    plot_nichols,
+    plot_sensitivities,
+    plot_singular_values,
+)
 from .plots import (
     ANGLE_UNITS,
     figure_png_bytes,
@@ -25,4 +32,9 @@ __all__ = [
     "save_figure",
     "figure_png_bytes",
     "figure_png_svg_bytes",
+    "plot_loop_bode",
+    "plot_sensitivities",
+    "plot_nichols",
+    "plot_singular_values",
+    "plot_margins_vs_pose",
 ]

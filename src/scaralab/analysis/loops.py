@@ -1,0 +1,824 @@
+"""Linear loop analysis of the servo at a pose: open loops, sensitivities, margins and the MIMO coupling.
+
+The model is **discrete-time and exact at the servo sampling instants** (no Padé, no continuous approximation):
+
+* plant, linearised at rest at the pose ``q`` (q̇ = 0, so C(q, q̇)q̇ = 0; gravity is constant on a SCARA and drops
+  out): M(q) q̈ = K_t i − F_v q̇ with the *true* robot's M (rotor inertias included), K_t and, if
+  ``conditions.friction``, its viscous friction F_v (Coulomb/Stribeck friction is nonlinear — a relay at rest — and
+  is left out); windings L di/dt = v − R i − K_e q̇, or τ = K_t i_cmd with ``config.ideal_current_loop``;
+* the plant is discretised exactly (zero-order hold on the voltage) at the base rate (one current-loop period h),
+  the current PI (with back-EMF feedforward, which reads the servo's velocity estimate held over the period) is
+  closed at that rate, and the r = ``current_loop_ratio`` ticks of a servo period are lifted into one servo-rate
+  step (the current command held: the servo's ZOH) — the engine's order of events, tick by tick;
+* the servo laws of ``control/kernels.py`` at the servo rate as they are written: position PID with the filtered D
+  on the error, speed PI, velocity estimate = first-order low-pass of the encoder backward difference (or the
+  sampled q̇ with ``conditions.ideal_velocity``), computed torque τ = M̂(q)(ā_d + v) with its PD/PID or state-space
+  outer loop, the low-passed reference acceleration, the velocity and acceleration feedforwards, and the
+  decoupling feedforward M̂(q)ā_d/K̂_t (a feedforward: it changes the reference response, never the loop);
+* the computation delay: ``delay_samples`` servo samples (a shift register on the current command).
+
+Everything is then one linear time-invariant system at the servo rate; its frequency responses are evaluated at
+z = e^{jωT} (T the servo period), so the grid stops below the servo Nyquist frequency π/T. Left out: saturations and
+anti-windup (small signals), encoder quantisation, Coulomb/Stribeck friction, the variation of M(q) and the
+Coriolis terms along a motion (second order at rest), the intersample ripple (responses are those of the samples).
+
+Per axis (:class:`AxisLoop`) the loop is broken at that axis' **command** — the current command of the cascade, the
+acceleration command ā_d + v of computed torque (the input of M̂) — with the other three axes' loops closed (the
+"loop-at-a-time" margins); ``break_at="position"`` breaks it at the measured position that enters the position
+error instead (the cascade's position loop with its speed loop closed, as
+:func:`scaralab.synthesis.cascade_open_loop`). The MIMO view (:class:`MimoLoops`) has the singular values of the
+sensitivity (I + L)⁻¹ at the command and of the closed loop from the references to the positions, and the coupling
+|q_j / q_ref,i|.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+from scipy.optimize import brentq, minimize_scalar
+
+from ..control.layout import ControllerKind
+from ..control.servo import ServoConfig, low_pass_alpha
+from ..model.dynamics import mass_matrix
+from ..model.records import JOINT_NAMES, Robot
+from ..sim.conditions import Conditions, nominal_robot
+from ..sim.simulate import Scenario
+
+__all__ = [
+    "AxisLoop",
+    "MimoLoops",
+    "LoopAnalysis",
+    "Margins",
+    "PoseSweep",
+    "loop_analysis",
+    "pose_sweep",
+    "stability_margins",
+    "named_pose",
+    "POSES",
+    "LEFT_OUT",
+]
+
+#: Named poses: folded (elbow 170°, wrist −170°) and extended (q = 0); z = 0.
+POSES = {
+    "folded": (0.0, math.radians(170.0), -math.radians(170.0), 0.0),
+    "extended": (0.0, 0.0, 0.0, 0.0),
+}
+
+#: What the linear model leaves out, and why (also in every LoopAnalysis.notes).
+LEFT_OUT = (
+    "Coulomb/Stribeck friction left out (nonlinear: a relay at rest); viscous friction included when "
+    "conditions.friction",
+    "saturations (speed, current, voltage) and anti-windup left out (small-signal model)",
+    "encoder quantisation and noise left out; Coriolis terms and the change of M(q) along a motion are second order "
+    "at rest",
+    "responses are those of the servo samples (exact at the sampling instants, no intersample ripple)",
+)
+
+
+def named_pose(pose) -> np.ndarray:
+    """``pose`` as q (4,): the names "folded" / "extended", or 3 or 4 numbers (rad, rad, rad[, m])."""
+    if isinstance(pose, str):
+        key = pose.strip().lower()
+        if key not in POSES:
+            raise ValueError(f"pose = {pose!r}: must be one of {', '.join(POSES)} or q (4 numbers)")
+        return np.array(POSES[key], float)
+    q = np.asarray(pose, float).ravel()
+    if q.size == 3:
+        q = np.append(q, 0.0)
+    if q.size != 4 or not np.all(np.isfinite(q)):
+        raise ValueError(f"pose = {pose!r}: must be 3 or 4 finite numbers (rad, rad, rad[, m]) or a name")
+    return q
+
+
+# ------------------------------------------------------------------------------------------------ margins
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Stability margins of a loop L (negative feedback, 1 + L = 0 the critical point).
+
+    gain_margin : the factor by which the gain can rise before |L| = 1 at a phase crossover (inf: no phase
+        crossover with |L| < 1); lower_gain_margin : the factor (< 1) by which it can fall where the loop is
+        conditionally stable (NaN: none); phase_margin_deg : the smallest 180° + ∠L over the gain crossovers
+        (NaN: no crossover); delay_margin_s : the smallest phase margin [rad] / crossover frequency over all
+        crossovers (the extra delay that makes the loop unstable; 0 where a margin is negative);
+        crossover_frequency : where the phase margin is attained [rad/s]; crossovers, phase_crossovers: all [rad/s].
+    """
+
+    gain_margin: float
+    lower_gain_margin: float
+    phase_margin_deg: float
+    delay_margin_s: float
+    crossover_frequency: float
+    phase_crossover_frequency: float
+    crossovers: tuple[float, ...]
+    phase_crossovers: tuple[float, ...]
+    notes: tuple[str, ...] = ()
+
+    @property
+    def gain_margin_db(self) -> float:
+        return 20.0 * math.log10(self.gain_margin) if self.gain_margin > 0 else float("nan")
+
+
+def _roots(fun: Callable[[float], float], w: np.ndarray, values: np.ndarray) -> list[float]:
+    """Zeros of ``fun`` bracketed by sign changes of ``values`` on the grid ``w`` (refined by Brent's method)."""
+    out = []
+    for k in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
+        try:
+            out.append(float(brentq(fun, w[k], w[k + 1], xtol=1e-12 * w[k + 1], rtol=1e-13)))
+        except ValueError:  # pragma: no cover - a sign change the refinement cannot bracket
+            out.append(float(0.5 * (w[k] + w[k + 1])))
+    for k in np.flatnonzero(values == 0.0):
+        out.append(float(w[k]))
+    return sorted(out)
+
+
+def stability_margins(loop: Callable[[np.ndarray], np.ndarray], frequencies) -> Margins:
+    """Gain, phase and delay margins of the loop ``loop(ω) -> L(jω)`` (vectorised, ω in rad/s).
+
+    The crossings are bracketed on ``frequencies`` and refined on ``loop`` itself (Brent's method), so the margins
+    are exact to the root finder's tolerance wherever the grid separates the crossings.
+    """
+    w = np.asarray(frequencies, float)
+    if w.ndim != 1 or w.size < 2 or np.any(np.diff(w) <= 0) or np.any(w <= 0):
+        raise ValueError("frequencies: must be increasing, positive, at least 2 values [rad/s]")
+
+    def one(x: float) -> complex:
+        return complex(np.asarray(loop(np.array([x])))[0])
+
+    lw = np.asarray(loop(w), complex)
+    notes = []
+    mag = np.abs(lw)
+    gc = _roots(lambda x: abs(one(x)) - 1.0, w, mag - 1.0)
+    pcs = [x for x in _roots(lambda x: one(x).imag, w, lw.imag) if one(x).real < 0]
+    pm, dm, wc = float("nan"), float("nan"), float("nan")
+    if gc:
+        pms = [float(np.angle(-one(x), deg=True)) for x in gc]
+        k = int(np.argmin(pms))
+        pm, wc = pms[k], gc[k]
+        dms = [max(p, 0.0) * math.pi / 180.0 / x for p, x in zip(pms, gc)]
+        dm = float(min(dms))
+        if len(gc) > 1:
+            notes.append(f"{len(gc)} gain crossovers: phase margin and delay margin are the smallest over them")
+    else:
+        notes.append("|L| never crosses 1 on the grid: phase and delay margins undefined (NaN)")
+    gm, lgm, wpc = float("inf"), float("nan"), float("nan")
+    upper = [(1.0 / abs(one(x)), x) for x in pcs if abs(one(x)) < 1.0]
+    lower = [(1.0 / abs(one(x)), x) for x in pcs if abs(one(x)) > 1.0]
+    if upper:
+        gm, wpc = min(upper)
+    else:
+        notes.append("no phase crossover with |L| < 1 on the grid: gain margin infinite")
+    if lower:
+        lgm = max(lower)[0]
+        notes.append(f"conditionally stable: the gain may fall by at most {20 * math.log10(lgm):.1f} dB")
+    return Margins(
+        gain_margin=float(gm),
+        lower_gain_margin=float(lgm),
+        phase_margin_deg=pm,
+        delay_margin_s=dm,
+        crossover_frequency=float(wc),
+        phase_crossover_frequency=float(wpc),
+        crossovers=tuple(gc),
+        phase_crossovers=tuple(pcs),
+        notes=tuple(notes),
+    )
+
+
+def _peak(fun: Callable[[np.ndarray], np.ndarray], w: np.ndarray, values: np.ndarray) -> float:
+    """max |fun| near the grid maximum of ``values`` (refined between the neighbouring grid points)."""
+    k = int(np.argmax(values))
+    lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
+    best = float(values[k])
+    if hi > lo:
+        r = minimize_scalar(
+            lambda x: -abs(complex(fun(np.array([x]))[0])), bounds=(lo, hi), method="bounded", options={"xatol": 1e-9}
+        )
+        best = max(best, float(-r.fun))
+    return best
+
+
+def _bandwidth(fun: Callable[[np.ndarray], np.ndarray], dc: float, w: np.ndarray, values: np.ndarray) -> float:
+    """First frequency [rad/s] where |fun| falls below |fun(0)|/√2 (NaN: not on the grid)."""
+    level = abs(dc) / math.sqrt(2.0)
+    below = np.flatnonzero(values < level)
+    if not below.size or dc == 0.0:
+        return float("nan")
+    k = int(below[0])
+    if k == 0:
+        return float(w[0])
+    return float(brentq(lambda x: abs(complex(fun(np.array([x]))[0])) - level, w[k - 1], w[k], xtol=1e-12 * w[k]))
+
+
+# ------------------------------------------------------------------------------------------------ the model
+
+
+class _Builder:
+    """Discrete state-space blocks wired into one system (the linear fractional interconnection).
+
+    Each block has named scalar inputs and outputs; every block input is a weighted sum of block outputs and
+    external inputs. The system's outputs are weighted sums of the same.
+    """
+
+    def __init__(self):
+        self.blocks = []  # (A, B, C, D, inputs, outputs)
+
+    def add(self, a, b, c, d, inputs: Sequence[str], outputs: Sequence[str]):
+        a = np.atleast_2d(np.asarray(a, float)) if np.size(a) else np.zeros((0, 0))
+        n = a.shape[0]
+        b = np.asarray(b, float).reshape(n, len(inputs))
+        c = np.asarray(c, float).reshape(len(outputs), n)
+        d = np.asarray(d, float).reshape(len(outputs), len(inputs))
+        self.blocks.append((a, b, c, d, list(inputs), list(outputs)))
+
+    def system(self, wires: dict[str, dict[str, float]], externals: Sequence[str], outputs: Sequence[str]):
+        """(A, B, C, D) of the wired system from ``externals`` to ``outputs``."""
+        a = scipy.linalg.block_diag(*[blk[0] for blk in self.blocks])
+        b = scipy.linalg.block_diag(*[blk[1] for blk in self.blocks])
+        c = scipy.linalg.block_diag(*[blk[2] for blk in self.blocks])
+        d = scipy.linalg.block_diag(*[blk[3] for blk in self.blocks])
+        ins = [s for blk in self.blocks for s in blk[4]]
+        outs = [s for blk in self.blocks for s in blk[5]]
+        oi = {s: k for k, s in enumerate(outs)}
+        ei = {s: k for k, s in enumerate(externals)}
+        if len(oi) != len(outs):
+            raise AssertionError("duplicate block output names")
+
+        def weights(spec: dict[str, float]):
+            ky, ke = np.zeros(len(outs)), np.zeros(len(externals))
+            for s, g in spec.items():
+                if s in oi:
+                    ky[oi[s]] += g
+                elif s in ei:
+                    ke[ei[s]] += g
+                else:
+                    raise AssertionError(f"unknown signal {s!r}")
+            return ky, ke
+
+        kin = np.zeros((len(ins), len(outs)))
+        ein = np.zeros((len(ins), len(externals)))
+        for r, s in enumerate(ins):
+            kin[r], ein[r] = weights(wires.get(s, {}))
+        # u = K (C x + D u) + E w  →  u = (I − K D)⁻¹ (K C x + E w)
+        inv = np.linalg.solve(np.eye(len(ins)) - kin @ d, np.hstack([kin @ c, ein]))
+        ux, uw = inv[:, : a.shape[0]], inv[:, a.shape[0] :]
+        ax = a + b @ ux
+        bw = b @ uw
+        y_x = c + d @ ux
+        y_w = d @ uw
+        kout = np.zeros((len(outputs), len(outs)))
+        eout = np.zeros((len(outputs), len(externals)))
+        for r, s in enumerate(outputs):
+            kout[r], eout[r] = weights({s: 1.0} if isinstance(s, str) else s)
+        return ax, bw, kout @ y_x, kout @ y_w + eout
+
+
+def _freq(sys, w: np.ndarray, dt: float) -> np.ndarray:
+    """C (zI − A)⁻¹ B + D at z = e^{jωT}: (len(w), p, m)."""
+    a, b, c, d = sys
+    z = np.exp(1j * np.asarray(w, float) * dt)
+    n = a.shape[0]
+    if n == 0:
+        return np.broadcast_to(d.astype(complex), (z.size, *d.shape)).copy()
+    lhs = z[:, None, None] * np.eye(n)[None] - a[None]
+    x = np.linalg.solve(lhs, np.broadcast_to(b.astype(complex), (z.size, *b.shape)))
+    return c[None] @ x + d[None]
+
+
+@dataclass(frozen=True)
+class _Model:
+    closed: tuple  # externals qr, qde, qdf, qdd, d (4 each) → outputs q (4), u (4)
+    broken: tuple  # externals x (4, the broken signal) → outputs: the returned signal (4)
+    dt: float
+    poles: np.ndarray
+
+
+def _build(config: ServoConfig, robot: Robot, nominal: Robot, q: np.ndarray, cond: Conditions, delay: int, brk: str):
+    if robot.drives is None or nominal.drives is None:
+        raise ValueError("the robot and its nominal model need drives (motor data) for a loop analysis")
+    ts, r = config.servo_period, config.current_loop_ratio
+    h = config.base_period
+    m_true = mass_matrix(robot, q)
+    m_nom = mass_matrix(nominal, q)
+    motors = [dd.motor for dd in robot.drives.as_tuple()]
+    nmotors = [dd.motor for dd in nominal.drives.as_tuple()]
+    kt = np.array([m.torque_constant for m in motors])
+    kt_nom = np.array([m.torque_constant for m in nmotors])
+    ke_nom = np.array([m.back_emf for m in nmotors])
+    fv = np.array([dd.friction.viscous for dd in robot.drives.as_tuple()]) if cond.friction else np.zeros(4)
+    minv = np.linalg.inv(m_true)
+    ideal = config.ideal_current_loop
+    bld = _Builder()
+    z4 = np.zeros((4, 4))
+    eye = np.eye(4)
+
+    # plant lifted to the servo rate: state (q, q̇[, i, ∫e_i]); inputs a (active current command)[, w (velocity
+    # estimate, read by the back-EMF feedforward)]; outputs q, q̇
+    if ideal:
+        ac = np.block([[z4, eye], [z4, -minv @ np.diag(fv)]])
+        bc = np.vstack([z4, minv @ np.diag(kt)])
+        phi, gam = _zoh(ac, bc, ts)
+        bld.add(phi, gam, np.eye(8), np.zeros((8, 4)), [f"a{j}" for j in range(4)], _names("q", "qd"))
+    else:
+        res = np.array([m.resistance for m in motors])
+        ind = np.array([m.inductance for m in motors])
+        ke = np.array([m.back_emf for m in motors])
+        ac = np.block(
+            [
+                [z4, eye, z4],
+                [z4, -minv @ np.diag(fv), minv @ np.diag(kt)],
+                [z4, -np.diag(ke / ind), -np.diag(res / ind)],
+            ]
+        )
+        bc = np.vstack([z4, z4, np.diag(1.0 / ind)])
+        ad, bd = _zoh(ac, bc, h)
+        cg = [cc for cc in config.cascade.as_tuple()]
+        kcp = np.diag([g.current_p for g in cg])
+        kci = np.diag([g.current_i for g in cg])
+        emf = np.diag(ke_nom * (1.0 if config.back_emf_feedforward else 0.0))
+        sel_i = np.hstack([z4, z4, eye])
+        # base tick: v = Kcp (a − i) + Kci ∫ + emf·w ; ∫ ← ∫ + h (a − i)
+        f = np.block([[ad - bd @ kcp @ sel_i, bd @ kci], [-h * sel_i, eye]])
+        g = np.block([[bd @ kcp, bd @ emf], [h * eye, z4]])
+        phi, gam = np.eye(16), np.zeros((16, 8))
+        for _ in range(r):
+            phi, gam = f @ phi, f @ gam + g
+        bld.add(
+            phi, gam, np.eye(16)[:8], np.zeros((8, 8)), [*(f"a{j}" for j in range(4)), *_names("wb")], _names("q", "qd")
+        )
+
+    # computation delay line on the current command c → a
+    for j in range(4):
+        if delay == 0:
+            bld.add([], np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]], [f"c{j}"], [f"a{j}"])
+        else:
+            a = np.eye(delay, k=-1)
+            b = np.zeros((delay, 1))
+            b[0, 0] = 1.0
+            c = np.zeros((1, delay))
+            c[0, -1] = 1.0
+            bld.add(a, b, c, [[0.0]], [f"c{j}"], [f"a{j}"])
+
+    # velocity estimate (or the ideal velocity sensor)
+    av = low_pass_alpha(config.velocity_filter_hz, ts)
+    for j in range(4):
+        if cond.ideal_velocity:
+            bld.add([], np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]], [f"qdm{j}"], [f"w{j}"])
+        else:
+            k = av / ts
+            bld.add([[1 - av, -k], [0, 0]], [[k], [1]], [[1 - av, -k]], [[k]], [f"qm{j}"], [f"w{j}"])
+
+    # low-passed reference acceleration
+    aa = low_pass_alpha(config.acceleration_filter_hz, ts)
+    for j in range(4):
+        bld.add([[1 - aa]], [[aa]], [[1 - aa]], [[aa]], [f"qddr{j}"], [f"f{j}"])
+
+    kind = config.kind
+    ct = kind is ControllerKind.COMPUTED_TORQUE
+    for j, (cg, pd, outer) in enumerate(
+        zip(config.cascade.as_tuple(), config.computed_torque.as_tuple(), config.outer.as_tuple())
+    ):
+        ins = [f"e{j}", f"w{j}", f"qde{j}", f"qdf{j}", f"ff{j}"]
+        if ct:
+            # v = Kp e + Kd (q̇_d − w) + Ki ∫e (∫ advances after), or the state-space block; u = ā_d + v
+            if outer is not None and outer.order > 0 and np.any(np.asarray(outer.c) != 0.0):
+                a, b, c, d = outer.matrices()
+                bb = np.column_stack([b[:, 0], -b[:, 1], b[:, 1], np.zeros(len(b)), np.zeros(len(b))])
+                dd = [[d[0, 0], -d[0, 1], d[0, 1], 0.0, 1.0]]
+                bld.add(a, bb, c, dd, ins, [f"uc{j}"])
+            else:
+                # a block with C = 0 is its static D (its states are unobservable and would sit on the unit circle)
+                kp, kd, ki = (outer.d[0], outer.d[1], 0.0) if outer is not None else (pd.kp, pd.kd, pd.integral)
+                dd = [[kp, -kd, kd, 0.0, 1.0]]
+                if ki:
+                    bld.add([[1.0]], [[ts, 0, 0, 0, 0]], [[ki]], dd, ins, [f"uc{j}"])
+                else:  # no integral: no state (an unobservable integrator would put a pole on z = 1)
+                    bld.add([], np.zeros((0, 5)), np.zeros((1, 0)), dd, ins, [f"uc{j}"])
+        else:
+            al = cg.derivative_filter / (cg.derivative_filter + ts)
+            be = cg.position_d / (cg.derivative_filter + ts)
+            kpp, kpi, kvp, kvi = cg.position_p, cg.position_i, cg.speed_p, cg.speed_i
+            if cg.velocity_feedforward is not None:
+                vff = cg.velocity_feedforward
+            else:
+                vff = 1.0 if kind is ControllerKind.DECOUPLED_FEEDFORWARD else 0.0
+            ev_x = np.array([al, -be, kpi, 0.0])
+            ev_u = np.array([kpp + be, -1.0, 0.0, vff, 0.0])
+            a = np.array([[al, -be, 0, 0], [0, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]) + np.outer([0, 0, 0, ts], ev_x)
+            b = np.array([[be, 0, 0, 0, 0], [1, 0, 0, 0, 0], [ts, 0, 0, 0, 0], [0, 0, 0, 0, 0]]) + np.outer(
+                [0, 0, 0, ts], ev_u
+            )
+            c = kvp * ev_x + np.array([0, 0, 0, kvi])
+            d = kvp * ev_u + np.array([0, 0, 0, 0, 1.0])
+            bld.add(a, b, c, d, ins, [f"uc{j}"])
+
+    # wiring
+    wires: dict[str, dict[str, float]] = {}
+    aff = np.array([g.acceleration_feedforward for g in config.cascade.as_tuple()])
+    for j in range(4):
+        wires[f"a{j}"] = {f"a{j}": 1.0}
+        wires[f"qm{j}"] = {f"q{j}": 1.0}
+        wires[f"qdm{j}"] = {f"qd{j}": 1.0}
+        wires[f"wb{j}"] = {f"w{j}": 1.0}
+        wires[f"qddr{j}"] = {f"qdd{j}": 1.0}
+        wires[f"w{j}"] = {f"w{j}": 1.0}
+        wires[f"qde{j}"] = {f"qde{j}": 1.0}
+        wires[f"qdf{j}"] = {f"qdf{j}": 1.0}
+        if ct:
+            wires[f"ff{j}"] = {f"f{j}": 1.0}
+        else:
+            ff = {f"f{j}": aff[j]}
+            if kind is ControllerKind.DECOUPLED_FEEDFORWARD:
+                for k in range(4):
+                    ff[f"f{k}"] = ff.get(f"f{k}", 0.0) + m_nom[j, k] / kt_nom[j]
+            wires[f"ff{j}"] = ff
+    # u → current command: c = N u (N = K̂_t⁻¹ M̂ for computed torque, I for the cascade)
+    nmat = np.diag(1.0 / kt_nom) @ m_nom if ct else eye
+
+    def command(source: str) -> dict[str, dict[str, float]]:
+        out = {}
+        for i in range(4):
+            spec = {}
+            for j in range(4):
+                if nmat[i, j] != 0.0:
+                    for s, g in ((f"uc{j}", 1.0), (f"d{j}", 1.0)) if source == "closed" else ((f"x{j}", 1.0),):
+                        spec[s] = spec.get(s, 0.0) + nmat[i, j] * g
+            out[f"c{i}"] = spec
+        return out
+
+    ext_closed = [*_names("qr", "qde", "qdf", "qdd", "d")]
+    wc = {**wires, **command("closed")}
+    for j in range(4):
+        wc[f"e{j}"] = {f"qr{j}": 1.0, f"q{j}": -1.0}
+        wc[f"qde{j}"] = {f"qde{j}": 1.0}
+    closed = bld.system(wc, ext_closed, [*_names("q"), *({f"uc{j}": 1.0, f"d{j}": 1.0} for j in range(4))])
+    wb = dict(wires)
+    for j in range(4):
+        wb[f"qde{j}"] = {}
+        wb[f"qdf{j}"] = {}
+        wb[f"qddr{j}"] = {}
+    if brk == "command":
+        wb.update(command("broken"))
+        for j in range(4):
+            wb[f"e{j}"] = {f"q{j}": -1.0}
+        broken = bld.system(wb, _names("x"), _names("uc"))
+    else:
+        wb.update({f"c{i}": {f"uc{j}": nmat[i, j] for j in range(4) if nmat[i, j]} for i in range(4)})
+        for j in range(4):
+            wb[f"e{j}"] = {f"x{j}": -1.0}
+        broken = bld.system(wb, _names("x"), _names("q"))
+    poles = np.linalg.eigvals(closed[0]) if closed[0].size else np.zeros(0)
+    return _Model(closed, broken, ts, poles)
+
+
+def _names(*prefixes: str) -> list[str]:
+    return [f"{p}{j}" for p in prefixes for j in range(4)]
+
+
+def _zoh(a: np.ndarray, b: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+    n, m = b.shape
+    big = np.zeros((n + m, n + m))
+    big[:n, :n], big[:n, n:] = a, b
+    e = scipy.linalg.expm(big * t)
+    return e[:n, :n], e[:n, n:]
+
+
+# ------------------------------------------------------------------------------------------------ results
+
+
+@dataclass(frozen=True)
+class AxisLoop:
+    """One axis' loop with the other axes' loops closed (frequencies in rad/s, responses complex).
+
+    open_loop L, sensitivity S = 1/(1 + L), complementary T = L/(1 + L) at the break point;
+    reference_response: q/q_ref with the reference's derivatives fed as the controller feeds them (the
+    feedforwards included: what a sine sweep of the simulator measures); feedback_response: q/q_ref through the
+    error terms only (no velocity, acceleration or decoupling feedforward; computed torque's ė = q̇_d − q̂̇ keeps
+    q̇_d) — its −3 dB point is ``bandwidth`` [rad/s]. Margins as in :class:`Margins`; NaN/inf where undefined
+    (see ``notes``).
+    """
+
+    name: str
+    frequencies: np.ndarray
+    open_loop: np.ndarray
+    sensitivity: np.ndarray
+    complementary: np.ndarray
+    reference_response: np.ndarray
+    feedback_response: np.ndarray
+    margins: Margins
+    peak_sensitivity: float
+    bandwidth: float
+    notes: tuple[str, ...] = ()
+
+    @property
+    def gain_margin(self) -> float:
+        return self.margins.gain_margin
+
+    @property
+    def gain_margin_db(self) -> float:
+        return self.margins.gain_margin_db
+
+    @property
+    def phase_margin_deg(self) -> float:
+        return self.margins.phase_margin_deg
+
+    @property
+    def delay_margin_s(self) -> float:
+        return self.margins.delay_margin_s
+
+    @property
+    def crossover_frequency(self) -> float:
+        return self.margins.crossover_frequency
+
+    @property
+    def bandwidth_hz(self) -> float:
+        return self.bandwidth / (2 * math.pi)
+
+    def row(self) -> dict[str, float | str]:
+        """The figures of a margins table (gain margin dB, phase margin deg, delay margin ms, M_s, bandwidth Hz)."""
+        return {
+            "axis": self.name,
+            "gain_margin_db": self.gain_margin_db,
+            "phase_margin_deg": self.phase_margin_deg,
+            "delay_margin_ms": self.delay_margin_s * 1e3,
+            "peak_sensitivity": self.peak_sensitivity,
+            "bandwidth_hz": self.bandwidth_hz,
+            "crossover_hz": self.crossover_frequency / (2 * math.pi),
+        }
+
+
+@dataclass(frozen=True)
+class MimoLoops:
+    """The coupled loops at the pose.
+
+    open_loop (n, 4, 4): L at the break point (u_out = −L u_in); sensitivity (n, 4, 4): (I + L)⁻¹;
+    reference_response (n, 4, 4): [k, j, i] = q_j / q_ref,i (rows outputs, columns inputs, feedforwards as run);
+    sensitivity_sv, closed_loop_sv (n, 4): singular values, largest first; coupling (n, 4, 4): [k, i, j] =
+    |q_j / q_ref,i| — from axis i's reference to axis j's position (note the order: input first).
+    """
+
+    frequencies: np.ndarray
+    open_loop: np.ndarray
+    sensitivity: np.ndarray
+    reference_response: np.ndarray
+    sensitivity_sv: np.ndarray
+    closed_loop_sv: np.ndarray
+    coupling: np.ndarray
+
+    @property
+    def sigma_max(self) -> np.ndarray:
+        return self.closed_loop_sv[:, 0]
+
+    @property
+    def sigma_min(self) -> np.ndarray:
+        return self.closed_loop_sv[:, -1]
+
+    @property
+    def peak_coupling(self) -> np.ndarray:
+        """(4, 4): max over ω of coupling[:, i, j] (from reference i to position j)."""
+        return self.coupling.max(axis=0)
+
+
+@dataclass(frozen=True)
+class LoopAnalysis:
+    """The linear loop analysis of one servo configuration at one pose (see the module docstring)."""
+
+    q: np.ndarray
+    kind: ControllerKind
+    break_at: str
+    delay_samples: int
+    servo_period: float
+    axes: dict[str, AxisLoop]
+    mimo: MimoLoops
+    poles: np.ndarray
+    stable: bool
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def spectral_radius(self) -> float:
+        return float(np.max(np.abs(self.poles))) if self.poles.size else 0.0
+
+    def table(self) -> list[dict[str, float | str]]:
+        return [a.row() for a in self.axes.values()]
+
+
+def _resolve(config, robot, conditions, nominal):
+    if isinstance(config, Scenario):
+        if robot is not None:
+            raise ValueError("robot: give None with a Scenario (its robot is used)")
+        sc = config
+        nom = sc.nominal or nominal_robot(sc.robot, sc.mismatch, np.random.default_rng(sc.seed))
+        return sc.servo, sc.robot, conditions if conditions is not None else sc.conditions, nominal or nom
+    if not isinstance(config, ServoConfig):
+        raise ValueError(f"config: must be a ServoConfig or a Scenario, not {type(config).__name__}")
+    if not isinstance(robot, Robot):
+        raise ValueError("robot: a Robot (with drives) is needed with a ServoConfig")
+    return config, robot, conditions if conditions is not None else Conditions(), nominal or robot
+
+
+def default_frequencies(config: ServoConfig, n: int = 700) -> np.ndarray:
+    """Log grid from 0.05 Hz to 0.98 of the servo Nyquist frequency [rad/s]."""
+    nyq = math.pi / config.servo_period
+    return np.logspace(math.log10(2 * math.pi * 0.05), math.log10(0.98 * nyq), n)
+
+
+def loop_analysis(
+    config,
+    robot: Robot | None = None,
+    pose="folded",
+    *,
+    conditions: Conditions | None = None,
+    frequencies=None,
+    nominal: Robot | None = None,
+    delay_samples: int | None = None,
+    break_at: str = "command",
+) -> LoopAnalysis:
+    """Linearise the servo loops at rest at ``pose`` and analyse them (discrete-time, exact at the servo samples).
+
+    ``config``: a :class:`ServoConfig` (then ``robot`` is the true robot; ``nominal`` the controller's model,
+    default the true one; ``conditions`` default ``Conditions()``), or a :class:`scaralab.sim.Scenario` (its servo,
+    robot, conditions and nominal robot — drawn as :func:`scaralab.simulate` draws it; ``robot`` must be None).
+    ``pose``: q (3 or 4 numbers) or "folded" / "extended". ``frequencies`` [rad/s]: increasing, below the servo
+    Nyquist frequency (default :func:`default_frequencies`). ``delay_samples``: default from the conditions.
+    ``break_at``: "command" (the axis' current command; computed torque: its acceleration command) or "position"
+    (the measured position entering the position error).
+    """
+    cfg, rob, cond, nom = _resolve(config, robot, conditions, nominal)
+    q = named_pose(pose)
+    if break_at not in ("command", "position"):
+        raise ValueError(f"break_at = {break_at!r}: must be 'command' or 'position'")
+    delay = cond.delay_samples if delay_samples is None else int(delay_samples)
+    if delay < 0:
+        raise ValueError(f"delay_samples = {delay}: must be >= 0")
+    w = default_frequencies(cfg) if frequencies is None else np.asarray(frequencies, float)
+    nyq = math.pi / cfg.servo_period
+    if w.ndim != 1 or w.size < 2 or np.any(np.diff(w) <= 0) or w[0] <= 0 or w[-1] >= nyq:
+        raise ValueError(f"frequencies: must be increasing, positive and below the servo Nyquist {nyq:.6g} rad/s")
+    model = _build(cfg, rob, nom, q, cond, delay, break_at)
+    dt = model.dt
+    notes = list(LEFT_OUT)
+    if cfg.kind is ControllerKind.DECOUPLED_FEEDFORWARD:
+        notes.append(
+            "decoupled feedforward: its feedback loops are those of the independent cascade (the inverse-dynamics "
+            "feedforward changes the reference response only)"
+        )
+    stable = bool(model.poles.size == 0 or np.max(np.abs(model.poles)) < 1.0)
+    if not stable:
+        notes.append("the closed loop is UNSTABLE (a pole outside the unit circle): margins describe no stable loop")
+
+    def lmat(x):
+        return -_freq(model.broken, x, dt)
+
+    def loop_j(j):
+        def f(x):
+            lm = lmat(x)
+            o = [k for k in range(4) if k != j]
+            ljj = lm[:, j, j]
+            ljo = lm[:, j, o][:, None, :]
+            loj = lm[:, o, j][:, :, None]
+            loo = lm[:, o][:, :, o]
+            corr = ljo @ np.linalg.solve(np.eye(3)[None] + loo, loj)
+            return ljj - corr[:, 0, 0]
+
+        return f
+
+    def closed_parts(x):
+        hcl = _freq(model.closed, x, dt)
+        s = 1j * np.asarray(x, float)[:, None, None]
+        hq = hcl[:, :4]
+        qr, qde, qdf, qdd, d = (hq[:, :, 4 * k : 4 * k + 4] for k in range(5))
+        ref = qr + s * (qde + qdf) + s * s * qdd
+        fb = qr + s * qde
+        sens = hcl[:, 4:, 16:20]
+        return ref, fb, sens
+
+    ref, fb, sens = closed_parts(w)
+    ref0, fb0, _ = closed_parts(np.array([0.0]))
+    axes = {}
+    lm = lmat(w)
+    for j, name in enumerate(JOINT_NAMES):
+        fj = loop_j(j)
+        lj = fj(w)
+        mar = stability_margins(fj, w)
+        sj = 1.0 / (1.0 + lj)
+        ms = _peak(lambda x, fj=fj: 1.0 / (1.0 + fj(x)), w, np.abs(sj))
+
+        def fbj(x, j=j):
+            return closed_parts(x)[1][:, j, j]
+
+        bw = _bandwidth(fbj, abs(fb0[0, j, j]), w, np.abs(fb[:, j, j]))
+        an = list(mar.notes)
+        if math.isnan(bw):
+            an.append("the feedback response does not fall 3 dB below its DC gain on the grid: bandwidth NaN")
+        axes[name] = AxisLoop(
+            name=name,
+            frequencies=w,
+            open_loop=lj,
+            sensitivity=sj,
+            complementary=lj / (1.0 + lj),
+            reference_response=ref[:, j, j],
+            feedback_response=fb[:, j, j],
+            margins=mar,
+            peak_sensitivity=ms,
+            bandwidth=bw,
+            notes=tuple(an),
+        )
+    sens_sv = np.linalg.svd(sens, compute_uv=False)
+    cl_sv = np.linalg.svd(ref, compute_uv=False)
+    mimo = MimoLoops(
+        frequencies=w,
+        open_loop=lm,
+        sensitivity=sens,
+        reference_response=ref,
+        sensitivity_sv=sens_sv,
+        closed_loop_sv=cl_sv,
+        coupling=np.abs(np.transpose(ref, (0, 2, 1))),
+    )
+    return LoopAnalysis(
+        q=q,
+        kind=cfg.kind,
+        break_at=break_at,
+        delay_samples=delay,
+        servo_period=cfg.servo_period,
+        axes=axes,
+        mimo=mimo,
+        poles=model.poles,
+        stable=stable,
+        notes=tuple(notes),
+    )
+
+
+# ------------------------------------------------------------------------------------------------ pose sweep
+
+
+@dataclass(frozen=True)
+class PoseSweep:
+    """Margins and bandwidths per axis over poses from folded to extended (elbow angle, wrist = −elbow).
+
+    Each field but ``elbow_deg``, ``q`` and ``stable`` is a dict axis name → array over the poses.
+    """
+
+    elbow_deg: np.ndarray
+    q: np.ndarray
+    gain_margin_db: dict[str, np.ndarray]
+    phase_margin_deg: dict[str, np.ndarray]
+    delay_margin_ms: dict[str, np.ndarray]
+    peak_sensitivity: dict[str, np.ndarray]
+    bandwidth_hz: dict[str, np.ndarray]
+    crossover_hz: dict[str, np.ndarray]
+    stable: np.ndarray
+
+    def rows(self) -> list[dict[str, float | str]]:
+        """The table: one row per pose and axis."""
+        out = []
+        for k, e in enumerate(self.elbow_deg):
+            for a in JOINT_NAMES:
+                out.append(
+                    {
+                        "elbow_deg": float(e),
+                        "axis": a,
+                        "gain_margin_db": float(self.gain_margin_db[a][k]),
+                        "phase_margin_deg": float(self.phase_margin_deg[a][k]),
+                        "delay_margin_ms": float(self.delay_margin_ms[a][k]),
+                        "peak_sensitivity": float(self.peak_sensitivity[a][k]),
+                        "bandwidth_hz": float(self.bandwidth_hz[a][k]),
+                        "crossover_hz": float(self.crossover_hz[a][k]),
+                    }
+                )
+        return out
+
+
+def pose_sweep(config, robot: Robot | None = None, poses=None, **kwargs) -> PoseSweep:
+    """:func:`loop_analysis` at each of ``poses`` and its margins per axis.
+
+    ``poses``: elbow angles [deg] (wrist = −elbow, shoulder 0, z 0), an int n (n angles from 170° to 0°; default
+    10), or an (N, 4) array of q. Other keywords go to :func:`loop_analysis`.
+    """
+    if poses is None or isinstance(poses, (int, np.integer)):
+        n = 10 if poses is None else int(poses)
+        if n < 2:
+            raise ValueError(f"poses = {poses!r}: at least 2 poses")
+        poses = np.linspace(170.0, 0.0, n)
+    arr = np.asarray(poses, float)
+    if arr.ndim == 1:
+        qs = np.array([[0.0, math.radians(e), -math.radians(e), 0.0] for e in arr])
+    elif arr.ndim == 2 and arr.shape[1] in (3, 4):
+        qs = np.array([named_pose(p) for p in arr])
+    else:
+        raise ValueError("poses: elbow angles [deg], an int, or an (N, 4) array of q")
+    fields = {k: {a: np.zeros(len(qs)) for a in JOINT_NAMES} for k in
+              ("gain_margin_db", "phase_margin_deg", "delay_margin_ms", "peak_sensitivity", "bandwidth_hz",
+               "crossover_hz")}  # fmt: skip
+    stable = np.zeros(len(qs), bool)
+    for k, q in enumerate(qs):
+        la = loop_analysis(config, robot, q, **kwargs)
+        stable[k] = la.stable
+        for a, ax in la.axes.items():
+            for key, v in ax.row().items():
+                if key != "axis":
+                    fields[key][a][k] = v
+    return PoseSweep(elbow_deg=np.degrees(qs[:, 1]), q=qs, stable=stable, **fields)
