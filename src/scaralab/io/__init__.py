@@ -4,3 +4,6 @@ from .robot_file import load_robot, read_table, save_robot, write_table
 from .scenario_file import load_scenario, scenario_from_dict
 
 __all__ = ["load_robot", "save_robot", "read_table", "write_table", "load_scenario", "scenario_from_dict"]
+from .design_file import load_design, save_design
+
+__all__ += ["load_design", "save_design"]

@@ -14,3 +14,6 @@ __all__ = [
     "pd_bandwidth",
     "pd_outer_loop",
 ]
+from .hinf import HinfDesign, LoopMargins, MixedSensitivityResult, design_hinf, loop_margins, mixed_sensitivity
+
+__all__ += ["HinfDesign", "LoopMargins", "MixedSensitivityResult", "design_hinf", "loop_margins", "mixed_sensitivity"]
