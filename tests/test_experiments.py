@@ -18,6 +18,7 @@ from scaralab.control import AxisPD, ComputedTorqueGains, ControllerKind, ServoC
 from scaralab.experiments.paper import (
     CONDITION_NAMES,
     CONTROLLERS,
+    ROBUST_DISTURBANCES,
     Feedforward,
     Reproduction,
     ReproductionSpec,
@@ -189,7 +190,7 @@ def test_attribution_recomputed_from_the_four_runs(rep, exp):
 
 
 def test_run_metrics_equal_those_recomputed_from_the_time_series(rep):
-    assert len(rep.runs) == 2 * 8  # per move: 5 realistic (2 cascades × 2 settings + CT), 3 ideal
+    assert len(rep.runs) == 2 * 10  # per move: 6 realistic (2 cascades × 2 settings + 2 CT), 4 ideal
     assert len({(r.experiment, r.key) for r in rep.runs}) == len(rep.runs)
     for run in rep.runs:
         again = run_metrics(
@@ -215,7 +216,7 @@ def test_realistic_runs_have_quantised_encoders_current_loop_friction_delay_and_
     quanta = np.array([d.encoder.quantum(rotary=j < 3) for j, d in enumerate(rep.robot.drives.as_tuple())])
     assert quanta[:3] == pytest.approx([Q_ROT] * 3, rel=REL)
     realistic = [r for r in rep.runs if r.conditions == "realistic"]
-    assert len(realistic) == 2 * 5
+    assert len(realistic) == 2 * 6
     for run in realistic:
         res, sc = run.result, run.scenario
         counts = res.q_meas / quanta
@@ -248,7 +249,7 @@ def test_realistic_runs_have_quantised_encoders_current_loop_friction_delay_and_
 
 def test_ideal_runs_have_ideal_sensing_no_friction_and_the_exact_model(rep):
     ideal = [r for r in rep.runs if r.conditions == "ideal"]
-    assert len(ideal) == 2 * 3
+    assert len(ideal) == 2 * 4
     assert {r.feedforward for r in ideal} == {Feedforward.VELOCITY, None}
     for run in ideal:
         res, sc = run.result, run.scenario
@@ -426,7 +427,7 @@ def test_units_points_cover_every_reading(rep, exp):
         assert parallel.independent.as_dict() != series.independent.as_dict()
 
 
-def test_sweeps_hold_only_the_four_studies(rep):
+def test_sweeps_hold_only_the_six_studies(rep):
     spec = rep.spec
     per_move = (
         len(spec.sensitivity_spreads) * spec.sensitivity_seeds
@@ -434,9 +435,10 @@ def test_sweeps_hold_only_the_four_studies(rep):
         + len(CONDITION_NAMES)
         + 1  # the ideal case without the feedforward filter
         + len(spec.readings) * len(Feedforward)
+        + len(spec.robust_spreads) * spec.robust_seeds * len(ROBUST_DISTURBANCES)
     )
     assert len(rep.sweeps) == 2 * per_move
-    assert {p.study for p in rep.sweeps} == {"model_error", "filter", "ideal_filter", "conditions", "units"}
+    assert {p.study for p in rep.sweeps} == {"model_error", "filter", "ideal_filter", "conditions", "units", "robust"}
     assert {p.experiment for p in rep.sweeps} == set(EXPERIMENTS)
 
 
@@ -621,3 +623,71 @@ def test_the_filter_bounds_the_ideal_ratio(rep, exp):
     ideal = rep.ratios(exp, conditions="ideal")["decoupled_feedforward"]
     for j, a in enumerate(ROTARY):
         assert p.ratio[j] > 100 and p.ratio[j] > 5 * ideal[a]
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# PD plus robust: the H∞ outer loops in the reproduction, the robustness study and the loop analysis
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def test_hinf_runs_use_the_compiled_state_space_blocks(rep):
+    for exp in EXPERIMENTS:
+        run = rep.run(exp, "computed_torque_hinf")
+        outer = run.result.metadata["servo_config"]["outer"]
+        for a in ROTARY:
+            assert outer[a]["label"] == "hinf" and len(outer[a]["a"]) == rep.hinf_design[a]["discrete_order"]
+        assert outer["z"] is None  # the Z axis keeps its PID
+        pd = rep.run(exp, "computed_torque")
+        # the pair differs only in the rotary outer loops
+        a_cfg = dict(run.result.metadata["servo_config"], outer=None)
+        b_cfg = dict(pd.result.metadata["servo_config"], outer=None)
+        assert a_cfg == b_cfg
+        assert run.scenario.conditions == pd.scenario.conditions and run.scenario.mismatch == pd.scenario.mismatch
+
+
+def test_hinf_designs_are_stable_and_matched_to_the_cascade(rep):
+    for a in ROTARY:
+        d = rep.hinf_design[a]
+        assert d["stable"]
+        assert d["margin_phase_margin"] > 30 and d["margin_gain_margin"] > 2
+        # matched in closed-loop bandwidth to the cascade within 30 % (the quick run tries 3 W_S crossovers)
+        assert abs(d["bandwidth_rad_s"] / d["target_bandwidth_rad_s"] - 1) < 0.3
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_robust_points_compare_pid_with_hinf_under_each_disturbance(rep, exp):
+    pts = rep.sweep(exp, "robust")
+    assert {p.disturbance for p in pts} == set(ROBUST_DISTURBANCES)
+    for p in pts:
+        assert p.labels == ("computed_torque", "computed_torque_hinf")
+        assert p.failure == ""
+        assert_ratios_equal(dict(zip(JOINT_NAMES, p.ratio)), metrics_ratio(p))
+    # a disturbance makes the errors larger than without it (the study really injects it)
+    none = next(p for p in pts if p.disturbance == "none")
+    sine = next(p for p in pts if p.disturbance == "elbow_sine")
+    assert sine.independent.axes["elbow"].peak_error_rad > 1.5 * none.independent.axes["elbow"].peak_error_rad
+
+
+def test_the_weak_loop_of_the_cascade_shows_in_the_simulator(rep):
+    # the loop analysis gives the independent cascade at the extended pose, with one sample of delay, a gain
+    # margin of a fraction of a dB at a few hundred Hz: held there, the simulated current rings at that frequency
+    la = rep.loops["independent"]["extended"]
+    m = la.axes["elbow"].margins
+    assert la.stable and m.gain_margin_db < 1.0
+    f_pred = m.phase_crossover_frequency / (2 * math.pi)
+    cond = Conditions(ideal_sensors=True, friction=False, delay_samples=1, initial_offset=(1e-4, 1e-4, 0, 0))
+    res = simulate(
+        Scenario(
+            robot=ROBOT,
+            trajectory=Hold(np.array([0.0, 0.0, 0.0, 0.1]), 0.5),
+            servo=ServoConfig(),
+            conditions=cond,
+            duration=0.5,
+        )
+    )
+    x = res.current_cmd[res.t > 0.2, 1]
+    x = x - x.mean()
+    f = np.fft.rfftfreq(x.size, 1 / 4000.0)
+    f_sim = f[np.argmax(np.abs(np.fft.rfft(x)))]
+    assert np.std(x) > 1e-3  # it still rings 0.2 s after a 0.1 mrad offset
+    assert f_sim == pytest.approx(f_pred, rel=0.05)

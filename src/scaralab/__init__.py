@@ -45,9 +45,15 @@ __all__ = [
 _LAZY = ("experiments", "report", "synthesis", "viz")
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
+#: Functions of the lazy subpackages reachable as ``scaralab.<name>``.
+_LAZY_FUNCTIONS = {"loop_analysis": "analysis", "design_hinf": "synthesis"}
 
+
+def __getattr__(name: str):
+    import importlib
+
+    if name in _LAZY:
         return importlib.import_module(f"{__name__}.{name}")
+    if name in _LAZY_FUNCTIONS:
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY_FUNCTIONS[name]}"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

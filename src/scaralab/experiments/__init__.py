@@ -6,7 +6,9 @@
 from .paper import (
     CONDITION_NAMES,
     CONTROLLERS,
+    LAW_CONTROLLERS,
     PAPER_REPORTED,
+    ROBUST_DISTURBANCES,
     Feedforward,
     Move,
     Reproduction,
@@ -21,7 +23,9 @@ from .paper import (
 __all__ = [
     "CONDITION_NAMES",
     "CONTROLLERS",
+    "LAW_CONTROLLERS",
     "PAPER_REPORTED",
+    "ROBUST_DISTURBANCES",
     "Feedforward",
     "Move",
     "Reproduction",

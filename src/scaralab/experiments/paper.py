@@ -8,8 +8,12 @@ Two moves:
   wrist hold (they are disturbed only through the coupling), followed by ``settle_time`` of holding.
 
 Controllers (:data:`CONTROLLERS`): the independent-joint cascade (the paper's non-decoupled baseline), the same
-cascade plus the inverse-dynamics decoupling feedforward, and computed torque with a PID outer loop whose bandwidth
-is matched axis by axis to the cascade's closed position loop (:func:`scaralab.synthesis.matched_computed_torque`).
+cascade plus the inverse-dynamics decoupling feedforward, computed torque with a PID outer loop whose bandwidth
+is matched axis by axis to the cascade's closed position loop (:func:`scaralab.synthesis.matched_computed_torque`),
+and computed torque with per-axis H∞ outer loops on the rotary axes ("PD plus robust", Section III-B): mixed
+sensitivity designs (:func:`scaralab.synthesis.design_hinf`, integral action from W_S) matched to the same
+closed-loop bandwidth (:func:`scaralab.synthesis.matched_hinf`), designed once at the extended pose (the largest
+inertia, so the tightest acceleration limit), the Z axis keeping its PID.
 
 Fairness rule: a compared pair differs only in what is compared. Both cascades run one :class:`Feedforward`
 setting at a time — ``NONE`` (the paper's structure as drawn) or ``VELOCITY`` (q̇_d into both speed commands, as a
@@ -27,8 +31,10 @@ from __future__ import annotations
 
 import enum
 import math
+import os
 import platform
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from importlib import metadata as _md
 from typing import Callable
@@ -37,14 +43,26 @@ import numpy as np
 from pydantic import Field, field_validator
 
 from .._version import __version__
+from ..analysis.loops import default_frequencies, loop_analysis, pose_sweep
 from ..analysis.metrics import RunMetrics, run_metrics
 from ..control.layout import ControllerKind
-from ..control.servo import AxisCascadeGains, AxisPD, CascadeGains, ComputedTorqueGains, ServoConfig, Table2Reading
+from ..control.servo import (
+    AxisCascadeGains,
+    AxisPD,
+    CascadeGains,
+    ComputedTorqueGains,
+    OuterLoops,
+    ServoConfig,
+    Table2Reading,
+)
+from ..model.kinematics import forward_kinematics, jacobian
 from ..model.records import JOINT_NAMES, Record, Robot
-from ..sim.conditions import Conditions, Mismatch
+from ..sim.conditions import AxisDisturbance, Conditions, Disturbances, Mismatch
 from ..sim.result import SimulationResult
 from ..sim.simulate import Scenario, SimulationDiverged, simulate
 from ..synthesis.bandwidth import matched_computed_torque
+from ..synthesis.discrete import outer_loop
+from ..synthesis.matching import matched_hinf
 from ..trajectory import TimeLaw, joint_move
 from ..trajectory.base import Trajectory
 from ..trajectory.limits import stretch_to_limits
@@ -52,6 +70,8 @@ from ..trajectory.limits import stretch_to_limits
 __all__ = [
     "CONTROLLERS",
     "CONDITION_NAMES",
+    "LAW_CONTROLLERS",
+    "ROBUST_DISTURBANCES",
     "PAPER_REPORTED",
     "Feedforward",
     "Move",
@@ -66,11 +86,21 @@ __all__ = [
 ]
 
 #: Controllers compared, in report order (the robust H∞ outer loop joins this list).
-CONTROLLERS: tuple[str, ...] = ("independent", "decoupled_feedforward", "computed_torque")
+CONTROLLERS: tuple[str, ...] = ("independent", "decoupled_feedforward", "computed_torque", "computed_torque_hinf")
 _KIND = {
     "independent": ControllerKind.INDEPENDENT,
     "decoupled_feedforward": ControllerKind.DECOUPLED_FEEDFORWARD,
     "computed_torque": ControllerKind.COMPUTED_TORQUE,
+    "computed_torque_hinf": ControllerKind.COMPUTED_TORQUE,
+}
+#: Controllers whose law tracks q̇_d by itself (no feedforward setting applies).
+LAW_CONTROLLERS = frozenset({"computed_torque", "computed_torque_hinf"})
+#: Disturbances of the robustness study (PD against PD plus robust): name → what it is.
+ROBUST_DISTURBANCES = {
+    "none": "no disturbance",
+    "blade_step": "a 5 N step force on the blade, perpendicular to the arm at the start pose (joint torques "
+    "J(q₀)ᵀF), at half the move",
+    "elbow_sine": "a 0.5 N·m, 8 Hz sine torque on the elbow",
 }
 _ROTARY = JOINT_NAMES[:3]
 
@@ -123,6 +153,9 @@ class ReproductionSpec(Record):
     sensitivity_spreads, sensitivity_seeds : model errors of the sensitivity study and seeds per spread
     filter_cutoffs_hz : cut-offs of the filter study (None: no filter)
     readings : Table 2 readings of the units appendix
+    robust_spreads, robust_seeds : model errors and seeds of the robustness study (PD against PD plus robust)
+    hinf_candidates : W_S crossovers tried per axis to match the H∞ loop's bandwidth
+    pose_sweep_points : poses of the loop analysis' sweep from folded to extended
     """
 
     seed: int = Field(default=1, ge=0)
@@ -137,8 +170,12 @@ class ReproductionSpec(Record):
     sensitivity_seeds: int = Field(default=5, ge=1)
     filter_cutoffs_hz: tuple[float | None, ...] = (None, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0)
     readings: tuple[Table2Reading, ...] = tuple(Table2Reading)
+    robust_spreads: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3)
+    robust_seeds: int = Field(default=3, ge=1)
+    hinf_candidates: int = Field(default=7, ge=1)
+    pose_sweep_points: int = Field(default=6, ge=2)
 
-    @field_validator("sensitivity_spreads")
+    @field_validator("sensitivity_spreads", "robust_spreads")
     @classmethod
     def _spreads(cls, v):
         for s in v:
@@ -175,6 +212,10 @@ class ReproductionSpec(Record):
             sensitivity_seeds=1,
             filter_cutoffs_hz=(None, 20.0, 100.0),
             readings=(Table2Reading.SERIES, Table2Reading.PARALLEL),
+            robust_spreads=(0.1,),
+            robust_seeds=1,
+            hinf_candidates=3,
+            pose_sweep_points=2,
         )
         return cls(**{**base, **changes})
 
@@ -281,7 +322,7 @@ class SweepPoint:
     diverged, with the message in ``failure``)."""
 
     experiment: str
-    study: str  # "model_error", "filter", "ideal_filter", "conditions" or "units"
+    study: str  # "model_error", "filter", "ideal_filter", "conditions", "units" or "robust"
     value: float | str | None  # spread, cut-off [Hz] (None: off), the condition switched on, or the Table 2 reading
     seed: int
     ratio: tuple[float, float, float, float]
@@ -289,6 +330,10 @@ class SweepPoint:
     decoupled: RunMetrics | None = None
     failure: str = ""
     feedforward: Feedforward = Feedforward.VELOCITY  # the setting shared by both cascades of the point
+    #: the controllers whose metrics ``independent`` and ``decoupled`` hold (the robustness study compares
+    #: computed torque's PID with its H∞ outer loop)
+    labels: tuple[str, str] = ("independent", "decoupled_feedforward")
+    disturbance: str = "none"
 
 
 @dataclass(frozen=True)
@@ -301,6 +346,9 @@ class Reproduction:
     runs: tuple[Run, ...]
     sweeps: tuple[SweepPoint, ...]
     computed_torque_design: dict[str, dict[str, dict[str, float]]]
+    hinf_design: dict[str, dict]
+    loops: dict[str, dict[str, object]]
+    pose_sweeps: dict[str, object]
     versions: dict[str, str]
     wall_time_s: float
     quick: bool = False
@@ -314,7 +362,7 @@ class Reproduction:
         conditions: str = "realistic",
         feedforward: Feedforward | None = Feedforward.VELOCITY,
     ) -> Run:
-        ff = None if controller == "computed_torque" else feedforward
+        ff = None if controller in LAW_CONTROLLERS else feedforward
         for r in self.runs:
             if (r.experiment, r.controller, r.conditions, r.feedforward) == (experiment, controller, conditions, ff):
                 return r
@@ -384,6 +432,56 @@ def _ct_gains(robot: Robot, reading: Table2Reading, q) -> tuple[ComputedTorqueGa
     return ComputedTorqueGains(**axes), design
 
 
+def _hinf_loops(robot: Robot, spec: "ReproductionSpec", reading: Table2Reading) -> tuple[OuterLoops, dict]:
+    """H∞ outer loops for the rotary axes, each matched to the cascade's closed-loop bandwidth at the extended pose
+    (q = 0), discretised by Tustin at the servo period; the Z axis keeps its PID (no block)."""
+    servo = ServoConfig()
+    q0 = np.zeros(4)
+    _, bws = matched_computed_torque(robot, _cascade(reading, Feedforward.NONE), q0)
+    loops, summary = {}, {}
+    for axis in JOINT_NAMES[:3]:
+        d = matched_hinf(
+            robot,
+            axis,
+            bws[axis],
+            pose=q0,
+            dt=servo.servo_period,
+            delay_samples=spec.delay_samples,
+            candidates=spec.hinf_candidates,
+        )
+        loops[axis] = outer_loop(d.controller, servo.servo_period, method="tustin", label="hinf")
+        summary[axis] = {
+            "target_bandwidth_rad_s": bws[axis],
+            "bandwidth_rad_s": d.margins.bandwidth,
+            "ws_crossover_hz": d.spec["bandwidth_hz"],
+            "peak_sensitivity_spec": d.spec["peak_sensitivity"],
+            "roll_off_hz": d.spec["roll_off_hz"],
+            "shift_rad_s": d.spec["shift"],
+            "gamma": d.gamma,
+            "order": int(d.controller.nstates),
+            "discrete_order": loops[axis].order,
+            **{f"margin_{k}": v for k, v in d.margins.as_dict().items()},
+            "stable": d.stable,
+        }
+    return OuterLoops(**loops), summary
+
+
+def _blade_step(robot: Robot, q0: np.ndarray, at: float) -> Disturbances:
+    """A 5 N step force on the blade, perpendicular to the arm's reach at ``q0``, as joint torques J(q₀)ᵀF."""
+    p = forward_kinematics(robot, q0[:3])
+    direction = np.array([-p[1], p[0]]) / max(float(np.hypot(p[0], p[1])), 1e-9)
+    tau = jacobian(robot, q0[:3])[:2, :].T @ (5.0 * direction)
+    return Disturbances(**{a: AxisDisturbance(step=float(t), step_time=at) for a, t in zip(JOINT_NAMES[:3], tau)})
+
+
+def _disturbance(name: str, robot: Robot, move) -> Disturbances:
+    if name == "blade_step":
+        return _blade_step(robot, move.q_start, 0.5 * move.move_time)
+    if name == "elbow_sine":
+        return Disturbances(elbow=AxisDisturbance(sine_amplitude=0.5, sine_frequency=8.0))
+    return Disturbances()
+
+
 #: The realistic conditions, one at a time, in report order (the study "conditions").
 CONDITION_NAMES: tuple[str, ...] = (
     "encoders",
@@ -434,7 +532,7 @@ def _scenario(move, robot, servo, conditions, mismatch, seed, name) -> Scenario:
     )
 
 
-def _plan(robot: Robot, spec: ReproductionSpec, moves) -> tuple[list[_Job], dict]:
+def _plan(robot: Robot, spec: ReproductionSpec, moves, hinf: OuterLoops) -> tuple[list[_Job], dict]:
     jobs: list[_Job] = []
     design = {}
     real, ideal = realistic_conditions(spec), ideal_conditions()
@@ -447,6 +545,7 @@ def _plan(robot: Robot, spec: ReproductionSpec, moves) -> tuple[list[_Job], dict
                 kind=_KIND[ctrl],
                 cascade=_cascade(rd, ff or Feedforward.VELOCITY),
                 computed_torque=gains,
+                outer=hinf if ctrl == "computed_torque_hinf" else OuterLoops(),
                 ideal_current_loop=ideal_current,
                 acceleration_filter_hz=acc,
             )
@@ -456,7 +555,7 @@ def _plan(robot: Robot, spec: ReproductionSpec, moves) -> tuple[list[_Job], dict
             ("ideal", ideal, Mismatch(), True),
         ):
             for ctrl in CONTROLLERS:
-                ffs = (None,) if ctrl == "computed_torque" else (Feedforward.NONE, Feedforward.VELOCITY)
+                ffs = (None,) if ctrl in LAW_CONTROLLERS else (Feedforward.NONE, Feedforward.VELOCITY)
                 for ff in ffs:
                     if cond_name == "ideal" and ff is Feedforward.NONE:
                         continue  # the contrast is shown under the headline setting only
@@ -503,6 +602,17 @@ def _plan(robot: Robot, spec: ReproductionSpec, moves) -> tuple[list[_Job], dict
             f"{mv.name}/ideal, no filter",
         )
         jobs.append(_Job(mv.name, "ideal", vel, "decoupled_feedforward", sc, False, "ideal_filter", None))
+        # robustness: computed torque's PID against its H∞ outer loop over seeded model error and disturbances
+        for s_ in spec.robust_spreads:
+            mism = Mismatch(random_spread=s_, torque_constant=1.0 + spec.torque_constant_error)
+            for k in range(spec.robust_seeds):
+                seed = spec.seed + 2000 + k
+                for dname in ROBUST_DISTURBANCES:
+                    cond = real.model_copy(update={"disturbance": _disturbance(dname, robot, mv)})
+                    for ctrl in ("computed_torque", "computed_torque_hinf"):
+                        name = f"{mv.name}/robust {s_:g}/{dname}/seed {seed}/{ctrl}"
+                        sc = _scenario(mv, robot, servo(ctrl, None), cond, mism, seed, name)
+                        jobs.append(_Job(mv.name, "realistic", None, ctrl, sc, False, "robust", (s_, dname)))
         # units appendix: each Table 2 reading, both cascades, both feedforward settings (motor data unchanged)
         for rd in spec.readings:
             for ff in Feedforward:
@@ -546,30 +656,43 @@ def reproduce(
         spec = ReproductionSpec.quick() if quick else ReproductionSpec()
     wall = time.perf_counter()
     moves = paper_moves(robot, settle_time=spec.settle_time)
-    jobs, design = _plan(robot, spec, moves)
+    if progress is not None:
+        progress(0, 1, "designing the H∞ outer loops")
+    hinf, hinf_summary = _hinf_loops(robot, spec, Table2Reading.SERIES)
+    jobs, design = _plan(robot, spec, moves, hinf)
     runs: list[Run] = []
     pending: dict[tuple, RunMetrics | str] = {}
     sweeps: list[SweepPoint] = []
-    for i, job in enumerate(jobs):
-        if progress is not None:
-            progress(i, len(jobs), job.scenario.name)
-        if job.keep:
-            res = simulate(job.scenario)
-            m = run_metrics(res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold)
-            runs.append(Run(job.experiment, job.conditions, job.feedforward, job.controller, job.scenario, res, m))
-            continue
-        try:
-            res = simulate(job.scenario)
-            got: RunMetrics | str = run_metrics(
-                res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold
+    # the compiled loop releases the GIL: two runs at a time on two cores, results taken in plan order
+    with ThreadPoolExecutor(max_workers=_workers()) as pool:
+        for i, (job, res) in enumerate(zip(jobs, pool.map(_run_job, jobs))):
+            if progress is not None:
+                progress(i, len(jobs), job.scenario.name)
+            if job.keep:
+                if isinstance(res, SimulationDiverged):
+                    raise res
+                m = run_metrics(res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold)
+                runs.append(Run(job.experiment, job.conditions, job.feedforward, job.controller, job.scenario, res, m))
+                continue
+            got: RunMetrics | str = (
+                str(res)
+                if isinstance(res, SimulationDiverged)
+                else run_metrics(res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold)
             )
-        except SimulationDiverged as exc:
-            got = str(exc)
-        pending[(job.experiment, job.study, job.value, job.scenario.seed, job.feedforward, job.controller)] = got
+            pending[(job.experiment, job.study, job.value, job.scenario.seed, job.feedforward, job.controller)] = got
     if progress is not None:
         progress(len(jobs), len(jobs), "done")
-    partial = Reproduction(spec, robot, moves, tuple(runs), (), design, versions(), 0.0, quick)
+    loops, sweeps_of_poses = _loop_analyses(robot, spec, moves, hinf)
+    partial = Reproduction(
+        spec, robot, moves, tuple(runs), (), design, hinf_summary, loops, sweeps_of_poses, versions(), 0.0, quick
+    )
     for (exp, study, value, seed, ff, ctrl), got in pending.items():
+        if study == "robust":
+            if ctrl == "computed_torque_hinf":
+                base = pending[(exp, study, value, seed, ff, "computed_torque")]
+                point = _point(exp, study, value[0], seed, Feedforward.VELOCITY, base, got)
+                sweeps.append(replace(point, labels=("computed_torque", "computed_torque_hinf"), disturbance=value[1]))
+            continue
         if ctrl != "decoupled_feedforward":
             continue
         if study in ("filter", "ideal_filter"):
@@ -579,6 +702,47 @@ def reproduce(
             base = pending[(exp, study, value, seed, ff, "independent")]
         sweeps.append(_point(exp, study, value, seed, ff, base, got))
     return replace(partial, sweeps=tuple(sweeps), wall_time_s=time.perf_counter() - wall, runs_simulated=len(jobs))
+
+
+def _workers() -> int:
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(2, n))
+
+
+def _run_job(job: _Job) -> SimulationResult | SimulationDiverged:
+    try:
+        return simulate(job.scenario)
+    except SimulationDiverged as exc:
+        return exc
+
+
+def _loop_analyses(robot: Robot, spec: ReproductionSpec, moves, hinf: OuterLoops):
+    """Linearised loops of every controller at the folded and extended poses (realistic sensing and windings, the
+    computation delay, exact model), and the independent cascade's and computed torque's margins from folded to
+    extended."""
+    cond = realistic_conditions(spec)
+    # 300 points to the servo Nyquist frequency: the margins, peaks and bandwidths are refined between grid points
+    grid = default_frequencies(ServoConfig(), 300)
+    ct_gains, _ = _ct_gains(robot, Table2Reading.SERIES, np.zeros(4))
+    loops: dict[str, dict[str, object]] = {}
+    configs = {}
+    for ctrl in CONTROLLERS:
+        configs[ctrl] = ServoConfig(
+            kind=_KIND[ctrl],
+            cascade=_cascade(Table2Reading.SERIES, Feedforward.VELOCITY),
+            computed_torque=ct_gains,
+            outer=hinf if ctrl == "computed_torque_hinf" else OuterLoops(),
+            acceleration_filter_hz=spec.acceleration_filter_hz,
+        )
+        loops[ctrl] = {
+            pose: loop_analysis(configs[ctrl], robot, pose, conditions=cond, frequencies=grid)
+            for pose in ("folded", "extended")
+        }
+    sweeps = {
+        ctrl: pose_sweep(configs[ctrl], robot, spec.pose_sweep_points, conditions=cond, frequencies=grid)
+        for ctrl in ("independent", "computed_torque_hinf")
+    }
+    return loops, sweeps
 
 
 def _point(exp, study, value, seed, ff, base: RunMetrics | str, other: RunMetrics | str) -> SweepPoint:

@@ -86,10 +86,13 @@ def _sweep_entry(p: SweepPoint) -> dict:
         "feedforward": p.feedforward.value,
         "ratio": dict(zip(JOINT_NAMES, p.ratio)),
     }
-    for name, m in (("independent", p.independent), ("decoupled_feedforward", p.decoupled)):
+    for name, m in zip(p.labels, (p.independent, p.decoupled)):
         if isinstance(m, RunMetrics):
             out[f"{name}_peak_error_rad"] = {a: m.axes[a].peak_error_rad for a in JOINT_NAMES}
             out[f"{name}_settling_time_s"] = {a: m.axes[a].settling_time_s for a in JOINT_NAMES}
+    if p.study == "robust":
+        out["disturbance"] = p.disturbance
+        out["controllers"] = list(p.labels)
     if p.failure:
         out["failure"] = p.failure
     return out
@@ -135,6 +138,16 @@ def metrics_document(rep: Reproduction) -> dict:
             },
         },
         "units_appendix": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "units")] for mv in rep.moves},
+        "hinf_design": rep.hinf_design,
+        "robustness": {
+            "measure": "computed_torque peak error / computed_torque_hinf peak error (> 1: H∞ better)",
+            **{mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "robust")] for mv in rep.moves},
+        },
+        "loop_analysis": {
+            ctrl: {pose: {"stable": la.stable, "axes": la.table()} for pose, la in per_pose.items()}
+            for ctrl, per_pose in rep.loops.items()
+        },
+        "pose_sweeps": {ctrl: sw.rows() for ctrl, sw in rep.pose_sweeps.items()},
         "paper": PAPER_REPORTED,
         "conditions": {
             "realistic": {

@@ -13,15 +13,19 @@ import csv
 import io
 import json
 import math
+import multiprocessing as mp
 import os
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..experiments.paper import CONTROLLERS, PAPER_REPORTED, Feedforward, Reproduction, Run
+from ..experiments.paper import CONTROLLERS, PAPER_REPORTED, ROBUST_DISTURBANCES, Feedforward, Reproduction, Run
 from ..model.records import JOINT_NAMES
 from ..viz import figure_png_svg_bytes, plot_curves, plot_errors, plot_metric_bars, plot_response
+from ..viz.loop_plots import plot_loop_bode, plot_margins_vs_pose, plot_singular_values
 from . import page as pg
 from .document import CSV_COLUMNS, metrics_document, metrics_rows, run_path
 
@@ -189,10 +193,149 @@ def reproduction_figures(rep: Reproduction) -> dict[str, tuple[object, str]]:
                 "feedforward (the paper's filter); dotted lines: no filter. Realistic conditions, seed "
                 f"{rep.spec.seed}.",
             )
+    if rep.loops:
+        figs["loops_bode_extended"] = (
+            plot_loop_bode(
+                rep.loops["independent"]["extended"],
+                axes=_ROT,
+                title="Independent cascade, extended pose: loop-at-a-time open loops",
+            ),
+            "Bode plot of each rotary axis' loop of the independent cascade at the extended pose (loop broken at the "
+            "current command, the other axes closed; realistic sensing, simulated current loops, one sample of "
+            "delay), margins marked.",
+        )
+        figs["loops_coupling_folded"] = (
+            plot_singular_values(
+                rep.loops["independent"]["folded"],
+                title="Independent cascade, folded pose: singular values and coupling",
+            ),
+            "Independent cascade at the folded pose: singular values of the sensitivity and of the closed loop, and "
+            "the largest coupling |q_j/q_ref,i| (i ≠ j) between axes — the coupling decoupling removes.",
+        )
+        figs["loops_coupling_folded_ct"] = (
+            plot_singular_values(
+                rep.loops["computed_torque"]["folded"],
+                title="Computed torque, folded pose: singular values and coupling",
+            ),
+            "Computed torque (exact model) at the folded pose, for comparison with the cascade above.",
+        )
+    for ctrl, sweep in rep.pose_sweeps.items():
+        figs[f"loops_margins_{ctrl}"] = (
+            plot_margins_vs_pose(sweep, title=f"{ctrl}: margins from folded to extended"),
+            f"{ctrl}: gain, phase and delay margins and bandwidth per axis against the elbow angle (wrist = −elbow), "
+            "from folded (170°) to extended (0°); linearised with realistic sensing, windings and delay.",
+        )
     return figs
 
 
 # ------------------------------------------------------------------------------------------------------ tables
+
+
+def _loops_table(rep: Reproduction) -> pg.Table:
+    rows = []
+    for ctrl, per_pose in rep.loops.items():
+        for pose, la in per_pose.items():
+            for r in la.table():
+                if r["axis"] == "z":
+                    continue
+                rows.append(
+                    (
+                        ctrl,
+                        pose,
+                        r["axis"],
+                        _f(r["gain_margin_db"]),
+                        _f(r["phase_margin_deg"]),
+                        _f(r["delay_margin_ms"]),
+                        _f(r["peak_sensitivity"]),
+                        _f(r["bandwidth_hz"]),
+                        "stable" if la.stable else "UNSTABLE",
+                    )
+                )
+    return pg.Table(
+        ("controller", "pose", "axis", "GM [dB]", "PM [deg]", "delay margin [ms]", "M_s", "bandwidth [Hz]", "loop"),
+        tuple(rows),
+        "Loop-at-a-time margins of the linearised servo (scaralab.loop_analysis; realistic sensing, simulated current "
+        "loops, one servo sample of delay, exact model; the decoupled cascade's feedback loops are the "
+        "independent cascade's).",
+    )
+
+
+def _weakest_loop(rep: Reproduction, ctrl: str) -> tuple[str, str, float, float]:
+    """(pose, axis, gain margin dB, phase margin deg) of the loop with the smallest gain margin."""
+    best = None
+    for pose, la in rep.loops.get(ctrl, {}).items():
+        for r in la.table():
+            if r["axis"] == "z" or not math.isfinite(r["gain_margin_db"]):
+                continue
+            if best is None or r["gain_margin_db"] < best[2]:
+                best = (pose, r["axis"], r["gain_margin_db"], r["phase_margin_deg"])
+    return best or ("—", "—", math.nan, math.nan)
+
+
+def _hinf_table(rep: Reproduction) -> pg.Table:
+    rows = []
+    for a, d in rep.hinf_design.items():
+        rows.append(
+            (
+                a,
+                _f(d["target_bandwidth_rad_s"]),
+                _f(d["bandwidth_rad_s"]),
+                _f(d["ws_crossover_hz"]),
+                _f(d["roll_off_hz"]),
+                _f(d["gamma"], 4),
+                f"{d['order']} ({d['discrete_order']})",
+                _f(d["margin_gain_margin"]),
+                _f(d["margin_phase_margin"]),
+                _f(d["margin_delay_margin"] * 1e3),
+                _f(d["margin_peak_sensitivity"]),
+            )
+        )
+    return pg.Table(
+        (
+            "axis",
+            "target bandwidth [rad/s]",
+            "achieved [rad/s]",
+            "W_S crossover [Hz]",
+            "W_T roll-off [Hz]",
+            "γ",
+            "order (discrete)",
+            "GM [-]",
+            "PM [deg]",
+            "delay margin [ms]",
+            "M_s",
+        ),
+        tuple(rows),
+        "H∞ outer loops (mixed sensitivity S/KS/T on the double integrator with the computation delay as a Padé "
+        "approximant and the current loop's lag; integrators shifted by ε for the synthesis, margins on the unshifted "
+        "design plant), designed at the extended pose and matched to the cascade's closed-loop bandwidth there.",
+    )
+
+
+def _robust_summary(rep: Reproduction) -> dict[tuple[str, str, float], tuple[float, float, float]]:
+    """(experiment, disturbance, spread) → median PD ÷ H∞ peak-error ratio per rotary axis over the seeds."""
+    out = {}
+    for mv in rep.moves:
+        pts = rep.sweep(mv.name, "robust")
+        keys = sorted({(p.disturbance, float(p.value)) for p in pts})
+        for dist, spread in keys:
+            sel = [p for p in pts if p.disturbance == dist and float(p.value) == spread]
+            med = tuple(float(np.nanmedian([p.ratio[j] for p in sel])) for j in range(3))
+            out[(mv.name, dist, spread)] = med
+    return out
+
+
+def _robust_table(rep: Reproduction) -> pg.Table:
+    rows = tuple(
+        (exp, dist, f"± {spread * 100:g} %", *(_ratio(x) for x in med))
+        for (exp, dist, spread), med in _robust_summary(rep).items()
+    )
+    return pg.Table(
+        ("experiment", "disturbance", "model error", *_ROT),
+        rows,
+        f"Computed torque: PID peak error ÷ H∞ peak error (> 1: the robust loop is better), median over "
+        f"{rep.spec.robust_seeds} seeds; realistic conditions, torque-constant error "
+        f"{rep.spec.torque_constant_error:+.0%}.",
+    )
 
 
 def _metrics_table(rep: Reproduction, exp: str, *, conditions: str, caption: str) -> pg.Table:
@@ -533,6 +676,9 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
     )
     b.append(_conditions_table(rep))
 
+    b.extend(_hinf_blocks(rep))
+    b.extend(_loop_blocks(rep))
+
     b.append(pg.Heading("Against the paper", 2))
     b.extend(_paper_comparison(rep))
 
@@ -662,6 +808,83 @@ def _paper_comparison(rep: Reproduction) -> list[pg.Block]:
     return out
 
 
+def _hinf_blocks(rep: Reproduction) -> list[pg.Block]:
+    if not rep.hinf_design:
+        return []
+    summary = _robust_summary(rep)
+    vals = [x for med in summary.values() for x in med if math.isfinite(x)]
+    wins = sum(1 for x in vals if x > 1.05)
+    losses = sum(1 for x in vals if x < 1 / 1.05)
+    by_dist = {}
+    for (exp, dist, spread), med in summary.items():
+        by_dist.setdefault(dist, []).extend(x for x in med if math.isfinite(x))
+    dist_text = "; ".join(
+        f"{d}: median {_ratio(float(np.median(v)))} (range {_f(min(v))}–{_f(max(v))})" for d, v in by_dist.items() if v
+    )
+    return [
+        pg.Heading("PD plus robust: H∞ outer loops", 2),
+        pg.Para(
+            "The paper's 'three PD plus robust controllers' (Section III-B): computed torque whose outer loop on each "
+            "rotary axis is a mixed-sensitivity H∞ controller (W_S with integral action from the bandwidth and the "
+            "peak sensitivity, W_KS from the acceleration the drive can give, W_T from the roll-off), compiled into "
+            "the servo as a 10th-order state-space block (Tustin at 4 kHz). It runs as the controller "
+            "'computed_torque_hinf' in every table above. The Z axis keeps its PID."
+        ),
+        _hinf_table(rep),
+        pg.Heading("Does the robust loop beat PD alone?", 3),
+        pg.Para(
+            "Both computed-torque variants, with the same closed-loop bandwidth and integral action, over seeded "
+            "model error and disturbances ("
+            + "; ".join(f"{k}: {v}" for k, v in ROBUST_DISTURBANCES.items())
+            + "). Of the "
+            f"{len(vals)} (experiment, disturbance, model error, axis) cases, the H∞ loop has a peak error more than "
+            f"5 % smaller in {wins} and more than 5 % larger in {losses}; by disturbance, "
+            + dist_text
+            + ". "
+            + _verdict(wins, losses, len(vals))
+        ),
+        _robust_table(rep),
+    ]
+
+
+def _verdict(wins: int, losses: int, n: int) -> str:
+    if n == 0:
+        return "No case was run."
+    if wins >= 2 * max(losses, 1) and wins > n / 2:
+        return "Under these conditions the robust loop is the better one in most cases."
+    if losses >= 2 * max(wins, 1) and losses > n / 2:
+        return "Under these conditions PD alone is the better one in most cases: the robust design buys no accuracy."
+    return "Neither loop dominates under these conditions: which one is better depends on the axis and the case."
+
+
+def _loop_blocks(rep: Reproduction) -> list[pg.Block]:
+    if not rep.loops:
+        return []
+    pose, axis, gm, pm = _weakest_loop(rep, "independent")
+    pose_ct, axis_ct, gm_ct, pm_ct = _weakest_loop(rep, "computed_torque")
+    return [
+        pg.Heading("Loop analysis", 2),
+        pg.Para(
+            "Each controller linearised at rest at the folded and extended poses (scaralab.loop_analysis: the true "
+            "mass matrix with rotor inertias, windings and 16 kHz current PI loops, the 4 kHz servo laws, the velocity "
+            "estimate and one servo sample of delay; exact at the servo samples, checked against sine sweeps of the "
+            "simulator to 0.01 %). The independent cascade's weakest loop is the "
+            f"{axis} at the {pose} pose: gain margin {_f(gm)} dB, phase margin {_f(pm)}°. With the assumed drives "
+            "(torque constants chosen for stability without delay) the one-sample computation delay leaves the "
+            "cascade's fast speed loops at the edge of stability where the effective inertia is smallest; the "
+            "simulator shows the same as a lightly damped oscillation of the current at the predicted frequency. "
+            f"Computed torque's weakest loop: {axis_ct} at the {pose_ct} pose, {_f(gm_ct)} dB and {_f(pm_ct)}°. The "
+            "coupling figures show why decoupling helps: the cascade's axes answer each other's references, computed "
+            "torque's hardly at all."
+        ),
+        _loops_table(rep),
+        pg.FigureRef("loops_bode_extended", ""),
+        pg.FigureRef("loops_coupling_folded", ""),
+        pg.FigureRef("loops_coupling_folded_ct", ""),
+        *[pg.FigureRef(f"loops_margins_{c}", "") for c in rep.pose_sweeps],
+    ]
+
+
 def _filter_sentence(rep: Reproduction) -> str:
     """How the feedforward filter's cut-off moves the ratio, relative to no filter, over both moves and axes."""
     rel = []
@@ -704,16 +927,32 @@ def _run_config(r: Run) -> dict:
 # -------------------------------------------------------------------------------------------------------- write
 
 
+def _render_all(figures: list) -> list[tuple[bytes, bytes]]:
+    """PNG and SVG bytes of each figure, drawn by two worker processes where the machine has the cores (drawing is
+    most of the report's time and matplotlib is single-threaded); in this process where it has not, or if the
+    workers cannot start."""
+    workers = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+    if workers > 1 and len(figures) > 2 and "fork" in mp.get_all_start_methods():
+        try:
+            with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
+                return list(pool.map(figure_png_svg_bytes, figures))
+        except (OSError, BrokenProcessPool):
+            pass
+    return [figure_png_svg_bytes(f) for f in figures]
+
+
 def write_reproduction(rep: Reproduction, out: str | os.PathLike) -> ReportFiles:
     """Write the whole reproduction into folder ``out`` (created if missing) and return the paths written."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    runs = []
     for r in rep.runs:
-        path = out / run_path(r)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        runs.append(r.result.save(path))
-    figs = reproduction_figures(rep)
+        (out / run_path(r)).parent.mkdir(parents=True, exist_ok=True)
+    # the runs are compressed and written by a thread (zlib releases the GIL) while the figures are drawn
+    with ThreadPoolExecutor(max_workers=1) as saver:
+        saving = [saver.submit(r.result.save, out / run_path(r)) for r in rep.runs]
+        figs = reproduction_figures(rep)
+        rendered = _render_all([fig for fig, _ in figs.values()])
+        runs = [f.result() for f in saving]
     # figures come with their captions; a figure without data (e.g. a study left empty) is left out
     blocks = [
         pg.FigureRef(b.name, figs[b.name][1]) if isinstance(b, pg.FigureRef) else b
@@ -722,8 +961,7 @@ def write_reproduction(rep: Reproduction, out: str | os.PathLike) -> ReportFiles
     ]
     images: dict[str, bytes] = {}
     fig_paths = []
-    for name, (fig, _) in figs.items():
-        png, svg = figure_png_svg_bytes(fig)
+    for name, (png, svg) in zip(figs, rendered):
         images[name] = png
         fig_paths.append(_atomic_write(out / "figures" / f"{name}.png", png))
         fig_paths.append(_atomic_write(out / "figures" / f"{name}.svg", svg))

@@ -30,7 +30,8 @@ W_T bounds |T| by γ·|W_T|⁻¹ above ω_r: robustness against the unmodelled d
 loop's real shape, structural modes), |W_T| reaching 1/A_T = 10 (10 % relative model error tolerated at 10·ω_r).
 
 The plant's double integrator lies on the imaginary axis, which the H∞ Riccati solution (slycot ``sb10ad``)
-rejects. It is shifted: 1/s² → 1/(s + ε)² with ε = ``shift`` (default 1e-3·ω_b), a pure design device far below
+rejects. It is shifted: 1/s² → 1/(s + ε)² with ε = ``shift`` (default 1e-3·ω_b, or 1e-2·ω_b where the Riccati
+solver's rank tests fail that close to the axis, as at low bandwidths), a pure design device far below
 the crossover. (The alternative, designing on a PD-stabilised loop, would put the weights on a loop other than the
 one that runs.) Every figure of merit of the result — stability, margins, peak |S| — is computed on the
 *unshifted* plant, and ``stable`` is the closed loop's stability with it.
@@ -540,7 +541,13 @@ def design_hinf(
             f"roll_off_hz = {wr / (2 * math.pi):.6g} Hz: must exceed twice bandwidth_hz = {2 * fb:.6g} Hz "
             "(T cannot roll off before the loop has crossed over)"
         )
-    eps = 1e-3 * wb if shift is None else _positive("shift", shift, "rad/s", upper=0.1 * wb, upper_why="0.1·ω_b")
+    # default shift 1e-3·ω_b; where sb10ad's rank tests fail on modes that close to the axis (low bandwidths, with
+    # the default roll-off), 1e-2·ω_b, still far below the crossover (both recorded in spec["shift"])
+    shifts = (
+        [1e-3 * wb, 1e-2 * wb]
+        if shift is None
+        else [_positive("shift", shift, "rad/s", upper=0.1 * wb, upper_why="0.1·ω_b")]
+    )
     e_scale = _DEFAULT_ERROR_SCALE if error_scale is None else _positive("error_scale", error_scale, "rad or m")
 
     if pose is None:
@@ -558,12 +565,18 @@ def design_hinf(
 
     require_slycot()  # before any tf → ss conversion: python-control uses slycot for it when it found it
     order = 3 if integral else 2
-    w_s = sensitivity_weight(wb, ms, (eps / wb) ** order, order)  # W_S poles at −ε, on the shifted integrators
     w_ks = ct.ss([], [], [], [[e_scale / a_max]])
     w_t = ct.ss(complementary_weight(wr, ms))
     g_true = design_plant(t_d, tau_i, shift=0.0)
-    g_shift = design_plant(t_d, tau_i, shift=eps)
-    res = mixed_sensitivity(g_shift, w_s, w_ks, w_t, frequency_scale=wb, input_scale=wb * wb)
+    for k_try, eps in enumerate(shifts):
+        w_s = sensitivity_weight(wb, ms, (eps / wb) ** order, order)  # W_S poles at −ε, on the shifted integrators
+        g_shift = design_plant(t_d, tau_i, shift=eps)
+        try:
+            res = mixed_sensitivity(g_shift, w_s, w_ks, w_t, frequency_scale=wb, input_scale=wb * wb)
+            break
+        except ScaralabError:
+            if k_try == len(shifts) - 1:
+                raise
     k = res.controller
     loop = ct.series(k, g_true)
     cl = ct.feedback(loop, 1)

@@ -15,6 +15,7 @@ CONTROLLER_COLOURS: dict[str, str] = {
     "decoupled_feedforward": "#1f77b4",  # blue
     "computed_torque": "#2ca02c",  # green
     "hinf": "#9467bd",  # purple
+    "computed_torque_hinf": "#9467bd",  # purple: computed torque with the H∞ outer loop
 }
 #: Colours for labels that name no known controller, in order (none of them a controller's colour).
 CYCLE: tuple[str, ...] = ("#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f", "#393b79", "#637939")
