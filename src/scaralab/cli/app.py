@@ -17,6 +17,7 @@ from ..model import PAPER_ROBOT_ASSUMPTIONS, PAPER_ROBOT_SOURCES, mass_matrix, p
 from ..model.records import JOINT_NAMES, Robot
 from .analyze_cmd import analyze
 from .compare_cmd import compare
+from .design_cmd import design_app
 from .plan_cmd import plan
 from .reproduce_cmd import reproduce
 
@@ -228,6 +229,7 @@ def simulate(
 
 app.command("plan")(plan)
 app.command("reproduce")(reproduce)
+app.add_typer(design_app, name="design")
 app.command("compare")(compare)
 app.command("analyze")(analyze)
 

@@ -11,8 +11,10 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..control.layout import ControllerKind
-from ..control.servo import ServoConfig
+from ..control.servo import AxisPD, OuterLoops, ServoConfig
 from ..errors import ConfigFileError, ParameterError, ScaralabError
 from ..model.presets import paper_robot
 from ..model.records import Payload, Robot
@@ -113,11 +115,104 @@ def _trajectory(spec: dict, robot: Robot):
     return joint_move(robot, vec("start"), vec("end"), law=_law(spec), duration=spec.get("move_time"))
 
 
-def _servo(spec: dict) -> ServoConfig:
+_OUTER_KEYS = {
+    "pd": {"kind", "natural_frequency", "damping", "integral"},
+    "statespace": {"kind", "file", "a", "b", "c", "d", "dt", "inputs", "method", "prewarp_hz"},
+    "hinf": {
+        "kind",
+        "bandwidth_hz",
+        "peak_sensitivity",
+        "roll_off_hz",
+        "pose",
+        "delay_samples",
+        "method",
+        "prewarp_hz",
+    },
+}
+
+
+def _servo(spec: dict, *, robot: Robot, base: Path, start, delay_samples: int) -> ServoConfig:
     spec = dict(spec)
     if isinstance(spec.get("kind"), str):
         spec["kind"] = _member(ControllerKind, spec["kind"], "servo.kind")
-    return _section(ServoConfig, spec, "servo")
+    outer = spec.pop("outer", None)
+    config = _section(ServoConfig, spec, "servo")
+    if outer is None:
+        return config
+    if not isinstance(outer, dict):
+        raise ParameterError([("servo.outer", "must be a table of axes (shoulder, elbow, wrist, z)")])
+    _check_keys(outer, {"shoulder", "elbow", "wrist", "z"}, "servo.outer")
+    loops = {
+        axis: _outer(
+            axis, table, robot=robot, base=base, dt=config.servo_period, start=start, delay_samples=delay_samples
+        )
+        for axis, table in outer.items()
+    }
+    return config.model_copy(update={"outer": OuterLoops(**loops)})
+
+
+def _outer(axis: str, t: dict, *, robot: Robot, base: Path, dt: float, start, delay_samples: int):
+    """One ``[servo.outer.<axis>]`` table → the compiled block (kind = "pd", "statespace" or "hinf")."""
+    where = f"servo.outer.{axis}"
+    if not isinstance(t, dict):
+        raise ParameterError([(where, "must be a table with a 'kind'")])
+    kind = t.get("kind")
+    if kind not in _OUTER_KEYS:
+        raise ParameterError([(f"{where}.kind", f"= {kind!r}: must be one of {', '.join(_OUTER_KEYS)}")])
+    _check_keys(t, _OUTER_KEYS[kind], where)
+    from ..synthesis import OuterLoopError, outer_loop, pd_outer_loop
+
+    opts = {k: t[k] for k in ("method", "prewarp_hz") if k in t}
+    try:
+        if kind == "pd":
+            pd = _section(AxisPD, {k: v for k, v in t.items() if k != "kind"}, where)
+            return pd_outer_loop(pd, dt)
+        if kind == "statespace":
+            return outer_loop(
+                _statespace(t, base, where), dt, inputs=t.get("inputs", "position"), label="statespace", **opts
+            )
+        from ..synthesis import design_hinf
+
+        pose = t.get("pose", "start")
+        q = start if pose == "start" else pose
+        design = design_hinf(
+            robot,
+            axis,
+            bandwidth_hz=t.get("bandwidth_hz"),
+            peak_sensitivity=t.get("peak_sensitivity", 2.0),
+            roll_off_hz=t.get("roll_off_hz"),
+            pose=q,
+            dt=dt,
+            delay_samples=t.get("delay_samples", delay_samples),
+        )
+        return outer_loop(design.controller, dt, label="hinf", **opts)
+    except ParameterError as exc:
+        raise ParameterError([(p if p.startswith(where) else f"{where}.{p}", m) for p, m in exc.problems]) from None
+    except (OuterLoopError, ValueError, TypeError) as exc:
+        raise ParameterError([(where, str(exc))]) from None
+
+
+def _statespace(t: dict, base: Path, where: str):
+    """A python-control system from a design file (``file``) or inline matrices ``a``, ``b``, ``c``, ``d``
+    (continuous, or discrete with ``dt``)."""
+    import control as ct
+
+    if "file" in t:
+        if any(k in t for k in ("a", "b", "c", "d", "dt")):
+            raise ParameterError([(where, "give either 'file' or the matrices a, b, c, d, not both")])
+        from .design_file import load_design
+
+        return load_design(base / t["file"]).controller
+    missing = [k for k in ("a", "b", "c", "d") if k not in t]
+    if missing:
+        raise ParameterError([(where, f"needs 'file' or the matrices a, b, c, d (missing: {', '.join(missing)})")])
+    try:
+        mats = [np.atleast_2d(np.asarray(t[k], dtype=float)) for k in ("a", "b", "c", "d")]
+    except (TypeError, ValueError):
+        raise ParameterError([(where, "a, b, c, d must be lists of numbers (rows of lists for matrices)")]) from None
+    if "dt" in t:
+        return ct.ss(*mats, float(t["dt"]))
+    return ct.ss(*mats)
 
 
 def _section(cls, spec: dict, name: str):
@@ -141,14 +236,17 @@ def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -
     duration = data.get("duration")
     if duration is not None and not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
         raise ParameterError([("duration", f"= {duration!r}: must be a finite number of seconds > 0")])
+    conditions = _section(Conditions, data.get("conditions", {}), "conditions")
+    start = np.asarray(traj.sample(np.array([0.0])).q[0], float)
+    servo = _servo(data.get("servo", {}), robot=robot, base=base, start=start, delay_samples=conditions.delay_samples)
     seed = data.get("seed", 0)
     if not isinstance(seed, int) or seed < 0:
         raise ParameterError([("seed", f"= {seed!r}: must be an integer >= 0")])
     return Scenario(
         robot=robot,
         trajectory=traj,
-        servo=_servo(data.get("servo", {})),
-        conditions=_section(Conditions, data.get("conditions", {}), "conditions"),
+        servo=servo,
+        conditions=conditions,
         mismatch=_section(Mismatch, data.get("mismatch", {}), "mismatch"),
         duration=None if duration is None else float(duration),
         seed=seed,
