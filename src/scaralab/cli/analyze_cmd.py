@@ -12,11 +12,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from ..errors import ScaralabError
-
-
-def _fail(exc: Exception) -> None:
-    Console(stderr=True, soft_wrap=True).print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
-    raise typer.Exit(code=2)
+from ._common import fail
 
 
 def parse_pose(text: str):
@@ -54,7 +50,7 @@ def analyze(
         sc = load_scenario(scenario)
         la = loop_analysis(sc, pose=q)
     except (ScaralabError, ValueError) as exc:
-        _fail(exc)
+        fail(exc)
     con = Console()
     qs = ", ".join(f"{v:.4g}" for v in la.q)
     con.print(
@@ -96,5 +92,5 @@ def analyze(
             path.write_bytes(figure_png_bytes(fn(la, title=f"{sc.name}: " + fn.__name__.replace("plot_", ""))))
             written.append(str(path))
     except OSError as exc:
-        _fail(ScaralabError(f"{out}: cannot write the plots: {exc}"))
+        fail(ScaralabError(f"{out}: cannot write the plots: {exc}"))
     con.print(f"saved {', '.join(written)}", markup=False, highlight=False)

@@ -15,6 +15,7 @@ from ..errors import ScaralabError
 from ..io import load_robot
 from ..model import PAPER_ROBOT_ASSUMPTIONS, PAPER_ROBOT_SOURCES, mass_matrix, paper_robot, tool_reach
 from ..model.records import JOINT_NAMES, Robot
+from ._common import fail
 from .analyze_cmd import analyze
 from .compare_cmd import compare
 from .design_cmd import design_app
@@ -32,11 +33,6 @@ _ROBOT_OPT = typer.Option(None, "--robot", "-r", help="Robot file (.toml/.yaml);
 
 def _robot(path: Optional[Path]) -> Robot:
     return paper_robot() if path is None else load_robot(path)
-
-
-def _fail(exc: Exception) -> None:
-    Console(stderr=True).print(f"[bold red]error:[/] {exc}", highlight=False)
-    raise typer.Exit(code=2)
 
 
 @app.callback(invoke_without_command=True)
@@ -57,7 +53,7 @@ def info(
     try:
         rob = _robot(robot)
     except ScaralabError as exc:
-        _fail(exc)
+        fail(exc)
     con = Console()
     con.print(f"[bold]robot[/] {rob.name}   reach {rob.reach:.3f} m   Z lifts {rob.total_moving_mass:.3f} kg")
     t = Table("link", "length R [m]", "com L [m]", "inertia I [kg·m²]", "mass m [kg]")
@@ -120,7 +116,7 @@ def derive(
     try:
         rob = _robot(robot)
     except ScaralabError as exc:
-        _fail(exc)
+        fail(exc)
     model = lagrange_derive(simplify=True)
     fmt = sp.latex if latex else sp.sstr
     names = ("S", "E", "W", "z")
@@ -188,11 +184,11 @@ def simulate(
     try:
         kind = Engine(engine)
     except ValueError:
-        _fail(ValueError(f"--engine = {engine!r}: must be one of {', '.join(e.value for e in Engine)}"))
+        fail(ValueError(f"--engine = {engine!r}: must be one of {', '.join(e.value for e in Engine)}"))
     try:
         sc = load_scenario(scenario)
     except ScaralabError as exc:
-        _fail(exc)
+        fail(exc)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     try:
@@ -200,7 +196,7 @@ def simulate(
     except SimulationDiverged as exc:
         if out is not None:
             exc.result.save(out / "result.npz")
-        _fail(exc)
+        fail(exc)
     m = tracking_metrics(res)
     con = Console()
     con.print(

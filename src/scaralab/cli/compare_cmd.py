@@ -13,11 +13,7 @@ from rich.table import Table
 from ..analysis.compare import Comparison, compare_runs
 from ..errors import ScaralabError
 from ..model.records import JOINT_NAMES
-
-
-def _fail(exc: Exception) -> None:
-    Console(stderr=True, soft_wrap=True).print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
-    raise typer.Exit(code=2)
+from ._common import fail
 
 
 def _unit(axis: str) -> tuple[str, float, str]:
@@ -97,11 +93,11 @@ def compare(
     peak torque; writes a plot of the tracking errors."""
     for name, value in (("--settle-counts", settle_counts), ("--settle-hold", settle_hold)):
         if not (math.isfinite(value) and value > 0):
-            _fail(ValueError(f"{name} = {value:g}: must be finite and > 0"))
+            fail(ValueError(f"{name} = {value:g}: must be finite and > 0"))
     try:
         cmp = compare_runs(runs, settle_counts=settle_counts, settle_hold=settle_hold)
     except (ScaralabError, ValueError) as exc:
-        _fail(exc)
+        fail(exc)
     con = Console()
     con.print(metrics_table(cmp))
     for label, m in zip(cmp.labels, cmp.metrics):
@@ -121,5 +117,5 @@ def compare(
             fig = plot_errors(dict(zip(cmp.labels, cmp.results)), title=title, log=log)
             png, svg = save_figure(fig, plot)
         except (OSError, ValueError) as exc:
-            _fail(ScaralabError(f"{plot}: cannot write the plot: {exc}"))
+            fail(ScaralabError(f"{plot}: cannot write the plot: {exc}"))
         con.print(f"saved the error plot to {png} and {svg}", markup=False, highlight=False)

@@ -12,13 +12,9 @@ from rich.markup import escape
 from rich.table import Table
 
 from ..errors import ScaralabError
+from ._common import fail
 
 design_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Offline controller design.")
-
-
-def _fail(exc: Exception) -> None:
-    Console(stderr=True, soft_wrap=True).print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
-    raise typer.Exit(code=2)
 
 
 @design_app.command("hinf")
@@ -44,11 +40,11 @@ def hinf(
         rob = paper_robot() if robot == "paper" else load_robot(robot)
         q = None if pose is None else [float(x) for x in pose.split(",")]
     except ValueError:
-        _fail(ScaralabError(f"--pose {pose!r}: must be 3 or 4 comma-separated numbers (rad, rad, rad[, m])"))
+        fail(ScaralabError(f"--pose {pose!r}: must be 3 or 4 comma-separated numbers (rad, rad, rad[, m])"))
     except ScaralabError as exc:
-        _fail(exc)
+        fail(exc)
     if out.suffix.lower() != ".toml":
-        _fail(ScaralabError(f"--out {out}: design files are .toml"))
+        fail(ScaralabError(f"--out {out}: design files are .toml"))
     try:
         d = design_hinf(
             rob,
@@ -63,9 +59,9 @@ def hinf(
         path = save_design(d, out)
         load_design(path)  # the file reads back
     except (ScaralabError, ValueError) as exc:
-        _fail(exc)
+        fail(exc)
     except OSError as exc:
-        _fail(ScaralabError(f"--out {out}: cannot write there ({exc.strerror or exc})"))
+        fail(ScaralabError(f"--out {out}: cannot write there ({exc.strerror or exc})"))
     con = Console()
     m = d.margins
     t = Table("quantity", "value", title=f"H∞ outer loop, {axis} of {rob.name}")

@@ -16,11 +16,7 @@ from ..io.stations_file import load_stations
 from ..model import paper_robot
 from ..model.records import JOINT_NAMES
 from ..trajectory import QUANTITIES, TrajectorySample, WaferGrip, plan_transfer
-
-
-def _fail(exc: Exception) -> None:
-    Console(stderr=True).print(f"[bold red]error:[/] {exc}", highlight=False)
-    raise typer.Exit(code=2)
+from ._common import fail
 
 
 def save_samples(path: Path, s: TrajectorySample, labels: list[str]) -> None:
@@ -64,7 +60,7 @@ def plan(
         )
         result = plan_transfer(rob, smap, sequence, wafer=grip, options=opts, stretch=stretch)
     except (ScaralabError, ValueError) as exc:
-        _fail(exc)
+        fail(exc)
     con = Console()
     t = Table("segment", "start [s]", "duration [s]", "wafer", title=f"plan on {rob.name}")
     for seg in result.segments:
@@ -97,7 +93,7 @@ def plan(
         try:
             save_samples(out, s, labels)
         except (ScaralabError, OSError) as exc:
-            _fail(exc)
+            fail(exc)
         con.print(f"saved {len(s.t)} samples (dt = {dt:g} s) to {out}")
     if rep.violations:
         raise typer.Exit(code=1)

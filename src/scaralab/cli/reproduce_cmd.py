@@ -15,11 +15,7 @@ from rich.table import Table
 
 from ..errors import ScaralabError
 from ..model.records import JOINT_NAMES
-
-
-def _fail(exc: Exception) -> None:
-    Console(stderr=True, soft_wrap=True).print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
-    raise typer.Exit(code=2)
+from ._common import fail
 
 
 def _ratio(r: float) -> str:
@@ -69,7 +65,7 @@ def reproduce(
         opts = dict(seed=seed, settle_counts=settle_counts, settle_hold=settle_hold)
         spec = ReproductionSpec.quick(**opts) if quick else ReproductionSpec(**opts)
     except ScaralabError as exc:
-        _fail(exc)
+        fail(exc)
     if not loop_cache_present():
         con.print(
             "First run on this machine: the simulation loop is being compiled (about a minute; it is cached on disk "
@@ -96,9 +92,9 @@ def reproduce(
             bar.update(task, description="writing the report", run="figures, metrics, runs")
             files = write_reproduction(rep, out)
     except SimulationDiverged as exc:
-        _fail(exc)
+        fail(exc)
     except (ScaralabError, ValueError, OSError) as exc:
-        _fail(exc)
+        fail(exc)
     con.print(
         "peak following error, independent ÷ controller (realistic conditions, velocity feedforward in both "
         "cascades); the paper reports 4–20×",
