@@ -691,3 +691,16 @@ def test_the_weak_loop_of_the_cascade_shows_in_the_simulator(rep):
     f_sim = f[np.argmax(np.abs(np.fft.rfft(x)))]
     assert np.std(x) > 1e-3  # it still rings 0.2 s after a 0.1 mrad offset
     assert f_sim == pytest.approx(f_pred, rel=0.05)
+
+
+def test_the_reproductions_coarse_loop_grid_gives_the_default_grids_margins(rep):
+    # the reproduction evaluates its loop analyses on 200 frequencies; margins, M_s and bandwidth are refined
+    # between grid points, so they equal those of the default 700-point grid
+    from scaralab.analysis import loop_analysis
+    from scaralab.experiments.paper import realistic_conditions
+
+    coarse = rep.loops["independent"]["folded"]
+    fine = loop_analysis(ServoConfig(), ROBOT, "folded", conditions=realistic_conditions(rep.spec))
+    for a in ROTARY:
+        for key in ("gain_margin_db", "phase_margin_deg", "delay_margin_ms", "peak_sensitivity", "bandwidth_hz"):
+            assert coarse.axes[a].row()[key] == pytest.approx(fine.axes[a].row()[key], rel=1e-6), (a, key)

@@ -721,8 +721,9 @@ def _loop_analyses(robot: Robot, spec: ReproductionSpec, moves, hinf: OuterLoops
     computation delay, exact model), and the independent cascade's and computed torque's margins from folded to
     extended."""
     cond = realistic_conditions(spec)
-    # 300 points to the servo Nyquist frequency: the margins, peaks and bandwidths are refined between grid points
-    grid = default_frequencies(ServoConfig(), 300)
+    # 200 points (40 a decade) to the servo Nyquist frequency: the margins, peaks and bandwidths are refined between
+    # grid points, so they equal those on the default 700-point grid
+    grid = default_frequencies(ServoConfig(), 200)
     ct_gains, _ = _ct_gains(robot, Table2Reading.SERIES, np.zeros(4))
     loops: dict[str, dict[str, object]] = {}
     configs = {}
