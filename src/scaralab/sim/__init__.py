@@ -1,5 +1,6 @@
 """The multi-rate simulator: scenarios, the engine, results."""
 
+from .batch import iter_simulate, simulate_many
 from .conditions import AxisDisturbance, Conditions, Disturbances, Mismatch, nominal_robot
 from .result import Event, SimulationResult, load_result
 from .simulate import Engine, Scenario, SimulationDiverged, simulate
@@ -17,4 +18,6 @@ __all__ = [
     "Scenario",
     "SimulationDiverged",
     "simulate",
+    "simulate_many",
+    "iter_simulate",
 ]
