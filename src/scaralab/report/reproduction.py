@@ -260,6 +260,30 @@ def _loops_table(rep: Reproduction) -> pg.Table:
     )
 
 
+def _pose_sweep_table(rep: Reproduction) -> pg.Table:
+    rows = []
+    for ctrl, sweep in rep.pose_sweeps.items():
+        for r in sweep.rows():
+            if r["axis"] == "z":
+                continue
+            rows.append(
+                (
+                    ctrl,
+                    _f(r["elbow_deg"]),
+                    r["axis"],
+                    _f(r["gain_margin_db"]),
+                    _f(r["phase_margin_deg"]),
+                    _f(r["delay_margin_ms"]),
+                    _f(r["bandwidth_hz"]),
+                )
+            )
+    return pg.Table(
+        ("controller", "elbow [deg]", "axis", "GM [dB]", "PM [deg]", "delay margin [ms]", "bandwidth [Hz]"),
+        tuple(rows),
+        "Margins and bandwidth from folded (elbow 170°, wrist −170°) to extended (0°).",
+    )
+
+
 def _weakest_loop(rep: Reproduction, ctrl: str) -> tuple[str, str, float, float]:
     """(pose, axis, gain margin dB, phase margin deg) of the loop with the smallest gain margin."""
     best = None
@@ -882,6 +906,7 @@ def _loop_blocks(rep: Reproduction) -> list[pg.Block]:
         pg.FigureRef("loops_coupling_folded", ""),
         pg.FigureRef("loops_coupling_folded_ct", ""),
         *[pg.FigureRef(f"loops_margins_{c}", "") for c in rep.pose_sweeps],
+        _pose_sweep_table(rep),
     ]
 
 
