@@ -4,7 +4,28 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["as_vectors", "broadcast_vectors", "to_rows"]
+__all__ = ["as_vectors", "broadcast_vectors", "to_rows", "plain_shape", "rows_of"]
+
+_F64 = np.dtype(np.float64)
+_ND = np.ndarray
+
+
+def plain_shape(q, *others) -> tuple[int, ...] | None:
+    """The shape all inputs share when each is a float64 ``ndarray`` of that one shape (..., 3 or 4), else None.
+
+    The cheap gate of the wrappers' fast path: such inputs need no conversion or broadcasting, only the finiteness
+    check the compiled drivers do as they go (on a failure the wrapper reruns :func:`as_vectors` for the message).
+    Anything else (lists, other dtypes, broadcasting shapes, wrong shapes) takes the general path.
+    """
+    if type(q) is not _ND or not (q.dtype is _F64 or q.dtype == _F64):
+        return None
+    shape = q.shape
+    if not shape or shape[-1] not in (3, 4):
+        return None
+    for a in others:
+        if type(a) is not _ND or a.shape != shape or not (a.dtype is _F64 or a.dtype == _F64):
+            return None
+    return shape
 
 
 def as_vectors(value, name: str, sizes: tuple[int, ...] = (3, 4)) -> np.ndarray:
@@ -49,3 +70,8 @@ def to_rows(arr: np.ndarray) -> np.ndarray:
     out = np.zeros((flat.shape[0], 4))
     out[:, :n] = flat
     return out
+
+
+def rows_of(arr: np.ndarray, n: int) -> np.ndarray:
+    """(..., n) → C-contiguous (N, n) rows (a view when it can be)."""
+    return np.ascontiguousarray(arr.reshape(-1, n))

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import _batch
-from ._arrays import as_vectors, broadcast_vectors, to_rows
-from .params import P_G, P_MZ, pack
+from ._arrays import as_vectors, broadcast_vectors, plain_shape, rows_of, to_rows
+from .params import P_G, P_MZ, packed
 from .records import Robot
 
 __all__ = [
@@ -36,21 +36,47 @@ def _finish_vec(out: np.ndarray, batch: tuple[int, ...], n: int) -> np.ndarray:
     return out[:, :n].reshape(batch + (n,))
 
 
+# Every wrapper has the same three paths, all through the same scalar kernels (bit-identical results):
+#   - fast, one state: float64 ndarrays of one shape (n,): a serial compiled call that checks finiteness as it goes;
+#   - fast, a batch: float64 ndarrays of one shape (..., n): the checked row drivers (serial below
+#     _batch.SERIAL_ROWS rows, else parallel);
+#   - general: anything else, or a fast path that met a non-finite input: as_vectors/broadcast_vectors (their
+#     errors), then the checked row drivers.
+
+
+def _mass_matrix_rows(p: np.ndarray, q: np.ndarray, n: int) -> tuple[np.ndarray, int]:
+    rows = rows_of(q, n)
+    out = np.empty((rows.shape[0], 4, 4))
+    bad = _batch.rows_driver(_batch.mass_matrix_checked_serial, _batch.mass_matrix_checked, rows.shape[0])(p, rows, out)
+    return _finish_mat(out, q.shape[:-1], n), bad
+
+
 def mass_matrix(robot: Robot, q) -> np.ndarray:
     """Joint-space mass matrix M(q), (..., n, n), symmetric positive definite."""
+    p = packed(robot)
+    shape = plain_shape(q)
+    if shape is not None:
+        n = shape[-1]
+        if len(shape) == 1:
+            out = np.empty((n, n))
+            if _batch.mass_matrix_one(p, q, out):
+                return out
+        else:
+            out, bad = _mass_matrix_rows(p, q, n)
+            if not bad:
+                return out
     q = as_vectors(q, "q")
-    n = q.shape[-1]
-    rows = to_rows(q)
-    out = np.empty((rows.shape[0], 4, 4))
-    _batch.mass_matrix_rows(pack(robot), rows, out)
-    return _finish_mat(out, q.shape[:-1], n)
+    return _mass_matrix_rows(p, q, q.shape[-1])[0]
 
 
 def coriolis_matrix(robot: Robot, q, qd) -> np.ndarray:
     """Coriolis/centrifugal matrix C(q, q̇) from the Christoffel symbols of M, (..., n, n); Ṁ − 2C is skew."""
     (q, qd), n = broadcast_vectors([("q", q), ("qd", qd)])
-    out = np.empty((int(np.prod(q.shape[:-1], dtype=np.int64)), 4, 4))
-    _batch.coriolis_rows(pack(robot), to_rows(q), to_rows(qd), out)
+    rows = to_rows(q)
+    out = np.empty((rows.shape[0], 4, 4))
+    _batch.rows_driver(_batch.coriolis_rows_serial, _batch.coriolis_rows, rows.shape[0])(
+        packed(robot), rows, to_rows(qd), out
+    )
     return _finish_mat(out, q.shape[:-1], n)
 
 
@@ -64,7 +90,7 @@ def gravity(robot: Robot, q) -> np.ndarray:
 
 
 def _z_weight(robot: Robot) -> float:
-    p = pack(robot)
+    p = packed(robot)
     return float(p[P_MZ] * p[P_G])
 
 
@@ -73,17 +99,41 @@ def bias_forces(robot: Robot, q, qd) -> np.ndarray:
     (q, qd), n = broadcast_vectors([("q", q), ("qd", qd)])
     rows = to_rows(q)
     out = np.empty((rows.shape[0], 4))
-    _batch.bias_rows(pack(robot), rows, to_rows(qd), out)
+    _batch.rows_driver(_batch.bias_rows_serial, _batch.bias_rows, rows.shape[0])(packed(robot), rows, to_rows(qd), out)
     return _finish_vec(out, q.shape[:-1], n)
+
+
+def _inverse_dynamics_rows(p, q, qd, qdd, n: int) -> tuple[np.ndarray, int]:
+    rq, rqd, rqdd = rows_of(q, n), rows_of(qd, n), rows_of(qdd, n)
+    out = np.empty((rq.shape[0], n))
+    driver = _batch.rows_driver(_batch.inverse_dynamics_checked_serial, _batch.inverse_dynamics_checked, rq.shape[0])
+    bad = driver(p, rq, rqd, rqdd, out)
+    return out.reshape(q.shape), bad
 
 
 def inverse_dynamics(robot: Robot, q, qd, qdd) -> np.ndarray:
     """Joint torques/forces τ = M(q)q̈ + C(q, q̇)q̇ + G(q), (..., n) [N·m, N]."""
+    p = packed(robot)
+    shape = plain_shape(q, qd, qdd)
+    if shape is not None:
+        if len(shape) == 1:
+            out = np.empty(shape)
+            if _batch.inverse_dynamics_one(p, q, qd, qdd, out):
+                return out
+        else:
+            out, bad = _inverse_dynamics_rows(p, q, qd, qdd, shape[-1])
+            if not bad:
+                return out
     (q, qd, qdd), n = broadcast_vectors([("q", q), ("qd", qd), ("qdd", qdd)])
-    rows = to_rows(q)
-    out = np.empty((rows.shape[0], 4))
-    _batch.inverse_dynamics_rows(pack(robot), rows, to_rows(qd), to_rows(qdd), out)
-    return _finish_vec(out, q.shape[:-1], n)
+    return _inverse_dynamics_rows(p, q, qd, qdd, n)[0]
+
+
+def _forward_dynamics_rows(p, q, qd, tau, n: int) -> tuple[np.ndarray, int]:
+    rq, rqd, rtau = rows_of(q, n), rows_of(qd, n), rows_of(tau, n)
+    out = np.empty((rq.shape[0], n))
+    driver = _batch.rows_driver(_batch.forward_dynamics_checked_serial, _batch.forward_dynamics_checked, rq.shape[0])
+    bad = driver(p, rq, rqd, rtau, out)
+    return out.reshape(q.shape), bad
 
 
 def forward_dynamics(robot: Robot, q, qd, tau) -> np.ndarray:
@@ -91,14 +141,19 @@ def forward_dynamics(robot: Robot, q, qd, tau) -> np.ndarray:
 
     With 3 components the Z axis is left out (it is dynamically decoupled from the planar block).
     """
+    p = packed(robot)
+    shape = plain_shape(q, qd, tau)
+    if shape is not None:
+        if len(shape) == 1:
+            out = np.empty(shape)
+            if _batch.forward_dynamics_one(p, q, qd, tau, out):
+                return out
+        else:
+            out, bad = _forward_dynamics_rows(p, q, qd, tau, shape[-1])
+            if not bad:
+                return out
     (q, qd, tau), n = broadcast_vectors([("q", q), ("qd", qd), ("tau", tau)])
-    rows = to_rows(q)
-    tau_rows = to_rows(tau)
-    if n == 3:
-        tau_rows[:, 3] = _z_weight(robot)  # hold z: its row is not returned anyway
-    out = np.empty((rows.shape[0], 4))
-    _batch.forward_dynamics_rows(pack(robot), rows, to_rows(qd), tau_rows, out)
-    return _finish_vec(out, q.shape[:-1], n)
+    return _forward_dynamics_rows(p, q, qd, tau, n)[0]
 
 
 def kinetic_energy(robot: Robot, q, qd) -> np.ndarray:
@@ -106,7 +161,9 @@ def kinetic_energy(robot: Robot, q, qd) -> np.ndarray:
     (q, qd), _ = broadcast_vectors([("q", q), ("qd", qd)])
     rows = to_rows(q)
     out = np.empty(rows.shape[0])
-    _batch.kinetic_energy_rows(pack(robot), rows, to_rows(qd), out)
+    _batch.rows_driver(_batch.kinetic_energy_rows_serial, _batch.kinetic_energy_rows, rows.shape[0])(
+        packed(robot), rows, to_rows(qd), out
+    )
     return out.reshape(q.shape[:-1])
 
 

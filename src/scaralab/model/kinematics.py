@@ -14,8 +14,8 @@ import numpy as np
 
 from ..errors import UnreachableError
 from . import _batch
-from ._arrays import as_vectors, broadcast_vectors, to_rows
-from .params import pack
+from ._arrays import as_vectors, broadcast_vectors, plain_shape, rows_of, to_rows
+from .params import packed
 from .records import Robot
 
 __all__ = [
@@ -59,15 +59,30 @@ def wrap_angle(a):
     return np.where(w == -np.pi, np.pi, w)
 
 
+def _forward_kinematics_rows(p: np.ndarray, q: np.ndarray, n: int) -> tuple[np.ndarray, int]:
+    rows = rows_of(q, n)
+    out = np.empty((rows.shape[0], n))
+    driver = _batch.rows_driver(_batch.forward_kinematics_checked_serial, _batch.forward_kinematics_checked, len(rows))
+    bad = driver(p, rows, out)
+    return out.reshape(q.shape), bad
+
+
 def forward_kinematics(robot: Robot, q) -> np.ndarray:
     """Tool pose (x, y, φ) for q (..., 3), or (x, y, φ, z) for q (..., 4)."""
+    # fast paths for float64 arrays as in dynamics.py; the general checks on anything else or a non-finite input
+    p = packed(robot)
+    shape = plain_shape(q)
+    if shape is not None:
+        if len(shape) == 1:
+            out = np.empty(shape)
+            if _batch.forward_kinematics_one(p, q, out):
+                return out
+        else:
+            out, bad = _forward_kinematics_rows(p, q, shape[-1])
+            if not bad:
+                return out
     q = as_vectors(q, "q")
-    n = q.shape[-1]
-    rows = to_rows(q)
-    out = np.empty((rows.shape[0], 4))
-    _batch.forward_kinematics_rows(pack(robot), rows, out)
-    out[:, 3] = rows[:, 3]
-    return out[:, :n].reshape(q.shape)
+    return _forward_kinematics_rows(p, q, q.shape[-1])[0]
 
 
 def joint_positions(robot: Robot, q) -> np.ndarray:
@@ -81,15 +96,29 @@ def joint_positions(robot: Robot, q) -> np.ndarray:
     return pts
 
 
+def _jacobian_rows(p: np.ndarray, q: np.ndarray, n: int) -> tuple[np.ndarray, int]:
+    rows = rows_of(q, n)
+    out = np.empty((rows.shape[0], n, n))
+    bad = _batch.rows_driver(_batch.jacobian_checked_serial, _batch.jacobian_checked, len(rows))(p, rows, out)
+    return out.reshape(q.shape[:-1] + (n, n)), bad
+
+
 def jacobian(robot: Robot, q) -> np.ndarray:
     """Jacobian of the tool pose: ∂(x, y, φ)/∂(θS, θE, θW), (..., 3, 3); (..., 4, 4) with z for q (..., 4)."""
+    p = packed(robot)
+    shape = plain_shape(q)
+    if shape is not None:
+        n = shape[-1]
+        if len(shape) == 1:
+            out = np.empty((n, n))
+            if _batch.jacobian_one(p, q, out):
+                return out
+        else:
+            out, bad = _jacobian_rows(p, q, n)
+            if not bad:
+                return out
     q = as_vectors(q, "q")
-    n = q.shape[-1]
-    rows = to_rows(q)
-    out = np.zeros((rows.shape[0], 4, 4))
-    _batch.jacobian_rows(pack(robot), rows, out)
-    out[:, 3, 3] = 1.0
-    return out[:, :n, :n].reshape(q.shape[:-1] + (n, n))
+    return _jacobian_rows(p, q, q.shape[-1])[0]
 
 
 def jacobian_dot(robot: Robot, q, qd) -> np.ndarray:
@@ -97,7 +126,9 @@ def jacobian_dot(robot: Robot, q, qd) -> np.ndarray:
     (q, qd), n = broadcast_vectors([("q", q), ("qd", qd)])
     rows = to_rows(q)
     out = np.zeros((rows.shape[0], 4, 4))
-    _batch.jacobian_dot_rows(pack(robot), rows, to_rows(qd), out)
+    _batch.rows_driver(_batch.jacobian_dot_rows_serial, _batch.jacobian_dot_rows, rows.shape[0])(
+        packed(robot), rows, to_rows(qd), out
+    )
     return out[:, :n, :n].reshape(q.shape[:-1] + (n, n))
 
 

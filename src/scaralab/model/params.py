@@ -19,6 +19,7 @@ from .records import Robot
 __all__ = [
     "N_PARAMS",
     "pack",
+    "packed",
     "effective_wrist",
     "P_R1",
     "P_R2",
@@ -68,3 +69,8 @@ def pack(robot: Robot) -> np.ndarray:
     p[P_MZ] = robot.total_moving_mass + jz
     p[P_G] = robot.gravity
     return p
+
+
+def packed(robot: Robot) -> np.ndarray:
+    """:func:`pack` of ``robot``, computed once per record and cached on it (read-only: do not write into it)."""
+    return robot._packed.value

@@ -13,6 +13,7 @@ does not re-validate.
 from __future__ import annotations
 
 import math
+from functools import cached_property
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -412,3 +413,49 @@ class Robot(Record):
     def with_payload(self, payload: Payload | None) -> "Robot":
         """The same robot carrying ``payload`` (``None`` for an empty blade)."""
         return replace(self, payload=(payload or Payload()).model_dump())
+
+    # ---- cached kernel parameters -------------------------------------------------------------------------
+    @cached_property
+    def _packed(self) -> "_Derived":
+        """:func:`scaralab.model.params.pack` of this robot, computed once, read-only (see ``params.packed``).
+
+        A record never changes, so the vector cannot go stale; :meth:`model_copy` (which copies ``__dict__``, and
+        with ``update`` changes fields without validation) drops it, and :func:`replace` builds a new record.
+        """
+        from .params import pack
+
+        p = pack(self)
+        p.flags.writeable = False
+        return _Derived(p)
+
+    def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False) -> "Robot":
+        copied = super().model_copy(update=update, deep=deep)
+        copied.__dict__.pop("_packed", None)  # derived from the fields: recomputed for the copy on first use
+        return copied
+
+    def __getstate__(self) -> dict[Any, Any]:
+        state = super().__getstate__()
+        if "_packed" in state["__dict__"]:  # not pickled: recomputed (read-only again) after unpickling
+            state = {**state, "__dict__": {k: v for k, v in state["__dict__"].items() if k != "_packed"}}
+        return state
+
+
+class _Derived:
+    """A value derived from a record's fields and cached in its ``__dict__``: equal to any other (so pydantic's
+    ``__eq__``, which compares ``__dict__``, looks at the fields only) and shared, not duplicated, by copies."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value: Any) -> None:
+        self.value = value
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Derived)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __copy__(self) -> "_Derived":
+        return self
+
+    def __deepcopy__(self, memo: dict) -> "_Derived":
+        return self
