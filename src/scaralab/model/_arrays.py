@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["as_vectors", "broadcast_vectors", "to_rows", "plain_shape", "rows_of"]
+__all__ = ["as_vectors", "broadcast_vectors", "to_rows", "plain_shape", "rows_of", "fast_call"]
 
 _F64 = np.dtype(np.float64)
 _ND = np.ndarray
@@ -75,3 +75,30 @@ def to_rows(arr: np.ndarray) -> np.ndarray:
 def rows_of(arr: np.ndarray, n: int) -> np.ndarray:
     """(..., n) → C-contiguous (N, n) rows (a view when it can be)."""
     return np.ascontiguousarray(arr.reshape(-1, n))
+
+
+def fast_call(p, args: tuple, names: tuple[str, ...], one, rows, *, square: bool = False):
+    """The three paths of a public model function, in one place.
+
+    One state (float64 arrays of one shape (n,)): ``one(p, *args, out)`` — a serial kernel that also checks
+    finiteness and returns False on a non-finite input; a batch of such arrays: ``rows(p, *args, n) -> (out, bad)``;
+    anything else, or a non-finite input on either fast path: the general checks (:func:`as_vectors`,
+    :func:`broadcast_vectors`, whose messages name the argument), then ``rows``. ``square``: the one-state output is
+    (n, n) rather than (n,).
+    """
+    shape = plain_shape(*args)
+    if shape is not None:
+        n = shape[-1]
+        if len(shape) == 1:
+            out = np.empty((n, n) if square else shape)
+            if one(p, *args, out):
+                return out
+        else:
+            out, bad = rows(p, *args, n)
+            if not bad:
+                return out
+    if len(args) == 1:
+        q = as_vectors(args[0], names[0])
+        return rows(p, q, q.shape[-1])[0]
+    checked, n = broadcast_vectors(list(zip(names, args)))
+    return rows(p, *checked, n)[0]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _batch
-from ._arrays import as_vectors, broadcast_vectors, plain_shape, rows_of, to_rows
+from ._arrays import as_vectors, broadcast_vectors, fast_call, rows_of, to_rows
 from .params import P_G, P_MZ, packed
 from .records import Robot
 
@@ -53,20 +53,7 @@ def _mass_matrix_rows(p: np.ndarray, q: np.ndarray, n: int) -> tuple[np.ndarray,
 
 def mass_matrix(robot: Robot, q) -> np.ndarray:
     """Joint-space mass matrix M(q), (..., n, n), symmetric positive definite."""
-    p = packed(robot)
-    shape = plain_shape(q)
-    if shape is not None:
-        n = shape[-1]
-        if len(shape) == 1:
-            out = np.empty((n, n))
-            if _batch.mass_matrix_one(p, q, out):
-                return out
-        else:
-            out, bad = _mass_matrix_rows(p, q, n)
-            if not bad:
-                return out
-    q = as_vectors(q, "q")
-    return _mass_matrix_rows(p, q, q.shape[-1])[0]
+    return fast_call(packed(robot), (q,), ("q",), _batch.mass_matrix_one, _mass_matrix_rows, square=True)
 
 
 def coriolis_matrix(robot: Robot, q, qd) -> np.ndarray:
@@ -113,19 +100,9 @@ def _inverse_dynamics_rows(p, q, qd, qdd, n: int) -> tuple[np.ndarray, int]:
 
 def inverse_dynamics(robot: Robot, q, qd, qdd) -> np.ndarray:
     """Joint torques/forces τ = M(q)q̈ + C(q, q̇)q̇ + G(q), (..., n) [N·m, N]."""
-    p = packed(robot)
-    shape = plain_shape(q, qd, qdd)
-    if shape is not None:
-        if len(shape) == 1:
-            out = np.empty(shape)
-            if _batch.inverse_dynamics_one(p, q, qd, qdd, out):
-                return out
-        else:
-            out, bad = _inverse_dynamics_rows(p, q, qd, qdd, shape[-1])
-            if not bad:
-                return out
-    (q, qd, qdd), n = broadcast_vectors([("q", q), ("qd", qd), ("qdd", qdd)])
-    return _inverse_dynamics_rows(p, q, qd, qdd, n)[0]
+    return fast_call(
+        packed(robot), (q, qd, qdd), ("q", "qd", "qdd"), _batch.inverse_dynamics_one, _inverse_dynamics_rows
+    )
 
 
 def _forward_dynamics_rows(p, q, qd, tau, n: int) -> tuple[np.ndarray, int]:
@@ -141,19 +118,9 @@ def forward_dynamics(robot: Robot, q, qd, tau) -> np.ndarray:
 
     With 3 components the Z axis is left out (it is dynamically decoupled from the planar block).
     """
-    p = packed(robot)
-    shape = plain_shape(q, qd, tau)
-    if shape is not None:
-        if len(shape) == 1:
-            out = np.empty(shape)
-            if _batch.forward_dynamics_one(p, q, qd, tau, out):
-                return out
-        else:
-            out, bad = _forward_dynamics_rows(p, q, qd, tau, shape[-1])
-            if not bad:
-                return out
-    (q, qd, tau), n = broadcast_vectors([("q", q), ("qd", qd), ("tau", tau)])
-    return _forward_dynamics_rows(p, q, qd, tau, n)[0]
+    return fast_call(
+        packed(robot), (q, qd, tau), ("q", "qd", "tau"), _batch.forward_dynamics_one, _forward_dynamics_rows
+    )
 
 
 def kinetic_energy(robot: Robot, q, qd) -> np.ndarray:

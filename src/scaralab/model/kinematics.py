@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import UnreachableError
 from . import _batch
-from ._arrays import as_vectors, broadcast_vectors, plain_shape, rows_of, to_rows
+from ._arrays import as_vectors, broadcast_vectors, fast_call, rows_of, to_rows
 from .params import packed
 from .records import Robot
 
@@ -69,20 +69,7 @@ def _forward_kinematics_rows(p: np.ndarray, q: np.ndarray, n: int) -> tuple[np.n
 
 def forward_kinematics(robot: Robot, q) -> np.ndarray:
     """Tool pose (x, y, φ) for q (..., 3), or (x, y, φ, z) for q (..., 4)."""
-    # fast paths for float64 arrays as in dynamics.py; the general checks on anything else or a non-finite input
-    p = packed(robot)
-    shape = plain_shape(q)
-    if shape is not None:
-        if len(shape) == 1:
-            out = np.empty(shape)
-            if _batch.forward_kinematics_one(p, q, out):
-                return out
-        else:
-            out, bad = _forward_kinematics_rows(p, q, shape[-1])
-            if not bad:
-                return out
-    q = as_vectors(q, "q")
-    return _forward_kinematics_rows(p, q, q.shape[-1])[0]
+    return fast_call(packed(robot), (q,), ("q",), _batch.forward_kinematics_one, _forward_kinematics_rows)
 
 
 def joint_positions(robot: Robot, q) -> np.ndarray:
@@ -105,20 +92,7 @@ def _jacobian_rows(p: np.ndarray, q: np.ndarray, n: int) -> tuple[np.ndarray, in
 
 def jacobian(robot: Robot, q) -> np.ndarray:
     """Jacobian of the tool pose: ∂(x, y, φ)/∂(θS, θE, θW), (..., 3, 3); (..., 4, 4) with z for q (..., 4)."""
-    p = packed(robot)
-    shape = plain_shape(q)
-    if shape is not None:
-        n = shape[-1]
-        if len(shape) == 1:
-            out = np.empty((n, n))
-            if _batch.jacobian_one(p, q, out):
-                return out
-        else:
-            out, bad = _jacobian_rows(p, q, n)
-            if not bad:
-                return out
-    q = as_vectors(q, "q")
-    return _jacobian_rows(p, q, q.shape[-1])[0]
+    return fast_call(packed(robot), (q,), ("q",), _batch.jacobian_one, _jacobian_rows, square=True)
 
 
 def jacobian_dot(robot: Robot, q, qd) -> np.ndarray:
