@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Optional
@@ -16,12 +15,6 @@ from rich.table import Table
 from ..errors import ScaralabError
 from ..model.records import JOINT_NAMES
 from ._common import fail
-
-
-def _ratio(r: float) -> str:
-    if math.isnan(r):
-        return "—"
-    return "> 10⁴" if math.isinf(r) or r > 1e4 else f"{r:.3g}×"
 
 
 def _check_out(out: Path) -> None:
@@ -55,6 +48,7 @@ def reproduce(
     from ..io import load_robot
     from ..model import paper_robot
     from ..report import write_reproduction
+    from ..report.reproduction import format_ratio
     from ..sim.engine import loop_cache_present
     from ..sim.simulate import SimulationDiverged
 
@@ -103,7 +97,7 @@ def reproduce(
     for mv in rep.moves:
         t = Table("controller", *JOINT_NAMES[:3], title=mv.name, title_justify="left")
         for ctrl, r in rep.ratios(mv.name).items():
-            t.add_row(ctrl, *(_ratio(r[a]) for a in JOINT_NAMES[:3]))
+            t.add_row(ctrl, *(format_ratio(r[a]) for a in JOINT_NAMES[:3]))
         con.print(t)
     con.print(
         f"{rep.runs_simulated} runs simulated ({len(rep.runs)} kept with their time series) in "

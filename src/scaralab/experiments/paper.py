@@ -31,10 +31,8 @@ from __future__ import annotations
 
 import enum
 import math
-import os
 import platform
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from importlib import metadata as _md
 from typing import Callable
@@ -44,7 +42,7 @@ from pydantic import Field, field_validator
 
 from .._version import __version__
 from ..analysis.loops import default_frequencies, loop_analysis, pose_sweep
-from ..analysis.metrics import RunMetrics, run_metrics
+from ..analysis.metrics import RunMetrics, ratios, run_metrics
 from ..control.layout import ControllerKind
 from ..control.servo import (
     AxisCascadeGains,
@@ -57,9 +55,10 @@ from ..control.servo import (
 )
 from ..model.kinematics import forward_kinematics, jacobian
 from ..model.records import JOINT_NAMES, Record, Robot
+from ..sim.batch import default_workers, iter_simulate
 from ..sim.conditions import AxisDisturbance, Conditions, Disturbances, Mismatch
 from ..sim.result import SimulationResult
-from ..sim.simulate import Scenario, SimulationDiverged, simulate
+from ..sim.simulate import Scenario, SimulationDiverged
 from ..synthesis.bandwidth import matched_computed_torque
 from ..synthesis.discrete import outer_loop
 from ..synthesis.matching import matched_hinf
@@ -373,40 +372,29 @@ class Reproduction:
     ) -> dict[str, dict[str, float]]:
         """Independent ÷ controller peak error per axis, the independent cascade run with ``feedforward`` (for the
         decoupled cascade the same setting: the fairness rule)."""
-        base = self.run(experiment, "independent", conditions=conditions, feedforward=feedforward).peak()
-        out = {}
-        for c in CONTROLLERS[1:]:
-            other = self.run(experiment, c, conditions=conditions, feedforward=feedforward).peak()
-            out[c] = dict(zip(JOINT_NAMES, (_ratio(b, o) for b, o in zip(base, other))))
-        return out
+        base = self.run(experiment, "independent", conditions=conditions, feedforward=feedforward).metrics
+        return {
+            c: ratios(base, self.run(experiment, c, conditions=conditions, feedforward=feedforward).metrics)
+            for c in CONTROLLERS[1:]
+        }
 
     def attribution(self, experiment: str) -> dict[str, dict[str, float]]:
         """Peak-error reduction factors per axis under realistic conditions, all against the same baseline run
         (independent cascade, no feedforward): velocity feedforward alone, decoupling alone, both; and decoupling
         given velocity feedforward (both ÷ velocity feedforward alone, the headline ratio)."""
-        base = self.run(experiment, "independent", feedforward=Feedforward.NONE).peak()
-        vff = self.run(experiment, "independent", feedforward=Feedforward.VELOCITY).peak()
-        dec = self.run(experiment, "decoupled_feedforward", feedforward=Feedforward.NONE).peak()
-        both = self.run(experiment, "decoupled_feedforward", feedforward=Feedforward.VELOCITY).peak()
-
-        def f(num, den):
-            return dict(zip(JOINT_NAMES, (_ratio(a, b) for a, b in zip(num, den))))
-
+        base = self.run(experiment, "independent", feedforward=Feedforward.NONE).metrics
+        vff = self.run(experiment, "independent", feedforward=Feedforward.VELOCITY).metrics
+        dec = self.run(experiment, "decoupled_feedforward", feedforward=Feedforward.NONE).metrics
+        both = self.run(experiment, "decoupled_feedforward", feedforward=Feedforward.VELOCITY).metrics
         return {
-            "velocity_feedforward_alone": f(base, vff),
-            "decoupling_alone": f(base, dec),
-            "both": f(base, both),
-            "decoupling_given_velocity_feedforward": f(vff, both),
+            "velocity_feedforward_alone": ratios(base, vff),
+            "decoupling_alone": ratios(base, dec),
+            "both": ratios(base, both),
+            "decoupling_given_velocity_feedforward": ratios(vff, both),
         }
 
     def sweep(self, experiment: str, study: str) -> list[SweepPoint]:
         return [p for p in self.sweeps if p.experiment == experiment and p.study == study]
-
-
-def _ratio(a: float, b: float) -> float:
-    if b > 0:
-        return float(a / b)
-    return math.inf if a > 0 else math.nan
 
 
 def _cascade(reading: Table2Reading, ff: Feedforward) -> CascadeGains:
@@ -663,23 +651,23 @@ def reproduce(
     runs: list[Run] = []
     pending: dict[tuple, RunMetrics | str] = {}
     sweeps: list[SweepPoint] = []
-    # the compiled loop releases the GIL: two runs at a time on two cores, results taken in plan order
-    with ThreadPoolExecutor(max_workers=_workers()) as pool:
-        for i, (job, res) in enumerate(zip(jobs, pool.map(_run_job, jobs))):
-            if progress is not None:
-                progress(i, len(jobs), job.scenario.name)
-            if job.keep:
-                if isinstance(res, SimulationDiverged):
-                    raise res
-                m = run_metrics(res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold)
-                runs.append(Run(job.experiment, job.conditions, job.feedforward, job.controller, job.scenario, res, m))
-                continue
-            got: RunMetrics | str = (
-                str(res)
-                if isinstance(res, SimulationDiverged)
-                else run_metrics(res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold)
-            )
-            pending[(job.experiment, job.study, job.value, job.scenario.seed, job.feedforward, job.controller)] = got
+    # two runs at a time (threads: the compiled loop releases the GIL), results taken in plan order
+    results = iter_simulate([job.scenario for job in jobs], workers=min(2, default_workers()))
+    for i, (job, res) in enumerate(zip(jobs, results)):
+        if progress is not None:
+            progress(i, len(jobs), job.scenario.name)
+        if job.keep:
+            if isinstance(res, SimulationDiverged):
+                raise res
+            m = run_metrics(res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold)
+            runs.append(Run(job.experiment, job.conditions, job.feedforward, job.controller, job.scenario, res, m))
+            continue
+        got: RunMetrics | str = (
+            str(res)
+            if isinstance(res, SimulationDiverged)
+            else run_metrics(res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold)
+        )
+        pending[(job.experiment, job.study, job.value, job.scenario.seed, job.feedforward, job.controller)] = got
     if progress is not None:
         progress(len(jobs), len(jobs), "done")
     loops, sweeps_of_poses = _loop_analyses(robot, spec, moves, hinf)
@@ -702,18 +690,6 @@ def reproduce(
             base = pending[(exp, study, value, seed, ff, "independent")]
         sweeps.append(_point(exp, study, value, seed, ff, base, got))
     return replace(partial, sweeps=tuple(sweeps), wall_time_s=time.perf_counter() - wall, runs_simulated=len(jobs))
-
-
-def _workers() -> int:
-    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return max(1, min(2, n))
-
-
-def _run_job(job: _Job) -> SimulationResult | SimulationDiverged:
-    try:
-        return simulate(job.scenario)
-    except SimulationDiverged as exc:
-        return exc
 
 
 def _loop_analyses(robot: Robot, spec: ReproductionSpec, moves, hinf: OuterLoops):
@@ -750,5 +726,5 @@ def _point(exp, study, value, seed, ff, base: RunMetrics | str, other: RunMetric
     if isinstance(base, str) or isinstance(other, str):
         failure = base if isinstance(base, str) else other
         return SweepPoint(exp, study, value, seed, (math.nan,) * 4, None, None, str(failure), ff)
-    r = tuple(_ratio(base.axes[a].peak_error_rad, other.axes[a].peak_error_rad) for a in JOINT_NAMES)
+    r = tuple(ratios(base, other)[a] for a in JOINT_NAMES)
     return SweepPoint(exp, study, value, seed, r, base, other, "", ff)

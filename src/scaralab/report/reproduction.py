@@ -24,12 +24,13 @@ import numpy as np
 
 from ..experiments.paper import CONTROLLERS, PAPER_REPORTED, ROBUST_DISTURBANCES, Feedforward, Reproduction, Run
 from ..model.records import JOINT_NAMES
+from ..sim.batch import default_workers
 from ..viz import figure_png_svg_bytes, plot_curves, plot_errors, plot_metric_bars, plot_response
 from ..viz.loop_plots import plot_loop_bode, plot_margins_vs_pose, plot_singular_values
 from . import page as pg
 from .document import CSV_COLUMNS, metrics_document, metrics_rows, run_path
 
-__all__ = ["ReportFiles", "write_reproduction", "report_blocks", "reproduction_figures"]
+__all__ = ["ReportFiles", "write_reproduction", "report_blocks", "reproduction_figures", "format_ratio"]
 
 _ROT = JOINT_NAMES[:3]
 
@@ -74,7 +75,8 @@ def _f(x, digits: int = 3) -> str:
     return f"{x:.{digits}g}"
 
 
-def _ratio(r: float) -> str:
+def format_ratio(r: float) -> str:
+    """A ratio for a table: '4.25×', '> 10⁴' beyond ten thousand (an error at numerical zero), '—' if undefined."""
     if r is None or math.isnan(r):
         return "—"
     if math.isinf(r) or r > 1e4:
@@ -350,7 +352,7 @@ def _robust_summary(rep: Reproduction) -> dict[tuple[str, str, float], tuple[flo
 
 def _robust_table(rep: Reproduction) -> pg.Table:
     rows = tuple(
-        (exp, dist, f"± {spread * 100:g} %", *(_ratio(x) for x in med))
+        (exp, dist, f"± {spread * 100:g} %", *(format_ratio(x) for x in med))
         for (exp, dist, spread), med in _robust_summary(rep).items()
     )
     return pg.Table(
@@ -404,7 +406,7 @@ def _metrics_table(rep: Reproduction, exp: str, *, conditions: str, caption: str
 
 def _ratio_rows(rep: Reproduction, exp: str, conditions: str, ff: Feedforward) -> list[tuple[str, ...]]:
     r = rep.ratios(exp, conditions=conditions, feedforward=ff)
-    return [(c, *(_ratio(r[c][a]) for a in _ROT)) for c in CONTROLLERS[1:]]
+    return [(c, *(format_ratio(r[c][a]) for a in _ROT)) for c in CONTROLLERS[1:]]
 
 
 def _attribution_table(rep: Reproduction, exp: str) -> pg.Table:
@@ -415,7 +417,7 @@ def _attribution_table(rep: Reproduction, exp: str) -> pg.Table:
         "both": "both (decoupled + q̇_d)",
         "decoupling_given_velocity_feedforward": "decoupling given velocity feedforward (headline)",
     }
-    rows = tuple((names[k], *(_ratio(att[k][a]) for a in _ROT)) for k in names)
+    rows = tuple((names[k], *(format_ratio(att[k][a]) for a in _ROT)) for k in names)
     return pg.Table(
         ("configuration", *_ROT),
         rows,
@@ -442,7 +444,7 @@ def _model_error_table(rep: Reproduction, exp: str) -> pg.Table:
     rows = []
     for s_, row in _model_error_summary(rep, exp).items():
         rows.append(
-            (f"± {s_ * 100:g} %", *(f"{_ratio(m)} ({_f(lo)}–{_f(hi)})" for m, lo, hi in (row[a] for a in _ROT)))
+            (f"± {s_ * 100:g} %", *(f"{format_ratio(m)} ({_f(lo)}–{_f(hi)})" for m, lo, hi in (row[a] for a in _ROT)))
         )
     failures = [p.failure for p in rep.sweep(exp, "model_error") if p.failure]
     cap = f"Ratio per axis, median (min–max) over {rep.spec.sensitivity_seeds} seeds."
@@ -454,7 +456,7 @@ def _model_error_table(rep: Reproduction, exp: str) -> pg.Table:
 def _filter_table(rep: Reproduction, exp: str) -> pg.Table:
     pts = sorted(rep.sweep(exp, "filter"), key=lambda p: math.inf if p.value is None else float(p.value))
     rows = tuple(
-        ("off" if p.value is None else f"{float(p.value):g} Hz", *(_ratio(x) for x in p.ratio[:3]), p.failure)
+        ("off" if p.value is None else f"{float(p.value):g} Hz", *(format_ratio(x) for x in p.ratio[:3]), p.failure)
         for p in pts
     )
     return pg.Table(("cut-off", *_ROT, "note"), rows, "Ratio per axis against the feedforward filter's cut-off.")
@@ -465,10 +467,10 @@ def _conditions_table(rep: Reproduction) -> pg.Table:
     for mv in rep.moves:
         ideal = rep.ratios(mv.name, conditions="ideal")["decoupled_feedforward"]
         real = rep.ratios(mv.name)["decoupled_feedforward"]
-        rows.append((mv.name, "ideal (none on)", *(_ratio(ideal[a]) for a in _ROT)))
+        rows.append((mv.name, "ideal (none on)", *(format_ratio(ideal[a]) for a in _ROT)))
         for p in rep.sweep(mv.name, "conditions"):
-            rows.append((mv.name, f"only {str(p.value).replace('_', ' ')}", *(_ratio(x) for x in p.ratio[:3])))
-        rows.append((mv.name, "realistic (all on)", *(_ratio(real[a]) for a in _ROT)))
+            rows.append((mv.name, f"only {str(p.value).replace('_', ' ')}", *(format_ratio(x) for x in p.ratio[:3])))
+        rows.append((mv.name, "realistic (all on)", *(format_ratio(real[a]) for a in _ROT)))
     return pg.Table(
         ("experiment", "conditions", *_ROT),
         tuple(rows),
@@ -506,7 +508,7 @@ def _units_table(rep: Reproduction) -> pg.Table:
                     str(p.value),
                     p.feedforward.value,
                     "ratio",
-                    "/".join(_ratio(x) for x in p.ratio[:3]),
+                    "/".join(format_ratio(x) for x in p.ratio[:3]),
                     "",
                     "",
                     "",
@@ -534,7 +536,7 @@ def _units_table(rep: Reproduction) -> pg.Table:
 
 def _headline(rep: Reproduction, exp: str) -> str:
     r = rep.ratios(exp)["decoupled_feedforward"]
-    return " / ".join(_ratio(r[a]) for a in _ROT)
+    return " / ".join(format_ratio(r[a]) for a in _ROT)
 
 
 def report_blocks(rep: Reproduction) -> list[pg.Block]:
@@ -571,11 +573,12 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
             "Most of what a naive comparison attributes to decoupling comes from velocity feedforward, which a "
             "decoupled drive needs (otherwise its speed loop, commanded to rest, fights the feedforward torque): on "
             f"the shoulder move, velocity feedforward alone cuts the moving shoulder's peak error "
-            f"{_ratio(att['velocity_feedforward_alone']['shoulder'])}, decoupling alone the held elbow's "
-            f"{_ratio(att['decoupling_alone']['elbow'])} and the wrist's {_ratio(att['decoupling_alone']['wrist'])}, "
-            f"both together {_ratio(att['both']['shoulder'])} / {_ratio(att['both']['elbow'])} / "
-            f"{_ratio(att['both']['wrist'])}. The headline ratio compares like with like: decoupling given velocity "
-            "feedforward in both."
+            f"{format_ratio(att['velocity_feedforward_alone']['shoulder'])}, decoupling alone the held elbow's "
+            f"{format_ratio(att['decoupling_alone']['elbow'])} and the wrist's "
+            f"{format_ratio(att['decoupling_alone']['wrist'])}, both together "
+            f"{format_ratio(att['both']['shoulder'])} / {format_ratio(att['both']['elbow'])} / "
+            f"{format_ratio(att['both']['wrist'])}. The headline ratio compares like with like: decoupling given "
+            "velocity feedforward in both."
         )
     )
     b.append(
@@ -766,9 +769,9 @@ def _paper_comparison(rep: Reproduction) -> list[pg.Block]:
         ),
         ("… elbow", f"≈ {paper_fe['elbow']} rad", f"{fe.metrics.axes['elbow'].peak_error_rad:.2g} rad"),
         ("… wrist", f"≈ {paper_fe['wrist']} rad", f"{fe.metrics.axes['wrist'].peak_error_rad:.2g} rad"),
-        ("error reduction, shoulder move (Figs. 15–17), shoulder", "4–8×", _ratio(r["shoulder"])),
-        ("… elbow", "≈ 20×", _ratio(r["elbow"])),
-        ("… wrist", "4–8×", _ratio(r["wrist"])),
+        ("error reduction, shoulder move (Figs. 15–17), shoulder", "4–8×", format_ratio(r["shoulder"])),
+        ("… elbow", "≈ 20×", format_ratio(r["elbow"])),
+        ("… wrist", "4–8×", format_ratio(r["wrist"])),
         ("steady state (from the start), independent", "≈ 2 s", steady(ind)),
         ("steady state (from the start), decoupled", "≈ 2 s, similar speed", steady(dec)),
     ]
@@ -785,26 +788,26 @@ def _paper_comparison(rep: Reproduction) -> list[pg.Block]:
         s0, s1 = spreads[0], spreads[-1]
         trend = (
             " Against the model error (median over seeds), the shoulder move's ratio goes from "
-            + " / ".join(_ratio(summary[s0][a][0]) for a in _ROT)
+            + " / ".join(format_ratio(summary[s0][a][0]) for a in _ROT)
             + f" at ± {s0 * 100:g} % to "
-            + " / ".join(_ratio(summary[s1][a][0]) for a in _ROT)
+            + " / ".join(format_ratio(summary[s1][a][0]) for a in _ROT)
             + f" at ± {s1 * 100:g} % (shoulder / elbow / wrist)."
         )
     out.append(
         pg.Bullets(
             (
                 f"Ratios: {', '.join(inside) if inside else 'no axis'} of the shoulder move fall inside the paper's "
-                f"4–20×; the elbow's {_ratio(r['elbow'])} is below the paper's ≈ 20×. Under ideal conditions the "
-                "ratios are " + " / ".join(_ratio(ideal[a]) for a in _ROT) + ", bounded there by the "
+                f"4–20×; the elbow's {format_ratio(r['elbow'])} is below the paper's ≈ 20×. Under ideal conditions the "
+                "ratios are " + " / ".join(format_ratio(ideal[a]) for a in _ROT) + ", bounded there by the "
                 f"{_f(rep.spec.acceleration_filter_hz)} Hz feedforward filter"
                 + (
-                    " (without it: " + " / ".join(_ratio(x) for x in unfiltered[0].ratio[:3]) + ")"
+                    " (without it: " + " / ".join(format_ratio(x) for x in unfiltered[0].ratio[:3]) + ")"
                     if unfiltered
                     else ""
                 )
                 + ". Of the realistic conditions taken one at a time, the one that "
                 "holds each axis lowest is "
-                + ", ".join(f"{a}: {limits[a][0]} ({_ratio(limits[a][1])})" for a in _ROT)
+                + ", ".join(f"{a}: {limits[a][0]} ({format_ratio(limits[a][1])})" for a in _ROT)
                 + "."
                 + trend
                 + " The conditions were not tuned to land on the paper's numbers: the ±10 % spread "
@@ -843,7 +846,9 @@ def _hinf_blocks(rep: Reproduction) -> list[pg.Block]:
     for (exp, dist, spread), med in summary.items():
         by_dist.setdefault(dist, []).extend(x for x in med if math.isfinite(x))
     dist_text = "; ".join(
-        f"{d}: median {_ratio(float(np.median(v)))} (range {_f(min(v))}–{_f(max(v))})" for d, v in by_dist.items() if v
+        f"{d}: median {format_ratio(float(np.median(v)))} (range {_f(min(v))}–{_f(max(v))})"
+        for d, v in by_dist.items()
+        if v
     )
     return [
         pg.Heading("PD plus robust: H∞ outer loops", 2),
@@ -956,7 +961,7 @@ def _render_all(figures: list) -> list[tuple[bytes, bytes]]:
     """PNG and SVG bytes of each figure, drawn by two worker processes where the machine has the cores (drawing is
     most of the report's time and matplotlib is single-threaded); in this process where it has not, or if the
     workers cannot start."""
-    workers = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+    workers = min(2, default_workers())
     if workers > 1 and len(figures) > 2 and "fork" in mp.get_all_start_methods():
         try:
             with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
