@@ -9,7 +9,8 @@ One import gives the robot model::
 and the rest of the toolkit: ``scaralab.trajectory`` (moves, stations, limits), ``scaralab.control`` (servo
 laws), ``scaralab.synthesis`` (gains from specs), ``scaralab.simulate`` with ``scaralab.load_scenario`` (the
 simulator), ``scaralab.analysis`` (metrics), ``scaralab.experiments`` (the paper's experiments),
-``scaralab.report`` (the reproduction's report) and ``scaralab.viz`` (figures).
+``scaralab.report`` (the reproduction's report), ``scaralab.sweep`` with ``scaralab.sweeps`` (Monte-Carlo and
+grid sweeps) and ``scaralab.viz`` (figures).
 """
 
 from . import analysis, control, trajectory  # subpackages, for scaralab.<name> access
@@ -42,11 +43,11 @@ __all__ = [
 
 # Subpackages loaded on first use (``scaralab.experiments`` …): they bring matplotlib and python-control, which a
 # plain ``import scaralab`` (and the CLI's start) need not pay for.
-_LAZY = ("experiments", "report", "synthesis", "viz")
+_LAZY = ("experiments", "report", "synthesis", "sweeps", "viz")
 
 
 #: Functions of the lazy subpackages reachable as ``scaralab.<name>``.
-_LAZY_FUNCTIONS = {"loop_analysis": "analysis", "design_hinf": "synthesis"}
+_LAZY_FUNCTIONS = {"loop_analysis": "analysis", "design_hinf": "synthesis", "sweep": "sweeps"}
 
 
 def __getattr__(name: str):

@@ -13,9 +13,9 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from ..model.kinematics import forward_kinematics, joint_positions
 from ..model.records import JOINT_NAMES, Robot
 from ..sim.result import SimulationResult
+from .metrics_kernel import MOVING, N_AXIS_METRICS, N_TOOL_METRICS, metrics_kernel
 
 __all__ = [
     "TrackingMetrics",
@@ -65,9 +65,6 @@ def tracking_metrics(result: SimulationResult, *, settle_window: float = 0.25) -
 # ---------------------------------------------------------------------------------------------------------------
 # Servo metrics: per-axis error in SI, encoder counts and µm at the tool; overshoot, settling, torque, current.
 # ---------------------------------------------------------------------------------------------------------------
-
-_TOOL, _SHOULDER, _ELBOW, _WRIST = 3, 0, 1, 2  # rows of joint_positions(...) (..., 4, 2)
-_MOVING = 1e-12  # |Δq_ref| or |qd_ref| below this counts as "does not move"
 
 
 @dataclass(frozen=True)
@@ -163,7 +160,7 @@ def _default_move_end(result: SimulationResult) -> float:
     mt = result.metadata.get("move_time") if isinstance(result.metadata, dict) else None
     if mt is not None:
         return float(mt)
-    moving = np.flatnonzero(np.any(np.abs(result.qd_ref) > _MOVING, axis=1))
+    moving = np.flatnonzero(np.any(np.abs(result.qd_ref) > MOVING, axis=1))
     return float(result.t[moving[-1]]) if moving.size else 0.0
 
 
@@ -177,26 +174,6 @@ def _check_series(result: SimulationResult) -> int:
         if a.shape != (n, 4):
             raise ValueError(f"result.{name} has shape {a.shape}: must be ({n}, 4) like result.t")
     return n
-
-
-def _settling_times(t: np.ndarray, inside: np.ndarray, hold: float, origin: float) -> np.ndarray:
-    """Per column of ``inside`` (n, k): time from ``origin`` to the entry that starts the first run of inside
-    samples lasting ≥ ``hold`` seconds (t[last inside sample] − t[entry]); 0 for an entry at t[0]; NaN if none."""
-    n, k = inside.shape
-    out = np.full(k, np.nan)
-    if n == 0:
-        return out
-    pad = np.zeros((1, k), dtype=bool)
-    edges = np.diff(np.vstack([pad, inside, pad]).astype(np.int8), axis=0)  # (n + 1, k): +1 entry, −1 exit
-    tol = 1e-9 * hold
-    for j in range(k):  # over axes only; the samples are handled vectorised
-        starts = np.flatnonzero(edges[:, j] == 1)
-        ends = np.flatnonzero(edges[:, j] == -1) - 1  # last inside sample of each run
-        ok = np.flatnonzero(t[ends] - t[starts] >= hold - tol)
-        if ok.size:
-            s = starts[ok[0]]
-            out[j] = 0.0 if s == 0 else t[s] - origin
-    return out
 
 
 def run_metrics(
@@ -226,65 +203,42 @@ def run_metrics(
         raise ValueError(f"robot {robot.name!r} has no drives: the encoder resolution for counts is missing")
     move_end = _check_positive("move_end", _default_move_end(result) if move_end is None else move_end, allow_zero=True)
 
-    t = np.asarray(result.t, dtype=float)
-    q_ref = np.asarray(result.q_ref, dtype=float)
-    q = np.asarray(result.q, dtype=float)
-    e = q_ref - q
-    ae = np.abs(e)
-    quanta = np.array([d.encoder.quantum(rotary=j < 3) for j, d in enumerate(robot.drives.as_tuple())])
+    t = np.ascontiguousarray(result.t, dtype=float)
+    q_ref, q, torque, current = (
+        np.ascontiguousarray(getattr(result, k), dtype=float) for k in ("q_ref", "q", "torque_cmd", "current")
+    )
+    quanta = encoder_quanta(robot)
+    out = np.empty((4, N_AXIS_METRICS))
+    tool = np.empty(N_TOOL_METRICS)
+    metrics_kernel(
+        t, q_ref, q, torque, current, quanta, link_lengths(robot), move_end, settle_counts, settle_hold,
+        end_window, out, tool,
+    )  # fmt: skip
+    return metrics_from_arrays(out, tool, move_end, settle_counts, settle_hold, end_window)
 
-    # lever arms at the reference pose: XY distance from each rotary joint's axis to the tool point
-    pts = joint_positions(robot, q_ref[:, :3])  # (T, 4, 2)
-    arms = np.linalg.norm(pts[:, _TOOL, None, :] - pts[:, (_SHOULDER, _ELBOW, _WRIST), :], axis=-1)  # (T, 3)
-    e_tool = np.empty_like(ae)
-    e_tool[:, :3] = ae[:, :3] * arms
-    e_tool[:, 3] = ae[:, 3]
-    e_tool *= 1e6
 
-    def peak(a: np.ndarray) -> np.ndarray:
-        return np.max(np.abs(a), axis=0)
+def encoder_quanta(robot: Robot) -> np.ndarray:
+    """One encoder count of each axis [rad, rad, rad, m] (the unit of the ``*_counts`` metrics)."""
+    return np.array([d.encoder.quantum(rotary=j < 3) for j, d in enumerate(robot.drives.as_tuple())])
 
-    def rms(a: np.ndarray) -> np.ndarray:
-        return np.sqrt(np.mean(np.square(a), axis=0))
 
-    tail = t >= t[-1] - end_window
-    end_error = np.mean(e[tail], axis=0)
+def link_lengths(robot: Robot) -> np.ndarray:
+    """The three rotary link lengths [m] (lever arms and tool error)."""
+    return np.array([link.length for link in robot.links.as_tuple()], dtype=float)
 
-    after = t >= move_end
-    dq = q_ref[-1] - q_ref[0]
-    if np.any(after):
-        direction = np.sign(dq)
-        past = np.max(direction * (q[after] - q_ref[-1]), axis=0)
-        overshoot = np.where(np.abs(dq) < _MOVING, np.max(ae[after], axis=0), np.maximum(past, 0.0))
-    else:
-        overshoot = np.full(4, np.nan)
-    inside = ae[after] <= settle_counts * quanta
-    settling = _settling_times(t[after], inside, settle_hold, move_end)
 
-    xy_ref = forward_kinematics(robot, q_ref[:, :3])[:, :2]
-    xy = forward_kinematics(robot, q[:, :3])[:, :2]
-    tool_err = np.linalg.norm(xy_ref - xy, axis=-1) * 1e6
-
-    cols = {
-        "peak_error_rad": peak(e),
-        "rms_error_rad": rms(e),
-        "peak_error_counts": peak(e) / quanta,
-        "rms_error_counts": rms(e) / quanta,
-        "peak_error_um": peak(e_tool),
-        "rms_error_um": rms(e_tool),
-        "end_error_rad": end_error,
-        "overshoot_rad": overshoot,
-        "settling_time_s": settling,
-        "peak_torque_nm": peak(result.torque_cmd),
-        "rms_torque_nm": rms(result.torque_cmd),
-        "peak_current_a": peak(result.current),
-        "rms_current_a": rms(result.current),
+def metrics_from_arrays(
+    out: np.ndarray, tool: np.ndarray, move_end: float, settle_counts: float, settle_hold: float, end_window: float
+) -> RunMetrics:
+    """A :class:`RunMetrics` from the kernel's arrays (``out`` (4, 13) in ``AXIS_METRIC_FIELDS`` order)."""
+    axes = {
+        name: AxisMetrics(**{k: float(out[j, m]) for m, k in enumerate(AXIS_METRIC_FIELDS)})
+        for j, name in enumerate(JOINT_NAMES)
     }
-    axes = {name: AxisMetrics(**{k: float(v[j]) for k, v in cols.items()}) for j, name in enumerate(JOINT_NAMES)}
     return RunMetrics(
         axes=axes,
-        tool_peak_error_um=float(np.max(tool_err)),
-        tool_rms_error_um=float(np.sqrt(np.mean(tool_err**2))),
+        tool_peak_error_um=float(tool[0]),
+        tool_rms_error_um=float(tool[1]),
         move_end_s=move_end,
         settle_counts=settle_counts,
         settle_hold_s=settle_hold,

@@ -21,6 +21,7 @@ from .compare_cmd import compare
 from .design_cmd import design_app
 from .plan_cmd import plan
 from .reproduce_cmd import reproduce
+from .sweep_cmd import sweep_app
 
 app = typer.Typer(
     add_completion=False,
@@ -228,6 +229,7 @@ app.command("reproduce")(reproduce)
 app.add_typer(design_app, name="design")
 app.command("compare")(compare)
 app.command("analyze")(analyze)
+app.add_typer(sweep_app, name="sweep")
 
 
 def main() -> None:

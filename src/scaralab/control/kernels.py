@@ -110,9 +110,9 @@ def servo_step(cfg, gains, nominal, state, q_meas, qd_meas, ref_q, ref_qd, ref_q
     state (like the PID's integral) does not advance while the current command saturates in the direction the
     error pushes.
     """
-    work_a = work[0]
-    work_w = work[1]
-    work_tau = work[2]
+    # work rows: 0 = outer-loop acceleration, 1 = velocity for the nominal model, 2 = model torque. They are indexed
+    # as work[row, j], not through row views: a view is a new array with reference counting, and three of them per
+    # sample once cost a fifth of the computed-torque loop (benchmarks/bench_sim.py, ct_ideal)
     kind = int(cfg[C_KIND])
     aw = cfg[C_ANTI_WINDUP] != 0.0
     dt = cfg[C_DT_SERVO]
@@ -144,15 +144,24 @@ def servo_step(cfg, gains, nominal, state, q_meas, qd_meas, ref_q, ref_qd, ref_q
                 v = gains[j, G_CTP] * e + gains[j, G_CTD] * ed + gains[j, G_CTI] * state[j, S_IP]
             else:
                 v = _outer_output(gains, state, j, order, e, ed)
-            work_a[j] = state[j, S_ACCF] + v
-            work_w[j] = state[j, S_WEST]  # estimated velocity used by the nominal model
-        work_tau[0], work_tau[1], work_tau[2], work_tau[3] = inverse_dynamics_scalars(
-            nominal, q_meas[1], q_meas[2], work_w[0], work_w[1], work_w[2], work_a[0], work_a[1], work_a[2], work_a[3]
+            work[0, j] = state[j, S_ACCF] + v
+            work[1, j] = state[j, S_WEST]  # estimated velocity used by the nominal model
+        work[2, 0], work[2, 1], work[2, 2], work[2, 3] = inverse_dynamics_scalars(
+            nominal,
+            q_meas[1],
+            q_meas[2],
+            work[1, 0],
+            work[1, 1],
+            work[1, 2],
+            work[0, 0],
+            work[0, 1],
+            work[0, 2],
+            work[0, 3],
         )
         for j in range(4):
             e = ref_q[n, j] - q_meas[j]
-            i_unsat = work_tau[j] / gains[j, G_KT]
-            state[j, S_TAUFF] = work_tau[j]
+            i_unsat = work[2, j] / gains[j, G_KT]
+            state[j, S_TAUFF] = work[2, j]
             # the integral (used from the next sample on) stops while the current saturates in its direction
             state[j, S_ICMD], state[j, S_IP] = _pi_antiwindup(i_unsat, gains[j, G_IMAX], state[j, S_IP], e, dt, aw)
             order = int(gains[j, G_OUTER_N])
@@ -163,22 +172,22 @@ def servo_step(cfg, gains, nominal, state, q_meas, qd_meas, ref_q, ref_qd, ref_q
 
     if kind == KIND_FEEDFORWARD:
         for j in range(4):
-            work_a[j] = state[j, S_ACCF]
-        work_tau[0], work_tau[1], work_tau[2], work_tau[3] = inverse_dynamics_scalars(
+            work[0, j] = state[j, S_ACCF]
+        work[2, 0], work[2, 1], work[2, 2], work[2, 3] = inverse_dynamics_scalars(
             nominal,
             ref_q[n, 1],
             ref_q[n, 2],
             ref_qd[n, 0],
             ref_qd[n, 1],
             ref_qd[n, 2],
-            work_a[0],
-            work_a[1],
-            work_a[2],
-            work_a[3],
+            work[0, 0],
+            work[0, 1],
+            work[0, 2],
+            work[0, 3],
         )
     else:
         for j in range(4):
-            work_tau[j] = 0.0
+            work[2, j] = 0.0
 
     for j in range(4):
         e = ref_q[n, j] - q_meas[j]
@@ -190,10 +199,10 @@ def servo_step(cfg, gains, nominal, state, q_meas, qd_meas, ref_q, ref_qd, ref_q
         )
         w_cmd, state[j, S_IP] = _pi_antiwindup(w_unsat, gains[j, G_WMAX], state[j, S_IP], e, dt, aw)
         ev = w_cmd - state[j, S_WEST]
-        i_ff = work_tau[j] / gains[j, G_KT] + gains[j, G_AFF] * state[j, S_ACCF]
+        i_ff = work[2, j] / gains[j, G_KT] + gains[j, G_AFF] * state[j, S_ACCF]
         i_unsat = gains[j, G_KVP] * ev + gains[j, G_KVI] * state[j, S_IV] + i_ff
         i_cmd, state[j, S_IV] = _pi_antiwindup(i_unsat, gains[j, G_IMAX], state[j, S_IV], ev, dt, aw)
-        state[j, S_TAUFF] = work_tau[j]
+        state[j, S_TAUFF] = work[2, j]
         state[j, S_ICMD] = i_cmd
 
 

@@ -23,7 +23,7 @@ from ..sim.simulate import Scenario
 from ..trajectory import TimeLaw, joint_move, radial_move
 from .robot_file import load_robot, read_table
 
-__all__ = ["load_scenario", "scenario_from_dict"]
+__all__ = ["load_scenario", "scenario_from_dict", "robot_of", "payload_of"]
 
 _TOP_KEYS = {"name", "duration", "seed", "robot", "payload", "trajectory", "servo", "conditions", "mismatch"}
 _PRESETS = {"paper": paper_robot}
@@ -43,15 +43,40 @@ def _check_keys(table: dict, allowed: set[str], where: str) -> None:
 
 
 def _robot(spec: dict, base: Path) -> Robot:
-    _check_keys(spec, {"preset", "file"}, "robot")
-    if ("preset" in spec) == ("file" in spec):
-        raise ParameterError([("robot", "give exactly one of 'preset' (e.g. \"paper\") or 'file'")])
+    _check_keys(spec, {"preset", "file", "record"}, "robot")
+    given = [k for k in ("preset", "file", "record") if k in spec]
+    if len(given) != 1:
+        raise ParameterError(
+            [("robot", "give exactly one of 'preset' (e.g. \"paper\"), 'file' or 'record' (the robot's tables inline)")]
+        )
     if "preset" in spec:
         name = spec["preset"]
         if name not in _PRESETS:
             raise ParameterError([("robot.preset", f"= {name!r}: unknown preset (known: {', '.join(_PRESETS)})")])
         return _PRESETS[name]()
+    if "record" in spec:
+        try:
+            return Robot.from_dict(spec["record"])
+        except ParameterError as exc:
+            raise ParameterError([(f"robot.record.{p}" if p else "robot.record", m) for p, m in exc.problems]) from None
     return load_robot(base / spec["file"])
+
+
+def payload_of(spec: dict[str, Any]) -> Payload:
+    """The payload a scenario's ``[payload]`` table describes (wafer = diameter in mm, or mass/offset/inertia)."""
+    if not isinstance(spec, dict):
+        raise ParameterError([("payload", "must be a table (wafer, offset, mass, inertia)")])
+    try:
+        return _payload(spec)
+    except ParameterError as exc:
+        raise ParameterError([(p if p.startswith("payload") else f"payload.{p}", m) for p, m in exc.problems]) from None
+
+
+def robot_of(data: dict[str, Any], *, base: str | os.PathLike = ".") -> Robot:
+    """The robot a scenario's ``[robot]`` table names (before the scenario's ``[payload]`` is applied)."""
+    if "robot" not in data:
+        raise ParameterError([("robot", "is required but missing")])
+    return _robot(data["robot"], Path(base))
 
 
 def _payload(spec: dict) -> Payload:

@@ -20,7 +20,17 @@ from . import engine
 from .conditions import Conditions, Mismatch, disturbance_signal, nominal_robot
 from .result import Event, SimulationResult
 
-__all__ = ["Engine", "Scenario", "SimulationDiverged", "simulate", "ReferenceTrajectory"]
+__all__ = [
+    "Engine",
+    "Scenario",
+    "SimulationDiverged",
+    "simulate",
+    "ReferenceTrajectory",
+    "PreparedRun",
+    "prepare_run",
+    "reference_arrays",
+    "divergence_message",
+]
 
 
 class Engine(enum.Enum):
@@ -69,13 +79,72 @@ class Scenario:
         return float(self.trajectory.duration if self.duration is None else self.duration)
 
 
-def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> SimulationResult:
-    """Run ``scenario`` and return its :class:`SimulationResult`.
+@dataclass
+class PreparedRun:
+    """Everything the compiled loop needs for one scenario (the arrays ``simulate`` hands to the engine).
 
-    Raises :class:`SimulationDiverged` (with the partial result attached) if the run blows up.
+    Built by :func:`prepare_run`; ``simulate`` and the batched sweep engine both start from it, so a run inside a
+    sweep gets exactly the arrays a single ``simulate`` gets.
     """
-    if not isinstance(engine_kind, Engine):
-        raise ValueError(f"engine_kind = {engine_kind!r}: must be an Engine member")
+
+    scenario: Scenario
+    nominal: Robot
+    pt: tuple
+    pl: tuple
+    plant: np.ndarray
+    model: int
+    cfg: np.ndarray
+    gains: np.ndarray
+    p_nom: np.ndarray
+    state: np.ndarray
+    x: np.ndarray
+    t: np.ndarray
+    ref_q: np.ndarray
+    ref_qd: np.ndarray
+    ref_qdd: np.ndarray
+    dist: np.ndarray
+    ratio: int
+    substeps: int
+    delay: int
+    h: float
+    runaway: np.ndarray
+    duration: float
+
+    @property
+    def n_servo(self) -> int:
+        return int(self.ref_q.shape[0])
+
+
+def _reference(scenario: Scenario, n_servo: int, rate: float):
+    t = np.arange(n_servo) / rate
+    ref = scenario.trajectory.sample(t)
+    ref_q, ref_qd, ref_qdd = (np.ascontiguousarray(np.asarray(a, float)) for a in (ref.q, ref.qd, ref.qdd))
+    for name, arr in (("reference q", ref_q), ("reference qd", ref_qd), ("reference qdd", ref_qdd)):
+        if arr.shape != (n_servo, 4):
+            raise ValueError(f"{name} has shape {arr.shape}: expected ({n_servo}, 4) from trajectory.sample(t)")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} holds non-finite values")
+    return t, ref_q, ref_qd, ref_qdd
+
+
+def reference_arrays(scenario: Scenario):
+    """``(t, ref_q, ref_qd, ref_qdd)``: the scenario's reference sampled at its servo instants (what
+    :func:`prepare_run` samples; pass it back as ``reference=`` to share it between runs)."""
+    duration = scenario.run_duration()
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration = {duration!r} s: must be a finite number > 0")
+    rate = scenario.servo.servo_rate_hz
+    return _reference(scenario, max(1, int(round(duration * rate))), rate)
+
+
+def prepare_run(scenario: Scenario, *, reference=None) -> PreparedRun:
+    """The engine's inputs for ``scenario`` (validated): controller arrays, plant arrays, reference, disturbance,
+    initial state.
+
+    ``reference`` optionally gives ``(t, ref_q, ref_qd, ref_qdd)`` already sampled from this scenario's trajectory
+    at its servo rate and duration (a sweep shares one sampled reference between samples whose trajectory is the
+    same); the arrays are only read.
+    """
     robot = scenario.robot
     cfg_s = scenario.servo
     cond = scenario.conditions
@@ -98,14 +167,12 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
             f"{cfg_s.servo_rate_hz!r} Hz)"
         )
     ratio = cfg_s.current_loop_ratio
-    t = np.arange(n_servo) / cfg_s.servo_rate_hz
-    ref = scenario.trajectory.sample(t)
-    ref_q, ref_qd, ref_qdd = (np.ascontiguousarray(np.asarray(a, float)) for a in (ref.q, ref.qd, ref.qdd))
-    for name, arr in (("reference q", ref_q), ("reference qd", ref_qd), ("reference qdd", ref_qdd)):
-        if arr.shape != (n_servo, 4):
-            raise ValueError(f"{name} has shape {arr.shape}: expected ({n_servo}, 4) from trajectory.sample(t)")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} holds non-finite values")
+    if reference is None:
+        t, ref_q, ref_qd, ref_qdd = _reference(scenario, n_servo, cfg_s.servo_rate_hz)
+    else:
+        t, ref_q, ref_qd, ref_qdd = reference
+        if ref_q.shape != (n_servo, 4):
+            raise ValueError(f"reference q has shape {ref_q.shape}: expected ({n_servo}, 4)")
     h = cfg_s.base_period
     dist = disturbance_signal(cond.disturbance, n_servo * ratio, h, rng)
 
@@ -121,34 +188,62 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     else:
         state = ctrl.initial_state().axes
     runaway = np.array([cond.runaway_factor * lim.velocity for lim in robot.limits.as_tuple()])
+    return PreparedRun(
+        scenario=scenario,
+        nominal=nominal,
+        pt=pt,
+        pl=pl,
+        plant=plant,
+        model=model,
+        cfg=cfg,
+        gains=gains,
+        p_nom=p_nom,
+        state=state,
+        x=x,
+        t=t,
+        ref_q=ref_q,
+        ref_qd=ref_qd,
+        ref_qdd=ref_qdd,
+        dist=dist,
+        ratio=ratio,
+        substeps=cond.substeps,
+        delay=cond.delay_samples,
+        h=h,
+        runaway=runaway,
+        duration=duration,
+    )
+
+
+def divergence_message(status: int, axis: int, value: float, t_fail: float, runaway: np.ndarray) -> str:
+    """The message of a diverged run (engine ``fail`` status, axis, value, time)."""
+    what = "became non-finite" if status == engine.STATUS_NONFINITE else f"exceeds the runaway limit ±{runaway[axis]:g}"
+    return (
+        f"simulation diverged at t = {t_fail:.6g} s: {JOINT_NAMES[axis]} "
+        f"{'velocity' if status == engine.STATUS_RUNAWAY else 'state'} = {value:.6g} {what}"
+    )
+
+
+def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> SimulationResult:
+    """Run ``scenario`` and return its :class:`SimulationResult`.
+
+    Raises :class:`SimulationDiverged` (with the partial result attached) if the run blows up.
+    """
+    if not isinstance(engine_kind, Engine):
+        raise ValueError(f"engine_kind = {engine_kind!r}: must be an Engine member")
+    run = prepare_run(scenario)
+    robot, cfg_s, cond = scenario.robot, scenario.servo, scenario.conditions
+    n_servo, t, gains, h = run.n_servo, run.t, run.gains, run.h
     rec = np.zeros((n_servo, engine.N_CH, 4))
     fail = np.zeros(4)
     wall = time.perf_counter()
-    args = (
-        pt,
-        pl,
-        plant,
-        cfg,
-        gains,
-        p_nom,
-        state,
-        x,
-        ref_q,
-        ref_qd,
-        ref_qdd,
-        dist,
-        ratio,
-        cond.substeps,
-        cond.delay_samples,
-        h,
-        runaway,
-        rec,
-        fail,
-    )
+    # fmt: off
+    args = (run.pt, run.pl, run.plant, run.cfg, gains, run.p_nom, run.state, run.x, run.ref_q, run.ref_qd,
+            run.ref_qdd, run.dist, run.ratio, run.substeps, run.delay, h, run.runaway, rec, fail)
+    # fmt: on
     if engine_kind is Engine.COMPILED:
-        n_done = engine.compiled_loop(model)(*args)
+        n_done = engine.compiled_loop(run.model)(*args)
     else:
-        n_done = engine.run_loop.py_func(*args, model)
+        n_done = engine.run_loop.py_func(*args, run.model)
     wall = time.perf_counter() - wall
 
     events = list(_limit_events(rec[:n_done], t[:n_done], gains))
@@ -161,30 +256,23 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
         "engine": engine_kind.value,
         "robot": robot.name,
         "robot_record": robot.to_dict(),
-        "nominal_robot": nominal.name,
+        "nominal_robot": run.nominal.name,
         "controller": cfg_s.kind.name,
         "servo_rate_hz": cfg_s.servo_rate_hz,
-        "current_loop_ratio": ratio,
+        "current_loop_ratio": run.ratio,
         "substeps": cond.substeps,
-        "duration": duration,
+        "duration": run.duration,
         "move_time": float(scenario.trajectory.duration),
         "wall_time_s": wall,
         "servo_config": cfg_s.model_dump(mode="json"),
         "conditions": cond.model_dump(mode="json"),
         "mismatch": scenario.mismatch.model_dump(mode="json"),
     }
+    ref_q, ref_qd, ref_qdd = run.ref_q, run.ref_qd, run.ref_qdd
     if status != engine.STATUS_OK:
         tick, axis, value = int(fail[1]), int(fail[2]), float(fail[3])
         t_fail = tick * h
-        what = (
-            "became non-finite"
-            if status == engine.STATUS_NONFINITE
-            else f"exceeds the runaway limit ±{runaway[axis]:g}"
-        )
-        msg = (
-            f"simulation diverged at t = {t_fail:.6g} s: {JOINT_NAMES[axis]} "
-            f"{'velocity' if status == engine.STATUS_RUNAWAY else 'state'} = {value:.6g} {what}"
-        )
+        msg = divergence_message(status, axis, value, t_fail, run.runaway)
         events.append(Event("diverged", t_fail, JOINT_NAMES[axis], value, msg))
         raise SimulationDiverged(msg, _result(rec[:n_done], t[:n_done], ref_q, ref_qd, ref_qdd, events, metadata))
     return _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata)

@@ -1,0 +1,158 @@
+"""The batched engine: many runs inside one compiled call, spread over the cores.
+
+``numba.prange`` runs one worker per thread; worker w takes runs w, w + W, w + 2W, … of the batch (the runs of a
+sweep chunk cost about the same, so this static interleave balances the load without a shared counter). Each run
+is the engine's :func:`scaralab.sim.engine.run_loop` on its own rows of the stacked parameter arrays, followed by
+:func:`scaralab.analysis.metrics_kernel.metrics_kernel` on the worker's record buffer, so a run here gives the
+same bits as ``simulate`` + ``run_metrics`` of the same scenario (same source, same order of operations; checked
+by ``tests/test_sweeps.py``).
+
+The loop is compiled once per plant model (as in :mod:`scaralab.sim.engine`) and cached on disk by numba.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numba.np.unsafe.ndarray import to_fixed_tuple
+
+from ..analysis.metrics_kernel import N_AXIS_METRICS, N_TOOL_METRICS, metrics_kernel
+from ..model.params import N_PARAMS
+from ..sim import engine
+from ..sim.engine import CH_I, CH_Q, CH_TAU, N_CH, N_PLANT, run_loop
+
+__all__ = ["BatchArrays", "run_batch", "batch_cache_present"]
+
+_N_PL = 4 * N_PLANT
+
+
+def _compile_batch_for(model: int):
+    # fmt: off
+    @nb.njit(cache=True, nogil=True, parallel=True)
+    def batch(PT, PL, PLANT, CFG, GAINS, NOM, STATE, X, T, REFQ, REFQD, REFQDD, ref_idx, DIST, dist_idx, n_servo,
+              ratio, substeps, delay, h, RUNAWAY, quanta, lengths, move_end, settle, REC, OUT, TOOL, FAIL, NDONE):
+        n_workers = REC.shape[0]
+        n_runs = PT.shape[0]
+        for w in nb.prange(n_workers):
+            rec = REC[w]
+            for r in range(w, n_runs, n_workers):
+                pt = to_fixed_tuple(PT[r], N_PARAMS)
+                pl = to_fixed_tuple(PL[r], _N_PL)
+                n = n_servo[r]
+                ri = ref_idx[r]
+                di = dist_idx[r]
+                k = n * ratio[r]
+                NDONE[r] = run_loop(pt, pl, PLANT[r], CFG[r], GAINS[r], NOM[r], STATE[r], X[r], REFQ[ri, :n],
+                                    REFQD[ri, :n], REFQDD[ri, :n], DIST[di, :k], ratio[r], substeps[r], delay[r],
+                                    h[r], RUNAWAY[r], rec[:n], FAIL[r], model)
+                if FAIL[r, 0] == 0.0:
+                    metrics_kernel(T[ri, :n], REFQ[ri, :n], rec[:n, CH_Q, :], rec[:n, CH_TAU, :], rec[:n, CH_I, :],
+                                   quanta[r], lengths[r], move_end[r], settle[0], settle[1], settle[2], OUT[r],
+                                   TOOL[r])
+    # fmt: on
+
+    return batch
+
+
+_COMPILED = tuple(
+    _compile_batch_for(m)
+    for m in (engine.MODEL_IDEAL, engine.MODEL_IDEAL_FRICTION, engine.MODEL_SIMULATED, engine.MODEL_SIMULATED_FRICTION)
+)
+
+
+def batch_cache_present() -> bool:
+    """Whether numba's disk cache holds a compiled batch loop (the first sweep on a machine compiles it)."""
+    from pathlib import Path
+
+    cache = Path(__file__).with_name("__pycache__")
+    return any(cache.glob("kernel._compile_batch_for.locals.batch-*.nbi"))
+
+
+class BatchArrays:
+    """Stacked engine inputs of runs that share one plant model (rows = runs), filled by :meth:`add`.
+
+    References and disturbance signals are stored once per distinct array (``ref_key`` names a shared reference;
+    all-zero disturbances share one slot), padded to the longest run.
+    """
+
+    def __init__(self, model: int):
+        self.model = model
+        self.runs: list = []
+        self.ref_of_run: list[int] = []
+        self.dist_of_run: list[int] = []
+        self._refs: list = []
+        self._ref_keys: dict = {}
+        self._dists: list[np.ndarray] = []
+        self._zero_dist: int | None = None
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+    def add(self, run, *, ref_key=None, quanta, lengths, move_end: float) -> int:
+        """Append a :class:`scaralab.sim.simulate.PreparedRun`; returns its row."""
+        if run.model != self.model:
+            raise ValueError(f"run has plant model {run.model}, this batch holds model {self.model}")
+        key = ref_key if ref_key is not None else ("run", len(self.runs))
+        if key not in self._ref_keys:
+            self._ref_keys[key] = len(self._refs)
+            self._refs.append((run.t, run.ref_q, run.ref_qd, run.ref_qdd))
+        self.ref_of_run.append(self._ref_keys[key])
+        if not run.dist.any():
+            if self._zero_dist is None:
+                self._zero_dist = len(self._dists)
+                self._dists.append(run.dist)
+            self.dist_of_run.append(self._zero_dist)
+        else:
+            self.dist_of_run.append(len(self._dists))
+            self._dists.append(run.dist)
+        self.runs.append((run, np.asarray(quanta, float), np.asarray(lengths, float), float(move_end)))
+        return len(self.runs) - 1
+
+    def execute(self, settle: tuple[float, float, float], *, workers: int | None = None):
+        """Run every row; returns (metrics (R, 4, 13), tool (R, 2), fail (R, 4), n_done (R,))."""
+        n = len(self.runs)
+        runs = [r[0] for r in self.runs]
+        t_max = max(r.n_servo for r in runs)
+        k_max = max(d.shape[0] for d in self._dists)
+
+        def pad(arrs, length):
+            out = np.zeros((len(arrs), length) + arrs[0].shape[1:])
+            for i, a in enumerate(arrs):
+                out[i, : a.shape[0]] = a
+            return out
+
+        T = pad([r[0] for r in self._refs], t_max)
+        REFQ, REFQD, REFQDD = (pad([r[i] for r in self._refs], t_max) for i in (1, 2, 3))
+        DIST = pad(self._dists, k_max)
+        w = nb.config.NUMBA_NUM_THREADS if workers is None else max(1, min(int(workers), nb.config.NUMBA_NUM_THREADS))
+        w = min(w, n)
+        REC = np.zeros((w, t_max, N_CH, 4))
+        OUT = np.full((n, 4, N_AXIS_METRICS), np.nan)
+        TOOL = np.full((n, N_TOOL_METRICS), np.nan)
+        FAIL = np.zeros((n, 4))
+        NDONE = np.zeros(n, dtype=np.int64)
+        # fmt: off
+        args = (
+            np.array([r.pt for r in runs]), np.array([r.pl for r in runs]), np.stack([r.plant for r in runs]),
+            np.stack([r.cfg for r in runs]), np.stack([r.gains for r in runs]), np.stack([r.p_nom for r in runs]),
+            np.stack([r.state for r in runs]), np.stack([r.x for r in runs]), T, REFQ, REFQD, REFQDD,
+            np.array(self.ref_of_run, dtype=np.int64), DIST, np.array(self.dist_of_run, dtype=np.int64),
+            np.array([r.n_servo for r in runs], dtype=np.int64), np.array([r.ratio for r in runs], dtype=np.int64),
+            np.array([r.substeps for r in runs], dtype=np.int64), np.array([r.delay for r in runs], dtype=np.int64),
+            np.array([r.h for r in runs]), np.stack([r.runaway for r in runs]),
+            np.stack([r[1] for r in self.runs]), np.stack([r[2] for r in self.runs]),
+            np.array([r[3] for r in self.runs]), np.array(settle, dtype=float), REC, OUT, TOOL, FAIL, NDONE,
+        )
+        # fmt: on
+        previous = nb.get_num_threads()
+        nb.set_num_threads(w)  # per calling thread
+        try:
+            run_batch(self.model, *args)
+        finally:
+            nb.set_num_threads(previous)
+        return OUT, TOOL, FAIL, NDONE
+
+
+def run_batch(model: int, *args) -> None:
+    """Call the compiled batch loop of ``model`` (arguments as built by :meth:`BatchArrays.execute`)."""
+    _COMPILED[model](*args)
