@@ -69,7 +69,8 @@ def payload_of(spec: dict[str, Any]) -> Payload:
     try:
         return _payload(spec)
     except ParameterError as exc:
-        raise ParameterError([(p if p.startswith("payload") else f"payload.{p}", m) for p, m in exc.problems]) from None
+        problems = [(p if p.startswith("payload") else f"payload.{p}" if p else "payload", m) for p, m in exc.problems]
+        raise ParameterError(problems) from None
 
 
 def robot_of(data: dict[str, Any], *, base: str | os.PathLike = ".") -> Robot:

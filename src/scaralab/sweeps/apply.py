@@ -58,24 +58,28 @@ def _check_path(tree: Any, parts: list[str], where: str, shown: str) -> None:
         raise ParameterError([(where, f"is a table (keys: {', '.join(sorted(node))}), not a value")])
 
 
-def replace_path(record: Any, parts: list[str], value: Any) -> Any:
+def _under(name: str, path: str) -> str:
+    return name if not path else (path if path == name or path.startswith(name + ".") else f"{name}.{path}")
+
+
+def replace_path(record: Any, parts: list[str], value: Any, *, where: str = "") -> Any:
     """A copy of the record tree ``record`` with the field at ``parts`` set to ``value``: each record on the path is
     rebuilt through its own validation (its field rules and checks run; the records beside the path are reused as
     they are), so the result equals the record read from a file with that value written in."""
     name = parts[0]
-    if isinstance(record, BaseModel):
-        child = getattr(record, name)
-        new = value if len(parts) == 1 else replace_path(child, parts[1:], value)
-        fields = {f: getattr(record, f) for f in type(record).model_fields}
-        fields[name] = new
-        try:
+    try:
+        if isinstance(record, BaseModel):
+            new = value if len(parts) == 1 else replace_path(getattr(record, name), parts[1:], value)
+            fields = {f: getattr(record, f) for f in type(record).model_fields}
+            fields[name] = new
             return type(record)(**fields)
-        except ParameterError as exc:
-            raise ParameterError([(p if p.startswith(name) else f"{name}.{p}", m) for p, m in exc.problems]) from None
-    items = list(record)
-    i = int(name)
-    items[i] = value if len(parts) == 1 else replace_path(items[i], parts[1:], value)
-    return type(record)(items)
+        items = list(record)
+        i = int(name)
+        items[i] = value if len(parts) == 1 else replace_path(items[i], parts[1:], value)
+        return type(record)(items)
+    except ParameterError as exc:
+        problems = [(_under(name, p), m) for p, m in exc.problems]
+        raise ParameterError([(_under(where, p) if where else p, m) for p, m in problems]) from None
 
 
 def _set(tree: dict, parts: list[str], value: Any) -> None:
@@ -122,8 +126,8 @@ class ScenarioFactory:
         paths += [(f'baseline."{k}"', k) for k in spec.baseline]
         for where, path in paths:
             self._check(where, path, trees)
-        every = [p.path for p in spec.parameters] + list(spec.baseline)
-        self.fast = all(_fast_path(p) for p in every) and not _robot_dependent_servo(self.base_data)
+        self._servo_on_robot = _robot_dependent_servo(self.base_data)
+        self._fast: dict[frozenset, bool] = {}
         self._base_key = reference_key(self.base_data, base)
         # one trial scenario with a representative value of every parameter: a path the scenario rejects for
         # every value (a wrong kind of value, a missing table) is an error of the file, not of its samples
@@ -184,34 +188,51 @@ class ScenarioFactory:
     def build(self, values: dict[str, Any], *, seed: int) -> tuple[Scenario, str]:
         """The sample's scenario and the key of its sampled reference (:func:`reference_key`).
 
-        When every path is a robot or payload value that neither the trajectory nor the servo configuration
-        depends on (not a link length or a limit; no H∞ outer loop designed on the robot), the scenario is the
-        base scenario with the robot record rebuilt along the changed paths (:func:`replace_path`) — the same
-        record, trajectory and servo that :func:`scenario_from_dict` builds from :meth:`data`, without reading
-        the whole file again (``tests/test_sweeps.py`` checks they are equal).
+        When every path is a robot, payload, conditions or mismatch value that neither the trajectory nor the
+        servo configuration depends on (not a link length or a limit; no H∞ outer loop designed on the robot), the
+        scenario is the base scenario with those records rebuilt along the changed paths (:func:`replace_path`) —
+        the same records, trajectory and servo that :func:`scenario_from_dict` builds from :meth:`data`, without
+        reading the whole file again (``tests/test_sweeps.py`` checks they are equal).
         """
-        if not self.fast:
+        if not self.fast(values):
             data = self.data(values, seed=seed)
             scenario = scenario_from_dict(data, base=self.base_dir)
             return scenario, reference_key(data, scenario)
-        robot = self._robot
+        base = self.base_scenario
+        robot, conditions, mismatch = self._robot, base.conditions, base.mismatch
         payload = self.base_data.get("payload")
         for path, value in values.items():
             parts = path.split(".")
             if parts[0] == "robot":
                 robot = replace_path(robot, parts[1:], value)
-            else:
+            elif parts[0] == "payload":
                 payload = dict(payload or {})
                 payload[parts[1]] = value
+            elif parts[0] == "conditions":
+                conditions = replace_path(conditions, parts[1:], value, where="conditions")
+            else:
+                mismatch = replace_path(mismatch, parts[1:], value, where="mismatch")
         if payload is not None:
             robot = replace_path(robot, ["payload"], payload_of(payload))
-        return dataclasses.replace(self.base_scenario, robot=robot, seed=int(seed), spec={}), self._base_key
+        scenario = dataclasses.replace(
+            base, robot=robot, conditions=conditions, mismatch=mismatch, seed=int(seed), spec={}
+        )
+        return scenario, self._base_key
+
+    def fast(self, values: dict[str, Any]) -> bool:
+        """Whether :meth:`build` takes the fast path for this set of paths."""
+        key = frozenset(values)
+        if key not in self._fast:
+            self._fast[key] = not self._servo_on_robot and all(_fast_path(p) for p in key)
+        return self._fast[key]
 
 
 def _fast_path(path: str) -> bool:
+    """Paths that neither the trajectory nor the servo configuration depends on (and whose record validation is
+    the file's: robot, payload, conditions and mismatch values)."""
     parts = path.split(".")
-    if parts[0] == "payload":
-        return True
+    if parts[0] in ("payload", "conditions", "mismatch"):
+        return len(parts) >= 2
     if parts[0] != "robot" or len(parts) < 2:
         return False
     return parts[1] != "limits" and not (parts[1] == "links" and parts[-1] == "length")

@@ -12,6 +12,8 @@ The loop is compiled once per plant model (as in :mod:`scaralab.sim.engine`) and
 
 from __future__ import annotations
 
+import threading
+
 import numba as nb
 import numpy as np
 from numba.np.unsafe.ndarray import to_fixed_tuple
@@ -24,6 +26,9 @@ from ..sim.engine import CH_I, CH_Q, CH_TAU, N_CH, N_PLANT, run_loop
 __all__ = ["BatchArrays", "run_batch", "batch_cache_present"]
 
 _N_PL = 4 * N_PLANT
+#: serialises the parallel launches of one process: numba's default (workqueue) threading layer aborts when two
+#: threads launch parallel kernels at once, as two tasks of a multi-threaded Dask worker would
+_LAUNCH = threading.Lock()
 
 
 def _compile_batch_for(model: int):
@@ -144,12 +149,13 @@ class BatchArrays:
             np.array([r[3] for r in self.runs]), np.array(settle, dtype=float), REC, OUT, TOOL, FAIL, NDONE,
         )
         # fmt: on
-        previous = nb.get_num_threads()
-        nb.set_num_threads(w)  # per calling thread
-        try:
-            run_batch(self.model, *args)
-        finally:
-            nb.set_num_threads(previous)
+        with _LAUNCH:  # one parallel launch at a time per process (numba's workqueue layer is not reentrant)
+            previous = nb.get_num_threads()
+            nb.set_num_threads(w)  # per calling thread
+            try:
+                run_batch(self.model, *args)
+            finally:
+                nb.set_num_threads(previous)
         return OUT, TOOL, FAIL, NDONE
 
 

@@ -317,11 +317,16 @@ def sweep_from_dict(
 
 
 def load_sweep(path: str | os.PathLike) -> SweepSpec:
-    """Read and validate a sweep file (.toml, .yaml or .yml); errors name the file and the key."""
+    """Read and validate a sweep file (.toml, .yaml or .yml), its parameter paths included; errors name the file
+    and the key."""
     path = Path(path)
     data = read_table(path)
     try:
-        return sweep_from_dict(data, base=path.parent, source=path)
+        spec = sweep_from_dict(data, base=path.parent, source=path)
+        from .apply import ScenarioFactory
+
+        ScenarioFactory(spec)  # every parameter path checked against the scenario and the robot
+        return spec
     except ScaralabError as exc:
         raise ConfigFileError(str(path), str(exc)) from None
 
