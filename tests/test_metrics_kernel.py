@@ -2,7 +2,8 @@
 
 The reference below is the array formulation the metrics had before they moved into one compiled pass (numpy
 reductions, ``joint_positions`` / ``forward_kinematics`` of the model, run boundaries from ``np.diff``): sums differ
-only in their order, so sums and RMS agree to rounding, and peaks, overshoot and settling times exactly.
+only in their order, so sums and RMS agree to rounding, and peaks, overshoot and settling times exactly; the tool
+error, which the kernel takes as an exact difference, agrees to the reference's own rounding (1e-10 µm).
 """
 
 from __future__ import annotations
@@ -105,8 +106,9 @@ def _compare(robot, t, q_ref, q, torque, current, move_end):
             np.testing.assert_array_equal(got, cols[f], err_msg=f)
         else:
             np.testing.assert_allclose(got, cols[f], rtol=1e-12, atol=1e-300, err_msg=f)
-    assert m.tool_peak_error_um == pytest.approx(tool_peak, rel=1e-13)
-    assert m.tool_rms_error_um == pytest.approx(tool_rms, rel=1e-12)
+    # the reference subtracts two tool positions (~0.5 m each): its rounding is ~1e-16 m, i.e. 1e-10 µm
+    assert m.tool_peak_error_um == pytest.approx(tool_peak, rel=1e-12, abs=1e-9)
+    assert m.tool_rms_error_um == pytest.approx(tool_rms, rel=1e-12, abs=1e-9)
 
 
 @given(st.integers(0, 2**32 - 1), st.integers(2, 400), st.floats(0.0, 1.2))
@@ -133,3 +135,12 @@ def test_kernel_matches_the_vectorised_reference_on_a_simulated_run():
     res = simulate(load_scenario(root / "examples/scenarios/shoulder_180_decoupled_feedforward.toml"))
     robot = paper_robot()
     _compare(robot, res.t, res.q_ref, res.q, res.torque_cmd, res.current, res.metadata["move_time"])
+
+
+def test_tool_error_small_angle_series_is_continuous_with_the_trig_branch():
+    from scaralab.analysis.metrics_kernel import _sin_versin
+
+    for d in (1e-3 * (1 - 1e-15), 1e-3, -1e-3 * (1 + 1e-15), 3e-4, 1e-9, 0.0):
+        s, v = _sin_versin(d)
+        assert s == pytest.approx(np.sin(d), rel=2e-16, abs=0)
+        assert v == pytest.approx(2 * np.sin(d / 2) ** 2, rel=4e-16, abs=0)

@@ -143,6 +143,8 @@ def _single_metrics(scenario, spec) -> np.ndarray:
         ('[parameters."payload.mass"]\ndistribution = "uniform"\nlow = 0\nhigh = 1\nmean = 3', "mean"),
         ('[parameters."payload.mass"]\ndistribution = "choice"\nvalues = [1, 2]\nweights = [1]', "weights"),
         ('[parameters."payload.mass"]\nvalues = []', "values"),
+        ('[parameters."payload.mass"]\nvalues = [true, 0]', "mixes boolean and number"),
+        ('[parameters."servo.kind"]\ndistribution = "choice"\nvalues = ["independent", 1]', "mixes number and string"),
         ('sample = 3\n[parameters."payload.mass"]\nvalues = [0.1]', "sample"),
         ('design = "sobol"', "design"),
         ('[parameters."servo.kind"]\nvalues = ["fuzzy"]', "servo.kind"),
@@ -471,6 +473,40 @@ def test_resume_with_a_changed_sweep_or_scenario_is_refused(tmp_path):
     base.write_text(base.read_text().replace("move_time = 0.12", "move_time = 0.15"))
     spec = dataclasses.replace(load_sweep(path), raw={**load_sweep(path).raw, "scheduler": "tcp://nowhere:1"})
     assert spec.hash == load_sweep(path).hash
+
+
+def test_a_changed_robot_file_is_refused_and_foreign_folders_are_left_alone(tmp_path, monkeypatch):
+    from scaralab.io import save_robot
+    from scaralab.model import paper_robot
+
+    save_robot(paper_robot(), tmp_path / "robot.toml")
+    scenario = CT_SCENARIO.replace('preset = "paper"', 'file = "robot.toml"')
+    path = _sweep_file(tmp_path, MASS_SWEEP, scenario=scenario)
+    out = tmp_path / "out"
+    sweep(load_sweep(path), out, figures=False)
+    # rerun works from any working directory (the manifest holds absolute paths)
+    monkeypatch.chdir(tmp_path / "out")
+    assert rerun(out, 1).scenario_file.exists()
+    robot = (tmp_path / "robot.toml").read_text()
+    (tmp_path / "robot.toml").write_text(robot.replace("mass = 6.32", "mass = 6.4"))
+    with pytest.raises(SweepFolderError, match=r"scenario file: robot\.toml"):
+        sweep(load_sweep(path), out, resume=True)
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    for resume in (False, True):
+        with pytest.raises(SweepFolderError, match="not empty and holds no sweep"):
+            sweep(load_sweep(path), foreign, resume=resume)
+    assert (foreign / "notes.txt").read_text() == "keep me"
+
+
+def test_the_worst_decoupling_ratio_is_the_smallest(tmp_path):
+    from scaralab.sweeps.summary import _stats
+
+    st = _stats(np.array([5.0, 2.0, 9.0]), np.array([10, 11, 12]), "min")
+    assert st["worst"] == 2.0 and st["worst_sample"] == 11
+    st = _stats(np.array([-5.0, 2.0, 4.0]), np.array([10, 11, 12]), "abs")
+    assert st["worst"] == -5.0 and st["worst_sample"] == 10
 
 
 def test_kill_9_mid_sweep_then_resume(tmp_path):

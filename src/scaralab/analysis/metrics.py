@@ -15,7 +15,7 @@ import numpy as np
 
 from ..model.records import JOINT_NAMES, Robot
 from ..sim.result import SimulationResult
-from .metrics_kernel import MOVING, N_AXIS_METRICS, N_TOOL_METRICS, metrics_kernel
+from .metrics_kernel import MOVING, N_AXIS_METRICS, N_TOOL_METRICS, N_TRIG, metrics_kernel, reference_trig
 
 __all__ = [
     "TrackingMetrics",
@@ -210,8 +210,10 @@ def run_metrics(
     quanta = encoder_quanta(robot)
     out = np.empty((4, N_AXIS_METRICS))
     tool = np.empty(N_TOOL_METRICS)
+    trig = np.empty((q_ref.shape[0], N_TRIG))
+    reference_trig(q_ref, trig)
     metrics_kernel(
-        t, q_ref, q, torque, current, quanta, link_lengths(robot), move_end, settle_counts, settle_hold,
+        t, q_ref, q, torque, current, trig, quanta, link_lengths(robot), move_end, settle_counts, settle_hold,
         end_window, out, tool,
     )  # fmt: skip
     return metrics_from_arrays(out, tool, move_end, settle_counts, settle_hold, end_window)

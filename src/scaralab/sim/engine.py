@@ -82,6 +82,11 @@ CH_V = 7
 CH_TAUFF = 8
 CH_DIST = 9
 N_CH = 10
+# the compact record (run_loop(..., compact=True)): the channels the servo metrics read
+CC_Q = 0
+CC_TAU = 1
+CC_I = 2
+N_CC = 3
 
 _jit = nb.njit(cache=True, nogil=True)
 # Speed rules of the loop (measured): an array crossing a compiled-function boundary costs reference counting,
@@ -240,12 +245,14 @@ def rk4_step(model, pt, pl, x, u, h):
 # fmt: off
 @_jit_inline
 def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
-             h, runaway, rec, fail, model):
+             h, runaway, rec, fail, model, compact=False):
     # fmt: on
     """Simulate ``ref_q.shape[0]`` servo samples. Returns the number of servo samples recorded.
 
     ``x`` (plant state) and ``ctrl_state`` are advanced in place; ``rec`` (n_servo, N_CH, 4) receives the
-    signals; on divergence ``fail`` = [status, tick, axis, value] and the run stops. ``pt`` and ``pl`` are the
+    signals (with ``compact`` (a compile-time constant) only the channels the metrics read, in an (n_servo, N_CC, 4)
+    array: what the batched sweep engine records); on divergence ``fail`` = [status, tick, axis, value] and the run
+    stops. ``pt`` and ``pl`` are the
     true robot's packed parameters and the plant array ``plant`` as tuples; ``model`` is a MODEL_* constant
     (:func:`plant_model`).
     """
@@ -279,23 +286,32 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
                         line[slot, j] = ctrl_state[j, S_ICMD]
                     else:
                         i_act[j] = ctrl_state[j, S_ICMD]
-                for j in range(4):
-                    rec[n, CH_Q, j] = x[j]
-                    rec[n, CH_QD, j] = x[4 + j]
-                    rec[n, CH_QM, j] = qm[j]
-                    rec[n, CH_WEST, j] = ctrl_state[j, S_WEST]
-                    rec[n, CH_ICMD, j] = i_act[j]
-                    rec[n, CH_TAU, j] = i_act[j] * gains[j, G_KT]
-                    rec[n, CH_TAUFF, j] = ctrl_state[j, S_TAUFF]
-                    rec[n, CH_DIST, j] = dist[k, j]
+                if compact:
+                    for j in range(4):
+                        rec[n, CC_Q, j] = x[j]
+                        rec[n, CC_TAU, j] = i_act[j] * gains[j, G_KT]
+                else:
+                    for j in range(4):
+                        rec[n, CH_Q, j] = x[j]
+                        rec[n, CH_QD, j] = x[4 + j]
+                        rec[n, CH_QM, j] = qm[j]
+                        rec[n, CH_WEST, j] = ctrl_state[j, S_WEST]
+                        rec[n, CH_ICMD, j] = i_act[j]
+                        rec[n, CH_TAU, j] = i_act[j] * gains[j, G_KT]
+                        rec[n, CH_TAUFF, j] = ctrl_state[j, S_TAUFF]
+                        rec[n, CH_DIST, j] = dist[k, j]
             for j in range(4):
                 i_meas[j] = i_act[j] if ideal else x[8 + j]
             if not ideal:  # with an ideal current loop the voltage stays zero
                 current_step(cfg, gains, ctrl_state, i_act, i_meas, v)
             if sub == 0:
-                for j in range(4):
-                    rec[n, CH_I, j] = i_meas[j]
-                    rec[n, CH_V, j] = v[j]
+                if compact:
+                    for j in range(4):
+                        rec[n, CC_I, j] = i_meas[j]
+                else:
+                    for j in range(4):
+                        rec[n, CH_I, j] = i_meas[j]
+                        rec[n, CH_V, j] = v[j]
             # fmt: off
             u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
                  dist[k, 0], dist[k, 1], dist[k, 2], dist[k, 3])

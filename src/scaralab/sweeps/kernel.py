@@ -18,10 +18,10 @@ import numba as nb
 import numpy as np
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from ..analysis.metrics_kernel import N_AXIS_METRICS, N_TOOL_METRICS, metrics_kernel
+from ..analysis.metrics_kernel import N_AXIS_METRICS, N_TOOL_METRICS, N_TRIG, metrics_kernel, reference_trig
 from ..model.params import N_PARAMS
 from ..sim import engine
-from ..sim.engine import CH_I, CH_Q, CH_TAU, N_CH, N_PLANT, run_loop
+from ..sim.engine import CC_I, CC_Q, CC_TAU, N_CC, N_PLANT, run_loop
 
 __all__ = ["BatchArrays", "run_batch", "batch_cache_present"]
 
@@ -34,7 +34,7 @@ _LAUNCH = threading.Lock()
 def _compile_batch_for(model: int):
     # fmt: off
     @nb.njit(cache=True, nogil=True, parallel=True)
-    def batch(PT, PL, PLANT, CFG, GAINS, NOM, STATE, X, T, REFQ, REFQD, REFQDD, ref_idx, DIST, dist_idx, n_servo,
+    def batch(PT, PL, PLANT, CFG, GAINS, NOM, STATE, X, T, REFQ, REFQD, REFQDD, TRIG, ref_idx, DIST, dist_idx, n_servo,
               ratio, substeps, delay, h, RUNAWAY, quanta, lengths, move_end, settle, REC, OUT, TOOL, FAIL, NDONE):
         n_workers = REC.shape[0]
         n_runs = PT.shape[0]
@@ -49,11 +49,11 @@ def _compile_batch_for(model: int):
                 k = n * ratio[r]
                 NDONE[r] = run_loop(pt, pl, PLANT[r], CFG[r], GAINS[r], NOM[r], STATE[r], X[r], REFQ[ri, :n],
                                     REFQD[ri, :n], REFQDD[ri, :n], DIST[di, :k], ratio[r], substeps[r], delay[r],
-                                    h[r], RUNAWAY[r], rec[:n], FAIL[r], model)
+                                    h[r], RUNAWAY[r], rec[:n], FAIL[r], model, True)
                 if FAIL[r, 0] == 0.0:
-                    metrics_kernel(T[ri, :n], REFQ[ri, :n], rec[:n, CH_Q, :], rec[:n, CH_TAU, :], rec[:n, CH_I, :],
-                                   quanta[r], lengths[r], move_end[r], settle[0], settle[1], settle[2], OUT[r],
-                                   TOOL[r])
+                    metrics_kernel(T[ri, :n], REFQ[ri, :n], rec[:n, CC_Q, :], rec[:n, CC_TAU, :], rec[:n, CC_I, :],
+                                   TRIG[ri, :n], quanta[r], lengths[r], move_end[r], settle[0], settle[1], settle[2],
+                                   OUT[r], TOOL[r])
     # fmt: on
 
     return batch
@@ -128,10 +128,13 @@ class BatchArrays:
 
         T = pad([r[0] for r in self._refs], t_max)
         REFQ, REFQD, REFQDD = (pad([r[i] for r in self._refs], t_max) for i in (1, 2, 3))
+        TRIG = np.zeros((len(self._refs), t_max, N_TRIG))
+        for i, r in enumerate(self._refs):  # the reference's trigonometry, once per reference
+            reference_trig(r[1], TRIG[i, : r[1].shape[0]])
         DIST = pad(self._dists, k_max)
         w = nb.config.NUMBA_NUM_THREADS if workers is None else max(1, min(int(workers), nb.config.NUMBA_NUM_THREADS))
         w = min(w, n)
-        REC = np.zeros((w, t_max, N_CH, 4))
+        REC = np.zeros((w, t_max, N_CC, 4))
         OUT = np.full((n, 4, N_AXIS_METRICS), np.nan)
         TOOL = np.full((n, N_TOOL_METRICS), np.nan)
         FAIL = np.zeros((n, 4))
@@ -140,7 +143,7 @@ class BatchArrays:
         args = (
             np.array([r.pt for r in runs]), np.array([r.pl for r in runs]), np.stack([r.plant for r in runs]),
             np.stack([r.cfg for r in runs]), np.stack([r.gains for r in runs]), np.stack([r.p_nom for r in runs]),
-            np.stack([r.state for r in runs]), np.stack([r.x for r in runs]), T, REFQ, REFQD, REFQDD,
+            np.stack([r.state for r in runs]), np.stack([r.x for r in runs]), T, REFQ, REFQD, REFQDD, TRIG,
             np.array(self.ref_of_run, dtype=np.int64), DIST, np.array(self.dist_of_run, dtype=np.int64),
             np.array([r.n_servo for r in runs], dtype=np.int64), np.array([r.ratio for r in runs], dtype=np.int64),
             np.array([r.substeps for r in runs], dtype=np.int64), np.array([r.delay for r in runs], dtype=np.int64),

@@ -66,11 +66,11 @@ def rerun(folder: str | os.PathLike, sample: int, out: str | os.PathLike | None 
     spec = spec_of_folder(folder)
     if isinstance(sample, bool) or not isinstance(sample, int) or not 0 <= sample < spec.total:
         raise ValueError(f"sample = {sample!r}: must be an id from 0 to {spec.total - 1} (this sweep's samples)")
-    plan = design(spec)
+    plan = design(spec, [sample])
     factory = ScenarioFactory(spec)
     target = Path(out) if out is not None else folder / "rerun" / f"sample-{sample}"
     target.mkdir(parents=True, exist_ok=True)
-    data = _self_contained(factory.data(plan.row(sample), seed=int(plan.seeds[sample])), factory)
+    data = _self_contained(factory.data(plan.row(sample), seed=plan.seed(sample)), factory)
     data["name"] = f"{spec.name}-sample-{sample}"
     scenario_file = write_table(target / "scenario.toml", data)
     scenario = scenario_from_dict(data, base=target)

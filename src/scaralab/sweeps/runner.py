@@ -112,8 +112,9 @@ def prepare_chunk(spec: SweepSpec, factory: ScenarioFactory, plan: Design, ids: 
     """Build the scenarios and engine arrays of samples ``ids`` (Python work; the compiled part is
     :func:`execute_chunk`). An invalid sample is recorded with its message, never raised."""
     refs: dict[str, tuple] = {}
-    values = {p.path: [plan.values[p.path][i] for i in ids] for p in spec.parameters}
-    seeds = [int(plan.seeds[i]) for i in ids]
+    rows = [plan.row(int(i)) for i in ids]
+    values = {p.path: [r[p.path] for r in rows] for p in spec.parameters}
+    seeds = [plan.seed(int(i)) for i in ids]
     chunk = PreparedChunk(
         ids=[int(i) for i in ids],
         seeds=seeds,
@@ -122,8 +123,7 @@ def prepare_chunk(spec: SweepSpec, factory: ScenarioFactory, plan: Design, ids: 
         settle=(spec.settle_counts, spec.settle_hold, spec.end_window),
     )
     variants = [{}] + ([dict(spec.baseline)] if spec.baseline else [])
-    for k, i in enumerate(ids):
-        row = plan.row(int(i))
+    for k, row in enumerate(rows):
         slots = []
         for extra in variants:
             slot = _Slot()
@@ -204,9 +204,10 @@ def execute_chunk(spec: SweepSpec, chunk: PreparedChunk, *, workers: int | None 
 
 
 def run_chunk(spec: SweepSpec, ids: Sequence[int], *, workers: int | None = None, plan: Design | None = None):
-    """Prepare and execute samples ``ids`` of ``spec`` in this process (what a Dask task runs)."""
+    """Prepare and execute samples ``ids`` of ``spec`` in this process (what a Dask task runs); ``plan`` defaults
+    to the design of just these ids."""
     from .spec import design
 
-    plan = design(spec) if plan is None else plan
+    plan = design(spec, ids) if plan is None else plan
     factory = ScenarioFactory(spec)
     return execute_chunk(spec, prepare_chunk(spec, factory, plan, ids), workers=workers)

@@ -20,7 +20,6 @@ the seed, so a chunk, a resumed sweep and a Dask worker all see the same table.
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import math
 import os
@@ -172,6 +171,14 @@ def _parameter(path: str, table: Any) -> Parameter:
     return Parameter(path, dist, **nums)
 
 
+def _kind(x: Any) -> str:
+    if isinstance(x, bool):
+        return "boolean"
+    if isinstance(x, (int, float)):
+        return "number"
+    return "string" if isinstance(x, str) else type(x).__name__
+
+
 def _values(v: Any, where: str) -> tuple:
     if not isinstance(v, list) or not v:
         raise ParameterError([(where, f"= {v!r}: must be a non-empty list")])
@@ -180,6 +187,9 @@ def _values(v: Any, where: str) -> tuple:
             raise ParameterError([(where, f"holds {x!r}: each value must be a number, a string or a boolean")])
         if isinstance(x, float) and not math.isfinite(x):
             raise ParameterError([(where, f"holds {x!r}: values must be finite")])
+    kinds = sorted({_kind(x) for x in v})
+    if len(kinds) > 1:
+        raise ParameterError([(where, f"= {v!r} mixes {' and '.join(kinds)} values: one kind per list (a column)")])
     return tuple(v)
 
 
@@ -210,6 +220,7 @@ class SweepSpec:
     end_window: float = 0.05
     raw: dict = field(default_factory=dict)
     source: Path | None = None
+    referenced: dict[str, str] = field(default_factory=dict)
 
     @property
     def grid(self) -> tuple[Parameter, ...]:
@@ -229,10 +240,12 @@ class SweepSpec:
         return self.grid_points * self.samples
 
     def identity(self) -> dict:
-        """What fixes the result table: the sweep file (less its scheduler) and the base scenario, as read."""
+        """What fixes the result table: the sweep file (less its scheduler), the base scenario as read, and the
+        SHA-256 of each file the scenario names (a robot file, state-space design files)."""
         return {
             "sweep": {k: v for k, v in self.raw.items() if k not in _RESULT_NEUTRAL},
             "scenario": self.scenario_data,
+            "files": dict(self.referenced),
         }
 
     @property
@@ -299,6 +312,7 @@ def sweep_from_dict(
     if clash:
         raise ParameterError([(f'baseline."{clash[0]}"', "is also a swept parameter: a baseline sets fixed values")])
     return SweepSpec(
+        referenced=_referenced_files(scenario_data, scenario_path.parent),
         scenario_path=scenario_path,
         scenario_dir=scenario_path.parent,
         scenario_data=scenario_data,
@@ -316,10 +330,28 @@ def sweep_from_dict(
     )
 
 
+def _referenced_files(data: dict, base: Path) -> dict[str, str]:
+    """SHA-256 of each file a scenario table names (``robot.file``, ``servo.outer.<axis>.file``), by name."""
+    names = []
+    robot = data.get("robot")
+    if isinstance(robot, dict) and isinstance(robot.get("file"), str):
+        names.append(robot["file"])
+    outer = (data.get("servo") or {}).get("outer") if isinstance(data.get("servo"), dict) else None
+    if isinstance(outer, dict):
+        names += [t["file"] for t in outer.values() if isinstance(t, dict) and isinstance(t.get("file"), str)]
+    out = {}
+    for name in names:
+        try:
+            out[name] = hashlib.sha256((base / name).read_bytes()).hexdigest()
+        except OSError:
+            out[name] = "unreadable"  # the scenario itself reports the missing file
+    return out
+
+
 def load_sweep(path: str | os.PathLike) -> SweepSpec:
     """Read and validate a sweep file (.toml, .yaml or .yml), its parameter paths included; errors name the file
     and the key."""
-    path = Path(path)
+    path = Path(path).resolve()
     data = read_table(path)
     try:
         spec = sweep_from_dict(data, base=path.parent, source=path)
@@ -339,44 +371,78 @@ def sample_seed(sweep_seed: int, sample: int) -> int:
 
 @dataclass(frozen=True)
 class Design:
-    """The full sample table of a sweep: ids, per-parameter values (in parameter order) and scenario seeds."""
+    """Sample ids with their parameter values (per parameter, in the order of ``ids``) and scenario seeds."""
 
     ids: np.ndarray
     values: dict[str, list]
     seeds: np.ndarray
 
-    def row(self, i: int) -> dict[str, Any]:
-        return {p: v[i] for p, v in self.values.items()}
+    def _pos(self, sample: int) -> int:
+        ids = self.ids
+        if 0 <= sample < len(ids) and ids[sample] == sample:  # the full design: position = id
+            return int(sample)
+        hit = np.flatnonzero(ids == sample)
+        if not hit.size:
+            raise KeyError(f"sample {sample} is not in this design")
+        return int(hit[0])
+
+    def row(self, sample: int) -> dict[str, Any]:
+        """The parameter values of sample id ``sample``."""
+        k = self._pos(sample)
+        return {p: v[k] for p, v in self.values.items()}
+
+    def seed(self, sample: int) -> int:
+        """The scenario seed of sample id ``sample``."""
+        return int(self.seeds[self._pos(sample)])
 
 
-def design(spec: SweepSpec) -> Design:
-    """Every sample's parameter values and seed.
+def _grid_point(spec: SweepSpec, g: int) -> tuple:
+    """Values of the grids at grid point ``g`` (mixed radix, the last grid fastest)."""
+    out = []
+    for p in reversed(spec.grid):
+        g, k = divmod(g, len(p.values))
+        out.append(p.values[k])
+    return tuple(reversed(out))
+
+
+def _unit_draws(spec: SweepSpec, g: int) -> np.ndarray:
+    """The (samples, P) quantiles of the random parameters at grid point ``g``."""
+    from scipy.stats import qmc
+
+    rng = np.random.default_rng(np.random.SeedSequence([spec.seed, g]))
+    if spec.design == "lhs":
+        return qmc.LatinHypercube(d=len(spec.random), seed=rng).random(spec.samples)
+    return rng.random((spec.samples, len(spec.random)))
+
+
+def design(spec: SweepSpec, ids=None) -> Design:
+    """The parameter values and seeds of samples ``ids`` (default: every sample, in id order).
 
     Sample id = g·samples + s for grid point g (the grids crossed in file order, the last varying fastest) and draw
     s. The draws: quantiles u ∈ (0, 1) per random parameter, from ``numpy.random.default_rng(SeedSequence([seed,
     g]))`` (``random``: ``rng.random((samples, P))``; ``lhs``: ``scipy.stats.qmc.LatinHypercube(d=P, seed=rng)``),
-    mapped through each parameter's inverse CDF.
+    mapped through each parameter's inverse CDF. Any subset of ids gets exactly its rows of the full design (only
+    the grid points it touches are drawn), so a chunk, a resumed sweep and a Dask task agree with the whole.
     """
-    from scipy.stats import qmc
-
-    grid, rnd = spec.grid, spec.random
-    points = list(itertools.product(*(p.values for p in grid))) or [()]
     n = spec.total
-    values: dict[str, list] = {p.path: [None] * n for p in spec.parameters}
-    for g, point in enumerate(points):
-        lo = g * spec.samples
-        for p, v in zip(grid, point):
-            values[p.path][lo : lo + spec.samples] = [v] * spec.samples
-        if rnd:
-            rng = np.random.default_rng(np.random.SeedSequence([spec.seed, g]))
-            if spec.design == "lhs":
-                u = qmc.LatinHypercube(d=len(rnd), seed=rng).random(spec.samples)
-            else:
-                u = rng.random((spec.samples, len(rnd)))
-            for k, p in enumerate(rnd):
-                values[p.path][lo : lo + spec.samples] = p.from_unit(u[:, k])
-    ids = np.arange(n, dtype=np.int64)
-    seeds = np.array([sample_seed(spec.seed, i) for i in range(n)], dtype=np.int64)
+    ids = np.arange(n, dtype=np.int64) if ids is None else np.asarray(list(ids), dtype=np.int64)
+    if ids.size and (ids.min() < 0 or ids.max() >= n):
+        raise ValueError(f"sample ids must lie in 0 … {n - 1}")
+    values: dict[str, list] = {p.path: [None] * ids.size for p in spec.parameters}
+    g_of, s_of = np.divmod(ids, spec.samples)
+    for g in np.unique(g_of):
+        sel = np.flatnonzero(g_of == g)
+        for p, v in zip(spec.grid, _grid_point(spec, int(g))):
+            col = values[p.path]
+            for k in sel:
+                col[k] = v
+        if spec.random:
+            u = _unit_draws(spec, int(g))[s_of[sel]]
+            for j, p in enumerate(spec.random):
+                col = values[p.path]
+                for k, v in zip(sel, p.from_unit(u[:, j])):
+                    col[k] = v
+    seeds = np.array([sample_seed(spec.seed, int(i)) for i in ids], dtype=np.int64)
     return Design(ids=ids, values={k: [_plain(x) for x in v] for k, v in values.items()}, seeds=seeds)
 
 

@@ -80,6 +80,11 @@ def describe_changes(old: dict, new: dict, limit: int = 8) -> list[str]:
         for key in sorted(set(a) | set(b)):
             if a.get(key, "<absent>") != b.get(key, "<absent>"):
                 lines.append(f"{label}: {key}: {a.get(key, '<absent>')!r} → {b.get(key, '<absent>')!r}")
+    fa, fb = old.get("files", {}), new.get("files", {})
+    for name in sorted(set(fa) | set(fb)):
+        if fa.get(name) != fb.get(name):
+            lines.append(f"scenario file: {name}: its content changed (SHA-256 {str(fa.get(name))[:12]}… → "
+                         f"{str(fb.get(name))[:12]}…)")  # fmt: skip
     if len(lines) > limit:
         lines = lines[:limit] + [f"… and {len(lines) - limit} more"]
     return lines
@@ -135,7 +140,7 @@ def open_folder(folder: Path, spec: SweepSpec, *, resume: bool) -> None:
                 "resume refused. Changes:\n  " + "\n  ".join(changes or ["(the content hash differs)"])
             )
         return
-    if folder.exists() and any(p.name != MANIFEST for p in folder.iterdir()) and not resume:
+    if folder.exists() and any(folder.iterdir()):
         raise SweepFolderError(f"--out {folder}: the folder is not empty and holds no sweep; choose an empty folder")
     folder.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(manifest, json.dumps(manifest_for(spec), indent=2, default=str).encode())

@@ -2,7 +2,7 @@
 
 Statistics are over the rows whose run finished (status ``ok``); a metric that is NaN in a finished run (a
 settling time that never came) is counted in ``nan`` and left out of the statistics. "Worst" is the largest value
-(the largest magnitude for the signed ``end_error_rad``).
+(the largest magnitude for the signed ``end_error_rad``; the smallest for a ``decoupling_ratio``, the least gain).
 """
 
 from __future__ import annotations
@@ -27,13 +27,15 @@ N_WORST = 10
 _LISTED = 20  # ids listed per failure status
 
 
-def _stats(values: np.ndarray, ids: np.ndarray, signed: bool) -> dict[str, Any]:
+def _stats(values: np.ndarray, ids: np.ndarray, worst: str) -> dict[str, Any]:
+    """``worst``: "max" (errors, times, torques), "abs" (signed errors) or "min" (decoupling ratios: the smallest
+    gain is the worst case)."""
     finite = np.isfinite(values)
     v, i = values[finite], ids[finite]
     out: dict[str, Any] = {"n": int(v.size), "nan": int((~finite).sum())}
     if v.size == 0:
         return out
-    key = np.abs(v) if signed else v
+    key = {"max": v, "abs": np.abs(v), "min": -v}[worst]
     w = int(np.argmax(key))
     out.update(
         mean=float(np.mean(v)),
@@ -61,7 +63,8 @@ def summarize(result) -> dict:
     stats = {}
     for c in columns:
         values = table.column(c).to_numpy(zero_copy_only=False)[ok]
-        stats[c] = _stats(values, ids[ok], signed="end_error" in c)
+        kind = "min" if c.startswith("decoupling_ratio") else ("abs" if "end_error" in c else "max")
+        stats[c] = _stats(values, ids[ok], kind)
     worst = []
     if ok.any():
         key = table.column(WORST_COLUMN).to_numpy(zero_copy_only=False)
