@@ -6,7 +6,9 @@ Cases (one untimed warm-up sweep first, so numba's cache is loaded; then ``REPEA
   ``benchmarks/scenarios/ct_ideal.toml`` (computed torque, 3 s at 4 kHz, RK4 with 4 substeps) with perturbed link
   and payload masses, the whole call: scenarios, the compiled batches, metrics, chunk files, the final parquet
   table, summary and figures. ``runs_per_s`` = 10 000 / wall time. Target: ≥ 300 runs/s on 2 cores.
-  ``cli_wall_s``: the same as ``scaralab sweep … --out TMP`` in a subprocess, once (with the process start).
+* ``ct_ideal_mass_cli`` — the same as ``python -m scaralab sweep benchmarks/sweeps/ct_ideal_mass.toml --out TMP``
+  in a subprocess (``CLI_REPEATS`` times; process start, imports and the kernels' cache load included); same
+  target.
 * ``reference_prange`` — the ceiling of this machine at the moment of the run: ``bench_sim.baseline_loop`` (the
   hand-written computed-torque loop of the same algorithm, no controller state, no recording, no metrics) over
   10 000 runs with the same mass perturbation in one ``numba.prange`` call; runs/s. The issue quotes 331 runs/s for
@@ -39,6 +41,7 @@ ROOT = HERE.parent
 SWEEP = HERE / "sweeps" / "ct_ideal_mass.toml"
 CASCADE = HERE / "sweeps" / "cascade_friction_mass.toml"
 REPEATS = 3
+CLI_REPEATS = 2
 TARGET_RUNS_PER_S = 300.0
 DASK_SAMPLES = 2000
 
@@ -144,16 +147,24 @@ def _dask(spec) -> dict:
     return out
 
 
-def _cli_once() -> float:
-    with tempfile.TemporaryDirectory() as d:
-        t0 = time.perf_counter()
-        subprocess.run(
-            [sys.executable, "-m", "scaralab", "sweep", str(SWEEP), "--out", str(Path(d) / "out")],
-            check=True,
-            cwd=ROOT,
-            capture_output=True,
-        )
-        return time.perf_counter() - t0
+def _cli(repeats: int) -> dict:
+    """``python -m scaralab sweep SWEEP --out TMP`` as a subprocess (process start, imports and the kernels' cache
+    load included)."""
+    walls = []
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as d:
+            t0 = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-m", "scaralab", "sweep", str(SWEEP), "--out", str(Path(d) / "out")],
+                check=True,
+                cwd=ROOT,
+                capture_output=True,
+            )
+            walls.append(time.perf_counter() - t0)
+    r = _stats(walls)
+    r["n_states"] = 10000
+    r["runs_per_s"] = 10000 / r["median_s"]
+    return r
 
 
 def run() -> dict:
@@ -165,8 +176,10 @@ def run() -> dict:
     results["reference_prange"] = _reference_prange(spec.total)
     ct["ref_ratio"] = ct["runs_per_s"] / results["reference_prange"]["runs_per_s"]
     ct["pass"] = ct["runs_per_s"] >= TARGET_RUNS_PER_S
-    ct["cli_wall_s"] = _cli_once()
     results["ct_ideal_mass"] = ct
+    cli = _cli(CLI_REPEATS)
+    cli["pass"] = cli["runs_per_s"] >= TARGET_RUNS_PER_S
+    results["ct_ideal_mass_cli"] = cli
     results["cascade_friction_mass"] = _time_sweep(load_sweep(CASCADE), 1)
     dask = _dask(spec)
     for k in ("workers_1", "workers_2"):
@@ -177,5 +190,5 @@ def run() -> dict:
         "target_runs_per_s": TARGET_RUNS_PER_S,
         "dask_speedup_2_over_1": dask["speedup_2_over_1"],
         "results": results,
-        "pass": ct["pass"],
+        "pass": ct["pass"] and cli["pass"],
     }

@@ -1,8 +1,9 @@
 """Re-running one sample of a finished (or interrupted) sweep: its scenario file and its full result.
 
-``rerun(DIR, ID)`` rebuilds the sweep from the manifest in DIR (refusing if the sweep file or its base scenario
-changed since), writes the sample's scenario as a self-contained file (the robot inline, file paths absolute) —
-which ``scaralab simulate`` runs to the same result — simulates it and saves ``result.npz``.
+``rerun(DIR, ID)`` rebuilds the sweep from the copy of the sweep file kept in DIR's manifest (refusing if the base
+scenario or a file it names changed since), writes the sample's scenario as a self-contained file (the robot
+inline, file paths absolute) — which ``scaralab simulate`` runs to the same result — simulates it and saves
+``result.npz``.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ def spec_of_folder(folder: str | os.PathLike) -> SweepSpec:
     manifest = load_manifest(folder)
     source = manifest.get("source")
     raw = manifest["identity"]["sweep"]
-    base = Path(source).parent if source else folder
+    base = manifest.get("base_dir") or (Path(source).parent if source else folder)
     spec = sweep_from_dict(raw, base=base, source=source)
     if spec.hash != manifest.get("hash"):
         changes = describe_changes(manifest["identity"], spec.identity())

@@ -13,8 +13,8 @@ The format is documented in ``docs/sweeps.md``. In outline::
     [parameters."mismatch.random_spread"]
     values = [0.0, 0.05, 0.1]                 # a grid: every value, crossed with every other grid
 
-The design (which values each sample gets) is a pure function of the file: :func:`design` draws it in full from
-the seed, so a chunk, a resumed sweep and a Dask worker all see the same table.
+The design (which values each sample gets) is a pure function of the file: :func:`design` draws any subset of
+sample ids from the seed alone, so a chunk, a resumed sweep and a Dask worker all see the rows of the same table.
 """
 
 from __future__ import annotations
@@ -220,6 +220,7 @@ class SweepSpec:
     end_window: float = 0.05
     raw: dict = field(default_factory=dict)
     source: Path | None = None
+    base_dir: Path | None = None  # the folder ``scenario`` is relative to
     referenced: dict[str, str] = field(default_factory=dict)
 
     @property
@@ -312,6 +313,7 @@ def sweep_from_dict(
     if clash:
         raise ParameterError([(f'baseline."{clash[0]}"', "is also a swept parameter: a baseline sets fixed values")])
     return SweepSpec(
+        base_dir=base.resolve(),
         referenced=_referenced_files(scenario_data, scenario_path.parent),
         scenario_path=scenario_path,
         scenario_dir=scenario_path.parent,

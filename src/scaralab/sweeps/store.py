@@ -96,6 +96,7 @@ def manifest_for(spec: SweepSpec) -> dict:
         "hash": spec.hash,
         "identity": spec.identity(),
         "source": None if spec.source is None else str(spec.source),
+        "base_dir": None if spec.base_dir is None else str(spec.base_dir),
         "samples_total": spec.total,
         "chunk_size": spec.chunk_size,
         "chunks": n_chunks(spec),
