@@ -551,6 +551,31 @@ def test_dask_local_cluster_gives_the_local_table(tmp_path):
     assert remote.ran == spec.total
 
 
+def test_dask_a_lost_worker_loses_no_chunk(tmp_path):
+    """A worker killed with SIGKILL mid-sweep: the scheduler runs its tasks elsewhere; the table is complete and
+    equals the local one."""
+    import os
+    import signal
+
+    distributed = pytest.importorskip("distributed")
+    body = MASS_SWEEP.replace("samples = 3", "samples = 12")
+    spec = load_sweep(_sweep_file(tmp_path, body))
+    local = sweep(spec, figures=False)
+    killed = []
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+
+            def kill_one(done, total, ran, elapsed):
+                if ran and not killed:
+                    pid = next(iter(client.run(os.getpid).values()))
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+
+            remote = sweep(spec, tmp_path / "dask", scheduler=client, progress=kill_one, figures=False)
+    assert killed
+    assert _same_table(remote.table, local.table)
+
+
 # ---------------------------------------------------------------------------------------------- rerun and CLI
 
 
