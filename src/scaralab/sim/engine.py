@@ -250,11 +250,10 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
     """Simulate ``ref_q.shape[0]`` servo samples. Returns the number of servo samples recorded.
 
     ``x`` (plant state) and ``ctrl_state`` are advanced in place; ``rec`` (n_servo, N_CH, 4) receives the
-    signals (with ``compact`` (a compile-time constant) only the channels the metrics read, in an (n_servo, N_CC, 4)
+    signals (with ``compact``, a compile-time constant, only the channels the metrics read, in an (n_servo, N_CC, 4)
     array: what the batched sweep engine records); on divergence ``fail`` = [status, tick, axis, value] and the run
-    stops. ``pt`` and ``pl`` are the
-    true robot's packed parameters and the plant array ``plant`` as tuples; ``model`` is a MODEL_* constant
-    (:func:`plant_model`).
+    stops. ``pt`` and ``pl`` are the true robot's packed parameters and the plant array ``plant`` as tuples;
+    ``model`` is a MODEL_* constant (:func:`plant_model`).
     """
     n_servo = ref_q.shape[0]
     ideal = model == MODEL_IDEAL or model == MODEL_IDEAL_FRICTION
