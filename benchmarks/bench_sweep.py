@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -46,14 +45,16 @@ TARGET_RUNS_PER_S = 300.0
 DASK_SAMPLES = 2000
 
 
+def _bench_sim():
+    """bench_sim.py as a module (its baseline loop, its reference, its statistics)."""
+    spec_ = importlib.util.spec_from_file_location("bench_sim", HERE / "bench_sim.py")
+    sim = importlib.util.module_from_spec(spec_)
+    spec_.loader.exec_module(sim)
+    return sim
+
+
 def _stats(samples: list[float]) -> dict:
-    return {
-        "median_s": statistics.median(samples),
-        "min_s": min(samples),
-        "max_s": max(samples),
-        "repeats": len(samples),
-        "samples_s": samples,
-    }
+    return _bench_sim()._stats(samples)
 
 
 def _time_sweep(spec, repeats: int, **kw) -> dict:
@@ -79,9 +80,7 @@ def _time_sweep(spec, repeats: int, **kw) -> dict:
 
 
 def _reference_prange(n_runs: int) -> dict:
-    spec_ = importlib.util.spec_from_file_location("bench_sim", HERE / "bench_sim.py")
-    sim = importlib.util.module_from_spec(spec_)
-    spec_.loader.exec_module(sim)
+    sim = _bench_sim()
     from scaralab.model import paper_robot
     from scaralab.model.params import pack
     from scaralab.model.records import Robot
