@@ -11,11 +11,11 @@ from rich.console import Console
 from rich.table import Table
 
 from .._version import __version__
-from ..errors import ScaralabError
+from ..errors import ConfigFileError, ScaralabError
 from ..io import load_robot
 from ..model import PAPER_ROBOT_ASSUMPTIONS, PAPER_ROBOT_SOURCES, mass_matrix, paper_robot, tool_reach
 from ..model.records import JOINT_NAMES, Robot
-from ._common import fail
+from ._common import check_out_dir, fail
 from .analyze_cmd import analyze
 from .compare_cmd import compare
 from .design_cmd import design_app
@@ -24,6 +24,7 @@ from .reproduce_cmd import reproduce
 from .sweep_cmd import sweep_app
 
 app = typer.Typer(
+    rich_markup_mode=None,
     add_completion=False,
     no_args_is_help=True,
     help="scaralab: decoupling servo control of a direct-drive wafer-handling SCARA robot.",
@@ -188,16 +189,18 @@ def simulate(
         fail(ValueError(f"--engine = {engine!r}: must be one of {', '.join(e.value for e in Engine)}"))
     try:
         sc = load_scenario(scenario)
+        if out is not None:
+            check_out_dir(out)
     except ScaralabError as exc:
         fail(exc)
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
     try:
         res = run(sc, engine_kind=kind)
     except SimulationDiverged as exc:
         if out is not None:
             exc.result.save(out / "result.npz")
         fail(exc)
+    except (ScaralabError, ValueError) as exc:
+        fail(ConfigFileError(str(scenario), str(exc)))
     m = tracking_metrics(res)
     con = Console()
     con.print(

@@ -14,7 +14,9 @@ from rich.table import Table
 from ..errors import ScaralabError
 from ._common import fail
 
-design_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Offline controller design.")
+design_app = typer.Typer(
+    rich_markup_mode=None, add_completion=False, no_args_is_help=True, help="Offline controller design."
+)
 
 
 @design_app.command("hinf")

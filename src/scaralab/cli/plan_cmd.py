@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from ..errors import ScaralabError
@@ -52,6 +54,8 @@ def plan(
     """Plan a transfer sequence: segments, cycle time, limit margins; optionally save the sampled plan."""
     try:
         rob = paper_robot() if robot is None else load_robot(robot)
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"--dt = {dt!r} s: must be a finite sampling period > 0 (e.g. 250e-6)")
         smap, opts = load_stations(stations)
         grip = (
             WaferGrip(diameter=wafer * 1e-3, friction=friction, vacuum_pressure=vacuum * 1e3, pad_area=pad_area * 1e-6)
@@ -64,7 +68,7 @@ def plan(
     con = Console()
     t = Table("segment", "start [s]", "duration [s]", "wafer", title=f"plan on {rob.name}")
     for seg in result.segments:
-        t.add_row(seg.label, f"{seg.t_start:.4f}", f"{seg.duration:.4f}", "carried" if seg.carrying else "")
+        t.add_row(escape(seg.label), f"{seg.t_start:.4f}", f"{seg.duration:.4f}", "carried" if seg.carrying else "")
     con.print(t)
     con.print(f"[bold]cycle time[/] {result.cycle_time:.4f} s")
     rep = result.report
@@ -82,7 +86,7 @@ def plan(
     if rep.violations:
         con.print(f"[bold red]{len(rep.violations)} limit violation(s)[/]")
         for v in rep.violations:
-            con.print(f"  {v}", highlight=False)
+            con.print(f"  {escape(str(v))}", highlight=False)
     else:
         con.print("[green]all limits met[/]")
     if out is not None:

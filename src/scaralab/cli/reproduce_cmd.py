@@ -14,20 +14,7 @@ from rich.table import Table
 
 from ..errors import ScaralabError
 from ..model.records import JOINT_NAMES
-from ._common import fail
-
-
-def _check_out(out: Path) -> None:
-    """Refuse an output folder that cannot be written before any run starts."""
-    if out.exists() and not out.is_dir():
-        raise ScaralabError(f"--out {out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".scaralab-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise ScaralabError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+from ._common import check_out_dir, fail
 
 
 def reproduce(
@@ -55,7 +42,7 @@ def reproduce(
     con = Console()
     try:
         rob = paper_robot() if robot is None else load_robot(robot)
-        _check_out(out)
+        check_out_dir(out)
         opts = dict(seed=seed, settle_counts=settle_counts, settle_hold=settle_hold)
         spec = ReproductionSpec.quick(**opts) if quick else ReproductionSpec(**opts)
     except ScaralabError as exc:

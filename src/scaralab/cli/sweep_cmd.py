@@ -31,6 +31,7 @@ class _SweepGroup(TyperGroup):
 
 
 sweep_app = typer.Typer(
+    rich_markup_mode=None,
     cls=_SweepGroup,
     help="Monte-Carlo and grid sweeps: scaralab sweep SWEEP.toml --out DIR | scaralab sweep rerun DIR ID "
     "(see docs/sweeps.md).",

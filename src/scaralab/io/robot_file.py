@@ -43,6 +43,27 @@ _TOML = (".toml",)
 _YAML = (".yaml", ".yml")
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """YAML's safe loader, refusing a key given twice in one mapping (as TOML does), instead of keeping the last."""
+
+
+def _unique_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False):
+    seen: dict = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            line = key_node.start_mark.line + 1
+            raise yaml.constructor.ConstructorError(
+                None, None, f"key {key!r} is given twice in one table (line {seen[key]} and line {line})",
+                key_node.start_mark,
+            )  # fmt: skip
+        seen[key] = key_node.start_mark.line + 1
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
+
+
 def read_table(path: str | os.PathLike) -> dict[str, Any]:
     """Read a TOML or YAML file (by its extension) into a plain dict, with clear errors."""
     path = Path(path)
@@ -53,12 +74,23 @@ def read_table(path: str | os.PathLike) -> dict[str, Any]:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigFileError(str(path), "no such file") from None
+    except IsADirectoryError:
+        raise ConfigFileError(str(path), "cannot be read: it is a folder, not a file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigFileError(
+            str(path), f"is not a text file: byte {exc.start} is not UTF-8 (a TOML or YAML file is UTF-8 text)"
+        ) from None
     except OSError as exc:
         raise ConfigFileError(str(path), f"cannot be read: {exc.strerror}") from None
+    if "\x00" in text:
+        raise ConfigFileError(str(path), "is not a text file: it holds NUL bytes")
     try:
-        data = tomllib.loads(text) if suffix in _TOML else yaml.safe_load(text)
+        data = tomllib.loads(text) if suffix in _TOML else yaml.load(text, Loader=_UniqueKeyLoader)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigFileError(str(path), f"invalid TOML: {exc}") from None
+    except yaml.MarkedYAMLError as exc:
+        where = f" at line {exc.problem_mark.line + 1}" if exc.problem_mark is not None else ""
+        raise ConfigFileError(str(path), f"invalid YAML{where}: {exc.problem or exc}") from None
     except yaml.YAMLError as exc:
         raise ConfigFileError(str(path), f"invalid YAML: {exc}") from None
     if data is None:

@@ -111,6 +111,16 @@ def _number(spec: dict, key: str) -> float:
     return float(v)
 
 
+def _move_time(spec: dict) -> float | None:
+    """``trajectory.move_time`` [s]: absent (the planner chooses) or a finite number > 0."""
+    v = spec.get("move_time")
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+        raise ParameterError([("trajectory.move_time", f"= {v!r}: must be a finite number of seconds > 0")])
+    return float(v)
+
+
 def _trajectory(spec: dict, robot: Robot):
     kind = spec.get("kind", "joint")
     if kind == "radial":
@@ -122,7 +132,7 @@ def _trajectory(spec: dict, robot: Robot):
             _number(spec, "r_end"),
             z=_number(spec, "z"),
             law=_law(spec),
-            duration=spec.get("move_time"),
+            duration=_move_time(spec),
         )
     if kind != "joint":
         raise ParameterError([("trajectory.kind", f'= {kind!r}: must be "joint" or "radial"')])
@@ -138,7 +148,7 @@ def _trajectory(spec: dict, robot: Robot):
             raise ParameterError([(f"trajectory.{key}", f"= {v!r}: must be a list of 4 numbers (θS, θE, θW, z)")])
         return [float(v[0]) * scale, float(v[1]) * scale, float(v[2]) * scale, float(v[3])]
 
-    return joint_move(robot, vec("start"), vec("end"), law=_law(spec), duration=spec.get("move_time"))
+    return joint_move(robot, vec("start"), vec("end"), law=_law(spec), duration=_move_time(spec))
 
 
 _OUTER_KEYS = {

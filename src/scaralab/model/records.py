@@ -102,6 +102,16 @@ class Record(BaseModel):
         except ValidationError as err:
             raise ParameterError(_format_validation_error(err)) from None
 
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_coercion(cls, value: Any, info) -> Any:
+        """Strict scalars: a number field takes a number (not "0.25", not true), a boolean field a boolean (not 1,
+        not "yes"), element by element in tuples; pydantic's lax mode would convert them silently."""
+        kind = _scalar_kind(cls.model_fields[info.field_name].annotation)
+        if kind is not None:
+            _check_scalar(value, kind)
+        return value
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]):
         """Build the record from plain nested dicts (as read from a config file)."""
@@ -112,6 +122,43 @@ class Record(BaseModel):
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (tuples as lists, ``None`` values dropped) that :meth:`from_dict` reads back exactly."""
         return _strip_none(self.model_dump(mode="python"))
+
+
+def _scalar_kind(annotation: Any) -> Any:
+    """"number", "bool", ("tuple", kind) for the field types that must not be coerced; None for the others."""
+    import types
+    import typing
+
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        kinds = {_scalar_kind(a) for a in typing.get_args(annotation) if a is not type(None)}
+        return kinds.pop() if len(kinds) == 1 else None
+    if origin is tuple:
+        inner = {_scalar_kind(a) for a in typing.get_args(annotation) if a is not Ellipsis}
+        return ("tuple", inner.pop()) if len(inner) == 1 and None not in inner else None
+    if annotation is bool:
+        return "bool"
+    if annotation in (float, int):
+        return "number"
+    return None
+
+
+def _check_scalar(value: Any, kind: Any) -> None:
+    if value is None:
+        return
+    if isinstance(kind, tuple):
+        if isinstance(value, (list, tuple)):
+            for v in value:
+                _check_scalar(v, kind[1])
+        return
+    if kind == "number" and isinstance(value, (bool, str)):
+        what = "boolean" if isinstance(value, bool) else "string"
+        raise ValueError(f"= {value!r}: must be a number, not a {what}")
+    if kind == "bool" and not isinstance(value, bool):
+        import numpy as np
+
+        if not isinstance(value, np.bool_):
+            raise ValueError(f"= {value!r}: must be true or false")
 
 
 def _strip_none(obj: Any) -> Any:

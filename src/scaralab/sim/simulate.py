@@ -13,7 +13,7 @@ import numpy as np
 from .._version import __version__
 from ..control.layout import C_VEL_MEASURED, G_IMAX
 from ..control.servo import ServoConfig, ServoController
-from ..errors import ScaralabError
+from ..errors import ParameterError, ScaralabError
 from ..model.dynamics import gravity
 from ..model.records import JOINT_NAMES, Robot
 from . import engine
@@ -148,6 +148,16 @@ def prepare_run(scenario: Scenario, *, reference=None) -> PreparedRun:
     robot = scenario.robot
     cfg_s = scenario.servo
     cond = scenario.conditions
+    if robot.drives is None:
+        raise ParameterError(
+            [
+                (
+                    "robot.drives",
+                    f"robot {robot.name!r} has no drives: a simulation needs each axis's motor, encoder and friction "
+                    "([drives.shoulder], [drives.elbow], [drives.wrist], [drives.z] in the robot file)",
+                )
+            ]
+        )
     duration = scenario.run_duration()
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration = {duration!r} s: must be a finite number > 0")

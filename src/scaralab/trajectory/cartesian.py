@@ -241,6 +241,9 @@ def radial_move(
     evaluated through the closed-form double S. Joint-rate limits are not part of the path timing: check the plan
     with :func:`~scaralab.trajectory.check_limits` and stretch it if needed.
     """
+    lo, hi = robot.limits.z.position
+    if not (math.isfinite(z) and lo <= z <= hi):
+        raise PlanningError(f"radial move: z = {z!r} m lies outside the Z axis's position limits [{lo:g}, {hi:g}] m")
     speed = SpeedSet.from_robot(robot) if speed is None else speed
     path_law = TimeLaw.SCURVE if law is TimeLaw.RUCKIG else law
     jerk = None if law is TimeLaw.TRAPEZOID else speed.linear_jerk

@@ -1,0 +1,189 @@
+"""Bad inputs get one clear message naming the file, the key, the value and the rule — never a traceback.
+
+One test per input class reported in the hardening issue (the cases it lists as tracebacks or silent coercions).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from scaralab.cli.app import app
+from scaralab.errors import ConfigFileError, ParameterError
+from scaralab.io import load_robot, load_scenario, save_robot
+from scaralab.io.robot_file import read_table
+from scaralab.model import paper_robot
+from scaralab.trajectory import radial_move
+from scaralab.trajectory.joint import PlanningError
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "examples" / "scenarios" / "shoulder_180_computed_torque.toml"
+STATIONS = ROOT / "examples" / "stations" / "fab.toml"
+runner = CliRunner()
+
+
+def _scenario(tmp_path: Path, old: str, new: str, name: str = "s.toml") -> Path:
+    text = SCENARIO.read_text()
+    assert old in text
+    path = tmp_path / name
+    path.write_text(text.replace(old, new))
+    return path
+
+
+def _fails_cleanly(args: list[str], *needles: str) -> str:
+    res = runner.invoke(app, args)
+    assert res.exit_code == 2, res.output
+    assert "Traceback" not in res.output and res.exception is None or isinstance(res.exception, SystemExit)
+    for n in needles:
+        assert n in res.output, res.output
+    return res.output
+
+
+@pytest.mark.parametrize("kind", ["file", "uncreatable"])
+def test_simulate_out_is_checked_before_the_run(tmp_path, kind):
+    if kind == "file":
+        out = tmp_path / "afile"
+        out.write_text("keep")
+        needle = "exists and is not a folder"
+    else:
+        blocker = tmp_path / "blocker"
+        blocker.write_text("")
+        out = blocker / "sub"  # a folder under a file cannot be created
+        needle = "cannot write there"
+    text = _fails_cleanly(["simulate", str(SCENARIO), "--out", str(out)], "--out", needle)
+    assert "servo samples" not in text  # refused before the run, not after it
+    if kind == "file":
+        assert out.read_text() == "keep"
+
+
+@pytest.mark.parametrize("value, shown", [('"1.5"', "'1.5'"), ("-1.5", "-1.5"), ("true", "True"), ("0", "0")])
+def test_move_time_of_the_wrong_type_or_sign_names_its_key(tmp_path, value, shown):
+    path = _scenario(tmp_path, "move_time = 1.5", f"move_time = {value}")
+    with pytest.raises(ConfigFileError) as err:
+        load_scenario(path)
+    assert str(err.value) == f"{path}: trajectory.move_time = {shown}: must be a finite number of seconds > 0"
+    _fails_cleanly(["simulate", str(path)], "trajectory.move_time")
+
+
+def test_a_file_that_is_not_text_is_named(tmp_path):
+    path = tmp_path / "binary.toml"
+    path.write_bytes(bytes(range(256)) * 4)
+    with pytest.raises(ConfigFileError, match=r"binary\.toml: is not a text file"):
+        load_scenario(path)
+    nul = tmp_path / "nul.yaml"
+    nul.write_bytes(b"name: a\x00b\n")
+    with pytest.raises(ConfigFileError, match=r"nul\.yaml: is not a text file: it holds NUL bytes"):
+        read_table(nul)
+    _fails_cleanly(["simulate", str(path)], "is not a text file")
+
+
+def test_a_radial_move_outside_the_z_stroke_is_refused(tmp_path):
+    robot = paper_robot()
+    lo, hi = robot.limits.z.position
+    with pytest.raises(PlanningError, match=rf"z = 0.5 m lies outside the Z axis's position limits \[{lo:g}, {hi:g}\]"):
+        radial_move(robot, 0.0, 0.3, 0.6, z=0.5)
+    with pytest.raises(PlanningError, match="z = nan"):
+        radial_move(robot, 0.0, 0.3, 0.6, z=math.nan)
+    radial = (ROOT / "examples" / "scenarios" / "radial_extend_decoupled_feedforward.toml").read_text()
+    path = tmp_path / "radial.toml"
+    path.write_text(radial.replace("z = 0.1", "z = 0.9"))
+    assert "z = 0.9" in path.read_text()
+    with pytest.raises(ConfigFileError, match="z = 0.9 m lies outside"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("dt", ["0", "-1e-3", "nan"])
+def test_plan_dt_must_be_positive(dt):
+    _fails_cleanly(
+        ["plan", str(STATIONS), "-s", "pick foup1:5", "--dt", dt], "--dt", "must be a finite sampling period > 0"
+    )
+
+
+def test_a_key_given_twice_in_yaml_is_refused_as_in_toml(tmp_path):
+    stations = tmp_path / "st.yaml"
+    stations.write_text("stations:\n  a: {angle: 1, radius: 0.5}\n  a: {angle: 2, radius: 0.5}\n")
+    with pytest.raises(ConfigFileError, match=r"line 3: key 'a' is given twice in one table \(line 2 and line 3\)"):
+        read_table(stations)
+    robot = tmp_path / "robot.yaml"
+    save_robot(paper_robot(), robot)
+    text = robot.read_text()
+    robot.write_text("name: again\n" + text)
+    with pytest.raises(ConfigFileError, match="key 'name' is given twice"):
+        load_robot(robot)
+    toml = tmp_path / "robot.toml"
+    save_robot(paper_robot(), toml)
+    toml.write_text('name = "again"\n' + toml.read_text())
+    with pytest.raises(ConfigFileError, match="invalid TOML"):
+        load_robot(toml)
+
+
+def test_brackets_in_help_and_messages_survive_the_terminal(tmp_path):
+    res = runner.invoke(app, ["plan", "--help"])
+    assert res.exit_code == 0
+    for unit in ("[mm]", "[s]", "[kPa]"):
+        assert unit in res.output, res.output
+    bad = tmp_path / "st.toml"
+    bad.write_text(STATIONS.read_text().replace("angle_deg = 90.0", 'angle_deg = "x"'))
+    text = _fails_cleanly(["plan", str(bad), "-s", "pick foup1:5"], "stations.foup1")
+    assert "'x'" in text
+    empty = tmp_path / "empty.toml"
+    empty.write_text("[transfer]\nlift = 0.008\n")
+    _fails_cleanly(["plan", str(empty), "-s", "pick a"], "[stations.NAME]")
+
+
+def test_a_robot_without_drives_names_the_file_and_the_missing_tables(tmp_path):
+    save_robot(paper_robot(drives=False), tmp_path / "bare.toml")
+    path = _scenario(tmp_path, 'preset = "paper"', 'file = "bare.toml"')
+    text = _fails_cleanly(["simulate", str(path)], str(path), "robot.drives", "has no drives", "[drives.shoulder]")
+    assert "nominal" not in text
+
+
+def test_several_problems_are_reported_one_per_line(tmp_path):
+    path = tmp_path / "r.toml"
+    save_robot(paper_robot(), path)
+    text = path.read_text().replace("mass = 6.32", "mass = -6.32", 1).replace("com = 0.09", "com = -0.09", 1)
+    path.write_text(text)
+    with pytest.raises(ConfigFileError) as err:
+        load_robot(path)
+    lines = str(err.value).splitlines()
+    assert lines[0].endswith("2 problems:")
+    assert lines[1].strip() == "links.shoulder.mass = -6.32: must be > 0"
+    assert lines[2].strip().startswith("links.elbow: com = -0.09 m lies outside the link")
+
+
+@pytest.mark.parametrize(
+    "old, new, key, rule",
+    [
+        ("mass = 6.32", 'mass = "6.32"', "links.shoulder.mass = '6.32'", "must be a number, not a string"),
+        ("mass = 6.32", "mass = true", "links.shoulder.mass = True", "must be a number, not a boolean"),
+        ("position = [", 'position = ["-3.05", ', "limits.shoulder.position", "must be a number, not a string"),
+    ],
+)
+def test_numbers_are_not_coerced_from_strings_or_booleans(tmp_path, old, new, key, rule):
+    path = tmp_path / "r.toml"
+    save_robot(paper_robot(), path)
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1).replace('["-3.05", -3.05,', '["-3.05",'))
+    with pytest.raises(ConfigFileError) as err:
+        load_robot(path)
+    assert key in str(err.value) and rule in str(err.value)
+
+
+@pytest.mark.parametrize("value", ["1", '"yes"'])
+def test_booleans_are_not_coerced_from_numbers_or_strings(tmp_path, value):
+    path = _scenario(tmp_path, "friction = true", f"friction = {value}")
+    with pytest.raises(ConfigFileError, match=r"conditions\.friction = .*: must be true or false"):
+        load_scenario(path)
+
+
+def test_numbers_still_take_integers_and_records_still_round_trip(tmp_path):
+    path = tmp_path / "r.toml"
+    save_robot(paper_robot(), path)
+    path.write_text(path.read_text().replace("mass = 6.32", "mass = 6", 1))
+    assert load_robot(path).links.shoulder.mass == 6.0
+    with pytest.raises(ParameterError):
+        type(paper_robot().links.shoulder)(length=0.25, com=0.1, inertia=0.1, mass="1")
