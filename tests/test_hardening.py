@@ -187,3 +187,73 @@ def test_numbers_still_take_integers_and_records_still_round_trip(tmp_path):
     assert load_robot(path).links.shoulder.mass == 6.0
     with pytest.raises(ParameterError):
         type(paper_robot().links.shoulder)(length=0.25, com=0.1, inertia=0.1, mass="1")
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    path = _scenario(tmp_path, "move_time = 1.5", 'move_time = "1.5"')
+    plain = runner.invoke(app, ["simulate", str(path)])
+    debug = runner.invoke(app, ["--debug", "simulate", str(path)])
+    assert plain.exit_code == debug.exit_code == 2
+    assert "Traceback" not in plain.output
+    assert "Traceback (most recent call last)" in debug.output and "ConfigFileError" in debug.output
+    assert debug.output.rstrip().endswith("must be a finite number of seconds > 0")
+
+
+def test_an_angle_in_degrees_where_radians_are_expected_says_so():
+    from scaralab.trajectory import joint_move
+
+    with pytest.raises(PlanningError, match=r"shoulder = 90 lies outside .* degrees where radians are expected"):
+        joint_move(paper_robot(), [0.0, 0.0, 0.0, 0.1], [90.0, 0.0, 0.0, 0.1], duration=1.0)
+    with pytest.raises(PlanningError) as err:
+        joint_move(paper_robot(), [0.0, 0.0, 0.0, 0.1], [3.4, 0.0, 0.0, 0.1], duration=1.0)
+    assert "degrees" not in str(err.value)  # just beyond the limit, not a unit mistake
+
+
+def test_a_diverged_run_is_saved_marked_partial(tmp_path):
+    from scaralab.io.robot_file import read_table as read
+    from scaralab.io.scenario_file import scenario_from_dict
+    from scaralab.sim import SimulationDiverged, load_result, simulate
+
+    data = read(SCENARIO)
+    robot = paper_robot().to_dict()
+    robot["limits"]["shoulder"]["velocity"] = 0.05  # runaway limit 20 × 0.05 rad/s, far below the move's speed
+    data["robot"] = {"record": robot}
+    with pytest.raises(SimulationDiverged) as err:
+        simulate(scenario_from_dict(data, base=SCENARIO.parent))
+    res = err.value.result
+    assert res.metadata["partial"] is True and not res.completed
+    saved = load_result(res.save(tmp_path / "partial.npz"))
+    assert saved.metadata["partial"] is True and saved.t.size == res.t.size
+
+
+def test_an_interrupted_write_leaves_the_old_file(tmp_path):
+    """A write killed by a signal half-way (here: an exception from inside the writer, as KeyboardInterrupt from
+    SIGINT would be) leaves the previous file whole and no temporary file behind."""
+    import signal
+
+    from scaralab._files import atomic_write_with
+
+    path = tmp_path / "result.bin"
+    path.write_bytes(b"old and whole")
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGALRM, handler)
+    try:
+
+        def slow_writer(fh):
+            fh.write(b"new, half")
+            signal.setitimer(signal.ITIMER_REAL, 0.01)
+            import time
+
+            time.sleep(1.0)  # the signal arrives here
+            fh.write(b" and the rest")
+
+        with pytest.raises(KeyboardInterrupt):
+            atomic_write_with(path, slow_writer)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+    assert path.read_bytes() == b"old and whole"
+    assert [p.name for p in tmp_path.iterdir()] == ["result.bin"]

@@ -11,10 +11,26 @@ from rich.markup import escape
 __all__ = ["fail", "check_out_dir"]
 
 
+def _current_context():
+    """The running command's context: typer ≥ 0.16 runs on its own copy of click (``typer._click``)."""
+    try:
+        from typer._click.globals import get_current_context
+    except ImportError:  # typer on the click package
+        from click import get_current_context
+    return get_current_context(silent=True)
+
+
 def fail(exc: BaseException) -> NoReturn:
     """Print ``error: <message>`` on stderr (the message verbatim: brackets such as ``[mm]`` are not markup) and
-    exit with status 2."""
-    Console(stderr=True, soft_wrap=True).print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
+    exit with status 2; with ``scaralab --debug …`` the Python traceback first."""
+    import traceback
+
+    con = Console(stderr=True, soft_wrap=True)
+    ctx = _current_context()
+    root = ctx.find_root() if ctx is not None else None
+    if root is not None and isinstance(root.obj, dict) and root.obj.get("debug"):
+        con.print("".join(traceback.format_exception(exc)), markup=False, highlight=False)
+    con.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
     raise typer.Exit(code=2)
 
 

@@ -11,6 +11,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from .._files import atomic_write_bytes
 from ..errors import ScaralabError
 from ._common import fail
 
@@ -89,7 +90,7 @@ def analyze(
         written = []
         for name, fn in (("bode", plot_loop_bode), ("sensitivity", plot_sensitivities), ("nichols", plot_nichols)):
             path = out / f"{name}.png"
-            path.write_bytes(figure_png_bytes(fn(la, title=f"{sc.name}: " + fn.__name__.replace("plot_", ""))))
+            atomic_write_bytes(path, figure_png_bytes(fn(la, title=f"{sc.name}: " + fn.__name__.replace("plot_", ""))))
             written.append(str(path))
     except OSError as exc:
         fail(ScaralabError(f"{out}: cannot write the plots: {exc}"))

@@ -10,6 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from .._files import atomic_write_text
 from .._version import __version__
 from ..errors import ConfigFileError, ScaralabError
 from ..io import load_robot
@@ -38,7 +39,12 @@ def _robot(path: Optional[Path]) -> Robot:
 
 
 @app.callback(invoke_without_command=True)
-def _root(version: bool = typer.Option(False, "--version", help="Print the version and exit.")) -> None:
+def _root(
+    ctx: typer.Context,
+    version: bool = typer.Option(False, "--version", help="Print the version and exit."),
+    debug: bool = typer.Option(False, "--debug", help="On an error, also print the Python traceback."),
+) -> None:
+    ctx.obj = {"debug": debug}
     if version:
         typer.echo(__version__)
         raise typer.Exit()
@@ -223,7 +229,7 @@ def simulate(
         con.print(f"event: {ev.kind} on {ev.axis} at {ev.time:.4f} s ({ev.detail})", highlight=False)
     if out is not None:
         res.save(out / "result.npz")
-        (out / "metrics.json").write_text(json.dumps(m.as_dict(), indent=2))
+        atomic_write_text(out / "metrics.json", json.dumps(m.as_dict(), indent=2))
         con.print(f"saved {out / 'result.npz'} and {out / 'metrics.json'}")
 
 

@@ -12,6 +12,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from .._files import atomic_write_text, atomic_write_with
 from ..errors import ScaralabError
 from ..io import load_robot
 from ..io.stations_file import load_stations
@@ -25,14 +26,14 @@ def save_samples(path: Path, s: TrajectorySample, labels: list[str]) -> None:
     """Write a sampled plan: .npz (arrays t, q, qd, qdd, segment) or .csv (one row per sample)."""
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        np.savez(path, t=s.t, q=s.q, qd=s.qd, qdd=s.qdd, segment=np.array(labels))
+        atomic_write_with(path, lambda fh: np.savez(fh, t=s.t, q=s.q, qd=s.qd, qdd=s.qdd, segment=np.array(labels)))
     elif suffix == ".csv":
         head = ["t"] + [f"{p}_{j}" for p in ("q", "qd", "qdd") for j in JOINT_NAMES] + ["segment"]
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(",".join(head) + "\n")
-            for k in range(len(s.t)):
-                vals = [s.t[k], *s.q[k], *s.qd[k], *s.qdd[k]]
-                fh.write(",".join(f"{v:.10g}" for v in vals) + f",{labels[k]}\n")
+        lines = [",".join(head)]
+        for k in range(len(s.t)):
+            vals = [s.t[k], *s.q[k], *s.qd[k], *s.qdd[k]]
+            lines.append(",".join(f"{v:.10g}" for v in vals) + f",{labels[k]}")
+        atomic_write_text(path, "\n".join(lines) + "\n")
     else:
         raise ScaralabError(f"{path}: unknown output type {suffix!r}: use .csv or .npz")
 

@@ -34,6 +34,7 @@ from typing import Any
 import tomli_w
 import yaml
 
+from .._files import atomic_write_text
 from ..errors import ConfigFileError, ParameterError
 from ..model.records import Robot
 
@@ -110,14 +111,7 @@ def write_table(path: str | os.PathLike, data: dict[str, Any]) -> Path:
         text = yaml.safe_dump(data, sort_keys=False)
     else:
         raise ConfigFileError(str(path), f"unknown file type {suffix!r}: use .toml, .yaml or .yml")
-    tmp = path.with_name(path.name + ".part")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # never leave a half-written .part beside the intact old file
-        raise
-    return path
+    return atomic_write_text(path, text)
 
 
 def load_robot(path: str | os.PathLike) -> Robot:

@@ -30,6 +30,8 @@ _PRESETS = {"paper": paper_robot}
 
 
 def _check_keys(table: dict, allowed: set[str], where: str) -> None:
+    if not isinstance(table, dict):
+        raise ParameterError([(where or "scenario", f"= {table!r}: must be a table of keys")])
     unknown = sorted(set(table) - allowed)
     if unknown:
         raise ParameterError(
@@ -51,7 +53,7 @@ def _robot(spec: dict, base: Path) -> Robot:
         )
     if "preset" in spec:
         name = spec["preset"]
-        if name not in _PRESETS:
+        if not isinstance(name, str) or name not in _PRESETS:
             raise ParameterError([("robot.preset", f"= {name!r}: unknown preset (known: {', '.join(_PRESETS)})")])
         return _PRESETS[name]()
     if "record" in spec:
@@ -59,6 +61,8 @@ def _robot(spec: dict, base: Path) -> Robot:
             return Robot.from_dict(spec["record"])
         except ParameterError as exc:
             raise ParameterError([(f"robot.record.{p}" if p else "robot.record", m) for p, m in exc.problems]) from None
+    if not isinstance(spec["file"], str):
+        raise ParameterError([("robot.file", f"= {spec['file']!r}: must be a file path")])
     return load_robot(base / spec["file"])
 
 
@@ -85,10 +89,21 @@ def _payload(spec: dict) -> Payload:
     if "wafer" in spec:
         if "inertia" in spec:
             raise ParameterError([("payload.inertia", "cannot be given with 'wafer' (a wafer's inertia is ½mr²)")])
+        diameter = _finite(spec["wafer"], "payload.wafer")
+        if diameter <= 0:
+            raise ParameterError([("payload.wafer", f"= {diameter!r}: must be a wafer diameter in mm > 0")])
+        offset = _finite(spec.get("offset", 0.0), "payload.offset")
+        mass = spec.get("mass")
         return Payload.wafer(
-            float(spec["wafer"]) / 1000.0, offset=float(spec.get("offset", 0.0)), mass=spec.get("mass")
+            diameter / 1000.0, offset=offset, mass=None if mass is None else _finite(mass, "payload.mass")
         )
     return Payload(**spec)
+
+
+def _finite(v: Any, path: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ParameterError([(path, f"= {v!r}: must be a finite number")])
+    return float(v)
 
 
 def _member(enum_cls, value, path: str):
@@ -146,7 +161,8 @@ def _trajectory(spec: dict, robot: Robot):
         v = spec.get(key)
         if not isinstance(v, list) or len(v) != 4:
             raise ParameterError([(f"trajectory.{key}", f"= {v!r}: must be a list of 4 numbers (θS, θE, θW, z)")])
-        return [float(v[0]) * scale, float(v[1]) * scale, float(v[2]) * scale, float(v[3])]
+        x = [_finite(e, f"trajectory.{key}.{i}") for i, e in enumerate(v)]
+        return [x[0] * scale, x[1] * scale, x[2] * scale, x[3]]
 
     return joint_move(robot, vec("start"), vec("end"), law=_law(spec), duration=_move_time(spec))
 
@@ -168,6 +184,7 @@ _OUTER_KEYS = {
 
 
 def _servo(spec: dict, *, robot: Robot, base: Path, start, delay_samples: int) -> ServoConfig:
+    _check_keys(spec, set(spec) if isinstance(spec, dict) else set(), "servo")
     spec = dict(spec)
     if isinstance(spec.get("kind"), str):
         spec["kind"] = _member(ControllerKind, spec["kind"], "servo.kind")
@@ -252,6 +269,8 @@ def _statespace(t: dict, base: Path, where: str):
 
 
 def _section(cls, spec: dict, name: str):
+    if not isinstance(spec, dict):
+        raise ParameterError([(name, f"= {spec!r}: must be a table of keys")])
     try:
         return cls(**spec)
     except ParameterError as exc:
@@ -262,6 +281,9 @@ def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -
     """Build a :class:`~scaralab.sim.Scenario` from a plain dict (as read from a scenario file)."""
     base = Path(base)
     _check_keys(data, _TOP_KEYS, "")
+    for key in ("robot", "payload", "trajectory", "servo", "conditions", "mismatch"):
+        if key in data and not isinstance(data[key], dict):
+            raise ParameterError([(key, f"= {data[key]!r}: must be a table of keys ([{key}])")])
     for key in ("robot", "trajectory"):
         if key not in data:
             raise ParameterError([(key, "is required but missing")])

@@ -75,7 +75,7 @@ def stations_from_dict(data: dict[str, Any]) -> tuple[StationMap, TransferOption
             raise ValueError(f"{path}: must be a table, not {type(t).__name__}")
         kind_text = t.get("kind")
         kinds = {k.value: k for k in StationKind}
-        if kind_text not in kinds:
+        if not isinstance(kind_text, str) or kind_text not in kinds:
             raise ValueError(f"{path}.kind = {kind_text!r}: must be one of {', '.join(kinds)}")
         kind = kinds[kind_text]
         if kind is StationKind.FOUP:
@@ -109,7 +109,7 @@ def stations_from_dict(data: dict[str, Any]) -> tuple[StationMap, TransferOption
         opts["dwell"] = _number("transfer.dwell", tr["dwell"], nonneg=True)
     if "law" in tr:
         laws = {m.value: m for m in TimeLaw}
-        if tr["law"] not in laws:
+        if not isinstance(tr["law"], str) or tr["law"] not in laws:
             raise ValueError(f"transfer.law = {tr['law']!r}: must be one of {', '.join(laws)}")
         opts["law"] = laws[tr["law"]]
     return StationMap(tuple(stations)), TransferOptions(**opts)

@@ -125,7 +125,7 @@ class Record(BaseModel):
 
 
 def _scalar_kind(annotation: Any) -> Any:
-    """"number", "bool", ("tuple", kind) for the field types that must not be coerced; None for the others."""
+    """ "number", "bool", ("tuple", kind) for the field types that must not be coerced; None for the others."""
     import types
     import typing
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._files import atomic_write_bytes
 from ..experiments.paper import CONTROLLERS, PAPER_REPORTED, ROBUST_DISTURBANCES, Feedforward, Reproduction, Run
 from ..model.records import JOINT_NAMES
 from ..sim.batch import default_workers
@@ -50,16 +51,7 @@ class ReportFiles:
 
 
 def _atomic_write(path: Path, data: bytes) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_bytes(path, data)
 
 
 # --------------------------------------------------------------------------------------------------- formatting

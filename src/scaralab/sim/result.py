@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from .._files import atomic_write_with
+
 __all__ = ["SimulationResult", "Event", "load_result"]
 
 _SERIES = (
@@ -90,11 +92,7 @@ class SimulationResult:
         arrays = {name: getattr(self, name) for name in _SERIES}
         meta = {"events": [e.__dict__ for e in self.events], "metadata": self.metadata}
         arrays["_meta"] = np.array(json.dumps(meta, default=str))
-        tmp = path.with_name(path.name + ".part")
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        os.replace(tmp, path)
-        return path
+        return atomic_write_with(path, lambda fh: np.savez_compressed(fh, **arrays))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "SimulationResult":

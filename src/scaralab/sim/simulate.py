@@ -277,6 +277,7 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
         "servo_config": cfg_s.model_dump(mode="json"),
         "conditions": cond.model_dump(mode="json"),
         "mismatch": scenario.mismatch.model_dump(mode="json"),
+        "partial": status != engine.STATUS_OK,  # a diverged run: the samples up to the divergence only
     }
     ref_q, ref_qd, ref_qdd = run.ref_q, run.ref_qd, run.ref_qdd
     if status != engine.STATUS_OK:

@@ -135,7 +135,7 @@ def _parameter(path: str, table: Any) -> Parameter:
                 raise ParameterError([(where, "needs 'distribution' (with its keys) or 'values' (a grid)")])
             raise ParameterError([(f"{where}.{extra[0]}", "is not a key of a grid (a grid has only 'values')")])
         return Parameter(path, None, values=_values(table["values"], f"{where}.values"))
-    if dist not in DISTRIBUTIONS:
+    if not isinstance(dist, str) or dist not in DISTRIBUTIONS:
         raise ParameterError([(f"{where}.distribution", f"= {dist!r}: must be one of {', '.join(DISTRIBUTIONS)}")])
     required, optional = DISTRIBUTIONS[dist]
     known = {"distribution", *required, *optional}

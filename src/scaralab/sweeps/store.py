@@ -16,10 +16,10 @@ uninterrupted sweep.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
+from .._files import atomic_write_bytes
 from ..errors import ScaralabError
 from .spec import SweepSpec
 
@@ -42,22 +42,6 @@ MANIFEST = "sweep.json"
 
 class SweepFolderError(ScaralabError, RuntimeError):
     """The output folder cannot take this sweep (holds another sweep, or a changed one on resume)."""
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` via a temporary file in the same folder, flushed to disk, then renamed."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
 
 
 def _flatten(obj: Any, prefix: str = "") -> dict[str, Any]:

@@ -145,7 +145,17 @@ def _check_positions(robot: Robot, q: np.ndarray, name: str) -> None:
     for i, (jn, lim) in enumerate(zip(JOINT_NAMES, robot.limits.as_tuple())):
         lo, hi = lim.position
         if not (lo - 1e-12 <= q[i] <= hi + 1e-12):
-            raise PlanningError(f"{name}: {jn} = {q[i]:.6g} lies outside its position limits [{lo:g}, {hi:g}]")
+            hint = ""
+            if i < 3 and abs(q[i]) > 2 * math.pi:
+                hint = (
+                    f" (|{jn}| > 2π rad: degrees where radians are expected? In a scenario file give "
+                    'angle_unit = "deg"; in Python convert with numpy.radians)'
+                )
+            raise PlanningError(
+                f"{name}: {jn} = {q[i]:.6g} lies outside its position limits [{lo:g}, {hi:g}] rad{hint}"
+                if i < 3
+                else f"{name}: {jn} = {q[i]:.6g} lies outside its position limits [{lo:g}, {hi:g}] m"
+            )
 
 
 def joint_move(

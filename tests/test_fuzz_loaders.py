@@ -1,0 +1,128 @@
+"""Fuzzing the file loaders: mutated and random files give a valid record or a ScaralabError, never another
+exception (a TypeError, KeyError, AttributeError … from deep inside would be a crash a user sees as a traceback).
+
+Each example mutates one of the shipped example files at one place — a value replaced by a value of another kind
+(string, boolean, integer, huge or non-finite float, list, table), a key removed, an unknown key added — or writes
+random text or bytes under the file's name.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import shutil
+import tomllib
+from pathlib import Path
+
+import tomli_w
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from scaralab.errors import ScaralabError
+from scaralab.io import load_robot, load_scenario
+from scaralab.io.stations_file import load_stations
+from scaralab.sweeps import load_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+FILES = {
+    "robot": ROOT / "examples" / "robots" / "paper.toml",
+    "scenario": ROOT / "examples" / "scenarios" / "shoulder_180_decoupled_feedforward.toml",
+    "radial": ROOT / "examples" / "scenarios" / "radial_extend_decoupled_feedforward.toml",
+    "stations": ROOT / "examples" / "stations" / "fab.toml",
+    "sweep": ROOT / "benchmarks" / "sweeps" / "ct_ideal_mass.toml",
+}
+LOADERS = {
+    "robot": load_robot,
+    "scenario": load_scenario,
+    "radial": load_scenario,
+    "stations": load_stations,
+    "sweep": load_sweep,
+}
+
+_values = st.one_of(
+    st.text(max_size=8),
+    st.booleans(),
+    st.integers(-(10**12), 10**12),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0, -1, 1e300, -1e-300, math.nan, math.inf]),
+    st.lists(st.floats(-10, 10), max_size=5),
+    st.lists(st.text(max_size=3), max_size=3),
+    st.dictionaries(st.text(min_size=1, max_size=4), st.integers(), max_size=2),
+)
+
+
+def _paths(tree, prefix=()):
+    """Every (path, value) of a nested table, tables included."""
+    out = []
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            out.append((prefix + (k,), v))
+            out += _paths(v, prefix + (k,))
+    elif isinstance(tree, list):
+        for i, v in enumerate(tree):
+            out.append((prefix + (i,), v))
+            out += _paths(v, prefix + (i,))
+    return out
+
+
+def _mutate(tree: dict, data) -> dict:
+    tree = copy.deepcopy(tree)
+    paths = _paths(tree)
+    path, _ = data.draw(st.sampled_from(paths))
+    parent = tree
+    for key in path[:-1]:
+        parent = parent[key]
+    action = data.draw(st.sampled_from(["replace", "replace", "delete", "add"]))
+    if action == "replace":
+        parent[path[-1]] = data.draw(_values)
+    elif action == "delete" and isinstance(parent, dict):
+        del parent[path[-1]]
+    elif isinstance(parent, dict):
+        parent[data.draw(st.text(min_size=1, max_size=6))] = data.draw(_values)
+    return tree
+
+
+def _load(kind: str, path: Path) -> None:
+    try:
+        LOADERS[kind](path)
+    except ScaralabError:
+        pass  # a clear refusal is a valid outcome
+
+
+def _setup(tmp: Path, kind: str) -> Path:
+    """A folder with the file (and, for a sweep, the scenario it names, at the same relative place)."""
+    if kind == "sweep":
+        (tmp / "sweeps").mkdir(parents=True, exist_ok=True)
+        (tmp / "scenarios").mkdir(exist_ok=True)
+        shutil.copy(ROOT / "benchmarks" / "scenarios" / "ct_ideal.toml", tmp / "scenarios" / "ct_ideal.toml")
+        return tmp / "sweeps" / "sweep.toml"
+    return tmp / f"{kind}.toml"
+
+
+@settings(max_examples=300)
+@given(kind=st.sampled_from(sorted(FILES)), data=st.data())
+def test_mutated_files_load_or_are_refused_cleanly(tmp_path_factory, kind, data):
+    tmp = tmp_path_factory.mktemp("fuzz")
+    tree = tomllib.loads(FILES[kind].read_text(encoding="utf-8"))
+    mutated = _mutate(tree, data)
+    path = _setup(tmp, kind)
+    path.write_text(tomli_w.dumps(mutated), encoding="utf-8")
+    _load(kind, path)
+
+
+@settings(max_examples=150)
+@given(kind=st.sampled_from(sorted(FILES)), raw=st.one_of(st.binary(max_size=200), st.text(max_size=200)))
+def test_random_content_is_refused_cleanly(tmp_path_factory, kind, raw):
+    tmp = tmp_path_factory.mktemp("fuzz")
+    path = _setup(tmp, kind)
+    if isinstance(raw, str):
+        path.write_text(raw, encoding="utf-8")
+    else:
+        path.write_bytes(raw)
+    _load(kind, path)
+    yaml_path = path.with_suffix(".yaml")
+    if isinstance(raw, str):
+        yaml_path.write_text(raw, encoding="utf-8")
+    else:
+        yaml_path.write_bytes(raw)
+    _load(kind, yaml_path)
