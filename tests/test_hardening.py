@@ -85,7 +85,7 @@ def test_a_radial_move_outside_the_z_stroke_is_refused(tmp_path):
     lo, hi = robot.limits.z.position
     with pytest.raises(PlanningError, match=rf"z = 0.5 m lies outside the Z axis's position limits \[{lo:g}, {hi:g}\]"):
         radial_move(robot, 0.0, 0.3, 0.6, z=0.5)
-    with pytest.raises(PlanningError, match="z = nan"):
+    with pytest.raises(PlanningError, match="z = nan m: must be a finite number"):
         radial_move(robot, 0.0, 0.3, 0.6, z=math.nan)
     radial = (ROOT / "examples" / "scenarios" / "radial_extend_decoupled_feedforward.toml").read_text()
     path = tmp_path / "radial.toml"
@@ -257,3 +257,26 @@ def test_an_interrupted_write_leaves_the_old_file(tmp_path):
         signal.signal(signal.SIGALRM, previous)
     assert path.read_bytes() == b"old and whole"
     assert [p.name for p in tmp_path.iterdir()] == ["result.bin"]
+
+
+@pytest.mark.parametrize(
+    "call, text",
+    [
+        (lambda r: radial_move(r, "0", 0.3, 0.6, z=0.1), "angle = '0' rad: must be a finite number, not a str"),
+        (lambda r: radial_move(r, 0.0, math.nan, 0.6, z=0.1), "r_start = nan m: must be a finite number"),
+        (lambda r: radial_move(r, 0.0, 0.3, -0.6, z=0.1), "r_end = -0.6 m: must be > 0"),
+        (lambda r: radial_move(r, 0.0, 0.3, 0.6, z=0.1, duration=0.0), "duration = 0.0 s: must be > 0"),
+        (lambda r: radial_move(r, 0.0, 0.3, 0.6, z=True), "z = True m: must be a finite number, not a bool"),
+    ],
+)
+def test_planner_arguments_in_python_are_checked_by_name(call, text):
+    with pytest.raises(PlanningError) as err:
+        call(paper_robot())
+    assert text in str(err.value)
+
+
+def test_joint_move_duration_of_the_wrong_type():
+    from scaralab.trajectory import joint_move
+
+    with pytest.raises(PlanningError, match=r"duration = '1' s: must be a finite number, not a str"):
+        joint_move(paper_robot(), [0.0, 0.0, 0.0, 0.1], [1.0, 0.0, 0.0, 0.1], duration="1")

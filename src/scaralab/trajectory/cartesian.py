@@ -24,7 +24,7 @@ from ..errors import UnreachableError
 from ..model.kinematics import Elbow, inverse_kinematics, jacobian, jacobian_dot
 from ..model.records import Robot
 from .base import NDOF, Trajectory
-from .joint import PlanningError
+from .joint import PlanningError, finite_number
 from .laws import Profile, SpeedSet, TimeLaw, optimal_profile
 
 __all__ = [
@@ -241,6 +241,12 @@ def radial_move(
     evaluated through the closed-form double S. Joint-rate limits are not part of the path timing: check the plan
     with :func:`~scaralab.trajectory.check_limits` and stretch it if needed.
     """
+    angle = finite_number("angle", angle, "rad")
+    r_start = finite_number("r_start", r_start, "m", positive=True)
+    r_end = finite_number("r_end", r_end, "m", positive=True)
+    z = finite_number("z", z, "m")
+    if duration is not None:
+        duration = finite_number("duration", duration, "s", positive=True)
     lo, hi = robot.limits.z.position
     if not (math.isfinite(z) and lo <= z <= hi):
         raise PlanningError(f"radial move: z = {z!r} m lies outside the Z axis's position limits [{lo:g}, {hi:g}] m")

@@ -141,6 +141,22 @@ class RuckigMove(Trajectory):
         return tuple(out)
 
 
+def finite_number(name: str, value, unit: str = "", *, minimum: float | None = None, positive: bool = False) -> float:
+    """``value`` as a float, or a :class:`PlanningError` naming ``name``: a finite real number (not a string, not a
+    boolean), ≥ ``minimum`` or (``positive``) > 0."""
+    u = f" {unit}" if unit else ""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise PlanningError(f"{name} = {value!r}{u}: must be a finite number, not a {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise PlanningError(f"{name} = {v!r}{u}: must be a finite number")
+    if positive and v <= 0:
+        raise PlanningError(f"{name} = {v!r}{u}: must be > 0")
+    if minimum is not None and v < minimum:
+        raise PlanningError(f"{name} = {v!r}{u}: must be >= {minimum:g}")
+    return v
+
+
 def _check_positions(robot: Robot, q: np.ndarray, name: str) -> None:
     for i, (jn, lim) in enumerate(zip(JOINT_NAMES, robot.limits.as_tuple())):
         lo, hi = lim.position
@@ -185,8 +201,8 @@ def joint_move(
     q1 = _as_q(q_end, "q_end")
     _check_positions(robot, q0, "q_start")
     _check_positions(robot, q1, "q_end")
-    if duration is not None and not (duration >= 0 and math.isfinite(duration)):
-        raise PlanningError(f"duration = {duration!r} s: must be a finite number >= 0")
+    if duration is not None:
+        duration = finite_number("duration", duration, "s", minimum=0.0)
     speed = SpeedSet.from_robot(robot) if speed is None else speed
     dq = q1 - q0
     if law is TimeLaw.RUCKIG:
