@@ -337,6 +337,61 @@ def test_sample_equals_single_simulate(tmp_path):
     _check_rows_equal_single_runs(spec, result, range(6))
 
 
+def test_runs_of_different_lengths_references_and_loop_settings_in_one_batch(tmp_path):
+    """Durations, move times, delays, substeps and disturbances that differ between the runs of one chunk (padded
+    references, per-run loop scalars, own disturbance signals): still each run's single-simulate bits."""
+    spec = load_sweep(
+        _sweep_file(
+            tmp_path,
+            """
+            samples = 1
+            chunk_size = 16
+            [parameters."duration"]
+            values = [0.15, 0.2]
+            [parameters."trajectory.move_time"]
+            values = [0.1, 0.12]
+            [parameters."conditions.delay_samples"]
+            values = [0, 1]
+            [parameters."conditions.substeps"]
+            values = [1, 3]
+            [parameters."conditions.disturbance.elbow.noise_std"]
+            values = [0.0, 0.05]
+            """,
+        )
+    )
+    result = sweep(spec)
+    assert spec.total == 32 and set(result.column("status")) == {"ok"}
+    _check_rows_equal_single_runs(spec, result, range(32))
+
+
+def test_runs_of_two_plant_models_in_one_chunk(tmp_path):
+    """Samples on the ideal current loop, their baselines on simulated windings with friction: two compiled batches
+    in one chunk, each row still equal to its single runs."""
+    spec = load_sweep(
+        _sweep_file(
+            tmp_path,
+            """
+            samples = 3
+            [parameters."robot.links.elbow.mass"]
+            distribution = "uniform"
+            low = 5.0
+            high = 6.0
+            [baseline]
+            "servo.ideal_current_loop" = false
+            "servo.current_loop_ratio" = 4
+            "conditions.friction" = true
+            """,
+        )
+    )
+    from scaralab.sweeps.runner import prepare_chunk
+
+    factory = ScenarioFactory(spec)
+    chunk = prepare_chunk(spec, factory, design(spec), range(3))
+    assert sorted(chunk.batches) == [0, 3]  # MODEL_IDEAL and MODEL_SIMULATED_FRICTION
+    result = sweep(spec)
+    _check_rows_equal_single_runs(spec, result, range(3))
+
+
 def test_full_cascade_with_baseline_equals_single_simulate(tmp_path):
     spec = load_sweep(
         _sweep_file(
