@@ -280,3 +280,11 @@ def test_joint_move_duration_of_the_wrong_type():
 
     with pytest.raises(PlanningError, match=r"duration = '1' s: must be a finite number, not a str"):
         joint_move(paper_robot(), [0.0, 0.0, 0.0, 0.1], [1.0, 0.0, 0.0, 0.1], duration="1")
+
+
+def test_sweep_out_that_cannot_be_written_is_refused_before_any_run(tmp_path):
+    blocker = tmp_path / "blocker"
+    blocker.write_text("")
+    sweep_file = ROOT / "benchmarks" / "sweeps" / "ct_ideal_mass.toml"
+    _fails_cleanly(["sweep", str(sweep_file), "--out", str(blocker / "sub")], "cannot write there")
+    _fails_cleanly(["sweep", str(sweep_file), "--out", str(blocker)], "exists and is not a folder")

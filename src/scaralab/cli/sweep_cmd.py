@@ -83,6 +83,8 @@ def run(
             )  # fmt: skip
     except (ScaralabError, ValueError, ConnectionError) as exc:
         fail(exc)
+    except OSError as exc:  # the disk filled up or the folder vanished mid-sweep: finished chunks are kept
+        fail(OSError(f"{exc}; the chunks finished so far are in {out} (continue with --resume)"))
     s = result.summary
     st = s["status"]
     out_con = Console()

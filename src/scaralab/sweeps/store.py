@@ -127,8 +127,11 @@ def open_folder(folder: Path, spec: SweepSpec, *, resume: bool) -> None:
         return
     if folder.exists() and any(folder.iterdir()):
         raise SweepFolderError(f"--out {folder}: the folder is not empty and holds no sweep; choose an empty folder")
-    folder.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(manifest, json.dumps(manifest_for(spec), indent=2, default=str).encode())
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(manifest, json.dumps(manifest_for(spec), indent=2, default=str).encode())
+    except OSError as exc:
+        raise SweepFolderError(f"--out {folder}: cannot write there ({exc.strerror or exc})") from None
 
 
 def chunk_path(folder: Path, index: int) -> Path:
