@@ -17,12 +17,12 @@ import pytest
 from typer.testing import CliRunner
 
 import scaralab
+from scaralab._files import atomic_write_bytes
 from scaralab.analysis import AXIS_METRIC_FIELDS, run_metrics
 from scaralab.cli.app import app
 from scaralab.experiments import Feedforward, reproduce
 from scaralab.model.records import JOINT_NAMES
 from scaralab.report import page
-from scaralab.report.reproduction import _atomic_write
 
 runner = CliRunner()
 
@@ -199,11 +199,12 @@ def test_atomic_write_keeps_the_old_file_when_a_write_fails(tmp_path, monkeypatc
     def boom(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr("scaralab.report.reproduction.os.replace", boom)
+    monkeypatch.setattr("scaralab._files.os.replace", boom)  # the report writes through scaralab._files
     with pytest.raises(OSError):
-        _atomic_write(target, b"new")
+        atomic_write_bytes(target, b"new")
     assert target.read_text() == "old"
     assert not (tmp_path / "metrics.json.part").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]
 
 
 def test_page_renderers_escape_text():

@@ -100,9 +100,12 @@ def _payload(spec: dict) -> Payload:
     return Payload(**spec)
 
 
-def _finite(v: Any, path: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ParameterError([(path, f"= {v!r}: must be a finite number")])
+def _finite(v: Any, path: str, *, seconds: bool = False) -> float:
+    """``v`` as a float, or a ParameterError naming ``path``: a finite number (not a string, not a boolean); with
+    ``seconds``, a duration > 0."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (seconds and v <= 0):
+        rule = "a finite number of seconds > 0" if seconds else "a finite number"
+        raise ParameterError([(path, f"= {v!r}: must be {rule}")])
     return float(v)
 
 
@@ -120,20 +123,13 @@ def _law(spec: dict):
 
 
 def _number(spec: dict, key: str) -> float:
-    v = spec.get(key)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ParameterError([(f"trajectory.{key}", f"= {v!r}: must be a finite number")])
-    return float(v)
+    return _finite(spec.get(key), f"trajectory.{key}")
 
 
 def _move_time(spec: dict) -> float | None:
     """``trajectory.move_time`` [s]: absent (the planner chooses) or a finite number > 0."""
     v = spec.get("move_time")
-    if v is None:
-        return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-        raise ParameterError([("trajectory.move_time", f"= {v!r}: must be a finite number of seconds > 0")])
-    return float(v)
+    return None if v is None else _finite(v, "trajectory.move_time", seconds=True)
 
 
 def _trajectory(spec: dict, robot: Robot):
@@ -184,7 +180,6 @@ _OUTER_KEYS = {
 
 
 def _servo(spec: dict, *, robot: Robot, base: Path, start, delay_samples: int) -> ServoConfig:
-    _check_keys(spec, set(spec) if isinstance(spec, dict) else set(), "servo")
     spec = dict(spec)
     if isinstance(spec.get("kind"), str):
         spec["kind"] = _member(ControllerKind, spec["kind"], "servo.kind")
@@ -292,8 +287,8 @@ def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -
         robot = robot.with_payload(_payload(data["payload"]))
     traj = _trajectory(data["trajectory"], robot)
     duration = data.get("duration")
-    if duration is not None and not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-        raise ParameterError([("duration", f"= {duration!r}: must be a finite number of seconds > 0")])
+    if duration is not None:
+        duration = _finite(duration, "duration", seconds=True)
     conditions = _section(Conditions, data.get("conditions", {}), "conditions")
     start = np.asarray(traj.sample(np.array([0.0])).q[0], float)
     servo = _servo(data.get("servo", {}), robot=robot, base=base, start=start, delay_samples=conditions.delay_samples)

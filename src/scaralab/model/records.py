@@ -13,7 +13,9 @@ does not re-validate.
 from __future__ import annotations
 
 import math
-from functools import cached_property
+import types
+import typing
+from functools import cached_property, lru_cache
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -124,11 +126,10 @@ class Record(BaseModel):
         return _strip_none(self.model_dump(mode="python"))
 
 
+@lru_cache(maxsize=None)
 def _scalar_kind(annotation: Any) -> Any:
-    """ "number", "bool", ("tuple", kind) for the field types that must not be coerced; None for the others."""
-    import types
-    import typing
-
+    """The kind of scalar a field type holds without coercion: "number", "bool", ("tuple", kind); None for the
+    others. Memoised: it runs for every field of every record built, and a sweep builds thousands."""
     origin = typing.get_origin(annotation)
     if origin in (typing.Union, types.UnionType):
         kinds = {_scalar_kind(a) for a in typing.get_args(annotation) if a is not type(None)}

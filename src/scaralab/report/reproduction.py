@@ -50,10 +50,6 @@ class ReportFiles:
     figures: tuple[Path, ...]
 
 
-def _atomic_write(path: Path, data: bytes) -> Path:
-    return atomic_write_bytes(path, data)
-
-
 # --------------------------------------------------------------------------------------------------- formatting
 
 
@@ -985,17 +981,17 @@ def write_reproduction(rep: Reproduction, out: str | os.PathLike) -> ReportFiles
     fig_paths = []
     for name, (png, svg) in zip(figs, rendered):
         images[name] = png
-        fig_paths.append(_atomic_write(out / "figures" / f"{name}.png", png))
-        fig_paths.append(_atomic_write(out / "figures" / f"{name}.svg", svg))
+        fig_paths.append(atomic_write_bytes(out / "figures" / f"{name}.png", png))
+        fig_paths.append(atomic_write_bytes(out / "figures" / f"{name}.svg", svg))
     doc = metrics_document(rep)
-    mj = _atomic_write(out / "metrics.json", json.dumps(doc, indent=1, allow_nan=False).encode())
+    mj = atomic_write_bytes(out / "metrics.json", json.dumps(doc, indent=1, allow_nan=False).encode())
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
     w.writeheader()
     for row in metrics_rows(rep):
         w.writerow(row)
-    mc = _atomic_write(out / "metrics.csv", buf.getvalue().encode())
-    cj = _atomic_write(
+    mc = atomic_write_bytes(out / "metrics.csv", buf.getvalue().encode())
+    cj = atomic_write_bytes(
         out / "config.json",
         json.dumps(
             {"spec": rep.spec.model_dump(mode="json"), "runs": [_run_config(r) for r in rep.runs]},
@@ -1004,6 +1000,6 @@ def write_reproduction(rep: Reproduction, out: str | os.PathLike) -> ReportFiles
         ).encode(),
     )
     title = "scaralab: the paper reproduced"
-    md = _atomic_write(out / "report.md", pg.to_markdown(blocks).encode())
-    ht = _atomic_write(out / "report.html", pg.to_html(blocks, images, title=title).encode())
+    md = atomic_write_bytes(out / "report.md", pg.to_markdown(blocks).encode())
+    ht = atomic_write_bytes(out / "report.html", pg.to_html(blocks, images, title=title).encode())
     return ReportFiles(out, ht, md, mj, mc, cj, tuple(runs), tuple(fig_paths))

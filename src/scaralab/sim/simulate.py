@@ -127,14 +127,25 @@ def _reference(scenario: Scenario, n_servo: int, rate: float):
     return t, ref_q, ref_qd, ref_qdd
 
 
-def reference_arrays(scenario: Scenario):
-    """``(t, ref_q, ref_qd, ref_qdd)``: the scenario's reference sampled at its servo instants (what
-    :func:`prepare_run` samples; pass it back as ``reference=`` to share it between runs)."""
+def _n_servo(scenario: Scenario) -> int:
+    """Servo samples of the run (its duration at the servo rate), checked."""
+    cfg_s = scenario.servo
     duration = scenario.run_duration()
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration = {duration!r} s: must be a finite number > 0")
-    rate = scenario.servo.servo_rate_hz
-    return _reference(scenario, max(1, int(round(duration * rate))), rate)
+    n_servo = int(round(duration * cfg_s.servo_rate_hz))
+    if n_servo < 1:
+        raise ValueError(
+            f"duration = {duration!r} s is shorter than one servo period ({cfg_s.servo_period!r} s at "
+            f"{cfg_s.servo_rate_hz!r} Hz)"
+        )
+    return n_servo
+
+
+def reference_arrays(scenario: Scenario):
+    """``(t, ref_q, ref_qd, ref_qdd)``: the scenario's reference sampled at its servo instants (what
+    :func:`prepare_run` samples; pass it back as ``reference=`` to share it between runs)."""
+    return _reference(scenario, _n_servo(scenario), scenario.servo.servo_rate_hz)
 
 
 def prepare_run(scenario: Scenario, *, reference=None) -> PreparedRun:
@@ -158,9 +169,8 @@ def prepare_run(scenario: Scenario, *, reference=None) -> PreparedRun:
                 )
             ]
         )
+    n_servo = _n_servo(scenario)
     duration = scenario.run_duration()
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration = {duration!r} s: must be a finite number > 0")
     rng = np.random.default_rng(scenario.seed)
     nominal = scenario.nominal or nominal_robot(robot, scenario.mismatch, rng)
     ctrl = ServoController(cfg_s, nominal)
@@ -170,12 +180,6 @@ def prepare_run(scenario: Scenario, *, reference=None) -> PreparedRun:
         robot, friction=cond.friction, ideal_sensors=cond.ideal_sensors, ideal_current=cfg_s.ideal_current_loop
     )
 
-    n_servo = int(round(duration * cfg_s.servo_rate_hz))
-    if n_servo < 1:
-        raise ValueError(
-            f"duration = {duration!r} s is shorter than one servo period ({cfg_s.servo_period!r} s at "
-            f"{cfg_s.servo_rate_hz!r} Hz)"
-        )
     ratio = cfg_s.current_loop_ratio
     if reference is None:
         t, ref_q, ref_qd, ref_qdd = _reference(scenario, n_servo, cfg_s.servo_rate_hz)

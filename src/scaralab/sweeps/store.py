@@ -26,7 +26,6 @@ from .spec import SweepSpec
 __all__ = [
     "SweepFolderError",
     "FORMAT",
-    "atomic_write_bytes",
     "open_folder",
     "chunk_path",
     "completed_chunks",

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from .._files import atomic_write_bytes
 from ..model.records import JOINT_NAMES
 from .runner import STATUS_DIVERGED, STATUS_INVALID, STATUS_OK, metric_columns
-from .store import atomic_write_bytes
 
 __all__ = ["summarize", "write_outputs", "WORST_COLUMN", "PERCENTILES"]
 
