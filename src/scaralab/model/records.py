@@ -109,7 +109,7 @@ class Record(BaseModel):
     def _no_coercion(cls, value: Any, info) -> Any:
         """Strict scalars: a number field takes a number (not "0.25", not true), a boolean field a boolean (not 1,
         not "yes"), element by element in tuples; pydantic's lax mode would convert them silently."""
-        kind = _scalar_kind(cls.model_fields[info.field_name].annotation)
+        kind = _field_kind(cls, info.field_name)
         if kind is not None:
             _check_scalar(value, kind)
         return value
@@ -124,6 +124,12 @@ class Record(BaseModel):
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (tuples as lists, ``None`` values dropped) that :meth:`from_dict` reads back exactly."""
         return _strip_none(self.model_dump(mode="python"))
+
+
+@lru_cache(maxsize=None)
+def _field_kind(cls: type, name: str) -> Any:
+    """:func:`_scalar_kind` of field ``name`` of record class ``cls`` (memoised per class and field)."""
+    return _scalar_kind(cls.model_fields[name].annotation)
 
 
 @lru_cache(maxsize=None)

@@ -33,6 +33,11 @@ class Disturbances(Record):
     def as_tuple(self):
         return (self.shoulder, self.elbow, self.wrist, self.z)
 
+    @property
+    def is_zero(self) -> bool:
+        """No step, sine or noise on any axis (the disturbance signal is identically zero)."""
+        return not any(d.step or d.sine_amplitude or d.noise_std for d in self.as_tuple())
+
 
 class Conditions(Record):
     """How the run is made.
@@ -123,8 +128,10 @@ def nominal_robot(true: Robot, mismatch: Mismatch, rng: np.random.Generator) -> 
 
 def disturbance_signal(dist: Disturbances, n_ticks: int, h: float, rng: np.random.Generator) -> np.ndarray:
     """Disturbance at each base tick t_k = k·h, (n_ticks, 4), held over the tick."""
-    t = np.arange(n_ticks) * h
     out = np.zeros((n_ticks, 4))
+    if dist.is_zero:
+        return out
+    t = np.arange(n_ticks) * h
     for j, d in enumerate(dist.as_tuple()):
         if d.step:
             out[:, j] += np.where(t >= d.step_time, d.step, 0.0)

@@ -102,7 +102,7 @@ class BatchArrays:
             self._ref_keys[key] = len(self._refs)
             self._refs.append((run.t, run.ref_q, run.ref_qd, run.ref_qdd))
         self.ref_of_run.append(self._ref_keys[key])
-        if not run.dist.any():
+        if run.scenario.conditions.disturbance.is_zero:
             if self._zero_dist is None:
                 self._zero_dist = len(self._dists)
                 self._dists.append(run.dist)
