@@ -650,7 +650,7 @@ def test_hinf_designs_are_stable_and_matched_to_the_cascade(rep):
         d = rep.hinf_design[a]
         assert d["stable"]
         assert d["margin_phase_margin"] > 30 and d["margin_gain_margin"] > 2
-        # matched in closed-loop bandwidth to the cascade within 30 % (the quick run tries 3 W_S crossovers)
+        # matched in closed-loop bandwidth to the cascade within 30 % (the quick run tries 5 W_S crossovers)
         assert abs(d["bandwidth_rad_s"] / d["target_bandwidth_rad_s"] - 1) < 0.3
 
 

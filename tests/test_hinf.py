@@ -168,7 +168,10 @@ def test_skogestad_postlethwaite_example_2_11():
     cl = res.generalized_plant.lft(res.controller)
     g_grid, _ = grid_norm(cl, 1e-5, 1e5)
     assert res.gamma == pytest.approx(g_grid, rel=1e-6)
-    assert res.gamma == pytest.approx(hamiltonian_norm(cl, 1.0, 2.0), rel=1e-6)
+    # the Hamiltonian bisection is coarser here: the peak is flat and at ω ≈ 1e-4 rad/s, where two imaginary
+    # eigenvalues coalesce, so its on-axis test flips early. Measured 0.4–1.2e-6 below the grid's value (a lower
+    # bound of the norm) on an AMD EPYC machine, within 1e-6 on an Intel one
+    assert res.gamma == pytest.approx(hamiltonian_norm(cl, 1.0, 2.0), rel=3e-6)
     # the loop is a real design: stable, |S| below γ/|W_P| everywhere
     loop = ct.series(res.controller, ct.ss(g))
     sens = ct.feedback(ct.ss([], [], [], [[1.0]]), loop)

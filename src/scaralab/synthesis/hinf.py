@@ -38,9 +38,10 @@ one that runs.) Every figure of merit of the result — stability, margins, peak
 
 γ-iteration (:func:`mixed_sensitivity`): ``sb10ad`` bisects γ down to its estimate γ_opt of the optimum
 (``gamma_optimal``) and returns that *bound*, not a norm; the controller at γ_opt is numerically singular, so K is
-the central controller for γ = 1.01·γ_opt (relaxed further, 1.03, 1.1, 1.3, if that one fails; ``gamma_bound``,
-``spec["relaxation"]``). ``HinfDesign.gamma`` is the *achieved* norm ‖F_l(P, K)‖∞ (``control.linfnorm``), at most
-``gamma_bound``; ``tests/test_hinf.py`` recomputes it by a frequency grid and by a Hamiltonian bisection.
+the central controller for γ = 1.01·γ_opt (relaxed further, 1.03, 1.1, 1.3, 1.6, 2, 3, if that one fails;
+``gamma_bound``, ``spec["relaxation"]``). ``HinfDesign.gamma`` is the *achieved* norm ‖F_l(P, K)‖∞
+(``control.linfnorm``), at most ``gamma_bound``; ``tests/test_hinf.py`` recomputes it by a frequency grid and by a
+Hamiltonian bisection.
 
 slycot is imported on first use only: the rest of scaralab imports without it.
 """
@@ -224,9 +225,55 @@ class MixedSensitivityResult:
     rcond: tuple[float, ...]
 
 
+def _sigma_max(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, w: float) -> float:
+    """Largest singular value of C (jωI − A)⁻¹ B + D, evaluated directly."""
+    h = c @ np.linalg.solve(1j * w * np.eye(a.shape[0]) - a, b) + d
+    return float(np.linalg.svd(np.atleast_2d(h), compute_uv=False)[0])
+
+
 def _hinf_norm(sys: ct.StateSpace) -> float:
-    gpeak, _ = ct.linfnorm(sys, tol=1e-12)
-    return float(gpeak)
+    """‖sys‖∞ of a stable system, as a peak of σ_max(jω) evaluated directly and maximised locally.
+
+    ``control.linfnorm`` (slycot ab13dd) alone is not reliable to 1e-6 here: on a near-defective A (the weights'
+    slow poles) its value at ω → 0 was measured 1e-4 off the directly evaluated σ_max on one realisation on an Intel
+    machine and on the other on an AMD EPYC one. So its peak frequencies (on the realisation and on a balanced copy)
+    only seed the search, with ω = 0, ω = ∞ and the local maxima of a log grid spanning the system's poles; each
+    seed is refined by a bounded scalar search of σ_max in log ω, and the largest value is the norm — a value the
+    response attains (``tests/test_hinf.py`` checks it against a frequency grid and a Hamiltonian bisection).
+    """
+    from scipy.optimize import minimize_scalar
+
+    sys = ct.ss(sys)
+    a, b, c, d = (np.atleast_2d(np.asarray(m, float)) for m in (sys.A, sys.B, sys.C, sys.D))
+    if a.size == 0 or sys.nstates == 0:
+        return float(np.linalg.svd(d, compute_uv=False)[0]) if d.size else 0.0
+    best = float(np.linalg.svd(d, compute_uv=False)[0]) if d.size else 0.0  # ω = ∞
+    best = max(best, _sigma_max(a, b, c, d, 0.0))
+    mags = np.abs(np.linalg.eigvals(a))
+    mags = mags[mags > 0]
+    lo = math.log10(mags.min()) - 2.0 if mags.size else -6.0
+    hi = math.log10(mags.max()) + 2.0 if mags.size else 6.0
+    grid = np.logspace(lo, hi, 600)
+    values = np.array([_sigma_max(a, b, c, d, w) for w in grid])
+    seeds = [i for i in range(1, grid.size - 1) if values[i] >= values[i - 1] and values[i] >= values[i + 1]]
+    seeds = sorted(seeds, key=lambda i: -values[i])[:6]
+    brackets = [(math.log10(grid[i - 1]), math.log10(grid[i + 1])) for i in seeds]
+    for realisation in (sys, balanced(sys)):
+        try:
+            _, w_peak = ct.linfnorm(realisation, tol=1e-12)
+        except Exception:  # noqa: BLE001 - a seed only: the grid and the ends still bound the norm
+            continue
+        w_peak = float(w_peak)
+        if math.isfinite(w_peak) and w_peak > 0.0:
+            x = math.log10(w_peak)
+            brackets.append((x - 0.05, x + 0.05))
+    best = max(best, float(values.max()))
+    for x0, x1 in brackets:
+        res = minimize_scalar(
+            lambda x: -_sigma_max(a, b, c, d, 10.0**x), bounds=(x0, x1), method="bounded", options={"xatol": 1e-12}
+        )
+        best = max(best, float(-res.fun))
+    return best
 
 
 def _time_scaled(sys, w: float) -> ct.StateSpace:
@@ -243,8 +290,13 @@ def augmented_plant(g, w_s, w_ks, w_t) -> ct.StateSpace:
         return ct.augw(g, w_s, w_ks, w_t)
 
 
-RELAXATIONS = (1.01, 1.03, 1.1, 1.3)
-"""γ relaxations tried in turn: the controller is computed for γ = r·γ_opt (the optimal one is ill-conditioned)."""
+RELAXATIONS = (1.01, 1.03, 1.1, 1.3, 1.6, 2.0, 3.0)
+"""γ relaxations tried in turn: the controller is computed for γ = r·γ_opt (the optimal one is ill-conditioned).
+
+How far a design must be relaxed depends on the floating-point kernels: on the project's Intel machine the paper
+robot's designs meet their bound at 1.01–1.3·γ_opt; on an AMD EPYC machine (same numpy 2.4.6, scipy 1.17.1, slycot
+0.7.1) the central controllers of a third of the reproduction's candidate crossovers missed it up to 1.3·γ_opt at
+ω → 0 (where W_S is largest) and met it at 1.6–2·γ_opt. A relaxed controller still meets the bound it reports."""
 
 
 def mixed_sensitivity(
@@ -308,8 +360,8 @@ def mixed_sensitivity(
         if not np.all(np.linalg.eigvals(cl.A).real < 0):
             failures.append(f"γ = {r:g}·γ_opt: closed loop unstable")
             continue
-        # the norm on the frequency-scaled realisation: linfnorm (ab13dd) on the unscaled one can be off by 1e-4
-        # at ω = 0, where W_S reaches (ω_b/ε)^n and the weight's repeated pole makes A nearly defective
+        # the norm on the frequency-scaled realisation, by direct evaluation (_hinf_norm): ab13dd alone can be off
+        # by 1e-4 at ω = 0, where W_S reaches (ω_b/ε)^n and the weight's repeated pole makes A nearly defective
         achieved = _hinf_norm(_time_scaled(cl, wsc))
         if achieved > gam * (1 + 1e-6):
             failures.append(f"γ = {r:g}·γ_opt: achieved norm {achieved:.6g} exceeds γ = {gam:.6g}")
