@@ -15,6 +15,9 @@ Cases (each timed ``REPEATS`` times after one untimed warm-up call; median, min 
   Stribeck friction (a tanh and an exp per axis and RK4 stage while a joint is slow); reported, no target.
 * ``ct_ideal_outer8`` — the same scenario with an 8th-order state-space outer loop on every axis (the PD through
   four high-frequency biquads), loop time; target ≤ 1.5 × ``ct_ideal`` (issue "PD plus robust").
+* ``ct_ideal_safety``, ``cascade_full_safety`` — the same scenarios with every drive safety function on and none
+  tripping (following-error window, soft position and velocity limits from the robot file, i²t, a Z brake;
+  docs/safety.md): the safety variant of the loop, bit-identical to the plain run; target ≤ 1.5 × the plain run.
 * ``cli_warm`` — ``python -m scaralab simulate scenarios/ct_ideal.toml`` as a subprocess, once untimed to fill the
   numba disk cache, then ``CLI_REPEATS`` timed runs (whole process wall time).
 
@@ -44,6 +47,7 @@ CLI_REPEATS = 5
 CT_RATIO_TARGET = 1.5
 CASCADE_RATIO_TARGET = 3.0
 SS8_RATIO_TARGET = 1.5
+SAFETY_RATIO_TARGET = 1.5
 CLI_TARGET_S = 2.0
 
 N_SERVO = 12000
@@ -179,7 +183,24 @@ def _eighth_order_outer(dt: float):
     return OuterLoops(shoulder=loop, elbow=loop, wrist=loop, z=loop)
 
 
-def _time_simulate(path: Path, *, outer_order8: bool = False) -> dict:
+def _all_safety(robot):
+    """Every safety function on, none tripping on the benchmark moves."""
+    from scaralab.sim import AxisSafety, Safety
+
+    axes = {}
+    for name, lim in zip(("shoulder", "elbow", "wrist", "z"), robot.limits.as_tuple()):
+        axes[name] = AxisSafety(
+            following_error=0.05 if name != "z" else 0.01,
+            following_error_time=0.01,
+            position_limits=lim.position,
+            velocity_limit=1.5 * lim.velocity,
+            i2t=True,
+            brake=name == "z",
+        )
+    return Safety(**axes)
+
+
+def _time_simulate(path: Path, *, outer_order8: bool = False, safety: bool = False) -> dict:
     import dataclasses
 
     import scaralab
@@ -189,6 +210,8 @@ def _time_simulate(path: Path, *, outer_order8: bool = False) -> dict:
     if outer_order8:
         servo = sc.servo.model_copy(update={"outer": _eighth_order_outer(sc.servo.servo_period)})
         sc = dataclasses.replace(sc, servo=servo)
+    if safety:
+        sc = dataclasses.replace(sc, safety=_all_safety(sc.robot))
     t0 = time.perf_counter()
     res = scaralab.simulate(sc)  # warm-up: cache load / type dispatch in this process
     first_call = time.perf_counter() - t0
@@ -205,6 +228,8 @@ def _time_simulate(path: Path, *, outer_order8: bool = False) -> dict:
     r["first_loop_in_process_s"] = first_loop
     r["n_servo"] = int(res.t.size)
     r["scenario"] = str(path.relative_to(ROOT))
+    if safety:
+        r["safety_events"] = sum(e.kind not in ("current_limit",) for e in res.events)
     return r
 
 
@@ -246,6 +271,12 @@ def run() -> dict:
     ss8["pass"] = ss8["ratio_to_ct_ideal"] <= SS8_RATIO_TARGET
     fric = _time_simulate(HERE / "scenarios" / "cascade_friction.toml")
     fric["ratio_to_baseline"] = fric["median_s"] / base_s
+    ct_safe = _time_simulate(HERE / "scenarios" / "ct_ideal.toml", safety=True)
+    casc_safe = _time_simulate(HERE / "scenarios" / "cascade_full.toml", safety=True)
+    for safe, plain in ((ct_safe, ct), (casc_safe, casc)):
+        safe["ratio_to_plain"] = safe["median_s"] / plain["median_s"]
+        safe["target_ratio"] = SAFETY_RATIO_TARGET
+        safe["pass"] = safe["ratio_to_plain"] <= SAFETY_RATIO_TARGET and safe["safety_events"] == 0
     cli = _time_cli(HERE / "scenarios" / "ct_ideal.toml")
     results = {
         "baseline": base,
@@ -253,6 +284,8 @@ def run() -> dict:
         "ct_ideal_outer8": ss8,
         "cascade_full": casc,
         "cascade_friction": fric,
+        "ct_ideal_safety": ct_safe,
+        "cascade_full_safety": casc_safe,
         "cli_warm": cli,
     }
     return {
@@ -260,7 +293,8 @@ def run() -> dict:
         "target": (
             f"ct_ideal loop <= {CT_RATIO_TARGET}x the hand-written numba baseline; cascade_full loop <= "
             f"{CASCADE_RATIO_TARGET}x; ct_ideal with 8th-order state-space outer loops <= {SS8_RATIO_TARGET}x "
-            f"ct_ideal; CLI warm start < {CLI_TARGET_S} s"
+            f"ct_ideal; with every safety function on (none tripping) <= {SAFETY_RATIO_TARGET}x the plain run; CLI "
+            f"warm start < {CLI_TARGET_S} s"
         ),
         "numba_threads": nb.get_num_threads(),
         "results": results,

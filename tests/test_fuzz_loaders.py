@@ -28,6 +28,7 @@ FILES = {
     "robot": ROOT / "examples" / "robots" / "paper.toml",
     "scenario": ROOT / "examples" / "scenarios" / "shoulder_180_decoupled_feedforward.toml",
     "radial": ROOT / "examples" / "scenarios" / "radial_extend_decoupled_feedforward.toml",
+    "safety": ROOT / "examples" / "scenarios" / "shoulder_180_drive_safety.toml",
     "stations": ROOT / "examples" / "stations" / "fab.toml",
     "sweep": ROOT / "benchmarks" / "sweeps" / "ct_ideal_mass.toml",
 }
@@ -35,6 +36,7 @@ LOADERS = {
     "robot": load_robot,
     "scenario": load_scenario,
     "radial": load_scenario,
+    "safety": load_scenario,
     "stations": load_stations,
     "sweep": load_sweep,
 }

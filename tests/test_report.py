@@ -27,12 +27,57 @@ from scaralab.report import page
 runner = CliRunner()
 
 
+# The reproduction runs here on a drive with safety functions that trip nothing (soft limits from the robot file, a
+# Z brake): a run that trips nothing is the plain run to the bit, so every figure below is the default reproduction's
+SAFETY = """
+[safety.shoulder]
+position_limits = "robot"
+[safety.elbow]
+position_limits = "robot"
+[safety.wrist]
+position_limits = "robot"
+[safety.z]
+position_limits = "robot"
+brake = true
+"""
+
+
 @pytest.fixture(scope="module")
 def out(tmp_path_factory) -> tuple[Path, str]:
     folder = tmp_path_factory.mktemp("reproduction")
-    result = runner.invoke(app, ["reproduce", "--quick", "--out", str(folder)])
+    safety = folder.parent / "drive-safety.toml"
+    safety.write_text("[safety]\n" + SAFETY, encoding="utf-8")
+    result = runner.invoke(app, ["reproduce", "--quick", "--out", str(folder), "--safety", str(safety)])
     assert result.exit_code == 0, result.output
     return folder, result.output
+
+
+def test_safety_functions_reach_every_run_and_the_report_lists_events_when_there_are_any(out):
+    folder, _ = out
+    kinds = []
+    for path in sorted((folder / "runs").rglob("*.npz")):
+        res = scaralab.load_result(path)
+        assert res.metadata["safety"]["z"]["brake"] is True
+        assert res.drive_state is not None and np.all(res.drive_state == 0)  # nothing tripped
+        kinds += [e.kind for e in res.events]
+    assert set(kinds) <= {"current_limit"}
+    md = (folder / "report.md").read_text()
+    assert ("## Drive events" in md) == bool(kinds)
+    if kinds:
+        assert f"{len(kinds)} events in the kept runs" in md and "Drive safety functions configured" in md
+
+
+def test_reproduce_refuses_a_safety_file_without_a_safety_table(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[safety.z]\nbrake_torque = 10.0\n", encoding="utf-8")
+    result = runner.invoke(app, ["reproduce", "--quick", "--out", str(tmp_path / "o"), "--safety", str(bad)])
+    assert result.exit_code == 2
+    assert "bad.toml" in result.output and "safety.z" in result.output and "brake = true" in result.output
+    empty = tmp_path / "empty.toml"
+    empty.write_text("name = 'x'\n", encoding="utf-8")
+    result = runner.invoke(app, ["reproduce", "--quick", "--out", str(tmp_path / "o"), "--safety", str(empty)])
+    assert result.exit_code == 2 and "[safety] table" in result.output
+    assert not (tmp_path / "o").exists()
 
 
 def test_reproduce_writes_every_promised_file(out):

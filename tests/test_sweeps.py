@@ -337,6 +337,27 @@ def test_sample_equals_single_simulate(tmp_path):
     _check_rows_equal_single_runs(spec, result, range(6))
 
 
+def test_a_sweep_over_safety_settings_gives_each_run_its_single_simulate_bits_and_events(tmp_path):
+    """Safety functions in a sweep (the batched safety variant): the velocity limit trips in one grid point and not
+    in the other; metrics and the first event equal those of ``simulate`` on the same scenario."""
+    scenario = CT_SCENARIO + "[safety.shoulder]\nvelocity_limit = 100.0\n"
+    body = """
+    [parameters."safety.shoulder.velocity_limit"]
+    values = [1.0, 100.0]
+    """
+    spec = load_sweep(_sweep_file(tmp_path, body, scenario))
+    result = sweep(spec)
+    _check_rows_equal_single_runs(spec, result, range(2))
+    assert list(result.column("first_event")) == ["velocity_limit", ""]
+    assert list(result.column("first_event_axis")) == ["shoulder", ""]
+    factory = ScenarioFactory(spec)
+    plan = design(spec)
+    single = simulate(scenario_from_dict(factory.data(plan.row(0), seed=int(plan.seeds[0])), base=factory.base_dir))
+    safety = [e for e in single.events if e.kind != "current_limit"]
+    assert result.column("first_event_time_s")[0] == safety[0].time
+    assert list(result.column("safety_events")) == [len(safety), 0]
+
+
 def test_runs_of_different_lengths_references_and_loop_settings_in_one_batch(tmp_path):
     """Durations, move times, delays, substeps and disturbances that differ between the runs of one chunk (padded
     references, per-run loop scalars, own disturbance signals): still each run's single-simulate bits."""

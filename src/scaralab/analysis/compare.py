@@ -6,19 +6,20 @@ import os
 import zipfile
 from collections import Counter
 from collections.abc import Iterable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ScaralabError
-from ..sim.result import SimulationResult, load_result
+from ..sim.result import SERIES, SimulationResult, load_result
 from .metrics import RunMetrics, _check_positive, ratios, run_metrics
 
 __all__ = ["Comparison", "ResultFileError", "compare_runs", "load_result_file"]
 
-# the arrays SimulationResult.save writes: every time series, and the events and metadata as JSON in "_meta"
-_RESULT_ARRAYS = tuple(f.name for f in fields(SimulationResult) if f.name not in ("events", "metadata")) + ("_meta",)
+# the arrays SimulationResult.save always writes: every time series, and the events and metadata as JSON in "_meta"
+# (a run with safety functions adds its safety series)
+_RESULT_ARRAYS = SERIES + ("_meta",)
 
 
 class ResultFileError(ScaralabError, ValueError):

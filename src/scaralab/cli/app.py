@@ -226,7 +226,12 @@ def simulate(
         )
     con.print(t)
     for ev in res.events:
-        con.print(f"event: {ev.kind} on {ev.axis} at {ev.time:.4f} s ({ev.detail})", highlight=False)
+        con.print(f"event: {ev.kind} on {ev.axis} at {ev.time:.4f} s ({ev.detail})", highlight=False, markup=False)
+    if res.drive_state is not None:
+        from ..sim.safety import drive_state_name
+
+        states = ", ".join(f"{a} {drive_state_name(c)}" for a, c in zip(JOINT_NAMES, res.drive_state[-1]))
+        con.print(f"drive states at the end (CiA 402): {states}", highlight=False, markup=False)
     if out is not None:
         res.save(out / "result.npz")
         atomic_write_text(out / "metrics.json", json.dumps(m.as_dict(), indent=2))

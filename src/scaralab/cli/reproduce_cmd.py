@@ -28,11 +28,17 @@ def reproduce(
         20.0, "--settle-counts", help="In position: inside ±this many encoder counts …"
     ),
     settle_hold: float = typer.Option(0.05, "--settle-hold", help="… held for this long (s)."),
+    safety: Optional[Path] = typer.Option(
+        None,
+        "--safety",
+        help="A file with a [safety] table (docs/safety.md): drive safety functions for every run; their events "
+        "are listed in the report.",
+    ),
 ) -> None:
     """Reproduce the paper: decoupled vs non-decoupled control on its two moves, fairly compared; write a report."""
     from ..experiments import ReproductionSpec
     from ..experiments import reproduce as run_reproduction
-    from ..io import load_robot
+    from ..io import load_robot, load_safety
     from ..model import paper_robot
     from ..report import write_reproduction
     from ..report.reproduction import format_ratio
@@ -42,8 +48,10 @@ def reproduce(
     con = Console()
     try:
         rob = paper_robot() if robot is None else load_robot(robot)
-        check_out_dir(out)
         opts = dict(seed=seed, settle_counts=settle_counts, settle_hold=settle_hold)
+        if safety is not None:
+            opts["safety"] = load_safety(safety, rob)
+        check_out_dir(out)
         spec = ReproductionSpec.quick(**opts) if quick else ReproductionSpec(**opts)
     except ScaralabError as exc:
         fail(exc)

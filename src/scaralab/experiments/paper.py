@@ -58,6 +58,7 @@ from ..model.records import JOINT_NAMES, Record, Robot
 from ..sim.batch import default_workers, iter_simulate
 from ..sim.conditions import AxisDisturbance, Conditions, Disturbances, Mismatch
 from ..sim.result import SimulationResult
+from ..sim.safety import Safety
 from ..sim.simulate import Scenario, SimulationDiverged
 from ..synthesis.bandwidth import matched_computed_torque
 from ..synthesis.discrete import outer_loop
@@ -148,6 +149,8 @@ class ReproductionSpec(Record):
     torque_constant_error : relative error of the controller's torque constants (−0.05: 5 % low)
     delay_samples : computation delay of the servo output [servo samples]
     settle_counts, settle_hold : in position = inside ±settle_counts encoder counts for settle_hold seconds
+    safety : drive safety functions applied to every run (docs/safety.md); None: none. Their events are listed in
+        the report; a run they stop is compared like any other (its errors then include the stop)
     acceleration_filter_hz : low-pass on the acceleration feedforward (the paper's filter, Section IV)
     sensitivity_spreads, sensitivity_seeds : model errors of the sensitivity study and seeds per spread
     filter_cutoffs_hz : cut-offs of the filter study (None: no filter)
@@ -173,6 +176,7 @@ class ReproductionSpec(Record):
     robust_seeds: int = Field(default=3, ge=1)
     hinf_candidates: int = Field(default=7, ge=1)
     pose_sweep_points: int = Field(default=6, ge=2)
+    safety: Safety | None = None
 
     @field_validator("sensitivity_spreads", "robust_spreads")
     @classmethod
@@ -213,7 +217,7 @@ class ReproductionSpec(Record):
             readings=(Table2Reading.SERIES, Table2Reading.PARALLEL),
             robust_spreads=(0.1,),
             robust_seeds=1,
-            hinf_candidates=3,
+            hinf_candidates=5,
             pose_sweep_points=2,
         )
         return cls(**{**base, **changes})
@@ -608,6 +612,8 @@ def _plan(robot: Robot, spec: ReproductionSpec, moves, hinf: OuterLoops) -> tupl
                     name = f"{mv.name}/{rd.value}/{ff.value}"
                     sc = _scenario(mv, robot, servo(ctrl, ff, rd=rd), real, spec.mismatch, spec.seed, name)
                     jobs.append(_Job(mv.name, "realistic", ff, ctrl, sc, False, "units", rd.value))
+    if spec.safety is not None:
+        jobs = [replace(j, scenario=replace(j.scenario, safety=spec.safety)) for j in jobs]
     return jobs, design
 
 

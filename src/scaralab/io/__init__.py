@@ -1,9 +1,18 @@
 """Configuration files ↔ records: the only layer that knows file formats."""
 
 from .robot_file import load_robot, read_table, save_robot, write_table
-from .scenario_file import load_scenario, scenario_from_dict
+from .scenario_file import load_safety, load_scenario, safety_of, scenario_from_dict
 
-__all__ = ["load_robot", "save_robot", "read_table", "write_table", "load_scenario", "scenario_from_dict"]
+__all__ = [
+    "load_robot",
+    "save_robot",
+    "read_table",
+    "write_table",
+    "load_scenario",
+    "scenario_from_dict",
+    "load_safety",
+    "safety_of",
+]
 from .design_file import load_design, save_design
 
 __all__ += ["load_design", "save_design"]

@@ -17,15 +17,28 @@ from ..control.layout import ControllerKind
 from ..control.servo import AxisPD, OuterLoops, ServoConfig
 from ..errors import ConfigFileError, ParameterError, ScaralabError
 from ..model.presets import paper_robot
-from ..model.records import Payload, Robot
+from ..model.records import JOINT_NAMES, Payload, Robot
 from ..sim.conditions import Conditions, Mismatch
+from ..sim.safety import Safety
 from ..sim.simulate import Scenario
 from ..trajectory import TimeLaw, joint_move, radial_move
 from .robot_file import load_robot, read_table
 
-__all__ = ["load_scenario", "scenario_from_dict", "robot_of", "payload_of"]
+__all__ = ["load_scenario", "scenario_from_dict", "robot_of", "payload_of", "safety_of", "load_safety"]
 
-_TOP_KEYS = {"name", "duration", "seed", "robot", "payload", "trajectory", "servo", "conditions", "mismatch"}
+_TOP_KEYS = {
+    "name",
+    "duration",
+    "seed",
+    "robot",
+    "payload",
+    "trajectory",
+    "servo",
+    "conditions",
+    "mismatch",
+    "safety",
+}
+_SAFETY_KEYS = {"stop_all", "sto_time", "sto_axes", "quick_stop_time", *JOINT_NAMES}
 _PRESETS = {"paper": paper_robot}
 
 
@@ -263,6 +276,50 @@ def _statespace(t: dict, base: Path, where: str):
     return ct.ss(*mats)
 
 
+def _safety(spec: dict, robot: Robot) -> Safety:
+    """The ``[safety]`` table: global keys and one ``[safety.<axis>]`` table per axis, where ``position_limits`` and
+    ``velocity_limit`` may say "robot" (the robot file's joint limits)."""
+    _check_keys(spec, _SAFETY_KEYS, "safety")
+    data = dict(spec)
+    for axis in JOINT_NAMES:
+        if axis not in data:
+            continue
+        table = data[axis]
+        if not isinstance(table, dict):
+            raise ParameterError([(f"safety.{axis}", f"= {table!r}: must be a table of keys ([safety.{axis}])")])
+        table = dict(table)
+        limit = getattr(robot.limits, axis)
+        for key, value in (("position_limits", list(limit.position)), ("velocity_limit", limit.velocity)):
+            if isinstance(table.get(key), str):
+                if table[key] != "robot":
+                    raise ParameterError(
+                        [(f"safety.{axis}.{key}", f'= {table[key]!r}: must be a number or "robot" (the joint limit)')]
+                    )
+                table[key] = value
+        data[axis] = table
+    return _section(Safety, data, "safety")
+
+
+def safety_of(spec: dict[str, Any], robot: Robot) -> Safety:
+    """The :class:`~scaralab.sim.safety.Safety` a ``[safety]`` table describes, for ``robot`` (whose joint limits a
+    "robot" value stands for)."""
+    if not isinstance(spec, dict):
+        raise ParameterError([("safety", f"= {spec!r}: must be a table of keys ([safety])")])
+    return _safety(spec, robot)
+
+
+def load_safety(path: str | os.PathLike, robot: Robot) -> Safety:
+    """The ``[safety]`` table of a file (a scenario file, or a file with only that table), for ``robot``."""
+    path = Path(path)
+    data = read_table(path)
+    if "safety" not in data:
+        raise ConfigFileError(str(path), "safety: is required but missing (a [safety] table, see docs/safety.md)")
+    try:
+        return safety_of(data["safety"], robot)
+    except ScaralabError as exc:
+        raise ConfigFileError(str(path), str(exc)) from None
+
+
 def _section(cls, spec: dict, name: str):
     if not isinstance(spec, dict):
         raise ParameterError([(name, f"= {spec!r}: must be a table of keys")])
@@ -276,7 +333,7 @@ def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -
     """Build a :class:`~scaralab.sim.Scenario` from a plain dict (as read from a scenario file)."""
     base = Path(base)
     _check_keys(data, _TOP_KEYS, "")
-    for key in ("robot", "payload", "trajectory", "servo", "conditions", "mismatch"):
+    for key in ("robot", "payload", "trajectory", "servo", "conditions", "mismatch", "safety"):
         if key in data and not isinstance(data[key], dict):
             raise ParameterError([(key, f"= {data[key]!r}: must be a table of keys ([{key}])")])
     for key in ("robot", "trajectory"):
@@ -305,6 +362,7 @@ def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -
         seed=seed,
         name=str(data.get("name", "scenario")),
         spec=data,
+        safety=_safety(data["safety"], robot) if "safety" in data else None,
     )
 
 

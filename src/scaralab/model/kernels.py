@@ -46,6 +46,8 @@ __all__ = [
     "inverse_dynamics_scalars",
     "forward_dynamics_into",
     "forward_dynamics_scalars",
+    "locked_forward_dynamics_scalars",
+    "holding_torques_scalars",
     "kinetic_energy",
     "forward_kinematics_into",
     "jacobian_into",
@@ -266,6 +268,60 @@ def forward_dynamics_scalars(p, q_e, q_w, w1, w2, w3, t0, t1, t2, t3):
         (k01 * r0 + k11 * r1 + k12 * r2) * inv_det,
         (k02 * r0 + k12 * r1 + k22 * r2) * inv_det,
         t3 / p[P_MZ] - p[P_G],
+    )
+
+
+@_inline
+def locked_forward_dynamics_scalars(p, q_e, q_w, w1, w2, w3, t0, t1, t2, t3, l0, l1, l2, l3):
+    """q̈ with the joints whose lock flag ``l_j`` is non-zero held at rest (q̈_j = 0, as by an engaged holding brake).
+
+    The free joints obey the rows of M q̈ + C q̇ + G = τ that belong to them, with q̈_locked = 0: the system whose
+    locked rows and columns are replaced by unit rows and columns (still symmetric) and whose locked right-hand
+    sides are 0. The locked joints' own rows give the constraint torque the brake supplies
+    (:func:`holding_torques_scalars`). A locked joint's velocity must be zero (the caller sets it when it locks).
+    With no flag set this is :func:`forward_dynamics_scalars` to the bit.
+    """
+    a1, a2, a3, b12, b23, b13 = _constants(p)
+    ce, se, cw, sw, cew, sew = _trig_angles(q_e, q_w)
+    m11, m12, m13, m22, m23, m33 = _mass_entries(a1, a2, a3, b12, b23, b13, ce, cw, cew)
+    he, hw, h3 = _h_coefficients(b12, b23, b13, se, sw, sew)
+    c0, c1, c2 = _coriolis_vector(b13, sew, he, hw, h3, w1, w2, w3)
+    r0 = t0 - c0
+    r1 = t1 - c1
+    r2 = t2 - c2
+    if l0 != 0.0:
+        m11, m12, m13, r0 = 1.0, 0.0, 0.0, 0.0
+    if l1 != 0.0:
+        m12, m22, m23, r1 = 0.0, 1.0, 0.0, 0.0
+    if l2 != 0.0:
+        m13, m23, m33, r2 = 0.0, 0.0, 1.0, 0.0
+    k00 = m22 * m33 - m23 * m23
+    k01 = m13 * m23 - m12 * m33
+    k02 = m12 * m23 - m13 * m22
+    k11 = m11 * m33 - m13 * m13
+    k12 = m12 * m13 - m11 * m23
+    k22 = m11 * m22 - m12 * m12
+    inv_det = 1.0 / (m11 * k00 + m12 * k01 + m13 * k02)
+    return (
+        (k00 * r0 + k01 * r1 + k02 * r2) * inv_det,
+        (k01 * r0 + k11 * r1 + k12 * r2) * inv_det,
+        (k02 * r0 + k12 * r1 + k22 * r2) * inv_det,
+        0.0 if l3 != 0.0 else t3 / p[P_MZ] - p[P_G],
+    )
+
+
+@_inline
+def holding_torques_scalars(p, q_e, q_w, w1, w2, w3, t0, t1, t2, t3, l0, l1, l2, l3):
+    """The torque (force on Z) each locked joint's brake must supply to hold it: (M q̈ + C q̇ + G − τ)_j with q̈ from
+    :func:`locked_forward_dynamics_scalars`; 0 for the free joints. A brake holds while this stays within its
+    holding torque."""
+    a0, a1, a2, a3 = locked_forward_dynamics_scalars(p, q_e, q_w, w1, w2, w3, t0, t1, t2, t3, l0, l1, l2, l3)
+    f0, f1, f2, f3 = inverse_dynamics_scalars(p, q_e, q_w, w1, w2, w3, a0, a1, a2, a3)
+    return (
+        f0 - t0 if l0 != 0.0 else 0.0,
+        f1 - t1 if l1 != 0.0 else 0.0,
+        f2 - t2 if l2 != 0.0 else 0.0,
+        f3 - t3 if l3 != 0.0 else 0.0,
     )
 
 

@@ -697,6 +697,8 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
     b.append(pg.Heading("Against the paper", 2))
     b.extend(_paper_comparison(rep))
 
+    b.extend(_event_blocks(rep))
+
     b.append(pg.Heading("Appendix A: the units of Table 2", 2))
     b.append(
         pg.Para(
@@ -733,6 +735,39 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
     for r in rep.runs:
         b.append(pg.Details(f"{r.experiment} / {r.key}", json.dumps(_run_config(r), indent=1)))
     return b
+
+
+#: event kinds that are notes on the servo, not actions of a drive safety function
+_NOTE_EVENTS = ("current_limit",)
+_EVENT_ROWS = 60
+
+
+def _event_blocks(rep: Reproduction) -> list[pg.Block]:
+    """The kept runs' events, shown when any occurred: the servo's current-limit notes and every drive safety
+    function that acted (docs/safety.md)."""
+    rows = [
+        (f"{r.experiment} / {r.key}", e.axis, f"{e.time:.4f}", e.kind, e.detail)
+        for r in rep.runs
+        for e in r.result.events
+    ]
+    if not rows:
+        return []
+    acted = sum(1 for row in rows if row[3] not in _NOTE_EVENTS)
+    safety = rep.spec.safety
+    text = f"{len(rows)} events in the kept runs. " + (
+        "Drive safety functions: none configured, so every event is a note that a current command reached its "
+        "limit (the run goes on, saturated)."
+        if safety is None
+        else f"Drive safety functions configured ({json.dumps(safety.model_dump(mode='json'))}); "
+        f"{acted} of the events are their actions (a stopped run's errors include the stop)."
+    )
+    blocks: list[pg.Block] = [pg.Heading("Drive events", 2), pg.Para(text)]
+    shown = rows[:_EVENT_ROWS]
+    caption = "Events of the kept runs, in time order per run"
+    if len(rows) > len(shown):
+        caption += f" (the first {len(shown)} of {len(rows)}; every event is in the runs' .npz files)"
+    blocks.append(pg.Table(("run", "axis", "t [s]", "event", "detail"), tuple(shown), caption=caption))
+    return blocks
 
 
 def _paper_comparison(rep: Reproduction) -> list[pg.Block]:

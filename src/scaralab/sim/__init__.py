@@ -3,6 +3,7 @@
 from .batch import iter_simulate, simulate_many
 from .conditions import AxisDisturbance, Conditions, Disturbances, Mismatch, nominal_robot
 from .result import Event, SimulationResult, load_result
+from .safety import AxisSafety, FaultReaction, QuickStopEnd, Safety, drive_state_name
 from .simulate import Engine, Scenario, SimulationDiverged, simulate
 
 __all__ = [
@@ -20,4 +21,9 @@ __all__ = [
     "simulate",
     "simulate_many",
     "iter_simulate",
+    "AxisSafety",
+    "Safety",
+    "QuickStopEnd",
+    "FaultReaction",
+    "drive_state_name",
 ]

@@ -19,6 +19,17 @@ Order of events inside tick k:
 4. at the end of each servo period (after its last tick): divergence check — a non-finite state, or a joint
    speed beyond ``runaway`` times its velocity limit, stops the run and reports the time, the axis and the value.
 
+With drive safety functions (the MODEL_SAFETY variants, :mod:`scaralab.sim.safety_kernels`) a tick also has:
+
+0. before everything: the STO request, the holding brakes (engaging, holding, slipping) and the power stages
+   (a powered-off axis gets no current, its winding open);
+1. b′. each axis follows the trajectory while enabled, else its quick-stop ramp (the active reference, recorded);
+   the current command of a powered-off axis is zero; after the servo step the servo-rate safety functions
+   (ramp progress, quick-stop request, following error, soft limits, velocity limit) run, and their reactions
+   act from the next servo sample;
+3. after the plant step: a slipping brake whose axis stopped locks it; the i²t load advances with the tick's
+   current (derating the current limit, tripping the axis).
+
 :func:`run_loop` is compiled by numba (cached on disk) once per plant model (:func:`compiled_loop`);
 ``run_loop.py_func`` is the same source run by the Python interpreter — the reference path.
 """
@@ -32,9 +43,10 @@ import numpy as np
 
 from ..control.kernels import current_step, servo_step
 from ..control.layout import G_KT, N_WORK, S_ICMD, S_TAUFF, S_WEST
-from ..model.kernels import forward_dynamics_scalars
+from ..model.kernels import forward_dynamics_scalars, locked_forward_dynamics_scalars
 from ..model.params import pack
 from ..model.records import Robot
+from . import safety_kernels as sk
 
 __all__ = [
     "run_loop",
@@ -48,6 +60,8 @@ __all__ = [
     "STATUS_NONFINITE",
     "STATUS_RUNAWAY",
     "N_X",
+    "MODEL_SAFETY",
+    "no_safety_arrays",
 ]
 
 STATUS_OK = 0
@@ -102,11 +116,34 @@ MODEL_IDEAL = 0  # ideal current loop, viscous friction only
 MODEL_IDEAL_FRICTION = 1  # ideal current loop, viscous + Coulomb/Stribeck friction
 MODEL_SIMULATED = 2  # simulated windings, viscous friction only
 MODEL_SIMULATED_FRICTION = 3  # simulated windings, viscous + Coulomb/Stribeck friction
+#: added to a plant model: the variant with the drive safety functions (MODEL_* + MODEL_SAFETY, 4…7); the four plain
+#: variants hold none of their code, so a run without safety functions is the same loop as before they existed
+MODEL_SAFETY = 4
 
 
-def plant_model(ideal_current: bool, friction: bool) -> int:
-    """The MODEL_* constant for a current-loop model and a friction model (Coulomb/Stribeck terms or none)."""
-    return (0 if ideal_current else 2) + (1 if friction else 0)
+# The model predicates are one comparison each: the plant is inlined 16 times per RK4 step, and a chain of ``or``
+# comparisons there (a branch each at the numba IR level) doubled the loop's compile time (measured: 25 s → 46 s).
+@_jit_inline
+def _is_ideal(model):
+    """Ideal current loop: MODEL_IDEAL or MODEL_IDEAL_FRICTION (with or without MODEL_SAFETY)."""
+    return model % 4 < 2
+
+
+@_jit_inline
+def _has_friction(model):
+    """Coulomb/Stribeck friction: MODEL_IDEAL_FRICTION or MODEL_SIMULATED_FRICTION (with or without MODEL_SAFETY)."""
+    return model % 2 == 1
+
+
+def plant_model(ideal_current: bool, friction: bool, safety: bool = False) -> int:
+    """The MODEL_* constant for a current-loop model, a friction model (Coulomb/Stribeck terms or none) and the
+    drive safety functions (on or off)."""
+    return (0 if ideal_current else 2) + (1 if friction else 0) + (MODEL_SAFETY if safety else 0)
+
+
+def no_safety_arrays():
+    """The (unused) safety arrays a plain variant of :func:`run_loop` takes: (scfg, sst, sev, sstate)."""
+    return np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1))
 
 
 def plant_arrays(robot: Robot, *, friction: bool, ideal_sensors: bool, ideal_current: bool):
@@ -161,19 +198,20 @@ def _axis(model, pl, j, x, u):
     """Joint torque and winding current derivative of axis j.
 
     x: plant state (q0..q3, q̇0..q̇3, i0..i3); u: held inputs (current commands 0..3, voltages 4..7, disturbance
-    torques 8..11). The motor torque is K_t·i_cmd with an ideal current loop, else K_t·i with
-    L di/dt = v − R i − K_e q̇; viscous friction always, Coulomb/Stribeck with the friction models.
+    torques 8..11; the safety variants' :func:`plant_rhs_safe` adds power on 12..15 and brake locks 16..19). The
+    motor torque is K_t·i_cmd with an ideal current loop, else K_t·i with L di/dt = v − R i − K_e q̇; viscous
+    friction always, Coulomb/Stribeck with the friction models.
     """
     base = j * N_PLANT
     w = x[4 + j]
-    if model == MODEL_IDEAL or model == MODEL_IDEAL_FRICTION:
+    if _is_ideal(model):
         cur = u[j]
         didt = 0.0
     else:
         cur = x[8 + j]
         didt = (u[4 + j] - pl[base + PL_R] * cur - pl[base + PL_KE] * w) / pl[base + PL_L]
     tau = pl[base + PL_KT] * cur + u[8 + j] - pl[base + PL_FV] * w
-    if model == MODEL_IDEAL_FRICTION or model == MODEL_SIMULATED_FRICTION:
+    if _has_friction(model):
         tau -= _coulomb_stribeck(pl, base, w)
     return tau, didt
 
@@ -183,13 +221,41 @@ def plant_rhs(model, pt, pl, x, u):
     """dx/dt of the plant (a 12-tuple) for state ``x`` and held inputs ``u`` (see :func:`_axis`).
 
     ``pt``: the true robot's packed parameters as a tuple; ``pl``: the (4, N_PLANT) plant array flattened to a
-    tuple.
+    tuple; ``u``: the held inputs, a 12-tuple (see :func:`_axis`).
     """
     t0, e0 = _axis(model, pl, 0, x, u)
     t1, e1 = _axis(model, pl, 1, x, u)
     t2, e2 = _axis(model, pl, 2, x, u)
     t3, e3 = _axis(model, pl, 3, x, u)
     a0, a1, a2, a3 = forward_dynamics_scalars(pt, x[1], x[2], x[4], x[5], x[6], t0, t1, t2, t3)
+    return (x[4], x[5], x[6], x[7], a0, a1, a2, a3, e0, e1, e2, e3)
+
+
+@_jit_inline
+def _axis_safe(model, pl, j, x, u):
+    """:func:`_axis` with the power stage switchable (u[12 + j] = 0: off, the winding open, i = 0)."""
+    if _is_ideal(model) or u[12 + j] != 0.0:
+        return _axis(model, pl, j, x, u)
+    base = j * N_PLANT
+    w = x[4 + j]
+    tau = u[8 + j] - pl[base + PL_FV] * w
+    if _has_friction(model):
+        tau -= _coulomb_stribeck(pl, base, w)
+    return tau, 0.0
+
+
+@_jit_inline
+def plant_rhs_safe(model, pt, pl, x, u):
+    """:func:`plant_rhs` of the safety variants: ``u`` is a 20-tuple, with the power stages on/off at 12..15 and the
+    brake locks at 16..19 (a locked joint does not accelerate: :func:`locked_forward_dynamics_scalars`)."""
+    t0, e0 = _axis_safe(model, pl, 0, x, u)
+    t1, e1 = _axis_safe(model, pl, 1, x, u)
+    t2, e2 = _axis_safe(model, pl, 2, x, u)
+    t3, e3 = _axis_safe(model, pl, 3, x, u)
+    # fmt: off
+    a0, a1, a2, a3 = locked_forward_dynamics_scalars(pt, x[1], x[2], x[4], x[5], x[6], t0, t1, t2, t3,
+                                                     u[16], u[17], u[18], u[19])
+    # fmt: on
     return (x[4], x[5], x[6], x[7], a0, a1, a2, a3, e0, e1, e2, e3)
 
 
@@ -242,10 +308,22 @@ def rk4_step(model, pt, pl, x, u, h):
     return _rk4_combine(x, h, k1, k2, k3, k4)
 
 
+@_jit
+def rk4_step_safe(model, pt, pl, x, u, h):
+    """:func:`rk4_step` of the safety variants (:func:`plant_rhs_safe`). An ordinary compiled function, not inlined
+    into the loop at the numba level: the plain variants, which never call it, then do not carry its code through
+    their compilation."""
+    k1 = plant_rhs_safe(model, pt, pl, x, u)
+    k2 = plant_rhs_safe(model, pt, pl, _axpy(x, 0.5 * h, k1), u)
+    k3 = plant_rhs_safe(model, pt, pl, _axpy(x, 0.5 * h, k2), u)
+    k4 = plant_rhs_safe(model, pt, pl, _axpy(x, h, k3), u)
+    return _rk4_combine(x, h, k1, k2, k3, k4)
+
+
 # fmt: off
 @_jit_inline
 def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
-             h, runaway, rec, fail, model, compact=False):
+             h, runaway, rec, fail, model, compact, scfg, sst, sev, sstate):
     # fmt: on
     """Simulate ``ref_q.shape[0]`` servo samples. Returns the number of servo samples recorded.
 
@@ -254,29 +332,42 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
     array: what the batched sweep engine records); on divergence ``fail`` = [status, tick, axis, value] and the run
     stops. ``pt`` and ``pl`` are the true robot's packed parameters and the plant array ``plant`` as tuples;
     ``model`` is a MODEL_* constant (:func:`plant_model`).
+
+    In the safety variants (``model`` ≥ MODEL_SAFETY) ``scfg``, ``sst`` and ``sev`` are the safety configuration,
+    state and event arrays (:mod:`scaralab.sim.safety_kernels`), ``ref_q``, ``ref_qd``, ``ref_qdd`` are the run's
+    own copies, overwritten row by row with the reference each axis actually follows, and ``sstate`` (n_servo, 4)
+    receives the drive-state codes; the plain variants never read them (:func:`no_safety_arrays`).
     """
     n_servo = ref_q.shape[0]
-    ideal = model == MODEL_IDEAL or model == MODEL_IDEAL_FRICTION
+    safe = model >= MODEL_SAFETY
+    ideal = _is_ideal(model)
     qm = np.zeros(4)
     wm = np.zeros(4)
     i_meas = np.zeros(4)
     i_act = np.zeros(4)
     v = np.zeros(4)
     work = np.zeros((N_WORK, 4))
+    aux = np.zeros((3, 4))  # safety: power on, brake lock, brake slip torque of the tick
+    w_before = np.zeros(4)
     line = np.zeros((max(delay, 1), 4))  # computation-delay line: slot n % delay holds the command of n − delay
     for j in range(4):
         for d in range(line.shape[0]):
             line[d, j] = ctrl_state[j, S_ICMD]
         i_act[j] = ctrl_state[j, S_ICMD]
     hs = h / substeps
+    dt_servo = h * ratio
     for n in range(n_servo):
         for sub in range(ratio):
             k = n * ratio + sub
+            if safe:
+                sk.tick_start(scfg, sst, sev, pt, n, k, x, i_act, ideal, dist[k], qm, ctrl_state, aux)
             if sub == 0:
                 for j in range(4):
                     qj = plant[j, PL_QUANT]
                     qm[j] = math.floor(x[j] / qj) * qj if qj > 0.0 else x[j]
                     wm[j] = x[4 + j]  # read only by an ideal velocity sensor (cfg[C_VEL_MEASURED])
+                if safe:
+                    sk.active_reference(scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo)
                 servo_step(cfg, gains, nominal, ctrl_state, qm, wm, ref_q, ref_qd, ref_qdd, n, work)
                 slot = n % line.shape[0]
                 for j in range(4):
@@ -285,6 +376,13 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
                         line[slot, j] = ctrl_state[j, S_ICMD]
                     else:
                         i_act[j] = ctrl_state[j, S_ICMD]
+                if safe:
+                    for j in range(4):
+                        if sst[j, sk.SS_STATE] == sk.DS_OFF:
+                            i_act[j] = 0.0
+                    sk.monitor(scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x)
+                    for j in range(4):
+                        sstate[n, j] = sk.drive_state_code(sst, j)
                 if compact:
                     for j in range(4):
                         rec[n, CC_Q, j] = x[j]
@@ -311,14 +409,27 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
                     for j in range(4):
                         rec[n, CH_I, j] = i_meas[j]
                         rec[n, CH_V, j] = v[j]
-            # fmt: off
-            u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
-                 dist[k, 0], dist[k, 1], dist[k, 2], dist[k, 3])
-            # fmt: on
             xs = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
-            for s in range(substeps):
-                xs = rk4_step(model, pt, pl, xs, u, hs)
+            if safe:
+                for j in range(4):
+                    w_before[j] = x[4 + j]
+                # fmt: off
+                us = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
+                      dist[k, 0] + aux[2, 0], dist[k, 1] + aux[2, 1], dist[k, 2] + aux[2, 2], dist[k, 3] + aux[2, 3],
+                      aux[0, 0], aux[0, 1], aux[0, 2], aux[0, 3], aux[1, 0], aux[1, 1], aux[1, 2], aux[1, 3])
+                # fmt: on
+                for s in range(substeps):
+                    xs = rk4_step_safe(model, pt, pl, xs, us, hs)
+            else:
+                # fmt: off
+                u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
+                     dist[k, 0], dist[k, 1], dist[k, 2], dist[k, 3])
+                # fmt: on
+                for s in range(substeps):
+                    xs = rk4_step(model, pt, pl, xs, u, hs)
             x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11] = xs
+            if safe:
+                sk.tick_end(scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains)
         for i in range(N_X):
             if not math.isfinite(x[i]):
                 fail[0] = STATUS_NONFINITE
@@ -338,26 +449,34 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
 
 def _compile_for(model: int):
     """run_loop compiled with ``model`` a constant, so the compiler drops the model branches from the plant
-    evaluation (numba caches each variant on disk)."""
+    evaluation (numba caches each variant on disk). The safety variants take the safety arrays after ``fail``."""
+    if model >= MODEL_SAFETY:
+        # fmt: off
+        @_jit
+        def loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
+                 delay, h, runaway, rec, fail, scfg, sst, sev, sstate):
+            return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
+                            substeps, delay, h, runaway, rec, fail, model, False, scfg, sst, sev, sstate)
+        # fmt: on
+        return loop
 
     # fmt: off
     @_jit
     def loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
              h, runaway, rec, fail):
+        none = np.zeros((1, 1))
         return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
-                        substeps, delay, h, runaway, rec, fail, model)
+                        substeps, delay, h, runaway, rec, fail, model, False, none, none, none, none)
     # fmt: on
 
     return loop
 
 
-_COMPILED = tuple(
-    _compile_for(m) for m in (MODEL_IDEAL, MODEL_IDEAL_FRICTION, MODEL_SIMULATED, MODEL_SIMULATED_FRICTION)
-)
+_COMPILED = tuple(_compile_for(m) for m in range(2 * MODEL_SAFETY))
 
 
 def loop_cache_present() -> bool:
-    """Whether numba's disk cache holds a compiled loop (a first run on a machine compiles it, about 15 s per plant
+    """Whether numba's disk cache holds a compiled loop (a first run on a machine compiles it, about 25 s per plant
     model; later processes load it)."""
     from pathlib import Path
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from .._files import atomic_write_with
 
-__all__ = ["SimulationResult", "Event", "load_result"]
+__all__ = ["SimulationResult", "Event", "load_result", "SERIES", "SAFETY_SERIES"]
 
 _SERIES = (
     "t",
@@ -30,6 +30,10 @@ _SERIES = (
     "torque_ff",
     "disturbance",
 )
+#: the series a run with drive safety functions adds (None otherwise)
+_SAFETY_SERIES = ("q_cmd", "qd_cmd", "drive_state")
+SERIES = _SERIES
+SAFETY_SERIES = _SAFETY_SERIES
 
 
 @dataclass(frozen=True)
@@ -51,6 +55,10 @@ class SimulationResult:
     controller's velocity estimate; current_cmd [A] and torque_cmd = K_t·current_cmd : the active servo output;
     current : winding current; voltage : current-loop output; torque_ff : decoupling feedforward or computed
     torque; disturbance : injected torque.
+
+    With drive safety functions (``Scenario.safety``) also: q_cmd, qd_cmd : the reference each axis actually
+    followed (the trajectory while enabled, its quick-stop ramp after a stop); drive_state : the drive-state code
+    per sample (:func:`scaralab.sim.safety.drive_state_name` gives its CiA 402 name). Without them these are None.
     """
 
     t: np.ndarray
@@ -69,6 +77,9 @@ class SimulationResult:
     disturbance: np.ndarray
     events: tuple[Event, ...] = ()
     metadata: dict[str, Any] = field(default_factory=dict)
+    q_cmd: np.ndarray | None = None
+    qd_cmd: np.ndarray | None = None
+    drive_state: np.ndarray | None = None
 
     @property
     def error(self) -> np.ndarray:
@@ -90,6 +101,7 @@ class SimulationResult:
         if path.suffix != ".npz":
             path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
         arrays = {name: getattr(self, name) for name in _SERIES}
+        arrays.update({name: getattr(self, name) for name in _SAFETY_SERIES if getattr(self, name) is not None})
         meta = {"events": [e.__dict__ for e in self.events], "metadata": self.metadata}
         arrays["_meta"] = np.array(json.dumps(meta, default=str))
         return atomic_write_with(path, lambda fh: np.savez_compressed(fh, **arrays))
@@ -101,6 +113,7 @@ class SimulationResult:
     def slice(self, n: int) -> "SimulationResult":
         """The first ``n`` samples."""
         kw = {f.name: getattr(self, f.name)[:n] for f in fields(self) if f.name in _SERIES}
+        kw.update({k: getattr(self, k)[:n] for k in _SAFETY_SERIES if getattr(self, k) is not None})
         return SimulationResult(**kw, events=self.events, metadata=self.metadata)
 
 
@@ -108,6 +121,7 @@ def load_result(path: str | os.PathLike) -> SimulationResult:
     """Read a run written by :meth:`SimulationResult.save`."""
     with np.load(Path(path), allow_pickle=False) as data:
         kw = {name: data[name] for name in _SERIES}
+        kw.update({name: data[name] for name in _SAFETY_SERIES if name in data.files})
         meta = json.loads(str(data["_meta"]))
     events = tuple(Event(**e) for e in meta["events"])
     return SimulationResult(**kw, events=events, metadata=meta["metadata"])

@@ -19,6 +19,7 @@ from ..model.records import JOINT_NAMES, Robot
 from . import engine
 from .conditions import Conditions, Mismatch, disturbance_signal, nominal_robot
 from .result import Event, SimulationResult
+from .safety import Safety, SafetyArrays, safety_arrays, safety_events
 
 __all__ = [
     "Engine",
@@ -61,7 +62,8 @@ class SimulationDiverged(ScaralabError, RuntimeError):
 class Scenario:
     """One run: the true robot, the controller, the reference, the conditions, the duration and the seed.
 
-    ``nominal`` (the controller's model) defaults to the true robot altered by ``mismatch``.
+    ``nominal`` (the controller's model) defaults to the true robot altered by ``mismatch``; ``safety`` switches on
+    the drive safety functions (``docs/safety.md``; None: none, and the loop is the plain one).
     """
 
     robot: Robot
@@ -74,6 +76,7 @@ class Scenario:
     name: str = "scenario"
     nominal: Robot | None = None
     spec: dict[str, Any] = field(default_factory=dict)
+    safety: Safety | None = None
 
     def run_duration(self) -> float:
         return float(self.trajectory.duration if self.duration is None else self.duration)
@@ -109,6 +112,7 @@ class PreparedRun:
     h: float
     runaway: np.ndarray
     duration: float
+    safety: SafetyArrays | None = None
 
     @property
     def n_servo(self) -> int:
@@ -179,6 +183,14 @@ def prepare_run(scenario: Scenario, *, reference=None) -> PreparedRun:
     pt, pl, plant, model = engine.plant_arrays(
         robot, friction=cond.friction, ideal_sensors=cond.ideal_sensors, ideal_current=cfg_s.ideal_current_loop
     )
+    safety = None
+    if scenario.safety is not None:
+        if not isinstance(scenario.safety, Safety):
+            raise ValueError(f"scenario.safety = {scenario.safety!r}: must be a Safety record or None")
+        model += engine.MODEL_SAFETY
+        safety = safety_arrays(
+            scenario.safety, robot, gains, base_period=cfg_s.base_period, ratio=cfg_s.current_loop_ratio
+        )
 
     ratio = cfg_s.current_loop_ratio
     if reference is None:
@@ -225,6 +237,7 @@ def prepare_run(scenario: Scenario, *, reference=None) -> PreparedRun:
         h=h,
         runaway=runaway,
         duration=duration,
+        safety=safety,
     )
 
 
@@ -249,18 +262,34 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     n_servo, t, gains, h = run.n_servo, run.t, run.gains, run.h
     rec = np.zeros((n_servo, engine.N_CH, 4))
     fail = np.zeros(4)
+    safety = run.safety
+    if safety is None:
+        ref_args = (run.ref_q, run.ref_qd, run.ref_qdd)
+        extra = ()
+        none = engine.no_safety_arrays()
+    else:
+        # the loop writes the reference each axis follows into its own copies, and derates its own current limits
+        ref_args = tuple(a.copy() for a in (run.ref_q, run.ref_qd, run.ref_qdd))
+        drive_state = np.zeros((n_servo, 4))
+        extra = (safety.scfg, safety.sst, safety.sev, drive_state)
+        none = extra
+        gains = gains.copy()
     wall = time.perf_counter()
     # fmt: off
-    args = (run.pt, run.pl, run.plant, run.cfg, gains, run.p_nom, run.state, run.x, run.ref_q, run.ref_qd,
-            run.ref_qdd, run.dist, run.ratio, run.substeps, run.delay, h, run.runaway, rec, fail)
+    args = (run.pt, run.pl, run.plant, run.cfg, gains, run.p_nom, run.state, run.x, *ref_args, run.dist, run.ratio,
+            run.substeps, run.delay, h, run.runaway, rec, fail)
     # fmt: on
     if engine_kind is Engine.COMPILED:
-        n_done = engine.compiled_loop(run.model)(*args)
+        n_done = engine.compiled_loop(run.model)(*args, *extra)
     else:
-        n_done = engine.run_loop.py_func(*args, run.model)
+        n_done = engine.run_loop.py_func(*args, run.model, False, *none)
     wall = time.perf_counter() - wall
 
-    events = list(_limit_events(rec[:n_done], t[:n_done], gains))
+    events = list(_limit_events(rec[:n_done], t[:n_done], run.gains))
+    safety_series = {}
+    if safety is not None:
+        events = sorted(events + safety_events(safety, h), key=lambda e: e.time)
+        safety_series = {"q_cmd": ref_args[0], "qd_cmd": ref_args[1], "drive_state": drive_state}
     status = int(fail[0])
     metadata = {
         "scenario": scenario.name,
@@ -281,6 +310,7 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
         "servo_config": cfg_s.model_dump(mode="json"),
         "conditions": cond.model_dump(mode="json"),
         "mismatch": scenario.mismatch.model_dump(mode="json"),
+        "safety": None if scenario.safety is None else scenario.safety.model_dump(mode="json"),
         "partial": status != engine.STATUS_OK,  # a diverged run: the samples up to the divergence only
     }
     ref_q, ref_qd, ref_qdd = run.ref_q, run.ref_qd, run.ref_qdd
@@ -289,8 +319,10 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
         t_fail = tick * h
         msg = divergence_message(status, axis, value, t_fail, run.runaway)
         events.append(Event("diverged", t_fail, JOINT_NAMES[axis], value, msg))
-        raise SimulationDiverged(msg, _result(rec[:n_done], t[:n_done], ref_q, ref_qd, ref_qdd, events, metadata))
-    return _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata)
+        raise SimulationDiverged(
+            msg, _result(rec[:n_done], t[:n_done], ref_q, ref_qd, ref_qdd, events, metadata, safety_series)
+        )
+    return _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata, safety_series)
 
 
 def _limit_events(rec: np.ndarray, t: np.ndarray, gains: np.ndarray):
@@ -308,7 +340,7 @@ def _limit_events(rec: np.ndarray, t: np.ndarray, gains: np.ndarray):
             )
 
 
-def _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata) -> SimulationResult:
+def _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata, safety_series) -> SimulationResult:
     n = rec.shape[0]
     c = engine
     return SimulationResult(
@@ -328,4 +360,5 @@ def _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata) -> SimulationResul
         disturbance=rec[:, c.CH_DIST].copy(),
         events=tuple(events),
         metadata=metadata,
+        **{k: v[:n].copy() for k, v in safety_series.items()},
     )

@@ -35,6 +35,7 @@ PATH_ROOTS = {
     "conditions": "the scenario's [conditions] table",
     "mismatch": "the scenario's [mismatch] table",
     "duration": "the scenario's duration [s]",
+    "safety": "the scenario's [safety] table (stop_all, sto_time, …; <axis>.<key> per axis)",
 }
 _PAYLOAD_KEYS = ("wafer", "offset", "mass", "inertia")
 
@@ -158,8 +159,8 @@ class ScenarioFactory:
             return
         if len(parts) == 1:
             raise ParameterError([(where, f"{root} is a table: name a key in it (e.g. {root}.<key>)")])
-        if root == "trajectory" or (root == "servo" and parts[1] == "outer"):
-            return  # checked by building the trial scenario (the keys depend on the table's kind)
+        if root in ("trajectory", "safety") or (root == "servo" and parts[1] == "outer"):
+            return  # checked by building the trial scenario (the keys depend on the table's kind or are optional)
         _check_path(trees[root], parts[1:], where, root)
 
     def data(self, values: dict[str, Any], *, seed: int) -> dict:

@@ -32,10 +32,14 @@ _LAUNCH = threading.Lock()
 
 
 def _compile_batch_for(model: int):
+    if model >= engine.MODEL_SAFETY:
+        return _compile_safety_batch_for(model)
+
     # fmt: off
     @nb.njit(cache=True, nogil=True, parallel=True)
     def batch(PT, PL, PLANT, CFG, GAINS, NOM, STATE, X, T, REFQ, REFQD, REFQDD, TRIG, ref_idx, DIST, dist_idx, n_servo,
               ratio, substeps, delay, h, RUNAWAY, quanta, lengths, move_end, settle, REC, OUT, TOOL, FAIL, NDONE):
+        none = np.zeros((1, 1))  # the plain loop reads no safety array
         n_workers = REC.shape[0]
         n_runs = PT.shape[0]
         for w in nb.prange(n_workers):
@@ -49,7 +53,7 @@ def _compile_batch_for(model: int):
                 k = n * ratio[r]
                 NDONE[r] = run_loop(pt, pl, PLANT[r], CFG[r], GAINS[r], NOM[r], STATE[r], X[r], REFQ[ri, :n],
                                     REFQD[ri, :n], REFQDD[ri, :n], DIST[di, :k], ratio[r], substeps[r], delay[r],
-                                    h[r], RUNAWAY[r], rec[:n], FAIL[r], model, True)
+                                    h[r], RUNAWAY[r], rec[:n], FAIL[r], model, True, none, none, none, none)
                 if FAIL[r, 0] == 0.0:
                     metrics_kernel(T[ri, :n], REFQ[ri, :n], rec[:n, CC_Q, :], rec[:n, CC_TAU, :], rec[:n, CC_I, :],
                                    TRIG[ri, :n], quanta[r], lengths[r], move_end[r], settle[0], settle[1], settle[2],
@@ -59,10 +63,44 @@ def _compile_batch_for(model: int):
     return batch
 
 
-_COMPILED = tuple(
-    _compile_batch_for(m)
-    for m in (engine.MODEL_IDEAL, engine.MODEL_IDEAL_FRICTION, engine.MODEL_SIMULATED, engine.MODEL_SIMULATED_FRICTION)
-)
+def _compile_safety_batch_for(model: int):
+    """The batch loop of a safety variant: each run gets its own safety arrays, and the worker's copies of the
+    reference (the loop overwrites them with the reference each axis follows); the metrics measure the error from
+    the planned reference, as ``run_metrics`` of a ``simulate`` result does."""
+
+    # fmt: off
+    @nb.njit(cache=True, nogil=True, parallel=True)
+    def batch(PT, PL, PLANT, CFG, GAINS, NOM, STATE, X, T, REFQ, REFQD, REFQDD, TRIG, ref_idx, DIST, dist_idx, n_servo,
+              ratio, substeps, delay, h, RUNAWAY, quanta, lengths, move_end, settle, REC, OUT, TOOL, FAIL, NDONE,
+              SCFG, SST, SEV, RQ, RQD, RQDD, SSTATE):
+        n_workers = REC.shape[0]
+        n_runs = PT.shape[0]
+        for w in nb.prange(n_workers):
+            rec = REC[w]
+            for r in range(w, n_runs, n_workers):
+                pt = to_fixed_tuple(PT[r], N_PARAMS)
+                pl = to_fixed_tuple(PL[r], _N_PL)
+                n = n_servo[r]
+                ri = ref_idx[r]
+                di = dist_idx[r]
+                k = n * ratio[r]
+                rq, rqd, rqdd = RQ[w, :n], RQD[w, :n], RQDD[w, :n]
+                rq[:] = REFQ[ri, :n]
+                rqd[:] = REFQD[ri, :n]
+                rqdd[:] = REFQDD[ri, :n]
+                NDONE[r] = run_loop(pt, pl, PLANT[r], CFG[r], GAINS[r], NOM[r], STATE[r], X[r], rq, rqd, rqdd,
+                                    DIST[di, :k], ratio[r], substeps[r], delay[r], h[r], RUNAWAY[r], rec[:n], FAIL[r],
+                                    model, True, SCFG[r], SST[r], SEV[r], SSTATE[w, :n])
+                if FAIL[r, 0] == 0.0:
+                    metrics_kernel(T[ri, :n], REFQ[ri, :n], rec[:n, CC_Q, :], rec[:n, CC_TAU, :], rec[:n, CC_I, :],
+                                   TRIG[ri, :n], quanta[r], lengths[r], move_end[r], settle[0], settle[1], settle[2],
+                                   OUT[r], TOOL[r])
+    # fmt: on
+
+    return batch
+
+
+_COMPILED = tuple(_compile_batch_for(m) for m in range(2 * engine.MODEL_SAFETY))
 
 
 def batch_cache_present() -> bool:
@@ -114,7 +152,9 @@ class BatchArrays:
         return len(self.runs) - 1
 
     def execute(self, settle: tuple[float, float, float], *, workers: int | None = None):
-        """Run every row; returns (metrics (R, 4, 13), tool (R, 2), fail (R, 4), n_done (R,))."""
+        """Run every row; returns (metrics (R, 4, 13), tool (R, 2), fail (R, 4), n_done (R,), safety) where
+        ``safety`` is, for a safety variant, each row's :class:`scaralab.sim.safety.SafetyArrays` after the run
+        (its events), else None."""
         n = len(self.runs)
         runs = [r[0] for r in self.runs]
         t_max = max(r.n_servo for r in runs)
@@ -152,6 +192,14 @@ class BatchArrays:
             np.array([r[3] for r in self.runs]), np.array(settle, dtype=float), REC, OUT, TOOL, FAIL, NDONE,
         )
         # fmt: on
+        safety = None
+        if self.model >= engine.MODEL_SAFETY:
+            safety = [r.safety.copy() for r in runs]
+            # fmt: off
+            args += (np.stack([a.scfg for a in safety]), np.stack([a.sst for a in safety]),
+                     np.stack([a.sev for a in safety]), np.zeros((w, t_max, 4)), np.zeros((w, t_max, 4)),
+                     np.zeros((w, t_max, 4)), np.zeros((w, t_max, 4)))
+            # fmt: on
         with _LAUNCH:  # one parallel launch at a time per process (numba's workqueue layer is not reentrant)
             previous = nb.get_num_threads()
             nb.set_num_threads(w)  # per calling thread
@@ -159,7 +207,10 @@ class BatchArrays:
                 run_batch(self.model, *args)
             finally:
                 nb.set_num_threads(previous)
-        return OUT, TOOL, FAIL, NDONE
+        if safety is not None:
+            for i, a in enumerate(safety):
+                a.sst, a.sev = args[-6][i], args[-5][i]
+        return OUT, TOOL, FAIL, NDONE, safety
 
 
 def run_batch(model: int, *args) -> None:

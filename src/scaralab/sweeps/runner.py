@@ -4,7 +4,9 @@ A chunk's table has one row per sample (see ``docs/sweeps.md`` for the columns):
 every parameter, the status (``ok``, ``diverged`` with the time and axis, ``invalid`` with the message), and the
 metrics of :func:`scaralab.analysis.run_metrics` named ``<field>.<axis>`` plus ``tool_peak_error_um`` and
 ``tool_rms_error_um``. With a baseline the same metrics of the baseline run follow as ``baseline.<name>``, and
-``decoupling_ratio.<axis>`` = baseline peak error / sample peak error.
+``decoupling_ratio.<axis>`` = baseline peak error / sample peak error. With drive safety functions in the scenario
+(``[safety]``), ``safety_events`` counts a run's safety events and ``first_event``, ``first_event_time_s`` and
+``first_event_axis`` name the first (empty without safety functions or without events).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from ..analysis.metrics import AXIS_METRIC_FIELDS, encoder_quanta, link_lengths
 from ..errors import ScaralabError
 from ..model.records import JOINT_NAMES
 from ..sim import engine
+from ..sim.safety import safety_events
 from ..sim.simulate import divergence_message, prepare_run, reference_arrays
 from .apply import ScenarioFactory
 from .kernel import BatchArrays
@@ -53,6 +56,12 @@ def _status_columns(prefix: str = "") -> list[str]:
     return [f"{prefix}status", f"{prefix}message", f"{prefix}diverged_time_s", f"{prefix}diverged_axis"]
 
 
+def event_columns(prefix: str = "") -> list[str]:
+    """The safety-event columns: count, and the first event's name, time and axis."""
+    names = ("safety_events", "first_event", "first_event_time_s", "first_event_axis")
+    return [f"{prefix}{n}" for n in names]
+
+
 def _value_type(values: Sequence[Any]) -> str:
     if all(isinstance(v, bool) for v in values):
         return "bool"
@@ -76,6 +85,9 @@ def table_schema(spec: SweepSpec):
     def block(prefix: str):
         out = [pa.field(f"{prefix}status", pa.string()), pa.field(f"{prefix}message", pa.string())]
         out += [pa.field(f"{prefix}diverged_time_s", pa.float64()), pa.field(f"{prefix}diverged_axis", pa.string())]
+        n_ev, first, t_first, ax_first = event_columns(prefix)
+        out += [pa.field(n_ev, pa.int64()), pa.field(first, pa.string())]
+        out += [pa.field(t_first, pa.float64()), pa.field(ax_first, pa.string())]
         return out + [pa.field(c, pa.float64()) for c in metric_columns(prefix)]
 
     fields += block("")
@@ -161,16 +173,25 @@ def execute_chunk(spec: SweepSpec, chunk: PreparedChunk, *, workers: int | None 
     n_metrics = len(AXIS_METRIC_FIELDS) * 4
     for v, prefix in enumerate(prefixes):
         status, message, t_div, ax_div = [], [], [], []
+        n_ev, ev_kind, ev_time, ev_axis = [], [], [], []
         metrics = np.full((len(chunk.ids), n_metrics + 2), np.nan)
         for k, slots in enumerate(chunk.slots):
             slot = slots[v]
+            events = []
+            if slot.batch is not None:
+                out, tool, fail, _, safety = results[id(slot.batch)]
+                if safety is not None:
+                    events = safety_events(safety[slot.row], slot.h)
+            n_ev.append(len(events))
+            ev_kind.append(events[0].kind if events else "")
+            ev_time.append(events[0].time if events else math.nan)
+            ev_axis.append(events[0].axis if events else "")
             if slot.batch is None:
                 status.append(STATUS_INVALID)
                 message.append(slot.invalid)
                 t_div.append(math.nan)
                 ax_div.append("")
                 continue
-            out, tool, fail, _ = results[id(slot.batch)]
             st = int(fail[slot.row, 0])
             if st == engine.STATUS_OK:
                 status.append(STATUS_OK)
@@ -191,6 +212,8 @@ def execute_chunk(spec: SweepSpec, chunk: PreparedChunk, *, workers: int | None 
         cols[f"{prefix}message"] = message
         cols[f"{prefix}diverged_time_s"] = t_div
         cols[f"{prefix}diverged_axis"] = ax_div
+        for name, col in zip(event_columns(prefix), (n_ev, ev_kind, ev_time, ev_axis)):
+            cols[name] = col
         for c, name in enumerate(metric_columns(prefix)):
             cols[name] = metrics[:, c]
     if spec.baseline:

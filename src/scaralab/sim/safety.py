@@ -1,0 +1,292 @@
+"""Drive safety functions in simulation: their configuration, what the compiled loop needs of it, and its events.
+
+A scenario's ``safety`` (the ``[safety]`` and ``[safety.<axis>]`` tables of a scenario file) switches the functions
+on per axis; ``docs/safety.md`` describes each one, its parameters and its events, with the CiA 402 states. The
+loop's side is :mod:`scaralab.sim.safety_kernels`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+from pydantic import Field, field_validator, model_validator
+
+from ..control.layout import G_IMAX
+from ..model.records import JOINT_NAMES, Record, Robot
+from . import safety_kernels as sk
+from .result import Event
+
+__all__ = [
+    "AxisSafety",
+    "Safety",
+    "QuickStopEnd",
+    "FaultReaction",
+    "SafetyArrays",
+    "safety_arrays",
+    "safety_events",
+    "drive_state_name",
+    "DRIVE_STATES",
+]
+
+
+class QuickStopEnd(str, enum.Enum):
+    """What a quick stop does once the axis is at rest (CiA 402 object 605Ah, quick-stop option code)."""
+
+    #: power off (with the brake engaged first, if the axis has one): option code 2, "Switch on disabled"
+    POWER_OFF = "power_off"
+    #: keep holding the stop position in closed loop: option code 6, staying in "Quick stop active"
+    HOLD = "hold"
+
+
+class FaultReaction(str, enum.Enum):
+    """What a fault (following error, i²t trip) does (CiA 402 object 605Eh, fault-reaction option code)."""
+
+    #: the quick-stop ramp, then power off: option code 2
+    QUICK_STOP = "quick_stop"
+    #: power off at once, the axis coasting (or braked): option code 0
+    COAST = "coast"
+
+
+class AxisSafety(Record):
+    """The safety functions of one axis (SI: rad, rad/s, rad/s², N·m on the arm joints; m, m/s, m/s², N on Z).
+
+    following_error : window of the following error (active reference − measured position); None: off
+    following_error_time : how long the error may stay outside the window before the fault [s]
+    position_limits : soft limits (lower, upper) of the measured position; leaving them is a quick stop; None: off
+    velocity_limit : |velocity estimate| above it is a quick stop; None: off
+    i2t : the thermal model of the motor (continuous and peak current from the robot file): derating, then trip
+    thermal_time_constant : the winding's thermal time constant [s]
+    i2t_derate, i2t_trip : thermal loads (1 = the steady state at the continuous current) at which the current
+        limit folds back to ``derate_current`` and at which the axis trips (derating is off when i2t_derate >=
+        i2t_trip)
+    derate_current : the folded-back current limit [A]; None: the motor's continuous current
+    quick_stop_deceleration : the quick-stop ramp's deceleration; None: the axis's acceleration limit
+    quick_stop_end : at rest after a quick stop: "power_off" or "hold"
+    fault_reaction : "quick_stop" (ramp, then power off) or "coast" (power off at once)
+    brake : the axis has a holding brake, engaged when its power goes off
+    brake_torque : the brake's holding (and slipping) torque or force; None: the axis's effort limit
+    brake_delay : from the brake command to the brake engaged [s]
+    """
+
+    following_error: float | None = Field(default=None, gt=0.0)
+    following_error_time: float = Field(default=0.0, ge=0.0)
+    position_limits: tuple[float, float] | None = None
+    velocity_limit: float | None = Field(default=None, gt=0.0)
+    i2t: bool = False
+    thermal_time_constant: float = Field(default=10.0, gt=0.0)
+    i2t_derate: float = Field(default=0.9, gt=0.0)
+    i2t_trip: float = Field(default=1.0, gt=0.0)
+    derate_current: float | None = Field(default=None, gt=0.0)
+    quick_stop_deceleration: float | None = Field(default=None, gt=0.0)
+    quick_stop_end: QuickStopEnd = QuickStopEnd.POWER_OFF
+    fault_reaction: FaultReaction = FaultReaction.QUICK_STOP
+    brake: bool = False
+    brake_torque: float | None = Field(default=None, gt=0.0)
+    brake_delay: float = Field(default=0.02, ge=0.0)
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.position_limits is not None:
+            lo, hi = self.position_limits
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ValueError(f"position_limits = [{lo!r}, {hi!r}]: must be finite with lower < upper")
+        if self.brake_torque is not None and not self.brake:
+            raise ValueError(f"brake_torque = {self.brake_torque!r} is given but brake = false: set brake = true")
+        return self
+
+
+class Safety(Record):
+    """The drive safety functions of a run.
+
+    stop_all : a stop of any axis (fault, limit, STO) quick-stops every other axis (a coordinated arm); off: the
+        other axes go on
+    sto_time : a safe-torque-off request at this time [s] (None: none), on the axes ``sto_axes``
+    quick_stop_time : an external quick-stop request to all axes at this time [s] (None: none)
+    shoulder, elbow, wrist, z : each axis's functions (None: none on that axis)
+    """
+
+    stop_all: bool = True
+    sto_time: float | None = Field(default=None, ge=0.0)
+    sto_axes: tuple[str, ...] = JOINT_NAMES
+    quick_stop_time: float | None = Field(default=None, ge=0.0)
+    shoulder: AxisSafety | None = None
+    elbow: AxisSafety | None = None
+    wrist: AxisSafety | None = None
+    z: AxisSafety | None = None
+
+    @field_validator("sto_axes")
+    @classmethod
+    def _known_axes(cls, v):
+        unknown = [a for a in v if a not in JOINT_NAMES]
+        if unknown or len(set(v)) != len(v) or not v:
+            raise ValueError(f"= {list(v)!r}: must name distinct axes among {', '.join(JOINT_NAMES)} (at least one)")
+        return v
+
+    def as_tuple(self) -> tuple[AxisSafety | None, ...]:
+        return (self.shoulder, self.elbow, self.wrist, self.z)
+
+
+#: the recorded drive-state codes (DS_* + 8·fault) and their CiA 402 state names
+DRIVE_STATES: dict[int, str] = {
+    sk.DS_ENABLED: "Operation enabled",
+    sk.DS_STOPPING: "Quick stop active",
+    sk.DS_HOLDING: "Quick stop active",
+    sk.DS_BRAKING: "Quick stop active",
+    sk.DS_OFF: "Switch on disabled",
+    8 + sk.DS_STOPPING: "Fault reaction active",
+    8 + sk.DS_BRAKING: "Fault reaction active",
+    8 + sk.DS_OFF: "Fault",
+}
+
+
+def drive_state_name(code: float) -> str:
+    """The CiA 402 state name of a recorded drive-state code (``SimulationResult.drive_state``)."""
+    return DRIVE_STATES[int(code)]
+
+
+class SafetyArrays:
+    """The loop's safety arrays of one run: configuration ``scfg`` (4, N_SC), state ``sst`` (5, N_SS), events
+    ``sev`` (N_EVENTS, 4)."""
+
+    def __init__(self, scfg: np.ndarray, sst: np.ndarray, sev: np.ndarray):
+        self.scfg, self.sst, self.sev = scfg, sst, sev
+
+    def copy(self) -> "SafetyArrays":
+        return SafetyArrays(self.scfg.copy(), self.sst.copy(), self.sev.copy())
+
+
+def safety_arrays(safety: Safety, robot: Robot, gains: np.ndarray, *, base_period: float, ratio: int) -> SafetyArrays:
+    """Pack ``safety`` for the loop: per-axis parameters with their defaults from ``robot`` (continuous current,
+    acceleration and effort limits), the current limits of ``gains``, times in ticks and servo samples."""
+    if robot.drives is None:
+        raise ValueError(f"robot {robot.name!r} has no drives: the safety functions need its motors")
+    scfg = np.zeros((4, sk.N_SC))
+    sst = np.zeros((5, sk.N_SS))
+    h = base_period
+    dt = h * ratio
+    for j, (cfg, lim, drive) in enumerate(zip(safety.as_tuple(), robot.limits.as_tuple(), robot.drives.as_tuple())):
+        motor = drive.motor
+        row = scfg[j]
+        row[sk.SC_KT] = motor.torque_constant
+        row[sk.SC_DECEL] = lim.acceleration
+        row[sk.SC_STO] = 1.0 if JOINT_NAMES[j] in safety.sto_axes else 0.0
+        row[sk.SC_I_CONT] = motor.continuous_current
+        sst[j, sk.SS_IMAX] = gains[j, G_IMAX]
+        if cfg is None:
+            continue
+        if cfg.following_error is not None:
+            row[sk.SC_FE_WINDOW] = cfg.following_error
+            row[sk.SC_FE_SAMPLES] = round(cfg.following_error_time / dt)
+        if cfg.position_limits is not None:
+            row[sk.SC_SOFT] = 1.0
+            row[sk.SC_QLO], row[sk.SC_QHI] = cfg.position_limits
+        if cfg.velocity_limit is not None:
+            row[sk.SC_VMAX] = cfg.velocity_limit
+        if cfg.i2t:
+            row[sk.SC_I2T] = 1.0
+            row[sk.SC_DECAY] = math.exp(-h / cfg.thermal_time_constant)
+            row[sk.SC_DERATE] = cfg.i2t_derate
+            row[sk.SC_TRIP] = cfg.i2t_trip
+            row[sk.SC_I_DERATE] = motor.continuous_current if cfg.derate_current is None else cfg.derate_current
+        if cfg.quick_stop_deceleration is not None:
+            row[sk.SC_DECEL] = cfg.quick_stop_deceleration
+        row[sk.SC_HOLD_END] = 1.0 if cfg.quick_stop_end is QuickStopEnd.HOLD else 0.0
+        row[sk.SC_COAST] = 1.0 if cfg.fault_reaction is FaultReaction.COAST else 0.0
+        if cfg.brake:
+            row[sk.SC_BRAKE] = 1.0
+            row[sk.SC_BRAKE_TORQUE] = lim.effort if cfg.brake_torque is None else cfg.brake_torque
+            row[sk.SC_BRAKE_TICKS] = round(cfg.brake_delay / h)
+    scfg[:, sk.SC_STOP_ALL] = 1.0 if safety.stop_all else 0.0
+    # a request acts from the first tick (sample) at or after its time
+    scfg[:, sk.SC_STO_TICK] = -1.0 if safety.sto_time is None else math.ceil(safety.sto_time / h - 1e-9)
+    scfg[:, sk.SC_QS_SAMPLE] = -1.0 if safety.quick_stop_time is None else math.ceil(safety.quick_stop_time / dt - 1e-9)
+    return SafetyArrays(scfg, sst, np.zeros((sk.N_EVENTS, 4)))
+
+
+def _unit(j: int) -> tuple[str, str, str]:
+    """(position, velocity, torque) units of axis j."""
+    return ("m", "m/s", "N") if j == 3 else ("rad", "rad/s", "N·m")
+
+
+def _detail(kind: int, j: int, value: float, scfg: np.ndarray) -> tuple[str, str]:
+    """(event name, message) of a loop event."""
+    pos, vel, trq = _unit(j)
+    row = scfg[j]
+    if kind == sk.EV_FOLLOWING_ERROR:
+        return "following_error", (
+            f"following error {value:.6g} {pos} outside the window ±{row[sk.SC_FE_WINDOW]:g} {pos} for more than "
+            f"{int(row[sk.SC_FE_SAMPLES])} servo samples: fault"
+        )
+    if kind == sk.EV_POSITION_LIMIT:
+        return "position_limit", (
+            f"measured position {value:.6g} {pos} outside the soft limits [{row[sk.SC_QLO]:g}, {row[sk.SC_QHI]:g}] "
+            f"{pos}: quick stop"
+        )
+    if kind == sk.EV_VELOCITY_LIMIT:
+        return "velocity_limit", f"velocity {value:.6g} {vel} beyond the limit ±{row[sk.SC_VMAX]:g} {vel}: quick stop"
+    if kind == sk.EV_I2T_DERATE:
+        return "i2t_derate", (
+            f"thermal load {value:.4g} reached the derating level {row[sk.SC_DERATE]:g}: current limit folded back "
+            f"to {row[sk.SC_I_DERATE]:g} A"
+        )
+    if kind == sk.EV_I2T_RESTORED:
+        return "i2t_restored", f"thermal load {value:.4g} fell below the derating level: full current limit restored"
+    if kind == sk.EV_I2T_TRIP:
+        return "i2t_trip", f"thermal load {value:.4g} reached the trip level {row[sk.SC_TRIP]:g}: fault"
+    if kind == sk.EV_QUICK_STOP:
+        return "quick_stop", (
+            f"quick-stop ramp from {value:.6g} {vel} at {row[sk.SC_DECEL]:g} {vel}/s (Quick stop active)"
+        )
+    if kind == sk.EV_FAULT_REACTION:
+        return "fault_reaction", (
+            f"fault-reaction ramp from {value:.6g} {vel} at {row[sk.SC_DECEL]:g} {vel}/s (Fault reaction active)"
+        )
+    if kind == sk.EV_QUICK_STOP_REQUEST:
+        return "quick_stop_request", (
+            f"external quick-stop request: ramp from {value:.6g} {vel} at {row[sk.SC_DECEL]:g} {vel}/s"
+        )
+    if kind == sk.EV_STOP_ALL:
+        return "stop_all", f"{JOINT_NAMES[int(value)]} stopped, so this axis stops too (stop_all)"
+    if kind == sk.EV_STOPPED:
+        return "stopped", f"quick-stop ramp at rest at {value:.6g} {pos}"
+    if kind == sk.EV_BRAKE_ENGAGED:
+        return (
+            "brake_engaged",
+            f"holding brake engaged at {value:.6g} {vel} (holding torque {row[sk.SC_BRAKE_TORQUE]:g} {trq})",
+        )
+    if kind == sk.EV_BRAKE_HOLDING:
+        return "brake_holding", f"brake holds the axis at rest at {value:.6g} {pos}"
+    if kind == sk.EV_BRAKE_SLIP:
+        return "brake_slip", (
+            f"holding the axis needs {value:.6g} {trq}, more than the brake's {row[sk.SC_BRAKE_TORQUE]:g} {trq}: "
+            "it slips"
+        )
+    if kind == sk.EV_POWER_OFF:
+        return "power_off", f"power stage off at {value:.6g} {vel}: no torque from here on"
+    if kind == sk.EV_STO:
+        return "sto", f"safe torque off at {value:.6g} {vel}: torque removed, the axis coasts"
+    raise ValueError(f"unknown safety event kind {kind}")
+
+
+def safety_events(arrays: SafetyArrays, base_period: float) -> list[Event]:
+    """The loop's events as :class:`Event` records (time = tick × base period), in the order they happened."""
+    n = int(arrays.sst[sk.GLOBAL, sk.G_NEV])
+    out = []
+    for row in arrays.sev[: min(n, arrays.sev.shape[0])]:
+        kind, tick, j, value = int(row[0]), int(row[1]), int(row[2]), float(row[3])
+        name, msg = _detail(kind, j, value, arrays.scfg)
+        out.append(Event(name, tick * base_period, JOINT_NAMES[j], value, msg))
+    if n > arrays.sev.shape[0]:
+        last = out[-1]
+        out.append(
+            Event(
+                "events_dropped",
+                last.time,
+                last.axis,
+                float(n - arrays.sev.shape[0]),
+                f"{n - arrays.sev.shape[0]} further safety events were not kept (the first {arrays.sev.shape[0]} are)",
+            )
+        )
+    return out

@@ -1,0 +1,467 @@
+"""Drive safety functions in simulation: each one trips when and as it should, and a run that should not trip does
+not (and is then the plain run, bit for bit).
+
+Expected trip times come from the recorded signals and the functions' definitions (docs/safety.md): the first
+sample outside a window plus the time-out, the first sample beyond a limit, the thermal load's recursion, the
+ramp's duration |v0|/a; the axis's behaviour after a trip from mechanics (free fall, brake deceleration).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from scaralab.control.servo import ServoConfig
+from scaralab.errors import ParameterError
+from scaralab.io import scenario_from_dict
+from scaralab.model.dynamics import inverse_dynamics, kinetic_energy
+from scaralab.model.kernels import holding_torques_scalars, locked_forward_dynamics_scalars
+from scaralab.model.params import pack
+from scaralab.model.presets import paper_robot
+from scaralab.sim import AxisSafety, Conditions, Safety, Scenario, drive_state_name, load_result, simulate
+from scaralab.sim.conditions import AxisDisturbance, Disturbances
+from scaralab.trajectory import joint_move
+
+R = paper_robot()
+G = R.gravity
+MZ = R.total_moving_mass  # the Z forcer has no extra mass in the paper robot's drives
+IDEAL_SERVO = ServoConfig(ideal_current_loop=True)
+CLEAN = Conditions(friction=False, ideal_sensors=True)  # no friction at all (viscous included), exact encoders
+START = [0.0, 0.5, 0.0, 0.1]
+
+
+def _run(traj, safety, *, duration=None, servo=IDEAL_SERVO, conditions=CLEAN):
+    sc = Scenario(robot=R, trajectory=traj, servo=servo, conditions=conditions, duration=duration, safety=safety)
+    return simulate(sc)
+
+
+def _events(res, kind=None, axis=None):
+    """The run's events of ``kind`` (default: every safety event, not the servo's current-limit notes)."""
+    return [
+        e
+        for e in res.events
+        if (e.kind == kind if kind is not None else e.kind != "current_limit") and (axis is None or e.axis == axis)
+    ]
+
+
+def _shoulder_move(end=1.0):
+    return joint_move(R, START, [end, 0.5, 0.0, 0.1])
+
+
+def _dt():
+    return IDEAL_SERVO.servo_period
+
+
+# ---- nothing trips: the plain run, bit for bit -----------------------------------------------------------------
+def _generous(robot):
+    axes = {}
+    for name, lim in zip(("shoulder", "elbow", "wrist", "z"), robot.limits.as_tuple()):
+        axes[name] = AxisSafety(
+            following_error=0.05 if name != "z" else 0.01,
+            following_error_time=0.01,
+            position_limits=lim.position,
+            velocity_limit=1.5 * lim.velocity,
+            i2t=True,
+            brake=name == "z",
+        )
+    return Safety(**axes)
+
+
+@pytest.mark.parametrize("ideal", [True, False], ids=["ideal-current", "simulated-windings+friction"])
+def test_a_run_that_trips_nothing_equals_the_plain_run_bit_for_bit(ideal):
+    traj = joint_move(R, START, [1.2, -0.4, 0.6, 0.2])
+    servo = ServoConfig(ideal_current_loop=ideal)
+    cond = CLEAN if ideal else Conditions()
+    plain = _run(traj, None, servo=servo, conditions=cond)
+    safe = _run(traj, _generous(R), servo=servo, conditions=cond)
+    assert [e.kind for e in safe.events] == [e.kind for e in plain.events]  # no safety event
+    for name in ("q", "qd", "q_meas", "qd_est", "current_cmd", "current", "voltage", "torque_ff"):
+        assert np.array_equal(getattr(plain, name), getattr(safe, name)), name
+    assert np.array_equal(safe.q_cmd, plain.q_ref)
+    assert np.all(safe.drive_state == 0)
+    assert plain.q_cmd is None and plain.drive_state is None
+
+
+# ---- following error ---------------------------------------------------------------------------------------------
+def _fe_case(window, timeout, **extra):
+    # the elbow starts 20 mrad off its reference: the error decays at the position loop's rate
+    cond = CLEAN.model_copy(update={"initial_offset": (0.0, 0.02, 0.0, 0.0)})
+    safety = Safety(elbow=AxisSafety(following_error=window, following_error_time=timeout, **extra))
+    return _run(_shoulder_move(), safety, duration=0.3, conditions=cond)
+
+
+def test_following_error_trips_after_its_time_out():
+    window, timeout = 0.005, 0.002
+    res = _fe_case(window, timeout)
+    n_out = round(timeout / _dt())
+    err = np.abs(res.q_cmd[:, 1] - res.q_meas[:, 1])
+    first = int(np.flatnonzero(err > window)[0])
+    assert np.all(err[first : first + n_out + 1] > window)  # outside for the whole time-out
+    fe = _events(res, "following_error", "elbow")
+    assert len(fe) == 1
+    assert fe[0].time == pytest.approx(res.t[first + n_out], abs=1e-12)
+    assert fe[0].value == pytest.approx(res.q_cmd[first + n_out, 1] - res.q_meas[first + n_out, 1])
+    # fault reaction: the ramp from that sample, then power off: the CiA 402 "Fault" state
+    assert _events(res, "fault_reaction", "elbow")[0].time == fe[0].time
+    assert drive_state_name(res.drive_state[-1, 1]) == "Fault"
+    # stop_all (default): the other axes quick-stop at the same time
+    assert {e.axis for e in _events(res, "stop_all")} == {"shoulder", "wrist", "z"}
+
+
+def test_following_error_inside_the_window_or_shorter_than_the_time_out_does_not_trip():
+    assert not _events(_fe_case(0.025, 0.0))  # the offset never leaves the window
+    res = _fe_case(0.005, 0.2)  # outside for a while, but not for 0.2 s
+    assert not _events(res, "following_error")
+    assert np.all(res.drive_state == 0)
+
+
+def test_coast_fault_reaction_powers_off_at_once():
+    res = _fe_case(0.005, 0.0, fault_reaction="coast")
+    fe = _events(res, "following_error", "elbow")[0]
+    off = _events(res, "power_off", "elbow")[0]
+    assert off.time == fe.time and not _events(res, "fault_reaction", "elbow")
+    n = int(round(fe.time / _dt()))
+    assert np.all(res.current_cmd[n + 1 :, 1] == 0.0)  # no current from the next servo sample on
+
+
+# ---- soft position limits, velocity limit, quick-stop ramp ---------------------------------------------------------
+def test_soft_position_limit_quick_stops_with_the_configured_ramp_and_holds():
+    a = 10.0
+    safety = Safety(
+        shoulder=AxisSafety(position_limits=(-1.0, 0.5), quick_stop_deceleration=a, quick_stop_end="hold"),
+        stop_all=False,
+    )
+    res = _run(_shoulder_move(1.0), safety, duration=1.5)
+    dt = _dt()
+    first = int(np.flatnonzero(res.q_meas[:, 0] > 0.5)[0])
+    ev = _events(res, "position_limit", "shoulder")
+    assert len(ev) == 1 and ev[0].time == pytest.approx(res.t[first], abs=1e-12)
+    qs = _events(res, "quick_stop", "shoulder")[0]
+    v0 = qs.value
+    assert v0 == pytest.approx(res.qd_est[first, 0])
+    # the active reference: a ramp of exactly −a from the trip sample, at rest after |v0|/a
+    n_stop = first + math.ceil(v0 / a / dt - 1e-9)
+    ramp = res.qd_cmd[first + 1 : n_stop, 0]
+    assert np.allclose(np.diff(ramp), -a * dt, rtol=0, atol=1e-9)
+    stopped = _events(res, "stopped", "shoulder")[0]
+    assert stopped.time == pytest.approx(res.t[n_stop], abs=1e-12)
+    q_stop = res.q_meas[first, 0] + 0.5 * v0 * (v0 / a)
+    assert stopped.value == pytest.approx(q_stop, abs=1e-12)
+    # the true axis follows the ramp: its deceleration in the middle of the ramp is a (within 2 %)
+    mid = slice(first + (n_stop - first) // 4, first + 3 * (n_stop - first) // 4)
+    slope = np.polyfit(res.t[mid], res.qd[mid, 0], 1)[0]
+    assert slope == pytest.approx(-a, rel=0.05)
+    # quick_stop_end = hold: still powered, holding the stop position
+    assert drive_state_name(res.drive_state[-1, 0]) == "Quick stop active"
+    assert abs(res.q[-1, 0] - q_stop) < 1e-4
+    # stop_all = false: the other axes stay enabled on their trajectory
+    assert np.all(res.drive_state[:, 1:] == 0) and not _events(res, "stop_all")
+
+
+def test_soft_position_limits_that_contain_the_move_do_not_trip():
+    safety = Safety(shoulder=AxisSafety(position_limits=(-0.1, 1.1)))
+    res = _run(_shoulder_move(1.0), safety)
+    assert not _events(res) and np.all(res.drive_state == 0)
+
+
+def test_velocity_limit_quick_stops_at_the_first_sample_beyond_it():
+    traj = _shoulder_move(1.0)
+    peak = float(np.max(np.abs(traj.sample(np.linspace(0, traj.duration, 2001)).qd[:, 0])))
+    res = _run(traj, Safety(shoulder=AxisSafety(velocity_limit=0.8 * peak)))
+    first = int(np.flatnonzero(np.abs(res.qd_est[:, 0]) > 0.8 * peak)[0])
+    ev = _events(res, "velocity_limit", "shoulder")
+    assert len(ev) == 1 and ev[0].time == pytest.approx(res.t[first], abs=1e-12)
+    assert ev[0].value == res.qd_est[first, 0]
+    # default end of a quick stop: power off; default deceleration: the axis's acceleration limit
+    qs = _events(res, "quick_stop", "shoulder")[0]
+    stopped = _events(res, "stopped", "shoulder")[0]
+    t_ramp = abs(qs.value) / R.limits.shoulder.acceleration
+    assert stopped.time - qs.time == pytest.approx(t_ramp, abs=_dt() + 1e-12)
+    assert _events(res, "power_off", "shoulder")[0].time == stopped.time
+    assert drive_state_name(res.drive_state[-1, 0]) == "Switch on disabled"
+    assert not _events(_run(traj, Safety(shoulder=AxisSafety(velocity_limit=1.05 * peak))))
+
+
+# ---- quick-stop request, power off, brake, free fall -----------------------------------------------------------------
+def test_quick_stop_request_then_power_off_lets_an_unbraked_z_fall_freely():
+    traj = joint_move(R, START, [1.0, 0.5, 0.0, 0.2])
+    t_qs = 0.3 * traj.duration
+    res = _run(traj, Safety(quick_stop_time=t_qs, z=AxisSafety()), duration=traj.duration)
+    req = _events(res, "quick_stop_request")
+    assert {e.axis for e in req} == {"shoulder", "elbow", "wrist", "z"}
+    assert all(e.time == pytest.approx(math.ceil(t_qs / _dt() - 1e-9) * _dt(), abs=1e-12) for e in req)
+    off = _events(res, "power_off", "z")[0]
+    n = int(round(off.time / _dt()))
+    # no current after power off, and the axis in free fall: z(t) = z0 + v0 τ − ½ g τ² (RK4 is exact for it)
+    assert np.all(res.current_cmd[n + 1 :, 3] == 0.0)
+    tau = res.t[n + 1 :] - res.t[n + 1]
+    z0, v0 = res.q[n + 1, 3], res.qd[n + 1, 3]
+    assert np.allclose(res.q[n + 1 :, 3], z0 + v0 * tau - 0.5 * G * tau**2, rtol=0, atol=1e-9)
+    assert res.q[-1, 3] < res.q[n, 3] - 0.05  # it fell
+
+
+def test_a_braked_z_holds_after_the_quick_stop():
+    traj = joint_move(R, START, [1.0, 0.5, 0.0, 0.2])
+    t_qs = 0.3 * traj.duration
+    safety = Safety(quick_stop_time=t_qs, z=AxisSafety(brake=True, brake_torque=400.0, brake_delay=0.01))
+    res = _run(traj, safety, duration=traj.duration)
+    stopped = _events(res, "stopped", "z")[0]
+    engaged = _events(res, "brake_engaged", "z")[0]
+    assert engaged.time == pytest.approx(stopped.time + 0.01, abs=1e-12)  # held in closed loop meanwhile
+    assert _events(res, "power_off", "z")[0].time == engaged.time
+    assert _events(res, "brake_holding", "z")
+    n = int(round(engaged.time / _dt()))
+    assert np.all(res.qd[n + 2 :, 3] == 0.0)
+    assert np.ptp(res.q[n:, 3]) < 1e-6  # parked within a micrometre
+    assert drive_state_name(res.drive_state[-1, 3]) == "Switch on disabled"
+
+
+def test_sto_removes_the_torque_at_once_and_a_brake_catches_z_after_its_delay():
+    traj = joint_move(R, START, [1.0, 0.5, 0.0, 0.1])
+    t_sto, delay, tb = 0.1, 0.02, 400.0
+    safety = Safety(
+        sto_time=t_sto, sto_axes=("z",), stop_all=False, z=AxisSafety(brake=True, brake_torque=tb, brake_delay=delay)
+    )
+    res = _run(traj, safety, duration=0.4)
+    sto = _events(res, "sto", "z")[0]
+    assert sto.time == pytest.approx(t_sto, abs=1e-12)
+    n = int(round(t_sto / _dt()))
+    assert np.all(res.current_cmd[n:, 3] == 0.0) and np.all(res.torque_cmd[n:, 3] == 0.0)
+    assert _events(res, "brake_engaged", "z")[0].time == pytest.approx(t_sto + delay, abs=1e-12)
+    # free fall for the delay, then the brake decelerates at tb/m − g until the axis sticks
+    v1 = -G * delay
+    drop = 0.5 * G * delay**2 + v1**2 / (2 * (tb / MZ - G))
+    assert res.q[n, 3] - res.q[-1, 3] == pytest.approx(drop, rel=1e-3)
+    hold = _events(res, "brake_holding", "z")[0]
+    assert hold.time - t_sto == pytest.approx(delay + abs(v1) / (tb / MZ - G), abs=2 * R.z_axis.stroke * 0 + 1e-3)
+    assert np.all(res.qd[-10:, 3] == 0.0)
+    # stop_all = false and STO on z only: the arm goes on
+    assert np.all(res.drive_state[:, :3] == 0)
+
+
+def test_sto_with_simulated_windings_leaves_no_current_and_the_arm_coasts():
+    traj = joint_move(R, START, [1.0, 0.5, 0.0, 0.1])
+    t_sto = 0.5 * traj.duration
+    res = _run(traj, Safety(sto_time=t_sto), servo=ServoConfig(), conditions=Conditions(), duration=traj.duration)
+    n = math.ceil(t_sto / _dt() - 1e-9)
+    assert {e.axis for e in _events(res, "sto")} == {"shoulder", "elbow", "wrist", "z"}
+    assert np.all(res.current[n + 1 :] == 0.0) and np.all(res.torque_cmd[n + 1 :] == 0.0)
+    assert res.qd[n, 0] > 0.5  # the arm was moving …
+    # … and coasts: without torque and with friction its kinetic energy only falls (the planar arm has no gravity)
+    arm = res.qd[n + 1 :].copy()
+    arm[:, 3] = 0.0
+    energy = kinetic_energy(R, res.q[n + 1 :], arm)
+    assert np.all(np.diff(energy) <= 1e-12) and energy[-1] > 0.1 * energy[0]
+    assert res.qd[-1, 3] < -0.1  # Z falls without a brake
+    assert all(drive_state_name(c) == "Switch on disabled" for c in res.drive_state[-1])
+
+
+def test_a_brake_weaker_than_gravity_slips():
+    traj = joint_move(R, START, [1.0, 0.5, 0.0, 0.1])
+    tb = 150.0  # < m g ≈ 245 N
+    safety = Safety(sto_time=0.05, sto_axes=("z",), stop_all=False, z=AxisSafety(brake=True, brake_torque=tb))
+    res = _run(traj, safety, duration=0.3)
+    eng = _events(res, "brake_engaged", "z")[0]
+    n = int(round(eng.time / _dt())) + 2
+    acc = np.polyfit(res.t[n:], res.qd[n:, 3], 1)[0]
+    assert acc == pytest.approx(tb / MZ - G, rel=1e-6)  # slipping: gravity less the brake's force
+    assert not _events(res, "brake_holding", "z")
+
+
+def test_a_braked_rotary_joint_stays_locked_while_the_others_move():
+    # the elbow is powered off (coast fault) and braked while the shoulder is driven: the lock must hold it exactly
+    cond = CLEAN.model_copy(update={"initial_offset": (0.0, 0.02, 0.0, 0.0)})
+    safety = Safety(
+        stop_all=False,
+        elbow=AxisSafety(following_error=0.005, fault_reaction="coast", brake=True, brake_torque=50.0, brake_delay=0),
+    )
+    res = _run(_shoulder_move(1.0), safety, conditions=cond)
+    hold = _events(res, "brake_holding", "elbow")[0]
+    n = int(round(hold.time / _dt())) + 1
+    assert np.all(res.qd[n:, 1] == 0.0) and np.ptp(res.q[n:, 1]) == 0.0
+    assert np.ptp(res.q[n:, 0]) > 0.5  # the shoulder went on with its move
+
+
+# ---- i²t -----------------------------------------------------------------------------------------------------------
+def _i2t_case(**axis):
+    # Z pushed down by 1000 N (more than the motor's 600 N) from a start 5 cm low: the current saturates at once
+    dist = Disturbances(z=AxisDisturbance(step=-1000.0))
+    cond = CLEAN.model_copy(update={"initial_offset": (0.0, 0.0, 0.0, -0.05), "disturbance": dist})
+    traj = joint_move(R, START, START)
+    safety = Safety(stop_all=False, z=AxisSafety(i2t=True, thermal_time_constant=0.1, **axis))
+    return _run(traj, safety, duration=0.06, conditions=cond)
+
+
+def _thermal_tick(lam_levels, levels_current, level):
+    """First base tick at whose end the load, advanced from 0 with the per-tick currents, reaches ``level``."""
+    hit = np.flatnonzero(lam_levels >= level)
+    return int(hit[0]) + 1 if hit.size else None
+
+
+def _loads(res, tau_th):
+    h = IDEAL_SERVO.base_period
+    d = math.exp(-h / tau_th)
+    cur = np.repeat(res.current[:, 3], IDEAL_SERVO.current_loop_ratio)  # ideal loop: the current held per tick
+    lam = np.empty(cur.size)
+    x = 0.0
+    for k, i in enumerate(cur):
+        x = x * d + (i / R.drives.z.motor.continuous_current) ** 2 * (1.0 - d)
+        lam[k] = x
+    return lam
+
+
+def test_i2t_derates_to_the_continuous_current_at_the_analytic_time_and_then_does_not_trip():
+    res = _i2t_case()
+    ic, ip = R.drives.z.motor.continuous_current, R.drives.z.motor.peak_current
+    assert np.all(res.current_cmd[:10, 3] == ip)  # saturated from the first sample
+    # at the peak current from cold the load is (Ip/Ic)²(1 − e^(−t/τ)): derating at 0.9 comes at this time
+    t_derate = -0.1 * math.log(1.0 - 0.9 / (ip / ic) ** 2)
+    ev = _events(res, "i2t_derate", "z")
+    assert len(ev) == 1
+    assert t_derate <= ev[0].time < t_derate + IDEAL_SERVO.base_period
+    # and exactly where the thermal recursion, run on the recorded current, says
+    k = _thermal_tick(_loads(res, 0.1), None, 0.9)
+    assert ev[0].time == pytest.approx(k * IDEAL_SERVO.base_period, abs=1e-12)
+    n = math.ceil(ev[0].time / _dt())
+    assert np.all(np.abs(res.current_cmd[n:, 3]) <= ic)  # folded back to the continuous current
+    assert not _events(res, "i2t_trip")  # and at Ic the load only approaches 1
+
+
+def test_i2t_trips_when_the_folded_back_current_still_overheats():
+    res = _i2t_case(derate_current=4.5)
+    lam = _loads(res, 0.1)
+    trip = _events(res, "i2t_trip", "z")
+    assert len(trip) == 1
+    k = _thermal_tick(lam, None, 1.0)
+    assert trip[0].time == pytest.approx(k * IDEAL_SERVO.base_period, abs=1e-12)
+    # closed form after derating at t_d: λ = 2.25 − (2.25 − 0.9)·e^(−(t − t_d)/τ) reaches 1 at
+    t_d = _events(res, "i2t_derate", "z")[0].time
+    t_trip = t_d - 0.1 * math.log((2.25 - 1.0) / (2.25 - 0.9))
+    assert trip[0].time == pytest.approx(t_trip, abs=3 * _dt())
+    assert _events(res, "fault_reaction", "z")[0].time == trip[0].time
+
+
+# ---- the kernels -----------------------------------------------------------------------------------------------------
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4),
+    st.lists(st.floats(-2.0, 2.0), min_size=4, max_size=4),
+    st.lists(st.floats(-50.0, 50.0), min_size=4, max_size=4),
+    st.lists(st.booleans(), min_size=4, max_size=4),
+)
+def test_locked_dynamics_hold_the_locked_joints_and_the_brake_torque_closes_the_balance(q, qd, tau, locks):
+    p = pack(R)
+    qd = [0.0 if lk else v for v, lk in zip(qd, locks)]
+    fl = [1.0 if lk else 0.0 for lk in locks]
+    acc = locked_forward_dynamics_scalars(p, q[1], q[2], qd[0], qd[1], qd[2], *tau, *fl)
+    hold = holding_torques_scalars(p, q[1], q[2], qd[0], qd[1], qd[2], *tau, *fl)
+    for j in range(4):
+        if locks[j]:
+            assert acc[j] == 0.0
+        else:
+            assert hold[j] == 0.0
+    # M q̈ + C q̇ + G = τ + τ_brake on every joint
+    lhs = inverse_dynamics(R, np.array(q), np.array(qd), np.array(acc))
+    assert np.allclose(lhs, np.array(tau) + np.array(hold), rtol=1e-10, atol=1e-9)
+
+
+# ---- configuration ---------------------------------------------------------------------------------------------------
+BASE = {
+    "robot": {"preset": "paper"},
+    "trajectory": {"kind": "joint", "start": START, "end": [1.0, 0.5, 0.0, 0.1]},
+}
+
+
+def _scenario(safety):
+    return scenario_from_dict({**BASE, "safety": safety})
+
+
+def test_the_scenario_file_reads_safety_with_robot_limits():
+    sc = _scenario(
+        {
+            "stop_all": False,
+            "sto_time": 0.5,
+            "sto_axes": ["z"],
+            "shoulder": {"position_limits": "robot", "velocity_limit": "robot", "following_error": 0.01},
+            "z": {"brake": True, "brake_torque": 400.0, "fault_reaction": "coast"},
+        }
+    )
+    s = sc.safety
+    assert s.shoulder.position_limits == R.limits.shoulder.position
+    assert s.shoulder.velocity_limit == R.limits.shoulder.velocity
+    assert s.z.fault_reaction.value == "coast" and s.sto_axes == ("z",) and s.elbow is None
+
+
+@pytest.mark.parametrize(
+    "safety, path, words",
+    [
+        ({"shoulder": {"folowing_error": 0.01}}, "safety.shoulder.folowing_error", "not a known key"),
+        ({"stop_everything": True}, "safety.stop_everything", "not a known key"),
+        ({"z": {"following_error": -1.0}}, "safety.z.following_error", "> 0"),
+        ({"z": {"following_error": "0.01"}}, "safety.z.following_error", "not a string"),
+        ({"z": {"position_limits": [0.3, 0.1]}}, "safety.z", "lower < upper"),
+        ({"z": {"position_limits": "joint"}}, "safety.z.position_limits", '"robot"'),
+        ({"z": {"brake_torque": 100.0}}, "safety.z", "brake = true"),
+        ({"z": {"fault_reaction": "explode"}}, "safety.z.fault_reaction", "quick_stop"),
+        ({"sto_axes": ["knee"]}, "safety.sto_axes", "distinct axes"),
+        ({"sto_time": -1.0}, "safety.sto_time", ">= 0"),
+        ({"z": 3}, "safety.z", "must be a table"),
+        ({"z": {"i2t": 1}}, "safety.z.i2t", "true or false"),
+    ],
+)
+def test_bad_safety_settings_are_refused_naming_the_key(safety, path, words):
+    with pytest.raises(ParameterError) as err:
+        _scenario(safety)
+    text = str(err.value)
+    assert path in text and words in text, text
+
+
+def test_safety_series_and_events_survive_save_and_load(tmp_path):
+    res = _fe_case(0.005, 0.002)
+    back = load_result(res.save(tmp_path / "run.npz"))
+    assert np.array_equal(back.drive_state, res.drive_state) and np.array_equal(back.q_cmd, res.q_cmd)
+    assert [e.kind for e in back.events] == [e.kind for e in res.events]
+    assert back.metadata["safety"]["elbow"]["following_error"] == 0.005
+    assert back.slice(10).drive_state.shape == (10, 4)
+
+
+def test_the_cli_prints_the_events_and_the_final_drive_states():
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from scaralab.cli.app import app
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "shoulder_180_drive_safety.toml"
+    result = CliRunner().invoke(app, ["simulate", str(example)])
+    assert result.exit_code == 0, result.output
+    out = " ".join(result.output.split())  # the terminal may wrap long lines
+    assert "event: quick_stop_request on shoulder at 0.9000 s" in out
+    assert "event: brake_holding on z" in out
+    assert "drive states at the end (CiA 402): shoulder Quick stop active" in out and "z Switch on disabled" in out
+
+
+def test_the_reference_engine_runs_the_same_safety_loop_to_the_bit():
+    from scaralab.sim import Engine
+
+    cond = CLEAN.model_copy(update={"initial_offset": (0.0, 0.02, 0.0, 0.0)})
+    safety = Safety(
+        sto_time=0.02,
+        sto_axes=("z",),
+        stop_all=False,
+        elbow=AxisSafety(following_error=0.005, quick_stop_deceleration=20.0),
+        z=AxisSafety(brake=True, brake_torque=400.0, brake_delay=0.005),
+    )
+    sc = Scenario(
+        robot=R, trajectory=_shoulder_move(), servo=IDEAL_SERVO, conditions=cond, duration=0.04, safety=safety
+    )
+    fast = simulate(sc)
+    slow = simulate(sc, engine_kind=Engine.REFERENCE)
+    assert [e.kind for e in fast.events] == [e.kind for e in slow.events]
+    assert {"following_error", "sto", "brake_engaged"} <= {e.kind for e in fast.events}
+    for name in ("q", "qd", "current_cmd", "q_cmd", "drive_state"):
+        assert np.array_equal(getattr(fast, name), getattr(slow, name)), name
