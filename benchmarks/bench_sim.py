@@ -18,6 +18,8 @@ Cases (each timed ``REPEATS`` times after one untimed warm-up call; median, min 
 * ``ct_ideal_safety``, ``cascade_full_safety`` — the same scenarios with every drive safety function on and none
   tripping (following-error window, soft position and velocity limits from the robot file, i²t, a Z brake;
   docs/safety.md): the safety variant of the loop, bit-identical to the plain run; target ≤ 1.5 × the plain run.
+  The plain and the safety runs alternate (``REPEATS`` pairs), and the ratio is the median of the pairs' ratios,
+  so that the machine's drift over the benchmark (up to 2× on the shared 2-core machine) cancels.
 * ``cli_warm`` — ``python -m scaralab simulate scenarios/ct_ideal.toml`` as a subprocess, once untimed to fill the
   numba disk cache, then ``CLI_REPEATS`` timed runs (whole process wall time).
 
@@ -200,7 +202,7 @@ def _all_safety(robot):
     return Safety(**axes)
 
 
-def _time_simulate(path: Path, *, outer_order8: bool = False, safety: bool = False) -> dict:
+def _time_simulate(path: Path, *, outer_order8: bool = False) -> dict:
     import dataclasses
 
     import scaralab
@@ -210,8 +212,6 @@ def _time_simulate(path: Path, *, outer_order8: bool = False, safety: bool = Fal
     if outer_order8:
         servo = sc.servo.model_copy(update={"outer": _eighth_order_outer(sc.servo.servo_period)})
         sc = dataclasses.replace(sc, servo=servo)
-    if safety:
-        sc = dataclasses.replace(sc, safety=_all_safety(sc.robot))
     t0 = time.perf_counter()
     res = scaralab.simulate(sc)  # warm-up: cache load / type dispatch in this process
     first_call = time.perf_counter() - t0
@@ -228,8 +228,32 @@ def _time_simulate(path: Path, *, outer_order8: bool = False, safety: bool = Fal
     r["first_loop_in_process_s"] = first_loop
     r["n_servo"] = int(res.t.size)
     r["scenario"] = str(path.relative_to(ROOT))
-    if safety:
-        r["safety_events"] = sum(e.kind not in ("current_limit",) for e in res.events)
+    return r
+
+
+def _time_safety_pair(path: Path) -> dict:
+    """Loop times of the scenario with every safety function on (none tripping), alternating with the plain run."""
+    import dataclasses
+
+    import scaralab
+    from scaralab.io.scenario_file import load_scenario
+
+    plain = load_scenario(path)
+    safe = dataclasses.replace(plain, safety=_all_safety(plain.robot))
+    res = scaralab.simulate(safe)  # warm-up of both variants
+    scaralab.simulate(plain)
+    events = sum(e.kind != "current_limit" for e in res.events)
+    safe_s, plain_s = [], []
+    for _ in range(REPEATS):
+        safe_s.append(scaralab.simulate(safe).metadata["wall_time_s"])
+        plain_s.append(scaralab.simulate(plain).metadata["wall_time_s"])
+    r = _stats(safe_s)
+    r["plain"] = _stats(plain_s)
+    r["ratio_to_plain"] = statistics.median(a / b for a, b in zip(safe_s, plain_s))
+    r["target_ratio"] = SAFETY_RATIO_TARGET
+    r["safety_events"] = int(events)
+    r["pass"] = r["ratio_to_plain"] <= SAFETY_RATIO_TARGET and events == 0
+    r["scenario"] = str(path.relative_to(ROOT))
     return r
 
 
@@ -271,12 +295,8 @@ def run() -> dict:
     ss8["pass"] = ss8["ratio_to_ct_ideal"] <= SS8_RATIO_TARGET
     fric = _time_simulate(HERE / "scenarios" / "cascade_friction.toml")
     fric["ratio_to_baseline"] = fric["median_s"] / base_s
-    ct_safe = _time_simulate(HERE / "scenarios" / "ct_ideal.toml", safety=True)
-    casc_safe = _time_simulate(HERE / "scenarios" / "cascade_full.toml", safety=True)
-    for safe, plain in ((ct_safe, ct), (casc_safe, casc)):
-        safe["ratio_to_plain"] = safe["median_s"] / plain["median_s"]
-        safe["target_ratio"] = SAFETY_RATIO_TARGET
-        safe["pass"] = safe["ratio_to_plain"] <= SAFETY_RATIO_TARGET and safe["safety_events"] == 0
+    ct_safe = _time_safety_pair(HERE / "scenarios" / "ct_ideal.toml")
+    casc_safe = _time_safety_pair(HERE / "scenarios" / "cascade_full.toml")
     cli = _time_cli(HERE / "scenarios" / "ct_ideal.toml")
     results = {
         "baseline": base,

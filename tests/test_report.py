@@ -27,44 +27,62 @@ from scaralab.report import page
 runner = CliRunner()
 
 
-# The reproduction runs here on a drive with safety functions that trip nothing (soft limits from the robot file, a
-# Z brake): a run that trips nothing is the plain run to the bit, so every figure below is the default reproduction's
-SAFETY = """
-[safety.shoulder]
-position_limits = "robot"
-[safety.elbow]
-position_limits = "robot"
-[safety.wrist]
-position_limits = "robot"
-[safety.z]
-position_limits = "robot"
-brake = true
-"""
-
-
 @pytest.fixture(scope="module")
 def out(tmp_path_factory) -> tuple[Path, str]:
     folder = tmp_path_factory.mktemp("reproduction")
-    safety = folder.parent / "drive-safety.toml"
-    safety.write_text("[safety]\n" + SAFETY, encoding="utf-8")
-    result = runner.invoke(app, ["reproduce", "--quick", "--out", str(folder), "--safety", str(safety)])
+    result = runner.invoke(app, ["reproduce", "--quick", "--out", str(folder)])
     assert result.exit_code == 0, result.output
     return folder, result.output
 
 
-def test_safety_functions_reach_every_run_and_the_report_lists_events_when_there_are_any(out):
+def test_the_report_lists_the_runs_events_exactly_when_there_are_any(out):
     folder, _ = out
     kinds = []
     for path in sorted((folder / "runs").rglob("*.npz")):
         res = scaralab.load_result(path)
-        assert res.metadata["safety"]["z"]["brake"] is True
-        assert res.drive_state is not None and np.all(res.drive_state == 0)  # nothing tripped
+        assert res.metadata["safety"] is None and res.drive_state is None
         kinds += [e.kind for e in res.events]
-    assert set(kinds) <= {"current_limit"}
+    assert set(kinds) <= {"current_limit"}  # no safety functions: only the servo's notes
     md = (folder / "report.md").read_text()
     assert ("## Drive events" in md) == bool(kinds)
     if kinds:
-        assert f"{len(kinds)} events in the kept runs" in md and "Drive safety functions configured" in md
+        assert f"{len(kinds)} events in the kept runs" in md and "none configured" in md
+
+
+def test_the_drive_events_section_names_the_safety_functions_and_their_actions():
+    from types import SimpleNamespace
+
+    from scaralab.report.reproduction import _event_blocks
+    from scaralab.sim import AxisSafety, Event, Safety
+
+    safety = Safety(z=AxisSafety(brake=True))
+    events = (
+        Event("current_limit", 0.1, "elbow", 30.0, "current command reached its limit ±30 A (3 samples in all)"),
+        Event("sto", 0.5, "z", 0.0, "safe torque off at 0 m/s: torque removed, the axis coasts"),
+    )
+    run = SimpleNamespace(experiment="shoulder_0_180", key="realistic_velocity_independent")
+    run.result = SimpleNamespace(events=events)
+    blocks = _event_blocks(SimpleNamespace(runs=[run], spec=SimpleNamespace(safety=safety)))
+    heading, para, table = blocks
+    assert heading.text == "Drive events"
+    assert "2 events in the kept runs" in para.text and "1 of the events are their actions" in para.text
+    assert [row[3] for row in table.rows] == ["current_limit", "sto"]
+    assert _event_blocks(SimpleNamespace(runs=[], spec=SimpleNamespace(safety=None))) == []
+
+
+def test_reproduce_applies_the_safety_functions_to_every_run():
+    from scaralab.control import OuterLoops
+    from scaralab.experiments.paper import ReproductionSpec, _plan, paper_moves
+    from scaralab.model import paper_robot
+    from scaralab.sim import AxisSafety, Safety
+
+    robot = paper_robot()
+    safety = Safety(z=AxisSafety(brake=True))
+    moves = paper_moves(robot, settle_time=0.2)
+    jobs, _ = _plan(robot, ReproductionSpec.quick(safety=safety), moves, OuterLoops())
+    assert jobs and all(j.scenario.safety == safety for j in jobs)
+    plain, _ = _plan(robot, ReproductionSpec.quick(), moves, OuterLoops())
+    assert len(plain) == len(jobs) and all(j.scenario.safety is None for j in plain)
 
 
 def test_reproduce_refuses_a_safety_file_without_a_safety_table(tmp_path):

@@ -348,6 +348,8 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
     v = np.zeros(4)
     work = np.zeros((N_WORK, 4))
     aux = np.zeros((3, 4))  # safety: power on, brake lock, brake slip torque of the tick
+    for j in range(4):
+        aux[0, j] = 1.0
     w_before = np.zeros(4)
     line = np.zeros((max(delay, 1), 4))  # computation-delay line: slot n % delay holds the command of n − delay
     for j in range(4):
@@ -359,14 +361,14 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
     for n in range(n_servo):
         for sub in range(ratio):
             k = n * ratio + sub
-            if safe:
+            if safe and sst[sk.GLOBAL, sk.G_TICK] != 0.0:
                 sk.tick_start(scfg, sst, sev, pt, n, k, x, i_act, ideal, dist[k], qm, ctrl_state, aux)
             if sub == 0:
                 for j in range(4):
                     qj = plant[j, PL_QUANT]
                     qm[j] = math.floor(x[j] / qj) * qj if qj > 0.0 else x[j]
                     wm[j] = x[4 + j]  # read only by an ideal velocity sensor (cfg[C_VEL_MEASURED])
-                if safe:
+                if safe and sst[sk.GLOBAL, sk.G_REF] != 0.0:
                     sk.active_reference(scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo)
                 servo_step(cfg, gains, nominal, ctrl_state, qm, wm, ref_q, ref_qd, ref_qdd, n, work)
                 slot = n % line.shape[0]
@@ -410,9 +412,7 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
                         rec[n, CH_I, j] = i_meas[j]
                         rec[n, CH_V, j] = v[j]
             xs = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
-            if safe:
-                for j in range(4):
-                    w_before[j] = x[4 + j]
+            if safe and sst[sk.GLOBAL, sk.G_PLANT] != 0.0:  # an axis off or braked: the plant's safety form
                 # fmt: off
                 us = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
                       dist[k, 0] + aux[2, 0], dist[k, 1] + aux[2, 1], dist[k, 2] + aux[2, 2], dist[k, 3] + aux[2, 3],
@@ -427,8 +427,11 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
                 # fmt: on
                 for s in range(substeps):
                     xs = rk4_step(model, pt, pl, xs, u, hs)
-            x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11] = xs
             if safe:
+                for j in range(4):
+                    w_before[j] = x[4 + j]
+            x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11] = xs
+            if safe and sst[sk.GLOBAL, sk.G_END] != 0.0:
                 sk.tick_end(scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains)
         for i in range(N_X):
             if not math.isfinite(x[i]):

@@ -198,6 +198,8 @@ def safety_arrays(safety: Safety, robot: Robot, gains: np.ndarray, *, base_perio
             row[sk.SC_BRAKE] = 1.0
             row[sk.SC_BRAKE_TORQUE] = lim.effort if cfg.brake_torque is None else cfg.brake_torque
             row[sk.SC_BRAKE_TICKS] = round(cfg.brake_delay / h)
+    sst[sk.GLOBAL, sk.G_TICK] = 1.0 if safety.sto_time is not None else 0.0
+    sst[sk.GLOBAL, sk.G_END] = 1.0 if np.any(scfg[:, sk.SC_I2T] != 0.0) else 0.0
     scfg[:, sk.SC_STOP_ALL] = 1.0 if safety.stop_all else 0.0
     # a request acts from the first tick (sample) at or after its time
     scfg[:, sk.SC_STO_TICK] = -1.0 if safety.sto_time is None else math.ceil(safety.sto_time / h - 1e-9)

@@ -66,6 +66,11 @@ GLOBAL = 4  # row of sst with the global entries:
 G_NEV = 0  # events emitted (more than sev holds: the rest are counted, not kept)
 G_STO_DONE = 1
 G_QS_DONE = 2
+# what the loop must call, so that a run in which nothing has happened yet costs little more than a plain one:
+G_TICK = 3  # 1: tick_start has work (an STO request pending, a power stage off, a brake commanded)
+G_PLANT = 4  # 1: the plant needs its safety form (an axis powered off, a brake engaging or engaged)
+G_END = 5  # 1: tick_end has work (an i²t model on, a brake commanded)
+G_REF = 6  # 1: an axis has left the trajectory (active_reference has work)
 
 # drive states
 DS_ENABLED = 0
@@ -120,6 +125,7 @@ def emit(sst, sev, kind, tick, axis, value):
 def _start_ramp(scfg, sst, sev, j, n, tick, q, w, kind):
     """Axis j starts the quick-stop ramp at servo sample n from position q and velocity w."""
     sst[j, SS_STATE] = DS_STOPPING
+    sst[GLOBAL, G_REF] = 1.0
     sst[j, SS_Q0] = q
     sst[j, SS_V0] = w
     sst[j, SS_N0] = n
@@ -133,6 +139,9 @@ def _command_brake(scfg, sst, j):
     if scfg[j, SC_BRAKE] != 0.0 and sst[j, SS_BRAKE] == B_RELEASED:
         sst[j, SS_BRAKE] = B_ENGAGING
         sst[j, SS_BRAKE_LEFT] = scfg[j, SC_BRAKE_TICKS]
+        sst[GLOBAL, G_TICK] = 1.0
+        sst[GLOBAL, G_PLANT] = 1.0
+        sst[GLOBAL, G_END] = 1.0
 
 
 @_jit
@@ -140,6 +149,9 @@ def power_off(scfg, sst, sev, j, tick, x):
     """Axis j's power stage turns off: no torque from now on, the winding open (its current stops) and, if the axis
     has one, the brake commanded."""
     sst[j, SS_STATE] = DS_OFF
+    sst[GLOBAL, G_TICK] = 1.0
+    sst[GLOBAL, G_PLANT] = 1.0
+    sst[GLOBAL, G_REF] = 1.0
     x[8 + j] = 0.0
     emit(sst, sev, EV_POWER_OFF, tick, j, x[4 + j])
     _command_brake(scfg, sst, j)
@@ -254,7 +266,8 @@ def monitor(scfg, sst, sev, n, tick, qm, ctrl_state, rq, dt, x):
 def tick_start(scfg, sst, sev, pt, n, tick, x, i_act, ideal, dist_row, qm, ctrl_state, aux):
     """Before the plant step of base tick ``tick``: the STO request, the brakes (engaging, holding, slipping) and
     the power stages. Fills ``aux`` (3, 4): power on (1) / off (0), brake lock (1) / free (0), brake slip torque;
-    zeroes the current command of powered-off axes."""
+    zeroes the current command of powered-off axes. Called while ``sst[GLOBAL, G_TICK]`` is set (until then
+    ``aux`` keeps its initial power on, free, no torque)."""
     for j in range(4):  # brakes commanded in earlier ticks count down (one commanded now starts next tick)
         if sst[j, SS_BRAKE] == B_ENGAGING:
             sst[j, SS_BRAKE_LEFT] -= 1.0
