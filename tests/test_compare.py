@@ -148,7 +148,7 @@ def _bad_files(tmp_path: Path, saved) -> dict[str, tuple[Path, str]]:
     dataclasses.replace(res, metadata=meta).save(old)
     return {
         "missing": (tmp_path / "missing.npz", "missing.npz: no such file"),
-        "text": (text, "notes.txt: not an .npz file"),
+        "text": (text, "notes.txt: not an .npz or .parquet file"),
         "garbage": (garbage, "garbage.npz: not a NumPy .npz archive"),
         "foreign": (foreign, "foreign.npz: not a scaralab result: the arrays q_ref"),
         "old": (old, "old.npz: not a usable scaralab result: result.metadata has no 'robot_record'"),

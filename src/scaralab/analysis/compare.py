@@ -65,15 +65,22 @@ class Comparison:
 
 
 def load_result_file(path: str | os.PathLike) -> SimulationResult:
-    """:func:`scaralab.load_result` with one clear :class:`ResultFileError` for a missing, non-``.npz`` or foreign
-    file."""
+    """:func:`scaralab.load_result` with one clear :class:`ResultFileError` for a missing, foreign or unreadable
+    file (a result is an ``.npz`` or a ``.parquet``)."""
     path = Path(path)
     if not path.exists():
         raise ResultFileError(path, "no such file")
     if path.is_dir():
         raise ResultFileError(path, "is a folder, not a result file")
+    if path.suffix.lower() == ".parquet":
+        try:
+            return load_result(path)
+        except (KeyError, ValueError, OSError, TypeError) as exc:
+            raise ResultFileError(path, f"not a readable scaralab result ({type(exc).__name__}: {exc})") from None
     if path.suffix.lower() != ".npz":
-        raise ResultFileError(path, f"not an .npz file (suffix {path.suffix or 'none'!r}); results are saved as .npz")
+        raise ResultFileError(
+            path, f"not an .npz or .parquet file (suffix {path.suffix or 'none'!r}); results are saved as either"
+        )
     try:
         with np.load(path, allow_pickle=False) as data:
             names = set(data.files)

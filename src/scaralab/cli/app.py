@@ -22,6 +22,7 @@ from .compare_cmd import compare
 from .design_cmd import design_app
 from .plan_cmd import plan
 from .reproduce_cmd import reproduce
+from .result_cmd import export_app, plot
 from .sweep_cmd import sweep_app
 
 app = typer.Typer(
@@ -244,6 +245,8 @@ app.add_typer(design_app, name="design")
 app.command("compare")(compare)
 app.command("analyze")(analyze)
 app.add_typer(sweep_app, name="sweep")
+app.command("plot")(plot)
+app.add_typer(export_app, name="export")
 
 
 def main() -> None:

@@ -240,6 +240,23 @@ def inverse_dynamics_into(p, q, qd, qdd, out):
     )
 
 
+@_jit
+def _solve_symmetric3(m11, m12, m13, m22, m23, m33, r0, r1, r2):
+    """x with M x = r for the symmetric 3×3 M (upper triangle given), by its adjugate."""
+    k00 = m22 * m33 - m23 * m23
+    k01 = m13 * m23 - m12 * m33
+    k02 = m12 * m23 - m13 * m22
+    k11 = m11 * m33 - m13 * m13
+    k12 = m12 * m13 - m11 * m23
+    k22 = m11 * m22 - m12 * m12
+    inv_det = 1.0 / (m11 * k00 + m12 * k01 + m13 * k02)
+    return (
+        (k00 * r0 + k01 * r1 + k02 * r2) * inv_det,
+        (k01 * r0 + k11 * r1 + k12 * r2) * inv_det,
+        (k02 * r0 + k12 * r1 + k22 * r2) * inv_det,
+    )
+
+
 @_inline
 def forward_dynamics_scalars(p, q_e, q_w, w1, w2, w3, t0, t1, t2, t3):
     """q̈ = M⁻¹(τ − C q̇ − G) from scalars: (θE, θW, θ̇S, θ̇E, θ̇W, τ0..τ3) → (q̈0, q̈1, q̈2, q̈3).
@@ -253,22 +270,8 @@ def forward_dynamics_scalars(p, q_e, q_w, w1, w2, w3, t0, t1, t2, t3):
     m11, m12, m13, m22, m23, m33 = _mass_entries(a1, a2, a3, b12, b23, b13, ce, cw, cew)
     he, hw, h3 = _h_coefficients(b12, b23, b13, se, sw, sew)
     c0, c1, c2 = _coriolis_vector(b13, sew, he, hw, h3, w1, w2, w3)
-    r0 = t0 - c0
-    r1 = t1 - c1
-    r2 = t2 - c2
-    k00 = m22 * m33 - m23 * m23
-    k01 = m13 * m23 - m12 * m33
-    k02 = m12 * m23 - m13 * m22
-    k11 = m11 * m33 - m13 * m13
-    k12 = m12 * m13 - m11 * m23
-    k22 = m11 * m22 - m12 * m12
-    inv_det = 1.0 / (m11 * k00 + m12 * k01 + m13 * k02)
-    return (
-        (k00 * r0 + k01 * r1 + k02 * r2) * inv_det,
-        (k01 * r0 + k11 * r1 + k12 * r2) * inv_det,
-        (k02 * r0 + k12 * r1 + k22 * r2) * inv_det,
-        t3 / p[P_MZ] - p[P_G],
-    )
+    d0, d1, d2 = _solve_symmetric3(m11, m12, m13, m22, m23, m33, t0 - c0, t1 - c1, t2 - c2)
+    return d0, d1, d2, t3 / p[P_MZ] - p[P_G]
 
 
 @_inline
@@ -295,19 +298,8 @@ def locked_forward_dynamics_scalars(p, q_e, q_w, w1, w2, w3, t0, t1, t2, t3, l0,
         m12, m22, m23, r1 = 0.0, 1.0, 0.0, 0.0
     if l2 != 0.0:
         m13, m23, m33, r2 = 0.0, 0.0, 1.0, 0.0
-    k00 = m22 * m33 - m23 * m23
-    k01 = m13 * m23 - m12 * m33
-    k02 = m12 * m23 - m13 * m22
-    k11 = m11 * m33 - m13 * m13
-    k12 = m12 * m13 - m11 * m23
-    k22 = m11 * m22 - m12 * m12
-    inv_det = 1.0 / (m11 * k00 + m12 * k01 + m13 * k02)
-    return (
-        (k00 * r0 + k01 * r1 + k02 * r2) * inv_det,
-        (k01 * r0 + k11 * r1 + k12 * r2) * inv_det,
-        (k02 * r0 + k12 * r1 + k22 * r2) * inv_det,
-        0.0 if l3 != 0.0 else t3 / p[P_MZ] - p[P_G],
-    )
+    d0, d1, d2 = _solve_symmetric3(m11, m12, m13, m22, m23, m33, r0, r1, r2)
+    return d0, d1, d2, 0.0 if l3 != 0.0 else t3 / p[P_MZ] - p[P_G]
 
 
 @_inline

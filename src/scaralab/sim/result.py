@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .._files import atomic_write_with
+from .._files import atomic_write_text, atomic_write_with
 
 __all__ = ["SimulationResult", "Event", "load_result", "SERIES", "SAFETY_SERIES"]
 
@@ -30,6 +30,8 @@ _SERIES = (
     "torque_ff",
     "disturbance",
 )
+_AXES = ("shoulder", "elbow", "wrist", "z")
+_PARQUET_META_KEY = b"scaralab"
 #: the series a run with drive safety functions adds (None otherwise)
 _SAFETY_SERIES = ("q_cmd", "qd_cmd", "drive_state")
 SERIES = _SERIES
@@ -110,6 +112,40 @@ class SimulationResult:
     def load(cls, path: str | os.PathLike) -> "SimulationResult":
         return load_result(path)
 
+    def columns(self) -> dict[str, np.ndarray]:
+        """The time series as flat columns, SI units: ``t``, then ``<series>.<axis>`` for every (T, 4) series
+        (``q_ref.shoulder`` … ``disturbance.z``, and ``q_cmd.*``, ``qd_cmd.*``, ``drive_state.*`` with safety
+        functions)."""
+        cols = {"t": np.asarray(self.t, float)}
+        names = list(_SERIES[1:]) + [n for n in _SAFETY_SERIES if getattr(self, n) is not None]
+        for name in names:
+            arr = np.asarray(getattr(self, name), float)
+            for j, axis in enumerate(_AXES):
+                cols[f"{name}.{axis}"] = arr[:, j]
+        return cols
+
+    def to_parquet(self, path: str | os.PathLike) -> Path:
+        """Write the run to ``path`` as Parquet: the :meth:`columns`, with the events and metadata as JSON in the
+        file's key-value metadata (key ``scaralab``); :func:`load_result` reads it back exactly. Atomic."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        cols = self.columns()
+        table = pa.table({k: pa.array(v, type=pa.float64()) for k, v in cols.items()})
+        meta = json.dumps({"events": [e.__dict__ for e in self.events], "metadata": self.metadata}, default=str)
+        table = table.replace_schema_metadata({_PARQUET_META_KEY: meta.encode("utf-8")})
+        return atomic_write_with(Path(path), lambda fh: pq.write_table(table, fh))
+
+    def to_csv(self, path: str | os.PathLike) -> Path:
+        """Write the :meth:`columns` to ``path`` as CSV (a header row, then one row per servo sample, every number
+        with 17 significant digits so it reads back to the same double). Events and metadata are not in a CSV:
+        keep the .npz or .parquet for them. Atomic."""
+        cols = self.columns()
+        names = list(cols)
+        data = np.column_stack([cols[n] for n in names])
+        lines = [",".join(names)] + [",".join(f"{v:.17g}" for v in row) for row in data]
+        return atomic_write_text(Path(path), "\n".join(lines) + "\n")
+
     def slice(self, n: int) -> "SimulationResult":
         """The first ``n`` samples."""
         kw = {f.name: getattr(self, f.name)[:n] for f in fields(self) if f.name in _SERIES}
@@ -118,10 +154,32 @@ class SimulationResult:
 
 
 def load_result(path: str | os.PathLike) -> SimulationResult:
-    """Read a run written by :meth:`SimulationResult.save`."""
+    """Read a run written by :meth:`SimulationResult.save` (.npz) or :meth:`SimulationResult.to_parquet`."""
+    if Path(path).suffix.lower() == ".parquet":
+        return _load_parquet(Path(path))
     with np.load(Path(path), allow_pickle=False) as data:
         kw = {name: data[name] for name in _SERIES}
         kw.update({name: data[name] for name in _SAFETY_SERIES if name in data.files})
         meta = json.loads(str(data["_meta"]))
+    events = tuple(Event(**e) for e in meta["events"])
+    return SimulationResult(**kw, events=events, metadata=meta["metadata"])
+
+
+def _load_parquet(path: Path) -> SimulationResult:
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path)
+    raw = (table.schema.metadata or {}).get(_PARQUET_META_KEY)
+    if raw is None:
+        raise ValueError(f"{path}: not a result written by SimulationResult.to_parquet (no 'scaralab' metadata)")
+    meta = json.loads(raw.decode("utf-8"))
+    names = set(table.column_names)
+
+    def series(name):
+        return np.column_stack([table.column(f"{name}.{a}").to_numpy() for a in _AXES])
+
+    kw = {"t": table.column("t").to_numpy()}
+    kw.update({name: series(name) for name in _SERIES[1:]})
+    kw.update({name: series(name) for name in _SAFETY_SERIES if f"{name}.shoulder" in names})
     events = tuple(Event(**e) for e in meta["events"])
     return SimulationResult(**kw, events=events, metadata=meta["metadata"])

@@ -265,14 +265,13 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     safety = run.safety
     if safety is None:
         ref_args = (run.ref_q, run.ref_qd, run.ref_qdd)
-        extra = ()
-        none = engine.no_safety_arrays()
+        safety_args = engine.no_safety_arrays()  # run_loop's placeholders: the plain loop never reads them
+        compiled_extra = ()  # the compiled plain variant does not take them
     else:
         # the loop writes the reference each axis follows into its own copies, and derates its own current limits
         ref_args = tuple(a.copy() for a in (run.ref_q, run.ref_qd, run.ref_qdd))
         drive_state = np.zeros((n_servo, 4))
-        extra = (safety.scfg, safety.sst, safety.sev, drive_state)
-        none = extra
+        safety_args = compiled_extra = (safety.scfg, safety.sst, safety.sev, drive_state)
         gains = gains.copy()
     wall = time.perf_counter()
     # fmt: off
@@ -280,9 +279,9 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
             run.substeps, run.delay, h, run.runaway, rec, fail)
     # fmt: on
     if engine_kind is Engine.COMPILED:
-        n_done = engine.compiled_loop(run.model)(*args, *extra)
+        n_done = engine.compiled_loop(run.model)(*args, *compiled_extra)
     else:
-        n_done = engine.run_loop.py_func(*args, run.model, False, *none)
+        n_done = engine.run_loop.py_func(*args, run.model, False, *safety_args)
     wall = time.perf_counter() - wall
 
     events = list(_limit_events(rec[:n_done], t[:n_done], run.gains))

@@ -32,41 +32,11 @@ _LAUNCH = threading.Lock()
 
 
 def _compile_batch_for(model: int):
-    if model >= engine.MODEL_SAFETY:
-        return _compile_safety_batch_for(model)
-
-    # fmt: off
-    @nb.njit(cache=True, nogil=True, parallel=True)
-    def batch(PT, PL, PLANT, CFG, GAINS, NOM, STATE, X, T, REFQ, REFQD, REFQDD, TRIG, ref_idx, DIST, dist_idx, n_servo,
-              ratio, substeps, delay, h, RUNAWAY, quanta, lengths, move_end, settle, REC, OUT, TOOL, FAIL, NDONE):
-        none = np.zeros((1, 1))  # the plain loop reads no safety array
-        n_workers = REC.shape[0]
-        n_runs = PT.shape[0]
-        for w in nb.prange(n_workers):
-            rec = REC[w]
-            for r in range(w, n_runs, n_workers):
-                pt = to_fixed_tuple(PT[r], N_PARAMS)
-                pl = to_fixed_tuple(PL[r], _N_PL)
-                n = n_servo[r]
-                ri = ref_idx[r]
-                di = dist_idx[r]
-                k = n * ratio[r]
-                NDONE[r] = run_loop(pt, pl, PLANT[r], CFG[r], GAINS[r], NOM[r], STATE[r], X[r], REFQ[ri, :n],
-                                    REFQD[ri, :n], REFQDD[ri, :n], DIST[di, :k], ratio[r], substeps[r], delay[r],
-                                    h[r], RUNAWAY[r], rec[:n], FAIL[r], model, True, none, none, none, none)
-                if FAIL[r, 0] == 0.0:
-                    metrics_kernel(T[ri, :n], REFQ[ri, :n], rec[:n, CC_Q, :], rec[:n, CC_TAU, :], rec[:n, CC_I, :],
-                                   TRIG[ri, :n], quanta[r], lengths[r], move_end[r], settle[0], settle[1], settle[2],
-                                   OUT[r], TOOL[r])
-    # fmt: on
-
-    return batch
-
-
-def _compile_safety_batch_for(model: int):
-    """The batch loop of a safety variant: each run gets its own safety arrays, and the worker's copies of the
-    reference (the loop overwrites them with the reference each axis follows); the metrics measure the error from
-    the planned reference, as ``run_metrics`` of a ``simulate`` result does."""
+    """The batch loop of a plant model. In a safety variant (model >= MODEL_SAFETY) each run gets its own safety
+    arrays (rows of SCFG, SST, SEV) and the worker's copies of the reference (RQ, RQD, RQDD: the loop overwrites
+    them with the reference each axis follows); the metrics measure the error from the planned reference, as
+    ``run_metrics`` of a ``simulate`` result does. A plain variant is passed one-row placeholders it never reads."""
+    safe = model >= engine.MODEL_SAFETY
 
     # fmt: off
     @nb.njit(cache=True, nogil=True, parallel=True)
@@ -84,13 +54,17 @@ def _compile_safety_batch_for(model: int):
                 ri = ref_idx[r]
                 di = dist_idx[r]
                 k = n * ratio[r]
-                rq, rqd, rqdd = RQ[w, :n], RQD[w, :n], RQDD[w, :n]
-                rq[:] = REFQ[ri, :n]
-                rqd[:] = REFQD[ri, :n]
-                rqdd[:] = REFQDD[ri, :n]
+                s = r if safe else 0
+                if safe:
+                    rq, rqd, rqdd = RQ[w, :n], RQD[w, :n], RQDD[w, :n]
+                    rq[:] = REFQ[ri, :n]
+                    rqd[:] = REFQD[ri, :n]
+                    rqdd[:] = REFQDD[ri, :n]
+                else:
+                    rq, rqd, rqdd = REFQ[ri, :n], REFQD[ri, :n], REFQDD[ri, :n]
                 NDONE[r] = run_loop(pt, pl, PLANT[r], CFG[r], GAINS[r], NOM[r], STATE[r], X[r], rq, rqd, rqdd,
                                     DIST[di, :k], ratio[r], substeps[r], delay[r], h[r], RUNAWAY[r], rec[:n], FAIL[r],
-                                    model, True, SCFG[r], SST[r], SEV[r], SSTATE[w, :n])
+                                    model, True, SCFG[s], SST[s], SEV[s], SSTATE[w if safe else 0, :n])
                 if FAIL[r, 0] == 0.0:
                     metrics_kernel(T[ri, :n], REFQ[ri, :n], rec[:n, CC_Q, :], rec[:n, CC_TAU, :], rec[:n, CC_I, :],
                                    TRIG[ri, :n], quanta[r], lengths[r], move_end[r], settle[0], settle[1], settle[2],
@@ -200,6 +174,9 @@ class BatchArrays:
                      np.stack([a.sev for a in safety]), np.zeros((w, t_max, 4)), np.zeros((w, t_max, 4)),
                      np.zeros((w, t_max, 4)), np.zeros((w, t_max, 4)))
             # fmt: on
+        else:  # placeholders the plain variant never reads (SSTATE sliced [0, :n], so as long as the runs)
+            one = np.zeros((1, 1, 1))
+            args += (one, one, one, one, one, one, np.zeros((1, t_max, 4)))
         with _LAUNCH:  # one parallel launch at a time per process (numba's workqueue layer is not reentrant)
             previous = nb.get_num_threads()
             nb.set_num_threads(w)  # per calling thread

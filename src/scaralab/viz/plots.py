@@ -26,6 +26,7 @@ __all__ = [
     "plot_response",
     "plot_metric_bars",
     "plot_curves",
+    "plot_drive_signals",
     "save_figure",
     "figure_png_bytes",
     "figure_png_svg_bytes",
@@ -181,6 +182,42 @@ def plot_response(
             bottom.set_ylabel(f"{name} error [{eu}]")
             bottom.set_xlabel("time [s]")
         grid[0, 0].legend(loc="best")
+        return _finish(fig, title)
+
+
+#: the drive signals :func:`plot_drive_signals` draws: (series, label) pairs and the unit of a rotary / the Z axis
+_DRIVE_SIGNALS = {
+    "current": ((("current_cmd", "command"), ("current", "winding")), ("A", "A")),
+    "torque": ((("torque_cmd", "command K_t·i_cmd"), ("torque_ff", "feedforward / model")), ("N·m", "N")),
+}
+
+
+def plot_drive_signals(
+    result: SimulationResult,
+    *,
+    signal: str = "current",
+    axes: Sequence[str] = JOINT_NAMES,
+    title: str = "",
+) -> Figure:
+    """One run's drive signals against time, one subplot per axis: ``signal = "current"`` (the current command and
+    the winding current, A) or ``"torque"`` (the torque command K_t·i_cmd and the decoupling feedforward or
+    computed torque; N·m, N on Z)."""
+    if signal not in _DRIVE_SIGNALS:
+        raise ValueError(f"signal = {signal!r}: must be one of {', '.join(_DRIVE_SIGNALS)}")
+    series, (unit, z_unit) = _DRIVE_SIGNALS[signal]
+    idx = _axis_indices(axes)
+    with plot_style():
+        fig = Figure(figsize=(8.0, 1.2 + 2.0 * len(idx)), layout="constrained")
+        subs = fig.subplots(len(idx), 1, sharex=True, squeeze=False)[:, 0]
+        cols = colours([label for _, label in series])
+        for ax, j in zip(subs, idx):
+            for (name, label), style in zip(series, ("-", "--")):
+                colour = cols[label]
+                ax.plot(result.t, getattr(result, name)[:, j], color=colour, linestyle=style, label=label)
+            ax.axhline(0.0, color=REFERENCE_COLOUR, linewidth=0.6)
+            ax.set_ylabel(f"{JOINT_NAMES[j]} {signal} [{z_unit if JOINT_NAMES[j] == 'z' else unit}]")
+        subs[-1].set_xlabel("time [s]")
+        subs[0].legend(loc="best")
         return _finish(fig, title)
 
 
