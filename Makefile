@@ -15,9 +15,11 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/scaralab reproduce --out reproduction
 
+# the suite's time is mostly numba compiling its loop variants, single-threaded: one pytest worker per core (whole
+# test files each, so a file's fixtures are built once) compiles on every core at once
 test: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks examples
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks examples
