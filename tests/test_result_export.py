@@ -129,3 +129,25 @@ def test_plot_drive_signals_refuses_an_unknown_signal(plain):
         plot_drive_signals(plain, signal="voltage")
     fig = plot_drive_signals(plain, signal="torque", axes=("z",))
     assert len(fig.axes) == 1 and fig.axes[0].get_ylabel() == "z torque [N]"
+
+
+def test_new_robot_writes_a_commented_template_that_loads_as_the_paper_robot(tmp_path):
+    from scaralab.io import load_robot
+    from scaralab.model.records import replace
+
+    out = tmp_path / "mine.toml"
+    res = runner.invoke(app, ["new", "robot", "my arm", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    text = out.read_text(encoding="utf-8")
+    assert text.startswith("# A scaralab robot file") and "torque_constant = 3.0  # K_t [N·m/A; N/A on z]" in text
+    assert load_robot(out) == replace(ROBOT, name="my arm")
+    # an existing file is kept unless --force; a bad name or suffix is refused naming it
+    again = runner.invoke(app, ["new", "robot", "other", "--out", str(out)])
+    assert again.exit_code == 2 and "exists (--force overwrites it)" in again.output
+    assert load_robot(out).name == "my arm"
+    assert runner.invoke(app, ["new", "robot", "other", "--out", str(out), "--force"]).exit_code == 0
+    assert load_robot(out).name == "other"
+    bad = runner.invoke(app, ["new", "robot", " padded", "--out", str(tmp_path / "x.toml")])
+    assert bad.exit_code == 2 and "must not start or end with white space" in bad.output
+    yaml = runner.invoke(app, ["new", "robot", "y", "--out", str(tmp_path / "x.yaml")])
+    assert yaml.exit_code == 2 and "must be a .toml file" in yaml.output

@@ -20,6 +20,7 @@ from ._common import check_out_dir, fail
 from .analyze_cmd import analyze
 from .compare_cmd import compare
 from .design_cmd import design_app
+from .new_cmd import new_app
 from .plan_cmd import plan
 from .reproduce_cmd import reproduce
 from .result_cmd import export_app, plot
@@ -247,6 +248,7 @@ app.command("analyze")(analyze)
 app.add_typer(sweep_app, name="sweep")
 app.command("plot")(plot)
 app.add_typer(export_app, name="export")
+app.add_typer(new_app, name="new")
 
 
 def main() -> None:
