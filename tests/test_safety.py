@@ -237,7 +237,7 @@ def test_sto_removes_the_torque_at_once_and_a_brake_catches_z_after_its_delay():
     drop = 0.5 * G * delay**2 + v1**2 / (2 * (tb / MZ - G))
     assert res.q[n, 3] - res.q[-1, 3] == pytest.approx(drop, rel=1e-3)
     hold = _events(res, "brake_holding", "z")[0]
-    assert hold.time - t_sto == pytest.approx(delay + abs(v1) / (tb / MZ - G), abs=2 * R.z_axis.stroke * 0 + 1e-3)
+    assert hold.time - t_sto == pytest.approx(delay + abs(v1) / (tb / MZ - G), abs=1e-3)
     assert np.all(res.qd[-10:, 3] == 0.0)
     # stop_all = false and STO on z only: the arm goes on
     assert np.all(res.drive_state[:, :3] == 0)
@@ -296,7 +296,7 @@ def _i2t_case(**axis):
     return _run(traj, safety, duration=0.06, conditions=cond)
 
 
-def _thermal_tick(lam_levels, levels_current, level):
+def _thermal_tick(lam_levels, level):
     """First base tick at whose end the load, advanced from 0 with the per-tick currents, reaches ``level``."""
     hit = np.flatnonzero(lam_levels >= level)
     return int(hit[0]) + 1 if hit.size else None
@@ -324,7 +324,7 @@ def test_i2t_derates_to_the_continuous_current_at_the_analytic_time_and_then_doe
     assert len(ev) == 1
     assert t_derate <= ev[0].time < t_derate + IDEAL_SERVO.base_period
     # and exactly where the thermal recursion, run on the recorded current, says
-    k = _thermal_tick(_loads(res, 0.1), None, 0.9)
+    k = _thermal_tick(_loads(res, 0.1), 0.9)
     assert ev[0].time == pytest.approx(k * IDEAL_SERVO.base_period, abs=1e-12)
     n = math.ceil(ev[0].time / _dt())
     assert np.all(np.abs(res.current_cmd[n:, 3]) <= ic)  # folded back to the continuous current
@@ -336,7 +336,7 @@ def test_i2t_trips_when_the_folded_back_current_still_overheats():
     lam = _loads(res, 0.1)
     trip = _events(res, "i2t_trip", "z")
     assert len(trip) == 1
-    k = _thermal_tick(lam, None, 1.0)
+    k = _thermal_tick(lam, 1.0)
     assert trip[0].time == pytest.approx(k * IDEAL_SERVO.base_period, abs=1e-12)
     # closed form after derating at t_d: λ = 2.25 − (2.25 − 0.9)·e^(−(t − t_d)/τ) reaches 1 at
     t_d = _events(res, "i2t_derate", "z")[0].time

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from .._files import atomic_write_text, atomic_write_with
+from ..model.records import JOINT_NAMES
 
 __all__ = ["SimulationResult", "Event", "load_result", "SERIES", "SAFETY_SERIES"]
 
@@ -30,7 +31,6 @@ _SERIES = (
     "torque_ff",
     "disturbance",
 )
-_AXES = ("shoulder", "elbow", "wrist", "z")
 _PARQUET_META_KEY = b"scaralab"
 #: the series a run with drive safety functions adds (None otherwise)
 _SAFETY_SERIES = ("q_cmd", "qd_cmd", "drive_state")
@@ -120,7 +120,7 @@ class SimulationResult:
         names = list(_SERIES[1:]) + [n for n in _SAFETY_SERIES if getattr(self, n) is not None]
         for name in names:
             arr = np.asarray(getattr(self, name), float)
-            for j, axis in enumerate(_AXES):
+            for j, axis in enumerate(JOINT_NAMES):
                 cols[f"{name}.{axis}"] = arr[:, j]
         return cols
 
@@ -176,7 +176,7 @@ def _load_parquet(path: Path) -> SimulationResult:
     names = set(table.column_names)
 
     def series(name):
-        return np.column_stack([table.column(f"{name}.{a}").to_numpy() for a in _AXES])
+        return np.column_stack([table.column(f"{name}.{a}").to_numpy() for a in JOINT_NAMES])
 
     kw = {"t": table.column("t").to_numpy()}
     kw.update({name: series(name) for name in _SERIES[1:]})
