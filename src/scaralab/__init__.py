@@ -16,7 +16,7 @@ grid sweeps) and ``scaralab.viz`` (figures).
 from . import analysis, control, trajectory  # subpackages, for scaralab.<name> access
 from ._version import __version__
 from .errors import ConfigFileError, ParameterError, ScaralabError, UnreachableError
-from .io import load_robot, load_scenario, save_robot
+from .io import load_robot, load_scenario, save_mjcf, save_robot, save_urdf, to_mjcf, to_urdf
 from .model import *  # noqa: F401,F403
 from .model import __all__ as _model_all
 from .sim import Scenario, SimulationResult, load_result, simulate
@@ -29,6 +29,10 @@ __all__ = [
     "UnreachableError",
     "load_robot",
     "save_robot",
+    "to_urdf",
+    "to_mjcf",
+    "save_urdf",
+    "save_mjcf",
     "load_scenario",
     "Scenario",
     "SimulationResult",

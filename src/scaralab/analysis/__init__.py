@@ -11,6 +11,7 @@ from .metrics import (
     run_metrics,
     tracking_metrics,
 )
+from .segments import SegmentMetrics, SequenceMetrics, segment_metrics
 
 __all__ = [
     "TrackingMetrics",
@@ -30,4 +31,7 @@ __all__ = [
     "MimoLoops",
     "Margins",
     "PoseSweep",
+    "segment_metrics",
+    "SegmentMetrics",
+    "SequenceMetrics",
 ]

@@ -20,10 +20,12 @@ from ._common import check_out_dir, fail
 from .analyze_cmd import analyze
 from .compare_cmd import compare
 from .design_cmd import design_app
+from .export_cmd import export_app
 from .new_cmd import new_app
 from .plan_cmd import plan
 from .reproduce_cmd import reproduce
-from .result_cmd import export_app, plot
+from .result_cmd import plot
+from .size_cmd import size_drives_command
 from .sweep_cmd import sweep_app
 
 app = typer.Typer(
@@ -227,6 +229,9 @@ def simulate(
             f"{m.peak_current[j]:.3g}",
         )
     con.print(t)
+    from .plan_cmd import report_sequence  # a transfer sequence: its segment table (and DIR/segments.json)
+
+    report_sequence(con, res, out)
     for ev in res.events:
         con.print(f"event: {ev.kind} on {ev.axis} at {ev.time:.4f} s ({ev.detail})", highlight=False, markup=False)
     if res.drive_state is not None:
@@ -249,6 +254,8 @@ app.add_typer(sweep_app, name="sweep")
 app.command("plot")(plot)
 app.add_typer(export_app, name="export")
 app.add_typer(new_app, name="new")
+
+app.command("size-drives")(size_drives_command)
 
 
 def main() -> None:

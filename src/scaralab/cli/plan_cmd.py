@@ -1,13 +1,16 @@
-"""``scaralab plan``: plan a wafer-transfer sequence, print its segments, cycle time and limit margins."""
+"""``scaralab plan``: plan a wafer-transfer sequence, print its segments, cycle time and limit margins; with
+``--simulate``, run it under a controller (wafer picked and placed, in-position waits) and print the segment table."""
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 import typer
+from rich import box
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
@@ -19,7 +22,41 @@ from ..io.stations_file import load_stations
 from ..model import paper_robot
 from ..model.records import JOINT_NAMES
 from ..trajectory import QUANTITIES, TrajectorySample, WaferGrip, plan_transfer
-from ._common import fail
+from ._common import check_out_dir, fail
+
+_CONTROLLERS = ("independent", "decoupled_feedforward", "computed_torque")
+
+
+def report_sequence(con: Console, res, out: Optional[Path] = None) -> None:
+    """Print the per-segment table of a transfer-sequence run (nothing for another run); with ``out``, also write
+    ``out/segments.json``."""
+    if "sequence" not in res.metadata:
+        return
+    from ..analysis import segment_metrics
+
+    sm = segment_metrics(res)
+    t = Table(
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+        collapse_padding=True,
+        title=f"segments: times in s, settle in ms (in position: ±{sm.in_position_counts:g} counts for "
+        f"{sm.in_position_time_s * 1e3:g} ms), peak |e| per axis during the move in encoder counts",
+    )
+    t.add_column("segment", no_wrap=True)
+    for name in ("start", "move", "wait", "settle", "θS", "θE", "θW", "z"):
+        t.add_column(name, justify="right", no_wrap=True)
+    for s in sm.segments:
+        settle = "" if s.settled is None else ("timeout" if not s.settled else f"{s.settle_time_s * 1e3:.0f}")
+        cells = (f"{s.start_s:.3f}", f"{s.move_end_s - s.start_s:.3f}", f"{s.wait_s:.3f}", settle)
+        t.add_row(escape(s.label), *cells, *(f"{v:.3g}" for v in s.peak_error_counts))
+    con.print(t)
+    con.print(
+        f"[bold]cycle time[/] {sm.cycle_time_s:.4f} s simulated (in-position waits included), "
+        f"{sm.planned_cycle_time_s:.4f} s planned"
+    )
+    if out is not None:
+        atomic_write_text(out / "segments.json", json.dumps(sm.as_dict(), indent=2))
+        con.print(f"saved {out / 'segments.json'}")
 
 
 def save_samples(path: Path, s: TrajectorySample, labels: list[str]) -> None:
@@ -51,9 +88,38 @@ def plan(
     pad_area: float = typer.Option(0.0, "--pad-area-mm2", help="Vacuum pad area [mm²]."),
     stretch: bool = typer.Option(True, help="Slow down the pieces that break a limit until they fit."),
     dt: float = typer.Option(250e-6, "--dt", help="Sampling period of the saved plan [s] (controller grid)."),
+    simulate: bool = typer.Option(
+        False, "--simulate", help="Also simulate the transfer (wafer picked and placed, in-position waits)."
+    ),
+    controller: str = typer.Option("independent", "--controller", help=f"With --simulate: {' | '.join(_CONTROLLERS)}."),
+    payload_unknown: bool = typer.Option(
+        False, "--payload-unknown", help="With --simulate: the controller's model never knows the wafer."
+    ),
+    in_position_counts: float = typer.Option(
+        20.0, "--in-position-counts", help="With --simulate: in-position window ±N encoder counts."
+    ),
+    in_position_ms: float = typer.Option(
+        50.0, "--in-position-ms", help="With --simulate: time inside the window [ms]."
+    ),
 ) -> None:
-    """Plan a transfer sequence: segments, cycle time, limit margins; optionally save the sampled plan."""
+    """Plan a transfer sequence: segments, cycle time, limit margins; optionally save the sampled plan.
+
+    With --simulate the plan runs under --controller (Table 2 gains, realistic sensors, friction, simulated current
+    loops) and the per-segment table follows; --out is then a folder for result.npz, metrics.json, segments.json.
+    """
     try:
+        if simulate:
+            from ..control.layout import ControllerKind
+            from ..control.servo import ServoConfig
+            from ..sim import InPosition, Mismatch, SequenceScenario
+
+            if controller not in _CONTROLLERS:
+                raise ValueError(f"--controller = {controller!r}: must be one of {', '.join(_CONTROLLERS)}")
+            rule = InPosition(counts=in_position_counts, time=in_position_ms * 1e-3)
+            if out is not None:
+                if out.suffix.lower() in (".csv", ".npz"):
+                    raise ValueError(f"--out {out}: with --simulate, --out is a folder (result.npz, metrics.json, ...)")
+                check_out_dir(out)
         rob = paper_robot() if robot is None else load_robot(robot)
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"--dt = {dt!r} s: must be a finite sampling period > 0 (e.g. 250e-6)")
@@ -64,6 +130,16 @@ def plan(
             else None
         )
         result = plan_transfer(rob, smap, sequence, wafer=grip, options=opts, stretch=stretch)
+        if simulate:
+            scenario = SequenceScenario(
+                robot=rob,
+                trajectory=result.trajectory,
+                plan=result,
+                servo=ServoConfig(kind=ControllerKind[controller.upper()]),
+                mismatch=Mismatch(payload_known=not payload_unknown),
+                name=f"plan {sequence}",
+                in_position=rule,
+            )
     except (ScaralabError, ValueError) as exc:
         fail(exc)
     con = Console()
@@ -90,7 +166,9 @@ def plan(
             con.print(f"  {escape(str(v))}", highlight=False)
     else:
         con.print("[green]all limits met[/]")
-    if out is not None:
+    if simulate:
+        _simulate(con, scenario, out)
+    elif out is not None:
         s = result.trajectory.sample_grid(dt)
         bounds = np.array([seg.t_start for seg in result.segments])
         idx = np.clip(np.searchsorted(bounds, s.t, side="right") - 1, 0, len(bounds) - 1)
@@ -102,3 +180,34 @@ def plan(
         con.print(f"saved {len(s.t)} samples (dt = {dt:g} s) to {out}")
     if rep.violations:
         raise typer.Exit(code=1)
+
+
+def _simulate(con: Console, scenario, out: Optional[Path]) -> None:
+    """Run the planned transfer, print the whole-run and per-segment figures, save them under ``out``."""
+    from ..analysis import tracking_metrics
+    from ..sim import SimulationDiverged
+    from ..sim import simulate as run
+
+    try:
+        res = run(scenario)
+    except SimulationDiverged as exc:
+        if out is not None:
+            exc.result.save(out / "result.npz")
+        fail(exc)
+    except (ScaralabError, ValueError) as exc:
+        fail(exc)
+    m = tracking_metrics(res)
+    t = Table("axis", "max |e|", "rms e", "peak |i_cmd| [A]", title=f"simulated under {res.metadata['controller']}")
+    for j, name in enumerate(JOINT_NAMES):
+        unit, f = ("µm", 1e6) if name == "z" else ("mrad", 1e3)
+        t.add_row(
+            name, f"{m.max_error[j] * f:.4g} {unit}", f"{m.rms_error[j] * f:.4g} {unit}", f"{m.peak_current[j]:.3g}"
+        )
+    con.print(t)
+    report_sequence(con, res, out)
+    for ev in res.events:
+        con.print(f"event: {ev.kind} on {ev.axis} at {ev.time:.4f} s ({ev.detail})", highlight=False, markup=False)
+    if out is not None:
+        res.save(out / "result.npz")
+        atomic_write_text(out / "metrics.json", json.dumps(m.as_dict(), indent=2))
+        con.print(f"saved {out / 'result.npz'} and {out / 'metrics.json'}")

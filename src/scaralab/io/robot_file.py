@@ -21,7 +21,9 @@ A file holds one robot as nested tables::
     offset = 0.25
     inertia = 0.00144
 
-Unknown keys are errors; every value is SI.
+Unknown keys are errors; every value is SI. Drives are the ``[drives.<axis>]`` tables, or the top-level line
+``drives = "sized"``: :func:`load_robot` then sizes them from the limits and inertias
+(:func:`scaralab.model.size_drives`, ``docs/robot-file.md`` "Drive sizing").
 """
 
 from __future__ import annotations
@@ -37,8 +39,12 @@ import yaml
 from .._files import atomic_write_text
 from ..errors import ConfigFileError, ParameterError
 from ..model.records import Robot
+from ..model.sizing import size_drives
 
-__all__ = ["load_robot", "save_robot", "read_table", "write_table"]
+__all__ = ["load_robot", "save_robot", "read_table", "write_table", "require_drives", "SIZED"]
+
+#: The value of a robot file's top-level ``drives`` key that asks for sized drives instead of ``[drives.<axis>]``.
+SIZED = "sized"
 
 _TOML = (".toml",)
 _YAML = (".yaml", ".yml")
@@ -115,12 +121,41 @@ def write_table(path: str | os.PathLike, data: dict[str, Any]) -> Path:
 
 
 def load_robot(path: str | os.PathLike) -> Robot:
-    """Read and validate a robot file (.toml, .yaml or .yml)."""
+    """Read and validate a robot file (.toml, .yaml or .yml); with a top-level ``drives = "sized"`` the drives are
+    sized from the robot's limits and inertias (:func:`scaralab.model.size_drives`, default rules)."""
     data = read_table(path)
+    sized = isinstance(data.get("drives"), str)
+    if sized:
+        if data["drives"] != SIZED:
+            raise ConfigFileError(
+                str(path),
+                f"drives = {data['drives']!r}: must be {SIZED!r} (sized from the limits) or the [drives.shoulder], "
+                "[drives.elbow], [drives.wrist], [drives.z] tables",
+            )
+        data = {k: v for k, v in data.items() if k != "drives"}
     try:
-        return Robot.from_dict(data)
+        robot = Robot.from_dict(data)
+        return size_drives(robot) if sized else robot
     except ParameterError as exc:
         raise ConfigFileError(str(path), str(exc)) from None
+
+
+def require_drives(robot: Robot, path: str | os.PathLike) -> Robot:
+    """``robot`` (read from the robot file ``path``) if it has drives, else a ParameterError (``robot.drives``)
+    naming the file and the three ways to give it drives; a simulation needs them."""
+    if robot.drives is None:
+        raise ParameterError(
+            [
+                (
+                    "robot.drives",
+                    f"robot {robot.name!r} in {path} has no drives: a simulation needs each axis's motor, encoder and "
+                    "friction. Add the [drives.shoulder], [drives.elbow], [drives.wrist], [drives.z] tables to "
+                    f'{path}, or the top-level line drives = "{SIZED}" to size them from its limits, or write a copy '
+                    f"with sized drives: scaralab size-drives {path} --out FILE",
+                )
+            ]
+        )
+    return robot
 
 
 def save_robot(robot: Robot, path: str | os.PathLike) -> Path:

@@ -53,7 +53,7 @@ _SECTIONS = {
     "z_axis": "the vertical (Z) axis",
     "limits": "joint limits; q = (θS, θE, θW, z), θE relative to link 1, θW relative to link 2",
     "payload": "the payload on the blade (a 300 mm wafer is about 0.128 kg)",
-    "drives": "motor, encoder and friction per axis (the simulation needs them)",
+    "drives": 'motor, encoder and friction per axis, needed to simulate (or: drop them, put drives = "sized" on top)',
 }
 
 

@@ -20,9 +20,11 @@ from ..model.presets import paper_robot
 from ..model.records import JOINT_NAMES, Payload, Robot
 from ..sim.conditions import Conditions, Mismatch
 from ..sim.safety import Safety
+from ..sim.sequence import InPosition, SequenceScenario
 from ..sim.simulate import Scenario
-from ..trajectory import TimeLaw, joint_move, radial_move
-from .robot_file import load_robot, read_table
+from ..trajectory import PlanningError, TimeLaw, WaferGrip, joint_move, plan_transfer, radial_move
+from .robot_file import load_robot, read_table, require_drives
+from .stations_file import load_stations
 
 __all__ = ["load_scenario", "scenario_from_dict", "robot_of", "payload_of", "safety_of", "load_safety"]
 
@@ -76,7 +78,7 @@ def _robot(spec: dict, base: Path) -> Robot:
             raise ParameterError([(f"robot.record.{p}" if p else "robot.record", m) for p, m in exc.problems]) from None
     if not isinstance(spec["file"], str):
         raise ParameterError([("robot.file", f"= {spec['file']!r}: must be a file path")])
-    return load_robot(base / spec["file"])
+    return require_drives(load_robot(base / spec["file"]), base / spec["file"])
 
 
 def payload_of(spec: dict[str, Any]) -> Payload:
@@ -159,7 +161,8 @@ def _trajectory(spec: dict, robot: Robot):
             duration=_move_time(spec),
         )
     if kind != "joint":
-        raise ParameterError([("trajectory.kind", f'= {kind!r}: must be "joint" or "radial"')])
+        kinds = '"joint", "radial" or "sequence"'
+        raise ParameterError([("trajectory.kind", f"= {kind!r}: must be {kinds}")])
     _check_keys(spec, {"kind", "start", "end", "angle_unit", "law", "move_time"}, "trajectory")
     unit = spec.get("angle_unit", "rad")
     if unit not in ("rad", "deg"):
@@ -174,6 +177,62 @@ def _trajectory(spec: dict, robot: Robot):
         return [x[0] * scale, x[1] * scale, x[2] * scale, x[3]]
 
     return joint_move(robot, vec("start"), vec("end"), law=_law(spec), duration=_move_time(spec))
+
+
+_SEQUENCE_KEYS = {"kind", "stations", "sequence", "wafer", "mu", "vacuum_kpa", "pad_area_mm2", "stretch", "in_position"}
+
+
+def _sequence(data: dict, robot: Robot, base: Path) -> dict:
+    """``[trajectory] kind = "sequence"``: the stations file (relative to the scenario file) and the sequence, planned
+    as ``scaralab plan`` plans it (same options and defaults); ``[trajectory.in_position]`` the waits' rule. Returns
+    the :class:`SequenceScenario` fields ``plan`` and ``in_position``."""
+    spec = data["trajectory"]
+    if "nominal_knows_payload" in spec:
+        raise ParameterError(
+            [
+                (
+                    "trajectory.nominal_knows_payload",
+                    "is not a known key: whether the controller's model knows the wafer is [mismatch] payload_known "
+                    "(default true)",
+                )
+            ]
+        )
+    _check_keys(spec, _SEQUENCE_KEYS, "trajectory")
+    if "payload" in data:
+        msg = "cannot be given with a transfer sequence: the blade starts empty and picks [trajectory] wafer (mm)"
+        raise ParameterError([("payload", msg)])
+    for key in ("stations", "sequence"):
+        if not isinstance(spec.get(key), str) or not spec[key].strip():
+            what = "a stations file path (relative to this file)" if key == "stations" else 'steps, e.g. "pick foup1:5"'
+            raise ParameterError([(f"trajectory.{key}", f"= {spec.get(key)!r}: must be {what}")])
+    diameter = _finite(spec.get("wafer", 300.0), "trajectory.wafer")
+    mu = _finite(spec.get("mu", 0.25), "trajectory.mu")
+    vacuum = _finite(spec.get("vacuum_kpa", 0.0), "trajectory.vacuum_kpa")
+    pad = _finite(spec.get("pad_area_mm2", 0.0), "trajectory.pad_area_mm2")
+    if mu <= 0:
+        raise ParameterError([("trajectory.mu", f"= {mu!r}: must be a friction coefficient > 0")])
+    for key, value, what in (
+        ("wafer", diameter, "a diameter in mm >= 0 (0: no wafer)"),
+        ("vacuum_kpa", vacuum, ">= 0"),
+        ("pad_area_mm2", pad, ">= 0"),
+    ):
+        if value < 0:
+            raise ParameterError([(f"trajectory.{key}", f"= {value!r}: must be {what}")])
+    stretch = spec.get("stretch", True)
+    if not isinstance(stretch, bool):
+        raise ParameterError([("trajectory.stretch", f"= {stretch!r}: must be true or false")])
+    grip = (
+        WaferGrip(diameter=diameter * 1e-3, friction=mu, vacuum_pressure=vacuum * 1e3, pad_area=pad * 1e-6)
+        if diameter > 0
+        else None
+    )
+    stations, options = load_stations(base / spec["stations"])
+    try:
+        plan = plan_transfer(robot, stations, spec["sequence"], wafer=grip, options=options, stretch=stretch)
+    except PlanningError as exc:
+        raise ParameterError([("trajectory.sequence", f"= {spec['sequence']!r}: {exc}")]) from None
+    rule = _section(InPosition, spec.get("in_position", {}), "trajectory.in_position")
+    return {"plan": plan, "in_position": rule}
 
 
 _OUTER_KEYS = {
@@ -342,7 +401,8 @@ def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -
     robot = _robot(data["robot"], base)
     if "payload" in data:
         robot = robot.with_payload(_payload(data["payload"]))
-    traj = _trajectory(data["trajectory"], robot)
+    seq = _sequence(data, robot, base) if data["trajectory"].get("kind") == "sequence" else None
+    traj = _trajectory(data["trajectory"], robot) if seq is None else seq["plan"].trajectory
     duration = data.get("duration")
     if duration is not None:
         duration = _finite(duration, "duration", seconds=True)
@@ -352,7 +412,8 @@ def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -
     seed = data.get("seed", 0)
     if not isinstance(seed, int) or seed < 0:
         raise ParameterError([("seed", f"= {seed!r}: must be an integer >= 0")])
-    return Scenario(
+    return (Scenario if seq is None else SequenceScenario)(
+        **({} if seq is None else seq),
         robot=robot,
         trajectory=traj,
         servo=servo,

@@ -42,6 +42,7 @@ from .records import (
     ZAxis,
     replace,
 )
+from .sizing import SIZING_RULES, AxisDriveCheck, drive_checks, size_drives
 
 __all__ = [
     "bias_forces",
@@ -82,4 +83,8 @@ __all__ = [
     "Robot",
     "ZAxis",
     "replace",
+    "size_drives",
+    "drive_checks",
+    "AxisDriveCheck",
+    "SIZING_RULES",
 ]

@@ -2,8 +2,10 @@
 
 from .batch import iter_simulate, simulate_many
 from .conditions import AxisDisturbance, Conditions, Disturbances, Mismatch, nominal_robot
+from .outside import OutsidePlant, PlantInput, PlantState, simulate_with_plant
 from .result import Event, SimulationResult, load_result
 from .safety import AxisSafety, FaultReaction, QuickStopEnd, Safety, drive_state_name
+from .sequence import InPosition, InPositionTimeout, SequenceScenario, simulate_sequence
 from .simulate import Engine, Scenario, SimulationDiverged, simulate
 
 __all__ = [
@@ -19,6 +21,10 @@ __all__ = [
     "Scenario",
     "SimulationDiverged",
     "simulate",
+    "simulate_with_plant",
+    "OutsidePlant",
+    "PlantInput",
+    "PlantState",
     "simulate_many",
     "iter_simulate",
     "AxisSafety",
@@ -26,4 +32,8 @@ __all__ = [
     "QuickStopEnd",
     "FaultReaction",
     "drive_state_name",
+    "SequenceScenario",
+    "InPosition",
+    "InPositionTimeout",
+    "simulate_sequence",
 ]

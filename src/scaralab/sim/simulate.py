@@ -31,6 +31,8 @@ __all__ = [
     "prepare_run",
     "reference_arrays",
     "divergence_message",
+    "run_metadata",
+    "finish_run",
 ]
 
 
@@ -160,6 +162,10 @@ def prepare_run(scenario: Scenario, *, reference=None) -> PreparedRun:
     at its servo rate and duration (a sweep shares one sampled reference between samples whose trajectory is the
     same); the arrays are only read.
     """
+    if getattr(scenario, "plan", None) is not None:
+        raise ParameterError(
+            [("trajectory", "a transfer-sequence scenario runs segment by segment: use simulate(), not one uncut run")]
+        )
     robot = scenario.robot
     cfg_s = scenario.servo
     cond = scenario.conditions
@@ -168,8 +174,9 @@ def prepare_run(scenario: Scenario, *, reference=None) -> PreparedRun:
             [
                 (
                     "robot.drives",
-                    f"robot {robot.name!r} has no drives: a simulation needs each axis's motor, encoder and friction "
-                    "([drives.shoulder], [drives.elbow], [drives.wrist], [drives.z] in the robot file)",
+                    f"robot {robot.name!r} has no drives: a simulation needs each axis's motor, encoder and friction. "
+                    "Size them from the robot's limits with scaralab.size_drives(robot), or in its robot file add the "
+                    '[drives.shoulder], [drives.elbow], [drives.wrist], [drives.z] tables or the line drives = "sized"',
                 )
             ]
         )
@@ -257,9 +264,12 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     """
     if not isinstance(engine_kind, Engine):
         raise ValueError(f"engine_kind = {engine_kind!r}: must be an Engine member")
+    if getattr(scenario, "plan", None) is not None:  # a transfer sequence runs segment by segment (sim/sequence.py)
+        from .sequence import simulate_sequence
+
+        return simulate_sequence(scenario, engine_kind=engine_kind)
     run = prepare_run(scenario)
-    robot, cfg_s, cond = scenario.robot, scenario.servo, scenario.conditions
-    n_servo, t, gains, h = run.n_servo, run.t, run.gains, run.h
+    n_servo, gains, h = run.n_servo, run.gains, run.h
     rec = np.zeros((n_servo, engine.N_CH, 4))
     fail = np.zeros(4)
     safety = run.safety
@@ -284,20 +294,54 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
         n_done = engine.run_loop.py_func(*args, run.model, False, *safety_args)
     wall = time.perf_counter() - wall
 
-    events = list(_limit_events(rec[:n_done], t[:n_done], run.gains))
     safety_series = {}
+    extra_events = []
     if safety is not None:
-        events = sorted(events + safety_events(safety, h), key=lambda e: e.time)
+        extra_events = safety_events(safety, h)
         safety_series = {"q_cmd": ref_args[0], "qd_cmd": ref_args[1], "drive_state": drive_state}
+    return finish_run(run, rec, n_done, fail, engine_kind.value, wall, events=extra_events, series=safety_series)
+
+
+def finish_run(run: PreparedRun, rec, n_done: int, fail, engine_name: str, wall: float, *, events=(), series=None):
+    """The :class:`SimulationResult` of a finished loop: ``rec`` (n_servo, N_CH, 4) as the engine records it,
+    ``n_done`` samples of it written, ``fail`` the engine's [status, tick, axis, value]; ``events`` (besides the
+    current-limit ones, found here) and ``series`` (optional series by name, (n_servo, 4) each) are added.
+
+    Raises :class:`SimulationDiverged` with the partial result when ``fail`` reports a divergence.
+    """
+    t, h = run.t, run.h
+    events = sorted([*_limit_events(rec[:n_done], t[:n_done], run.gains), *events], key=lambda e: e.time)
+    series = series or {}
     status = int(fail[0])
-    metadata = {
+    metadata = run_metadata(run, engine_name, wall, partial=status != engine.STATUS_OK)
+    ref_q, ref_qd, ref_qdd = run.ref_q, run.ref_qd, run.ref_qdd
+    if status != engine.STATUS_OK:
+        tick, axis, value = int(fail[1]), int(fail[2]), float(fail[3])
+        t_fail = tick * h
+        msg = divergence_message(status, axis, value, t_fail, run.runaway)
+        events.append(Event("diverged", t_fail, JOINT_NAMES[axis], value, msg))
+        raise SimulationDiverged(
+            msg, _result(rec[:n_done], t[:n_done], ref_q, ref_qd, ref_qdd, events, metadata, series)
+        )
+    return _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata, series)
+
+
+def run_metadata(run: PreparedRun, engine_name: str, wall: float, *, partial: bool) -> dict[str, Any]:
+    """The metadata of a run's :class:`SimulationResult` (what it ran, on what, with which settings).
+
+    ``engine_name``: the implementation that ran the loop (an :class:`Engine` value, or ``"outside"`` for a plant
+    of the caller's, :mod:`scaralab.sim.outside`); ``partial``: the run diverged and holds the samples up to then.
+    """
+    scenario = run.scenario
+    cfg_s, cond = scenario.servo, scenario.conditions
+    return {
         "scenario": scenario.name,
         "spec": scenario.spec,
         "seed": scenario.seed,
         "scaralab_version": __version__,
-        "engine": engine_kind.value,
-        "robot": robot.name,
-        "robot_record": robot.to_dict(),
+        "engine": engine_name,
+        "robot": scenario.robot.name,
+        "robot_record": scenario.robot.to_dict(),
         "nominal_robot": run.nominal.name,
         "controller": cfg_s.kind.name,
         "servo_rate_hz": cfg_s.servo_rate_hz,
@@ -310,18 +354,8 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
         "conditions": cond.model_dump(mode="json"),
         "mismatch": scenario.mismatch.model_dump(mode="json"),
         "safety": None if scenario.safety is None else scenario.safety.model_dump(mode="json"),
-        "partial": status != engine.STATUS_OK,  # a diverged run: the samples up to the divergence only
+        "partial": partial,  # a diverged run: the samples up to the divergence only
     }
-    ref_q, ref_qd, ref_qdd = run.ref_q, run.ref_qd, run.ref_qdd
-    if status != engine.STATUS_OK:
-        tick, axis, value = int(fail[1]), int(fail[2]), float(fail[3])
-        t_fail = tick * h
-        msg = divergence_message(status, axis, value, t_fail, run.runaway)
-        events.append(Event("diverged", t_fail, JOINT_NAMES[axis], value, msg))
-        raise SimulationDiverged(
-            msg, _result(rec[:n_done], t[:n_done], ref_q, ref_qd, ref_qdd, events, metadata, safety_series)
-        )
-    return _result(rec, t, ref_q, ref_qd, ref_qdd, events, metadata, safety_series)
 
 
 def _limit_events(rec: np.ndarray, t: np.ndarray, gains: np.ndarray):

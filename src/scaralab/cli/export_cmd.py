@@ -1,0 +1,113 @@
+"""``scaralab export``: a saved run as Parquet or CSV, a robot as URDF or MJCF."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+
+from ..errors import ScaralabError
+from ._common import check_out_dir, fail
+
+export_app = typer.Typer(
+    rich_markup_mode=None,
+    add_completion=False,
+    no_args_is_help=True,
+    help="Export to other formats: a saved run as Parquet or CSV, a robot as URDF or MJCF.",
+)
+
+
+def _out_file(out: Optional[Path], suffixes: tuple[str, ...], what: str) -> Path:
+    """``--out`` checked before any work: given, of a known type, not a folder, in a folder we can write."""
+    if out is None or out.suffix.lower() not in suffixes:
+        raise ScaralabError(f"--out = {out}: must name a {' or '.join(suffixes)} file ({what})")
+    if out.exists() and out.is_dir():
+        raise ScaralabError(f"--out {out}: is a folder, not a file")
+    check_out_dir(out.parent if str(out.parent) else Path("."))
+    return out
+
+
+@export_app.command("result")
+def export_result(
+    result: Path = typer.Argument(..., help="A saved run (.npz or .parquet)."),
+    out: Optional[Path] = typer.Option(
+        None, "--out", "-o", help="The file to write: .parquet (series, events, metadata) or .csv (series only)."
+    ),
+) -> None:
+    """Write a saved run as Parquet or CSV: a column t and one column <series>.<axis> per signal, SI units."""
+    from ..analysis.compare import load_result_file
+
+    try:
+        out = _out_file(out, (".parquet", ".csv"), "Parquet or CSV")
+        res = load_result_file(result)
+    except ScaralabError as exc:
+        fail(exc)
+    try:
+        path = res.to_parquet(out) if out.suffix.lower() == ".parquet" else res.to_csv(out)
+    except OSError as exc:
+        fail(ScaralabError(f"{out}: cannot write: {exc}"))
+    Console(highlight=False, soft_wrap=True).print(
+        f"wrote {path}: {res.t.size} samples, {len(res.columns())} columns", markup=False
+    )
+
+
+_ROBOT_HELP = 'Robot file (.toml/.yaml), or "paper" for the built-in Table 3 robot.'
+
+
+def _robot(robot: str):
+    from ..io import load_robot
+    from ..model import paper_robot
+
+    return paper_robot() if robot == "paper" else load_robot(robot)
+
+
+@export_app.command("urdf")
+def export_urdf(
+    robot: str = typer.Argument(..., help=_ROBOT_HELP),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="The URDF file to write (.urdf)."),
+) -> None:
+    """Write a robot as URDF: links, joints z/shoulder/elbow/wrist with their limits, inertias (rotor inertias
+    included), payload and tool frame (docs/interop.md)."""
+    from ..io.robot_export import rigid_bodies, save_urdf
+
+    try:
+        out = _out_file(out, (".urdf", ".xml"), "URDF")
+        rob = _robot(robot)
+        path = save_urdf(rob, out)
+    except (ScaralabError, ValueError) as exc:
+        fail(exc)
+    except OSError as exc:
+        fail(ScaralabError(f"{out}: cannot write: {exc}"))
+    _summary(path, rob, rigid_bodies(rob))
+
+
+@export_app.command("mjcf")
+def export_mjcf(
+    robot: str = typer.Argument(..., help=_ROBOT_HELP),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="The MJCF file to write (.xml)."),
+    timestep: float = typer.Option(6.25e-5, "--timestep", help="The model's integration step [s] (RK4)."),
+) -> None:
+    """Write a robot as an MJCF (MuJoCo) model: the bodies of the URDF, a motor per joint, gravity, RK4, no
+    contacts (docs/interop.md)."""
+    from ..io.robot_export import rigid_bodies, save_mjcf
+
+    try:
+        out = _out_file(out, (".xml", ".mjcf"), "MJCF")
+        rob = _robot(robot)
+        path = save_mjcf(rob, out, timestep=timestep)
+    except (ScaralabError, ValueError) as exc:
+        fail(exc)
+    except OSError as exc:
+        fail(ScaralabError(f"{out}: cannot write: {exc}"))
+    _summary(path, rob, rigid_bodies(rob))
+
+
+def _summary(path: Path, robot, bodies) -> None:
+    moving = sum(b.mass for b in bodies)
+    Console(highlight=False, soft_wrap=True).print(
+        f"wrote {path}: {robot.name}, {len(bodies)} bodies ({', '.join(b.name for b in bodies)}), "
+        f"{moving:.6g} kg on the Z axis",
+        markup=False,
+    )

@@ -1,0 +1,173 @@
+"""A scenario's controller run against a plant of the caller's (MuJoCo, a hardware-in-the-loop rig, any model).
+
+:func:`simulate_with_plant` does everything around the plant exactly as the engine (:mod:`scaralab.sim.engine`)
+does, so that a plant equal to scaralab's gives scaralab's result (``tests/test_outside_plant.py``: to 1e-9 rad
+against MuJoCo through ``examples/mujoco_plant.py``, and bit for bit against scaralab's own plant written as an
+outside one):
+
+- the same preparation as :func:`scaralab.simulate`: the nominal robot drawn from ``scenario.mismatch`` with the
+  scenario's seed, the reference sampled at the servo instants, the disturbance signal, the initial state (on the
+  reference start plus ``initial_offset``; with ``settled_start`` the loops settled, the windings carrying the
+  true holding current at their resistive voltage);
+- the tick grid: tick k at k·h (h = one current-loop period), the servo loop on every ``current_loop_ratio``-th
+  tick; at a servo tick the encoders sample the plant (quantised: floor(q/quantum)·quantum, unless
+  ``ideal_sensors``), the servo loop computes a current command that enters the computation-delay line
+  (``delay_samples``), and the signals are recorded (the plant state *before* the tick's step, as the engine
+  records it); on every tick the current loop runs on the measured winding current (not with an ideal current
+  loop), then the plant steps by h with the inputs held;
+- the divergence check after each servo period (a non-finite state, or a speed beyond ``runaway_factor`` times the
+  velocity limit), raising :class:`~scaralab.sim.simulate.SimulationDiverged` with the partial result;
+- the result: a :class:`~scaralab.sim.result.SimulationResult` like ``simulate``'s (metadata ``engine =
+  "outside"``), current-limit events included.
+
+What the plant must do (:class:`OutsidePlant`): ``reset(state)`` once with the initial state, then ``step(u, dt)``
+every tick, returning the state at the end of the tick. With an ideal current loop it applies ``u.torque`` —
+the *true* torque constant times the active current command (the controller's ``Command.torque`` uses its nominal
+K_t, which differs under a torque-constant mismatch); with simulated windings it integrates them from
+``u.voltage`` and returns their currents. It adds ``u.disturbance`` to the joint torques, and models its own
+friction: the scenario's friction (``conditions.friction``) and ``substeps`` belong to scaralab's plant and are not
+applied here. Drive safety functions run inside the compiled loop only; a scenario with them is refused.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from ..control.kernels import current_step, servo_step
+from ..control.layout import G_KT, N_WORK, S_ICMD, S_TAUFF, S_WEST
+from ..errors import ParameterError
+from . import engine
+from .result import SimulationResult
+from .simulate import Scenario, finish_run, prepare_run
+
+__all__ = ["PlantState", "PlantInput", "OutsidePlant", "simulate_with_plant"]
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """The plant's state in scaralab's order (θS, θE, θW, z): positions [rad, m], velocities [rad/s, m/s] and
+    winding currents [A] (read only with simulated windings), each (4,)."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    current: np.ndarray
+
+
+@dataclass(frozen=True)
+class PlantInput:
+    """What the plant gets for one tick, held over it, each (4,) in scaralab's order.
+
+    current : the active current command [A] (the command computed ``delay_samples`` servo samples earlier)
+    torque : the torque [N·m] or force [N] an ideal current loop applies: the true K_t × ``current``
+    voltage : the current loop's voltage command [V] (zero with an ideal current loop)
+    disturbance : the scenario's disturbance torque/force of the tick [N·m, N], to add to the joint torques
+    ideal_current_loop : True: apply ``torque``; False: drive the windings with ``voltage``
+    """
+
+    current: np.ndarray
+    torque: np.ndarray
+    voltage: np.ndarray
+    disturbance: np.ndarray
+    ideal_current_loop: bool
+
+
+class OutsidePlant(Protocol):
+    """A plant :func:`simulate_with_plant` can drive."""
+
+    def reset(self, state: PlantState) -> None:
+        """Start from ``state`` (called once, before the first tick)."""
+
+    def step(self, u: PlantInput, dt: float) -> PlantState:
+        """Advance by one tick ``dt`` [s] with ``u`` held; return the state at the end of the tick."""
+
+
+def _checked_state(s, tick: int) -> PlantState:
+    if not isinstance(s, PlantState):
+        raise TypeError(f"plant.step returned {type(s).__name__} at tick {tick}: it must return a PlantState")
+    for name in ("q", "qd", "current"):
+        v = np.asarray(getattr(s, name), float)
+        if v.shape != (4,):
+            raise ValueError(f"plant state {name} at tick {tick} has shape {v.shape}: expected (4,), scaralab's order")
+    return s
+
+
+def simulate_with_plant(scenario: Scenario, plant: OutsidePlant) -> SimulationResult:
+    """Run ``scenario``'s controller against ``plant`` (see the module) and return the :class:`SimulationResult`."""
+    if scenario.safety is not None:
+        raise ParameterError(
+            [("scenario.safety", "drive safety functions run inside the compiled loop only: simulate() runs them")]
+        )
+    run = prepare_run(scenario)
+    cfg, gains, nominal, state = run.cfg, run.gains, run.p_nom, run.state
+    ideal = scenario.servo.ideal_current_loop
+    ratio, delay, h = run.ratio, run.delay, run.h
+    quantum = run.plant[:, engine.PL_QUANT]
+    kt_true = run.plant[:, engine.PL_KT].copy()
+    n_servo = run.n_servo
+    rec = np.zeros((n_servo, engine.N_CH, 4))
+    fail = np.zeros(4)
+    work = np.zeros((N_WORK, 4))
+    v = np.zeros(4)
+    line = np.repeat(state[:, S_ICMD][None, :], max(delay, 1), axis=0)  # the engine's delay line
+    i_act = state[:, S_ICMD].copy()
+    x = run.x
+    plant.reset(PlantState(q=x[:4].copy(), qd=x[4:8].copy(), current=x[8:12].copy()))
+    q, qd, cur = x[:4].copy(), x[4:8].copy(), x[8:12].copy()
+    wall = time.perf_counter()
+    n_done = n_servo
+    for n in range(n_servo):
+        for sub in range(ratio):
+            k = n * ratio + sub
+            if sub == 0:
+                qm = np.where(quantum > 0.0, np.floor(q / np.where(quantum > 0, quantum, 1.0)) * quantum, q)
+                servo_step(cfg, gains, nominal, state, qm, qd.copy(), run.ref_q, run.ref_qd, run.ref_qdd, n, work)
+                if delay > 0:
+                    slot = n % delay
+                    i_act = line[slot].copy()
+                    line[slot] = state[:, S_ICMD]
+                else:
+                    i_act = state[:, S_ICMD].copy()
+                r = rec[n]
+                r[engine.CH_Q], r[engine.CH_QD], r[engine.CH_QM] = q, qd, qm
+                r[engine.CH_WEST], r[engine.CH_ICMD] = state[:, S_WEST], i_act
+                r[engine.CH_TAU], r[engine.CH_TAUFF] = i_act * gains[:, G_KT], state[:, S_TAUFF]
+                r[engine.CH_DIST] = run.dist[k]
+            i_meas = i_act.copy() if ideal else cur.copy()
+            if not ideal:
+                current_step(cfg, gains, state, i_act, i_meas, v)
+            if sub == 0:
+                rec[n, engine.CH_I], rec[n, engine.CH_V] = i_meas, v
+            u = PlantInput(
+                current=i_act.copy(),
+                torque=kt_true * i_act,
+                voltage=v.copy(),
+                disturbance=run.dist[k].copy(),
+                ideal_current_loop=ideal,
+            )
+            s = _checked_state(plant.step(u, h), k)
+            q, qd, cur = (np.array(a, dtype=float) for a in (s.q, s.qd, s.current))
+        status = _divergence(q, qd, cur, ideal, run.runaway, fail, (n + 1) * ratio)
+        if status:
+            n_done = n + 1
+            break
+    wall = time.perf_counter() - wall
+    return finish_run(run, rec, n_done, fail, "outside", wall)
+
+
+def _divergence(q, qd, cur, ideal: bool, runaway: np.ndarray, fail: np.ndarray, tick: int) -> bool:
+    """The engine's check after a servo period: a non-finite state (winding currents only with simulated
+    windings; the engine's are zero otherwise), or a speed beyond its runaway limit. Fills ``fail``."""
+    x = np.concatenate([q, qd, np.zeros(4) if ideal else cur])
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        fail[:] = (engine.STATUS_NONFINITE, tick, bad[0] % 4, x[bad[0]])
+        return True
+    fast = np.flatnonzero(np.abs(qd) > runaway)
+    if fast.size:
+        fail[:] = (engine.STATUS_RUNAWAY, tick, fast[0], qd[fast[0]])
+        return True
+    return False
