@@ -220,3 +220,45 @@ def test_mujoco_agrees_on_mass_matrix_dynamics_and_kinematics(mujoco, k):
         assert np.abs(data.site_xpos[0] - [x, y, z]).max() < TOL
         rot = data.site_xmat[0].reshape(3, 3)
         assert abs(np.angle(np.exp(1j * (np.arctan2(rot[1, 0], rot[0, 0]) - phi)))) < TOL
+
+
+# ---- the base-parameter regressor against Pinocchio's joint-torque regressor ------------------------------------
+@pytest.mark.parametrize("k", range(4))
+def test_pinocchio_torque_regressor_maps_onto_the_base_regressor(pin, k):
+    # Pinocchio's regressor is linear in each body's standard parameters π (m, m·c, I about the body frame); the
+    # base parameters are linear in them, β = K·π: A1 = Izz₁ + (m₂ + m₃)R1², A2 = Izz₂ + m₃R2², A3 = Izz₃,
+    # h2 = m₂c₂ₓ + m₃R2, h3 = m₃c₃ₓ, m_z = Σm, F_z = g·Σm. τ = Y_pin·π = Y·β for every π, so Y_pin = Y·K column
+    # for column — for m, m·cₓ and Izz; the out-of-plane moments and m·c_z leave no trace in either (vertical axes),
+    # and m·c_y (a centroid off the link line) is outside scaralab's model
+    from scaralab.model.regressor import N_BASE, base_regressor
+
+    robot = ROBOTS[k]
+    model, data = _pin_model(pin, robot)
+    r1, r2 = robot.links.shoulder.length, robot.links.elbow.length
+    g = robot.gravity
+    # standard parameters per joint's body (pin order z, shoulder, elbow, wrist): [m, mcx, mcy, mcz, Ixx, Ixy,
+    # Iyy, Ixz, Iyz, Izz]; K (40, 15) maps them to β
+    kmat = np.zeros((40, N_BASE))
+    for body in range(4):
+        kmat[10 * body + 0, 5] = 1.0  # every mass rides the Z axis
+        kmat[10 * body + 0, 6] = g
+    kmat[10 * 2 + 0, 0] = r1**2  # forearm mass at R1 from the shoulder
+    kmat[10 * 3 + 0, 0] = r1**2  # blade (and payload) mass too
+    kmat[10 * 3 + 0, 1] = r2**2  # and at R2 from the elbow
+    kmat[10 * 3 + 0, 3] = r2
+    kmat[10 * 1 + 9, 0] = 1.0  # Izz of each rotary body about its joint
+    kmat[10 * 2 + 9, 1] = 1.0
+    kmat[10 * 3 + 9, 2] = 1.0
+    kmat[10 * 2 + 1, 3] = 1.0  # first moments along the links
+    kmat[10 * 3 + 1, 4] = 1.0
+    rng = np.random.default_rng(k)
+    q, qd, qdd = _states(robot, rng, 10)
+    y = base_regressor(robot, q, qd, qdd)[..., :7]  # the rigid-body columns (friction is not Pinocchio's)
+    used = [10 * b + c for b in range(4) for c in (0, 1, 9)]
+    silent = [10 * b + c for b in range(4) for c in (3, 4, 5, 6, 7, 8)]
+    for i in range(10):
+        yp = pin.computeJointTorqueRegressor(model, data, _to_tree(q[i]), _to_tree(qd[i]), _to_tree(qdd[i]))[PERM]
+        expected = y[i] @ kmat[:, :7].T  # (4, 40)
+        scale = max(np.abs(yp).max(), 1.0)
+        assert np.abs(yp[:, used] - expected[:, used]).max() <= TOL * scale
+        assert np.abs(yp[:, silent]).max() <= TOL * scale

@@ -20,7 +20,9 @@ from ._common import check_out_dir, fail
 from .analyze_cmd import analyze
 from .compare_cmd import compare
 from .design_cmd import design_app
+from .excite_cmd import excite
 from .export_cmd import export_app
+from .identify_cmd import identify
 from .new_cmd import new_app
 from .plan_cmd import plan
 from .reproduce_cmd import reproduce
@@ -246,6 +248,8 @@ def simulate(
 
 
 app.command("plan")(plan)
+app.command("excite")(excite)
+app.command("identify")(identify)
 app.command("reproduce")(reproduce)
 app.add_typer(design_app, name="design")
 app.command("compare")(compare)

@@ -160,8 +160,12 @@ def _trajectory(spec: dict, robot: Robot):
             law=_law(spec),
             duration=_move_time(spec),
         )
+    if kind == "fourier":  # an excitation for identification (docs/identification.md)
+        from .excitation_file import fourier_of
+
+        return fourier_of(spec, robot)
     if kind != "joint":
-        kinds = '"joint", "radial" or "sequence"'
+        kinds = '"joint", "radial", "sequence" or "fourier"'
         raise ParameterError([("trajectory.kind", f"= {kind!r}: must be {kinds}")])
     _check_keys(spec, {"kind", "start", "end", "angle_unit", "law", "move_time"}, "trajectory")
     unit = spec.get("angle_unit", "rad")

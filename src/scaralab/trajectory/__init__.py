@@ -27,6 +27,7 @@ from .cartesian import (
     radial_move,
     radial_pose,
 )
+from .fourier import FourierTrajectory
 from .joint import JointMove, PlanningError, RuckigMove, joint_move
 from .laws import DoubleSShape, Profile, QuinticShape, SpeedSet, TimeLaw, TrapezoidShape, optimal_profile, shape_for
 from .limits import (
@@ -70,6 +71,7 @@ __all__ = [
     "folded_radius",
     "radial_move",
     "radial_pose",
+    "FourierTrajectory",
     "JointMove",
     "PlanningError",
     "RuckigMove",
