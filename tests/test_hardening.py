@@ -16,7 +16,7 @@ from scaralab.errors import ConfigFileError, ParameterError
 from scaralab.io import load_robot, load_scenario, save_robot
 from scaralab.io.robot_file import read_table
 from scaralab.model import paper_robot
-from scaralab.trajectory import radial_move
+from scaralab.trajectory import joint_move, radial_move
 from scaralab.trajectory.joint import PlanningError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -288,3 +288,21 @@ def test_sweep_out_that_cannot_be_written_is_refused_before_any_run(tmp_path):
     sweep_file = ROOT / "benchmarks" / "sweeps" / "ct_ideal_mass.toml"
     _fails_cleanly(["sweep", str(sweep_file), "--out", str(blocker / "sub")], "cannot write there")
     _fails_cleanly(["sweep", str(sweep_file), "--out", str(blocker)], "exists and is not a folder")
+
+
+def test_an_absurd_move_time_is_refused_before_its_powers_overflow(tmp_path):
+    # found by tests/test_fuzz_loaders.py: move_time = 5.6e102 s made the quintic's s⃛/T³ overflow (OverflowError)
+    with pytest.raises(PlanningError, match=r"duration = 5.6e\+102 s: must be <= 86400 s"):
+        joint_move(paper_robot(), [0, 0, 0, 0.1], [1, 0, 0, 0.1], duration=5.6e102)
+    with pytest.raises(PlanningError, match="must be <= 86400 s"):
+        radial_move(paper_robot(), 0.0, 0.3, 0.6, z=0.1, duration=1e9)
+
+
+def test_a_run_too_long_to_record_is_refused_with_its_size():
+    import dataclasses
+
+    from scaralab.sim import simulate
+
+    sc = load_scenario(Path(__file__).resolve().parents[1] / "examples/scenarios/shoulder_180_independent.toml")
+    with pytest.raises(ValueError, match=r"GiB of records: at most 8 GiB"):
+        simulate(dataclasses.replace(sc, duration=1e7))

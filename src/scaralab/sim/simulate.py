@@ -133,13 +133,24 @@ def _reference(scenario: Scenario, n_servo: int, rate: float):
     return t, ref_q, ref_qd, ref_qdd
 
 
+#: the largest record a run may allocate [GiB] (a servo sample records N_CH × 4 doubles: 1.9 h at 4 kHz)
+MAX_RECORD_GIB = 8.0
+
+
 def _n_servo(scenario: Scenario) -> int:
     """Servo samples of the run (its duration at the servo rate), checked."""
     cfg_s = scenario.servo
     duration = scenario.run_duration()
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration = {duration!r} s: must be a finite number > 0")
-    n_servo = int(round(duration * cfg_s.servo_rate_hz))
+    n_servo = duration * cfg_s.servo_rate_hz
+    gib = n_servo * engine.N_CH * 4 * 8 / 2**30
+    if gib > MAX_RECORD_GIB:
+        raise ValueError(
+            f"duration = {duration!r} s needs {n_servo:.3g} servo samples, {gib:.3g} GiB of records: at most "
+            f"{MAX_RECORD_GIB:g} GiB (split the run)"
+        )
+    n_servo = int(round(n_servo))
     if n_servo < 1:
         raise ValueError(
             f"duration = {duration!r} s is shorter than one servo period ({cfg_s.servo_period!r} s at "

@@ -24,7 +24,7 @@ from ..errors import UnreachableError
 from ..model.kinematics import Elbow, inverse_kinematics, jacobian, jacobian_dot
 from ..model.records import Robot
 from .base import NDOF, Trajectory
-from .joint import PlanningError, finite_number
+from .joint import MAX_MOVE_TIME, PlanningError, finite_number
 from .laws import Profile, SpeedSet, TimeLaw, optimal_profile
 
 __all__ = [
@@ -246,7 +246,7 @@ def radial_move(
     r_end = finite_number("r_end", r_end, "m", positive=True)
     z = finite_number("z", z, "m")
     if duration is not None:
-        duration = finite_number("duration", duration, "s", positive=True)
+        duration = finite_number("duration", duration, "s", positive=True, maximum=MAX_MOVE_TIME)
     lo, hi = robot.limits.z.position
     if not (math.isfinite(z) and lo <= z <= hi):
         raise PlanningError(f"radial move: z = {z!r} m lies outside the Z axis's position limits [{lo:g}, {hi:g}] m")

@@ -141,9 +141,22 @@ class RuckigMove(Trajectory):
         return tuple(out)
 
 
-def finite_number(name: str, value, unit: str = "", *, minimum: float | None = None, positive: bool = False) -> float:
+#: the longest move a trajectory accepts [s]: no wafer-handling move lasts a day, and beyond ~1e100 s the time
+#: law's powers of the duration overflow (tests/test_fuzz_loaders.py found a move_time of 5.6e102 s)
+MAX_MOVE_TIME = 86400.0
+
+
+def finite_number(
+    name: str,
+    value,
+    unit: str = "",
+    *,
+    minimum: float | None = None,
+    positive: bool = False,
+    maximum: float | None = None,
+) -> float:
     """``value`` as a float, or a :class:`PlanningError` naming ``name``: a finite real number (not a string, not a
-    boolean), ≥ ``minimum`` or (``positive``) > 0."""
+    boolean), ≥ ``minimum`` or (``positive``) > 0, and ≤ ``maximum``."""
     u = f" {unit}" if unit else ""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise PlanningError(f"{name} = {value!r}{u}: must be a finite number, not a {type(value).__name__}")
@@ -154,6 +167,8 @@ def finite_number(name: str, value, unit: str = "", *, minimum: float | None = N
         raise PlanningError(f"{name} = {v!r}{u}: must be > 0")
     if minimum is not None and v < minimum:
         raise PlanningError(f"{name} = {v!r}{u}: must be >= {minimum:g}")
+    if maximum is not None and v > maximum:
+        raise PlanningError(f"{name} = {v!r}{u}: must be <= {maximum:g}{u}")
     return v
 
 
@@ -202,7 +217,7 @@ def joint_move(
     _check_positions(robot, q0, "q_start")
     _check_positions(robot, q1, "q_end")
     if duration is not None:
-        duration = finite_number("duration", duration, "s", minimum=0.0)
+        duration = finite_number("duration", duration, "s", minimum=0.0, maximum=MAX_MOVE_TIME)
     speed = SpeedSet.from_robot(robot) if speed is None else speed
     dq = q1 - q0
     if law is TimeLaw.RUCKIG:
