@@ -27,39 +27,13 @@ from scaralab.sim import (
     Safety,
     Scenario,
     SimulationDiverged,
-    engine,
 )
-from scaralab.sim.outside import PlantInput, PlantState, simulate_with_plant
+from scaralab.sim.outside import EnginePlant, PlantState, simulate_with_plant
 from scaralab.trajectory import TimeLaw, joint_move
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = scaralab.paper_robot()
 SERIES = ("q", "qd", "q_meas", "qd_est", "current_cmd", "torque_cmd", "current", "voltage", "torque_ff", "disturbance")
-
-
-class EnginePlant:
-    """scaralab's own plant (the engine's RK4 step of mechanics, windings and friction) as an outside plant."""
-
-    def __init__(self, scenario: Scenario):
-        cond = scenario.conditions
-        self.pt, self.pl, _, self.model = engine.plant_arrays(
-            scenario.robot,
-            friction=cond.friction,
-            ideal_sensors=cond.ideal_sensors,
-            ideal_current=scenario.servo.ideal_current_loop,
-        )
-        self.substeps = cond.substeps
-        self.x = None
-
-    def reset(self, state: PlantState) -> None:
-        self.x = tuple(float(v) for v in (*state.q, *state.qd, *state.current))
-
-    def step(self, u: PlantInput, dt: float) -> PlantState:
-        inputs = tuple(float(v) for v in (*u.current, *u.voltage, *u.disturbance))
-        for _ in range(self.substeps):
-            self.x = engine.rk4_step(self.model, self.pt, self.pl, self.x, inputs, dt / self.substeps)
-        x = np.array(self.x)
-        return PlantState(q=x[:4], qd=x[4:8], current=x[8:12])
 
 
 def _scenario(**kw) -> Scenario:

@@ -2,7 +2,7 @@
 
 from .batch import iter_simulate, simulate_many
 from .conditions import AxisDisturbance, Conditions, Disturbances, Mismatch, nominal_robot
-from .outside import OutsidePlant, PlantInput, PlantState, simulate_with_plant
+from .outside import EnginePlant, OutsidePlant, PlantInput, PlantState, simulate_with_plant
 from .result import Event, SimulationResult, load_result
 from .safety import AxisSafety, FaultReaction, QuickStopEnd, Safety, drive_state_name
 from .sequence import InPosition, InPositionTimeout, SequenceScenario, simulate_sequence
@@ -23,6 +23,7 @@ __all__ = [
     "simulate",
     "simulate_with_plant",
     "OutsidePlant",
+    "EnginePlant",
     "PlantInput",
     "PlantState",
     "simulate_many",

@@ -44,7 +44,7 @@ from . import engine
 from .result import SimulationResult
 from .simulate import Scenario, finish_run, prepare_run
 
-__all__ = ["PlantState", "PlantInput", "OutsidePlant", "simulate_with_plant"]
+__all__ = ["PlantState", "PlantInput", "OutsidePlant", "EnginePlant", "simulate_with_plant"]
 
 
 @dataclass(frozen=True)
@@ -83,6 +83,33 @@ class OutsidePlant(Protocol):
 
     def step(self, u: PlantInput, dt: float) -> PlantState:
         """Advance by one tick ``dt`` [s] with ``u`` held; return the state at the end of the tick."""
+
+
+class EnginePlant:
+    """scaralab's own plant (the engine's RK4 step of the mechanics, windings and friction of ``scenario``'s robot
+    and conditions) as an outside plant: a template for yours, and the reference that proves
+    :func:`simulate_with_plant` does what the engine does (with it, the result equals ``simulate``'s bit for bit)."""
+
+    def __init__(self, scenario: Scenario):
+        cond = scenario.conditions
+        self.pt, self.pl, _, self.model = engine.plant_arrays(
+            scenario.robot,
+            friction=cond.friction,
+            ideal_sensors=cond.ideal_sensors,
+            ideal_current=scenario.servo.ideal_current_loop,
+        )
+        self.substeps = cond.substeps
+        self.x: tuple = ()
+
+    def reset(self, state: PlantState) -> None:
+        self.x = tuple(float(v) for v in (*state.q, *state.qd, *state.current))
+
+    def step(self, u: PlantInput, dt: float) -> PlantState:
+        inputs = tuple(float(v) for v in (*u.current, *u.voltage, *u.disturbance))
+        for _ in range(self.substeps):
+            self.x = engine.rk4_step(self.model, self.pt, self.pl, self.x, inputs, dt / self.substeps)
+        x = np.array(self.x)
+        return PlantState(q=x[:4], qd=x[4:8], current=x[8:12])
 
 
 def _checked_state(s, tick: int) -> PlantState:
