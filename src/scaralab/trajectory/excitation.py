@@ -36,6 +36,7 @@ from ..model.records import JOINT_NAMES, Robot
 from ..model.regressor import N_BASE, base_parameters, base_regressor
 from .base import NDOF
 from .fourier import FourierTrajectory, rest_basis
+from .limits import joint_limit_arrays
 
 __all__ = [
     "ConditionScaling",
@@ -115,12 +116,7 @@ class ExcitationDesign:
 
 
 def _limits(robot: Robot):
-    lims = robot.limits.as_tuple()
-    lo = np.array([lim.position[0] for lim in lims])
-    hi = np.array([lim.position[1] for lim in lims])
-    vmax = np.array([lim.velocity for lim in lims])
-    amax = np.array([lim.acceleration for lim in lims])
-    emax = np.array([lim.effort for lim in lims])
+    lo, hi, vmax, amax, emax = joint_limit_arrays(robot)
     return 0.5 * (lo + hi), 0.5 * (hi - lo), vmax, amax, emax
 
 

@@ -121,16 +121,17 @@ def _segment_times(traj: Trajectory, seg, dt: float) -> np.ndarray:
     return np.unique(np.concatenate([t, [seg.t_start, seg.t_end]]))
 
 
+def joint_limit_arrays(robot: Robot) -> tuple[np.ndarray, ...]:
+    """(lower, upper, velocity, acceleration, effort) limits of the four axes, (4,) each."""
+    rows = [(*lim.position, lim.velocity, lim.acceleration, lim.effort) for lim in robot.limits.as_tuple()]
+    return tuple(np.array(column, float) for column in zip(*rows))
+
+
 def check_limits(
     robot: Robot, traj: Trajectory, *, wafer: WaferGrip | None = None, dt: float = 1e-3, tol: float = 1e-9
 ) -> LimitReport:
     """Check ``traj`` against the robot's joint limits, torques and (for carrying segments) the wafer-slip limit."""
-    lims = robot.limits.as_tuple()
-    lo = np.array([lim.position[0] for lim in lims])
-    hi = np.array([lim.position[1] for lim in lims])
-    vmax = np.array([lim.velocity for lim in lims])
-    amax = np.array([lim.acceleration for lim in lims])
-    emax = np.array([lim.effort for lim in lims])
+    lo, hi, vmax, amax, emax = joint_limit_arrays(robot)
     empty = robot.with_payload(None)
     loaded = empty.with_payload(wafer.payload(robot)) if wafer is not None else empty
     util = {q: np.zeros(4) for q in QUANTITIES[:4]}
