@@ -5,7 +5,20 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import strategies as st
 
-from scaralab.model import JointLimit, Limits, Link, Links, Payload, Robot, ZAxis
+from scaralab.model import (
+    Drive,
+    Drives,
+    Encoder,
+    JointLimit,
+    Limits,
+    Link,
+    Links,
+    Motor,
+    Payload,
+    Robot,
+    ZAxis,
+    replace,
+)
 
 LIMITS = Limits(
     shoulder=JointLimit(position=(-3.3, 3.3), velocity=6.0, acceleration=30.0, effort=60.0),
@@ -47,12 +60,38 @@ def make_robot(
     )
 
 
-def random_robot(rng: np.random.Generator, *, payload: bool | None = None) -> Robot:
-    """One random robot; ``payload`` None draws whether it carries one."""
+def make_drives(rotor_inertias) -> Drives:
+    """Drives whose motors have the given rotor inertias (kg·m² for the three arm motors, forcer mass kg on Z) and
+    a peak torque exactly at each :data:`LIMITS` effort; the electrical values are plausible but arbitrary."""
+    drives = []
+    for rotor, lim in zip(rotor_inertias, LIMITS.as_tuple()):
+        kt = 0.02 * lim.effort  # peak current 50 A gives the effort limit
+        motor = Motor(
+            torque_constant=kt,
+            back_emf=kt,
+            resistance=1.0,
+            inductance=2e-3,
+            rotor_inertia=float(rotor),
+            peak_current=50.0,
+            continuous_current=20.0,
+            bus_voltage=320.0,
+        )
+        drives.append(Drive(motor=motor, encoder=Encoder(counts=4e6)))
+    return Drives(shoulder=drives[0], elbow=drives[1], wrist=drives[2], z=drives[3])
+
+
+def random_rotor_inertias(rng: np.random.Generator) -> np.ndarray:
+    """Random rotor inertias of the three arm motors [kg·m²] (up to about a light link's own) and Z forcer mass [kg]."""
+    return np.concatenate([rng.uniform(1e-4, 0.3, 3), rng.uniform(0.0, 10.0, 1)])
+
+
+def random_robot(rng: np.random.Generator, *, payload: bool | None = None, with_drives: bool = False) -> Robot:
+    """One random robot; ``payload`` None draws whether it carries one; ``with_drives`` adds drives with random rotor
+    inertias (drawn last: the robot's other values are those drawn without drives from the same generator state)."""
     if payload is None:
         payload = bool(rng.integers(2))
     pay = (rng.uniform(0.01, 3.0), rng.uniform(0.0, 1.0), rng.uniform(0.0, 0.2)) if payload else (0.0, 0.0, 0.0)
-    return make_robot(
+    robot = make_robot(
         lengths=rng.uniform(0.05, 0.6, 3),
         com_fractions=rng.uniform(0.0, 1.0, 3),
         inertia_fractions=rng.uniform(0.0, 0.3, 3),
@@ -61,11 +100,14 @@ def random_robot(rng: np.random.Generator, *, payload: bool | None = None) -> Ro
         payload=pay,
         gravity=rng.uniform(0.0, 12.0),
     )
+    if with_drives:
+        robot = replace(robot, drives=make_drives(random_rotor_inertias(rng)))
+    return robot
 
 
-def random_robots(seed: int, n: int) -> list[Robot]:
+def random_robots(seed: int, n: int, *, with_drives: bool = False) -> list[Robot]:
     rng = np.random.default_rng(seed)
-    return [random_robot(rng) for _ in range(n)]
+    return [random_robot(rng, with_drives=with_drives) for _ in range(n)]
 
 
 def random_states(rng: np.random.Generator, n: int, size: int = 4):
@@ -80,8 +122,9 @@ _unit = st.floats(0.0, 1.0, allow_nan=False)
 
 
 @st.composite
-def robots(draw, *, payload: bool | None = None) -> Robot:
-    """Hypothesis strategy of valid robots (edge cases included: com at either end)."""
+def robots(draw, *, payload: bool | None = None, with_drives: bool | None = False) -> Robot:
+    """Hypothesis strategy of valid robots (edge cases included: com at either end); ``with_drives`` adds drives
+    with drawn rotor inertias (None: draws whether to)."""
     lengths = [draw(st.floats(0.02, 1.0)) for _ in range(3)]
     coms = [draw(_unit) for _ in range(3)]
     # inertia > 0: a link with no inertia about its joint (com = 0 and I = 0) makes M singular
@@ -89,7 +132,7 @@ def robots(draw, *, payload: bool | None = None) -> Robot:
     masses = [draw(st.floats(0.05, 30.0)) for _ in range(3)]
     carry = draw(st.booleans()) if payload is None else payload
     pay = (draw(st.floats(0.001, 5.0)), draw(_unit), draw(st.floats(0.0, 0.3))) if carry else (0.0, 0.0, 0.0)
-    return make_robot(
+    robot = make_robot(
         lengths,
         coms,
         inertias,
@@ -98,3 +141,8 @@ def robots(draw, *, payload: bool | None = None) -> Robot:
         payload=pay,
         gravity=draw(st.floats(0.0, 20.0)),
     )
+    drives = draw(st.booleans()) if with_drives is None else with_drives
+    if drives:
+        rotors = [draw(st.floats(0.0, 0.5)) for _ in range(3)] + [draw(st.floats(0.0, 20.0))]
+        robot = replace(robot, drives=make_drives(rotors))
+    return robot

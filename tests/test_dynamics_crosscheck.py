@@ -1,7 +1,8 @@
 """Cross-algorithm checks: closed form (compiled kernels) = recursive Newton–Euler = symbolic Lagrange.
 
 Three independent derivations of the same equations of motion must agree to rounding (1e-12 relative) on random
-states, for the paper's robot and for random physical parameter sets, payload included.
+states, for the paper's robot and for random physical parameter sets, payload and drives (random rotor inertias and
+Z forcer masses, which each derivation adds on its own) included.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from scaralab.model import (
 from scaralab.model.selfcheck import dynamics_self_check
 
 RTOL = 1e-12
-SEEDED_ROBOTS = random_robots(seed=20240611, n=12)
+SEEDED_ROBOTS = random_robots(seed=20240611, n=12, with_drives=True)
 
 
 def _check_all_three(model, robot, rng, n=60):
@@ -58,19 +59,54 @@ def test_paper_robot_with_wafer_three_derivations_agree(lagrange_model, robot):
     _check_all_three(lagrange_model, loaded, np.random.default_rng(2), n=200)
 
 
+def test_paper_robot_with_drives_three_derivations_agree(lagrange_model):
+    _check_all_three(lagrange_model, paper_robot(), np.random.default_rng(3), n=200)
+
+
+def test_seeded_random_robots_carry_rotor_inertias():
+    # the cross-derivation checks below only see the rotor inertias if the robots have them
+    for rob in SEEDED_ROBOTS:
+        assert rob.drives is not None and min(rob.rotor_inertias()) > 0.0
+
+
+@pytest.mark.parametrize("index", range(4))
+def test_rotor_inertias_turn_with_their_links(index):
+    # rotor k, centred on its joint axis, turns at θ̇S + … + θ̇k (relative angles): it adds j_k·1_k·1_kᵀ to M (1_k:
+    # ones on joints 1..k) and nothing to C; the Z forcer mass m_f moves with Z, adding to M_zz and m_f·g to G_z
+    rob = SEEDED_ROBOTS[index]
+    bare = replace(rob, drives=None)
+    q, qd, qdd = random_states(np.random.default_rng(40 + index), 30)
+    j = rob.rotor_inertias()
+    added = np.zeros((4, 4))
+    for k in range(3):
+        added[: k + 1, : k + 1] += j[k]
+    added[3, 3] = j[3]
+    np.testing.assert_allclose(
+        mass_matrix(rob, q) - mass_matrix(bare, q),
+        np.broadcast_to(added, (30, 4, 4)),
+        rtol=0,
+        atol=1e-12 * np.abs(mass_matrix(rob, q)).max(),
+    )
+    weight = np.array([0.0, 0.0, 0.0, j[3] * rob.gravity])
+    assert max_rel_error(bias_forces(rob, q, qd), bias_forces(bare, q, qd) + weight) < RTOL
+    for tau in (inverse_dynamics(rob, q, qd, qdd), rnea(rob, q, qd, qdd)):
+        expected = inverse_dynamics(bare, q, qd, qdd) + qdd @ added.T + weight
+        assert max_rel_error(tau, expected) < RTOL
+
+
 @pytest.mark.parametrize("index", range(len(SEEDED_ROBOTS)))
 def test_seeded_random_robots_three_derivations_agree(lagrange_model, index):
     _check_all_three(lagrange_model, SEEDED_ROBOTS[index], np.random.default_rng(100 + index))
 
 
 @settings(max_examples=12)
-@given(rob=robots(), seed=st.integers(0, 2**32 - 1))
+@given(rob=robots(with_drives=None), seed=st.integers(0, 2**32 - 1))
 def test_hypothesis_robots_closed_form_equals_lagrange(lagrange_model, rob, seed):
     _check_all_three(lagrange_model, rob, np.random.default_rng(seed), n=20)
 
 
 @settings(max_examples=60)
-@given(rob=robots(), seed=st.integers(0, 2**32 - 1))
+@given(rob=robots(with_drives=None), seed=st.integers(0, 2**32 - 1))
 def test_hypothesis_robots_closed_form_equals_newton_euler(rob, seed):
     rng = np.random.default_rng(seed)
     for size in (3, 4):

@@ -107,14 +107,41 @@ def test_eq47_swaps_gains_and_eq48_form_is_the_right_one():
     np.testing.assert_allclose(pe.error_poles_eq48(lam).real, [-lam, -lam], rtol=1e-6)
     p47 = pe.error_poles_eq47(lam)
     assert p47[-1].real == pytest.approx(-0.1000, abs=1e-3)
-    # closing the loop of eq. 48's form: with u = θ̈d + 2λė + λ²e and exact decoupling (θ̈ = u),
-    # ë = θ̈d − u = −2λė − λ²e, so the error obeys ë + 2λė + λ²e = 0
-    e, ed = np.array([0.01, -0.02, 0.03]), np.array([0.1, 0.0, -0.2])
-    qdd_d = np.array([1.0, 2.0, 3.0])
-    u_right = qdd_d + 2 * lam * ed + lam**2 * e
-    np.testing.assert_allclose((qdd_d - u_right) + 2 * lam * ed + lam**2 * e, 0.0, atol=1e-12)
-    u_printed = pe.outer_loop_eq47(qdd_d, e, ed, lam)
-    assert np.abs((qdd_d - u_printed) + 2 * lam * ed + lam**2 * e).max() > 1.0
+    # Close each outer loop around an exactly decoupled axis (θ̈ = u), follow θ_d(t) = sin 3t from an initial error,
+    # and compare the simulated error with the closed-form solutions of the two error equations (hand-derived):
+    #   eq. 48, ë + 2λė + λ²e = 0 (double pole −λ):  e(t) = (e0 + (ė0 + λ e0) t) e^{−λt}
+    #   eq. 47 as printed, ë + λ²ė + 2λe = 0 (poles p1, p2 of error_poles_eq47):
+    #       e(t) = c1 e^{p1 t} + c2 e^{p2 t},  c1 = (ė0 − p2 e0)/(p1 − p2),  c2 = e0 − c1
+    e0, ed0, t_end = 0.01, -0.05, 0.5
+
+    def closed_loop_error(law):
+        """Integrate θ̈ = law(θ̈_d, e, ė) by RK4 (step 1e-4 s, a tenth of eq. 47's fast time constant 2.5 ms)."""
+        dt = 1e-4
+
+        def rhs(t, x):
+            e, ed = np.sin(3 * t) - x[0], 3 * np.cos(3 * t) - x[1]
+            return np.array([x[1], law(-9 * np.sin(3 * t), e, ed)])
+
+        x = np.array([-e0, 3.0 - ed0])  # θ(0) = θ_d(0) − e0, θ̇(0) = θ̇_d(0) − ė0
+        for k in range(int(round(t_end / dt))):
+            t = k * dt
+            k1 = rhs(t, x)
+            k2 = rhs(t + dt / 2, x + dt / 2 * k1)
+            k3 = rhs(t + dt / 2, x + dt / 2 * k2)
+            k4 = rhs(t + dt, x + dt * k3)
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return np.sin(3 * t_end) - x[0]
+
+    e48 = (e0 + (ed0 + lam * e0) * t_end) * np.exp(-lam * t_end)
+    e_right = closed_loop_error(lambda qdd_d, e, ed: qdd_d + 2 * lam * ed + lam**2 * e)
+    assert e_right == pytest.approx(e48, rel=1e-6)
+    p1, p2 = p47.real  # both real, sorted: the slow one last
+    c1 = (ed0 - p2 * e0) / (p1 - p2)
+    e47 = c1 * np.exp(p1 * t_end) + (e0 - c1) * np.exp(p2 * t_end)
+    e_printed = closed_loop_error(lambda qdd_d, e, ed: pe.outer_loop_eq47(qdd_d, e, ed, lam))
+    assert e_printed == pytest.approx(e47, rel=1e-6)
+    # the printed law leaves nearly all of the error after 0.5 s (slow pole −0.1/s); eq. 48's, under 10⁻³ of it
+    assert abs(e_printed) > 0.9 * e0 and abs(e_right) < 1e-3 * e0
 
 
 def test_eq46_with_v_times_theta_is_not_the_forward_dynamics():

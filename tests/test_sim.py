@@ -21,7 +21,16 @@ from scaralab.control import (
     Table2Reading,
 )
 from scaralab.io import load_scenario
-from scaralab.sim import Conditions, Engine, Mismatch, Scenario, SimulationDiverged, simulate
+from scaralab.sim import (
+    AxisDisturbance,
+    Conditions,
+    Disturbances,
+    Engine,
+    Mismatch,
+    Scenario,
+    SimulationDiverged,
+    simulate,
+)
 from scaralab.trajectory import Hold, TimeLaw, joint_move
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -80,9 +89,11 @@ def test_computed_torque_error_obeys_pd_dynamics_with_exact_model():
     wn = 60.0
     t = res.t
     expected = -offset[None, :] * ((1 + wn * t) * np.exp(-wn * t))[:, None]
-    # sampling error: the difference velocity estimate lags T/2 and the torque is held for T (ωn·T = 0.015)
-    assert np.max(np.abs(res.error - expected)) < 0.02 * np.max(np.abs(offset))
-    assert np.max(np.abs(res.error[-1])) < 1e-3 * np.max(np.abs(offset))
+    # sampling error: the difference velocity estimate lags T/2 and the torque is held for T (ωn·T = 0.015);
+    # measured 0.00475 of the largest offset (every axis alike), and 1.08e-4 left at 0.2 s (the ideal curve's own
+    # e0·13·e^−12 = 8e-5 of it)
+    assert np.max(np.abs(res.error - expected)) < 0.0095 * np.max(np.abs(offset))
+    assert np.max(np.abs(res.error[-1])) < 2.2e-4 * np.max(np.abs(offset))
 
 
 def test_computed_torque_degrades_smoothly_with_model_mismatch():
@@ -139,11 +150,38 @@ def test_cascade_step_and_ramp_match_the_loop_structure(shape, reading):
         _, y = ct.forced_response(model, res.t, r)
         predicted = POSE[3] + y
         if reading is Table2Reading.PARALLEL:
-            # type-1 behaviour at first: following error ≈ rate / P until the slow integrators (0.1 rad/s) act
+            # type-1 behaviour at first: following error ≈ rate / P until the slow integrators (0.1 rad/s) act;
+            # measured 0.992 of rate / P at 0.1 s
             mid = np.searchsorted(res.t, 0.1)
-            assert res.error[mid, 3] == pytest.approx(rate / g.position_p, rel=0.15)
+            assert res.error[mid, 3] == pytest.approx(rate / g.position_p, rel=0.015)
     scale = np.max(np.abs(predicted - predicted[0])) + 1e-12
-    assert np.max(np.abs(res.q[:, 3] - predicted)) < 0.05 * scale
+    # the sampled loop against its continuous-time model, relative to the response's range; measured: step 0.0085
+    # (series) and 0.0086 (parallel), ramp 2.0e-4 (series) and 2.1e-4 (parallel)
+    tolerance = 0.017 if shape == "step" else 4.3e-4
+    assert np.max(np.abs(res.q[:, 3] - predicted)) < tolerance * scale
+
+
+@pytest.mark.parametrize("axis", [1, 2])
+def test_speed_loop_integrator_rejects_a_constant_disturbance(axis):
+    # a rotary axis held by the plain cascade with the position integrator off, so that the speed PI's integral is
+    # the only one: under a constant disturbance torque d its integral supplies the current d/K_t and the position
+    # error goes to zero; with the speed integral gain zeroed the speed loop needs the error K_t·K_vp·K_pp·e = −d
+    d = 2.0  # N·m, from 20 ms on
+    kt = ROBOT.drives.as_tuple()[axis].motor.torque_constant
+    name = ("shoulder", "elbow", "wrist")[axis]
+    dist = Disturbances(**{name: AxisDisturbance(step=d, step_time=0.02)})
+    cond = IDEAL.model_copy(update={"disturbance": dist})
+    final = {}
+    for speed_i in (None, 0.0):
+        g = AxisCascadeGains(position_i=0.0) if speed_i is None else AxisCascadeGains(position_i=0.0, speed_i=0.0)
+        cfg = ideal_servo(ControllerKind.INDEPENDENT, cascade=CascadeGains(**{name: g}))
+        res = simulate(Scenario(robot=ROBOT, trajectory=Hold(POSE, 0.6), servo=cfg, conditions=cond, duration=0.6))
+        final[speed_i] = res.error[-1, axis]
+    proportional = -d / (kt * g.speed_p * g.position_p)  # −0.31 mrad on the elbow, −1.67 mrad on the wrist
+    # without the integral: the proportional error, measured 1 − 4.5e-8 (elbow) and 1 − 2.2e-8 (wrist) of it at 0.6 s
+    assert final[0.0] == pytest.approx(proportional, rel=1e-7)
+    # with it: decays at about the PI zero K_vi/K_vp = 10/s; measured 0.0034 of the proportional error left at 0.6 s
+    assert abs(final[None]) < 0.007 * abs(proportional)
 
 
 def test_anti_windup_holds_under_saturation():
@@ -216,6 +254,31 @@ def test_delay_of_k_samples_shifts_the_response_by_k_samples(k):
     assert not np.allclose(late.q, base.q)
 
 
+@pytest.mark.parametrize("d", [0, 1, 2, 3])
+def test_delay_of_d_samples_makes_the_active_command_the_one_computed_d_samples_earlier(d):
+    # absolute, not relative to another run: the same controller, driven one tick at a time on the encoder readings
+    # the run recorded, computes c[n]; the run's active command at sample n must be c[n − d] (and, before the first
+    # command leaves the delay line, the initial one: zero, the loops not pre-settled). Two current-loop ticks per
+    # servo sample: the delay counts servo samples.
+    cfg = ServoConfig(kind=ControllerKind.INDEPENDENT, ideal_current_loop=True, current_loop_ratio=2)
+    traj = joint_move(ROBOT, POSE, POSE + [0.3, -0.2, 0.2, 0.01], law=TimeLaw.QUINTIC, duration=0.04)
+    cond = IDEAL.model_copy(update={"delay_samples": d, "settled_start": False})
+    res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=cond, duration=0.05))
+    ctrl = ServoController(cfg, ROBOT)
+    state = ctrl.initial_state()
+    computed = []
+    for n in range(res.t.size):
+        meas = Measurement(q=res.q_meas[n], current=np.zeros(4))
+        ref = Reference(q=res.q_ref[n], qd=res.qd_ref[n], qdd=res.qdd_ref[n])
+        cmd, state = ctrl.step(state, 2 * n, meas, ref)
+        _, state = ctrl.step(state, 2 * n + 1, meas, ref)
+        computed.append(cmd.current)
+    computed = np.array(computed)
+    assert np.all(np.abs(computed[1:]).max(axis=0) > 1e-3)  # every axis commands current
+    np.testing.assert_array_equal(res.current_cmd[:d], 0.0)
+    np.testing.assert_allclose(res.current_cmd[d:], computed[: computed.shape[0] - d], rtol=0, atol=1e-12)
+
+
 SHIPPED = sorted((ROOT / "examples" / "scenarios").glob("*.toml")) + sorted(
     (ROOT / "benchmarks" / "scenarios").glob("*.toml")
 )
@@ -242,7 +305,9 @@ def test_decoupling_reduces_the_coupled_axes_error():
         sc = load_scenario(ROOT / "examples" / "scenarios" / f"shoulder_180_{kind.name.lower()}.toml")
         errs[kind] = np.max(np.abs(simulate(sc).error), axis=0)
     ratio = errs[ControllerKind.INDEPENDENT][1:3] / errs[ControllerKind.DECOUPLED_FEEDFORWARD][1:3]
-    assert np.all(ratio > 5)  # the paper reports 4–20× on the coupled axes
+    # the paper reports 4–20× on the coupled axes; these shipped scenarios (exact model) measure 26.1 (elbow) and
+    # 28.0 (wrist)
+    assert np.all(ratio > 13)
 
 
 def test_divergence_names_time_axis_and_value():

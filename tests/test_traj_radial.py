@@ -97,12 +97,40 @@ def test_extend_then_retract_concatenates_continuously():
     assert np.abs(np.diff(s.q, axis=0)).max() < 1e-8
 
 
+R_MAX = 0.70
+MIN_STROKE = 1e-4  # m: shorter radial moves are not what this property is about
+
+
+@st.composite
+def radial_ends(draw):
+    """(r0, r1) in [R_FOLD, R_MAX], at least MIN_STROKE apart, outward or inward: every draw is a valid case."""
+    stroke = draw(st.floats(MIN_STROKE, R_MAX - R_FOLD))
+    low = draw(st.floats(R_FOLD, R_MAX - stroke))
+    high = min(low + stroke, R_MAX)
+    return (low, high) if draw(st.booleans()) else (high, low)
+
+
+def test_radial_ends_strategy_draws_valid_cases_only():
+    # every example of the property test below reaches its assertion (no filter, no early return)
+    @seed(7)
+    @settings(max_examples=200, deadline=None)
+    @given(radial_ends())
+    def check(ends):
+        r0, r1 = ends
+        assert R_FOLD <= min(r0, r1) and max(r0, r1) <= R_MAX
+        assert abs(r1 - r0) >= MIN_STROKE * (1 - 1e-9)
+        drawn.append(r1 > r0)
+
+    drawn: list[bool] = []
+    check()
+    assert len(drawn) == 200 and 0 < sum(drawn) < 200  # both directions drawn
+
+
 @seed(7)
 @settings(max_examples=25, deadline=None)
-@given(st.floats(-math.pi, math.pi), st.floats(R_FOLD, 0.70), st.floats(R_FOLD, 0.70))
-def test_random_radial_paths_stay_on_their_line(angle, r0, r1):
-    if abs(r1 - r0) < 1e-4:
-        return
+@given(st.floats(-math.pi, math.pi), radial_ends())
+def test_random_radial_paths_stay_on_their_line(angle, ends):
+    r0, r1 = ends
     m = radial_move(ROBOT, angle, r0, r1, z=0.1)
     s = m.sample(np.linspace(0, m.duration, 400))
     x = forward_kinematics(ROBOT, s.q)

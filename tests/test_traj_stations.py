@@ -163,7 +163,24 @@ def test_unstretched_plan_reports_the_slip_violation(fab):
     smap, opts = fab
     plan = plan_transfer(ROBOT, smap, "swap foup1:1 aligner", options=opts)
     v = [x for x in plan.report.violations if x.quantity == "slip"]
-    assert v and all(x.segment.startswith(("pick", "place")) for x in v)
+    assert v
+    segments = {s.label: s for s in plan.segments}
+    assert any(not s.carrying for s in plan.segments)  # the empty-blade moves exist, and must report no slip
+    mu, g, dt = 0.25, ROBOT.gravity, 1e-4  # WaferGrip's default friction, friction-held (no vacuum)
+    for x in v:
+        seg = segments[x.segment]
+        # slip is checked only while a wafer is on the blade, and the worst instant lies inside its segment
+        assert seg.carrying, x
+        assert seg.t_start <= x.time <= seg.t_end, x
+        # the reported peak is the tool point's horizontal acceleration, here by central differences of the
+        # forward kinematics (not the Jacobian the planner uses), above μ·(g + z̈) at that instant
+        t = np.array([x.time - dt, x.time, x.time + dt])
+        s = plan.trajectory.sample(t)
+        xy = forward_kinematics(ROBOT, s.q)[:, :2]
+        a_fd = np.hypot(*((xy[2] - 2.0 * xy[1] + xy[0]) / dt**2))
+        assert x.value == pytest.approx(a_fd, rel=1e-4), x
+        assert x.limit == pytest.approx(mu * (g + s.qdd[1, 3]), rel=1e-12), x
+        assert x.value > x.limit
 
 
 def test_cli_plan_prints_and_saves(tmp_path):

@@ -40,7 +40,6 @@ __all__ = [
     "mass_matrix_into",
     "mass_matrix_partials_into",
     "coriolis_into",
-    "gravity_into",
     "bias_into",
     "inverse_dynamics_into",
     "inverse_dynamics_scalars",
@@ -192,15 +191,6 @@ def coriolis_into(p, q, qd, out):
     for i in range(4):
         out[i, 3] = 0.0
         out[3, i] = 0.0
-
-
-@_jit
-def gravity_into(p, q, out):
-    """Write G(q) into ``out``: zero in the horizontal plane, m_z·g on the Z axis (z positive up)."""
-    out[0] = 0.0
-    out[1] = 0.0
-    out[2] = 0.0
-    out[3] = p[P_MZ] * p[P_G]
 
 
 @_jit

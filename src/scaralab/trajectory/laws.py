@@ -129,8 +129,10 @@ class DoubleSShape:
         f3 = np.empty_like(x)
         p1 = x < tj
         p2 = (~p1) & (x < ta - tj)
-        p3 = (~p1) & (~p2) & (x < ta)
-        p4 = x >= ta
+        # without a cruise (ta = ½, the half's end) the midpoint still belongs to the jerk phase: its jerk is −J on
+        # both sides, not the cruise's 0
+        p3 = (~p1) & (~p2) & ((x < ta) | (ta >= 0.5))
+        p4 = ~(p1 | p2 | p3)
         u = x[p1]
         f[p1], f1[p1], f2[p1], f3[p1] = j * u**3 / 6, 0.5 * j * u**2, j * u, j
         u = x[p2] - tj
