@@ -328,6 +328,13 @@ def test_divergence_names_time_axis_and_value():
     assert "shoulder velocity = " in msg and "exceeds the runaway limit ±7.2" in msg
     partial = info.value.result
     assert 0 < partial.t.size < 1200 and not partial.completed
+    # the run stops at the end of the servo period in which the speed passed the guard: its samples are those up to
+    # and including that period's, so the failure time is one servo period after the last sample, and the last
+    # recorded speed (the state at that period's start) is still within about one period's worth of the guard
+    t_fail = partial.events[-1].time
+    assert partial.events[-1].kind == "diverged"
+    assert t_fail == pytest.approx(partial.t[-1] + 1 / 4000.0, abs=1e-12)
+    assert abs(partial.qd[-1, 0]) < 7.2 < abs(partial.events[-1].value)
 
 
 def test_result_save_and_load_round_trip(tmp_path):

@@ -197,3 +197,13 @@ def test_double_s_without_cruise_keeps_its_jerk_at_the_midpoint():
     shape = DoubleSShape(tj=0.125, ta=0.5)
     jerk = shape.evaluate(np.array([0.5 - 1e-9, 0.5, 0.5 + 1e-9]))[3]
     assert jerk[1] == pytest.approx(jerk[0]) and jerk[1] == pytest.approx(jerk[2]) and jerk[1] < 0
+
+
+def test_a_move_of_zero_length_holds_still_with_every_derivative_zero():
+    # the zero-duration profile (T = 0) must report rest: s = 1, and ṡ = s̈ = s⃛ = 0
+    from scaralab.trajectory.laws import Profile, shape_for
+
+    f, f1, f2, f3 = Profile(shape_for(TimeLaw.QUINTIC), 0.0).evaluate(np.array([0.0, 0.5, 1.0]))
+    np.testing.assert_array_equal(f, 1.0)
+    for derivative in (f1, f2, f3):
+        np.testing.assert_array_equal(derivative, 0.0)
