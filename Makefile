@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench mutate clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,15 +18,22 @@ demo: $(STAMP)
 # the suite's time is mostly numba compiling its loop variants, single-threaded: one pytest worker per core (whole
 # test files each, so a file's fixtures are built once) compiles on every core at once
 test: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks examples
+	$(VENV)/bin/ruff check src tests benchmarks examples tools
 	$(PY) -m pytest -q -n auto --dist loadfile
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks examples
-	$(VENV)/bin/ruff format --check src tests benchmarks examples
+	$(VENV)/bin/ruff check src tests benchmarks examples tools
+	$(VENV)/bin/ruff format --check src tests benchmarks examples tools
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
+
+# mutation testing, on demand only (never part of `test`; docs/testing.md): a git snapshot of the revision, one
+# mutant at a time with a fresh numba cache; results appended to benchmarks/results/mutation.{json,md}, so an
+# interrupted run continues where it stopped. E.g. make mutate MUTATE_ARGS="--only speed-integrator-removed"
+MUTATE_ARGS ?= --rev HEAD --sample 20 --seed 1 --workers 1 --resume
+mutate: $(STAMP)
+	nice -n 10 $(PY) tools/mutate.py $(MUTATE_ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache
