@@ -473,3 +473,18 @@ def test_external_plant_example_matches_the_built_in_simulator():
     cond = Conditions(friction=False, settled_start=False, substeps=1)
     res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=cond, duration=0.2))
     np.testing.assert_allclose(peak_external, np.max(np.abs(res.error), axis=0), rtol=1e-6, atol=1e-12)
+
+
+def test_coulomb_and_stribeck_friction_match_their_formula_at_every_speed():
+    # the plant's friction against its documented formula (F_c + F_s·exp(−(q̇/v_s)²))·tanh(q̇/v_smooth), both
+    # signs and far beyond the smoothing velocity, where the kernel takes its shortcuts (tanh = ±1 exactly)
+    from scaralab.sim.engine import PL_FC, PL_FS, PL_VS, PL_VSM, _coulomb_stribeck, plant_arrays
+
+    _, pl, plant, _ = plant_arrays(ROBOT, friction=True, ideal_sensors=False, ideal_current=True)
+    speeds = np.concatenate([-np.logspace(-5, 1, 40), [0.0], np.logspace(-5, 1, 40)])
+    for j in range(4):
+        fc, fs, vs, vsm = plant[j, [PL_FC, PL_FS, PL_VS, PL_VSM]]
+        assert fc > 0 and fs > 0
+        expected = (fc + fs * np.exp(-((speeds / vs) ** 2))) * np.tanh(speeds / vsm)
+        got = np.array([_coulomb_stribeck(pl, j * plant.shape[1], float(w)) for w in speeds])
+        np.testing.assert_allclose(got, expected, rtol=1e-14, atol=0)

@@ -75,17 +75,22 @@ TESTS_BY_FILE: dict[str, tuple[str, ...]] = {
         "tests/test_sim.py",
     ),
     "src/scaralab/control/kernels.py": (
+        "tests/test_servo_filters.py",
+        "tests/test_reference_loop.py",
         "tests/test_sim.py",
         "tests/test_servo_metrics.py",
         "tests/test_loops.py",
     ),
     "src/scaralab/control/servo.py": (
+        "tests/test_servo_filters.py",
+        "tests/test_reference_loop.py",
         "tests/test_sim.py",
         "tests/test_servo_metrics.py",
         "tests/test_loops.py",
         "tests/test_outside_plant.py",
     ),
     "src/scaralab/sim/engine.py": (
+        "tests/test_reference_loop.py",
         "tests/test_sim.py",
         "tests/test_outside_plant.py",
         "tests/test_servo_metrics.py",
