@@ -10,7 +10,8 @@ filter distorts the two sides of τ = Y(q, q̇, q̈)·β alike, and neither lags
   instants per period, K the number of harmonics kept — so noise that is white before the filter is independent
   from sample to sample after it, and the least-squares standard deviations mean what they say.
 - **Other** logs: a 4th-order Butterworth low-pass run forwards and backwards (scipy ``sosfiltfilt``), derivatives
-  by central differences of the filtered positions, the ends (3 time constants of the filter) dropped, and
+  by central differences of the filtered positions, odd-extension padding of 4 settling times (1/cut-off), 2
+  settling times dropped at each end, and
   decimation to about twice the cut-off.
 
 The cut-off defaults to 10 × the highest frequency that carries the motion, estimated from the positions'
