@@ -85,6 +85,19 @@ def test_torque_utilisation_matches_inverse_dynamics():
     assert np.allclose(rep.utilisation["torque"], np.abs(tau).max(0) / eff, rtol=1e-3)
 
 
+def test_position_utilisation_is_the_distance_from_the_range_centre_over_its_half_width():
+    # z's range [0, 0.35] m is off-centre (rotary ranges here are symmetric): a move to 0.05 m from 0.3 m uses
+    # |0.05 − 0.175| / 0.175 = 0.714 of it; the rotary axes |q − centre| / half-width at their farthest point
+    tr = joint_move(ROBOT, [0.5, -1.0, 0.3, 0.3], [-1.2, 0.4, 2.0, 0.05], law=TimeLaw.QUINTIC)
+    rep = check_limits(ROBOT, tr, dt=1e-4)
+    lo = np.array([lim.position[0] for lim in ROBOT.limits.as_tuple()])
+    hi = np.array([lim.position[1] for lim in ROBOT.limits.as_tuple()])
+    ends = np.array([[0.5, -1.0, 0.3, 0.3], [-1.2, 0.4, 2.0, 0.05]])  # a quintic stays between its ends
+    expected = (np.abs(ends - 0.5 * (lo + hi)) / (0.5 * (hi - lo))).max(0)
+    np.testing.assert_allclose(rep.utilisation["position"], expected, rtol=1e-12)
+    assert rep.utilisation["position"][3] == pytest.approx(0.125 / 0.175, rel=1e-12)
+
+
 def test_position_violation_is_reported_not_stretched():
     # a radial move planned on the paper robot, checked against a copy with a tighter elbow range
     from scaralab import replace
