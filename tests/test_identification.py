@@ -163,7 +163,8 @@ def test_with_quantised_encoders_and_current_noise_the_estimate_lies_within_its_
         assert np.all(ident.std > 0)
     z = np.array(z)
     assert np.max(np.abs(z)) < 4.0, np.round(z, 2)  # measured: |z| ≤ 2.6 over these seeds
-    assert np.sqrt(np.mean(z**2)) < 1.6  # spread ≈ 1: the standard deviations are honest, not inflated
+    # measured 1.19: the standard deviations are honest, neither inflated (≪ 1) nor too small (≫ 1)
+    assert np.sqrt(np.mean(z**2)) < 1.6
 
 
 def test_an_infeasible_nominal_keeps_a_physical_robot_by_moving_the_masses_least(excitation_run):
