@@ -8,7 +8,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-__all__ = ["fail", "check_out_dir"]
+__all__ = ["fail", "check_out_dir", "check_out_file"]
 
 
 def _current_context():
@@ -51,3 +51,17 @@ def check_out_dir(out, option: str = "--out") -> None:
         probe.unlink()
     except OSError as exc:
         raise ScaralabError(f"{option} {out}: cannot write there ({exc.strerror or exc})") from None
+
+
+def check_out_file(out, *, force: bool = False, option: str = "--out") -> None:
+    """Refuse an output file before any work: a folder of that name, an existing file unless ``force`` (the
+    command's --force), or a folder it cannot be written into (:func:`check_out_dir`)."""
+    from pathlib import Path
+
+    from ..errors import ScaralabError
+
+    out = Path(out)
+    if out.exists() and (out.is_dir() or not force):
+        why = "is a folder" if out.is_dir() else "exists (--force overwrites it)"
+        raise ScaralabError(f"{option} {out}: {why}")
+    check_out_dir(out.parent if str(out.parent) else Path("."), option)

@@ -12,7 +12,7 @@ from rich.table import Table
 
 from ..errors import ScaralabError
 from ..model.records import JOINT_NAMES
-from ._common import check_out_dir, fail
+from ._common import check_out_file, fail
 
 
 def excite(
@@ -38,11 +38,7 @@ def excite(
     try:
         if out.suffix.lower() != ".toml":
             raise ScaralabError(f"--out {out}: an excitation scenario file is .toml")
-        if out.exists() and (out.is_dir() or not force):
-            raise ScaralabError(
-                f"--out {out}: " + ("is a folder" if out.is_dir() else "exists (--force overwrites it)")
-            )
-        check_out_dir(out.parent if str(out.parent) else Path("."), option="--out")
+        check_out_file(out, force=force)
         rob = paper_robot() if robot == "paper" else load_robot(robot)
         d = design_excitation(
             rob,

@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 
 from ..errors import ScaralabError
-from ._common import check_out_dir, fail
+from ._common import check_out_file, fail
 
 export_app = typer.Typer(
     rich_markup_mode=None,
@@ -23,9 +23,7 @@ def _out_file(out: Optional[Path], suffixes: tuple[str, ...], what: str) -> Path
     """``--out`` checked before any work: given, of a known type, not a folder, in a folder we can write."""
     if out is None or out.suffix.lower() not in suffixes:
         raise ScaralabError(f"--out = {out}: must name a {' or '.join(suffixes)} file ({what})")
-    if out.exists() and out.is_dir():
-        raise ScaralabError(f"--out {out}: is a folder, not a file")
-    check_out_dir(out.parent if str(out.parent) else Path("."))
+    check_out_file(out, force=True)  # an export overwrites an older file, never a folder
     return out
 
 

@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ..errors import ScaralabError
-from ._common import check_out_dir, fail
+from ._common import check_out_dir, check_out_file, fail
 
 
 def identify(
@@ -37,11 +37,7 @@ def identify(
     try:
         if out.suffix.lower() not in (".toml", ".yaml", ".yml"):
             raise ScaralabError(f"--out {out}: must be a .toml, .yaml or .yml robot file")
-        if out.exists() and (out.is_dir() or not force):
-            raise ScaralabError(
-                f"--out {out}: " + ("is a folder" if out.is_dir() else "exists (--force overwrites it)")
-            )
-        check_out_dir(out.parent if str(out.parent) else Path("."))
+        check_out_file(out, force=force)
         if report is not None:
             check_out_dir(report, "--report")
         nominal = paper_robot() if robot == "paper" else load_robot(robot)

@@ -9,7 +9,7 @@ from rich.console import Console
 
 from .._files import atomic_write_text
 from ..errors import ParameterError, ScaralabError
-from ._common import check_out_dir, fail
+from ._common import check_out_file, fail
 
 new_app = typer.Typer(
     rich_markup_mode=None, add_completion=False, no_args_is_help=True, help="Start a new file from a template."
@@ -29,11 +29,7 @@ def new_robot(
     try:
         if out.suffix.lower() != ".toml":
             raise ScaralabError(f"--out {out}: must be a .toml file")
-        if out.exists() and (out.is_dir() or not force):
-            raise ScaralabError(
-                f"--out {out}: " + ("is a folder" if out.is_dir() else "exists (--force overwrites it)")
-            )
-        check_out_dir(out.parent if str(out.parent) else Path("."))
+        check_out_file(out, force=force)
         text = robot_template(name, file=out.name)
     except ParameterError as exc:
         fail(ScaralabError(f"robot name {name!r}: {exc}"))

@@ -13,7 +13,7 @@ from ..errors import ScaralabError
 from ..io.robot_file import SIZED, load_robot, read_table, save_robot
 from ..model.records import JOINT_NAMES
 from ..model.sizing import SIZING_RULES, drive_checks, size_drives
-from ._common import check_out_dir, fail
+from ._common import check_out_file, fail
 
 _SUFFIXES = (".toml", ".yaml", ".yml")
 
@@ -37,11 +37,7 @@ def size_drives_command(
         if out is not None:
             if out.suffix.lower() not in _SUFFIXES:
                 raise ScaralabError(f"--out {out}: must be a .toml, .yaml or .yml file")
-            if out.exists() and (out.is_dir() or not force):
-                raise ScaralabError(
-                    f"--out {out}: " + ("is a folder" if out.is_dir() else "exists (--force overwrites it)")
-                )
-            check_out_dir(out.parent if str(out.parent) else Path("."), option="--out")
+            check_out_file(out, force=force)
         given = load_robot(robot)
         had_tables = isinstance(read_table(robot).get("drives"), dict)
         sized = size_drives(given, bus_voltage=bus_voltage, margin=margin, continuous_fraction=continuous_fraction)

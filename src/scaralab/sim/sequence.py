@@ -51,7 +51,7 @@ from .simulate import (
     SimulationDiverged,
     _limit_events,
     _result,
-    divergence_message,
+    divergence_event,
     prepare_run,
     run_metadata,
 )
@@ -461,11 +461,8 @@ def simulate_sequence(scenario: SequenceScenario, *, engine_kind: Engine = Engin
         result = _build(scenario, run, ch, events, table, bounds, rate, engine_kind, wafer, partial=True)
         if message is not None:
             raise InPositionTimeout(message, result) from None
-        status, tick, axis, value = int(ch.fail[0]), int(ch.fail[1]), int(ch.fail[2]), float(ch.fail[3])
-        t_fail = tick * run.h
-        msg = divergence_message(status, axis, value, t_fail, run.runaway)
-        result = replace(result, events=result.events + (Event("diverged", t_fail, JOINT_NAMES[axis], value, msg),))
-        raise SimulationDiverged(msg, result) from None
+        ev = divergence_event(ch.fail, run.h, run.runaway)
+        raise SimulationDiverged(ev.detail, replace(result, events=result.events + (ev,))) from None
     return _build(scenario, run, ch, events, table, bounds, rate, engine_kind, wafer, partial=False)
 
 

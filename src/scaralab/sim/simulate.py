@@ -31,6 +31,7 @@ __all__ = [
     "prepare_run",
     "reference_arrays",
     "divergence_message",
+    "divergence_event",
     "run_metadata",
     "finish_run",
 ]
@@ -313,6 +314,14 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     return finish_run(run, rec, n_done, fail, engine_kind.value, wall, events=extra_events, series=safety_series)
 
 
+def divergence_event(fail, h: float, runaway: np.ndarray) -> Event:
+    """The "diverged" event of the engine's ``fail`` = [status, tick, axis, value] (``h`` the tick [s]); its detail
+    is :func:`divergence_message`."""
+    status, tick, axis, value = int(fail[0]), int(fail[1]), int(fail[2]), float(fail[3])
+    t_fail = tick * h
+    return Event("diverged", t_fail, JOINT_NAMES[axis], value, divergence_message(status, axis, value, t_fail, runaway))
+
+
 def finish_run(run: PreparedRun, rec, n_done: int, fail, engine_name: str, wall: float, *, events=(), series=None):
     """The :class:`SimulationResult` of a finished loop: ``rec`` (n_servo, N_CH, 4) as the engine records it,
     ``n_done`` samples of it written, ``fail`` the engine's [status, tick, axis, value]; ``events`` (besides the
@@ -327,10 +336,9 @@ def finish_run(run: PreparedRun, rec, n_done: int, fail, engine_name: str, wall:
     metadata = run_metadata(run, engine_name, wall, partial=status != engine.STATUS_OK)
     ref_q, ref_qd, ref_qdd = run.ref_q, run.ref_qd, run.ref_qdd
     if status != engine.STATUS_OK:
-        tick, axis, value = int(fail[1]), int(fail[2]), float(fail[3])
-        t_fail = tick * h
-        msg = divergence_message(status, axis, value, t_fail, run.runaway)
-        events.append(Event("diverged", t_fail, JOINT_NAMES[axis], value, msg))
+        ev = divergence_event(fail, h, run.runaway)
+        msg = ev.detail
+        events.append(ev)
         raise SimulationDiverged(
             msg, _result(rec[:n_done], t[:n_done], ref_q, ref_qd, ref_qdd, events, metadata, series)
         )
