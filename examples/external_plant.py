@@ -14,14 +14,14 @@ import sys
 import numpy as np
 
 import scaralab
-from scaralab.control import ControllerKind, Measurement, Reference, ServoConfig, ServoController
+from scaralab.control import Measurement, Reference, ServoConfig, ServoController
 from scaralab.trajectory import TimeLaw, joint_move
 
 
 def run(duration: float = 0.5) -> np.ndarray:
     """Track a shoulder/elbow move for ``duration`` seconds; returns the peak tracking error per axis."""
     robot = scaralab.paper_robot()
-    config = ServoConfig(kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True, current_loop_ratio=1)
+    config = ServoConfig(law="computed_torque", ideal_current_loop=True, current_loop_ratio=1)
     controller = ServoController(config, nominal=robot)
     traj = joint_move(robot, [0.0, 0.5, -0.5, 0.1], [0.6, 1.2, -0.2, 0.1], law=TimeLaw.QUINTIC, duration=0.4)
     quantum = np.array([d.encoder.quantum(rotary=j < 3) for j, d in enumerate(robot.drives.as_tuple())])

@@ -217,7 +217,7 @@ def test_scenario_round_trip_with_the_preset(small, tmp_path):
     sc = load_scenario(path)
     assert isinstance(sc.trajectory, FourierTrajectory)
     assert sc.duration == pytest.approx(small.trajectory.duration)
-    assert sc.servo.kind.name == "DECOUPLED_FEEDFORWARD"
+    assert sc.servo.law == "decoupled_feedforward"
     t = np.linspace(-0.1, small.trajectory.duration + 0.1, 777)
     a, b = small.trajectory.sample(t), sc.trajectory.sample(t)
     for name in ("q", "qd", "qdd", "qddd"):

@@ -14,7 +14,7 @@ import pytest
 
 import scaralab
 from scaralab.analysis import run_metrics
-from scaralab.control import AxisPD, ComputedTorqueGains, ControllerKind, ServoConfig, Table2Reading
+from scaralab.control import AxisPD, ComputedTorqueGains, ServoConfig, Table2Reading
 from scaralab.experiments.paper import (
     CONDITION_NAMES,
     CONTROLLERS,
@@ -69,7 +69,7 @@ def assert_ratios_equal(got: dict[str, float], expected: dict[str, float]):
 
 
 def servo_dump_without_kind(run) -> dict:
-    return run.scenario.servo.model_copy(update={"kind": ControllerKind.INDEPENDENT}).model_dump()
+    return run.scenario.servo.model_copy(update={"kind": "independent"}).model_dump()
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -86,8 +86,8 @@ def test_compared_pair_differs_only_in_the_controller_kind(rep, exp, conditions,
     ind = rep.run(exp, "independent", conditions=conditions, feedforward=ff)
     dec = rep.run(exp, "decoupled_feedforward", conditions=conditions, feedforward=ff)
     a, b = ind.scenario, dec.scenario
-    assert a.servo.kind is ControllerKind.INDEPENDENT
-    assert b.servo.kind is ControllerKind.DECOUPLED_FEEDFORWARD
+    assert a.servo.law == "independent"
+    assert b.servo.law == "decoupled_feedforward"
     assert a.robot == b.robot
     assert a.trajectory is b.trajectory
     t = ind.result.t
@@ -168,7 +168,7 @@ def test_attribution_recomputed_from_the_four_runs(rep, exp):
     }
     baseline = runs["independent", Feedforward.NONE]
     assert baseline.conditions == "realistic" and baseline.feedforward is Feedforward.NONE
-    assert baseline.scenario.servo.kind is ControllerKind.INDEPENDENT
+    assert baseline.scenario.servo.law == "independent"
     base = peak(baseline)
     vff = peak(runs["independent", Feedforward.VELOCITY])
     dec = peak(runs["decoupled_feedforward", Feedforward.NONE])
@@ -334,9 +334,7 @@ def test_paper_moves_stay_inside_smaller_joint_ranges():
 CT_GAINS = ComputedTorqueGains(**{name: AxisPD(natural_frequency=60.0, integral=0.5 * 60.0**3) for name in JOINT_NAMES})
 
 
-@pytest.mark.parametrize(
-    "kind", [ControllerKind.INDEPENDENT, ControllerKind.DECOUPLED_FEEDFORWARD, ControllerKind.COMPUTED_TORQUE]
-)
+@pytest.mark.parametrize("kind", ["independent", "decoupled_feedforward", "computed_torque"])
 @pytest.mark.parametrize("ideal_current", [False, True])
 def test_settled_start_holds_z_against_gravity_under_model_mismatch(kind, ideal_current):
     pose = np.array([0.3, 1.2, -0.7, 0.1])
@@ -535,9 +533,7 @@ def test_parallel_reading_settles_only_with_velocity_feedforward(units_rep):
 def test_parallel_reading_tail_decays_with_a_time_constant_of_seconds():
     (_, move) = paper_moves(ROBOT, settle_time=2.0)
     g = scaralab.control.AxisCascadeGains.table2(Table2Reading.PARALLEL, velocity_feedforward=0.0)
-    servo = ServoConfig(
-        kind=ControllerKind.INDEPENDENT, cascade=scaralab.control.CascadeGains(shoulder=g, elbow=g, wrist=g, z=g)
-    )
+    servo = ServoConfig(law="independent", cascade=scaralab.control.CascadeGains(shoulder=g, elbow=g, wrist=g, z=g))
     spec = ReproductionSpec()
     res = simulate(
         Scenario(

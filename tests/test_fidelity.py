@@ -15,7 +15,6 @@ from scaralab.control import (
     AxisPD,
     CascadeGains,
     ComputedTorqueGains,
-    ControllerKind,
     Measurement,
     Reference,
     ServoConfig,
@@ -23,7 +22,7 @@ from scaralab.control import (
     Table2Reading,
     table2_gains,
 )
-from scaralab.control.kernels import current_step
+from scaralab.control.blocks import current_step
 from scaralab.model.records import Payload
 from scaralab.sim import Conditions, Mismatch, Scenario, simulate
 from scaralab.synthesis import cascade_bandwidth, matched_computed_torque, matched_pd, pd_bandwidth
@@ -71,7 +70,7 @@ def test_paper_windings_put_their_pole_on_the_current_pi_zero():
 def _locked_rotor_step(axis: int, t_end: float, ratio: int = 4):
     """Current response of one axis' winding (rotor locked, so no back-EMF) to a 1 A current command, through the
     controller's own current PI kernel and the exact solution of L di/dt = v − R i over each held tick."""
-    cfg = ServoConfig(kind=ControllerKind.INDEPENDENT, current_loop_ratio=ratio, back_emf_feedforward=False)
+    cfg = ServoConfig(law="independent", current_loop_ratio=ratio, back_emf_feedforward=False)
     cfg_arr, gains, _ = ServoController(cfg, ROBOT).arrays
     m = ROBOT.drives.as_tuple()[axis].motor
     h = cfg.base_period
@@ -103,7 +102,7 @@ def test_current_loop_reaches_its_command_without_a_slow_tail(axis):
 def _ct_run(ideal_velocity: bool, wn: float):
     pd = AxisPD(natural_frequency=wn)
     servo = ServoConfig(
-        kind=ControllerKind.COMPUTED_TORQUE,
+        law="computed_torque",
         ideal_current_loop=True,
         current_loop_ratio=1,
         acceleration_filter_hz=None,
@@ -123,7 +122,7 @@ def test_ideal_velocity_removes_the_difference_floor_of_computed_torque():
 
 
 def test_ideal_velocity_through_the_one_tick_interface():
-    cfg = ServoConfig(kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True, current_loop_ratio=1)
+    cfg = ServoConfig(law="computed_torque", ideal_current_loop=True, current_loop_ratio=1)
     ctrl = ServoController(cfg, ROBOT)
     ref = Reference(POSE, np.zeros(4), np.zeros(4))
     qd = np.array([0.1, -0.2, 0.3, 0.0])
@@ -137,7 +136,7 @@ def _z_static_error(integral: float) -> float:
     wn = 60.0
     pd = AxisPD(natural_frequency=wn, integral=integral)
     servo = ServoConfig(
-        kind=ControllerKind.COMPUTED_TORQUE,
+        law="computed_torque",
         ideal_current_loop=True,
         current_loop_ratio=1,
         computed_torque=ComputedTorqueGains(shoulder=pd, elbow=pd, wrist=pd, z=pd),
@@ -230,7 +229,7 @@ def test_computed_torque_coupling_error_grows_with_the_seeded_spread():
     # grows with the spread, from the sampling floor at zero
     traj = joint_move(ROBOT, [0, 0.5, -0.5, 0.1], [np.pi / 2, 0.5, -0.5, 0.1], law=TimeLaw.QUINTIC, duration=1.0)
     servo = ServoConfig(
-        kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True, current_loop_ratio=1, acceleration_filter_hz=None
+        law="computed_torque", ideal_current_loop=True, current_loop_ratio=1, acceleration_filter_hz=None
     )
     cond = Conditions(ideal_sensors=True, ideal_velocity=True, friction=False, substeps=2)
     peaks = []

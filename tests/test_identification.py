@@ -18,7 +18,7 @@ from typer.testing import CliRunner
 
 import scaralab
 from scaralab.cli.app import app
-from scaralab.control import ControllerKind, ServoConfig
+from scaralab.control import ServoConfig
 from scaralab.errors import ConfigFileError, ParameterError
 from scaralab.experiments.identification import close_the_loop, wrong_model
 from scaralab.identification import DriveLog, identified_robot, identify, log_from_result, validate
@@ -144,7 +144,7 @@ def excitation_run():
     sc = Scenario(
         robot=TRUE,
         trajectory=traj,
-        servo=ServoConfig(kind=ControllerKind.DECOUPLED_FEEDFORWARD),
+        servo=ServoConfig(law="decoupled_feedforward"),
         conditions=Conditions(delay_samples=1),
         nominal=wrong,
         duration=traj.duration,

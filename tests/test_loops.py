@@ -11,7 +11,6 @@ import pytest
 
 import scaralab
 from scaralab.analysis.loops import loop_analysis, pose_sweep, stability_margins
-from scaralab.control.layout import ControllerKind
 from scaralab.control.servo import AxisPD, ComputedTorqueGains, ServoConfig
 from scaralab.sim import Scenario
 from scaralab.sim.conditions import Conditions
@@ -75,7 +74,7 @@ def _measured(servo: ServoConfig, axis: int, f_hz: float, amplitude: float = 30e
 
 @pytest.mark.parametrize(
     "servo",
-    [ServoConfig(kind=ControllerKind.INDEPENDENT), ServoConfig(kind=ControllerKind.COMPUTED_TORQUE)],
+    [ServoConfig(law="independent"), ServoConfig(law="computed_torque")],
     ids=["independent", "computed_torque"],
 )
 def test_sine_sweep_of_the_simulator_matches_the_reference_response(servo):
@@ -94,11 +93,11 @@ def test_sine_sweep_of_the_simulator_matches_the_reference_response(servo):
             worst_gain, worst_phase = max(worst_gain, gain_err), max(worst_phase, phase_err)
             assert gain_err < 0.05, (axis, f, m, predicted[k])
             assert phase_err < 5.0, (axis, f, m, predicted[k])
-    print(f"sine sweep {servo.kind.name}: worst gain error {100 * worst_gain:.3g} %, phase {worst_phase:.3g} deg")
+    print(f"sine sweep {servo.law}: worst gain error {100 * worst_gain:.3g} %, phase {worst_phase:.3g} deg")
 
 
 def _exact_ct(**changes) -> ServoConfig:
-    return ServoConfig(kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True, **changes)
+    return ServoConfig(law="computed_torque", ideal_current_loop=True, **changes)
 
 
 @pytest.mark.parametrize("delay", [0, 2])
@@ -170,9 +169,7 @@ def test_coupling_vanishes_with_exact_computed_torque_and_not_with_the_independe
     # the singular values spread where the loops couple
     assert np.all(ind.mimo.sigma_max >= ind.mimo.sigma_min)
     # the decoupling feedforward leaves the loops as they are (only the reference response changes)
-    dff = loop_analysis(
-        ServoConfig(kind=ControllerKind.DECOUPLED_FEEDFORWARD), ROBOT, "folded", conditions=IDEAL, frequencies=w
-    )
+    dff = loop_analysis(ServoConfig(law="decoupled_feedforward"), ROBOT, "folded", conditions=IDEAL, frequencies=w)
     for name in scaralab.JOINT_NAMES:
         np.testing.assert_allclose(dff.axes[name].open_loop, ind.axes[name].open_loop, rtol=1e-9)
     # ...and cuts the coupling where the low-passed acceleration (100 Hz) is still in phase: up to 20 Hz

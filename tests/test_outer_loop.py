@@ -14,7 +14,6 @@ from scaralab.control import (
     AxisOuterLoop,
     AxisPD,
     ComputedTorqueGains,
-    ControllerKind,
     Measurement,
     OuterLoops,
     Reference,
@@ -54,7 +53,7 @@ def test_compiled_block_matches_python_control_on_a_lead_lag():
     sysd = ct.sample_system(ct.ss(_lead_lag()), DT, method="tustin")
     loop = outer_loop(_lead_lag(), DT)
     cfg = ServoConfig(
-        kind=ControllerKind.COMPUTED_TORQUE,
+        law="computed_torque",
         ideal_current_loop=True,
         current_loop_ratio=1,
         acceleration_filter_hz=None,
@@ -90,7 +89,7 @@ def test_state_space_pd_equals_the_built_in_pd(integral):
     # realistic sensing (quantised encoders, estimated velocity), simulated current loops, friction, delay, mismatch
     pd = AxisPD(natural_frequency=60.0, integral=integral)
     gains = ComputedTorqueGains(shoulder=pd, elbow=pd, wrist=pd, z=pd)
-    base = ServoConfig(kind=ControllerKind.COMPUTED_TORQUE, computed_torque=gains)
+    base = ServoConfig(law="computed_torque", computed_torque=gains)
     block = pd_outer_loop(pd, base.servo_period)
     assert block.order == 1
     as_blocks = base.model_copy(update={"outer": OuterLoops(shoulder=block, elbow=block, wrist=block, z=block)})

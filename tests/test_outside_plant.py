@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import scaralab
-from scaralab.control import ControllerKind, ServoConfig
+from scaralab.control import ServoConfig
 from scaralab.errors import ParameterError
 from scaralab.sim import (
     AxisDisturbance,
@@ -45,11 +45,11 @@ def _scenario(**kw) -> Scenario:
 CASES = {
     "cascade, simulated windings, friction": {},
     "computed torque, ideal current loop, friction, delay 2": {
-        "servo": ServoConfig(kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True),
+        "servo": ServoConfig(law="computed_torque", ideal_current_loop=True),
         "conditions": Conditions(delay_samples=2),
     },
     "decoupled cascade, mismatch, disturbance, cold start, 2 substeps": {
-        "servo": ServoConfig(kind=ControllerKind.DECOUPLED_FEEDFORWARD),
+        "servo": ServoConfig(law="decoupled_feedforward"),
         "mismatch": Mismatch(inertia=1.1, torque_constant=1.05, random_spread=0.05),
         "conditions": Conditions(
             settled_start=False,
@@ -146,7 +146,7 @@ def mujoco_example():
     return runpy.run_path(str(ROOT / "examples" / "mujoco_plant.py"))
 
 
-@pytest.mark.parametrize("kind", [ControllerKind.COMPUTED_TORQUE, ControllerKind.DECOUPLED_FEEDFORWARD])
+@pytest.mark.parametrize("kind", ["computed_torque", "decoupled_feedforward"])
 def test_mujoco_example_equals_scaralab_own_simulation(mujoco_example, kind):
     traj = joint_move(ROBOT, [0.0, 0.0, 0.0, 0.1], [np.pi / 2, 0.8, -0.4, 0.15], law=TimeLaw.QUINTIC, duration=0.3)
     scenario = Scenario(

@@ -41,7 +41,7 @@ import numpy as np
 import pytest
 
 import scaralab
-from scaralab.control import AxisCascadeGains, AxisPD, CascadeGains, ComputedTorqueGains, ControllerKind, ServoConfig
+from scaralab.control import AxisCascadeGains, AxisPD, CascadeGains, ComputedTorqueGains, ServoConfig
 from scaralab.model.newton_euler import rnea
 from scaralab.model.records import Payload, Robot
 from scaralab.sim import AxisDisturbance, Conditions, Disturbances, Scenario, simulate
@@ -132,7 +132,7 @@ CASES = [
     # current into their limits (anti-windup acts), a torque step on the elbow; one current tick per servo sample
     Case(
         name="independent",
-        servo=ServoConfig(kind=ControllerKind.INDEPENDENT, ideal_current_loop=True, current_loop_ratio=1),
+        servo=ServoConfig(law="independent", ideal_current_loop=True, current_loop_ratio=1),
         conditions=Conditions(
             friction=True,
             initial_offset=(0.004, -0.003, 0.002, 0.0005),
@@ -145,7 +145,7 @@ CASES = [
     Case(
         name="decoupled_feedforward",
         servo=ServoConfig(
-            kind=ControllerKind.DECOUPLED_FEEDFORWARD,
+            law="decoupled_feedforward",
             ideal_current_loop=True,
             current_loop_ratio=2,
             velocity_filter_hz=None,
@@ -170,7 +170,7 @@ CASES = [
     Case(
         name="computed_torque",
         servo=ServoConfig(
-            kind=ControllerKind.COMPUTED_TORQUE,
+            law="computed_torque",
             ideal_current_loop=True,
             current_loop_ratio=1,
             computed_torque=ComputedTorqueGains(z=AxisPD(natural_frequency=60.0, integral=2.0e4)),
@@ -247,7 +247,7 @@ class ReferenceController:
     """The servo law of one ServoConfig on a nominal robot, vectorised over the four axes."""
 
     def __init__(self, config: ServoConfig, nominal: Robot, *, hold_current):
-        self.kind = config.kind
+        self.law = config.law
         self.nominal = nominal
         self.dt = 1.0 / config.servo_rate_hz
         self.av = _alpha(config.velocity_filter_hz, self.dt)
@@ -261,7 +261,7 @@ class ReferenceController:
         self.tf = np.array([g.derivative_filter for g in cg])
         self.kvp = np.array([g.speed_p for g in cg])
         self.kvi = np.array([g.speed_i for g in cg])
-        default_vff = 1.0 if self.kind is ControllerKind.DECOUPLED_FEEDFORWARD else 0.0
+        default_vff = 1.0 if self.law == "decoupled_feedforward" else 0.0
         self.vff = np.array([default_vff if g.velocity_feedforward is None else g.velocity_feedforward for g in cg])
         self.aff = np.array([g.acceleration_feedforward for g in cg])
         self.ct_kp = np.array([p.natural_frequency**2 for p in pd])
@@ -292,13 +292,13 @@ class ReferenceController:
         not supply from its nominal model (the speed integral in the cascades; computed torque's ∫e where K_i > 0)."""
         self.command = self.hold_current.copy()
         g_nom = rnea(self.nominal, q0, np.zeros(4), np.zeros(4))
-        if self.kind is ControllerKind.COMPUTED_TORQUE:
+        if self.law == "computed_torque":
             m_nom, _ = _rnea_terms(self.nominal, q0, np.zeros(4))
             denom = np.diagonal(m_nom) * self.ct_ki
             gap = self.hold_current * self.kt - g_nom
             self.i_pos = np.divide(gap, denom, out=np.zeros(4), where=denom != 0)
         else:
-            supplied = g_nom / self.kt if self.kind is ControllerKind.DECOUPLED_FEEDFORWARD else 0.0
+            supplied = g_nom / self.kt if self.law == "decoupled_feedforward" else 0.0
             self.i_speed = np.divide(self.hold_current - supplied, self.kvi, out=np.zeros(4), where=self.kvi != 0)
 
     def step(self, q_meas, r_q, r_qd, r_qdd):
@@ -314,7 +314,7 @@ class ReferenceController:
         self.w_est = self.w_est + self.av * (raw - self.w_est)
         self.q_prev = q_meas.copy()
         self.acc_f = self.acc_f + self.aa * (r_qdd - self.acc_f)
-        if self.kind is ControllerKind.COMPUTED_TORQUE:
+        if self.law == "computed_torque":
             ed = r_qd - self.w_est
             v = self.ct_kp * e + self.ct_kd * ed + self.ct_ki * self.i_pos
             tau = rnea(self.nominal, q_meas, self.w_est, self.acc_f + v)
@@ -322,7 +322,7 @@ class ReferenceController:
             self.command, self.i_pos, hold = _clip_and_integrate(i_unsat, self.i_max, self.i_pos, e, dt, self.aw)
             self.tau_ff = tau
         else:
-            if self.kind is ControllerKind.DECOUPLED_FEEDFORWARD:
+            if self.law == "decoupled_feedforward":
                 tau_ff = rnea(self.nominal, r_q, r_qd, self.acc_f)
             else:
                 tau_ff = np.zeros(4)

@@ -13,7 +13,6 @@ from typer.testing import CliRunner
 from scaralab.analysis import segment_metrics
 from scaralab.analysis.segments import SequenceMetrics
 from scaralab.cli.app import app
-from scaralab.control.layout import ControllerKind
 from scaralab.control.servo import ServoConfig
 from scaralab.errors import ConfigFileError, ParameterError
 from scaralab.io import load_scenario
@@ -49,7 +48,7 @@ RATE = 4000.0
 #: friction
 IDEAL_SENSING = dict(friction=False, ideal_sensors=True, ideal_velocity=True)
 IDEAL = dict(
-    servo=ServoConfig(kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True, acceleration_filter_hz=None),
+    servo=ServoConfig(law="computed_torque", ideal_current_loop=True, acceleration_filter_hz=None),
     conditions=Conditions(**IDEAL_SENSING),
 )
 #: in position for 0.3 s: the computed-torque error (ωn = 60 rad/s) has decayed by e⁻¹⁸ when the wait ends
@@ -91,7 +90,7 @@ def _no_wafer(plan):
     [
         (IDEAL["servo"], IDEAL["conditions"]),
         (  # simulated windings, friction, encoders, one sample of delay, a step and a sine disturbance
-            ServoConfig(kind=ControllerKind.DECOUPLED_FEEDFORWARD),
+            ServoConfig(law="decoupled_feedforward"),
             Conditions(
                 delay_samples=1,
                 disturbance=Disturbances(
@@ -310,7 +309,7 @@ def test_settle_time_of_a_constructed_error_trace():
 
 
 def test_the_runners_waits_agree_with_the_metric(pick_place, tmp_path):
-    sc = _seq(pick_place, servo=ServoConfig(kind=ControllerKind.DECOUPLED_FEEDFORWARD))
+    sc = _seq(pick_place, servo=ServoConfig(law="decoupled_feedforward"))
     res = simulate(sc)
     sm = segment_metrics(res)
     assert isinstance(sm, SequenceMetrics) and len(sm.segments) == len(pick_place.segments)
@@ -388,7 +387,7 @@ def test_the_example_scenario_loads_as_a_sequence():
     assert isinstance(sc, SequenceScenario)
     assert [s.label for s in sc.plan.steps] == ["pick foup1:5", "place chamber_a"]
     assert sc.plan.wafer.diameter == 0.3 and sc.in_position == InPosition()
-    assert sc.mismatch.payload_known and sc.servo.kind is ControllerKind.DECOUPLED_FEEDFORWARD
+    assert sc.mismatch.payload_known and sc.servo.law == "decoupled_feedforward"
 
 
 @pytest.mark.parametrize(

@@ -15,7 +15,6 @@ import pytest
 
 import scaralab
 from scaralab.control import (
-    ControllerKind,
     Measurement,
     Reference,
     ServoConfig,
@@ -85,7 +84,7 @@ def test_velocity_estimate_answers_a_speed_step_as_the_servo_rate_filter(rate, r
     # the encoder stands still until sample n0, then moves at w: the encoder difference steps from 0 to w on sample
     # n0 + 1, and the filtered estimate is w·(1 − exp(−2π f k T_servo)) k samples after n0
     config = ServoConfig(
-        kind=ControllerKind.INDEPENDENT,
+        law="independent",
         servo_rate_hz=rate,
         current_loop_ratio=ratio,
         ideal_current_loop=True,
@@ -118,7 +117,7 @@ def test_acceleration_feedforward_is_the_servo_rate_filter_of_the_reference(rati
     # ã[n] = A (1 − exp(−2π f (n − n0 + 1) T_servo)) during the acceleration phase
     rate = 4000.0
     config = ServoConfig(
-        kind=ControllerKind.DECOUPLED_FEEDFORWARD,
+        law="decoupled_feedforward",
         servo_rate_hz=rate,
         current_loop_ratio=ratio,
         ideal_current_loop=True,

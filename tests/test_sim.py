@@ -13,7 +13,6 @@ import scaralab
 from scaralab.control import (
     AxisCascadeGains,
     CascadeGains,
-    ControllerKind,
     Measurement,
     Reference,
     ServoConfig,
@@ -81,7 +80,7 @@ def test_computed_torque_error_obeys_pd_dynamics_with_exact_model():
         Scenario(
             robot=ROBOT,
             trajectory=Hold(POSE, 0.2),
-            servo=ideal_servo(ControllerKind.COMPUTED_TORQUE),
+            servo=ideal_servo("computed_torque"),
             conditions=cond,
             duration=0.2,
         )
@@ -103,7 +102,7 @@ def test_computed_torque_degrades_smoothly_with_model_mismatch():
         sc = Scenario(
             robot=ROBOT,
             trajectory=traj,
-            servo=ideal_servo(ControllerKind.COMPUTED_TORQUE),
+            servo=ideal_servo("computed_torque"),
             conditions=IDEAL,
             mismatch=Mismatch(mass=scale, inertia=scale),
             duration=1.1,
@@ -130,7 +129,7 @@ def _z_cascade_model(g: AxisCascadeGains, kf: float, mass: float):
 @pytest.mark.parametrize("shape", ["step", "ramp"])
 def test_cascade_step_and_ramp_match_the_loop_structure(shape, reading):
     g = AxisCascadeGains.table2(reading)
-    cfg = ideal_servo(ControllerKind.INDEPENDENT).model_copy(update={"cascade": CascadeGains(z=g)})
+    cfg = ideal_servo("independent").model_copy(update={"cascade": CascadeGains(z=g)})
     mass = scaralab.model.params.pack(ROBOT)[scaralab.model.params.P_MZ]
     kf = ROBOT.drives.z.motor.torque_constant
     model = _z_cascade_model(g, kf, mass)
@@ -174,7 +173,7 @@ def test_speed_loop_integrator_rejects_a_constant_disturbance(axis):
     final = {}
     for speed_i in (None, 0.0):
         g = AxisCascadeGains(position_i=0.0) if speed_i is None else AxisCascadeGains(position_i=0.0, speed_i=0.0)
-        cfg = ideal_servo(ControllerKind.INDEPENDENT, cascade=CascadeGains(**{name: g}))
+        cfg = ideal_servo("independent", cascade=CascadeGains(**{name: g}))
         res = simulate(Scenario(robot=ROBOT, trajectory=Hold(POSE, 0.6), servo=cfg, conditions=cond, duration=0.6))
         final[speed_i] = res.error[-1, axis]
     proportional = -d / (kt * g.speed_p * g.position_p)  # −0.31 mrad on the elbow, −1.67 mrad on the wrist
@@ -188,7 +187,7 @@ def test_anti_windup_holds_under_saturation():
     # a 50 mm step on Z saturates the speed command (1.5·0.5 m/s) and the current (6 A) for a long approach
     step = 0.05
     cond = IDEAL.model_copy(update={"initial_offset": (0, 0, 0, -step)})
-    cfg = ServoConfig(kind=ControllerKind.INDEPENDENT, ideal_current_loop=True, current_loop_ratio=1)
+    cfg = ServoConfig(law="independent", ideal_current_loop=True, current_loop_ratio=1)
     res = simulate(Scenario(robot=ROBOT, trajectory=Hold(POSE, 1.0), servo=cfg, conditions=cond, duration=1.0))
     assert any(e.kind == "current_limit" and e.axis == "z" for e in res.events)
     speed_limit = cfg.speed_command_limit * ROBOT.limits.z.velocity
@@ -231,9 +230,7 @@ def test_delay_of_k_samples_shifts_the_response_by_k_samples(k):
     # open loop (all feedback gains zero): the command is the inverse-dynamics feedforward of the reference, so the
     # plant, time-invariant and at rest, answers a k-sample-late command with a k-sample-late response
     zero = AxisCascadeGains(position_p=0, position_i=0, position_d=0, speed_p=0, speed_i=0)
-    cfg = ideal_servo(
-        ControllerKind.DECOUPLED_FEEDFORWARD, cascade=CascadeGains(shoulder=zero, elbow=zero, wrist=zero, z=zero)
-    )
+    cfg = ideal_servo("decoupled_feedforward", cascade=CascadeGains(shoulder=zero, elbow=zero, wrist=zero, z=zero))
     move = joint_move(ROBOT, POSE, POSE + [0.3, -0.2, 0.2, 0.0], law=TimeLaw.QUINTIC, duration=0.1)
     traj = scaralab.trajectory.concatenate(Hold(POSE, 0.01), move)
     runs = [
@@ -260,7 +257,7 @@ def test_delay_of_d_samples_makes_the_active_command_the_one_computed_d_samples_
     # the run recorded, computes c[n]; the run's active command at sample n must be c[n − d] (and, before the first
     # command leaves the delay line, the initial one: zero, the loops not pre-settled). Two current-loop ticks per
     # servo sample: the delay counts servo samples.
-    cfg = ServoConfig(kind=ControllerKind.INDEPENDENT, ideal_current_loop=True, current_loop_ratio=2)
+    cfg = ServoConfig(law="independent", ideal_current_loop=True, current_loop_ratio=2)
     traj = joint_move(ROBOT, POSE, POSE + [0.3, -0.2, 0.2, 0.01], law=TimeLaw.QUINTIC, duration=0.04)
     cond = IDEAL.model_copy(update={"delay_samples": d, "settled_start": False})
     res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=cond, duration=0.05))
@@ -295,16 +292,16 @@ def test_fast_path_equals_reference_path_on_every_shipped_scenario(path):
 
 
 def test_shipped_scenarios_cover_every_controller():
-    kinds = {load_scenario(p).servo.kind for p in (ROOT / "examples" / "scenarios").glob("shoulder_180_*.toml")}
-    assert kinds == set(ControllerKind)
+    laws = {load_scenario(p).servo.law for p in (ROOT / "examples" / "scenarios").glob("shoulder_180_*.toml")}
+    assert laws == {"independent", "decoupled_feedforward", "computed_torque"}
 
 
 def test_decoupling_reduces_the_coupled_axes_error():
     errs = {}
-    for kind in (ControllerKind.INDEPENDENT, ControllerKind.DECOUPLED_FEEDFORWARD):
+    for kind in ("independent", "decoupled_feedforward"):
         sc = load_scenario(ROOT / "examples" / "scenarios" / f"shoulder_180_{kind.name.lower()}.toml")
         errs[kind] = np.max(np.abs(simulate(sc).error), axis=0)
-    ratio = errs[ControllerKind.INDEPENDENT][1:3] / errs[ControllerKind.DECOUPLED_FEEDFORWARD][1:3]
+    ratio = errs["independent"][1:3] / errs["decoupled_feedforward"][1:3]
     # the paper reports 4–20× on the coupled axes; these shipped scenarios (exact model) measure 26.1 (elbow) and
     # 28.0 (wrist)
     assert np.all(ratio > 13)
@@ -318,7 +315,7 @@ def test_divergence_names_time_axis_and_value():
             Scenario(
                 robot=ROBOT,
                 trajectory=traj,
-                servo=ServoConfig(kind=ControllerKind.COMPUTED_TORQUE),
+                servo=ServoConfig(law="computed_torque"),
                 conditions=Conditions(runaway_factor=1.2),
                 duration=0.3,
             )
@@ -350,7 +347,7 @@ def test_result_save_and_load_round_trip(tmp_path):
 
 
 def test_controller_driven_one_tick_at_a_time_reproduces_the_simulator():
-    cfg = ServoConfig(kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True, current_loop_ratio=1)
+    cfg = ServoConfig(law="computed_torque", ideal_current_loop=True, current_loop_ratio=1)
     traj = joint_move(ROBOT, [0, 0, 0, 0.1], [0.4, -0.3, 0.2, 0.12], law=TimeLaw.QUINTIC, duration=0.05)
     res = simulate(
         Scenario(
@@ -374,8 +371,8 @@ def test_controller_driven_one_tick_at_a_time_reproduces_the_simulator():
 
 def test_scenario_file_errors_are_clear(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[robot]\npreset = "paper"\n[trajectory]\nstart=[0,0,0,0.1]\nend=[1,0,0,0.1]\n[servo]\nkind="pid"\n')
-    with pytest.raises(scaralab.ConfigFileError, match=r"servo.kind = 'pid': must be one of independent"):
+    bad.write_text('[robot]\npreset = "paper"\n[trajectory]\nstart=[0,0,0,0.1]\nend=[1,0,0,0.1]\n[servo]\nlaw="pid"\n')
+    with pytest.raises(scaralab.ConfigFileError, match=r"servo.law = 'pid': no such control law \(the laws: indep"):
         load_scenario(bad)
     bad.write_text(
         '[robot]\npreset = "paper"\n[trajectory]\nstart=[0,0,0,0.1]\nend=[1,0,0,0.1]\n[conditions]\nsubstep=2\n'
@@ -392,7 +389,7 @@ def test_acceleration_feedforward_reduces_the_cascade_following_error():
     peaks = []
     for aff in (0.0, mass / kf):
         gz = AxisCascadeGains(velocity_feedforward=1.0, acceleration_feedforward=aff)
-        cfg = ideal_servo(ControllerKind.INDEPENDENT, cascade=CascadeGains(z=gz))
+        cfg = ideal_servo("independent", cascade=CascadeGains(z=gz))
         res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=IDEAL, duration=0.25))
         peaks.append(np.max(np.abs(res.error[:, 3])))
     assert peaks[1] < 0.2 * peaks[0]
@@ -468,7 +465,7 @@ def test_external_plant_example_matches_the_built_in_simulator():
 
     example = runpy.run_path(str(ROOT / "examples" / "external_plant.py"))
     peak_external = example["run"](0.2)
-    cfg = ServoConfig(kind=ControllerKind.COMPUTED_TORQUE, ideal_current_loop=True, current_loop_ratio=1)
+    cfg = ServoConfig(law="computed_torque", ideal_current_loop=True, current_loop_ratio=1)
     traj = joint_move(ROBOT, [0.0, 0.5, -0.5, 0.1], [0.6, 1.2, -0.2, 0.1], law=TimeLaw.QUINTIC, duration=0.4)
     cond = Conditions(friction=False, settled_start=False, substeps=1)
     res = simulate(Scenario(robot=ROBOT, trajectory=traj, servo=cfg, conditions=cond, duration=0.2))

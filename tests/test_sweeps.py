@@ -144,10 +144,10 @@ def _single_metrics(scenario, spec) -> np.ndarray:
         ('[parameters."payload.mass"]\ndistribution = "choice"\nvalues = [1, 2]\nweights = [1]', "weights"),
         ('[parameters."payload.mass"]\nvalues = []', "values"),
         ('[parameters."payload.mass"]\nvalues = [true, 0]', "mixes boolean and number"),
-        ('[parameters."servo.kind"]\ndistribution = "choice"\nvalues = ["independent", 1]', "mixes number and string"),
+        ('[parameters."servo.law"]\ndistribution = "choice"\nvalues = ["independent", 1]', "mixes number and string"),
         ('sample = 3\n[parameters."payload.mass"]\nvalues = [0.1]', "sample"),
         ('design = "sobol"', "design"),
-        ('[parameters."servo.kind"]\nvalues = ["fuzzy"]', "servo.kind"),
+        ('[parameters."servo.law"]\nvalues = ["fuzzy"]', "servo.law"),
         ('[baseline]\n"servo.kindd" = "independent"', "kindd"),
         ('[parameters."payload.mass"]\nvalues = [0.1]\n[baseline]\n"payload.mass" = 0.2', "also a swept parameter"),
     ],
@@ -188,7 +188,7 @@ def test_design_crosses_grids_and_draws_random_parameters_per_grid_point(tmp_pat
             seed = 3
             [parameters."mismatch.random_spread"]
             values = [0.0, 0.1]
-            [parameters."servo.kind"]
+            [parameters."servo.law"]
             values = ["computed_torque", "independent", "decoupled_feedforward"]
             [parameters."payload.mass"]
             distribution = "uniform"
@@ -199,7 +199,7 @@ def test_design_crosses_grids_and_draws_random_parameters_per_grid_point(tmp_pat
     )
     plan = design(spec)
     assert spec.total == 2 * 3 * 4 == len(plan.ids)
-    spread, kind, mass = (plan.values[k] for k in ("mismatch.random_spread", "servo.kind", "payload.mass"))
+    spread, kind, mass = (plan.values[k] for k in ("mismatch.random_spread", "servo.law", "payload.mass"))
     # id = g·samples + s, the last grid fastest
     assert spread[:12] == [0.0] * 12 and spread[12:] == [0.1] * 12
     assert kind[:4] == ["computed_torque"] * 4 and kind[4:8] == ["independent"] * 4
@@ -302,7 +302,7 @@ def test_the_fast_path_builds_the_scenario_the_file_would(tmp_path):
     spec = load_sweep(_sweep_file(tmp_path, MASS_SWEEP))
     factory = ScenarioFactory(spec)
     plan = design(spec)
-    assert factory.fast(plan.row(0)) and not factory.fast({"servo.kind": "independent"})
+    assert factory.fast(plan.row(0)) and not factory.fast({"servo.law": "independent"})
     for i in (0, 5):
         fast, _ = factory.build(plan.row(i), seed=int(plan.seeds[i]))
         slow = scenario_from_dict(factory.data(plan.row(i), seed=int(plan.seeds[i])), base=factory.base_dir)
@@ -427,7 +427,7 @@ def test_full_cascade_with_baseline_equals_single_simulate(tmp_path):
             [parameters."mismatch.random_spread"]
             values = [0.1]
             [baseline]
-            "servo.kind" = "independent"
+            "servo.law" = "independent"
             """,
             scenario=CASCADE_SCENARIO,
         )

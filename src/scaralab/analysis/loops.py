@@ -10,11 +10,14 @@ The model is **discrete-time and exact at the servo sampling instants** (no Pad�
   the current PI (with back-EMF feedforward, which reads the servo's velocity estimate held over the period) is
   closed at that rate, and the r = ``current_loop_ratio`` ticks of a servo period are lifted into one servo-rate
   step (the current command held: the servo's ZOH) — the engine's order of events, tick by tick;
-* the servo laws of ``control/kernels.py`` at the servo rate as they are written: position PID with the filtered D
+* each control law's own linear model at the servo rate, as its kernel is written (``ControlLaw.linear_controller``;
+  the shipped laws: position PID with the filtered D
   on the error, speed PI, velocity estimate = first-order low-pass of the encoder backward difference (or the
   sampled q̇ with ``conditions.ideal_velocity``), computed torque τ = M̂(q)(ā_d + v) with its PD/PID or state-space
   outer loop, the low-passed reference acceleration, the velocity and acceleration feedforwards, and the
-  decoupling feedforward M̂(q)ā_d/K̂_t (a feedforward: it changes the reference response, never the loop);
+  decoupling feedforward M̂(q)ā_d/K̂_t (a feedforward: it changes the reference response, never the loop), the
+  disturbance observer's inverse nominal plant and Q-filter), joined with the plant, sensing, delay and current loop
+  by python-control's ``interconnect``;
 * the computation delay: ``delay_samples`` servo samples (a shift register on the current command).
 
 Everything is then one linear time-invariant system at the servo rate; its frequency responses are evaluated at
@@ -34,14 +37,14 @@ sensitivity (I + L)⁻¹ at the command and of the closed loop from the referenc
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import control as ct
 import numpy as np
 import scipy.linalg
 from scipy.optimize import brentq, minimize_scalar
 
-from ..control.layout import ControllerKind
 from ..control.servo import ServoConfig, low_pass_alpha
 from ..model.dynamics import mass_matrix
 from ..model.records import JOINT_NAMES, Robot
@@ -217,66 +220,6 @@ def _bandwidth(fun: Callable[[np.ndarray], np.ndarray], dc: float, w: np.ndarray
 # ------------------------------------------------------------------------------------------------ the model
 
 
-class _Builder:
-    """Discrete state-space blocks wired into one system (the linear fractional interconnection).
-
-    Each block has named scalar inputs and outputs; every block input is a weighted sum of block outputs and
-    external inputs. The system's outputs are weighted sums of the same.
-    """
-
-    def __init__(self):
-        self.blocks = []  # (A, B, C, D, inputs, outputs)
-
-    def add(self, a, b, c, d, inputs: Sequence[str], outputs: Sequence[str]):
-        a = np.atleast_2d(np.asarray(a, float)) if np.size(a) else np.zeros((0, 0))
-        n = a.shape[0]
-        b = np.asarray(b, float).reshape(n, len(inputs))
-        c = np.asarray(c, float).reshape(len(outputs), n)
-        d = np.asarray(d, float).reshape(len(outputs), len(inputs))
-        self.blocks.append((a, b, c, d, list(inputs), list(outputs)))
-
-    def system(self, wires: dict[str, dict[str, float]], externals: Sequence[str], outputs: Sequence[str]):
-        """(A, B, C, D) of the wired system from ``externals`` to ``outputs``."""
-        a = scipy.linalg.block_diag(*[blk[0] for blk in self.blocks])
-        b = scipy.linalg.block_diag(*[blk[1] for blk in self.blocks])
-        c = scipy.linalg.block_diag(*[blk[2] for blk in self.blocks])
-        d = scipy.linalg.block_diag(*[blk[3] for blk in self.blocks])
-        ins = [s for blk in self.blocks for s in blk[4]]
-        outs = [s for blk in self.blocks for s in blk[5]]
-        oi = {s: k for k, s in enumerate(outs)}
-        ei = {s: k for k, s in enumerate(externals)}
-        if len(oi) != len(outs):
-            raise AssertionError("duplicate block output names")
-
-        def weights(spec: dict[str, float]):
-            ky, ke = np.zeros(len(outs)), np.zeros(len(externals))
-            for s, g in spec.items():
-                if s in oi:
-                    ky[oi[s]] += g
-                elif s in ei:
-                    ke[ei[s]] += g
-                else:
-                    raise AssertionError(f"unknown signal {s!r}")
-            return ky, ke
-
-        kin = np.zeros((len(ins), len(outs)))
-        ein = np.zeros((len(ins), len(externals)))
-        for r, s in enumerate(ins):
-            kin[r], ein[r] = weights(wires.get(s, {}))
-        # u = K (C x + D u) + E w  →  u = (I − K D)⁻¹ (K C x + E w)
-        inv = np.linalg.solve(np.eye(len(ins)) - kin @ d, np.hstack([kin @ c, ein]))
-        ux, uw = inv[:, : a.shape[0]], inv[:, a.shape[0] :]
-        ax = a + b @ ux
-        bw = b @ uw
-        y_x = c + d @ ux
-        y_w = d @ uw
-        kout = np.zeros((len(outputs), len(outs)))
-        eout = np.zeros((len(outputs), len(externals)))
-        for r, s in enumerate(outputs):
-            kout[r], eout[r] = weights({s: 1.0} if isinstance(s, str) else s)
-        return ax, bw, kout @ y_x, kout @ y_w + eout
-
-
 def _freq(sys, w: np.ndarray, dt: float) -> np.ndarray:
     """C (zI − A)⁻¹ B + D at z = e^{jωT}: (len(w), p, m)."""
     a, b, c, d = sys
@@ -297,182 +240,127 @@ class _Model:
     poles: np.ndarray
 
 
-def _build(config: ServoConfig, robot: Robot, nominal: Robot, q: np.ndarray, cond: Conditions, delay: int, brk: str):
-    if robot.drives is None or nominal.drives is None:
-        raise ValueError("the robot and its nominal model need drives (motor data) for a loop analysis")
+def _ss(a, b, c, d, dt, inputs, outputs, name):
+    """A discrete python-control StateSpace with named signals (empty state allowed)."""
+    n = np.asarray(a).shape[0] if np.size(a) else 0
+    a = np.asarray(a, float).reshape(n, n)
+    b = np.asarray(b, float).reshape(n, len(inputs))
+    c = np.asarray(c, float).reshape(len(outputs), n)
+    d = np.asarray(d, float).reshape(len(outputs), len(inputs))
+    return ct.ss(a, b, c, d, dt, inputs=list(inputs), outputs=list(outputs), name=name)
+
+
+def _plant(robot: Robot, q: np.ndarray, config: ServoConfig, cond: Conditions, nominal: Robot):
+    """The plant lifted to the servo rate: inputs a{j} (the active current command) and, with simulated windings,
+    w{j} (the velocity estimate the back-EMF feedforward reads, held over the period); outputs q{j}, qd{j}."""
     ts, r = config.servo_period, config.current_loop_ratio
     h = config.base_period
     m_true = mass_matrix(robot, q)
-    m_nom = mass_matrix(nominal, q)
     motors = [dd.motor for dd in robot.drives.as_tuple()]
-    nmotors = [dd.motor for dd in nominal.drives.as_tuple()]
     kt = np.array([m.torque_constant for m in motors])
-    kt_nom = np.array([m.torque_constant for m in nmotors])
-    ke_nom = np.array([m.back_emf for m in nmotors])
+    ke_nom = np.array([dd.motor.back_emf for dd in nominal.drives.as_tuple()])
     fv = np.array([dd.friction.viscous for dd in robot.drives.as_tuple()]) if cond.friction else np.zeros(4)
     minv = np.linalg.inv(m_true)
-    ideal = config.ideal_current_loop
-    bld = _Builder()
     z4 = np.zeros((4, 4))
     eye = np.eye(4)
-
-    # plant lifted to the servo rate: state (q, q̇[, i, ∫e_i]); inputs a (active current command)[, w (velocity
-    # estimate, read by the back-EMF feedforward)]; outputs q, q̇
-    if ideal:
+    if config.ideal_current_loop:
         ac = np.block([[z4, eye], [z4, -minv @ np.diag(fv)]])
         bc = np.vstack([z4, minv @ np.diag(kt)])
         phi, gam = _zoh(ac, bc, ts)
-        bld.add(phi, gam, np.eye(8), np.zeros((8, 4)), [f"a{j}" for j in range(4)], _names("q", "qd"))
+        return _ss(phi, gam, np.eye(8), np.zeros((8, 4)), ts, _names("a"), _names("q", "qd"), "plant")
+    res = np.array([m.resistance for m in motors])
+    ind = np.array([m.inductance for m in motors])
+    ke = np.array([m.back_emf for m in motors])
+    ac = np.block(
+        [
+            [z4, eye, z4],
+            [z4, -minv @ np.diag(fv), minv @ np.diag(kt)],
+            [z4, -np.diag(ke / ind), -np.diag(res / ind)],
+        ]
+    )
+    bc = np.vstack([z4, z4, np.diag(1.0 / ind)])
+    ad, bd = _zoh(ac, bc, h)
+    cg = config.cascade.as_tuple()
+    kcp = np.diag([g.current_p for g in cg])
+    kci = np.diag([g.current_i for g in cg])
+    emf = np.diag(ke_nom * (1.0 if config.back_emf_feedforward else 0.0))
+    sel_i = np.hstack([z4, z4, eye])
+    # base tick: v = Kcp (a − i) + Kci ∫ + emf·w ; ∫ ← ∫ + h (a − i); r ticks lifted to one servo step
+    f = np.block([[ad - bd @ kcp @ sel_i, bd @ kci], [-h * sel_i, eye]])
+    g = np.block([[bd @ kcp, bd @ emf], [h * eye, z4]])
+    phi, gam = np.eye(16), np.zeros((16, 8))
+    for _ in range(r):
+        phi, gam = f @ phi, f @ gam + g
+    return _ss(phi, gam, np.eye(16)[:8], np.zeros((8, 8)), ts, _names("a", "w"), _names("q", "qd"), "plant")
+
+
+def _delay_line(delay: int, ts: float):
+    """The computation delay on the current command c{j} → a{j}: ``delay`` servo samples (a shift register)."""
+    if delay == 0:
+        return _ss([], [], [], np.eye(4), ts, _names("c"), _names("a"), "delay")
+    shift = np.eye(delay, k=-1)
+    b1 = np.zeros((delay, 1))
+    b1[0, 0] = 1.0
+    c1 = np.zeros((1, delay))
+    c1[0, -1] = 1.0
+    eye = np.eye(4)
+    return _ss(np.kron(eye, shift), np.kron(eye, b1), np.kron(eye, c1), np.zeros((4, 4)), ts, _names("c"),
+               _names("a"), "delay")  # fmt: skip
+
+
+def _sensing(config: ServoConfig, cond: Conditions):
+    """The velocity estimate w{j} (first-order low-pass of the encoder backward difference of q{j}, or the sampled
+    q̇ with an ideal velocity sensor) and the low-passed reference acceleration f{j} from qdd{j}."""
+    ts = config.servo_period
+    eye = np.eye(4)
+    if cond.ideal_velocity:
+        vel = _ss([], [], [], eye, ts, _names("qd"), _names("w"), "velocity")
     else:
-        res = np.array([m.resistance for m in motors])
-        ind = np.array([m.inductance for m in motors])
-        ke = np.array([m.back_emf for m in motors])
-        ac = np.block(
-            [
-                [z4, eye, z4],
-                [z4, -minv @ np.diag(fv), minv @ np.diag(kt)],
-                [z4, -np.diag(ke / ind), -np.diag(res / ind)],
-            ]
-        )
-        bc = np.vstack([z4, z4, np.diag(1.0 / ind)])
-        ad, bd = _zoh(ac, bc, h)
-        cg = [cc for cc in config.cascade.as_tuple()]
-        kcp = np.diag([g.current_p for g in cg])
-        kci = np.diag([g.current_i for g in cg])
-        emf = np.diag(ke_nom * (1.0 if config.back_emf_feedforward else 0.0))
-        sel_i = np.hstack([z4, z4, eye])
-        # base tick: v = Kcp (a − i) + Kci ∫ + emf·w ; ∫ ← ∫ + h (a − i)
-        f = np.block([[ad - bd @ kcp @ sel_i, bd @ kci], [-h * sel_i, eye]])
-        g = np.block([[bd @ kcp, bd @ emf], [h * eye, z4]])
-        phi, gam = np.eye(16), np.zeros((16, 8))
-        for _ in range(r):
-            phi, gam = f @ phi, f @ gam + g
-        bld.add(
-            phi, gam, np.eye(16)[:8], np.zeros((8, 8)), [*(f"a{j}" for j in range(4)), *_names("wb")], _names("q", "qd")
-        )
-
-    # computation delay line on the current command c → a
-    for j in range(4):
-        if delay == 0:
-            bld.add([], np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]], [f"c{j}"], [f"a{j}"])
-        else:
-            a = np.eye(delay, k=-1)
-            b = np.zeros((delay, 1))
-            b[0, 0] = 1.0
-            c = np.zeros((1, delay))
-            c[0, -1] = 1.0
-            bld.add(a, b, c, [[0.0]], [f"c{j}"], [f"a{j}"])
-
-    # velocity estimate (or the ideal velocity sensor)
-    av = low_pass_alpha(config.velocity_filter_hz, ts)
-    for j in range(4):
-        if cond.ideal_velocity:
-            bld.add([], np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]], [f"qdm{j}"], [f"w{j}"])
-        else:
-            k = av / ts
-            bld.add([[1 - av, -k], [0, 0]], [[k], [1]], [[1 - av, -k]], [[k]], [f"qm{j}"], [f"w{j}"])
-
-    # low-passed reference acceleration
+        av = low_pass_alpha(config.velocity_filter_hz, ts)
+        k = av / ts
+        a1 = np.array([[1 - av, -k], [0, 0]])
+        vel = _ss(np.kron(eye, a1), np.kron(eye, [[k], [1]]), np.kron(eye, [[1 - av, -k]]), k * eye, ts, _names("q"),
+                  _names("w"), "velocity")  # fmt: skip
     aa = low_pass_alpha(config.acceleration_filter_hz, ts)
-    for j in range(4):
-        bld.add([[1 - aa]], [[aa]], [[1 - aa]], [[aa]], [f"qddr{j}"], [f"f{j}"])
+    acc = _ss((1 - aa) * eye, aa * eye, (1 - aa) * eye, aa * eye, ts, _names("qdd"), _names("f"), "acceleration")
+    return vel, acc
 
-    kind = config.kind
-    ct = kind is ControllerKind.COMPUTED_TORQUE
-    for j, (cg, pd, outer) in enumerate(
-        zip(config.cascade.as_tuple(), config.computed_torque.as_tuple(), config.outer.as_tuple())
-    ):
-        ins = [f"e{j}", f"w{j}", f"qde{j}", f"qdf{j}", f"ff{j}"]
-        if ct:
-            # v = Kp e + Kd (q̇_d − w) + Ki ∫e (∫ advances after), or the state-space block; u = ā_d + v
-            if outer is not None and outer.order > 0 and np.any(np.asarray(outer.c) != 0.0):
-                a, b, c, d = outer.matrices()
-                bb = np.column_stack([b[:, 0], -b[:, 1], b[:, 1], np.zeros(len(b)), np.zeros(len(b))])
-                dd = [[d[0, 0], -d[0, 1], d[0, 1], 0.0, 1.0]]
-                bld.add(a, bb, c, dd, ins, [f"uc{j}"])
-            else:
-                # a block with C = 0 is its static D (its states are unobservable and would sit on the unit circle)
-                kp, kd, ki = (outer.d[0], outer.d[1], 0.0) if outer is not None else (pd.kp, pd.kd, pd.integral)
-                dd = [[kp, -kd, kd, 0.0, 1.0]]
-                if ki:
-                    bld.add([[1.0]], [[ts, 0, 0, 0, 0]], [[ki]], dd, ins, [f"uc{j}"])
-                else:  # no integral: no state (an unobservable integrator would put a pole on z = 1)
-                    bld.add([], np.zeros((0, 5)), np.zeros((1, 0)), dd, ins, [f"uc{j}"])
-        else:
-            al = cg.derivative_filter / (cg.derivative_filter + ts)
-            be = cg.position_d / (cg.derivative_filter + ts)
-            kpp, kpi, kvp, kvi = cg.position_p, cg.position_i, cg.speed_p, cg.speed_i
-            if cg.velocity_feedforward is not None:
-                vff = cg.velocity_feedforward
-            else:
-                vff = 1.0 if kind is ControllerKind.DECOUPLED_FEEDFORWARD else 0.0
-            ev_x = np.array([al, -be, kpi, 0.0])
-            ev_u = np.array([kpp + be, -1.0, 0.0, vff, 0.0])
-            a = np.array([[al, -be, 0, 0], [0, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]) + np.outer([0, 0, 0, ts], ev_x)
-            b = np.array([[be, 0, 0, 0, 0], [1, 0, 0, 0, 0], [ts, 0, 0, 0, 0], [0, 0, 0, 0, 0]]) + np.outer(
-                [0, 0, 0, ts], ev_u
-            )
-            c = kvp * ev_x + np.array([0, 0, 0, kvi])
-            d = kvp * ev_u + np.array([0, 0, 0, 0, 1.0])
-            bld.add(a, b, c, d, ins, [f"uc{j}"])
 
-    # wiring
-    wires: dict[str, dict[str, float]] = {}
-    aff = np.array([g.acceleration_feedforward for g in config.cascade.as_tuple()])
-    for j in range(4):
-        wires[f"a{j}"] = {f"a{j}": 1.0}
-        wires[f"qm{j}"] = {f"q{j}": 1.0}
-        wires[f"qdm{j}"] = {f"qd{j}": 1.0}
-        wires[f"wb{j}"] = {f"w{j}": 1.0}
-        wires[f"qddr{j}"] = {f"qdd{j}": 1.0}
-        wires[f"w{j}"] = {f"w{j}": 1.0}
-        wires[f"qde{j}"] = {f"qde{j}": 1.0}
-        wires[f"qdf{j}"] = {f"qdf{j}": 1.0}
-        if ct:
-            wires[f"ff{j}"] = {f"f{j}": 1.0}
-        else:
-            ff = {f"f{j}": aff[j]}
-            if kind is ControllerKind.DECOUPLED_FEEDFORWARD:
-                for k in range(4):
-                    ff[f"f{k}"] = ff.get(f"f{k}", 0.0) + m_nom[j, k] / kt_nom[j]
-            wires[f"ff{j}"] = ff
-    # u → current command: c = N u (N = K̂_t⁻¹ M̂ for computed torque, I for the cascade)
-    nmat = np.diag(1.0 / kt_nom) @ m_nom if ct else eye
-
-    def command(source: str) -> dict[str, dict[str, float]]:
-        out = {}
-        for i in range(4):
-            spec = {}
-            for j in range(4):
-                if nmat[i, j] != 0.0:
-                    for s, g in ((f"uc{j}", 1.0), (f"d{j}", 1.0)) if source == "closed" else ((f"x{j}", 1.0),):
-                        spec[s] = spec.get(s, 0.0) + nmat[i, j] * g
-            out[f"c{i}"] = spec
-        return out
-
-    ext_closed = [*_names("qr", "qde", "qdf", "qdd", "d")]
-    wc = {**wires, **command("closed")}
-    for j in range(4):
-        wc[f"e{j}"] = {f"qr{j}": 1.0, f"q{j}": -1.0}
-        wc[f"qde{j}"] = {f"qde{j}": 1.0}
-    closed = bld.system(wc, ext_closed, [*_names("q"), *({f"uc{j}": 1.0, f"d{j}": 1.0} for j in range(4))])
-    wb = dict(wires)
-    for j in range(4):
-        wb[f"qde{j}"] = {}
-        wb[f"qdf{j}"] = {}
-        wb[f"qddr{j}"] = {}
+def _build(config: ServoConfig, robot: Robot, nominal: Robot, q: np.ndarray, cond: Conditions, delay: int, brk: str):
+    """The closed loop and the loop broken at ``brk``, joined by python-control's ``interconnect`` from the plant,
+    the delay line, the sensing, the law's own linear controller and its command map (c = N (uc + d))."""
+    if robot.drives is None or nominal.drives is None:
+        raise ValueError("the robot and its nominal model need drives (motor data) for a loop analysis")
+    ts = config.servo_period
+    law = config.control_law
+    controller = law.linear_controller(config, nominal, q)
+    nmat = np.asarray(law.command_matrix(config, nominal, q), float)
+    parts = [_plant(robot, q, config, cond, nominal), _delay_line(delay, ts), *_sensing(config, cond), controller]
+    eye = np.eye(4)
+    # closed: e = qr − q, c = N (uc + d); outputs q and u = uc + d
+    error = _ss([], [], [], np.hstack([eye, -eye]), ts, _names("qr", "q"), _names("e"), "error")
+    command = _ss([], [], [], np.block([[nmat, nmat], [eye, eye]]), ts, _names("uc", "d"), _names("c", "u"), "N")
+    closed = ct.interconnect(
+        [*parts, error, command],
+        inplist=_names("qr", "qde", "qdf", "qdd", "d"),
+        outlist=_names("q", "u"),
+        check_unused=False,
+        name="closed",
+    )
     if brk == "command":
-        wb.update(command("broken"))
-        for j in range(4):
-            wb[f"e{j}"] = {f"q{j}": -1.0}
-        broken = bld.system(wb, _names("x"), _names("uc"))
+        error = _ss([], [], [], -eye, ts, _names("q"), _names("e"), "error")
+        command = _ss([], [], [], nmat, ts, _names("x"), _names("c"), "N")
+        out = _names("uc")
     else:
-        wb.update({f"c{i}": {f"uc{j}": nmat[i, j] for j in range(4) if nmat[i, j]} for i in range(4)})
-        for j in range(4):
-            wb[f"e{j}"] = {f"x{j}": -1.0}
-        broken = bld.system(wb, _names("x"), _names("q"))
-    poles = np.linalg.eigvals(closed[0]) if closed[0].size else np.zeros(0)
-    return _Model(closed, broken, ts, poles)
+        error = _ss([], [], [], -eye, ts, _names("x"), _names("e"), "error")
+        command = _ss([], [], [], nmat, ts, _names("uc"), _names("c"), "N")
+        out = _names("q")
+    broken = ct.interconnect([*parts, error, command], inplist=_names("x"), outlist=out, check_unused=False,
+                             name="broken")  # fmt: skip
+    closed_abcd = tuple(np.asarray(m, float) for m in (closed.A, closed.B, closed.C, closed.D))
+    broken_abcd = tuple(np.asarray(m, float) for m in (broken.A, broken.B, broken.C, broken.D))
+    poles = np.linalg.eigvals(closed_abcd[0]) if closed_abcd[0].size else np.zeros(0)
+    return _Model(closed_abcd, broken_abcd, ts, poles)
 
 
 def _names(*prefixes: str) -> list[str]:
@@ -588,7 +476,7 @@ class LoopAnalysis:
     """The linear loop analysis of one servo configuration at one pose (see the module docstring)."""
 
     q: np.ndarray
-    kind: ControllerKind
+    law: str
     break_at: str
     delay_samples: int
     servo_period: float
@@ -661,7 +549,7 @@ def loop_analysis(
     model = _build(cfg, rob, nom, q, cond, delay, break_at)
     dt = model.dt
     notes = list(LEFT_OUT)
-    if cfg.kind is ControllerKind.DECOUPLED_FEEDFORWARD:
+    if cfg.law == "decoupled_feedforward":
         notes.append(
             "decoupled feedforward: its feedback loops are those of the independent cascade (the inverse-dynamics "
             "feedforward changes the reference response only)"
@@ -740,7 +628,7 @@ def loop_analysis(
     )
     return LoopAnalysis(
         q=q,
-        kind=cfg.kind,
+        law=cfg.law,
         break_at=break_at,
         delay_samples=delay,
         servo_period=cfg.servo_period,

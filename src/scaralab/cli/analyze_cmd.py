@@ -55,7 +55,7 @@ def analyze(
     con = Console()
     qs = ", ".join(f"{v:.4g}" for v in la.q)
     con.print(
-        f"[bold]{escape(sc.name)}[/]: {la.kind.name} at q = ({qs}) — loop broken at each axis' {la.break_at}, "
+        f"[bold]{escape(sc.name)}[/]: {la.law} at q = ({qs}) — loop broken at each axis' {la.break_at}, "
         f"the other axes closed; delay {la.delay_samples} samples; closed loop "
         + ("stable" if la.stable else "[red]UNSTABLE[/]"),
         highlight=False,

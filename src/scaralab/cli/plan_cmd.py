@@ -16,6 +16,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from .._files import atomic_write_text, atomic_write_with
+from ..control.laws import LAWS
 from ..errors import ScaralabError
 from ..io import load_robot
 from ..io.stations_file import load_stations
@@ -24,7 +25,7 @@ from ..model.records import JOINT_NAMES
 from ..trajectory import QUANTITIES, TrajectorySample, WaferGrip, plan_transfer
 from ._common import check_out_dir, fail
 
-_CONTROLLERS = ("independent", "decoupled_feedforward", "computed_torque")
+_CONTROLLERS = tuple(LAWS)
 
 
 def report_sequence(con: Console, res, out: Optional[Path] = None) -> None:
@@ -109,7 +110,6 @@ def plan(
     """
     try:
         if simulate:
-            from ..control.layout import ControllerKind
             from ..control.servo import ServoConfig
             from ..sim import InPosition, Mismatch, SequenceScenario
 
@@ -135,7 +135,7 @@ def plan(
                 robot=rob,
                 trajectory=result.trajectory,
                 plan=result,
-                servo=ServoConfig(kind=ControllerKind[controller.upper()]),
+                servo=ServoConfig(law=controller),
                 mismatch=Mismatch(payload_known=not payload_unknown),
                 name=f"plan {sequence}",
                 in_position=rule,

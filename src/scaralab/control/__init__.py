@@ -1,6 +1,8 @@
-"""Runtime controllers with explicit state: the cascade, decoupling feedforward, computed torque."""
+"""Runtime controllers with explicit state: the control laws (:mod:`scaralab.control.laws`: the cascade, the
+decoupled cascade, computed torque, the disturbance observer), their shared blocks and the one-tick controller."""
 
-from .layout import ControllerKind
+from .laws import LAWS, ControlLaw, LawCapabilityMissing, get_law, law_names
+from .laws.dob import AxisDob, DobGains
 from .servo import (
     AxisCascadeGains,
     AxisOuterLoop,
@@ -20,7 +22,13 @@ from .servo import (
 )
 
 __all__ = [
-    "ControllerKind",
+    "LAWS",
+    "ControlLaw",
+    "LawCapabilityMissing",
+    "get_law",
+    "law_names",
+    "AxisDob",
+    "DobGains",
     "AxisCascadeGains",
     "AxisOuterLoop",
     "AxisPD",

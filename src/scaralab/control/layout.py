@@ -1,80 +1,125 @@
-"""Index layout of the flat arrays that the compiled controller kernels read.
+"""Index layouts of the flat arrays that the compiled controller kernels read, derived from named slots.
 
-Kept in one module so the Python side that packs the arrays and the kernels that read them cannot disagree.
+Every control law (:mod:`scaralab.control.laws`) declares its per-axis gain and state slots by name in a
+:class:`Layout`; the index constants its kernel reads are looked up from that declaration, never typed by hand. All
+layouts begin with the same header (:data:`COMMON`): the slots that the simulator, the current loop and the drive
+safety functions read whatever the law — the drive data and current-loop gains, the sensing memories (velocity
+estimate, filtered reference acceleration), the current command and the feedforward torque. The global
+configuration ``cfg[C_*]`` is the same for every law.
 """
 
 from __future__ import annotations
 
-import enum
+from dataclasses import dataclass
 
-__all__ = ["ControllerKind", "N_GAINS", "N_CFG", "N_STATE", "N_WORK", "OUTER_MAX_ORDER"]
+__all__ = [
+    "Layout",
+    "COMMON",
+    "N_CFG",
+    "N_WORK",
+    "C_DT_SERVO",
+    "C_DT_CURRENT",
+    "C_VEL_ALPHA",
+    "C_ACC_ALPHA",
+    "C_IDEAL_CURRENT",
+    "C_ANTI_WINDUP",
+    "C_VEL_MEASURED",
+]
 
 
-class ControllerKind(enum.IntEnum):
-    """Which control law the servo runs."""
+@dataclass(frozen=True)
+class Layout:
+    """Named per-axis slots of a law's ``gains[axis, :]`` and ``state[axis, :]`` rows.
 
-    #: Independent-joint cascade (position PID → speed PI → current PI): the paper's non-decoupled baseline.
-    INDEPENDENT = 0
-    #: The cascade plus the inverse-dynamics torque of the reference as current feedforward (Figs. 6–7).
-    DECOUPLED_FEEDFORWARD = 1
-    #: Computed torque / feedback linearisation with a PD outer loop (eqs. 49–51); τ becomes the current command.
-    COMPUTED_TORQUE = 2
+    ``gains`` and ``state`` are (name, unit or meaning) pairs; the index of a slot is its position. Build a law's
+    layout with :meth:`extend` on :data:`COMMON`, so the header slots keep their indices.
+    """
+
+    gains: tuple[tuple[str, str], ...]
+    state: tuple[tuple[str, str], ...]
+
+    def __post_init__(self):
+        for what, slots in (("gain", self.gains), ("state", self.state)):
+            names = [n for n, _ in slots]
+            dup = sorted({n for n in names if names.count(n) > 1})
+            if dup:
+                raise ValueError(f"layout declares the {what} slot(s) {', '.join(dup)} twice")
+
+    def extend(self, *, gains=(), state=()) -> "Layout":
+        """This layout followed by more slots."""
+        return Layout(self.gains + tuple(gains), self.state + tuple(state))
+
+    def g(self, name: str) -> int:
+        """Index of the gain slot ``name``."""
+        for i, (n, _) in enumerate(self.gains):
+            if n == name:
+                return i
+        raise KeyError(f"no gain slot {name!r}: the layout has {', '.join(n for n, _ in self.gains)}")
+
+    def s(self, name: str) -> int:
+        """Index of the state slot ``name``."""
+        for i, (n, _) in enumerate(self.state):
+            if n == name:
+                return i
+        raise KeyError(f"no state slot {name!r}: the layout has {', '.join(n for n, _ in self.state)}")
+
+    @property
+    def n_gains(self) -> int:
+        return len(self.gains)
+
+    @property
+    def n_state(self) -> int:
+        return len(self.state)
 
 
-# per-axis gain rows: gains[axis, G_*]
-G_KPP = 0  # position P [1/s]
-G_KPI = 1  # position I [1/s²]
-G_KPD = 2  # position D [s]
-G_TF = 3  # derivative filter time constant [s]
-G_KVP = 4  # speed P [A·s/rad]
-G_KVI = 5  # speed I [A/rad]
-G_KCP = 6  # current P [V/A]
-G_KCI = 7  # current I [V/(A·s)]
-G_VFF = 8  # velocity feedforward fraction into the speed command [-]
-G_CTP = 9  # computed-torque Kp [1/s²]
-G_CTD = 10  # computed-torque Kd [1/s]
-G_KT = 11  # nominal torque constant [N·m/A]
-G_KE = 12  # nominal back-EMF constant used for voltage feedforward [V·s/rad]
-G_IMAX = 13  # current command limit [A]
-G_VMAX = 14  # voltage limit [V]
-G_WMAX = 15  # speed command limit [rad/s]
-G_EMFF = 16  # back-EMF feedforward on (1) or off (0)
-G_AFF = 17  # acceleration feedforward into the current command [A·s²/rad]
-G_CTI = 18  # computed-torque integral gain Ki [1/s³]
-# computed torque's outer loop as a discrete state-space block x⁺ = A x + B u, v = C x + D u with u = (e, ė), of
-# order n ≤ OUTER_MAX_ORDER (n = 0: the PD/PID gains above); its matrices, row-major, follow at G_SS:
-G_OUTER_N = 19  # order n of the state-space outer loop (0: none)
-OUTER_MAX_ORDER = 12
-G_SS = 20
-G_SS_A = G_SS  # A[i, k] at G_SS_A + i·OUTER_MAX_ORDER + k
-G_SS_B = G_SS_A + OUTER_MAX_ORDER * OUTER_MAX_ORDER  # B[i, m] at G_SS_B + 2·i + m
-G_SS_C = G_SS_B + 2 * OUTER_MAX_ORDER  # C[i] at G_SS_C + i
-G_SS_D = G_SS_C + OUTER_MAX_ORDER  # D[m] at G_SS_D + m
-N_GAINS = G_SS_D + 2
+#: The header of every law's layout (what the engine, the current loop and the safety functions read).
+COMMON = Layout(
+    gains=(
+        ("kt", "nominal torque constant [N·m/A or N/A]"),
+        ("ke", "nominal back-EMF constant for the voltage feedforward [V·s/rad or V·s/m]"),
+        ("imax", "current command limit [A]"),
+        ("vmax", "voltage limit [V]"),
+        ("wmax", "speed command limit [rad/s or m/s]"),
+        ("emff", "back-EMF feedforward on (1) or off (0)"),
+        ("current_p", "current PI proportional gain [V/A]"),
+        ("current_i", "current PI integral gain [V/(A·s)]"),
+    ),
+    state=(
+        ("init", "0 until the first servo sample"),
+        ("qprev", "previous measured position"),
+        ("west", "velocity estimate"),
+        ("accf", "low-passed reference acceleration"),
+        ("ic", "current-loop integral"),
+        ("icmd", "latest current command of the servo loop [A]"),
+        ("tauff", "latest model torque (feedforward or computed torque) [N·m or N]"),
+    ),
+)
 
-# global controller configuration: cfg[C_*]
-C_KIND = 0
-C_DT_SERVO = 1
-C_DT_CURRENT = 2
-C_VEL_ALPHA = 3  # velocity-estimate low-pass coefficient per servo sample (1 = plain difference)
-C_ACC_ALPHA = 4  # acceleration-feedforward low-pass coefficient per servo sample (1 = no filter)
-C_IDEAL_CURRENT = 5  # 1: current follows its command instantly
-C_ANTI_WINDUP = 6  # 1: conditional integration in every PI/PID; 0: integrators always integrate
-C_VEL_MEASURED = 7  # 1: the velocity is measured (qd_meas, unfiltered); 0: estimated from encoder differences
-N_CFG = 8
+G_KT = COMMON.g("kt")
+G_KE = COMMON.g("ke")
+G_IMAX = COMMON.g("imax")
+G_VMAX = COMMON.g("vmax")
+G_WMAX = COMMON.g("wmax")
+G_EMFF = COMMON.g("emff")
+G_KCP = COMMON.g("current_p")
+G_KCI = COMMON.g("current_i")
+S_INIT = COMMON.s("init")
+S_QPREV = COMMON.s("qprev")
+S_WEST = COMMON.s("west")
+S_ACCF = COMMON.s("accf")
+S_IC = COMMON.s("ic")
+S_ICMD = COMMON.s("icmd")
+S_TAUFF = COMMON.s("tauff")
 
-# per-axis controller state: state[axis, S_*]
-S_IP = 0  # position-loop integral (computed torque: integral of the position error)
-S_EPREV = 1  # previous position error
-S_DF = 2  # filtered derivative
-S_IV = 3  # speed-loop integral
-S_QPREV = 4  # previous measured position
-S_WEST = 5  # velocity estimate
-S_ACCF = 6  # filtered reference acceleration
-S_IC = 7  # current-loop integral
-S_ICMD = 8  # latest current command of the servo loop
-S_TAUFF = 9  # latest feedforward / computed torque
-S_INIT = 10  # 0 until the first servo sample
-S_OUTER = 11  # first of OUTER_MAX_ORDER slots: the state x of the state-space outer loop
-N_STATE = S_OUTER + OUTER_MAX_ORDER
-N_WORK = 3 + (OUTER_MAX_ORDER + 3) // 4  # rows of the (N_WORK, 4) scratch of servo_step
+# global controller configuration: cfg[C_*] (the same for every law)
+C_DT_SERVO = 0
+C_DT_CURRENT = 1
+C_VEL_ALPHA = 2  # velocity-estimate low-pass coefficient per servo sample (1 = plain difference)
+C_ACC_ALPHA = 3  # acceleration-feedforward low-pass coefficient per servo sample (1 = no filter)
+C_IDEAL_CURRENT = 4  # 1: current follows its command instantly
+C_ANTI_WINDUP = 5  # 1: conditional integration in every PI/PID; 0: integrators always integrate
+C_VEL_MEASURED = 6  # 1: the velocity is measured (qd_meas, unfiltered); 0: estimated from encoder differences
+N_CFG = 7
+
+#: rows of the (N_WORK, 4) scratch every law's step gets (rows 0–2: model inputs and torque; 3…: a law's own)
+N_WORK = 6

@@ -43,56 +43,12 @@ from types import MappingProxyType
 import numpy as np
 from pydantic import Field, model_validator
 
-from ..model.dynamics import gravity, mass_matrix
-from ..model.params import pack
+from ..model.dynamics import gravity
 from ..model.records import Record, Robot
-from . import kernels as ck
-from .layout import (
-    C_ACC_ALPHA,
-    C_ANTI_WINDUP,
-    C_DT_CURRENT,
-    C_DT_SERVO,
-    C_IDEAL_CURRENT,
-    C_KIND,
-    C_VEL_ALPHA,
-    C_VEL_MEASURED,
-    G_AFF,
-    G_CTD,
-    G_CTI,
-    G_CTP,
-    G_EMFF,
-    G_IMAX,
-    G_KCI,
-    G_KCP,
-    G_KE,
-    G_KPD,
-    G_KPI,
-    G_KPP,
-    G_KT,
-    G_KVI,
-    G_KVP,
-    G_OUTER_N,
-    G_SS_A,
-    G_SS_B,
-    G_SS_C,
-    G_SS_D,
-    G_TF,
-    G_VFF,
-    G_VMAX,
-    G_WMAX,
-    N_CFG,
-    N_GAINS,
-    N_STATE,
-    N_WORK,
-    OUTER_MAX_ORDER,
-    S_IC,
-    S_ICMD,
-    S_IP,
-    S_IV,
-    S_TAUFF,
-    S_WEST,
-    ControllerKind,
-)
+from .blocks import current_step, low_pass_alpha
+from .laws import LAWS, get_law, law_step
+from .laws.computed_torque import OUTER_MAX_ORDER
+from .layout import C_VEL_MEASURED, G_KT, N_WORK, S_ICMD, S_TAUFF, S_WEST
 
 __all__ = [
     "Table2Reading",
@@ -109,8 +65,8 @@ __all__ = [
     "Measurement",
     "Reference",
     "Command",
-    "ControllerKind",
     "low_pass_alpha",
+    "pack_controller",
 ]
 
 
@@ -339,8 +295,15 @@ class OuterLoops(Record):
 
 
 class ServoConfig(Record):
-    """Everything the servo needs besides the robot: law, gains, rates and signal filters.
+    """Everything the servo needs besides the robot: the control law, its gains, rates and signal filters.
 
+    law : the control law by its registered name (:data:`scaralab.control.laws.LAWS`: "independent",
+        "decoupled_feedforward", "computed_torque", "dob", …)
+    cascade : the cascade's gains per axis (also the current-loop gains every law uses)
+    computed_torque, outer : computed torque's PID gains and state-space outer loops (:class:`OuterLoops`; an
+        axis without one uses its PID gains)
+    params : the parameters of a law that has its own record (e.g. the disturbance observer's
+        :class:`~scaralab.control.laws.dob.DobGains`); None: that law's defaults
     servo_rate_hz : position/speed (or computed-torque) loop rate (paper: 4 kHz)
     current_loop_ratio : the current loop runs this many times per servo sample (integer ≥ 1)
     ideal_current_loop : current follows its command instantly (no electrical dynamics)
@@ -349,14 +312,13 @@ class ServoConfig(Record):
     speed_command_limit : speed command limit as a multiple of each joint's velocity limit
     back_emf_feedforward : add K_e·ω̂ to the current loop's voltage
     anti_windup : conditional integration in every loop (off: integrators run on through saturation)
-    outer : computed torque's state-space outer loops (:class:`OuterLoops`); an axis without one uses its
-        ``computed_torque`` PD/PID gains
     """
 
-    kind: ControllerKind = ControllerKind.INDEPENDENT
+    law: str = "independent"
     cascade: CascadeGains = CascadeGains()
     computed_torque: ComputedTorqueGains = ComputedTorqueGains()
     outer: OuterLoops = OuterLoops()
+    params: Record | None = None
     servo_rate_hz: float = Field(default=4000.0, gt=0.0)
     current_loop_ratio: int = Field(default=4, ge=1)
     ideal_current_loop: bool = False
@@ -365,6 +327,25 @@ class ServoConfig(Record):
     speed_command_limit: float = Field(default=1.5, gt=0.0)
     back_emf_feedforward: bool = True
     anti_windup: bool = True
+
+    @model_validator(mode="after")
+    def _a_registered_law(self):
+        if self.law not in LAWS:
+            raise ValueError(f"law = {self.law!r}: no such control law; the laws are {', '.join(LAWS)}")
+        law = LAWS[self.law]
+        if self.params is not None:
+            if law.params_type is None:
+                raise ValueError(f"params: law {self.law!r} has no parameter record of its own (leave params out)")
+            if not isinstance(self.params, law.params_type):
+                raise ValueError(
+                    f"params is a {type(self.params).__name__}: law {self.law!r} takes a {law.params_type.__name__}"
+                )
+        return self
+
+    @property
+    def control_law(self):
+        """The selected :class:`~scaralab.control.laws.ControlLaw`."""
+        return get_law(self.law)
 
     @model_validator(mode="after")
     def _outer_at_the_servo_rate(self):
@@ -396,69 +377,10 @@ class ServoConfig(Record):
         return 1.0 / (self.servo_rate_hz * self.current_loop_ratio)
 
 
-def low_pass_alpha(cutoff_hz: float | None, dt: float) -> float:
-    """Coefficient a of y += a·(x − y) for a first-order low-pass (exact step-invariant discretisation)."""
-    if cutoff_hz is None:
-        return 1.0
-    return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt)
-
-
 def pack_controller(config: ServoConfig, nominal: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(cfg, gains, nominal params) arrays for the compiled kernels; the nominal robot must have drives."""
-    if nominal.drives is None:
-        raise ValueError(f"robot {nominal.name!r} has no drives: the servo needs motor and encoder data")
-    cfg = np.zeros(N_CFG)
-    cfg[C_KIND] = float(int(config.kind))
-    cfg[C_DT_SERVO] = config.servo_period
-    cfg[C_DT_CURRENT] = config.base_period
-    cfg[C_VEL_ALPHA] = low_pass_alpha(config.velocity_filter_hz, config.servo_period)
-    cfg[C_ACC_ALPHA] = low_pass_alpha(config.acceleration_filter_hz, config.servo_period)
-    cfg[C_IDEAL_CURRENT] = 1.0 if config.ideal_current_loop else 0.0
-    cfg[C_ANTI_WINDUP] = 1.0 if config.anti_windup else 0.0
-    cfg[C_VEL_MEASURED] = 0.0  # set by the caller that has a velocity sensor (ServoController.step, simulate)
-    gains = np.zeros((4, N_GAINS))
-    for j, (cg, pd, drive, lim) in enumerate(
-        zip(
-            config.cascade.as_tuple(),
-            config.computed_torque.as_tuple(),
-            nominal.drives.as_tuple(),
-            nominal.limits.as_tuple(),
-        )
-    ):
-        g = gains[j]
-        g[G_KPP], g[G_KPI], g[G_KPD], g[G_TF] = cg.position_p, cg.position_i, cg.position_d, cg.derivative_filter
-        g[G_KVP], g[G_KVI], g[G_KCP], g[G_KCI] = cg.speed_p, cg.speed_i, cg.current_p, cg.current_i
-        if cg.velocity_feedforward is not None:
-            g[G_VFF] = cg.velocity_feedforward
-        else:
-            g[G_VFF] = 1.0 if config.kind is ControllerKind.DECOUPLED_FEEDFORWARD else 0.0
-        g[G_AFF] = cg.acceleration_feedforward
-        g[G_CTP], g[G_CTD], g[G_CTI] = pd.kp, pd.kd, pd.integral
-        loop = config.outer.as_tuple()[j]
-        if loop is not None and loop.order > 0:
-            a, b, c, d = loop.matrices()
-            n = loop.order
-            g[G_OUTER_N] = n
-            g[G_SS_A : G_SS_A + OUTER_MAX_ORDER * OUTER_MAX_ORDER].reshape(OUTER_MAX_ORDER, OUTER_MAX_ORDER)[:n, :n] = a
-            g[G_SS_B : G_SS_B + 2 * OUTER_MAX_ORDER].reshape(OUTER_MAX_ORDER, 2)[:n] = b
-            g[G_SS_C : G_SS_C + n] = c[0]
-            g[G_SS_D : G_SS_D + 2] = d[0]
-        elif loop is not None:  # a static gain block: v = D u
-            g[G_OUTER_N] = 0
-            g[G_CTP], g[G_CTD], g[G_CTI] = loop.d[0], loop.d[1], 0.0
-        m = drive.motor
-        g[G_KT], g[G_KE] = m.torque_constant, m.back_emf
-        g[G_IMAX] = min(m.peak_current, lim.effort / m.torque_constant)
-        g[G_VMAX] = m.bus_voltage
-        g[G_WMAX] = config.speed_command_limit * lim.velocity
-        g[G_EMFF] = 1.0 if config.back_emf_feedforward else 0.0
-    return cfg, gains, pack(nominal)
-
-
-def _safe_div(num, den) -> np.ndarray:
-    """num / den where den ≠ 0, else 0 (an integrator with zero gain carries nothing)."""
-    num, den = np.broadcast_arrays(np.asarray(num, float), np.asarray(den, float))
-    return np.divide(num, den, out=np.zeros(num.shape), where=den != 0)
+    """(cfg, gains, nominal params) arrays of ``config``'s law for the compiled kernels; the nominal robot must
+    have drives."""
+    return config.control_law.pack(config, nominal)
 
 
 @dataclass(frozen=True)
@@ -492,7 +414,8 @@ class Command:
 
 @dataclass(frozen=True)
 class ControllerState:
-    """The controller's whole state: per-axis loop memories (4, N_STATE) and the latest voltage command."""
+    """The controller's whole state: per-axis loop memories (4, n_state of the law's layout) and the latest voltage
+    command."""
 
     axes: np.ndarray
     voltage: np.ndarray
@@ -516,10 +439,12 @@ class ServoController:
     def __init__(self, config: ServoConfig, nominal: Robot):
         self.config = config
         self.nominal = nominal
-        self._cfg, self._gains, self._nominal = pack_controller(config, nominal)
+        self.law = config.control_law
+        self._cfg, self._gains, self._nominal = self.law.pack(config, nominal)
         self._cfg_measured = self._cfg.copy()
         self._cfg_measured[C_VEL_MEASURED] = 1.0
         self._work = np.zeros((N_WORK, 4))
+        self._key = self.law.compiled_key
 
     @property
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -528,35 +453,24 @@ class ServoController:
 
     def initial_state(self) -> ControllerState:
         """All loop memories zero: the drive just enabled."""
-        return ControllerState(np.zeros((4, N_STATE)), np.zeros(4))
+        return ControllerState(np.zeros((4, self.law.layout.n_state)), np.zeros(4))
 
     def settled_state(self, q, *, current=None, voltage=None) -> ControllerState:
         """The loops in their steady state holding the pose ``q`` (as a drive enabled well before the move).
 
         ``current`` [A per axis] is the holding current the arm really needs (the plant's G(q)/K_t, which only the
         plant knows; default: the nominal G(q)/K_t). The current command equals it, and the integrators carry
-        whatever part of it the law does not supply by itself: the whole of it in the plain cascade's speed loop,
-        the difference from the nominal Ĝ/K̂_t in the decoupled cascade's speed loop, and in computed torque the
-        difference from Ĝ as the outer loop's integral (axes with an integral gain). The current-loop integrators
+        whatever part of it the law does not supply by itself (:meth:`ControlLaw.settle
+        <scaralab.control.laws.ControlLaw.settle>`: the whole of it in the plain cascade's speed loop, the
+        difference from the nominal Ĝ/K̂_t in the decoupled cascade's, the difference from Ĝ as computed torque's
+        outer-loop integral, none with a disturbance observer, which estimates it). The current-loop integrators
         hold ``voltage`` [V per axis] (the winding's resistive drop; default zero).
         """
-        state = self.initial_state()
         q = np.asarray(q, float)
         kt = self._gains[:, G_KT]
-        g_nom = gravity(self.nominal, q)
-        hold = g_nom / kt if current is None else np.asarray(current, float)
-        state.axes[:, S_ICMD] = hold
-        kind = self.config.kind
-        if kind is ControllerKind.COMPUTED_TORQUE:
-            m_diag = np.diagonal(mass_matrix(self.nominal, q))
-            ki = self._gains[:, G_CTI]
-            state.axes[:, S_IP] = _safe_div(hold * kt - g_nom, m_diag * ki)
-        else:
-            supplied = g_nom / kt if kind is ControllerKind.DECOUPLED_FEEDFORWARD else 0.0
-            state.axes[:, S_IV] = _safe_div(hold - supplied, self._gains[:, G_KVI])
-        if voltage is not None:
-            state.axes[:, S_IC] = _safe_div(np.asarray(voltage, float), self._gains[:, G_KCI])
-        return state
+        hold = gravity(self.nominal, q) / kt if current is None else np.asarray(current, float)
+        axes = self.law.settled_state(self.config, self.nominal, self._gains, q, hold=hold, voltage=voltage)
+        return ControllerState(axes, np.zeros(4))
 
     def step(self, state: ControllerState, tick: int, measurement: Measurement, reference: Reference):
         new = state.copy()
@@ -564,7 +478,8 @@ class ServoController:
         cur = np.asarray(measurement.current, dtype=float)
         if tick % self.config.current_loop_ratio == 0:
             measured = measurement.qd is not None
-            ck.servo_step(
+            law_step(
+                self._key,
                 self._cfg_measured if measured else self._cfg,
                 self._gains,
                 self._nominal,
@@ -578,7 +493,7 @@ class ServoController:
                 self._work,
             )
         i_cmd = new.axes[:, S_ICMD].copy()
-        ck.current_step(self._cfg, self._gains, new.axes, i_cmd, cur, new.voltage)
+        current_step(self._cfg, self._gains, new.axes, i_cmd, cur, new.voltage)
         cmd = Command(current=i_cmd, torque=i_cmd * self._gains[:, G_KT], voltage=new.voltage.copy())
         return cmd, new
 

@@ -43,7 +43,6 @@ from pydantic import Field, field_validator
 from .._version import __version__
 from ..analysis.loops import default_frequencies, loop_analysis, pose_sweep
 from ..analysis.metrics import RunMetrics, ratios, run_metrics
-from ..control.layout import ControllerKind
 from ..control.servo import (
     AxisCascadeGains,
     AxisPD,
@@ -87,11 +86,12 @@ __all__ = [
 
 #: Controllers compared, in report order (the robust H∞ outer loop joins this list).
 CONTROLLERS: tuple[str, ...] = ("independent", "decoupled_feedforward", "computed_torque", "computed_torque_hinf")
-_KIND = {
-    "independent": ControllerKind.INDEPENDENT,
-    "decoupled_feedforward": ControllerKind.DECOUPLED_FEEDFORWARD,
-    "computed_torque": ControllerKind.COMPUTED_TORQUE,
-    "computed_torque_hinf": ControllerKind.COMPUTED_TORQUE,
+#: The control law (scaralab.control.laws) each controller runs.
+_LAW = {
+    "independent": "independent",
+    "decoupled_feedforward": "decoupled_feedforward",
+    "computed_torque": "computed_torque",
+    "computed_torque_hinf": "computed_torque",
 }
 #: Controllers whose law tracks q̇_d by itself (no feedforward setting applies).
 LAW_CONTROLLERS = frozenset({"computed_torque", "computed_torque_hinf"})
@@ -534,7 +534,7 @@ def _plan(robot: Robot, spec: ReproductionSpec, moves, hinf: OuterLoops) -> tupl
 
         def servo(ctrl, ff, *, ideal_current=False, rd=reading, acc=spec.acceleration_filter_hz, gains=ct_gains):
             return ServoConfig(
-                kind=_KIND[ctrl],
+                law=_LAW[ctrl],
                 cascade=_cascade(rd, ff or Feedforward.VELOCITY),
                 computed_torque=gains,
                 outer=hinf if ctrl == "computed_torque_hinf" else OuterLoops(),
@@ -711,7 +711,7 @@ def _loop_analyses(robot: Robot, spec: ReproductionSpec, moves, hinf: OuterLoops
     configs = {}
     for ctrl in CONTROLLERS:
         configs[ctrl] = ServoConfig(
-            kind=_KIND[ctrl],
+            law=_LAW[ctrl],
             cascade=_cascade(Table2Reading.SERIES, Feedforward.VELOCITY),
             computed_torque=ct_gains,
             outer=hinf if ctrl == "computed_torque_hinf" else OuterLoops(),

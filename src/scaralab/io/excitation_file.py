@@ -25,7 +25,7 @@ from typing import Any
 import tomli_w
 
 from .._files import atomic_write_text
-from ..control.layout import ControllerKind
+from ..control.laws import LAWS
 from ..errors import ParameterError
 from ..model.presets import paper_robot
 from ..model.records import JOINT_NAMES, Robot
@@ -132,14 +132,13 @@ def save_excitation(
 ) -> Path:
     """Write ``design`` (an :class:`~scaralab.trajectory.excitation.ExcitationDesign`) as a scenario file (.toml)
     that ``scaralab simulate`` runs: ``[robot] file`` = ``robot_file`` relative to the scenario's folder (None: the
-    built-in ``preset = "paper"``, only for the paper robot), the trajectory, ``[servo] kind = controller`` (default
+    built-in ``preset = "paper"``, only for the paper robot), the trajectory, ``[servo] law = controller`` (default
     the decoupled cascade) and duration = periods/base_hz. Written atomically; returns the path."""
     path = Path(path)
     if path.suffix.lower() != ".toml":
         raise ValueError(f"{path}: an excitation scenario file is .toml")
-    if not isinstance(controller, str) or controller.upper() not in ControllerKind.__members__:
-        names = ", ".join(m.name.lower() for m in ControllerKind)
-        raise ValueError(f"controller = {controller!r}: must be one of {names}")
+    if not isinstance(controller, str) or controller not in LAWS:
+        raise ValueError(f"controller = {controller!r}: must be one of {', '.join(LAWS)}")
     robot = design.robot
     if robot_file is None:
         if robot != paper_robot():
@@ -163,7 +162,7 @@ def save_excitation(
         "seed": 0,
         "robot": robot_table,
         "trajectory": fourier_table(traj),
-        "servo": {"kind": controller},
+        "servo": {"law": controller},
     }
     ratios = "; ".join(f"{qn} " + " ".join(f"{v:.3f}" for v in vals) for qn, vals in design.utilisation.items())
     header = (

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..control.layout import ControllerKind
+from ..control.laws import LAWS
 from ..control.servo import AxisPD, OuterLoops, ServoConfig
 from ..errors import ConfigFileError, ParameterError, ScaralabError
 from ..model.presets import paper_robot
@@ -256,11 +256,44 @@ _OUTER_KEYS = {
 
 
 def _servo(spec: dict, *, robot: Robot, base: Path, start, delay_samples: int) -> ServoConfig:
+    """``[servo]``: ``law = "…"`` selects a registered control law; the tables it reads (``[servo.cascade.*]``,
+    ``[servo.computed_torque.*]``, ``[servo.outer.*]``, or its own, e.g. ``[servo.dob.*]``) follow. A table for a
+    law that is not selected is refused, as is the old key ``kind`` (named with its new form)."""
     spec = dict(spec)
-    if isinstance(spec.get("kind"), str):
-        spec["kind"] = _member(ControllerKind, spec["kind"], "servo.kind")
+    if "kind" in spec:
+        raise ParameterError(
+            [
+                (
+                    "servo.kind",
+                    f"= {spec['kind']!r} is the old key of the control law: write law = {str(spec['kind']).lower()!r} "
+                    f"(the laws: {', '.join(LAWS)})",
+                )
+            ]
+        )
+    name = spec.get("law", "independent")
+    if not isinstance(name, str) or name not in LAWS:
+        raise ParameterError([("servo.law", f"= {name!r}: no such control law (the laws: {', '.join(LAWS)})")])
+    law = LAWS[name]
+    own = {lw.params_key: lw for lw in LAWS.values() if lw.params_key}
+    for table in ("computed_torque", "outer", *own):
+        if table in spec and table not in law.tables:
+            readers = [lw.name for lw in LAWS.values() if table in lw.tables]
+            raise ParameterError(
+                [
+                    (
+                        f"servo.{table}",
+                        f"is a table of the law(s) {', '.join(readers)}, but law = {name!r} is selected (it reads "
+                        f"{', '.join(law.tables)}; the laws: {', '.join(LAWS)})",
+                    )
+                ]
+            )
+    params = None
+    if law.params_key and law.params_key in spec:
+        params = _section(law.params_type, spec.pop(law.params_key), f"servo.{law.params_key}")
     outer = spec.pop("outer", None)
     config = _section(ServoConfig, spec, "servo")
+    if params is not None:
+        config = config.model_copy(update={"params": params})
     if outer is None:
         return config
     if not isinstance(outer, dict):

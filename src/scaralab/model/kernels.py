@@ -43,6 +43,7 @@ __all__ = [
     "bias_into",
     "inverse_dynamics_into",
     "inverse_dynamics_scalars",
+    "mass_diagonal_scalars",
     "forward_dynamics_into",
     "forward_dynamics_scalars",
     "locked_forward_dynamics_scalars",
@@ -139,6 +140,15 @@ def mass_matrix_into(p, q, out):
         out[i, 3] = 0.0
         out[3, i] = 0.0
     out[3, 3] = p[P_MZ]
+
+
+@_inline
+def mass_diagonal_scalars(p, q_e, q_w):
+    """The diagonal of M(q) from scalars: (θE, θW) → (M11, M22, M33, M44)."""
+    a1, a2, a3, b12, b23, b13 = _constants(p)
+    ce, se, cw, sw, cew, sew = _trig_angles(q_e, q_w)
+    m11, m12, m13, m22, m23, m33 = _mass_entries(a1, a2, a3, b12, b23, b13, ce, cw, cew)
+    return m11, m22, m33, p[P_MZ]
 
 
 @_jit

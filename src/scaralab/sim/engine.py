@@ -36,12 +36,17 @@ With drive safety functions (the MODEL_SAFETY variants, :mod:`scaralab.sim.safet
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba as nb
 import numpy as np
+from numba.core import types
+from numba.core.errors import TypingError
+from numba.extending import overload
 
-from ..control.kernels import current_step, servo_step
+from ..control.blocks import current_step
+from ..control.laws import law_step
 from ..control.layout import G_KT, N_WORK, S_ICMD, S_TAUFF, S_WEST
 from ..model.kernels import forward_dynamics_scalars, locked_forward_dynamics_scalars
 from ..model.params import pack
@@ -320,10 +325,46 @@ def rk4_step_safe(model, pt, pl, x, u, h):
     return _rk4_combine(x, h, k1, k2, k3, k4)
 
 
+def _plant_substeps_for(model: int):
+    """``substeps`` RK4 steps of the plain plant of ``model`` (a constant here, so its branches drop), compiled once
+    per plant model as a function of its own: every control law's loop variant calls the same compiled plant, and
+    only the first variant of a model pays for compiling it (numba caches it on disk; LLVM inlines it into each
+    loop when the loop is linked)."""
+
+    @_jit
+    def substeps_of(pt, pl, xs, u, hs, substeps):
+        for s in range(substeps):
+            xs = rk4_step(model, pt, pl, xs, u, hs)
+        return xs
+
+    return substeps_of
+
+
+_PLANT_SUBSTEPS = tuple(_plant_substeps_for(m) for m in range(MODEL_SAFETY))
+
+
+def plant_substeps(model, pt, pl, xs, u, hs, substeps):
+    """``substeps`` RK4 steps of length ``hs`` of the plain plant ``model`` from the state tuple ``xs`` with the
+    inputs ``u`` held; in compiled code ``model`` must be a compile-time constant."""
+    return _PLANT_SUBSTEPS[model % MODEL_SAFETY](pt, pl, xs, u, hs, substeps)
+
+
+@overload(plant_substeps, prefer_literal=True)
+def _plant_substeps_compiled(model, pt, pl, xs, u, hs, substeps):
+    if not isinstance(model, types.IntegerLiteral):
+        raise TypingError("plant_substeps: the plant model must be a compile-time constant")
+    step = _PLANT_SUBSTEPS[model.literal_value % MODEL_SAFETY]
+
+    def impl(model, pt, pl, xs, u, hs, substeps):
+        return step(pt, pl, xs, u, hs, substeps)
+
+    return impl
+
+
 # fmt: off
 @_jit_inline
 def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
-             h, runaway, rec, fail, model, compact, scfg, sst, sev, sstate):
+             h, runaway, rec, fail, model, law, compact, scfg, sst, sev, sstate):
     # fmt: on
     """Simulate ``ref_q.shape[0]`` servo samples. Returns the number of servo samples recorded.
 
@@ -331,7 +372,9 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
     signals (with ``compact``, a compile-time constant, only the channels the metrics read, in an (n_servo, N_CC, 4)
     array: what the batched sweep engine records); on divergence ``fail`` = [status, tick, axis, value] and the run
     stops. ``pt`` and ``pl`` are the true robot's packed parameters and the plant array ``plant`` as tuples;
-    ``model`` is a MODEL_* constant (:func:`plant_model`).
+    ``model`` is a MODEL_* constant (:func:`plant_model`), ``law`` the control law's kernel key
+    (:attr:`scaralab.control.laws.ControlLaw.compiled_key`), both compile-time constants of a compiled variant;
+    ``cfg``, ``gains`` and ``ctrl_state`` are laid out as that law declares.
 
     In the safety variants (``model`` ≥ MODEL_SAFETY) ``scfg``, ``sst`` and ``sev`` are the safety configuration,
     state and event arrays (:mod:`scaralab.sim.safety_kernels`), ``ref_q``, ``ref_qd``, ``ref_qdd`` are the run's
@@ -370,7 +413,7 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
                     wm[j] = x[4 + j]  # read only by an ideal velocity sensor (cfg[C_VEL_MEASURED])
                 if safe and sst[sk.GLOBAL, sk.G_REF] != 0.0:
                     sk.active_reference(scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo)
-                servo_step(cfg, gains, nominal, ctrl_state, qm, wm, ref_q, ref_qd, ref_qdd, n, work)
+                law_step(law, cfg, gains, nominal, ctrl_state, qm, wm, ref_q, ref_qd, ref_qdd, n, work)
                 slot = n % line.shape[0]
                 for j in range(4):
                     if delay > 0:
@@ -425,8 +468,7 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
                 u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
                      dist[k, 0], dist[k, 1], dist[k, 2], dist[k, 3])
                 # fmt: on
-                for s in range(substeps):
-                    xs = rk4_step(model, pt, pl, xs, u, hs)
+                xs = plant_substeps(model, pt, pl, xs, u, hs, substeps)
             if safe:
                 for j in range(4):
                     w_before[j] = x[4 + j]
@@ -450,16 +492,17 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
     return n_servo
 
 
-def _compile_for(model: int):
-    """run_loop compiled with ``model`` a constant, so the compiler drops the model branches from the plant
-    evaluation (numba caches each variant on disk). The safety variants take the safety arrays after ``fail``."""
+def _compile_for(model: int, law: str):
+    """run_loop compiled with ``model`` and the law's kernel key ``law`` as constants, so the compiler drops the
+    model branches from the plant evaluation and compiles only that law's step into the loop (numba caches each
+    variant on disk, keyed by both). The safety variants take the safety arrays after ``fail``."""
     if model >= MODEL_SAFETY:
         # fmt: off
         @_jit
         def loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
                  delay, h, runaway, rec, fail, scfg, sst, sev, sstate):
             return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
-                            substeps, delay, h, runaway, rec, fail, model, False, scfg, sst, sev, sstate)
+                            substeps, delay, h, runaway, rec, fail, model, law, False, scfg, sst, sev, sstate)
         # fmt: on
         return loop
 
@@ -469,25 +512,29 @@ def _compile_for(model: int):
              h, runaway, rec, fail):
         none = np.zeros((1, 1))
         return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
-                        substeps, delay, h, runaway, rec, fail, model, False, none, none, none, none)
+                        substeps, delay, h, runaway, rec, fail, model, law, False, none, none, none, none)
     # fmt: on
 
     return loop
 
 
-_COMPILED = tuple(_compile_for(m) for m in range(2 * MODEL_SAFETY))
-
-
 def loop_cache_present() -> bool:
-    """Whether numba's disk cache holds a compiled loop (a first run on a machine compiles it, about 25 s per plant
-    model; later processes load it)."""
+    """Whether numba's disk cache holds a compiled loop (a first run on a machine compiles the variants it uses,
+    about 10–25 s each; later processes load them)."""
     from pathlib import Path
 
-    cache = Path(__file__).with_name("__pycache__")
-    return any(cache.glob("engine._compile_for.locals.loop-*.nbi"))
+    cache = Path(numba_cache_dir() or Path(__file__).with_name("__pycache__"))
+    return any(cache.rglob("engine._compile_for.locals.loop-*.nbi"))
 
 
-def compiled_loop(model: int):
-    """The compiled loop for a plant model (:func:`plant_model`); same arguments as :func:`run_loop` without
-    ``model``."""
-    return _COMPILED[model]
+def numba_cache_dir() -> str:
+    """numba's cache directory when set (NUMBA_CACHE_DIR), else "" (the package's __pycache__ folders)."""
+    return nb.config.CACHE_DIR or ""
+
+
+@functools.lru_cache(maxsize=None)
+def compiled_loop(model: int, law: str):
+    """The compiled loop for a plant model (:func:`plant_model`) and a control law's kernel key
+    (:attr:`scaralab.control.laws.ControlLaw.compiled_key`), built on first use (only the variants a run uses are
+    compiled); same arguments as :func:`run_loop` without ``model``, ``law`` and ``compact``."""
+    return _compile_for(int(model), str(law))

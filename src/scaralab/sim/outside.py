@@ -37,7 +37,8 @@ from typing import Protocol
 
 import numpy as np
 
-from ..control.kernels import current_step, servo_step
+from ..control.blocks import current_step
+from ..control.laws import kernel_step
 from ..control.layout import G_KT, N_WORK, S_ICMD, S_TAUFF, S_WEST
 from ..errors import ParameterError
 from . import engine
@@ -138,6 +139,7 @@ def simulate_with_plant(scenario: Scenario, plant: OutsidePlant) -> SimulationRe
     rec = np.zeros((n_servo, engine.N_CH, 4))
     fail = np.zeros(4)
     work = np.zeros((N_WORK, 4))
+    servo_step = kernel_step(run.law)
     v = np.zeros(4)
     line = np.repeat(state[:, S_ICMD][None, :], max(delay, 1), axis=0)  # the engine's delay line
     i_act = state[:, S_ICMD].copy()

@@ -219,7 +219,7 @@ class _Chunks:
         self.x = run.x
         self.state = run.state
         self.engine_kind = engine_kind
-        self.loop = engine.compiled_loop(run.model) if engine_kind is Engine.COMPILED else None
+        self.loop = engine.compiled_loop(run.model, run.law) if engine_kind is Engine.COMPILED else None
         self.pos = 0  # servo samples done
         self.recs: list[np.ndarray] = []
         self.refs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
@@ -246,7 +246,7 @@ class _Chunks:
         if self.loop is not None:
             done = int(self.loop(*args))
         else:
-            done = int(engine.run_loop.py_func(*args, run.model, False, *engine.no_safety_arrays()))
+            done = int(engine.run_loop.py_func(*args, run.model, run.law, False, *engine.no_safety_arrays()))
         self.wall += time.perf_counter() - wall
         self.recs.append(rec[:done])
         self.refs.append(tuple(a[:done] for a in refs))

@@ -99,6 +99,7 @@ class PreparedRun:
     pl: tuple
     plant: np.ndarray
     model: int
+    law: str  # the control law's kernel key (a compiled variant is one plant model and one law kernel)
     cfg: np.ndarray
     gains: np.ndarray
     p_nom: np.ndarray
@@ -240,6 +241,7 @@ def prepare_run(scenario: Scenario, *, reference=None) -> PreparedRun:
         pl=pl,
         plant=plant,
         model=model,
+        law=ctrl.law.compiled_key,
         cfg=cfg,
         gains=gains,
         p_nom=p_nom,
@@ -301,9 +303,9 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
             run.substeps, run.delay, h, run.runaway, rec, fail)
     # fmt: on
     if engine_kind is Engine.COMPILED:
-        n_done = engine.compiled_loop(run.model)(*args, *compiled_extra)
+        n_done = engine.compiled_loop(run.model, run.law)(*args, *compiled_extra)
     else:
-        n_done = engine.run_loop.py_func(*args, run.model, False, *safety_args)
+        n_done = engine.run_loop.py_func(*args, run.model, run.law, False, *safety_args)
     wall = time.perf_counter() - wall
 
     safety_series = {}
@@ -362,7 +364,7 @@ def run_metadata(run: PreparedRun, engine_name: str, wall: float, *, partial: bo
         "robot": scenario.robot.name,
         "robot_record": scenario.robot.to_dict(),
         "nominal_robot": run.nominal.name,
-        "controller": cfg_s.kind.name,
+        "controller": cfg_s.law,
         "servo_rate_hz": cfg_s.servo_rate_hz,
         "current_loop_ratio": run.ratio,
         "substeps": cond.substeps,

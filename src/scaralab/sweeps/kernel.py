@@ -7,11 +7,13 @@ is the engine's :func:`scaralab.sim.engine.run_loop` on its own rows of the stac
 same bits as ``simulate`` + ``run_metrics`` of the same scenario (same source, same order of operations; checked
 by ``tests/test_sweeps.py``).
 
-The loop is compiled once per plant model (as in :mod:`scaralab.sim.engine`) and cached on disk by numba.
+The loop is compiled once per plant model and control-law kernel (as in :mod:`scaralab.sim.engine`), on first use,
+and cached on disk by numba.
 """
 
 from __future__ import annotations
 
+import functools
 import threading
 
 import numba as nb
@@ -31,11 +33,12 @@ _N_PL = 4 * N_PLANT
 _LAUNCH = threading.Lock()
 
 
-def _compile_batch_for(model: int):
-    """The batch loop of a plant model. In a safety variant (model >= MODEL_SAFETY) each run gets its own safety
-    arrays (rows of SCFG, SST, SEV) and the worker's copies of the reference (RQ, RQD, RQDD: the loop overwrites
-    them with the reference each axis follows); the metrics measure the error from the planned reference, as
-    ``run_metrics`` of a ``simulate`` result does. A plain variant is passed one-row placeholders it never reads."""
+def _compile_batch_for(model: int, law: str):
+    """The batch loop of a plant model and a control law's kernel key. In a safety variant (model >=
+    MODEL_SAFETY) each run gets its own safety arrays (rows of SCFG, SST, SEV) and the worker's copies of the
+    reference (RQ, RQD, RQDD: the loop overwrites them with the reference each axis follows); the metrics measure
+    the error from the planned reference, as ``run_metrics`` of a ``simulate`` result does. A plain variant is
+    passed one-row placeholders it never reads."""
     safe = model >= engine.MODEL_SAFETY
 
     # fmt: off
@@ -64,7 +67,7 @@ def _compile_batch_for(model: int):
                     rq, rqd, rqdd = REFQ[ri, :n], REFQD[ri, :n], REFQDD[ri, :n]
                 NDONE[r] = run_loop(pt, pl, PLANT[r], CFG[r], GAINS[r], NOM[r], STATE[r], X[r], rq, rqd, rqdd,
                                     DIST[di, :k], ratio[r], substeps[r], delay[r], h[r], RUNAWAY[r], rec[:n], FAIL[r],
-                                    model, True, SCFG[s], SST[s], SEV[s], SSTATE[w if safe else 0, :n])
+                                    model, law, True, SCFG[s], SST[s], SEV[s], SSTATE[w if safe else 0, :n])
                 if FAIL[r, 0] == 0.0:
                     metrics_kernel(T[ri, :n], REFQ[ri, :n], rec[:n, CC_Q, :], rec[:n, CC_TAU, :], rec[:n, CC_I, :],
                                    TRIG[ri, :n], quanta[r], lengths[r], move_end[r], settle[0], settle[1], settle[2],
@@ -74,15 +77,19 @@ def _compile_batch_for(model: int):
     return batch
 
 
-_COMPILED = tuple(_compile_batch_for(m) for m in range(2 * engine.MODEL_SAFETY))
+@functools.lru_cache(maxsize=None)
+def compiled_batch(model: int, law: str):
+    """The batch loop of a plant model and a law's kernel key, built on first use (only what a sweep uses is
+    compiled)."""
+    return _compile_batch_for(int(model), str(law))
 
 
 def batch_cache_present() -> bool:
     """Whether numba's disk cache holds a compiled batch loop (the first sweep on a machine compiles it)."""
     from pathlib import Path
 
-    cache = Path(__file__).with_name("__pycache__")
-    return any(cache.glob("kernel._compile_batch_for.locals.batch-*.nbi"))
+    cache = Path(engine.numba_cache_dir() or Path(__file__).with_name("__pycache__"))
+    return any(cache.rglob("kernel._compile_batch_for.locals.batch-*.nbi"))
 
 
 class BatchArrays:
@@ -92,8 +99,9 @@ class BatchArrays:
     all-zero disturbances share one slot), padded to the longest run.
     """
 
-    def __init__(self, model: int):
+    def __init__(self, model: int, law: str):
         self.model = model
+        self.law = law
         self.runs: list = []
         self.ref_of_run: list[int] = []
         self.dist_of_run: list[int] = []
@@ -107,8 +115,11 @@ class BatchArrays:
 
     def add(self, run, *, ref_key=None, quanta, lengths, move_end: float) -> int:
         """Append a :class:`scaralab.sim.simulate.PreparedRun`; returns its row."""
-        if run.model != self.model:
-            raise ValueError(f"run has plant model {run.model}, this batch holds model {self.model}")
+        if run.model != self.model or run.law != self.law:
+            raise ValueError(
+                f"run has plant model {run.model} and law kernel {run.law!r}, this batch holds model {self.model} "
+                f"and {self.law!r}"
+            )
         key = ref_key if ref_key is not None else ("run", len(self.runs))
         if key not in self._ref_keys:
             self._ref_keys[key] = len(self._refs)
@@ -181,7 +192,7 @@ class BatchArrays:
             previous = nb.get_num_threads()
             nb.set_num_threads(w)  # per calling thread
             try:
-                run_batch(self.model, *args)
+                run_batch(self.model, self.law, *args)
             finally:
                 nb.set_num_threads(previous)
         if safety is not None:
@@ -190,6 +201,6 @@ class BatchArrays:
         return OUT, TOOL, FAIL, NDONE, safety
 
 
-def run_batch(model: int, *args) -> None:
-    """Call the compiled batch loop of ``model`` (arguments as built by :meth:`BatchArrays.execute`)."""
-    _COMPILED[model](*args)
+def run_batch(model: int, law: str, *args) -> None:
+    """Call the compiled batch loop of ``model`` and ``law`` (arguments as built by :meth:`BatchArrays.execute`)."""
+    compiled_batch(model, law)(*args)

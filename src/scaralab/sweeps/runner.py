@@ -116,7 +116,7 @@ class PreparedChunk:
     seeds: list[int]
     values: dict[str, list]
     slots: list[list[_Slot]]  # per sample: [main] or [main, baseline]
-    batches: dict[int, BatchArrays] = field(default_factory=dict)
+    batches: dict[tuple[int, str], BatchArrays] = field(default_factory=dict)
     settle: tuple[float, float, float] = (20.0, 0.05, 0.05)
 
 
@@ -144,9 +144,9 @@ def prepare_chunk(spec: SweepSpec, factory: ScenarioFactory, plan: Design, ids: 
                 if key not in refs:
                     refs[key] = reference_arrays(sc)
                 run = prepare_run(sc, reference=refs[key])
-                batch = chunk.batches.get(run.model)
+                batch = chunk.batches.get((run.model, run.law))
                 if batch is None:
-                    batch = chunk.batches[run.model] = BatchArrays(run.model)
+                    batch = chunk.batches[run.model, run.law] = BatchArrays(run.model, run.law)
                 slot.row = batch.add(
                     run,
                     ref_key=key,

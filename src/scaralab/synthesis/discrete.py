@@ -16,7 +16,7 @@ import control as ct
 import numpy as np
 from scipy.linalg import matrix_balance
 
-from ..control.layout import OUTER_MAX_ORDER
+from ..control.laws.computed_torque import OUTER_MAX_ORDER
 from ..control.servo import AxisOuterLoop, AxisPD
 from ..errors import ScaralabError
 

@@ -1,0 +1,211 @@
+"""The interface every control law implements once, in its own module (docs/architecture.md, "Adding a law").
+
+A law is a :class:`ControlLaw` object: its name, the :class:`~scaralab.control.layout.Layout` of its per-axis gain
+and state slots (from which its kernel's index constants are derived), the tables of
+:class:`~scaralab.control.servo.ServoConfig` it reads (and, for a law beyond the shipped tables, its own parameter
+record), packing from its parameters and the *nominal* robot it holds, its settled state at a pose, one compiled
+step with the fixed signature of :data:`STEP_SIGNATURE`, its linear model at a pose as a python-control system with
+named signals, and the hook for its C source. A law that lacks a capability raises :class:`LawCapabilityMissing`
+where it is asked for: nothing falls back to another law.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import ScaralabError
+from ...model.params import pack
+from ..blocks import low_pass_alpha
+from ..layout import (
+    C_ACC_ALPHA,
+    C_ANTI_WINDUP,
+    C_DT_CURRENT,
+    C_DT_SERVO,
+    C_IDEAL_CURRENT,
+    C_VEL_ALPHA,
+    C_VEL_MEASURED,
+    COMMON,
+    G_EMFF,
+    G_IMAX,
+    G_KCI,
+    G_KCP,
+    G_KE,
+    G_KT,
+    G_VMAX,
+    G_WMAX,
+    N_CFG,
+    S_IC,
+    S_ICMD,
+    Layout,
+)
+
+__all__ = [
+    "ControlLaw",
+    "LawCapabilityMissing",
+    "STEP_SIGNATURE",
+    "LINEAR_INPUTS",
+    "source_digest",
+    "safe_div",
+]
+
+#: The arguments of every law's compiled step, in order. The step advances ``state`` (4, n_state) in place and
+#: leaves the current command in ``state[:, S_ICMD]`` [A] and the model torque in ``state[:, S_TAUFF]``.
+STEP_SIGNATURE = (
+    "cfg",  # (N_CFG,) global configuration (layout.C_*)
+    "gains",  # (4, n_gains) the law's packed gains (its Layout)
+    "nominal",  # packed nominal robot (model.params.pack)
+    "state",  # (4, n_state) the law's state (its Layout)
+    "q_meas",  # (4,) encoder positions, quantised
+    "qd_meas",  # (4,) measured velocities (read only with cfg[C_VEL_MEASURED] = 1)
+    "ref_q",  # (N, 4) reference positions; this sample's row is n
+    "ref_qd",  # (N, 4) reference velocities
+    "ref_qdd",  # (N, 4) reference accelerations
+    "n",  # the row of this sample
+    "work",  # (N_WORK, 4) scratch
+)
+
+#: Named inputs of every law's linear controller (per axis j): the position error e = q_ref − q_m, the velocity
+#: estimate w, the reference velocity where the law subtracts it from w (qde) and where it feeds it forward (qdf),
+#: and the low-passed reference acceleration f. Its outputs are the commands uc{j} (see ControlLaw.command_matrix).
+LINEAR_INPUTS = ("e", "w", "qde", "qdf", "f")
+
+
+class LawCapabilityMissing(ScaralabError, NotImplementedError):
+    """A control law was asked for something it does not provide (a linear model, C code, ...)."""
+
+    def __init__(self, law: str, capability: str, why: str = ""):
+        self.law, self.capability = law, capability
+        tail = f": {why}" if why else ""
+        super().__init__(f"control law {law!r} provides no {capability}{tail}")
+
+
+def source_digest(*files: str | Path) -> str:
+    """A short digest of source files: part of a compiled variant's cache key, so numba never loads a loop compiled
+    from an older version of a law's kernel (numba's own cache checks only the file of the cached function)."""
+    h = hashlib.sha256()
+    for f in files:
+        h.update(Path(f).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def safe_div(num, den) -> np.ndarray:
+    """num / den where den ≠ 0, else 0 (an integrator with zero gain carries nothing)."""
+    num, den = np.broadcast_arrays(np.asarray(num, float), np.asarray(den, float))
+    return np.divide(num, den, out=np.zeros(num.shape), where=den != 0)
+
+
+class ControlLaw:
+    """Base class of the control laws. A subclass sets the class attributes and implements :meth:`pack_law`,
+    :meth:`settle`, :meth:`step_function` and, where it has them, :meth:`linear_controller` and :meth:`c_source`.
+
+    name : the registry name, what ``[servo] law = "…"`` selects
+    title : one line for reports and ``--help``
+    layout : :data:`~scaralab.control.layout.COMMON` extended by the law's own slots
+    tables : the ServoConfig tables the law reads (``cascade``, ``computed_torque``, ``outer``, or
+        ``params_key``); a scenario file's table for a law that is not selected is refused
+    params_key, params_type : a law with parameters of its own: their ServoConfig.params key and record type
+    kernel : the name of its compiled step; laws that share one (the independent and decoupled cascade) share
+        one compiled loop variant
+    kernel_files : the source files its compiled step is built from (the cache key's digest)
+    tracks_velocity : the law tracks q̇_d by itself (the feedforward settings of a comparison do not apply)
+    """
+
+    name: str = ""
+    title: str = ""
+    layout: Layout = COMMON
+    tables: tuple[str, ...] = ("cascade",)
+    params_key: str | None = None
+    params_type: type | None = None
+    kernel: str = ""
+    kernel_files: tuple[Path, ...] = ()
+    tracks_velocity: bool = False
+
+    # --------------------------------------------------------------------------------------- what a law defines
+
+    def step_function(self):
+        """The compiled step (a numba dispatcher taking :data:`STEP_SIGNATURE`)."""
+        raise LawCapabilityMissing(self.name, "compiled step")
+
+    def pack_law(self, config, nominal, gains: np.ndarray) -> None:
+        """Fill the law's own gain slots of ``gains`` (4, n_gains); the header is already filled."""
+
+    def settle(self, config, nominal, gains: np.ndarray, state: np.ndarray, q: np.ndarray, hold: np.ndarray):
+        """Preset ``state`` so the loops hold the pose ``q`` with the current command ``hold`` [A] (already in
+        ``state[:, S_ICMD]``): the integrators carry whatever part of it the law does not supply by itself."""
+
+    def linear_controller(self, config, nominal, q: np.ndarray):
+        """The law at the servo rate, linearised at rest at ``q``, as a discrete python-control ``StateSpace``
+        with inputs ``{e,w,qde,qdf,f}{j}`` (:data:`LINEAR_INPUTS`) and outputs ``uc{j}``, j = 0..3."""
+        raise LawCapabilityMissing(self.name, "linear model", "loop analysis and tuning need one")
+
+    def command_matrix(self, config, nominal, q: np.ndarray) -> np.ndarray:
+        """N (4, 4) with current command c = N (uc + d) at rest at ``q`` (d: an input disturbance at uc): the
+        identity for a law whose uc is the current command."""
+        return np.eye(4)
+
+    def c_source(self) -> str:
+        """The law's C99 step (the code-export hook: where a law's C code lives, checked tick for tick against its
+        compiled step by the export's back-to-back tests)."""
+        raise LawCapabilityMissing(self.name, "C source", "no C export is written for it yet")
+
+    # --------------------------------------------------------------------------------------- shared machinery
+
+    @property
+    def compiled_key(self) -> str:
+        """What the simulator's compiled loop variants are keyed by: the kernel name and a digest of its sources."""
+        return f"{self.kernel}:{source_digest(*self.kernel_files)}" if self.kernel_files else self.kernel
+
+    def read_params(self, config):
+        """The law's own parameter record from ``config.params`` (its default when absent)."""
+        if self.params_type is None:
+            return None
+        got = config.params
+        if got is None:
+            return self.params_type()
+        if not isinstance(got, self.params_type):
+            raise ValueError(
+                f"servo.params is a {type(got).__name__}: law {self.name!r} takes a {self.params_type.__name__}"
+            )
+        return got
+
+    def pack(self, config, nominal) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(cfg, gains, nominal params) arrays for the compiled step; the nominal robot must have drives."""
+        if nominal.drives is None:
+            raise ValueError(f"robot {nominal.name!r} has no drives: the servo needs motor and encoder data")
+        cfg = np.zeros(N_CFG)
+        cfg[C_DT_SERVO] = config.servo_period
+        cfg[C_DT_CURRENT] = config.base_period
+        cfg[C_VEL_ALPHA] = low_pass_alpha(config.velocity_filter_hz, config.servo_period)
+        cfg[C_ACC_ALPHA] = low_pass_alpha(config.acceleration_filter_hz, config.servo_period)
+        cfg[C_IDEAL_CURRENT] = 1.0 if config.ideal_current_loop else 0.0
+        cfg[C_ANTI_WINDUP] = 1.0 if config.anti_windup else 0.0
+        cfg[C_VEL_MEASURED] = 0.0  # set by the caller that has a velocity sensor (ServoController.step, simulate)
+        gains = np.zeros((4, self.layout.n_gains))
+        for j, (cg, drive, lim) in enumerate(
+            zip(config.cascade.as_tuple(), nominal.drives.as_tuple(), nominal.limits.as_tuple())
+        ):
+            m = drive.motor
+            gains[j, G_KT], gains[j, G_KE] = m.torque_constant, m.back_emf
+            gains[j, G_IMAX] = min(m.peak_current, lim.effort / m.torque_constant)
+            gains[j, G_VMAX] = m.bus_voltage
+            gains[j, G_WMAX] = config.speed_command_limit * lim.velocity
+            gains[j, G_EMFF] = 1.0 if config.back_emf_feedforward else 0.0
+            gains[j, G_KCP], gains[j, G_KCI] = cg.current_p, cg.current_i
+        self.pack_law(config, nominal, gains)
+        return cfg, gains, pack(nominal)
+
+    def settled_state(self, config, nominal, gains, q, *, hold, voltage=None) -> np.ndarray:
+        """The (4, n_state) state holding ``q`` with current command ``hold`` [A per axis] and the current-loop
+        integrators holding ``voltage`` [V per axis] (default zero)."""
+        state = np.zeros((4, self.layout.n_state))
+        state[:, S_ICMD] = hold
+        self.settle(config, nominal, gains, state, np.asarray(q, float), np.asarray(hold, float))
+        if voltage is not None:
+            state[:, S_IC] = safe_div(np.asarray(voltage, float), gains[:, G_KCI])
+        return state
+
+    def __repr__(self) -> str:
+        return f"<control law {self.name!r}>"
