@@ -69,7 +69,7 @@ def assert_ratios_equal(got: dict[str, float], expected: dict[str, float]):
 
 
 def servo_dump_without_kind(run) -> dict:
-    return run.scenario.servo.model_copy(update={"kind": "independent"}).model_dump()
+    return run.scenario.servo.model_copy(update={"law": "independent"}).model_dump()
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -344,7 +344,7 @@ def test_settled_start_holds_z_against_gravity_under_model_mismatch(kind, ideal_
         sc = Scenario(
             robot=ROBOT,
             trajectory=Hold(pose, 0.2),
-            servo=ServoConfig(kind=kind, computed_torque=CT_GAINS, ideal_current_loop=ideal_current),
+            servo=ServoConfig(law=kind, computed_torque=CT_GAINS, ideal_current_loop=ideal_current),
             conditions=Conditions(ideal_sensors=True, ideal_velocity=True, friction=False, settled_start=settled),
             mismatch=mismatch,
             duration=0.2,

@@ -70,9 +70,18 @@ def _at_rev(rev: str, path: str) -> bytes:
     return out.stdout
 
 
-def test_every_curated_mutant_applies_exactly_once_at_the_measured_revision():
+#: curated mutants whose code a later revision removed (recorded as errors when run, never silently skipped)
+REMOVED = {"gravity-into-scaled"}  # gravity_into, a dead kernel, removed at e50e0b5
+
+
+def test_every_curated_mutant_applies_exactly_once_in_the_working_tree():
+    # the curated list follows the code: the mutants of the control laws point at their modules since the laws
+    # became plug-ins (control/laws/), the rest are unchanged since the measured revision
     for c in mt.CURATED:
-        source = _at_rev(MEASURED_REV, c.file)
+        if c.name in REMOVED:
+            assert c.old.encode() not in (ROOT / c.file).read_bytes(), c.name
+            continue
+        source = (ROOT / c.file).read_bytes()
         m = mt.curated_mutant(c, source)
         assert m.tests, c.name
         for t in m.tests:
@@ -80,6 +89,15 @@ def test_every_curated_mutant_applies_exactly_once_at_the_measured_revision():
         mutated = mt.apply_mutant(source, m)
         ast.parse(mutated)
         assert mutated.count(c.new.encode()) == 1
+
+
+def test_the_curated_mutants_of_unmoved_code_apply_at_the_measured_revision():
+    moved = {"src/scaralab/control/laws/base.py", "src/scaralab/control/laws/cascade.py"}
+    for c in mt.CURATED:
+        if c.file in moved or c.name in REMOVED:
+            continue
+        source = _at_rev(MEASURED_REV, c.file)
+        assert source.count(c.old.encode()) == 1, c.name
 
 
 def test_no_curated_mutant_is_ambiguous_in_the_working_tree():
@@ -92,13 +110,13 @@ def test_no_curated_mutant_is_ambiguous_in_the_working_tree():
 
 
 def test_a_curated_mutant_whose_code_is_gone_is_recorded_as_an_error(tmp_path):
-    (tmp_path / "src" / "scaralab" / "control").mkdir(parents=True)
-    (tmp_path / "src" / "scaralab" / "control" / "servo.py").write_text("x = 1\n")
+    (tmp_path / "src" / "scaralab" / "control" / "laws").mkdir(parents=True)
+    (tmp_path / "src" / "scaralab" / "control" / "laws" / "base.py").write_text("x = 1\n")
     [m] = mt.curated_mutants(tmp_path, names={"velocity-filter-base-period"})
     assert "does not apply on this revision" in m.problem and "occurs 0 times" in m.problem
     res = mt.run_mutant(m, tmp_path, tmp_path, timeout=1.0, python=sys.executable)
     assert res["outcome"] == "error" and "occurs 0 times" in res["tail"]
-    assert (tmp_path / "src" / "scaralab" / "control" / "servo.py").read_text() == "x = 1\n"
+    assert (tmp_path / "src" / "scaralab" / "control" / "laws" / "base.py").read_text() == "x = 1\n"
 
 
 def test_a_curated_mutant_found_twice_or_never_is_refused():

@@ -152,7 +152,7 @@ def test_mujoco_example_equals_scaralab_own_simulation(mujoco_example, kind):
     scenario = Scenario(
         robot=ROBOT,
         trajectory=traj,
-        servo=ServoConfig(kind=kind),
+        servo=ServoConfig(law=kind),
         conditions=Conditions(ideal_sensors=True, delay_samples=1),
         mismatch=Mismatch(inertia=1.05),
         duration=0.4,

@@ -40,7 +40,7 @@ IDEAL = Conditions(ideal_sensors=True, friction=False, substeps=4)
 
 def ideal_servo(kind, **kw):
     return ServoConfig(
-        kind=kind,
+        law=kind,
         ideal_current_loop=True,
         current_loop_ratio=1,
         velocity_filter_hz=None,
@@ -299,7 +299,7 @@ def test_shipped_scenarios_cover_every_controller():
 def test_decoupling_reduces_the_coupled_axes_error():
     errs = {}
     for kind in ("independent", "decoupled_feedforward"):
-        sc = load_scenario(ROOT / "examples" / "scenarios" / f"shoulder_180_{kind.name.lower()}.toml")
+        sc = load_scenario(ROOT / "examples" / "scenarios" / f"shoulder_180_{kind}.toml")
         errs[kind] = np.max(np.abs(simulate(sc).error), axis=0)
     ratio = errs["independent"][1:3] / errs["decoupled_feedforward"][1:3]
     # the paper reports 4–20× on the coupled axes; these shipped scenarios (exact model) measure 26.1 (elbow) and
@@ -342,7 +342,7 @@ def test_result_save_and_load_round_trip(tmp_path):
     for name in ("t", "q_ref", "q", "qd", "q_meas", "current_cmd", "voltage"):
         np.testing.assert_array_equal(getattr(back, name), getattr(res, name))
     assert back.metadata["seed"] == res.metadata["seed"] == 1
-    assert back.metadata["controller"] == "COMPUTED_TORQUE"
+    assert back.metadata["controller"] == "computed_torque"
     assert back.metadata["scaralab_version"] == scaralab.__version__
 
 

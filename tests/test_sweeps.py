@@ -41,7 +41,7 @@ end = [20.0, -10.0, 5.0, 0.1]
 angle_unit = "deg"
 move_time = 0.15
 [servo]
-kind = "computed_torque"
+law = "computed_torque"
 current_loop_ratio = 1
 ideal_current_loop = true
 [conditions]
@@ -62,7 +62,7 @@ end = [10.0, 0.0, 0.0, 0.1]
 angle_unit = "deg"
 move_time = 0.1
 [servo]
-kind = "decoupled_feedforward"
+law = "decoupled_feedforward"
 current_loop_ratio = 4
 [conditions]
 friction = true
@@ -408,7 +408,7 @@ def test_runs_of_two_plant_models_in_one_chunk(tmp_path):
 
     factory = ScenarioFactory(spec)
     chunk = prepare_chunk(spec, factory, design(spec), range(3))
-    assert sorted(chunk.batches) == [0, 3]  # MODEL_IDEAL and MODEL_SIMULATED_FRICTION
+    assert sorted(m for m, _ in chunk.batches) == [0, 3]  # MODEL_IDEAL and MODEL_SIMULATED_FRICTION
     result = sweep(spec)
     _check_rows_equal_single_runs(spec, result, range(3))
 

@@ -61,6 +61,18 @@ FORMAT = 1
 # ---------------------------------------------------------------------------------------------------------------
 # which tests should notice a change in which file (fast and most discriminating first: the runs use -x)
 
+# the servo's compiled blocks and law steps (what control/kernels.py held until e1416a1)
+_KERNEL_TESTS = (
+    "tests/test_servo_filters.py",
+    "tests/test_reference_loop.py",
+    "tests/test_sim.py",
+    "tests/test_servo_metrics.py",
+    "tests/test_loops.py",
+)
+# the laws' packing, settled state and linear models (pack_controller and settled_state of control/servo.py until
+# e1416a1) and the one-tick controller
+_SERVO_TESTS = (*_KERNEL_TESTS, "tests/test_outside_plant.py")
+
 TESTS_BY_FILE: dict[str, tuple[str, ...]] = {
     "src/scaralab/model/kernels.py": (
         "tests/test_dynamics_crosscheck.py",
@@ -74,21 +86,13 @@ TESTS_BY_FILE: dict[str, tuple[str, ...]] = {
         "tests/test_dynamics_properties.py",
         "tests/test_sim.py",
     ),
-    "src/scaralab/control/kernels.py": (
-        "tests/test_servo_filters.py",
-        "tests/test_reference_loop.py",
-        "tests/test_sim.py",
-        "tests/test_servo_metrics.py",
-        "tests/test_loops.py",
-    ),
-    "src/scaralab/control/servo.py": (
-        "tests/test_servo_filters.py",
-        "tests/test_reference_loop.py",
-        "tests/test_sim.py",
-        "tests/test_servo_metrics.py",
-        "tests/test_loops.py",
-        "tests/test_outside_plant.py",
-    ),
+    "src/scaralab/control/blocks.py": _KERNEL_TESTS,
+    # each law module holds its compiled step and its packing, settled state and linear model
+    "src/scaralab/control/laws/base.py": _SERVO_TESTS,
+    "src/scaralab/control/laws/cascade.py": _SERVO_TESTS,
+    "src/scaralab/control/laws/computed_torque.py": _SERVO_TESTS,
+    "src/scaralab/control/laws/dob.py": _SERVO_TESTS,
+    "src/scaralab/control/servo.py": _SERVO_TESTS,
     "src/scaralab/sim/engine.py": (
         "tests/test_reference_loop.py",
         "tests/test_sim.py",
@@ -123,17 +127,19 @@ class Curated:
 CURATED: tuple[Curated, ...] = (
     Curated(
         "velocity-filter-base-period",
-        "src/scaralab/control/servo.py",
+        "src/scaralab/control/laws/base.py",
         "cfg[C_VEL_ALPHA] = low_pass_alpha(config.velocity_filter_hz, config.servo_period)",
         "cfg[C_VEL_ALPHA] = low_pass_alpha(config.velocity_filter_hz, config.base_period)",
-        "pack_controller: the velocity filter's coefficient from the current-loop period, not the servo period",
+        "ControlLaw.pack (every law's cfg; pack_controller delegates to it): the velocity filter's coefficient from "
+        "the current-loop period, not the servo period",
     ),
     Curated(
         "accel-filter-base-period",
-        "src/scaralab/control/servo.py",
+        "src/scaralab/control/laws/base.py",
         "cfg[C_ACC_ALPHA] = low_pass_alpha(config.acceleration_filter_hz, config.servo_period)",
         "cfg[C_ACC_ALPHA] = low_pass_alpha(config.acceleration_filter_hz, config.base_period)",
-        "pack_controller: the acceleration-feedforward filter's coefficient from the current-loop period",
+        "ControlLaw.pack (every law's cfg; pack_controller delegates to it): the acceleration-feedforward filter's "
+        "coefficient from the current-loop period",
     ),
     Curated(
         "quintic-jerk-scaled",
@@ -158,10 +164,11 @@ CURATED: tuple[Curated, ...] = (
     ),
     Curated(
         "speed-integrator-removed",
-        "src/scaralab/control/kernels.py",
+        "src/scaralab/control/laws/cascade.py",
         "i_unsat = gains[j, G_KVP] * ev + gains[j, G_KVI] * state[j, S_IV] + i_ff",
         "i_unsat = gains[j, G_KVP] * ev + 0.0 * state[j, S_IV] + i_ff",
-        "servo_step: the speed loop's integral term contributes nothing (the integral still accumulates)",
+        "cascade_currents (the cascades' and the disturbance observer's speed loop): the speed loop's integral term "
+        "contributes nothing (the integral still accumulates)",
     ),
     Curated(
         "delay-one-extra-sample",
@@ -199,7 +206,13 @@ class Target:
 
 GENERATED_TARGETS: dict[str, Target] = {
     "src/scaralab/model/kernels.py": Target(),
-    "src/scaralab/control/kernels.py": Target(),
+    # control/kernels.py until e1416a1: the shared blocks and the law modules (control/laws/__init__.py, the
+    # registry and the compile-time dispatch, holds no operator or constant to mutate)
+    "src/scaralab/control/blocks.py": Target(),
+    "src/scaralab/control/laws/base.py": Target(),
+    "src/scaralab/control/laws/cascade.py": Target(),
+    "src/scaralab/control/laws/computed_torque.py": Target(),
+    "src/scaralab/control/laws/dob.py": Target(),
     "src/scaralab/sim/engine.py": Target(
         (
             "plant_arrays",
@@ -946,7 +959,13 @@ def select(args, snapshot: Path) -> tuple[list[Mutant], str]:
         base_rev, base_rows = survivors_base(load_results(args.rerun_survivors), args.rev_full, args.from_rev)
         wanted = [r for r in base_rows if r["outcome"] == "survived"]
         by_id = {m.id: m for m in curated_mutants(snapshot)}
-        gen_files = sorted({r["file"] for r in wanted if r["kind"] == "generated"})
+        # a file that is no target any more or is gone on this revision (control/kernels.py, split up at e1416a1)
+        # has no mutants here: its survivors are recorded as not found below
+        gen_files = sorted(
+            f
+            for f in {r["file"] for r in wanted if r["kind"] == "generated"}
+            if f in GENERATED_TARGETS and (snapshot / f).is_file()
+        )
         by_id.update({m.id: m for m in all_generated(snapshot, gen_files)})
         chosen = []
         for r in wanted:

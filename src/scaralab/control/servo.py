@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, SerializeAsAny, model_validator
 
 from ..model.dynamics import gravity
 from ..model.records import Record, Robot
@@ -318,7 +318,7 @@ class ServoConfig(Record):
     cascade: CascadeGains = CascadeGains()
     computed_torque: ComputedTorqueGains = ComputedTorqueGains()
     outer: OuterLoops = OuterLoops()
-    params: Record | None = None
+    params: SerializeAsAny[Record] | None = None
     servo_rate_hz: float = Field(default=4000.0, gt=0.0)
     current_loop_ratio: int = Field(default=4, ge=1)
     ideal_current_loop: bool = False
@@ -327,6 +327,16 @@ class ServoConfig(Record):
     speed_command_limit: float = Field(default=1.5, gt=0.0)
     back_emf_feedforward: bool = True
     anti_windup: bool = True
+
+    @model_validator(mode="before")
+    @classmethod
+    def _law_params_from_a_table(cls, data):
+        """``params`` given as a plain table (a file, or a dumped config) becomes the selected law's record."""
+        if isinstance(data, dict) and isinstance(data.get("params"), dict):
+            law = LAWS.get(data.get("law", "independent"))
+            if law is not None and law.params_type is not None:
+                data = {**data, "params": law.params_type(**data["params"])}
+        return data
 
     @model_validator(mode="after")
     def _a_registered_law(self):

@@ -29,7 +29,7 @@ from ..identification import Identification, identify, log_from_result
 from ..model.records import JOINT_NAMES, Robot, replace
 from ..sim.conditions import Conditions
 from ..sim.simulate import Scenario, simulate
-from .paper import _KIND, Feedforward, _cascade, paper_moves
+from .paper import _LAW, Feedforward, _cascade, paper_moves
 
 __all__ = ["LoopClosed", "close_the_loop", "wrong_model", "MODELS"]
 
@@ -74,7 +74,7 @@ class LoopClosed:
 
 def _servo(ctrl: str, acceleration_filter_hz: float | None) -> ServoConfig:
     return ServoConfig(
-        kind=_KIND[ctrl],
+        law=_LAW[ctrl],
         cascade=_cascade(Table2Reading.SERIES, Feedforward.VELOCITY),
         acceleration_filter_hz=acceleration_filter_hz,
     )

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..control.laws import LAWS
-from ..control.servo import AxisPD, OuterLoops, ServoConfig
+from ..control.servo import AxisOuterLoop, AxisPD, OuterLoops, ServoConfig
 from ..errors import ConfigFileError, ParameterError, ScaralabError
 from ..model.presets import paper_robot
 from ..model.records import JOINT_NAMES, Payload, Robot
@@ -26,7 +26,15 @@ from ..trajectory import PlanningError, TimeLaw, WaferGrip, joint_move, plan_tra
 from .robot_file import load_robot, read_table, require_drives
 from .stations_file import load_stations
 
-__all__ = ["load_scenario", "scenario_from_dict", "robot_of", "payload_of", "safety_of", "load_safety"]
+__all__ = [
+    "load_scenario",
+    "scenario_from_dict",
+    "robot_of",
+    "payload_of",
+    "safety_of",
+    "load_safety",
+    "servo_table",
+]
 
 _TOP_KEYS = {
     "name",
@@ -241,6 +249,7 @@ def _sequence(data: dict, robot: Robot, base: Path) -> dict:
 
 _OUTER_KEYS = {
     "pd": {"kind", "natural_frequency", "damping", "integral"},
+    "block": {"kind", "a", "b", "c", "d", "label"},
     "statespace": {"kind", "file", "a", "b", "c", "d", "dt", "inputs", "method", "prewarp_hz"},
     "hinf": {
         "kind",
@@ -309,7 +318,8 @@ def _servo(spec: dict, *, robot: Robot, base: Path, start, delay_samples: int) -
 
 
 def _outer(axis: str, t: dict, *, robot: Robot, base: Path, dt: float, start, delay_samples: int):
-    """One ``[servo.outer.<axis>]`` table → the compiled block (kind = "pd", "statespace" or "hinf")."""
+    """One ``[servo.outer.<axis>]`` table → the compiled block (kind = "pd", "statespace", "hinf", or "block": the
+    compiled block's own matrices at the servo period, taken as written — what :func:`servo_table` writes)."""
     where = f"servo.outer.{axis}"
     if not isinstance(t, dict):
         raise ParameterError([(where, "must be a table with a 'kind'")])
@@ -324,6 +334,10 @@ def _outer(axis: str, t: dict, *, robot: Robot, base: Path, dt: float, start, de
         if kind == "pd":
             pd = _section(AxisPD, {k: v for k, v in t.items() if k != "kind"}, where)
             return pd_outer_loop(pd, dt)
+        if kind == "block":
+            fields = {k: (tuple(tuple(r) for r in v) if k in ("a", "b") else tuple(v)) for k, v in t.items()
+                      if k in ("a", "b", "c", "d")}  # fmt: skip
+            return _section(AxisOuterLoop, {**fields, "dt": dt, "label": t.get("label", "statespace")}, where)
         if kind == "statespace":
             return outer_loop(
                 _statespace(t, base, where), dt, inputs=t.get("inputs", "position"), label="statespace", **opts
@@ -347,6 +361,36 @@ def _outer(axis: str, t: dict, *, robot: Robot, base: Path, dt: float, start, de
         raise ParameterError([(p if p.startswith(where) else f"{where}.{p}", m) for p, m in exc.problems]) from None
     except (OuterLoopError, ValueError, TypeError) as exc:
         raise ParameterError([(where, str(exc))]) from None
+
+
+def servo_table(config: ServoConfig) -> dict[str, Any]:
+    """The ``[servo]`` table of ``config`` as plain data that :func:`load_scenario` reads back to an equal
+    ServoConfig: ``law``, the scalar settings, and the tables the law reads (its own parameters under its key; the
+    outer loops as ``kind = "block"`` tables of the compiled matrices). A setting that a file cannot express (a
+    filter switched off, None, where the default has one) is refused by name."""
+    law = config.control_law
+    data = config.to_dict()
+    data.pop("params", None)
+    data.pop("outer", None)
+    for name, field in ServoConfig.model_fields.items():
+        if getattr(config, name) is None and field.default is not None:
+            raise ValueError(
+                f"servo.{name} = None cannot be written in a scenario file (its default is {field.default!r})"
+            )
+    for table in ("computed_torque",):
+        if table not in law.tables:
+            data.pop(table, None)
+    if law.params_key and config.params is not None:
+        data[law.params_key] = config.params.to_dict()
+    if "outer" in law.tables:
+        loops = {}
+        for axis, loop in zip(JOINT_NAMES, config.outer.as_tuple()):
+            if loop is not None:
+                loops[axis] = {"kind": "block", "a": [list(r) for r in loop.a], "b": [list(r) for r in loop.b],
+                               "c": list(loop.c), "d": list(loop.d), "label": loop.label}  # fmt: skip
+        if loops:
+            data["outer"] = loops
+    return data
 
 
 def _statespace(t: dict, base: Path, where: str):

@@ -19,6 +19,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
+from ..control.laws import LAWS
 from ..errors import ParameterError, ScaralabError
 from ..io.scenario_file import payload_of, robot_of, scenario_from_dict
 from ..sim.simulate import Scenario
@@ -118,7 +119,7 @@ class ScenarioFactory:
         robot_tree = self._robot.model_dump(mode="json")
         trees = {
             "robot": robot_tree,
-            "servo": base.servo.model_dump(mode="json"),
+            "servo": _servo_tree(base.servo),
             "conditions": base.conditions.model_dump(mode="json"),
             "mismatch": base.mismatch.model_dump(mode="json"),
             "payload": {k: 0.0 for k in _PAYLOAD_KEYS},
@@ -226,6 +227,18 @@ class ScenarioFactory:
         if key not in self._fast:
             self._fast[key] = not self._servo_on_robot and all(_fast_path(p) for p in key)
         return self._fast[key]
+
+
+def _servo_tree(servo) -> dict:
+    """The keys a sweep path may name under ``servo``: the config's fields, with the parameter tables of every law
+    that has its own (``servo.dob.<axis>.<key>``, …) in place of ``params``."""
+    tree = servo.model_dump(mode="json")
+    tree.pop("params", None)
+    for law in LAWS.values():
+        if law.params_key:
+            own = servo.params if servo.law == law.name and servo.params is not None else law.params_type()
+            tree[law.params_key] = own.model_dump(mode="json")
+    return tree
 
 
 def _fast_path(path: str) -> bool:

@@ -305,7 +305,7 @@ def sweep_from_dict(
         mopts[k] = v
     baseline = data.get("baseline", {})
     if not isinstance(baseline, dict):
-        raise ParameterError([("baseline", 'must be a table of overrides, e.g. "servo.kind" = "independent"')])
+        raise ParameterError([("baseline", 'must be a table of overrides, e.g. "servo.law" = "independent"')])
     for k, v in baseline.items():
         if isinstance(v, (dict, list)):
             raise ParameterError([(f'baseline."{k}"', f"= {v!r}: must be one value (a number, string or boolean)")])

@@ -11,13 +11,16 @@ where it is asked for: nothing falls back to another law.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from pathlib import Path
 
 import numpy as np
 
 from ...errors import ScaralabError
+from ...model import kernels as _dynamics_kernels
 from ...model.params import pack
+from .. import blocks as _blocks
 from ..blocks import low_pass_alpha
 from ..layout import (
     C_ACC_ALPHA,
@@ -73,6 +76,10 @@ STEP_SIGNATURE = (
 LINEAR_INPUTS = ("e", "w", "qde", "qdf", "f")
 
 
+_BLOCKS = Path(_blocks.__file__)
+_DYNAMICS = Path(_dynamics_kernels.__file__)
+
+
 class LawCapabilityMissing(ScaralabError, NotImplementedError):
     """A control law was asked for something it does not provide (a linear model, C code, ...)."""
 
@@ -109,7 +116,8 @@ class ControlLaw:
     params_key, params_type : a law with parameters of its own: their ServoConfig.params key and record type
     kernel : the name of its compiled step; laws that share one (the independent and decoupled cascade) share
         one compiled loop variant
-    kernel_files : the source files its compiled step is built from (the cache key's digest)
+    kernel_files : the source files its compiled step is built from (the cache key's digest; the shared blocks and
+        the dynamics kernels are added by :attr:`compiled_key`)
     tracks_velocity : the law tracks q̇_d by itself (the feedforward settings of a comparison do not apply)
     """
 
@@ -153,10 +161,12 @@ class ControlLaw:
 
     # --------------------------------------------------------------------------------------- shared machinery
 
-    @property
+    @functools.cached_property
     def compiled_key(self) -> str:
-        """What the simulator's compiled loop variants are keyed by: the kernel name and a digest of its sources."""
-        return f"{self.kernel}:{source_digest(*self.kernel_files)}" if self.kernel_files else self.kernel
+        """What the simulator's compiled loop variants are keyed by: the kernel name and a digest of its sources
+        (read once per process)."""
+        files = (*self.kernel_files, Path(__file__).with_name("__init__.py"), _BLOCKS, _DYNAMICS)
+        return f"{self.kernel}:{source_digest(*files)}"
 
     def read_params(self, config):
         """The law's own parameter record from ``config.params`` (its default when absent)."""

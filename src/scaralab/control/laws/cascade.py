@@ -22,7 +22,6 @@ import numpy as np
 
 from ...model.dynamics import gravity, mass_matrix
 from ...model.kernels import inverse_dynamics_scalars
-from .. import blocks
 from ..blocks import filtered_derivative, pi_antiwindup, sense
 from ..layout import C_ANTI_WINDUP, C_DT_SERVO, COMMON, G_IMAX, G_KT, G_WMAX, S_ACCF, S_ICMD, S_TAUFF, S_WEST
 from .base import ControlLaw, safe_div
@@ -191,7 +190,7 @@ class CascadeLaw(ControlLaw):
     layout = LAYOUT
     tables = ("cascade",)
     kernel = "cascade"
-    kernel_files = (Path(__file__), Path(blocks.__file__))
+    kernel_files = (Path(__file__),)
 
     def __init__(self, name: str, title: str, *, decouple: bool):
         self.name, self.title, self.decouple = name, title, decouple

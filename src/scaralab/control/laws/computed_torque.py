@@ -20,7 +20,6 @@ import numpy as np
 
 from ...model.dynamics import gravity, mass_matrix
 from ...model.kernels import inverse_dynamics_scalars
-from .. import blocks
 from ..blocks import pi_antiwindup, saturated_against, sense, statespace_advance, statespace_output
 from ..layout import C_ANTI_WINDUP, C_DT_SERVO, COMMON, G_IMAX, G_KT, S_ACCF, S_ICMD, S_TAUFF, S_WEST
 from .base import ControlLaw, safe_div
@@ -111,7 +110,7 @@ class ComputedTorqueLaw(ControlLaw):
     layout = LAYOUT
     tables = ("cascade", "computed_torque", "outer")
     kernel = "computed_torque"
-    kernel_files = (Path(__file__), Path(blocks.__file__))
+    kernel_files = (Path(__file__),)
     tracks_velocity = True
 
     def step_function(self):
@@ -136,9 +135,20 @@ class ComputedTorqueLaw(ControlLaw):
                 g[G_CTP], g[G_CTD], g[G_CTI] = loop.d[0], loop.d[1], 0.0
 
     def settle(self, config, nominal, gains, state, q, hold):
-        # the outer loop's integral carries the difference between the holding torque and Ĝ
-        m_diag = np.diagonal(mass_matrix(nominal, q))
-        state[:, S_IP] = safe_div(hold * gains[:, G_KT] - gravity(nominal, q), m_diag * gains[:, G_CTI])
+        # the outer loop's integral carries the difference between the holding torque and Ĝ: M̂ v = K̂_t i − Ĝ with
+        # v = K_i ∫e (axes without an integral carry none and cannot hold a difference of their own)
+        v = np.linalg.solve(mass_matrix(nominal, q), hold * gains[:, G_KT] - gravity(nominal, q))
+        state[:, S_IP] = safe_div(v, gains[:, G_CTI])
+        # a state-space block holds v at e = ė = 0 in a state x with x = A x and C x = v (its integrators), found by
+        # least squares (x = 0 for v = 0; a block without integral action cannot hold v ≠ 0)
+        for j, loop in enumerate(config.outer.as_tuple()):
+            if loop is not None and loop.order > 0:
+                a, _, c, _ = loop.matrices()
+                n = loop.order
+                lhs = np.vstack([np.eye(n) - a, c])
+                rhs = np.zeros(n + 1)
+                rhs[n] = v[j]
+                state[j, S_OUTER : S_OUTER + n] = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
 
     def linear_controller(self, config, nominal, q):
         ts = config.servo_period

@@ -31,7 +31,6 @@ from pydantic import Field
 from ...model.dynamics import mass_matrix
 from ...model.kernels import mass_diagonal_scalars
 from ...model.records import Record
-from .. import blocks
 from ..blocks import sense
 from ..layout import C_DT_SERVO, G_KT, S_ICMD, S_WEST
 from . import cascade
@@ -143,7 +142,7 @@ class DobLaw(ControlLaw):
     params_key = "dob"
     params_type = DobGains
     kernel = "dob"
-    kernel_files = (Path(__file__), Path(cascade.__file__), Path(blocks.__file__))
+    kernel_files = (Path(__file__), Path(cascade.__file__))
 
     def step_function(self):
         return dob_step
@@ -194,10 +193,13 @@ class DobLaw(ControlLaw):
             else:
                 a, b, c, d = np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), np.array([[0.0, 1.0]])
             observers.append(ct.ss(a, b, c, d, ts, inputs=[f"w{j}", f"ic{j}"], outputs=[f"uc{j}"], name=f"dob{j}"))
+        signals_in, signals_out = list(casc.input_labels), [f"uc{j}" for j in range(4)]
         return ct.interconnect(
             [casc, *observers],
-            inplist=list(casc.input_labels),
-            outlist=[f"uc{j}" for j in range(4)],
+            inplist=signals_in,
+            outlist=signals_out,
+            inputs=signals_in,
+            outputs=signals_out,
             name=self.name,
         )
 
