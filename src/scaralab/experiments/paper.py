@@ -85,13 +85,20 @@ __all__ = [
 ]
 
 #: Controllers compared, in report order (the robust H∞ outer loop joins this list).
-CONTROLLERS: tuple[str, ...] = ("independent", "decoupled_feedforward", "computed_torque", "computed_torque_hinf")
+CONTROLLERS: tuple[str, ...] = (
+    "independent",
+    "decoupled_feedforward",
+    "computed_torque",
+    "computed_torque_hinf",
+    "dob",
+)
 #: The control law (scaralab.control.laws) each controller runs.
 _LAW = {
     "independent": "independent",
     "decoupled_feedforward": "decoupled_feedforward",
     "computed_torque": "computed_torque",
     "computed_torque_hinf": "computed_torque",
+    "dob": "dob",
 }
 #: Controllers whose law tracks q̇_d by itself (no feedforward setting applies).
 LAW_CONTROLLERS = frozenset({"computed_torque", "computed_torque_hinf"})

@@ -48,13 +48,17 @@ class AxisDob(Record):
 
     nominal_inertia : J_n [kg·m² on the rotary axes, kg on Z]; left out (None): M̂_jj(q) of the nominal robot at
         the measured pose, evaluated every servo sample
-    cutoff_hz : the Q-filter's cut-off f_Q [Hz] (each of its first-order sections)
+    cutoff_hz : the Q-filter's cut-off f_Q [Hz] (each of its first-order sections). The default, 40 Hz, is the
+        highest on a 20 Hz grid (20–200 Hz) at which the observer on Table 2's cascade keeps the drive tuners' GM ≥
+        8 dB and PM ≥ 45° on every rotary axis at the folded pose under the reproduction's realistic conditions
+        (shoulder 8.9 dB / 46°; at 80 Hz 7.5 dB / 36°); at the extended pose that cascade is itself within 0.05 dB
+        of instability and no cut-off keeps the observer's loop stable there (docs/reproduction.md)
     order : the Q-filter's order (1–3 equal first-order sections)
     enabled : the observer acts on this axis (off: the plain cascade there)
     """
 
     nominal_inertia: float | None = Field(default=None, gt=0.0)
-    cutoff_hz: float = Field(default=80.0, gt=0.0)
+    cutoff_hz: float = Field(default=40.0, gt=0.0)
     order: int = Field(default=2, ge=1, le=MAX_Q_ORDER)
     enabled: bool = True
 
