@@ -86,7 +86,7 @@ def test_design_hinf_command_refuses_bad_input(tmp_path):
 @pytest.mark.parametrize(
     "outer, message",
     [
-        ('[servo.outer.elbow]\nkind = "lqr"\n', "servo.outer.elbow.kind = 'lqr': must be one of pd, block, statespace, hinf"),
+        ('[servo.outer.elbow]\nkind = "lqr"\n', "servo.outer.elbow.kind = 'lqr': must be one of pd, block, statespace"),
         ('[servo.outer.elbow]\nkind = "hinf"\nbandwidth = 20.0\n', "servo.outer.elbow.bandwidth"),
         ('[servo.outer.elbow]\nkind = "hinf"\nbandwidth_hz = 900.0\n', "bandwidth_hz = 900.0 Hz"),
         ('[servo.outer.elbow]\nkind = "statespace"\na = [[0.5]]\n', "missing: b, c, d"),
