@@ -46,7 +46,8 @@ __all__ = [
 ]
 
 _jit = nb.njit(cache=True, nogil=True)
-# the steps the simulator's loop calls once per tick are inlined into it (saves a call with a dozen arrays)
+# the per-sample blocks are inlined at the numba IR level into their callers (a law's step, the simulator's loop):
+# an array argument across a compiled call costs reference counting, which once was a fifth of the loop's time
 _jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
 

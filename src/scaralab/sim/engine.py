@@ -328,8 +328,7 @@ def rk4_step_safe(model, pt, pl, x, u, h):
 def _plant_substeps_for(model: int):
     """``substeps`` RK4 steps of the plain plant of ``model`` (a constant here, so its branches drop), compiled once
     per plant model as a function of its own: every control law's loop variant calls the same compiled plant, and
-    only the first variant of a model pays for compiling it (numba caches it on disk; LLVM inlines it into each
-    loop when the loop is linked)."""
+    only the first variant of a model pays for compiling it (numba caches it on disk)."""
 
     @_jit
     def substeps_of(pt, pl, xs, u, hs, substeps):
@@ -361,161 +360,257 @@ def _plant_substeps_compiled(model, pt, pl, xs, u, hs, substeps):
     return impl
 
 
+# The drive safety functions enter the loop through these hooks. Each resolves at compile time on the constant
+# plant model: in a safety variant to the safety kernels, in a plain one to nothing, so a plain variant neither
+# carries nor compiles any safety code (not even the safety form of the plant).
+def hook_tick_start(model, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist_row, qm, ctrl_state, aux):
+    """Tick start (safety variants): the STO request, the brakes, the power stages."""
+    if model >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_TICK] != 0.0:
+        sk.tick_start(scfg, sst, sev, pt, n, k, x, i_act, ideal, dist_row, qm, ctrl_state, aux)
+
+
+def hook_reference(model, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo):
+    """Before the servo step (safety variants): the reference each axis follows (its quick-stop ramp)."""
+    if model >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_REF] != 0.0:
+        sk.active_reference(scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo)
+
+
+def hook_after_servo(model, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate):
+    """After the servo step (safety variants): no current on a powered-off axis, the servo-rate monitors, the
+    drive-state codes."""
+    if model >= MODEL_SAFETY:
+        for j in range(4):
+            if sst[j, sk.SS_STATE] == sk.DS_OFF:
+                i_act[j] = 0.0
+        sk.monitor(scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x)
+        for j in range(4):
+            sstate[n, j] = sk.drive_state_code(sst, j)
+
+
+def hook_plant(model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
+    """The plant over one tick: its safety form (an axis off or braked) in a safety variant where needed, else the
+    plain plant."""
+    if model >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_PLANT] != 0.0:
+        # fmt: off
+        us = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
+              dist_row[0] + aux[2, 0], dist_row[1] + aux[2, 1], dist_row[2] + aux[2, 2], dist_row[3] + aux[2, 3],
+              aux[0, 0], aux[0, 1], aux[0, 2], aux[0, 3], aux[1, 0], aux[1, 1], aux[1, 2], aux[1, 3])
+        # fmt: on
+        for s in range(substeps):
+            xs = rk4_step_safe(model, pt, pl, xs, us, hs)
+        return xs
+    u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3], dist_row[0], dist_row[1], dist_row[2],
+         dist_row[3])  # fmt: skip
+    return plant_substeps(model, pt, pl, xs, u, hs, substeps)
+
+
+def hook_tick_end(model, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains):
+    """Tick end (safety variants): a slipping brake locks, the i²t load advances."""
+    if model >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_END] != 0.0:
+        sk.tick_end(scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains)
+
+
+def _safety_model(model, name):
+    """Whether the constant plant model ``model`` (a numba literal) is a safety variant."""
+    if not isinstance(model, types.IntegerLiteral):
+        raise TypingError(f"{name}: the plant model must be a compile-time constant")
+    return model.literal_value >= MODEL_SAFETY
+
+
+# each hook's compiled form: the hook itself in a safety variant, nothing in a plain one (inlined at the numba IR
+# level either way, so a plain variant keeps no call with its arrays)
+@overload(hook_tick_start, prefer_literal=True, inline="always")
+def _hook_tick_start(model, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist_row, qm, ctrl_state, aux):
+    if _safety_model(model, "hook_tick_start"):
+        return hook_tick_start
+    return lambda model, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist_row, qm, ctrl_state, aux: None
+
+
+@overload(hook_reference, prefer_literal=True, inline="always")
+def _hook_reference(model, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo):
+    if _safety_model(model, "hook_reference"):
+        return hook_reference
+    return lambda model, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo: None
+
+
+@overload(hook_after_servo, prefer_literal=True, inline="always")
+def _hook_after_servo(model, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate):
+    if _safety_model(model, "hook_after_servo"):
+        return hook_after_servo
+    return lambda model, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate: None
+
+
+@overload(hook_tick_end, prefer_literal=True, inline="always")
+def _hook_tick_end(model, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains):
+    if _safety_model(model, "hook_tick_end"):
+        return hook_tick_end
+    return lambda model, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains: None
+
+
+@overload(hook_plant, prefer_literal=True, inline="always")
+def _hook_plant_compiled(model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
+    if _safety_model(model, "hook_plant"):
+        return hook_plant
+    step = _PLANT_SUBSTEPS[model.literal_value]
+
+    def plain(model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
+        u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3], dist_row[0], dist_row[1], dist_row[2],
+             dist_row[3])  # fmt: skip
+        return step(pt, pl, xs, u, hs, substeps)
+
+    return plain
+
+
+def _compile_for(model: int, law: str, compact: bool):
+    """The simulation loop with the plant model ``model``, the control law's kernel key ``law`` and the record
+    layout ``compact`` as constants: compiled (numba, cached on disk, keyed by the three) on its first call, and its
+    ``py_func`` the same source run by the interpreter (the reference path). The loop's body is written here, not
+    inlined from another function: numba's IR-level inlining copies the IR, which cost a third of a variant's
+    compile time."""
+
+    # fmt: off
+    def loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
+             h, runaway, rec, fail, scfg, sst, sev, sstate):
+        # fmt: on
+        """Simulate ``ref_q.shape[0]`` servo samples. Returns the number of servo samples recorded.
+
+        ``x`` (plant state) and ``ctrl_state`` are advanced in place; ``rec`` (n_servo, N_CH, 4) receives the
+        signals (with ``compact``, a compile-time constant, only the channels the metrics read, in an (n_servo, N_CC, 4)
+        array: what the batched sweep engine records); on divergence ``fail`` = [status, tick, axis, value] and the run
+        stops. ``pt`` and ``pl`` are the true robot's packed parameters and the plant array ``plant`` as tuples;
+        ``model`` is a MODEL_* constant (:func:`plant_model`), ``law`` the control law's kernel key
+        (:attr:`scaralab.control.laws.ControlLaw.compiled_key`), both compile-time constants of a compiled variant;
+        ``cfg``, ``gains`` and ``ctrl_state`` are laid out as that law declares.
+
+        In the safety variants (``model`` ≥ MODEL_SAFETY) ``scfg``, ``sst`` and ``sev`` are the safety configuration,
+        state and event arrays (:mod:`scaralab.sim.safety_kernels`), ``ref_q``, ``ref_qd``, ``ref_qdd`` are the run's
+        own copies, overwritten row by row with the reference each axis actually follows, and ``sstate`` (n_servo, 4)
+        receives the drive-state codes; the plain variants never read them (:func:`no_safety_arrays`).
+        """
+        n_servo = ref_q.shape[0]
+        ideal = _is_ideal(model)
+        qm = np.zeros(4)
+        wm = np.zeros(4)
+        i_meas = np.zeros(4)
+        i_act = np.zeros(4)
+        v = np.zeros(4)
+        work = np.zeros((N_WORK, 4))
+        aux = np.zeros((3, 4))  # safety: power on, brake lock, brake slip torque of the tick
+        for j in range(4):
+            aux[0, j] = 1.0
+        w_before = np.zeros(4)
+        line = np.zeros((max(delay, 1), 4))  # computation-delay line: slot n % delay holds the command of n − delay
+        for j in range(4):
+            for d in range(line.shape[0]):
+                line[d, j] = ctrl_state[j, S_ICMD]
+            i_act[j] = ctrl_state[j, S_ICMD]
+        hs = h / substeps
+        dt_servo = h * ratio
+        for n in range(n_servo):
+            for sub in range(ratio):
+                k = n * ratio + sub
+                hook_tick_start(model, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist[k], qm, ctrl_state, aux)
+                if sub == 0:
+                    for j in range(4):
+                        qj = plant[j, PL_QUANT]
+                        qm[j] = math.floor(x[j] / qj) * qj if qj > 0.0 else x[j]
+                        wm[j] = x[4 + j]  # read only by an ideal velocity sensor (cfg[C_VEL_MEASURED])
+                    hook_reference(model, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo)
+                    law_step(law, cfg, gains, nominal, ctrl_state, qm, wm, ref_q, ref_qd, ref_qdd, n, work)
+                    slot = n % line.shape[0]
+                    for j in range(4):
+                        if delay > 0:
+                            i_act[j] = line[slot, j]
+                            line[slot, j] = ctrl_state[j, S_ICMD]
+                        else:
+                            i_act[j] = ctrl_state[j, S_ICMD]
+                    hook_after_servo(model, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate)
+                    if compact:
+                        for j in range(4):
+                            rec[n, CC_Q, j] = x[j]
+                            rec[n, CC_TAU, j] = i_act[j] * gains[j, G_KT]
+                    else:
+                        for j in range(4):
+                            rec[n, CH_Q, j] = x[j]
+                            rec[n, CH_QD, j] = x[4 + j]
+                            rec[n, CH_QM, j] = qm[j]
+                            rec[n, CH_WEST, j] = ctrl_state[j, S_WEST]
+                            rec[n, CH_ICMD, j] = i_act[j]
+                            rec[n, CH_TAU, j] = i_act[j] * gains[j, G_KT]
+                            rec[n, CH_TAUFF, j] = ctrl_state[j, S_TAUFF]
+                            rec[n, CH_DIST, j] = dist[k, j]
+                for j in range(4):
+                    i_meas[j] = i_act[j] if ideal else x[8 + j]
+                if not ideal:  # with an ideal current loop the voltage stays zero
+                    current_step(cfg, gains, ctrl_state, i_act, i_meas, v)
+                if sub == 0:
+                    if compact:
+                        for j in range(4):
+                            rec[n, CC_I, j] = i_meas[j]
+                    else:
+                        for j in range(4):
+                            rec[n, CH_I, j] = i_meas[j]
+                            rec[n, CH_V, j] = v[j]
+                xs = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
+                xs = hook_plant(model, pt, pl, xs, i_act, v, dist[k], aux, sst, hs, substeps)
+                for j in range(4):
+                    w_before[j] = x[4 + j]
+                x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11] = xs
+                hook_tick_end(model, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains)
+            for i in range(N_X):
+                if not math.isfinite(x[i]):
+                    fail[0] = STATUS_NONFINITE
+                    fail[1] = (n + 1) * ratio
+                    fail[2] = i % 4
+                    fail[3] = x[i]
+                    return n + 1
+            for j in range(4):
+                if abs(x[4 + j]) > runaway[j]:
+                    fail[0] = STATUS_RUNAWAY
+                    fail[1] = (n + 1) * ratio
+                    fail[2] = j
+                    fail[3] = x[4 + j]
+                    return n + 1
+        return n_servo
+
+    return _jit(loop)
+
+
+@functools.lru_cache(maxsize=None)
+def _variant(model: int, law: str, compact: bool):
+    return _compile_for(int(model), str(law), bool(compact))
+
+
 # fmt: off
-@_jit_inline
 def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
              h, runaway, rec, fail, model, law, compact, scfg, sst, sev, sstate):
     # fmt: on
-    """Simulate ``ref_q.shape[0]`` servo samples. Returns the number of servo samples recorded.
-
-    ``x`` (plant state) and ``ctrl_state`` are advanced in place; ``rec`` (n_servo, N_CH, 4) receives the
-    signals (with ``compact``, a compile-time constant, only the channels the metrics read, in an (n_servo, N_CC, 4)
-    array: what the batched sweep engine records); on divergence ``fail`` = [status, tick, axis, value] and the run
-    stops. ``pt`` and ``pl`` are the true robot's packed parameters and the plant array ``plant`` as tuples;
-    ``model`` is a MODEL_* constant (:func:`plant_model`), ``law`` the control law's kernel key
-    (:attr:`scaralab.control.laws.ControlLaw.compiled_key`), both compile-time constants of a compiled variant;
-    ``cfg``, ``gains`` and ``ctrl_state`` are laid out as that law declares.
-
-    In the safety variants (``model`` ≥ MODEL_SAFETY) ``scfg``, ``sst`` and ``sev`` are the safety configuration,
-    state and event arrays (:mod:`scaralab.sim.safety_kernels`), ``ref_q``, ``ref_qd``, ``ref_qdd`` are the run's
-    own copies, overwritten row by row with the reference each axis actually follows, and ``sstate`` (n_servo, 4)
-    receives the drive-state codes; the plain variants never read them (:func:`no_safety_arrays`).
-    """
-    n_servo = ref_q.shape[0]
-    safe = model >= MODEL_SAFETY
-    ideal = _is_ideal(model)
-    qm = np.zeros(4)
-    wm = np.zeros(4)
-    i_meas = np.zeros(4)
-    i_act = np.zeros(4)
-    v = np.zeros(4)
-    work = np.zeros((N_WORK, 4))
-    aux = np.zeros((3, 4))  # safety: power on, brake lock, brake slip torque of the tick
-    for j in range(4):
-        aux[0, j] = 1.0
-    w_before = np.zeros(4)
-    line = np.zeros((max(delay, 1), 4))  # computation-delay line: slot n % delay holds the command of n − delay
-    for j in range(4):
-        for d in range(line.shape[0]):
-            line[d, j] = ctrl_state[j, S_ICMD]
-        i_act[j] = ctrl_state[j, S_ICMD]
-    hs = h / substeps
-    dt_servo = h * ratio
-    for n in range(n_servo):
-        for sub in range(ratio):
-            k = n * ratio + sub
-            if safe and sst[sk.GLOBAL, sk.G_TICK] != 0.0:
-                sk.tick_start(scfg, sst, sev, pt, n, k, x, i_act, ideal, dist[k], qm, ctrl_state, aux)
-            if sub == 0:
-                for j in range(4):
-                    qj = plant[j, PL_QUANT]
-                    qm[j] = math.floor(x[j] / qj) * qj if qj > 0.0 else x[j]
-                    wm[j] = x[4 + j]  # read only by an ideal velocity sensor (cfg[C_VEL_MEASURED])
-                if safe and sst[sk.GLOBAL, sk.G_REF] != 0.0:
-                    sk.active_reference(scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo)
-                law_step(law, cfg, gains, nominal, ctrl_state, qm, wm, ref_q, ref_qd, ref_qdd, n, work)
-                slot = n % line.shape[0]
-                for j in range(4):
-                    if delay > 0:
-                        i_act[j] = line[slot, j]
-                        line[slot, j] = ctrl_state[j, S_ICMD]
-                    else:
-                        i_act[j] = ctrl_state[j, S_ICMD]
-                if safe:
-                    for j in range(4):
-                        if sst[j, sk.SS_STATE] == sk.DS_OFF:
-                            i_act[j] = 0.0
-                    sk.monitor(scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x)
-                    for j in range(4):
-                        sstate[n, j] = sk.drive_state_code(sst, j)
-                if compact:
-                    for j in range(4):
-                        rec[n, CC_Q, j] = x[j]
-                        rec[n, CC_TAU, j] = i_act[j] * gains[j, G_KT]
-                else:
-                    for j in range(4):
-                        rec[n, CH_Q, j] = x[j]
-                        rec[n, CH_QD, j] = x[4 + j]
-                        rec[n, CH_QM, j] = qm[j]
-                        rec[n, CH_WEST, j] = ctrl_state[j, S_WEST]
-                        rec[n, CH_ICMD, j] = i_act[j]
-                        rec[n, CH_TAU, j] = i_act[j] * gains[j, G_KT]
-                        rec[n, CH_TAUFF, j] = ctrl_state[j, S_TAUFF]
-                        rec[n, CH_DIST, j] = dist[k, j]
-            for j in range(4):
-                i_meas[j] = i_act[j] if ideal else x[8 + j]
-            if not ideal:  # with an ideal current loop the voltage stays zero
-                current_step(cfg, gains, ctrl_state, i_act, i_meas, v)
-            if sub == 0:
-                if compact:
-                    for j in range(4):
-                        rec[n, CC_I, j] = i_meas[j]
-                else:
-                    for j in range(4):
-                        rec[n, CH_I, j] = i_meas[j]
-                        rec[n, CH_V, j] = v[j]
-            xs = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
-            if safe and sst[sk.GLOBAL, sk.G_PLANT] != 0.0:  # an axis off or braked: the plant's safety form
-                # fmt: off
-                us = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
-                      dist[k, 0] + aux[2, 0], dist[k, 1] + aux[2, 1], dist[k, 2] + aux[2, 2], dist[k, 3] + aux[2, 3],
-                      aux[0, 0], aux[0, 1], aux[0, 2], aux[0, 3], aux[1, 0], aux[1, 1], aux[1, 2], aux[1, 3])
-                # fmt: on
-                for s in range(substeps):
-                    xs = rk4_step_safe(model, pt, pl, xs, us, hs)
-            else:
-                # fmt: off
-                u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
-                     dist[k, 0], dist[k, 1], dist[k, 2], dist[k, 3])
-                # fmt: on
-                xs = plant_substeps(model, pt, pl, xs, u, hs, substeps)
-            if safe:
-                for j in range(4):
-                    w_before[j] = x[4 + j]
-            x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11] = xs
-            if safe and sst[sk.GLOBAL, sk.G_END] != 0.0:
-                sk.tick_end(scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains)
-        for i in range(N_X):
-            if not math.isfinite(x[i]):
-                fail[0] = STATUS_NONFINITE
-                fail[1] = (n + 1) * ratio
-                fail[2] = i % 4
-                fail[3] = x[i]
-                return n + 1
-        for j in range(4):
-            if abs(x[4 + j]) > runaway[j]:
-                fail[0] = STATUS_RUNAWAY
-                fail[1] = (n + 1) * ratio
-                fail[2] = j
-                fail[3] = x[4 + j]
-                return n + 1
-    return n_servo
+    """The loop of the variant (``model``, ``law``, ``compact``) (see :func:`_compile_for`): called from Python, the
+    interpreted reference path; called from compiled code (the batched sweep engine) with constant ``model``,
+    ``law`` and ``compact``, that variant's compiled loop."""
+    return _variant(model, law, compact).py_func(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd,
+                                                  ref_qdd, dist, ratio, substeps, delay, h, runaway, rec, fail, scfg,
+                                                  sst, sev, sstate)  # fmt: skip
 
 
-def _compile_for(model: int, law: str):
-    """run_loop compiled with ``model`` and the law's kernel key ``law`` as constants, so the compiler drops the
-    model branches from the plant evaluation and compiles only that law's step into the loop (numba caches each
-    variant on disk, keyed by both). The safety variants take the safety arrays after ``fail``."""
-    if model >= MODEL_SAFETY:
-        # fmt: off
-        @_jit
-        def loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps,
-                 delay, h, runaway, rec, fail, scfg, sst, sev, sstate):
-            return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
-                            substeps, delay, h, runaway, rec, fail, model, law, False, scfg, sst, sev, sstate)
-        # fmt: on
-        return loop
+@overload(run_loop, prefer_literal=True)
+# fmt: off
+def _run_loop_compiled(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
+                       substeps, delay, h, runaway, rec, fail, model, law, compact, scfg, sst, sev, sstate):
+    # fmt: on
+    literal = (types.IntegerLiteral, types.StringLiteral, types.BooleanLiteral)
+    if not all(isinstance(t, k) for t, k in zip((model, law, compact), literal)):
+        raise TypingError("run_loop: model, law and compact must be compile-time constants")
+    variant = _variant(model.literal_value, law.literal_value, compact.literal_value)
 
     # fmt: off
-    @_jit
-    def loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
-             h, runaway, rec, fail):
-        none = np.zeros((1, 1))
-        return run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
-                        substeps, delay, h, runaway, rec, fail, model, law, False, none, none, none, none)
+    def impl(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
+             h, runaway, rec, fail, model, law, compact, scfg, sst, sev, sstate):
+        return variant(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
+                       substeps, delay, h, runaway, rec, fail, scfg, sst, sev, sstate)
     # fmt: on
 
-    return loop
+    return impl
 
 
 def loop_cache_present() -> bool:
@@ -532,9 +627,9 @@ def numba_cache_dir() -> str:
     return nb.config.CACHE_DIR or ""
 
 
-@functools.lru_cache(maxsize=None)
 def compiled_loop(model: int, law: str):
     """The compiled loop for a plant model (:func:`plant_model`) and a control law's kernel key
     (:attr:`scaralab.control.laws.ControlLaw.compiled_key`), built on first use (only the variants a run uses are
-    compiled); same arguments as :func:`run_loop` without ``model``, ``law`` and ``compact``."""
-    return _compile_for(int(model), str(law))
+    compiled); the arguments of :func:`run_loop` without ``model``, ``law`` and ``compact`` (the plain variants
+    take the placeholder safety arrays of :func:`no_safety_arrays`)."""
+    return _variant(int(model), str(law), False)

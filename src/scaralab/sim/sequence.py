@@ -244,9 +244,9 @@ class _Chunks:
         # fmt: on
         wall = time.perf_counter()
         if self.loop is not None:
-            done = int(self.loop(*args))
+            done = int(self.loop(*args, *engine.no_safety_arrays()))
         else:
-            done = int(engine.run_loop.py_func(*args, run.model, run.law, False, *engine.no_safety_arrays()))
+            done = int(engine.run_loop(*args, run.model, run.law, False, *engine.no_safety_arrays()))
         self.wall += time.perf_counter() - wall
         self.recs.append(rec[:done])
         self.refs.append(tuple(a[:done] for a in refs))

@@ -290,12 +290,11 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     if safety is None:
         ref_args = (run.ref_q, run.ref_qd, run.ref_qdd)
         safety_args = engine.no_safety_arrays()  # run_loop's placeholders: the plain loop never reads them
-        compiled_extra = ()  # the compiled plain variant does not take them
     else:
         # the loop writes the reference each axis follows into its own copies, and derates its own current limits
         ref_args = tuple(a.copy() for a in (run.ref_q, run.ref_qd, run.ref_qdd))
         drive_state = np.zeros((n_servo, 4))
-        safety_args = compiled_extra = (safety.scfg, safety.sst, safety.sev, drive_state)
+        safety_args = (safety.scfg, safety.sst, safety.sev, drive_state)
         gains = gains.copy()
     wall = time.perf_counter()
     # fmt: off
@@ -303,9 +302,9 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
             run.substeps, run.delay, h, run.runaway, rec, fail)
     # fmt: on
     if engine_kind is Engine.COMPILED:
-        n_done = engine.compiled_loop(run.model, run.law)(*args, *compiled_extra)
+        n_done = engine.compiled_loop(run.model, run.law)(*args, *safety_args)
     else:
-        n_done = engine.run_loop.py_func(*args, run.model, run.law, False, *safety_args)
+        n_done = engine.run_loop(*args, run.model, run.law, False, *safety_args)
     wall = time.perf_counter() - wall
 
     safety_series = {}

@@ -70,6 +70,11 @@ S_EPREV = LAYOUT.s("eprev")
 S_DF = LAYOUT.s("df")
 S_IV = LAYOUT.s("iv")
 
+_jit = nb.njit(cache=True, nogil=True)
+# the step is inlined into each simulator loop variant at the numba IR level (see control/laws/__init__.py)
+_jit_step = nb.njit(cache=True, nogil=True, inline="always")
+# the step's parts are inlined into the step at the numba IR level (compiled once per law and cached; the
+# simulator's loop variants call the step)
 _jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
 
@@ -122,7 +127,7 @@ def cascade_currents(cfg, gains, nominal, state, ref_q, ref_qd, q_meas, n, work,
         state[j, S_ICMD] = i_cmd
 
 
-@_jit_inline
+@_jit_step
 def cascade_step(cfg, gains, nominal, state, q_meas, qd_meas, ref_q, ref_qd, ref_qdd, n, work):
     """One servo sample of the cascade (the signature of every law's step: base.STEP_SIGNATURE)."""
     sense(cfg, state, q_meas, qd_meas, ref_q, ref_qdd, n, S_EPREV)

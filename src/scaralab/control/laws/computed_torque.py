@@ -57,10 +57,12 @@ G_SS_D = LAYOUT.g("ss_d0")
 S_IP = LAYOUT.s("ip")
 S_OUTER = LAYOUT.s("x0")
 
-_jit_inline = nb.njit(cache=True, nogil=True, inline="always")
+_jit = nb.njit(cache=True, nogil=True)
+# the step is inlined into each simulator loop variant at the numba IR level (see control/laws/__init__.py)
+_jit_step = nb.njit(cache=True, nogil=True, inline="always")
 
 
-@_jit_inline
+@_jit_step
 def computed_torque_step(cfg, gains, nominal, state, q_meas, qd_meas, ref_q, ref_qd, ref_qdd, n, work):
     """One servo sample of computed torque (base.STEP_SIGNATURE). ``work`` rows: 0 the acceleration command,
     1 the velocity the nominal model reads, 2 the model torque, 3… the outer loops' next states."""

@@ -98,10 +98,12 @@ S_WPREV = LAYOUT.s("dob_wprev")
 S_TPREV = LAYOUT.s("dob_tprev")
 S_Z = LAYOUT.s("dob_z0")
 
-_jit_inline = nb.njit(cache=True, nogil=True, inline="always")
+_jit = nb.njit(cache=True, nogil=True)
+# the step is inlined into each simulator loop variant at the numba IR level (see control/laws/__init__.py)
+_jit_step = nb.njit(cache=True, nogil=True, inline="always")
 
 
-@_jit_inline
+@_jit_step
 def dob_step(cfg, gains, nominal, state, q_meas, qd_meas, ref_q, ref_qd, ref_qdd, n, work):
     """One servo sample (base.STEP_SIGNATURE): sensing, the observers' estimates into ``work[4]`` as currents, the
     cascade with them added before its saturation, then the observers' memories."""
