@@ -54,7 +54,7 @@ from ..control.servo import (
 )
 from ..model.kinematics import forward_kinematics, jacobian
 from ..model.records import JOINT_NAMES, Record, Robot
-from ..sim.batch import default_workers, iter_simulate
+from ..sim.batch import default_workers, iter_simulate, warm_up
 from ..sim.conditions import AxisDisturbance, Conditions, Disturbances, Mismatch
 from ..sim.result import SimulationResult
 from ..sim.safety import Safety
@@ -661,6 +661,12 @@ def reproduce(
         progress(0, 1, "designing the H∞ outer loops")
     hinf, hinf_summary = _hinf_loops(robot, spec, Table2Reading.SERIES)
     jobs, design = _plan(robot, spec, moves, hinf)
+    # on a machine whose numba cache lacks the loop variants the runs need, they compile in one process per core
+    # first (sim.batch.warm_up; nothing is started when the cache has them)
+    compiling = warm_up([job.scenario for job in jobs], workers=min(2, default_workers()), wait=False)
+    if progress is not None and compiling.variants:
+        progress(0, len(jobs), f"compiling {compiling.variants} simulation loops (first run on this machine only)")
+    compiling.wait()
     runs: list[Run] = []
     pending: dict[tuple, RunMetrics | str] = {}
     sweeps: list[SweepPoint] = []

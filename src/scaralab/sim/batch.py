@@ -7,14 +7,16 @@ its :class:`SimulationDiverged` (with the partial result attached) instead of st
 
 from __future__ import annotations
 
+import dataclasses
+import multiprocessing
 import os
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 
 from .result import SimulationResult
 from .simulate import Engine, Scenario, SimulationDiverged, simulate
 
-__all__ = ["simulate_many", "iter_simulate", "default_workers"]
+__all__ = ["simulate_many", "iter_simulate", "default_workers", "warm_up"]
 
 
 def default_workers() -> int:
@@ -58,3 +60,70 @@ def simulate_many(
 ) -> list[SimulationResult | SimulationDiverged]:
     """Run every scenario (``workers`` threads, default one per core); results in input order."""
     return list(iter_simulate(scenarios, workers=workers, engine_kind=engine_kind, progress=progress))
+
+
+def _compile_group(scenarios: list[Scenario]) -> int:
+    """Run each (shortened) scenario once, in a process of its own: numba compiles its loop variant, or loads it,
+    and leaves it in the disk cache; so does the metrics kernel that every run's metrics go through."""
+    from ..analysis.metrics import run_metrics
+
+    for k, sc in enumerate(scenarios):
+        try:
+            res = simulate(sc)
+        except SimulationDiverged:  # a few samples of a run that diverges later compile the same loop
+            continue
+        if k == 0:
+            run_metrics(res, sc.robot)
+    return len(scenarios)
+
+
+class WarmUp:
+    """The compiling processes of :func:`warm_up` with ``wait=False``: :meth:`wait` returns when they are done
+    (and re-raises what failed there)."""
+
+    def __init__(self, pool, futures, n: int):
+        self._pool, self._futures, self.variants = pool, futures, n
+
+    def wait(self) -> int:
+        try:
+            for f in self._futures:
+                f.result()
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown()
+        return self.variants
+
+
+def warm_up(scenarios: Sequence[Scenario], *, workers: int | None = None, wait: bool = True):
+    """Compile the loop variants that ``scenarios`` need (one per plant model and control law), spread over
+    ``workers`` processes, so that on a machine whose numba cache lacks them they compile on every core at once
+    (one process compiles one function at a time); the runs then load them from the cache. Variants of one plant
+    model share a process (they share its compiled plant). Returns the number of variants compiled, or with
+    ``wait=False`` at once a :class:`WarmUp` to wait on (the caller goes on meanwhile, e.g. with a design that the
+    runs need but the variants do not).
+
+    Each variant is compiled by a run of a few servo samples of the first scenario that needs it; variants already in
+    the cache are skipped (nothing is started when all are). Transfer sequences (which run segment by segment) are
+    left out.
+    """
+    from .engine import variant_cached
+    from .simulate import prepare_run
+
+    groups: dict[int, dict[str, Scenario]] = {}
+    for sc in scenarios:
+        if getattr(sc, "plan", None) is not None:
+            continue
+        run = prepare_run(sc)
+        if run.law not in groups.get(run.model, {}) and not variant_cached(run.model, run.law):
+            groups.setdefault(run.model, {})[run.law] = dataclasses.replace(sc, duration=8 * sc.servo.servo_period)
+    n = sum(len(g) for g in groups.values())
+    w = max(1, min(default_workers() if workers is None else int(workers), len(groups)))
+    if n == 0:
+        handle = WarmUp(None, [], 0)
+    else:
+        shares: list[list[Scenario]] = [[] for _ in range(w)]
+        for group in sorted(groups.values(), key=len, reverse=True):  # largest first, onto the least loaded process
+            min(shares, key=len).extend(group.values())
+        pool = ProcessPoolExecutor(max_workers=w, mp_context=multiprocessing.get_context("spawn"))
+        handle = WarmUp(pool, [pool.submit(_compile_group, share) for share in shares], n)
+    return handle.wait() if wait else handle

@@ -627,6 +627,23 @@ def numba_cache_dir() -> str:
     return nb.config.CACHE_DIR or ""
 
 
+def variant_cached(model: int, law: str, compact: bool = False) -> bool:
+    """Whether numba's disk cache already holds the loop variant (``model``, ``law``, ``compact``) for this source
+    (read from the cache's index, as numba's own look-up would; False when it cannot be read)."""
+    import hashlib
+
+    from numba.core.serialize import dumps
+
+    loop = _variant(int(model), str(law), bool(compact))
+    try:
+        index = loop._cache._cache_file._load_index()
+        cells = tuple(c.cell_contents for c in loop.py_func.__closure__)
+        want = hashlib.sha256(dumps(cells)).hexdigest()
+        return any(key[2][1] == want for key in index)
+    except Exception:  # numba's private layout changed: say "not cached", which only costs a warm-up
+        return False
+
+
 def compiled_loop(model: int, law: str):
     """The compiled loop for a plant model (:func:`plant_model`) and a control law's kernel key
     (:attr:`scaralab.control.laws.ControlLaw.compiled_key`), built on first use (only the variants a run uses are

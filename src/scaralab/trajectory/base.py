@@ -131,6 +131,13 @@ class Trajectory:
     def __setattr__(self, name, value):
         raise AttributeError(f"{type(self).__name__} is immutable")
 
+    def __setstate__(self, state):
+        """Unpickling (a copy sent to another process): the slots as pickled, set past the immutability guard."""
+        mapping, slots = state if isinstance(state, tuple) else (state, None)
+        for part in (mapping, slots):
+            for name, value in (part or {}).items():
+                object.__setattr__(self, name, value)
+
     # ---- the public vocabulary --------------------------------------------------------------------------
     @property
     def duration(self) -> float:
