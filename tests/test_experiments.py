@@ -190,7 +190,8 @@ def test_attribution_recomputed_from_the_four_runs(rep, exp):
 
 
 def test_run_metrics_equal_those_recomputed_from_the_time_series(rep):
-    assert len(rep.runs) == 2 * 10  # per move: 6 realistic (2 cascades × 2 settings + 2 CT), 4 ideal
+    # per move: 8 realistic (the 2 cascades and the observer × 2 settings + 2 CT), 5 ideal
+    assert len(rep.runs) == 2 * 13
     assert len({(r.experiment, r.key) for r in rep.runs}) == len(rep.runs)
     for run in rep.runs:
         again = run_metrics(
@@ -216,7 +217,7 @@ def test_realistic_runs_have_quantised_encoders_current_loop_friction_delay_and_
     quanta = np.array([d.encoder.quantum(rotary=j < 3) for j, d in enumerate(rep.robot.drives.as_tuple())])
     assert quanta[:3] == pytest.approx([Q_ROT] * 3, rel=REL)
     realistic = [r for r in rep.runs if r.conditions == "realistic"]
-    assert len(realistic) == 2 * 6
+    assert len(realistic) == 2 * 8
     for run in realistic:
         res, sc = run.result, run.scenario
         counts = res.q_meas / quanta
@@ -249,7 +250,7 @@ def test_realistic_runs_have_quantised_encoders_current_loop_friction_delay_and_
 
 def test_ideal_runs_have_ideal_sensing_no_friction_and_the_exact_model(rep):
     ideal = [r for r in rep.runs if r.conditions == "ideal"]
-    assert len(ideal) == 2 * 4
+    assert len(ideal) == 2 * 5
     assert {r.feedforward for r in ideal} == {Feedforward.VELOCITY, None}
     for run in ideal:
         res, sc = run.result, run.scenario

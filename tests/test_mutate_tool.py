@@ -92,9 +92,10 @@ def test_every_curated_mutant_applies_exactly_once_in_the_working_tree():
 
 
 def test_the_curated_mutants_of_unmoved_code_apply_at_the_measured_revision():
+    # the laws' code moved to control/laws/, the loop's body one level in (into its variant factory)
     moved = {"src/scaralab/control/laws/base.py", "src/scaralab/control/laws/cascade.py"}
     for c in mt.CURATED:
-        if c.file in moved or c.name in REMOVED:
+        if c.file in moved or c.name in REMOVED or c.name == "delay-one-extra-sample":
             continue
         source = _at_rev(MEASURED_REV, c.file)
         assert source.count(c.old.encode()) == 1, c.name

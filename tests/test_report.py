@@ -103,7 +103,8 @@ def test_reproduce_writes_every_promised_file(out):
     for name in ("report.html", "report.md", "metrics.json", "metrics.csv", "config.json"):
         assert (folder / name).stat().st_size > 0, name
     runs = sorted((folder / "runs").rglob("*.npz"))
-    assert len(runs) == 20  # 2 moves × (realistic: 2 cascades × 2 settings + 2 computed torques; ideal: 4)
+    # 2 moves × (realistic: 2 cascades and the observer × 2 settings + 2 computed torques; ideal: 5)
+    assert len(runs) == 26
     assert sorted(p.name for p in (folder / "figures").glob("*.png")) == sorted(
         p.with_suffix(".png").name for p in (folder / "figures").glob("*.svg")
     )
@@ -155,7 +156,7 @@ def test_metrics_json_equals_metrics_recomputed_from_the_saved_runs(out):
         for j, a in enumerate(JOINT_NAMES):
             assert entry["axes"][a]["peak_error_rad"] == peak[j]
         seen.add(entry["run"])
-    assert len(seen) == 20
+    assert len(seen) == 26
 
 
 def test_metrics_json_layout_and_fair_ratios(out):
@@ -195,7 +196,7 @@ def test_metrics_csv_matches_metrics_json(out):
     folder, _ = out
     doc = json.loads((folder / "metrics.json").read_text())
     rows = list(csv.DictReader((folder / "metrics.csv").open()))
-    assert len(rows) == 20 * 4
+    assert len(rows) == 26 * 4
     by_run = {(r["run"], r["axis"]): r for r in rows}
     for _, _, entry in _run_entries(doc):
         for a in JOINT_NAMES:

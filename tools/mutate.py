@@ -173,9 +173,10 @@ CURATED: tuple[Curated, ...] = (
     Curated(
         "delay-one-extra-sample",
         "src/scaralab/sim/engine.py",
-        "    line = np.zeros((max(delay, 1), 4))",
-        "    delay = delay + 1\n    line = np.zeros((max(delay, 1), 4))",
-        "run_loop: one more servo sample of computation delay than configured, for every delay setting",
+        "        line = np.zeros((max(delay, 1), 4))",
+        "        delay = delay + 1\n        line = np.zeros((max(delay, 1), 4))",
+        "the simulation loop (_compile_for.loop): one more servo sample of computation delay than configured, for "
+        "every delay setting",
     ),
     Curated(
         "rotor-inertias-dropped",
@@ -222,7 +223,7 @@ GENERATED_TARGETS: dict[str, Target] = {
             "_axpy",
             "_rk4_combine",
             "rk4_step",
-            "run_loop",
+            "_compile_for.loop",
         ),
         skip_if_names=("safe",),  # the drive safety functions: tests/test_safety.py
     ),
