@@ -40,7 +40,6 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import control as ct
 import numpy as np
 import scipy.linalg
 from scipy.optimize import brentq, minimize_scalar
@@ -242,6 +241,8 @@ class _Model:
 
 def _ss(a, b, c, d, dt, inputs, outputs, name):
     """A discrete python-control StateSpace with named signals (empty state allowed)."""
+    import control as ct  # imported here: python-control takes seconds to import, and the simulator never needs it
+
     n = np.asarray(a).shape[0] if np.size(a) else 0
     a = np.asarray(a, float).reshape(n, n)
     b = np.asarray(b, float).reshape(n, len(inputs))
@@ -331,6 +332,8 @@ def _build(config: ServoConfig, robot: Robot, nominal: Robot, q: np.ndarray, con
     the delay line, the sensing, the law's own linear controller and its command map (c = N (uc + d))."""
     if robot.drives is None or nominal.drives is None:
         raise ValueError("the robot and its nominal model need drives (motor data) for a loop analysis")
+    import control as ct
+
     ts = config.servo_period
     law = config.control_law
     controller = law.linear_controller(config, nominal, q)

@@ -249,10 +249,12 @@ def _axis_safe(model, pl, j, x, u):
     return tau, 0.0
 
 
-@_jit_inline
+@_jit
 def plant_rhs_safe(model, pt, pl, x, u):
     """:func:`plant_rhs` of the safety variants: ``u`` is a 20-tuple, with the power stages on/off at 12..15 and the
-    brake locks at 16..19 (a locked joint does not accelerate: :func:`locked_forward_dynamics_scalars`)."""
+    brake locks at 16..19 (a locked joint does not accelerate: :func:`locked_forward_dynamics_scalars`). An ordinary
+    compiled function, called four times per RK4 step of :func:`rk4_step_safe` (its IR copied four times cost most
+    of a safety variant's compile time); the loop takes this path only while an axis is off or braked."""
     t0, e0 = _axis_safe(model, pl, 0, x, u)
     t1, e1 = _axis_safe(model, pl, 1, x, u)
     t2, e2 = _axis_safe(model, pl, 2, x, u)

@@ -52,6 +52,7 @@ __all__ = [
     "LINEAR_INPUTS",
     "source_digest",
     "safe_div",
+    "axes_statespace",
 ]
 
 #: The arguments of every law's compiled step, in order. The step advances ``state`` (4, n_state) in place and
@@ -96,6 +97,33 @@ def source_digest(*files: str | Path) -> str:
     for f in files:
         h.update(Path(f).read_bytes())
     return h.hexdigest()[:16]
+
+
+def axes_statespace(blocks, ts: float, *, name: str, ff=None, output: str = "uc"):
+    """The four axes' linear controller blocks as one discrete python-control ``StateSpace``, inputs
+    :data:`LINEAR_INPUTS` × axes (``e0…e3, w0…w3, qde0…, qdf0…, f0…``), outputs ``{output}{j}``.
+
+    ``blocks[j]`` = (A (n, n), B (n, 5), C (n,), D (5,)) of axis j over its own (e, w, qde, qdf, f); ``ff`` (4, 4),
+    if given, adds ff @ (f0…f3) to the outputs (a feedforward across the axes)."""
+    import control as ct  # imported here: python-control takes seconds to import, and the simulator never needs it
+
+    n = sum(np.asarray(blk[0]).shape[0] for blk in blocks)
+    a, b, c, d = np.zeros((n, n)), np.zeros((n, 20)), np.zeros((4, n)), np.zeros((4, 20))
+    k = 0
+    for j, (aj, bj, cj, dj) in enumerate(blocks):
+        aj = np.asarray(aj, float)
+        m = aj.shape[0] if aj.size else 0
+        a[k : k + m, k : k + m] = aj.reshape(m, m)
+        bj = np.asarray(bj, float).reshape(m, 5)
+        for col in range(5):
+            b[k : k + m, 4 * col + j] = bj[:, col]
+            d[j, 4 * col + j] = np.asarray(dj, float).reshape(5)[col]
+        c[j, k : k + m] = np.asarray(cj, float).reshape(m)
+        k += m
+    if ff is not None:
+        d[:, 16:20] += ff
+    inputs = [f"{s}{j}" for s in LINEAR_INPUTS for j in range(4)]
+    return ct.ss(a, b, c, d, ts, inputs=inputs, outputs=[f"{output}{j}" for j in range(4)], name=name)
 
 
 def safe_div(num, den) -> np.ndarray:

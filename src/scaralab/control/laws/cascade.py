@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import control as ct
 import numba as nb
 import numpy as np
 
@@ -24,7 +23,7 @@ from ...model.dynamics import gravity, mass_matrix
 from ...model.kernels import inverse_dynamics_scalars
 from ..blocks import filtered_derivative, pi_antiwindup, sense
 from ..layout import C_ANTI_WINDUP, C_DT_SERVO, COMMON, G_IMAX, G_KT, G_WMAX, S_ACCF, S_ICMD, S_TAUFF, S_WEST
-from .base import ControlLaw, safe_div
+from .base import ControlLaw, axes_statespace, safe_div
 
 __all__ = [
     "CascadeLaw",
@@ -145,48 +144,25 @@ def velocity_feedforward(config, decouple: bool) -> np.ndarray:
     )
 
 
-def cascade_linear(config, ts: float, vff: np.ndarray, ff: np.ndarray, *, name: str = "cascade"):
+def cascade_linear(config, ts: float, vff: np.ndarray, ff: np.ndarray, *, name: str = "cascade", output: str = "uc"):
     """The cascade's four axes at the servo rate as one discrete ``StateSpace`` (inputs base.LINEAR_INPUTS per
-    axis, outputs uc{j}: the current command). ``ff`` (4, 4) maps the low-passed reference accelerations f to the
-    current feedforward i_ff = ff @ f. States per axis: the filtered derivative, the previous error, the position
-    integral and the speed integral (the kernel's order of updates)."""
-    a_all, b_all, c_all, d_all = [], [], [], []
+    axis, outputs ``{output}{j}``: the current command). ``ff`` (4, 4) maps the low-passed reference accelerations f
+    to the current feedforward i_ff = ff @ f. States per axis: the filtered derivative, the previous error, the
+    position integral and the speed integral (the kernel's order of updates)."""
+    blocks = []
     for j, cg in enumerate(config.cascade.as_tuple()):
         al = cg.derivative_filter / (cg.derivative_filter + ts)
         be = cg.position_d / (cg.derivative_filter + ts)
         kpp, kpi, kvp, kvi = cg.position_p, cg.position_i, cg.speed_p, cg.speed_i
-        # per-axis inputs (e, w, qde, qdf): ω* = (kpp + be) e + al D⁻ − be e⁻ + kpi ∫e + vff qdf, ev = ω* − w
+        # per-axis inputs (e, w, qde, qdf, f): ω* = (kpp + be) e + al D⁻ − be e⁻ + kpi ∫e + vff qdf, ev = ω* − w
         ev_x = np.array([al, -be, kpi, 0.0])
-        ev_u = np.array([kpp + be, -1.0, 0.0, vff[j]])
+        ev_u = np.array([kpp + be, -1.0, 0.0, vff[j], 0.0])
         a = np.array([[al, -be, 0, 0], [0, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]) + np.outer([0, 0, 0, ts], ev_x)
-        b = np.array([[be, 0, 0, 0], [1, 0, 0, 0], [ts, 0, 0, 0], [0, 0, 0, 0]]) + np.outer([0, 0, 0, ts], ev_u)
-        a_all.append(a)
-        b_all.append(b)
-        c_all.append(kvp * ev_x + np.array([0, 0, 0, kvi]))
-        d_all.append(kvp * ev_u)
-    return _assemble(a_all, b_all, c_all, d_all, ff, ts, name)
-
-
-def _assemble(a_all, b_all, c_all, d_all, ff, ts, name):
-    """Per-axis (A, B over (e, w, qde, qdf), C, D) blocks and the acceleration feedforward ``ff`` as one system
-    with inputs ordered as base.LINEAR_INPUTS × axes."""
-    n = sum(a.shape[0] for a in a_all)
-    inputs = [f"{s}{j}" for s in ("e", "w", "qde", "qdf", "f") for j in range(4)]
-    a = np.zeros((n, n))
-    b = np.zeros((n, 20))
-    c = np.zeros((4, n))
-    d = np.zeros((4, 20))
-    k = 0
-    for j in range(4):
-        m = a_all[j].shape[0]
-        a[k : k + m, k : k + m] = a_all[j]
-        for col in range(4):  # e, w, qde, qdf of axis j
-            b[k : k + m, 4 * col + j] = b_all[j][:, col]
-            d[j, 4 * col + j] = d_all[j][col]
-        c[j, k : k + m] = c_all[j]
-        k += m
-    d[:, 16:20] += ff
-    return ct.ss(a, b, c, d, ts, inputs=inputs, outputs=[f"uc{j}" for j in range(4)], name=name)
+        b = np.array([[be, 0, 0, 0, 0], [1, 0, 0, 0, 0], [ts, 0, 0, 0, 0], [0, 0, 0, 0, 0]]) + np.outer(
+            [0, 0, 0, ts], ev_u
+        )
+        blocks.append((a, b, kvp * ev_x + np.array([0, 0, 0, kvi]), kvp * ev_u))
+    return axes_statespace(blocks, ts, name=name, ff=ff, output=output)
 
 
 class CascadeLaw(ControlLaw):

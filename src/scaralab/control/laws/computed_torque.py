@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import control as ct
 import numba as nb
 import numpy as np
 
@@ -22,7 +21,7 @@ from ...model.dynamics import gravity, mass_matrix
 from ...model.kernels import inverse_dynamics_scalars
 from ..blocks import pi_antiwindup, saturated_against, sense, statespace_advance, statespace_output
 from ..layout import C_ANTI_WINDUP, C_DT_SERVO, COMMON, G_IMAX, G_KT, S_ACCF, S_ICMD, S_TAUFF, S_WEST
-from .base import ControlLaw, safe_div
+from .base import ControlLaw, axes_statespace, safe_div
 
 __all__ = ["ComputedTorqueLaw", "LAYOUT", "OUTER_MAX_ORDER", "computed_torque_step", "COMPUTED_TORQUE"]
 
@@ -170,22 +169,8 @@ class ComputedTorqueLaw(ControlLaw):
                     blocks_.append((np.ones((1, 1)), np.array([[ts, 0, 0, 0, 0]]), np.array([[ki]]), dd))
                 else:  # no integral: no state (an unobservable integrator would put a pole on z = 1)
                     blocks_.append((np.zeros((0, 0)), np.zeros((0, 5)), np.zeros((1, 0)), dd))
-        n = sum(blk[0].shape[0] for blk in blocks_)
-        a = np.zeros((n, n))
-        b = np.zeros((n, 20))
-        c = np.zeros((4, n))
-        d = np.zeros((4, 20))
-        k = 0
-        for j, (aj, bj, cj, dj) in enumerate(blocks_):
-            m = aj.shape[0]
-            a[k : k + m, k : k + m] = aj
-            for col in range(5):
-                b[k : k + m, 4 * col + j] = bj[:, col]
-                d[j, 4 * col + j] = dj[0, col]
-            c[j, k : k + m] = cj[0]
-            k += m
-        inputs = [f"{s}{j}" for s in ("e", "w", "qde", "qdf", "f") for j in range(4)]
-        return ct.ss(a, b, c, d, ts, inputs=inputs, outputs=[f"uc{j}" for j in range(4)], name=self.name)
+        return axes_statespace([(a, bb, cc.reshape(-1), dd.reshape(-1)) for a, bb, cc, dd in blocks_], ts,
+                               name=self.name)  # fmt: skip
 
     def command_matrix(self, config, nominal, q):
         kt = np.array([d.motor.torque_constant for d in nominal.drives.as_tuple()])

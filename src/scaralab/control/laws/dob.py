@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import control as ct
 import numba as nb
 import numpy as np
 from pydantic import Field
@@ -187,9 +186,9 @@ class DobLaw(ControlLaw):
         ts = config.servo_period
         vff = velocity_feedforward(config, False)
         ff = cascade.INDEPENDENT.feedforward_matrix(config, nominal, q)
-        casc = cascade_linear(config, ts, vff, ff, name="cascade")
-        casc = ct.ss(casc.A, casc.B, casc.C, casc.D, ts, inputs=casc.input_labels,
-                     outputs=[f"ic{j}" for j in range(4)], name="cascade")  # fmt: skip
+        import control as ct  # imported here: python-control takes seconds to import
+
+        casc = cascade_linear(config, ts, vff, ff, name="cascade", output="ic")
         kt = np.array([d.motor.torque_constant for d in nominal.drives.as_tuple()])
         jn = self.inertias(config, nominal, q)
         observers = []
