@@ -36,14 +36,23 @@ With drive safety functions (the MODEL_SAFETY variants, :mod:`scaralab.sim.safet
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import hashlib
 import math
+import os
+from pathlib import Path
 
 import numba as nb
 import numpy as np
 from numba.core import types
 from numba.core.errors import TypingError
 from numba.extending import overload
+
+try:  # the cross-process compile lock (first_compile); without it, processes may compile a variant twice
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX
+    fcntl = None
 
 from ..control.blocks import current_step
 from ..control.laws import law_step
@@ -327,18 +336,28 @@ def rk4_step_safe(model, pt, pl, x, u, h):
     return _rk4_combine(x, h, k1, k2, k3, k4)
 
 
+def _own_cache_name(func, *variant) -> None:
+    """Give a compiled variant made by a factory its own name, hence its own numba cache index file. Variants that
+    share one index (numba names it by the function's qualified name) race when two processes compile two of them
+    at once: each picks the next free data-file number from the index it read, and one can overwrite the other's
+    compiled code under the other's key (seen with two test workers: a loop variant ran another variant's code)."""
+    tag = "_".join("".join(ch if ch.isalnum() else "_" for ch in str(v)) for v in variant)
+    func.__qualname__ = f"{func.__qualname__}_{tag}"
+    func.__name__ = f"{func.__name__}_{tag}"
+
+
 def _plant_substeps_for(model: int):
     """``substeps`` RK4 steps of the plain plant of ``model`` (a constant here, so its branches drop), compiled once
     per plant model as a function of its own: every control law's loop variant calls the same compiled plant, and
     only the first variant of a model pays for compiling it (numba caches it on disk)."""
 
-    @_jit
     def substeps_of(pt, pl, xs, u, hs, substeps):
         for s in range(substeps):
             xs = rk4_step(model, pt, pl, xs, u, hs)
         return xs
 
-    return substeps_of
+    _own_cache_name(substeps_of, model)
+    return _jit(substeps_of)
 
 
 _PLANT_SUBSTEPS = tuple(_plant_substeps_for(m) for m in range(MODEL_SAFETY))
@@ -575,6 +594,7 @@ def _compile_for(model: int, law: str, compact: bool):
                     return n + 1
         return n_servo
 
+    _own_cache_name(loop, model, law, compact)
     return _jit(loop)
 
 
@@ -618,10 +638,8 @@ def _run_loop_compiled(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q,
 def loop_cache_present() -> bool:
     """Whether numba's disk cache holds a compiled loop (a first run on a machine compiles the variants it uses,
     about 10–25 s each; later processes load them)."""
-    from pathlib import Path
-
     cache = Path(numba_cache_dir() or Path(__file__).with_name("__pycache__"))
-    return any(cache.rglob("engine._compile_for.locals.loop-*.nbi"))
+    return any(cache.rglob("engine._compile_for.locals.loop_*.nbi"))
 
 
 def numba_cache_dir() -> str:
@@ -632,8 +650,6 @@ def numba_cache_dir() -> str:
 def variant_cached(model: int, law: str, compact: bool = False) -> bool:
     """Whether numba's disk cache already holds the loop variant (``model``, ``law``, ``compact``) for this source
     (read from the cache's index, as numba's own look-up would; False when it cannot be read)."""
-    import hashlib
-
     from numba.core.serialize import dumps
 
     loop = _variant(int(model), str(law), bool(compact))
@@ -644,6 +660,33 @@ def variant_cached(model: int, law: str, compact: bool = False) -> bool:
         return any(key[2][1] == want for key in index)
     except Exception:  # numba's private layout changed: say "not cached", which only costs a warm-up
         return False
+
+
+@contextlib.contextmanager
+def first_compile(dispatcher, *key):
+    """Hold a cross-process lock named by ``key`` around the first call of a compiled ``dispatcher`` in this process
+    (when it may compile): two processes that need the same variant at once (test workers, a process pool) then
+    compile it once — the second waits and loads it from numba's disk cache. No lock once the dispatcher is compiled
+    or loaded here, or where no lock file can be made (a read-only cache, no ``fcntl``)."""
+    if fcntl is None or getattr(dispatcher, "signatures", True):
+        yield
+        return
+    folder = Path(numba_cache_dir() or Path(__file__).with_name("__pycache__"))
+    name = hashlib.sha256(repr(key).encode()).hexdigest()[:16]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder / f"scaralab-compile-{name}.lock", os.O_CREAT | os.O_RDWR, 0o644)
+    except OSError:
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
 
 
 def compiled_loop(model: int, law: str):

@@ -302,7 +302,9 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
             run.substeps, run.delay, h, run.runaway, rec, fail)
     # fmt: on
     if engine_kind is Engine.COMPILED:
-        n_done = engine.compiled_loop(run.model, run.law)(*args, *safety_args)
+        loop = engine.compiled_loop(run.model, run.law)
+        with engine.first_compile(loop, "loop", run.model, run.law):
+            n_done = loop(*args, *safety_args)
     else:
         n_done = engine.run_loop(*args, run.model, run.law, False, *safety_args)
     wall = time.perf_counter() - wall

@@ -42,7 +42,6 @@ def _compile_batch_for(model: int, law: str):
     safe = model >= engine.MODEL_SAFETY
 
     # fmt: off
-    @nb.njit(cache=True, nogil=True, parallel=True)
     def batch(PT, PL, PLANT, CFG, GAINS, NOM, STATE, X, T, REFQ, REFQD, REFQDD, TRIG, ref_idx, DIST, dist_idx, n_servo,
               ratio, substeps, delay, h, RUNAWAY, quanta, lengths, move_end, settle, REC, OUT, TOOL, FAIL, NDONE,
               SCFG, SST, SEV, RQ, RQD, RQDD, SSTATE):
@@ -74,7 +73,8 @@ def _compile_batch_for(model: int, law: str):
                                    OUT[r], TOOL[r])
     # fmt: on
 
-    return batch
+    engine._own_cache_name(batch, model, law)
+    return nb.njit(cache=True, nogil=True, parallel=True)(batch)
 
 
 @functools.lru_cache(maxsize=None)
@@ -89,7 +89,7 @@ def batch_cache_present() -> bool:
     from pathlib import Path
 
     cache = Path(engine.numba_cache_dir() or Path(__file__).with_name("__pycache__"))
-    return any(cache.rglob("kernel._compile_batch_for.locals.batch-*.nbi"))
+    return any(cache.rglob("kernel._compile_batch_for.locals.batch_*.nbi"))
 
 
 class BatchArrays:
@@ -203,4 +203,6 @@ class BatchArrays:
 
 def run_batch(model: int, law: str, *args) -> None:
     """Call the compiled batch loop of ``model`` and ``law`` (arguments as built by :meth:`BatchArrays.execute`)."""
-    compiled_batch(model, law)(*args)
+    batch = compiled_batch(model, law)
+    with engine.first_compile(batch, "batch", model, law):
+        batch(*args)
