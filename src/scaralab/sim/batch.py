@@ -106,16 +106,22 @@ def warm_up(scenarios: Sequence[Scenario], *, workers: int | None = None, wait: 
     the cache are skipped (nothing is started when all are). Transfer sequences (which run segment by segment) are
     left out.
     """
-    from .engine import variant_cached
-    from .simulate import prepare_run
+    from .engine import plant_model_of, variant_cached
 
     groups: dict[int, dict[str, Scenario]] = {}
+    seen: set[tuple[int, str]] = set()
     for sc in scenarios:
-        if getattr(sc, "plan", None) is not None:
+        if getattr(sc, "plan", None) is not None or sc.robot.drives is None:
+            continue  # (a robot without drives is refused by the run itself, with its message)
+        cond = sc.conditions
+        model = plant_model_of(sc.robot, friction=cond.friction, ideal_current=sc.servo.ideal_current_loop,
+                               safety=sc.safety is not None)  # fmt: skip
+        law = sc.servo.control_law.compiled_key
+        if (model, law) in seen:
             continue
-        run = prepare_run(sc)
-        if run.law not in groups.get(run.model, {}) and not variant_cached(run.model, run.law):
-            groups.setdefault(run.model, {})[run.law] = dataclasses.replace(sc, duration=8 * sc.servo.servo_period)
+        seen.add((model, law))
+        if not variant_cached(model, law):
+            groups.setdefault(model, {})[law] = dataclasses.replace(sc, duration=8 * sc.servo.servo_period)
     n = sum(len(g) for g in groups.values())
     w = max(1, min(default_workers() if workers is None else int(workers), len(groups)))
     if n == 0:

@@ -64,6 +64,7 @@ from . import safety_kernels as sk
 
 __all__ = [
     "run_loop",
+    "plant_model_of",
     "compiled_loop",
     "loop_cache_present",
     "plant_arrays",
@@ -155,6 +156,13 @@ def plant_model(ideal_current: bool, friction: bool, safety: bool = False) -> in
     return (0 if ideal_current else 2) + (1 if friction else 0) + (MODEL_SAFETY if safety else 0)
 
 
+def plant_model_of(robot: Robot, *, friction: bool, ideal_current: bool, safety: bool = False) -> int:
+    """The MODEL_* constant a run of ``robot`` compiles for: the friction model counts only where it has Coulomb or
+    Stribeck terms (viscous friction is in every model)."""
+    coulomb = friction and any(d.friction.coulomb != 0.0 or d.friction.stribeck != 0.0 for d in robot.drives.as_tuple())
+    return plant_model(ideal_current, coulomb, safety)
+
+
 def no_safety_arrays():
     """The (unused) safety arrays a plain variant of :func:`run_loop` takes: (scfg, sst, sev, sstate)."""
     return np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1))
@@ -182,7 +190,7 @@ def plant_arrays(robot: Robot, *, friction: bool, ideal_sensors: bool, ideal_cur
             plant[j, PL_FV], plant[j, PL_FC], plant[j, PL_FS] = f.viscous, f.coulomb, f.stribeck
         plant[j, PL_VS], plant[j, PL_VSM] = f.stribeck_velocity, f.smoothing_velocity
         plant[j, PL_QUANT] = 0.0 if ideal_sensors else d.encoder.quantum(rotary=j < 3)
-    model = plant_model(ideal_current, bool(np.any(plant[:, [PL_FC, PL_FS]] != 0.0)))
+    model = plant_model_of(robot, friction=friction, ideal_current=ideal_current)
     pt = tuple(float(v) for v in pack(robot))
     pl = tuple(float(v) for v in plant.ravel())
     return pt, pl, plant, model
@@ -369,11 +377,16 @@ def plant_substeps(model, pt, pl, xs, u, hs, substeps):
     return _PLANT_SUBSTEPS[model % MODEL_SAFETY](pt, pl, xs, u, hs, substeps)
 
 
+def _constant_model(model, name: str) -> int:
+    """The value of the plant model ``model`` given to an overload as a numba literal (a compile-time constant)."""
+    if not isinstance(model, types.IntegerLiteral):
+        raise TypingError(f"{name}: the plant model must be a compile-time constant")
+    return model.literal_value
+
+
 @overload(plant_substeps, prefer_literal=True)
 def _plant_substeps_compiled(model, pt, pl, xs, u, hs, substeps):
-    if not isinstance(model, types.IntegerLiteral):
-        raise TypingError("plant_substeps: the plant model must be a compile-time constant")
-    step = _PLANT_SUBSTEPS[model.literal_value % MODEL_SAFETY]
+    step = _PLANT_SUBSTEPS[_constant_model(model, "plant_substeps") % MODEL_SAFETY]
 
     def impl(model, pt, pl, xs, u, hs, substeps):
         return step(pt, pl, xs, u, hs, substeps)
@@ -433,9 +446,7 @@ def hook_tick_end(model, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_sta
 
 def _safety_model(model, name):
     """Whether the constant plant model ``model`` (a numba literal) is a safety variant."""
-    if not isinstance(model, types.IntegerLiteral):
-        raise TypingError(f"{name}: the plant model must be a compile-time constant")
-    return model.literal_value >= MODEL_SAFETY
+    return _constant_model(model, name) >= MODEL_SAFETY
 
 
 # each hook's compiled form: the hook itself in a safety variant, nothing in a plain one (inlined at the numba IR
@@ -472,7 +483,7 @@ def _hook_tick_end(model, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_st
 def _hook_plant_compiled(model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
     if _safety_model(model, "hook_plant"):
         return hook_plant
-    step = _PLANT_SUBSTEPS[model.literal_value]
+    step = _PLANT_SUBSTEPS[_constant_model(model, "hook_plant")]
 
     def plain(model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
         u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3], dist_row[0], dist_row[1], dist_row[2],
