@@ -95,21 +95,21 @@ class WarmUp:
 
 
 def warm_up(scenarios: Sequence[Scenario], *, workers: int | None = None, wait: bool = True):
-    """Compile the loop variants that ``scenarios`` need (one per plant model and control law), spread over
-    ``workers`` processes, so that on a machine whose numba cache lacks them they compile on every core at once
-    (one process compiles one function at a time); the runs then load them from the cache. Variants of one plant
-    model share a process (they share its compiled plant). Returns the number of variants compiled, or with
-    ``wait=False`` at once a :class:`WarmUp` to wait on (the caller goes on meanwhile, e.g. with a design that the
-    runs need but the variants do not).
+    """Compile the loop variants that ``scenarios`` need (one per control law, with or without the safety
+    functions; the plant model is a run-time argument), spread over ``workers`` processes, so that on a machine whose
+    numba cache lacks them they compile on every core at once (one process compiles one function at a time); the
+    runs then load them from the cache; each process takes whole variants, in turn. Returns the number of variants
+    compiled, or with ``wait=False`` at once a :class:`WarmUp` to wait on (the caller goes on meanwhile, e.g. with a
+    design that the runs need but the variants do not).
 
     Each variant is compiled by a run of a few servo samples of the first scenario that needs it; variants already in
     the cache are skipped (nothing is started when all are). Transfer sequences (which run segment by segment) are
     left out.
     """
-    from .engine import plant_model_of, variant_cached
+    from .engine import is_safety_model, plant_model_of, variant_cached
 
-    groups: dict[int, dict[str, Scenario]] = {}
-    seen: set[tuple[int, str]] = set()
+    todo: list[Scenario] = []
+    seen: set[tuple[bool, str]] = set()
     for sc in scenarios:
         if getattr(sc, "plan", None) is not None or sc.robot.drives is None:
             continue  # (a robot without drives is refused by the run itself, with its message)
@@ -117,19 +117,18 @@ def warm_up(scenarios: Sequence[Scenario], *, workers: int | None = None, wait: 
         model = plant_model_of(sc.robot, friction=cond.friction, ideal_current=sc.servo.ideal_current_loop,
                                safety=sc.safety is not None)  # fmt: skip
         law = sc.servo.control_law.compiled_key
-        if (model, law) in seen:
+        key = (is_safety_model(model), law)
+        if key in seen:
             continue
-        seen.add((model, law))
+        seen.add(key)
         if not variant_cached(model, law):
-            groups.setdefault(model, {})[law] = dataclasses.replace(sc, duration=8 * sc.servo.servo_period)
-    n = sum(len(g) for g in groups.values())
-    w = max(1, min(default_workers() if workers is None else int(workers), len(groups)))
+            todo.append(dataclasses.replace(sc, duration=8 * sc.servo.servo_period))
+    n = len(todo)
+    w = max(1, min(default_workers() if workers is None else int(workers), n))
     if n == 0:
         handle = WarmUp(None, [], 0)
     else:
-        shares: list[list[Scenario]] = [[] for _ in range(w)]
-        for group in sorted(groups.values(), key=len, reverse=True):  # largest first, onto the least loaded process
-            min(shares, key=len).extend(group.values())
+        shares = [todo[i::w] for i in range(w)]
         pool = ProcessPoolExecutor(max_workers=w, mp_context=multiprocessing.get_context("spawn"))
         handle = WarmUp(pool, [pool.submit(_compile_group, share) for share in shares], n)
     return handle.wait() if wait else handle

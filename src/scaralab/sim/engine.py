@@ -30,7 +30,8 @@ With drive safety functions (the MODEL_SAFETY variants, :mod:`scaralab.sim.safet
 3. after the plant step: a slipping brake whose axis stopped locks it; the i²t load advances with the tick's
    current (derating the current limit, tripping the axis).
 
-:func:`run_loop` is compiled by numba (cached on disk) once per plant model (:func:`compiled_loop`);
+:func:`run_loop` is compiled by numba (cached on disk) once per control law, with or without the safety functions
+(:func:`compiled_loop`; the plant model is a run-time argument);
 ``run_loop.py_func`` is the same source run by the Python interpreter — the reference path.
 """
 
@@ -76,6 +77,7 @@ __all__ = [
     "STATUS_RUNAWAY",
     "N_X",
     "MODEL_SAFETY",
+    "is_safety_model",
     "no_safety_arrays",
 ]
 
@@ -125,14 +127,16 @@ _jit = nb.njit(cache=True, nogil=True)
 # ordinary compiled functions that LLVM inlines by itself (IR-level inlining of everything triples compile time).
 _jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
-#: plant models (current loop × friction); run_loop is compiled once per model with the model as a constant, so no
-#: model branch is left inside the plant evaluation
+#: plant models (current loop × friction), a run-time argument of the loop: one compiled loop serves all four (the
+#: plant's branches on the model are well predicted: benchmarks/bench_sim.py measures the loop against its
+#: hand-written counterpart), so a law is compiled once, not once per plant model
 MODEL_IDEAL = 0  # ideal current loop, viscous friction only
 MODEL_IDEAL_FRICTION = 1  # ideal current loop, viscous + Coulomb/Stribeck friction
 MODEL_SIMULATED = 2  # simulated windings, viscous friction only
 MODEL_SIMULATED_FRICTION = 3  # simulated windings, viscous + Coulomb/Stribeck friction
-#: added to a plant model: the variant with the drive safety functions (MODEL_* + MODEL_SAFETY, 4…7); the four plain
-#: variants hold none of their code, so a run without safety functions is the same loop as before they existed
+#: added to a plant model: the variant with the drive safety functions (MODEL_* + MODEL_SAFETY, 4…7), the one part of
+#: the model that is a compile-time constant: the plain variants hold none of the safety code, so a run without safety
+#: functions is the same loop as before they existed
 MODEL_SAFETY = 4
 
 
@@ -354,65 +358,42 @@ def _own_cache_name(func, *variant) -> None:
     func.__name__ = f"{func.__name__}_{tag}"
 
 
-def _plant_substeps_for(model: int):
-    """``substeps`` RK4 steps of the plain plant of ``model`` (a constant here, so its branches drop), compiled once
-    per plant model as a function of its own: every control law's loop variant calls the same compiled plant, and
-    only the first variant of a model pays for compiling it (numba caches it on disk)."""
-
-    def substeps_of(pt, pl, xs, u, hs, substeps):
-        for s in range(substeps):
-            xs = rk4_step(model, pt, pl, xs, u, hs)
-        return xs
-
-    _own_cache_name(substeps_of, model)
-    return _jit(substeps_of)
-
-
-_PLANT_SUBSTEPS = tuple(_plant_substeps_for(m) for m in range(MODEL_SAFETY))
-
-
+@_jit
 def plant_substeps(model, pt, pl, xs, u, hs, substeps):
-    """``substeps`` RK4 steps of length ``hs`` of the plain plant ``model`` from the state tuple ``xs`` with the
-    inputs ``u`` held; in compiled code ``model`` must be a compile-time constant."""
-    return _PLANT_SUBSTEPS[model % MODEL_SAFETY](pt, pl, xs, u, hs, substeps)
+    """``substeps`` RK4 steps of length ``hs`` of the plain plant ``model`` (a MODEL_* constant, a run-time value)
+    from the state tuple ``xs`` with the inputs ``u`` held. One compiled function for every plant model and every
+    control law's loop variant: only the first run on a machine pays for compiling it (numba caches it on disk)."""
+    for s in range(substeps):
+        xs = rk4_step(model, pt, pl, xs, u, hs)
+    return xs
 
 
 def _constant_model(model, name: str) -> int:
-    """The value of the plant model ``model`` given to an overload as a numba literal (a compile-time constant)."""
+    """The value of ``model`` (a loop variant's MODEL_SAFETY part) given to an overload as a numba literal."""
     if not isinstance(model, types.IntegerLiteral):
-        raise TypingError(f"{name}: the plant model must be a compile-time constant")
+        raise TypingError(f"{name}: the loop variant must be a compile-time constant")
     return model.literal_value
 
 
-@overload(plant_substeps, prefer_literal=True)
-def _plant_substeps_compiled(model, pt, pl, xs, u, hs, substeps):
-    step = _PLANT_SUBSTEPS[_constant_model(model, "plant_substeps") % MODEL_SAFETY]
-
-    def impl(model, pt, pl, xs, u, hs, substeps):
-        return step(pt, pl, xs, u, hs, substeps)
-
-    return impl
-
-
-# The drive safety functions enter the loop through these hooks. Each resolves at compile time on the constant
-# plant model: in a safety variant to the safety kernels, in a plain one to nothing, so a plain variant neither
-# carries nor compiles any safety code (not even the safety form of the plant).
-def hook_tick_start(model, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist_row, qm, ctrl_state, aux):
+# The drive safety functions enter the loop through these hooks. Each resolves at compile time on the loop
+# variant's constant ``variant`` (MODEL_SAFETY or 0): in a safety variant to the safety kernels, in a plain one to
+# nothing, so a plain variant neither carries nor compiles any safety code (not even the safety form of the plant).
+def hook_tick_start(variant, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist_row, qm, ctrl_state, aux):
     """Tick start (safety variants): the STO request, the brakes, the power stages."""
-    if model >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_TICK] != 0.0:
+    if variant >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_TICK] != 0.0:
         sk.tick_start(scfg, sst, sev, pt, n, k, x, i_act, ideal, dist_row, qm, ctrl_state, aux)
 
 
-def hook_reference(model, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo):
+def hook_reference(variant, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo):
     """Before the servo step (safety variants): the reference each axis follows (its quick-stop ramp)."""
-    if model >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_REF] != 0.0:
+    if variant >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_REF] != 0.0:
         sk.active_reference(scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo)
 
 
-def hook_after_servo(model, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate):
+def hook_after_servo(variant, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate):
     """After the servo step (safety variants): no current on a powered-off axis, the servo-rate monitors, the
     drive-state codes."""
-    if model >= MODEL_SAFETY:
+    if variant >= MODEL_SAFETY:
         for j in range(4):
             if sst[j, sk.SS_STATE] == sk.DS_OFF:
                 i_act[j] = 0.0
@@ -421,10 +402,10 @@ def hook_after_servo(model, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_serv
             sstate[n, j] = sk.drive_state_code(sst, j)
 
 
-def hook_plant(model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
-    """The plant over one tick: its safety form (an axis off or braked) in a safety variant where needed, else the
-    plain plant."""
-    if model >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_PLANT] != 0.0:
+def hook_plant(variant, model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
+    """The plant ``model`` (run time) over one tick: its safety form (an axis off or braked) in a safety variant where
+    needed, else the plain plant."""
+    if variant >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_PLANT] != 0.0:
         # fmt: off
         us = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
               dist_row[0] + aux[2, 0], dist_row[1] + aux[2, 1], dist_row[2] + aux[2, 2], dist_row[3] + aux[2, 3],
@@ -438,71 +419,72 @@ def hook_plant(model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
     return plant_substeps(model, pt, pl, xs, u, hs, substeps)
 
 
-def hook_tick_end(model, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains):
+def hook_tick_end(variant, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains):
     """Tick end (safety variants): a slipping brake locks, the i²t load advances."""
-    if model >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_END] != 0.0:
+    if variant >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_END] != 0.0:
         sk.tick_end(scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains)
 
 
-def _safety_model(model, name):
-    """Whether the constant plant model ``model`` (a numba literal) is a safety variant."""
-    return _constant_model(model, name) >= MODEL_SAFETY
+def _safety_model(variant, name):
+    """Whether the constant ``variant`` (a numba literal: MODEL_SAFETY or 0) is a safety variant."""
+    return _constant_model(variant, name) >= MODEL_SAFETY
 
 
 # each hook's compiled form: the hook itself in a safety variant, nothing in a plain one (inlined at the numba IR
 # level either way, so a plain variant keeps no call with its arrays)
 @overload(hook_tick_start, prefer_literal=True, inline="always")
-def _hook_tick_start(model, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist_row, qm, ctrl_state, aux):
-    if _safety_model(model, "hook_tick_start"):
+def _hook_tick_start(variant, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist_row, qm, ctrl_state, aux):
+    if _safety_model(variant, "hook_tick_start"):
         return hook_tick_start
-    return lambda model, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist_row, qm, ctrl_state, aux: None
+    return lambda variant, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist_row, qm, ctrl_state, aux: None
 
 
 @overload(hook_reference, prefer_literal=True, inline="always")
-def _hook_reference(model, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo):
-    if _safety_model(model, "hook_reference"):
+def _hook_reference(variant, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo):
+    if _safety_model(variant, "hook_reference"):
         return hook_reference
-    return lambda model, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo: None
+    return lambda variant, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo: None
 
 
 @overload(hook_after_servo, prefer_literal=True, inline="always")
-def _hook_after_servo(model, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate):
-    if _safety_model(model, "hook_after_servo"):
+def _hook_after_servo(variant, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate):
+    if _safety_model(variant, "hook_after_servo"):
         return hook_after_servo
-    return lambda model, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate: None
+    return lambda variant, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate: None
 
 
 @overload(hook_tick_end, prefer_literal=True, inline="always")
-def _hook_tick_end(model, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains):
-    if _safety_model(model, "hook_tick_end"):
+def _hook_tick_end(variant, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains):
+    if _safety_model(variant, "hook_tick_end"):
         return hook_tick_end
-    return lambda model, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains: None
+    return lambda variant, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains: None
 
 
 @overload(hook_plant, prefer_literal=True, inline="always")
-def _hook_plant_compiled(model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
-    if _safety_model(model, "hook_plant"):
+def _hook_plant_compiled(variant, model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
+    if _safety_model(variant, "hook_plant"):
         return hook_plant
-    step = _PLANT_SUBSTEPS[_constant_model(model, "hook_plant")]
 
-    def plain(model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
+    def plain(variant, model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, substeps):
         u = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3], dist_row[0], dist_row[1], dist_row[2],
              dist_row[3])  # fmt: skip
-        return step(pt, pl, xs, u, hs, substeps)
+        return plant_substeps(model, pt, pl, xs, u, hs, substeps)
 
     return plain
 
 
-def _compile_for(model: int, law: str, compact: bool):
-    """The simulation loop with the plant model ``model``, the control law's kernel key ``law`` and the record
-    layout ``compact`` as constants: compiled (numba, cached on disk, keyed by the three) on its first call, and its
-    ``py_func`` the same source run by the interpreter (the reference path). The loop's body is written here, not
-    inlined from another function: numba's IR-level inlining copies the IR, which cost a third of a variant's
-    compile time."""
+def _compile_for(safety: bool, law: str, compact: bool):
+    """The simulation loop with the drive safety functions on or off (``safety``), the control law's kernel key
+    ``law`` and the record layout ``compact`` as constants: compiled (numba, cached on disk, keyed by the three) on
+    its first call, and its ``py_func`` the same source run by the interpreter (the reference path). The plant model
+    (current loop, friction) is a run-time argument, so the four plant models share one compiled loop. The loop's
+    body is written here, not inlined from another function: numba's IR-level inlining copies the IR, which cost a
+    third of a variant's compile time."""
+    variant = MODEL_SAFETY if safety else 0
 
     # fmt: off
     def loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
-             h, runaway, rec, fail, scfg, sst, sev, sstate):
+             h, runaway, rec, fail, model, scfg, sst, sev, sstate):
         # fmt: on
         """Simulate ``ref_q.shape[0]`` servo samples. Returns the number of servo samples recorded.
 
@@ -510,14 +492,15 @@ def _compile_for(model: int, law: str, compact: bool):
         signals (with ``compact``, a compile-time constant, only the channels the metrics read, in an (n_servo, N_CC, 4)
         array: what the batched sweep engine records); on divergence ``fail`` = [status, tick, axis, value] and the run
         stops. ``pt`` and ``pl`` are the true robot's packed parameters and the plant array ``plant`` as tuples;
-        ``model`` is a MODEL_* constant (:func:`plant_model`), ``law`` the control law's kernel key
-        (:attr:`scaralab.control.laws.ControlLaw.compiled_key`), both compile-time constants of a compiled variant;
-        ``cfg``, ``gains`` and ``ctrl_state`` are laid out as that law declares.
+        ``model`` is the MODEL_* value of the run (:func:`plant_model`; a run-time value), ``law`` the control law's
+        kernel key (:attr:`scaralab.control.laws.ControlLaw.compiled_key`), a compile-time constant of a compiled
+        variant; ``cfg``, ``gains`` and ``ctrl_state`` are laid out as that law declares.
 
-        In the safety variants (``model`` ≥ MODEL_SAFETY) ``scfg``, ``sst`` and ``sev`` are the safety configuration,
-        state and event arrays (:mod:`scaralab.sim.safety_kernels`), ``ref_q``, ``ref_qd``, ``ref_qdd`` are the run's
-        own copies, overwritten row by row with the reference each axis actually follows, and ``sstate`` (n_servo, 4)
-        receives the drive-state codes; the plain variants never read them (:func:`no_safety_arrays`).
+        In the safety variants (``safety``; the run's ``model`` ≥ MODEL_SAFETY) ``scfg``, ``sst`` and ``sev`` are the
+        safety configuration, state and event arrays (:mod:`scaralab.sim.safety_kernels`), ``ref_q``, ``ref_qd``,
+        ``ref_qdd`` are the run's own copies, overwritten row by row with the reference each axis actually follows,
+        and ``sstate`` (n_servo, 4) receives the drive-state codes; the plain variants never read them
+        (:func:`no_safety_arrays`).
         """
         n_servo = ref_q.shape[0]
         ideal = _is_ideal(model)
@@ -541,13 +524,13 @@ def _compile_for(model: int, law: str, compact: bool):
         for n in range(n_servo):
             for sub in range(ratio):
                 k = n * ratio + sub
-                hook_tick_start(model, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist[k], qm, ctrl_state, aux)
+                hook_tick_start(variant, pt, scfg, sst, sev, n, k, x, i_act, ideal, dist[k], qm, ctrl_state, aux)
                 if sub == 0:
                     for j in range(4):
                         qj = plant[j, PL_QUANT]
                         qm[j] = math.floor(x[j] / qj) * qj if qj > 0.0 else x[j]
                         wm[j] = x[4 + j]  # read only by an ideal velocity sensor (cfg[C_VEL_MEASURED])
-                    hook_reference(model, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo)
+                    hook_reference(variant, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo)
                     law_step(law, cfg, gains, nominal, ctrl_state, qm, wm, ref_q, ref_qd, ref_qdd, n, work)
                     slot = n % line.shape[0]
                     for j in range(4):
@@ -556,7 +539,7 @@ def _compile_for(model: int, law: str, compact: bool):
                             line[slot, j] = ctrl_state[j, S_ICMD]
                         else:
                             i_act[j] = ctrl_state[j, S_ICMD]
-                    hook_after_servo(model, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate)
+                    hook_after_servo(variant, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate)
                     if compact:
                         for j in range(4):
                             rec[n, CC_Q, j] = x[j]
@@ -584,11 +567,11 @@ def _compile_for(model: int, law: str, compact: bool):
                             rec[n, CH_I, j] = i_meas[j]
                             rec[n, CH_V, j] = v[j]
                 xs = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
-                xs = hook_plant(model, pt, pl, xs, i_act, v, dist[k], aux, sst, hs, substeps)
+                xs = hook_plant(variant, model, pt, pl, xs, i_act, v, dist[k], aux, sst, hs, substeps)
                 for j in range(4):
                     w_before[j] = x[4 + j]
                 x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11] = xs
-                hook_tick_end(model, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains)
+                hook_tick_end(variant, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_state, gains)
             for i in range(N_X):
                 if not math.isfinite(x[i]):
                     fail[0] = STATUS_NONFINITE
@@ -605,42 +588,51 @@ def _compile_for(model: int, law: str, compact: bool):
                     return n + 1
         return n_servo
 
-    _own_cache_name(loop, model, law, compact)
+    _own_cache_name(loop, "safety" if safety else "plain", law, compact)
     return _jit(loop)
 
 
 @functools.lru_cache(maxsize=None)
-def _variant(model: int, law: str, compact: bool):
-    return _compile_for(int(model), str(law), bool(compact))
+def _variant(safety: bool, law: str, compact: bool):
+    return _compile_for(bool(safety), str(law), bool(compact))
+
+
+def is_safety_model(model: int) -> bool:
+    """Whether a MODEL_* value (:func:`plant_model`) is a safety variant's: the part of the model a loop variant is
+    compiled for (the rest is a run-time argument)."""
+    return int(model) >= MODEL_SAFETY
 
 
 # fmt: off
 def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
-             h, runaway, rec, fail, model, law, compact, scfg, sst, sev, sstate):
+             h, runaway, rec, fail, model, safety, law, compact, scfg, sst, sev, sstate):
     # fmt: on
-    """The loop of the variant (``model``, ``law``, ``compact``) (see :func:`_compile_for`): called from Python, the
-    interpreted reference path; called from compiled code (the batched sweep engine) with constant ``model``,
-    ``law`` and ``compact``, that variant's compiled loop."""
-    return _variant(model, law, compact).py_func(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd,
-                                                  ref_qdd, dist, ratio, substeps, delay, h, runaway, rec, fail, scfg,
-                                                  sst, sev, sstate)  # fmt: skip
+    """The loop of the variant (``safety``, ``law``, ``compact``) (see :func:`_compile_for`) for the plant model
+    ``model``: called from Python, the interpreted reference path; called from compiled code (the batched sweep
+    engine) with constant ``safety``, ``law`` and ``compact``, that variant's compiled loop (``model`` may be a
+    run-time value there; with ``safety`` it must be a safety model, without it a plain one)."""
+    if bool(safety) != is_safety_model(model):
+        raise ValueError(f"run_loop: plant model {model} with safety={safety}: the model's safety part must agree")
+    return _variant(safety, law, compact).py_func(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd,
+                                                   ref_qdd, dist, ratio, substeps, delay, h, runaway, rec, fail, model,
+                                                   scfg, sst, sev, sstate)  # fmt: skip
 
 
 @overload(run_loop, prefer_literal=True)
 # fmt: off
 def _run_loop_compiled(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
-                       substeps, delay, h, runaway, rec, fail, model, law, compact, scfg, sst, sev, sstate):
+                       substeps, delay, h, runaway, rec, fail, model, safety, law, compact, scfg, sst, sev, sstate):
     # fmt: on
-    literal = (types.IntegerLiteral, types.StringLiteral, types.BooleanLiteral)
-    if not all(isinstance(t, k) for t, k in zip((model, law, compact), literal)):
-        raise TypingError("run_loop: model, law and compact must be compile-time constants")
-    variant = _variant(model.literal_value, law.literal_value, compact.literal_value)
+    literal = (types.BooleanLiteral, types.StringLiteral, types.BooleanLiteral)
+    if not all(isinstance(t, k) for t, k in zip((safety, law, compact), literal)):
+        raise TypingError("run_loop: safety, law and compact must be compile-time constants")
+    variant = _variant(safety.literal_value, law.literal_value, compact.literal_value)
 
     # fmt: off
     def impl(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
-             h, runaway, rec, fail, model, law, compact, scfg, sst, sev, sstate):
+             h, runaway, rec, fail, model, safety, law, compact, scfg, sst, sev, sstate):
         return variant(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
-                       substeps, delay, h, runaway, rec, fail, scfg, sst, sev, sstate)
+                       substeps, delay, h, runaway, rec, fail, model, scfg, sst, sev, sstate)
     # fmt: on
 
     return impl
@@ -659,11 +651,12 @@ def numba_cache_dir() -> str:
 
 
 def variant_cached(model: int, law: str, compact: bool = False) -> bool:
-    """Whether numba's disk cache already holds the loop variant (``model``, ``law``, ``compact``) for this source
-    (read from the cache's index, as numba's own look-up would; False when it cannot be read)."""
+    """Whether numba's disk cache already holds the loop variant of the plant model ``model`` (its safety part),
+    ``law`` and ``compact`` for this source (read from the cache's index, as numba's own look-up would; False when it
+    cannot be read)."""
     from numba.core.serialize import dumps
 
-    loop = _variant(int(model), str(law), bool(compact))
+    loop = _variant(is_safety_model(model), str(law), bool(compact))
     try:
         index = loop._cache._cache_file._load_index()
         cells = tuple(c.cell_contents for c in loop.py_func.__closure__)
@@ -674,15 +667,17 @@ def variant_cached(model: int, law: str, compact: bool = False) -> bool:
 
 
 @contextlib.contextmanager
-def first_compile(dispatcher, *key):
-    """Hold a cross-process lock named by ``key`` around the first call of a compiled ``dispatcher`` in this process
-    (when it may compile): two processes that need the same variant at once (test workers, a process pool) then
-    compile it once — the second waits and loads it from numba's disk cache. No lock once the dispatcher is compiled
-    or loaded here, or where no lock file can be made (a read-only cache, no ``fcntl``)."""
+def first_compile(dispatcher):
+    """Hold a cross-process lock named by the compiled variant ``dispatcher`` (its module and qualified name, unique
+    per variant: :func:`_own_cache_name`) around its first call in this process (when it may compile): two processes
+    that need the same variant at once (test workers, a process pool) then compile it once — the second waits and
+    loads it from numba's disk cache. No lock once the dispatcher is compiled or loaded here, or where no lock file
+    can be made (a read-only cache, no ``fcntl``)."""
     if fcntl is None or getattr(dispatcher, "signatures", True):
         yield
         return
     folder = Path(numba_cache_dir() or Path(__file__).with_name("__pycache__"))
+    key = (dispatcher.py_func.__module__, dispatcher.py_func.__qualname__)
     name = hashlib.sha256(repr(key).encode()).hexdigest()[:16]
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -701,8 +696,8 @@ def first_compile(dispatcher, *key):
 
 
 def compiled_loop(model: int, law: str):
-    """The compiled loop for a plant model (:func:`plant_model`) and a control law's kernel key
-    (:attr:`scaralab.control.laws.ControlLaw.compiled_key`), built on first use (only the variants a run uses are
-    compiled); the arguments of :func:`run_loop` without ``model``, ``law`` and ``compact`` (the plain variants
-    take the placeholder safety arrays of :func:`no_safety_arrays`)."""
-    return _variant(int(model), str(law), False)
+    """The compiled loop for a plant model (:func:`plant_model`; only its safety part selects the variant) and a
+    control law's kernel key (:attr:`scaralab.control.laws.ControlLaw.compiled_key`), built on first use (only the
+    variants a run uses are compiled); the arguments of :func:`run_loop` without ``safety``, ``law`` and ``compact``
+    (``model`` included; the plain variants take the placeholder safety arrays of :func:`no_safety_arrays`)."""
+    return _variant(is_safety_model(model), str(law), False)

@@ -244,9 +244,10 @@ class _Chunks:
         # fmt: on
         wall = time.perf_counter()
         if self.loop is not None:
-            done = int(self.loop(*args, *engine.no_safety_arrays()))
+            done = int(self.loop(*args, run.model, *engine.no_safety_arrays()))
         else:
-            done = int(engine.run_loop(*args, run.model, run.law, False, *engine.no_safety_arrays()))
+            safe = engine.is_safety_model(run.model)
+            done = int(engine.run_loop(*args, run.model, safe, run.law, False, *engine.no_safety_arrays()))
         self.wall += time.perf_counter() - wall
         self.recs.append(rec[:done])
         self.refs.append(tuple(a[:done] for a in refs))

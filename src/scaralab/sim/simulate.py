@@ -303,10 +303,11 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     # fmt: on
     if engine_kind is Engine.COMPILED:
         loop = engine.compiled_loop(run.model, run.law)
-        with engine.first_compile(loop, "loop", run.model, run.law):
-            n_done = loop(*args, *safety_args)
+        with engine.first_compile(loop):
+            n_done = loop(*args, run.model, *safety_args)
     else:
-        n_done = engine.run_loop(*args, run.model, run.law, False, *safety_args)
+        safe = engine.is_safety_model(run.model)
+        n_done = engine.run_loop(*args, run.model, safe, run.law, False, *safety_args)
     wall = time.perf_counter() - wall
 
     safety_series = {}

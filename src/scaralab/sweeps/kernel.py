@@ -7,8 +7,8 @@ is the engine's :func:`scaralab.sim.engine.run_loop` on its own rows of the stac
 same bits as ``simulate`` + ``run_metrics`` of the same scenario (same source, same order of operations; checked
 by ``tests/test_sweeps.py``).
 
-The loop is compiled once per plant model and control-law kernel (as in :mod:`scaralab.sim.engine`), on first use,
-and cached on disk by numba.
+The loop is compiled once per control-law kernel, with or without the safety functions (as in
+:mod:`scaralab.sim.engine`; the plant model is a run-time argument), on first use, and cached on disk by numba.
 """
 
 from __future__ import annotations
@@ -33,18 +33,18 @@ _N_PL = 4 * N_PLANT
 _LAUNCH = threading.Lock()
 
 
-def _compile_batch_for(model: int, law: str):
-    """The batch loop of a plant model and a control law's kernel key. In a safety variant (model >=
-    MODEL_SAFETY) each run gets its own safety arrays (rows of SCFG, SST, SEV) and the worker's copies of the
-    reference (RQ, RQD, RQDD: the loop overwrites them with the reference each axis follows); the metrics measure
-    the error from the planned reference, as ``run_metrics`` of a ``simulate`` result does. A plain variant is
-    passed one-row placeholders it never reads."""
-    safe = model >= engine.MODEL_SAFETY
+def _compile_batch_for(safe: bool, law: str):
+    """The batch loop of a control law's kernel key, with or without the drive safety functions (``safe``); the plant
+    model is a run-time argument (``model``: every run of a batch has the same). In a safety variant each run gets
+    its own safety arrays (rows of SCFG, SST, SEV) and the worker's copies of the reference (RQ, RQD, RQDD: the loop
+    overwrites them with the reference each axis follows); the metrics measure the error from the planned reference,
+    as ``run_metrics`` of a ``simulate`` result does. A plain variant is passed one-row placeholders it never
+    reads."""
 
     # fmt: off
     def batch(PT, PL, PLANT, CFG, GAINS, NOM, STATE, X, T, REFQ, REFQD, REFQDD, TRIG, ref_idx, DIST, dist_idx, n_servo,
               ratio, substeps, delay, h, RUNAWAY, quanta, lengths, move_end, settle, REC, OUT, TOOL, FAIL, NDONE,
-              SCFG, SST, SEV, RQ, RQD, RQDD, SSTATE):
+              SCFG, SST, SEV, RQ, RQD, RQDD, SSTATE, model):
         n_workers = REC.shape[0]
         n_runs = PT.shape[0]
         for w in nb.prange(n_workers):
@@ -66,22 +66,22 @@ def _compile_batch_for(model: int, law: str):
                     rq, rqd, rqdd = REFQ[ri, :n], REFQD[ri, :n], REFQDD[ri, :n]
                 NDONE[r] = run_loop(pt, pl, PLANT[r], CFG[r], GAINS[r], NOM[r], STATE[r], X[r], rq, rqd, rqdd,
                                     DIST[di, :k], ratio[r], substeps[r], delay[r], h[r], RUNAWAY[r], rec[:n], FAIL[r],
-                                    model, law, True, SCFG[s], SST[s], SEV[s], SSTATE[w if safe else 0, :n])
+                                    model, safe, law, True, SCFG[s], SST[s], SEV[s], SSTATE[w if safe else 0, :n])
                 if FAIL[r, 0] == 0.0:
                     metrics_kernel(T[ri, :n], REFQ[ri, :n], rec[:n, CC_Q, :], rec[:n, CC_TAU, :], rec[:n, CC_I, :],
                                    TRIG[ri, :n], quanta[r], lengths[r], move_end[r], settle[0], settle[1], settle[2],
                                    OUT[r], TOOL[r])
     # fmt: on
 
-    engine._own_cache_name(batch, model, law)
+    engine._own_cache_name(batch, "safety" if safe else "plain", law)
     return nb.njit(cache=True, nogil=True, parallel=True)(batch)
 
 
 @functools.lru_cache(maxsize=None)
 def compiled_batch(model: int, law: str):
-    """The batch loop of a plant model and a law's kernel key, built on first use (only what a sweep uses is
-    compiled)."""
-    return _compile_batch_for(int(model), str(law))
+    """The batch loop of a plant model (only its safety part selects the variant) and a law's kernel key, built on
+    first use (only what a sweep uses is compiled)."""
+    return _compile_batch_for(engine.is_safety_model(model), str(law))
 
 
 def batch_cache_present() -> bool:
@@ -204,5 +204,5 @@ class BatchArrays:
 def run_batch(model: int, law: str, *args) -> None:
     """Call the compiled batch loop of ``model`` and ``law`` (arguments as built by :meth:`BatchArrays.execute`)."""
     batch = compiled_batch(model, law)
-    with engine.first_compile(batch, "batch", model, law):
-        batch(*args)
+    with engine.first_compile(batch):
+        batch(*args, model)
