@@ -4,11 +4,12 @@ Each case runs in a fresh subprocess with an empty ``NUMBA_CACHE_DIR`` (a new ma
 
 * ``variants`` — one short run per case, in one process, in this order, each timed (the first pays for the shared
   kernels: dynamics, blocks, metrics); then the same runs in a second process, which loads them from the cache:
-  - ``independent/ideal``: the cascade on the ideal plant (first law, first plant model);
-  - ``computed_torque/ideal``, ``dob/ideal``: another law's variant on a plant already compiled;
-  - ``independent/realistic``: a second plant model (simulated windings and friction) for a law already compiled;
-  - ``computed_torque/realistic``, ``dob/realistic``: loop variants whose law and plant are both compiled;
-  - ``independent/realistic+safety``: the safety variant of the loop.
+  - ``independent/ideal``: the cascade on the ideal plant (the first loop variant: it compiles the plant too);
+  - ``computed_torque/ideal``, ``dob/ideal``: another law's loop variant (the plant already compiled);
+  - ``independent/realistic``, ``computed_torque/realistic``, ``dob/realistic``: a second plant model (simulated
+    windings and friction) for laws already compiled: the plant model is a run-time argument of the loop, so these
+    compile nothing (the time is the run's);
+  - ``independent/realistic+safety``: the safety variant of the loop (and the safety form of the plant).
 * ``reproduce_quick`` — ``scaralab reproduce --quick`` as a subprocess on an empty cache (every compile it needs),
   wall time; target ≤ 120 s on 2 cores.
 

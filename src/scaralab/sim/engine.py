@@ -473,23 +473,25 @@ def _hook_plant_compiled(variant, model, pt, pl, xs, i_act, v, dist_row, aux, ss
     return plain
 
 
-def _compile_for(safety: bool, law: str, compact: bool):
-    """The simulation loop with the drive safety functions on or off (``safety``), the control law's kernel key
-    ``law`` and the record layout ``compact`` as constants: compiled (numba, cached on disk, keyed by the three) on
-    its first call, and its ``py_func`` the same source run by the interpreter (the reference path). The plant model
-    (current loop, friction) is a run-time argument, so the four plant models share one compiled loop. The loop's
+def _compile_for(safety: bool, law: str):
+    """The simulation loop with the drive safety functions on or off (``safety``) and the control law's kernel key
+    ``law`` as constants: compiled (numba, cached on disk, keyed by the two) on its first call, and its ``py_func``
+    the same source run by the interpreter (the reference path). The plant model (current loop, friction) and the
+    record layout (``compact``) are run-time arguments, so the four plant models, the single runs and the sweeps'
+    batches share one compiled loop per law (a branch per servo sample on the layout, one per plant evaluation on
+    the model: within the noise of benchmarks/bench_sim.py against the constants they were before). The loop's
     body is written here, not inlined from another function: numba's IR-level inlining copies the IR, which cost a
     third of a variant's compile time."""
     variant = MODEL_SAFETY if safety else 0
 
     # fmt: off
     def loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
-             h, runaway, rec, fail, model, scfg, sst, sev, sstate):
+             h, runaway, rec, fail, model, compact, scfg, sst, sev, sstate):
         # fmt: on
         """Simulate ``ref_q.shape[0]`` servo samples. Returns the number of servo samples recorded.
 
         ``x`` (plant state) and ``ctrl_state`` are advanced in place; ``rec`` (n_servo, N_CH, 4) receives the
-        signals (with ``compact``, a compile-time constant, only the channels the metrics read, in an (n_servo, N_CC, 4)
+        signals (with ``compact``, only the channels the metrics read, in an (n_servo, N_CC, 4)
         array: what the batched sweep engine records); on divergence ``fail`` = [status, tick, axis, value] and the run
         stops. ``pt`` and ``pl`` are the true robot's packed parameters and the plant array ``plant`` as tuples;
         ``model`` is the MODEL_* value of the run (:func:`plant_model`; a run-time value), ``law`` the control law's
@@ -588,13 +590,13 @@ def _compile_for(safety: bool, law: str, compact: bool):
                     return n + 1
         return n_servo
 
-    _own_cache_name(loop, "safety" if safety else "plain", law, compact)
+    _own_cache_name(loop, "safety" if safety else "plain", law)
     return _jit(loop)
 
 
 @functools.lru_cache(maxsize=None)
-def _variant(safety: bool, law: str, compact: bool):
-    return _compile_for(bool(safety), str(law), bool(compact))
+def _variant(safety: bool, law: str):
+    return _compile_for(bool(safety), str(law))
 
 
 def is_safety_model(model: int) -> bool:
@@ -607,15 +609,16 @@ def is_safety_model(model: int) -> bool:
 def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
              h, runaway, rec, fail, model, safety, law, compact, scfg, sst, sev, sstate):
     # fmt: on
-    """The loop of the variant (``safety``, ``law``, ``compact``) (see :func:`_compile_for`) for the plant model
-    ``model``: called from Python, the interpreted reference path; called from compiled code (the batched sweep
-    engine) with constant ``safety``, ``law`` and ``compact``, that variant's compiled loop (``model`` may be a
-    run-time value there; with ``safety`` it must be a safety model, without it a plain one)."""
+    """The loop of the variant (``safety``, ``law``) (see :func:`_compile_for`) for the plant model ``model`` and the
+    record layout ``compact``: called from Python, the interpreted reference path; called from compiled code (the
+    batched sweep engine) with constant ``safety`` and ``law``, that variant's compiled loop (``model`` and
+    ``compact`` may be run-time values there). With ``safety``, ``model`` must be a safety model, without it a plain
+    one."""
     if bool(safety) != is_safety_model(model):
         raise ValueError(f"run_loop: plant model {model} with safety={safety}: the model's safety part must agree")
-    return _variant(safety, law, compact).py_func(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd,
-                                                   ref_qdd, dist, ratio, substeps, delay, h, runaway, rec, fail, model,
-                                                   scfg, sst, sev, sstate)  # fmt: skip
+    return _variant(safety, law).py_func(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd,
+                                          dist, ratio, substeps, delay, h, runaway, rec, fail, model, compact, scfg,
+                                          sst, sev, sstate)  # fmt: skip
 
 
 @overload(run_loop, prefer_literal=True)
@@ -623,16 +626,15 @@ def run_loop(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, r
 def _run_loop_compiled(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
                        substeps, delay, h, runaway, rec, fail, model, safety, law, compact, scfg, sst, sev, sstate):
     # fmt: on
-    literal = (types.BooleanLiteral, types.StringLiteral, types.BooleanLiteral)
-    if not all(isinstance(t, k) for t, k in zip((safety, law, compact), literal)):
-        raise TypingError("run_loop: safety, law and compact must be compile-time constants")
-    variant = _variant(safety.literal_value, law.literal_value, compact.literal_value)
+    if not (isinstance(safety, types.BooleanLiteral) and isinstance(law, types.StringLiteral)):
+        raise TypingError("run_loop: safety and law must be compile-time constants")
+    variant = _variant(safety.literal_value, law.literal_value)
 
     # fmt: off
     def impl(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio, substeps, delay,
              h, runaway, rec, fail, model, safety, law, compact, scfg, sst, sev, sstate):
         return variant(pt, pl, plant, cfg, gains, nominal, ctrl_state, x, ref_q, ref_qd, ref_qdd, dist, ratio,
-                       substeps, delay, h, runaway, rec, fail, model, scfg, sst, sev, sstate)
+                       substeps, delay, h, runaway, rec, fail, model, compact, scfg, sst, sev, sstate)
     # fmt: on
 
     return impl
@@ -650,13 +652,13 @@ def numba_cache_dir() -> str:
     return nb.config.CACHE_DIR or ""
 
 
-def variant_cached(model: int, law: str, compact: bool = False) -> bool:
+def variant_cached(model: int, law: str) -> bool:
     """Whether numba's disk cache already holds the loop variant of the plant model ``model`` (its safety part),
-    ``law`` and ``compact`` for this source (read from the cache's index, as numba's own look-up would; False when it
+    and ``law`` for this source (read from the cache's index, as numba's own look-up would; False when it
     cannot be read)."""
     from numba.core.serialize import dumps
 
-    loop = _variant(is_safety_model(model), str(law), bool(compact))
+    loop = _variant(is_safety_model(model), str(law))
     try:
         index = loop._cache._cache_file._load_index()
         cells = tuple(c.cell_contents for c in loop.py_func.__closure__)
@@ -698,6 +700,6 @@ def first_compile(dispatcher):
 def compiled_loop(model: int, law: str):
     """The compiled loop for a plant model (:func:`plant_model`; only its safety part selects the variant) and a
     control law's kernel key (:attr:`scaralab.control.laws.ControlLaw.compiled_key`), built on first use (only the
-    variants a run uses are compiled); the arguments of :func:`run_loop` without ``safety``, ``law`` and ``compact``
-    (``model`` included; the plain variants take the placeholder safety arrays of :func:`no_safety_arrays`)."""
-    return _variant(is_safety_model(model), str(law), False)
+    variants a run uses are compiled); the arguments of :func:`run_loop` without ``safety`` and ``law`` (``model``
+    and ``compact`` included; the plain variants take the placeholder safety arrays of :func:`no_safety_arrays`)."""
+    return _variant(is_safety_model(model), str(law))

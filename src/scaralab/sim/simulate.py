@@ -304,7 +304,7 @@ def simulate(scenario: Scenario, *, engine_kind: Engine = Engine.COMPILED) -> Si
     if engine_kind is Engine.COMPILED:
         loop = engine.compiled_loop(run.model, run.law)
         with engine.first_compile(loop):
-            n_done = loop(*args, run.model, *safety_args)
+            n_done = loop(*args, run.model, False, *safety_args)
     else:
         safe = engine.is_safety_model(run.model)
         n_done = engine.run_loop(*args, run.model, safe, run.law, False, *safety_args)
