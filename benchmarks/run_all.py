@@ -81,7 +81,8 @@ def _load(name: str, path: Path):
 
 def main(argv: list[str]) -> int:
     available = discover()
-    wanted = argv or list(available)
+    names = [a for a in argv if not a.startswith("--")]  # options (e.g. --fresh-clone) are each benchmark's own
+    wanted = names or list(available)
     unknown = [w for w in wanted if w not in available]
     if unknown:
         print(f"unknown benchmark(s) {unknown}; available: {sorted(available)}", file=sys.stderr)
