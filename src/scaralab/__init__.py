@@ -10,7 +10,8 @@ and the rest of the toolkit: ``scaralab.trajectory`` (moves, stations, limits), 
 laws), ``scaralab.synthesis`` (gains from specs), ``scaralab.simulate`` with ``scaralab.load_scenario`` (the
 simulator), ``scaralab.analysis`` (metrics), ``scaralab.experiments`` (the paper's experiments),
 ``scaralab.report`` (the reproduction's report), ``scaralab.sweep`` with ``scaralab.sweeps`` (Monte-Carlo and
-grid sweeps) and ``scaralab.viz`` (figures).
+grid sweeps), ``scaralab.tune`` with ``scaralab.tuning`` (gains tuned to a specification at every pose and payload)
+and ``scaralab.viz`` (figures).
 """
 
 from . import analysis, control, trajectory  # subpackages, for scaralab.<name> access
@@ -47,11 +48,11 @@ __all__ = [
 
 # Subpackages loaded on first use (``scaralab.experiments`` …): they bring matplotlib and python-control, which a
 # plain ``import scaralab`` (and the CLI's start) need not pay for.
-_LAZY = ("experiments", "report", "synthesis", "sweeps", "viz")
+_LAZY = ("experiments", "report", "synthesis", "sweeps", "tuning", "viz")
 
 
 #: Functions of the lazy subpackages reachable as ``scaralab.<name>``.
-_LAZY_FUNCTIONS = {"loop_analysis": "analysis", "design_hinf": "synthesis", "sweep": "sweeps"}
+_LAZY_FUNCTIONS = {"loop_analysis": "analysis", "design_hinf": "synthesis", "sweep": "sweeps", "tune": "tuning"}
 
 
 def __getattr__(name: str):

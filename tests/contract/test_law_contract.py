@@ -173,6 +173,23 @@ def test_linear_model_equals_a_sine_sweep_of_the_compiled_loop(case):
     print(f"{case.id}: linear model vs sine sweep, worst gain {100 * worst_gain:.2g} %, phase {worst_phase:.2g}°")
 
 
+@pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_a_pose_independent_feedback_is_the_same_at_two_poses(case):
+    """A law that declares its feedback (inputs e, w) the same at every pose (the tuner then builds it once)."""
+    law = LAWS[case.servo.law]
+    if not law.pose_independent_feedback:
+        pytest.skip(f"{case.id}: the law's feedback depends on the pose")
+    ks = [law.linear_controller(case.servo, ROBOT, q) for q in POSES]
+    ns = [np.asarray(law.command_matrix(case.servo, ROBOT, q), float) for q in POSES]
+    z = np.exp(1j * 2 * math.pi * np.array([1.0, 30.0, 300.0]) * case.servo.servo_period)
+    resp = []
+    for k in ks:
+        a, b, c, d = (np.asarray(m, float) for m in (k.A, k.B, k.C, k.D))
+        resp.append([c @ np.linalg.solve(zk * np.eye(a.shape[0]) - a, b[:, :8]) + d[:, :8] for zk in z])
+    np.testing.assert_allclose(resp[0], resp[1], rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(ns[0], ns[1])
+
+
 # ------------------------------------------------------------------------------- fixed point, inputs, files
 
 

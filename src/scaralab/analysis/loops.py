@@ -493,8 +493,10 @@ class LoopAnalysis:
     def spectral_radius(self) -> float:
         return float(np.max(np.abs(self.poles))) if self.poles.size else 0.0
 
-    def table(self) -> list[dict[str, float | str]]:
-        return [a.row() for a in self.axes.values()]
+    def table(self) -> list[dict[str, float | str | bool]]:
+        """One :meth:`AxisLoop.row` per axis, with ``stable`` (the closed loop's): a margin of an unstable loop
+        describes no stable loop, and every table that prints one says "unstable" instead."""
+        return [{**a.row(), "stable": self.stable} for a in self.axes.values()]
 
 
 def _resolve(config, robot, conditions, nominal):
@@ -678,6 +680,7 @@ class PoseSweep:
                         "peak_sensitivity": float(self.peak_sensitivity[a][k]),
                         "bandwidth_hz": float(self.bandwidth_hz[a][k]),
                         "crossover_hz": float(self.crossover_hz[a][k]),
+                        "stable": bool(self.stable[k]),
                     }
                 )
         return out

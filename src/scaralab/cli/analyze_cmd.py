@@ -70,12 +70,15 @@ def analyze(
         escape("crossover [Hz]"),
     )
     for row in la.table():
+        margins = (
+            [_num(row["gain_margin_db"], ".1f"), _num(row["phase_margin_deg"], ".1f"),
+             _num(row["delay_margin_ms"], ".3g"), _num(row["peak_sensitivity"], ".3f")]
+            if row["stable"]
+            else ["unstable"] * 4  # a margin of an unstable loop describes no stable loop
+        )  # fmt: skip
         t.add_row(
             str(row["axis"]),
-            _num(row["gain_margin_db"], ".1f"),
-            _num(row["phase_margin_deg"], ".1f"),
-            _num(row["delay_margin_ms"], ".3g"),
-            _num(row["peak_sensitivity"], ".3f"),
+            *margins,
             _num(row["bandwidth_hz"], ".1f"),
             _num(row["crossover_hz"], ".1f"),
         )

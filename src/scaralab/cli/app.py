@@ -29,6 +29,7 @@ from .reproduce_cmd import reproduce
 from .result_cmd import plot
 from .size_cmd import size_drives_command
 from .sweep_cmd import sweep_app
+from .tune_cmd import tune
 
 app = typer.Typer(
     rich_markup_mode=None,
@@ -254,6 +255,7 @@ app.command("reproduce")(reproduce)
 app.add_typer(design_app, name="design")
 app.command("compare")(compare)
 app.command("analyze")(analyze)
+app.command("tune")(tune)
 app.add_typer(sweep_app, name="sweep")
 app.command("plot")(plot)
 app.add_typer(export_app, name="export")

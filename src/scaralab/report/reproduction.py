@@ -228,19 +228,8 @@ def _loops_table(rep: Reproduction) -> pg.Table:
             for r in la.table():
                 if r["axis"] == "z":
                     continue
-                rows.append(
-                    (
-                        ctrl,
-                        pose,
-                        r["axis"],
-                        _f(r["gain_margin_db"]),
-                        _f(r["phase_margin_deg"]),
-                        _f(r["delay_margin_ms"]),
-                        _f(r["peak_sensitivity"]),
-                        _f(r["bandwidth_hz"]),
-                        "stable" if la.stable else "UNSTABLE",
-                    )
-                )
+                m = _margin_cells(r, ("gain_margin_db", "phase_margin_deg", "delay_margin_ms", "peak_sensitivity"))
+                rows.append((ctrl, pose, r["axis"], *m, _f(r["bandwidth_hz"]), "stable" if la.stable else "UNSTABLE"))
     return pg.Table(
         ("controller", "pose", "axis", "GM [dB]", "PM [deg]", "delay margin [ms]", "M_s", "bandwidth [Hz]", "loop"),
         tuple(rows),
@@ -256,17 +245,8 @@ def _pose_sweep_table(rep: Reproduction) -> pg.Table:
         for r in sweep.rows():
             if r["axis"] == "z":
                 continue
-            rows.append(
-                (
-                    ctrl,
-                    _f(r["elbow_deg"]),
-                    r["axis"],
-                    _f(r["gain_margin_db"]),
-                    _f(r["phase_margin_deg"]),
-                    _f(r["delay_margin_ms"]),
-                    _f(r["bandwidth_hz"]),
-                )
-            )
+            m = _margin_cells(r, ("gain_margin_db", "phase_margin_deg", "delay_margin_ms"))
+            rows.append((ctrl, _f(r["elbow_deg"]), r["axis"], *m, _f(r["bandwidth_hz"])))
     return pg.Table(
         ("controller", "elbow [deg]", "axis", "GM [dB]", "PM [deg]", "delay margin [ms]", "bandwidth [Hz]"),
         tuple(rows),
@@ -274,12 +254,21 @@ def _pose_sweep_table(rep: Reproduction) -> pg.Table:
     )
 
 
+def _margin_cells(row: dict, keys) -> list[str]:
+    """The margins of a table row as cells: "unstable" for every one where the closed loop is unstable (a margin
+    of an unstable loop describes no stable loop)."""
+    if not row.get("stable", True):
+        return ["unstable"] * len(keys)
+    return [_f(row[k]) for k in keys]
+
+
 def _weakest_loop(rep: Reproduction, ctrl: str) -> tuple[str, str, float, float]:
-    """(pose, axis, gain margin dB, phase margin deg) of the loop with the smallest gain margin."""
+    """(pose, axis, gain margin dB, phase margin deg) of the loop with the smallest gain margin (an unstable loop
+    is not weighed: its margins describe no stable loop; the loop table says "unstable")."""
     best = None
     for pose, la in rep.loops.get(ctrl, {}).items():
         for r in la.table():
-            if r["axis"] == "z" or not math.isfinite(r["gain_margin_db"]):
+            if r["axis"] == "z" or not r["stable"] or not math.isfinite(r["gain_margin_db"]):
                 continue
             if best is None or r["gain_margin_db"] < best[2]:
                 best = (pose, r["axis"], r["gain_margin_db"], r["phase_margin_deg"])

@@ -147,6 +147,8 @@ class ControlLaw:
     kernel_files : the source files its compiled step is built from (the cache key's digest; the shared blocks and
         the dynamics kernels are added by :attr:`compiled_key`)
     tracks_velocity : the law tracks q̇_d by itself (the feedforward settings of a comparison do not apply)
+    pose_independent_feedback : the linear controller's feedback part (its inputs e and w) is the same at every
+        pose (the tuner then builds it once per candidate; the contract suite checks the claim at two poses)
     """
 
     name: str = ""
@@ -158,6 +160,7 @@ class ControlLaw:
     kernel: str = ""
     kernel_files: tuple[Path, ...] = ()
     tracks_velocity: bool = False
+    pose_independent_feedback: bool = False
 
     # --------------------------------------------------------------------------------------- what a law defines
 

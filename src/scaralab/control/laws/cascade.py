@@ -148,7 +148,9 @@ def cascade_linear(config, ts: float, vff: np.ndarray, ff: np.ndarray, *, name: 
     """The cascade's four axes at the servo rate as one discrete ``StateSpace`` (inputs base.LINEAR_INPUTS per
     axis, outputs ``{output}{j}``: the current command). ``ff`` (4, 4) maps the low-passed reference accelerations f
     to the current feedforward i_ff = ff @ f. States per axis: the filtered derivative, the previous error, the
-    position integral and the speed integral (the kernel's order of updates)."""
+    position integral and the speed integral (the kernel's order of updates); an integral whose gain is zero is
+    left out (the kernel's integrator then reaches no output: kept, it would be a pole at z = 1 that no signal
+    excites, which a stability test would count and a frequency response at ω = 0 could not be evaluated with)."""
     blocks = []
     for j, cg in enumerate(config.cascade.as_tuple()):
         al = cg.derivative_filter / (cg.derivative_filter + ts)
@@ -161,7 +163,9 @@ def cascade_linear(config, ts: float, vff: np.ndarray, ff: np.ndarray, *, name: 
         b = np.array([[be, 0, 0, 0, 0], [1, 0, 0, 0, 0], [ts, 0, 0, 0, 0], [0, 0, 0, 0, 0]]) + np.outer(
             [0, 0, 0, ts], ev_u
         )
-        blocks.append((a, b, kvp * ev_x + np.array([0, 0, 0, kvi]), kvp * ev_u))
+        c = kvp * ev_x + np.array([0, 0, 0, kvi])
+        keep = [0, 1] + ([2] if kpi != 0.0 else []) + ([3] if kvi != 0.0 else [])
+        blocks.append((a[np.ix_(keep, keep)], b[keep], c[keep], kvp * ev_u))
     return axes_statespace(blocks, ts, name=name, ff=ff, output=output)
 
 
@@ -171,6 +175,7 @@ class CascadeLaw(ControlLaw):
     layout = LAYOUT
     tables = ("cascade",)
     kernel = "cascade"
+    pose_independent_feedback = True
     kernel_files = (Path(__file__),)
 
     def __init__(self, name: str, title: str, *, decouple: bool):

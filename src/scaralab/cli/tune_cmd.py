@@ -1,0 +1,88 @@
+"""``scaralab tune``: a scenario's controller tuned to a specification at every pose and payload of its plant set."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from .._files import atomic_write_bytes
+from ..errors import ScaralabError
+from ._common import check_out_dir, check_out_file, fail
+
+
+def _cell(v: float, fmt: str) -> str:
+    return "–" if math.isnan(v) else ("∞" if math.isinf(v) else format(v, fmt))
+
+
+def tune(
+    scenario: Path = typer.Argument(..., help="Scenario file (.toml/.yaml): its robot, servo law and conditions."),
+    spec: Optional[Path] = typer.Option(
+        None,
+        "--spec",
+        help="Tuning specification (TOML); default: GM 8 dB, PM 45°, M_s 1.6 on 6 elbow x 4 wrist angles x 3 payloads.",
+    ),  # fmt: skip
+    out: Path = typer.Option(..., "--out", "-o", help="The tuned scenario file to write (TOML)."),
+    law: Optional[str] = typer.Option(None, "--law", help="Tune this law on the scenario's robot instead of its own."),
+    report: Optional[Path] = typer.Option(None, "--report", help="Folder for the tuning report (JSON, heat map)."),
+    certify: bool = typer.Option(
+        True,
+        "--certify/--no-certify",
+        help="Check the result by the exact loop analysis at every plant and between the grid points.",
+    ),  # fmt: skip
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --out file."),
+) -> None:
+    """Tune the scenario's controller so that every loop meets the spec at every plant of its set (the current PI,
+    then the speed PI and position P of the cascade; computed torque's PD), and write the tuned scenario."""
+    from ..io import load_scenario
+    from ..tuning import load_spec, write_tuned_scenario
+    from ..tuning import tune as run_tune
+    from ..tuning.spec import TuningSpec
+
+    try:
+        check_out_file(out, force=force)
+        if report is not None:
+            check_out_dir(report, "--report")
+        sc = load_scenario(scenario)
+        sp = load_spec(spec) if spec is not None else TuningSpec()
+        res = run_tune(sc, sp, law=law, certify_result=certify)
+    except (ScaralabError, ValueError) as exc:
+        fail(exc)
+    con = Console()
+    con.print(f"[bold]{escape(sc.name)}[/]: {res.law} tuned to {escape(sp.describe())} "
+              f"in {res.wall_s:.1f} s ({res.evaluations} evaluations of the plant set)", highlight=False)  # fmt: skip
+    t = Table("axis", escape("min GM [dB]"), escape("min PM [deg]"), escape("min delay margin [ms]"), "max M_s",
+              "peak compliance", escape("min bandwidth [Hz]"), "binding")  # fmt: skip
+    for r in res.rows():
+        t.add_row(r["axis"], _cell(r["min GM [dB]"], ".1f"), _cell(r["min PM [deg]"], ".1f"),
+                  _cell(r["min delay margin [ms]"], ".3g"), _cell(r["max M_s"], ".3f"),
+                  _cell(r["peak compliance"], ".3g"), _cell(r["min bandwidth [Hz]"], ".1f"),
+                  escape(r["binding"]))  # fmt: skip
+    con.print(t)
+    c = res.certificate
+    if c is not None:
+        verdict = "[green]passed[/]" if c.passed else "[red]FAILED[/]"
+        con.print(f"certificate (exact loop analysis at {c.plants_checked} plants and {c.between_grid_points} "
+                  f"between the grid points, {c.wall_s:.1f} s): {verdict}", highlight=False)  # fmt: skip
+        for f in (*c.unstable, *c.failures):
+            con.print(f"  {escape(f)}", highlight=False)
+    try:
+        written = [str(write_tuned_scenario(res, sc, scenario, out))]
+        if report is not None:
+            from ..viz.plots import figure_png_bytes
+            from ..viz.tuning_plots import plot_margin_heatmap
+
+            atomic_write_bytes(report / "tuning.json", json.dumps(res.to_dict(), indent=2).encode())
+            atomic_write_bytes(report / "margins_heatmap.png", figure_png_bytes(plot_margin_heatmap(res)))
+            written += [str(report / "tuning.json"), str(report / "margins_heatmap.png")]
+    except (OSError, ValueError) as exc:
+        fail(ScaralabError(f"cannot write the results: {exc}"))
+    con.print(f"wrote {', '.join(written)}", markup=False, highlight=False)
+    if c is not None and not c.passed:
+        raise typer.Exit(code=1)

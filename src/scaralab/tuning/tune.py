@@ -1,0 +1,325 @@
+"""``scaralab.tune``: a scenario's controller tuned to a specification, its certificate, and the tuned scenario file."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..analysis.loops import loop_analysis
+from ..control.servo import ServoConfig
+from ..errors import ScaralabError
+from ..model.records import JOINT_NAMES
+from ..sim.simulate import Scenario
+from .plants import LoopMetrics, LoopSet, Plant, plant_set, scenario_parts
+from .spec import PlantSet, TuningSpec
+from .tuner import (
+    Family,
+    TuningInfeasible,
+    cascade_family,
+    computed_torque_family,
+    conditions_for,
+    constraint_values,
+    search,
+)
+
+__all__ = ["tune", "certify", "TuningResult", "Certificate", "TuningInfeasible", "NoTuningFamily", "tuned_scenario",
+           "write_tuned_scenario", "TUNABLE_LAWS"]  # fmt: skip
+
+#: the laws with a tuning family (tuner.py), and the family that tunes each
+_FAMILIES = {
+    "independent": cascade_family,
+    "decoupled_feedforward": cascade_family,
+    "computed_torque": computed_torque_family,
+}
+TUNABLE_LAWS = tuple(_FAMILIES)
+
+#: what the search demands beyond the spec on its grid (its margins are read off a 600-point grid by linear
+#: interpolation; the exact analysis of the certificate differs from them by up to these on a sharp resonance,
+#: tests/test_tuning.py), so that the exact check passes where the grid does
+GRID_ALLOWANCE = {"gm_db": 0.3, "pm_deg": 1.0, "ms": 0.02}
+
+
+class NoTuningFamily(ScaralabError, ValueError):
+    """The law has no tuning family yet (tune names the laws that have one)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Binding:
+    """The constraint closest to its limit on one axis, where it binds."""
+
+    axis: str
+    constraint: str
+    value: float
+    limit: float
+    plant: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Certificate:
+    """The tuned loops checked by the exact loop analysis (:func:`scaralab.analysis.loops.loop_analysis`) at every
+    plant of the set and at the poses between its grid points (the midpoints of the elbow and wrist grids, at every
+    payload and inertia error): the worst margins per axis over all of them, and pass/fail against the spec."""
+
+    plants_checked: int
+    between_grid_points: int
+    min_gain_margin_db: dict[str, float]
+    min_phase_margin_deg: dict[str, float]
+    min_delay_margin_s: dict[str, float]
+    max_peak_sensitivity: dict[str, float]
+    unstable: tuple[str, ...]
+    failures: tuple[str, ...]
+    wall_s: float
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures and not self.unstable
+
+
+@dataclasses.dataclass(frozen=True)
+class TuningResult:
+    """What :func:`tune` found: the tuned servo configuration, the family's parameters per axis, the loops on every
+    plant of the set (grid margins), the binding constraint per axis, the objective and the certificate."""
+
+    law: str
+    spec: TuningSpec
+    config: ServoConfig
+    family: Family
+    parameters: list[dict]
+    plants: list[Plant]
+    metrics: LoopMetrics
+    binding: list[Binding]
+    objective: dict[str, float]
+    evaluations: int
+    wall_s: float
+    certificate: Certificate | None = None
+
+    def to_dict(self) -> dict:
+        """Plain data (JSON): the spec, the per-axis rows, the per-plant margins, the objective, the certificate."""
+        m = self.metrics
+
+        def num(x):
+            x = float(x)
+            return None if math.isnan(x) else (("inf" if x > 0 else "-inf") if math.isinf(x) else x)
+
+        plants = []
+        for i, p in enumerate(self.plants):
+            plants.append({
+                "elbow_deg": p.elbow_deg, "wrist_deg": p.wrist_deg, "payload_kg": p.payload_kg,
+                "inertia_error": p.inertia_error, "stable": bool(m.stable[i]),
+                **{f"{n}": {"gm_db": num(m.gm_db[i, j]), "pm_deg": num(m.pm_deg[i, j]), "dm_s": num(m.dm_s[i, j]),
+                            "ms": num(m.ms[i, j]), "compliance": num(m.compliance[i, j]),
+                            "bandwidth_hz": num(m.bandwidth[i, j] / (2 * math.pi))}
+                   for j, n in enumerate(JOINT_NAMES)},
+            })  # fmt: skip
+        cert = None
+        if self.certificate is not None:
+            c = self.certificate
+            cert = {"passed": c.passed, "plants_checked": c.plants_checked,
+                    "between_grid_points": c.between_grid_points,
+                    "min_gain_margin_db": {k: num(v) for k, v in c.min_gain_margin_db.items()},
+                    "min_phase_margin_deg": {k: num(v) for k, v in c.min_phase_margin_deg.items()},
+                    "min_delay_margin_s": {k: num(v) for k, v in c.min_delay_margin_s.items()},
+                    "max_peak_sensitivity": {k: num(v) for k, v in c.max_peak_sensitivity.items()},
+                    "unstable": list(c.unstable), "failures": list(c.failures), "wall_s": c.wall_s}  # fmt: skip
+        return {
+            "law": self.law,
+            "spec": self.spec.to_dict(),
+            "axes": [{k: (num(v) if isinstance(v, float) else v) for k, v in r.items()} for r in self.rows()],
+            "objective": {k: (num(v) if isinstance(v, float) else v) for k, v in self.objective.items()},
+            "evaluations": self.evaluations,
+            "wall_s": self.wall_s,
+            "plants": plants,
+            "certificate": cert,
+        }
+
+    def rows(self) -> list[dict]:
+        """One row per axis: the tuned gains' parameters, the worst margins on the set, the binding constraint."""
+        m = self.metrics
+        out = []
+        for j, name in enumerate(JOINT_NAMES):
+            b = self.binding[j]
+            out.append({
+                "axis": name,
+                **self.parameters[j],
+                "min GM [dB]": float(np.min(m.gm_db[:, j])),
+                "min PM [deg]": float(np.min(m.pm_deg[:, j])),
+                "min delay margin [ms]": 1e3 * float(np.min(m.dm_s[:, j])),
+                "max M_s": float(np.max(m.ms[:, j])),
+                "peak compliance": float(np.max(m.compliance[:, j])),
+                "min bandwidth [Hz]": float(np.nanmin(m.bandwidth[:, j])) / (2 * math.pi),
+                "binding": f"{b.constraint} {b.value:.3g} (limit {b.limit:.3g}) at {b.plant}",
+            })  # fmt: skip
+        return out
+
+
+def _binding(m: LoopMetrics, spec: TuningSpec, plants: list[Plant]) -> list[Binding]:
+    cv = constraint_values(m, spec)
+    out = []
+    for j, name in enumerate(JOINT_NAMES):
+        a = spec.axis(j)
+        limits = {"gain margin [dB]": a.min_gain_margin_db, "phase margin [deg]": a.min_phase_margin_deg,
+                  "delay margin [s]": a.min_delay_margin_s, "peak sensitivity M_s": a.max_peak_sensitivity}  # fmt: skip
+        best = None
+        for cname, lim in limits.items():
+            if cname == "delay margin [s]" and lim == 0.0:
+                continue
+            slack = cv[cname][:, j]
+            # relative slack, so that dB, degrees and M_s compare
+            rel = slack / max(abs(lim), 1e-12)
+            i = int(np.argmin(rel))
+            if best is None or rel[i] < best[0]:
+                value = lim + slack[i] if cname != "peak sensitivity M_s" else lim - slack[i]
+                best = (rel[i], Binding(name, cname, float(value), float(lim), plants[i].label))
+        out.append(best[1])
+    return out
+
+
+def _tightened(spec: TuningSpec) -> TuningSpec:
+    axes = {}
+    for name, a in zip(JOINT_NAMES, spec.as_tuple()):
+        axes[name] = a.model_copy(update={
+            "min_gain_margin_db": a.min_gain_margin_db + GRID_ALLOWANCE["gm_db"],
+            "min_phase_margin_deg": min(a.min_phase_margin_deg + GRID_ALLOWANCE["pm_deg"], 89.0),
+            "max_peak_sensitivity": max(a.max_peak_sensitivity - GRID_ALLOWANCE["ms"], 1.0 + 1e-6),
+        })  # fmt: skip
+    return spec.model_copy(update=axes)
+
+
+def tune(scenario: Scenario, spec: TuningSpec | None = None, *, law: str | None = None, certify_result: bool = True,
+         frequencies=None) -> TuningResult:  # fmt: skip
+    """Tune ``scenario``'s controller (or the law ``law`` on its robot) to ``spec`` (default :class:`TuningSpec`)
+    at every plant of the spec's set: the tuned :class:`ServoConfig` with the loops on every plant, the binding
+    constraint per axis and (``certify_result``) the exact certificate. :class:`TuningInfeasible` names the binding
+    constraint and the best value reachable where no gains of the law's family meet the spec;
+    :class:`NoTuningFamily` where the law has no family."""
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario: must be a Scenario, not {type(scenario).__name__}")
+    spec = TuningSpec() if spec is None else spec
+    if not isinstance(spec, TuningSpec):
+        raise ValueError(f"spec: must be a TuningSpec, not {type(spec).__name__}")
+    servo, robot, nominal, cond = scenario_parts(scenario)
+    name = servo.law if law is None else law
+    if name not in _FAMILIES:
+        raise NoTuningFamily(
+            f"law {name!r} has no tuning family yet; the laws tune() can tune: {', '.join(TUNABLE_LAWS)}"
+        )
+    if name == "computed_torque" and any(o is not None for o in servo.outer.as_tuple()):
+        raise NoTuningFamily("computed torque with state-space outer loops (H∞) has no tuning family yet: "
+                             "tune() tunes its PID outer loops; remove [servo.outer] to tune those")  # fmt: skip
+    if robot.drives is None:
+        raise ValueError(f"robot {robot.name!r} has no drives: tuning needs motor data")
+    t0 = time.perf_counter()
+    base = servo.model_copy(update={"law": name, "params": None}) if name != servo.law else servo
+    plants = plant_set(robot, spec.plants)
+    family = _FAMILIES[name](base, robot, plants, spec)
+    cond_t, delay = conditions_for(spec, cond)
+    seed_cfg = family.config(np.full(4, family.lo), family.shapes[0])
+    loops = LoopSet(seed_cfg, nominal, plants, cond_t, delay, frequencies)
+    found = search(loops, family, _tightened(spec))
+    m = loops.evaluate(found.config)
+    objective = {
+        "kind": spec.objective,
+        **{f"{n} peak compliance": float(np.max(m.compliance[:, j])) for j, n in enumerate(JOINT_NAMES)},
+        **{f"{n} min bandwidth [Hz]": float(np.nanmin(m.bandwidth[:, j])) / (2 * math.pi)
+           for j, n in enumerate(JOINT_NAMES)},
+    }  # fmt: skip
+    params = family.describe(found.scales, found.shapes[0])
+    for j in range(4):
+        params[j] = family.describe(found.scales, found.shapes[j])[j]
+    result = TuningResult(name, spec, found.config, family, params, plants, m, _binding(m, spec, plants), objective,
+                          found.evaluations, time.perf_counter() - t0)  # fmt: skip
+    if certify_result:
+        result = dataclasses.replace(result, certificate=certify(result, scenario))
+    return result
+
+
+def _between(plants: PlantSet) -> PlantSet:
+    """The midpoints of the pose grid (elbow and wrist), at the same payloads and inertia errors."""
+
+    def mids(v):
+        v = sorted(v)
+        return tuple(0.5 * (a + b) for a, b in zip(v[:-1], v[1:])) or tuple(v)
+
+    return plants.model_copy(update={"elbow_deg": mids(plants.elbow_deg), "wrist_deg": mids(plants.wrist_deg)})
+
+
+def certify(result: TuningResult, scenario: Scenario) -> Certificate:
+    """Check ``result``'s loops by the exact loop analysis at every plant of its set and between its grid points
+    (:class:`Certificate`)."""
+    t0 = time.perf_counter()
+    servo, robot, nominal, cond = scenario_parts(scenario)
+    cond_t, delay = conditions_for(result.spec, cond)
+    between = plant_set(robot, _between(result.spec.plants))
+    worst = {k: {n: (math.inf if k != "ms" else 0.0) for n in JOINT_NAMES} for k in ("gm", "pm", "dm", "ms")}
+    unstable, failures = [], []
+    for p in [*result.plants, *between]:
+        la = loop_analysis(result.config, p.robot, p.q, conditions=cond_t, nominal=nominal, delay_samples=delay)
+        if not la.stable:
+            unstable.append(p.label)
+            continue
+        for j, n in enumerate(JOINT_NAMES):
+            ax = la.axes[n]
+            gm = ax.margins.gain_margin_db
+            lgm = ax.margins.lower_gain_margin
+            if not math.isnan(lgm):
+                gm = min(gm, -20.0 * math.log10(lgm))
+            worst["gm"][n] = min(worst["gm"][n], gm)
+            worst["pm"][n] = min(worst["pm"][n], ax.margins.phase_margin_deg)
+            worst["dm"][n] = min(worst["dm"][n], ax.margins.delay_margin_s)
+            worst["ms"][n] = max(worst["ms"][n], ax.peak_sensitivity)
+    for j, n in enumerate(JOINT_NAMES):
+        a = result.spec.axis(j)
+        if worst["gm"][n] < a.min_gain_margin_db:
+            failures.append(f"{n}: gain margin {worst['gm'][n]:.3g} dB < {a.min_gain_margin_db:g} dB")
+        if worst["pm"][n] < a.min_phase_margin_deg:
+            failures.append(f"{n}: phase margin {worst['pm'][n]:.3g} deg < {a.min_phase_margin_deg:g} deg")
+        if worst["dm"][n] < a.min_delay_margin_s:
+            failures.append(f"{n}: delay margin {worst['dm'][n]:.3g} s < {a.min_delay_margin_s:g} s")
+        if worst["ms"][n] > a.max_peak_sensitivity:
+            failures.append(f"{n}: M_s {worst['ms'][n]:.3g} > {a.max_peak_sensitivity:g}")
+    return Certificate(len(result.plants), len(between), worst["gm"], worst["pm"], worst["dm"], worst["ms"],
+                       tuple(unstable), tuple(failures), time.perf_counter() - t0)  # fmt: skip
+
+
+def tuned_scenario(result: TuningResult, scenario: Scenario) -> Scenario:
+    """``scenario`` with the tuned servo configuration."""
+    return dataclasses.replace(scenario, servo=result.config)
+
+
+def write_tuned_scenario(result: TuningResult, scenario: Scenario, source: str | os.PathLike,
+                         out: str | os.PathLike) -> Path:  # fmt: skip
+    """Write the scenario file ``source`` with its ``[servo]`` table replaced by the tuned one to ``out`` (its file
+    paths rewritten relative to ``out``'s folder). The file is written whole or not at all."""
+    import tomli_w
+
+    from ..io.scenario_file import servo_table
+
+    src, dst = Path(source).resolve(), Path(out)
+    data = copy.deepcopy(scenario.spec) if scenario.spec else {}
+    data["servo"] = servo_table(result.config)
+
+    def rel(p: str) -> str:
+        return os.path.relpath((src.parent / p).resolve(), dst.resolve().parent)
+
+    robot = data.get("robot", {})
+    if isinstance(robot, dict) and isinstance(robot.get("file"), str):
+        robot["file"] = rel(robot["file"])
+    traj = data.get("trajectory", {})
+    if isinstance(traj, dict) and isinstance(traj.get("stations"), str):
+        traj["stations"] = rel(traj["stations"])
+    header = (
+        f"# tuned by scaralab tune from {src.name}: law {result.law}, spec: {result.spec.describe()}\n"
+        f"# certificate: {'passed' if result.certificate and result.certificate.passed else 'not passed'}\n"
+    )
+    text = header + tomli_w.dumps(data)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(dst.name + ".part")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(dst)
+    return dst

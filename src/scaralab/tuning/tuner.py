@@ -1,0 +1,320 @@
+"""The tuner: fixed-structure gains that meet a :class:`~scaralab.tuning.spec.TuningSpec` at every plant of its set.
+
+Each law is tuned through a **family**: one speed parameter per axis (the scale) and a few discrete shapes, in the
+order a drive is tuned.
+
+* ``independent`` / ``decoupled_feedforward`` (the cascade): the current PI first, by pole–zero cancellation to the
+  spec's current-loop bandwidth ω_i (K_p = L·ω_i, K_i = R·ω_i: the winding's pole cancelled, the closed current loop
+  a first order at ω_i); then the speed PI and the position P together, from the speed-loop crossover ω_v at the
+  *lightest* inertia of the set (the highest crossover, where the delay binds): K_vp = J_min ω_v / K_t; the speed
+  PI's zero and the position loop are placed against the crossover at the *heaviest* inertia, ω_h = ω_v J_min /
+  J_max (the lowest crossover, where their phase lag binds): K_vi = K_vp ω_h / r_i, K_pp = ω_h / r_p; the position
+  loop's I and D zero (a P–PI cascade, as drives ship it; the speed integrator rejects a constant torque by
+  itself). Shapes: (r_i, r_p).
+* ``computed_torque`` with PID outer loops: the outer PD's natural frequency ω_n per axis (K_p = ω_n², K_d = 2ζω_n);
+  shapes: the damping ζ.
+
+The search: for each shape, every axis' scale is raised as far as all its constraints hold at every plant, with the
+other axes at their current scales — all four axes at once, each with its own bracket, one evaluation of the whole
+set per step (:class:`~scaralab.tuning.plants.LoopSet`): first a scan over a log grid of scales (which finds the
+highest feasible scale even where feasibility is not monotone in the scale: a loop can regain its margins above an
+infeasible band, and the scan keeps the highest feasible point below the first failure above it), then bisection
+between the last feasible and the first infeasible grid point. The joint point is checked again (the axes couple)
+and an axis that fails is lowered until all pass. Among the shapes the objective chooses, per axis. The chosen
+gains are then checked by the exact loop analysis at every plant (the certificate of :func:`tune`); the grid
+margins it searched on agree with the exact ones within the grid's resolution (tests/test_tuning.py).
+
+An infeasible spec (no scale in the range meets it at every plant) is refused with :class:`TuningInfeasible`, which
+names the axis, the binding constraint and plant, and the best value reachable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ..control.servo import AxisCascadeGains, AxisPD, ServoConfig
+from ..errors import ScaralabError
+from ..model.records import JOINT_NAMES, Robot
+from ..sim.conditions import Conditions
+from .plants import LoopMetrics, LoopSet, Plant, reference_inertias
+from .spec import AxisSpec, TuningSpec
+
+__all__ = ["Family", "TuningInfeasible", "SearchResult", "cascade_family", "computed_torque_family", "search",
+           "constraint_values", "current_pi"]  # fmt: skip
+
+
+class TuningInfeasible(ScaralabError, ValueError):
+    """No gains of the family meet the spec at every plant: names the axis, the binding constraint and the best
+    value reachable."""
+
+    def __init__(self, axis: str, constraint: str, best: float, limit: float, plant: str, detail: str = ""):
+        self.axis, self.constraint, self.best, self.limit, self.plant = axis, constraint, best, limit, plant
+        tail = f" ({detail})" if detail else ""
+        super().__init__(
+            f"tuning infeasible on the {axis}: {constraint} reaches at best {best:.4g} (spec {limit:.4g}) at "
+            f"{plant}{tail}; relax the spec, shrink the plant set or change the structure"
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class Family:
+    """A law's tuning family: ``config(scales (4,), shape)`` → a ServoConfig; the scale's unit and range."""
+
+    law: str
+    scale_name: str
+    scale_unit: str
+    shapes: tuple
+    lo: float
+    hi: float
+    config: Callable[[np.ndarray, object], ServoConfig]
+    describe: Callable[[np.ndarray, object], list[dict]]
+
+
+def current_pi(robot: Robot, bandwidth_hz: Sequence[float]) -> list[tuple[float, float]]:
+    """(K_p [V/A], K_i [V/(A·s)]) per axis: the PI zero on the winding's pole R/L, the closed loop at ω_i."""
+    out = []
+    for d, f in zip(robot.drives.as_tuple(), bandwidth_hz):
+        wi = 2.0 * math.pi * f
+        out.append((d.motor.inductance * wi, d.motor.resistance * wi))
+    return out
+
+
+def _current_bandwidths(spec: TuningSpec, base: ServoConfig) -> list[float]:
+    rate = base.servo_rate_hz * base.current_loop_ratio
+    return [a.current_bandwidth_hz or rate / 10.0 for a in spec.as_tuple()]
+
+
+def cascade_family(base: ServoConfig, robot: Robot, plants: list[Plant], spec: TuningSpec) -> Family:
+    """The cascade's family (module docstring) on top of ``base`` (its law, filters, feedforwards kept)."""
+    jmin = reference_inertias(plants)
+    jmax = reference_inertias(plants, heaviest=True)
+    kt = np.array([d.motor.torque_constant for d in robot.drives.as_tuple()])
+    cur = current_pi(robot, _current_bandwidths(spec, base))
+    nyq = math.pi / base.servo_period
+    ceiling = [a.max_speed_gain for a in spec.as_tuple()]
+
+    def config(scales, shape):
+        ri, rp = shape
+        axes = {}
+        for j, name in enumerate(JOINT_NAMES):
+            old = getattr(base.cascade, name)
+            wv = float(scales[j])
+            wh = wv * jmin[j] / jmax[j]
+            kvp = jmin[j] * wv / kt[j]
+            if ceiling[j] is not None:
+                kvp = min(kvp, ceiling[j])
+            axes[name] = AxisCascadeGains(
+                position_p=wh / rp, position_i=0.0, position_d=0.0, derivative_filter=old.derivative_filter,
+                speed_p=kvp, speed_i=kvp * wh / ri, current_p=cur[j][0], current_i=cur[j][1],
+                velocity_feedforward=old.velocity_feedforward, acceleration_feedforward=old.acceleration_feedforward,
+            )  # fmt: skip
+        return base.model_copy(update={"cascade": base.cascade.model_validate(axes)})
+
+    def describe(scales, shape):
+        ri, rp = shape
+        return [
+            {"speed_crossover_hz": float(scales[j]) / (2 * math.pi), "speed_integral_ratio": ri,
+             "position_ratio": rp, "lightest_inertia": float(jmin[j]), "heaviest_inertia": float(jmax[j])}
+            for j in range(4)
+        ]  # fmt: skip
+
+    return Family(base.law, "speed-loop crossover at the lightest inertia", "rad/s",
+                  ((4.0, 4.0), (2.0, 4.0), (4.0, 2.0), (6.0, 6.0)), 2 * math.pi * 2.0, 0.5 * nyq, config,
+                  describe)  # fmt: skip
+
+
+def computed_torque_family(base: ServoConfig, robot: Robot, plants: list[Plant], spec: TuningSpec) -> Family:
+    """Computed torque's PD outer loops (module docstring); the current loop tuned as the cascade's."""
+    cur = current_pi(robot, _current_bandwidths(spec, base))
+    nyq = math.pi / base.servo_period
+
+    def config(scales, shape):
+        zeta = shape
+        ct_axes = {name: AxisPD(natural_frequency=float(scales[j]), damping=zeta, integral=0.0)
+                   for j, name in enumerate(JOINT_NAMES)}  # fmt: skip
+        casc = {name: getattr(base.cascade, name).model_copy(update={"current_p": cur[j][0], "current_i": cur[j][1]})
+                for j, name in enumerate(JOINT_NAMES)}  # fmt: skip
+        return base.model_copy(update={
+            "computed_torque": base.computed_torque.model_validate(ct_axes),
+            "cascade": base.cascade.model_validate(casc),
+        })  # fmt: skip
+
+    def describe(scales, shape):
+        return [{"natural_frequency_hz": float(scales[j]) / (2 * math.pi), "damping": shape} for j in range(4)]
+
+    return Family(base.law, "outer-loop natural frequency", "rad/s", (0.7, 1.0, 1.4), 2 * math.pi * 0.5,
+                  0.25 * nyq, config, describe)  # fmt: skip
+
+
+def constraint_values(m: LoopMetrics, spec: TuningSpec) -> dict[str, np.ndarray]:
+    """Each constraint's slack per (plant, axis): >= 0 where it holds (dB, °, s, -), and stability (±1)."""
+    a = spec.as_tuple()
+    gm = np.array([s.min_gain_margin_db for s in a])
+    pm = np.array([s.min_phase_margin_deg for s in a])
+    dm = np.array([s.min_delay_margin_s for s in a])
+    ms = np.array([s.max_peak_sensitivity for s in a])
+    return {
+        "stability": np.where(m.stable, 1.0, -1.0)[:, None] * np.ones((1, 4)),
+        "gain margin [dB]": m.gm_db - gm,
+        "phase margin [deg]": m.pm_deg - pm,
+        "delay margin [s]": m.dm_s - dm,
+        "peak sensitivity M_s": ms - m.ms,
+    }
+
+
+def _feasible(m: LoopMetrics, spec: TuningSpec) -> np.ndarray:
+    """(4,) every constraint of each axis holds at every plant."""
+    ok = np.ones(4, bool)
+    for v in constraint_values(m, spec).values():
+        ok &= np.all(np.nan_to_num(v, nan=-1.0) >= 0.0, axis=0)
+    return ok
+
+
+def _objective(m: LoopMetrics, spec: TuningSpec) -> np.ndarray:
+    """(4,) larger is better: −worst compliance peak (rejection) or the worst bandwidth."""
+    if spec.objective == "rejection":
+        return -np.max(m.compliance, axis=0)
+    return np.nanmin(np.where(np.isnan(m.bandwidth), 0.0, m.bandwidth), axis=0)
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchResult:
+    family: Family
+    scales: np.ndarray
+    shapes: tuple
+    config: ServoConfig
+    metrics: LoopMetrics
+    evaluations: int
+
+
+class _Counter:
+    def __init__(self, loops: LoopSet, family: Family):
+        self.loops, self.family, self.n = loops, family, 0
+
+    def __call__(self, scales, shapes) -> LoopMetrics:
+        self.n += 1
+        return self.loops.evaluate(_mixed_config(self.family, scales, shapes))
+
+
+def _mixed_config(family: Family, scales, shapes) -> ServoConfig:
+    """A config with axis j's gains from shape ``shapes[j]``: built shape by shape, axis tables taken from each."""
+    if all(s == shapes[0] for s in shapes):
+        return family.config(np.asarray(scales, float), shapes[0])
+    configs = {s: family.config(np.asarray(scales, float), s) for s in set(shapes)}
+    first = configs[shapes[0]]
+    upd = {}
+    for table in ("cascade", "computed_torque"):
+        axes = {name: getattr(getattr(configs[shapes[j]], table), name) for j, name in enumerate(JOINT_NAMES)}
+        upd[table] = getattr(first, table).model_validate(axes)
+    return first.model_copy(update=upd)
+
+
+def _raise(evaluate, family: Family, spec: TuningSpec, shapes, start: np.ndarray, n_scan: int = 12, n_bisect: int = 7):
+    """Every axis' highest feasible scale with the others at theirs (module docstring). Returns (scales, ok)."""
+    grid = np.geomspace(family.lo, family.hi, n_scan)
+    feas = np.zeros((n_scan, 4), bool)
+    for k, s in enumerate(grid):
+        feas[k] = _feasible(evaluate(np.full(4, s), shapes), spec)
+    lo = np.full(4, np.nan)
+    hi = np.full(4, np.nan)
+    for j in range(4):
+        idx = np.flatnonzero(feas[:, j])
+        if idx.size == 0:
+            continue
+        # the highest feasible point below the first failure above the lowest feasible point
+        k = idx[0]
+        while k + 1 < n_scan and feas[k + 1, j]:
+            k += 1
+        lo[j] = grid[k]
+        hi[j] = grid[k + 1] if k + 1 < n_scan else grid[k]
+    ok = ~np.isnan(lo)
+    cur = np.where(ok, lo, family.lo)
+    for _ in range(n_bisect):
+        mid = np.where(ok & (hi > lo), np.sqrt(np.where(ok, lo * hi, 1.0)), cur)
+        f = _feasible(evaluate(mid, shapes), spec)
+        lo = np.where(ok & f, mid, lo)
+        hi = np.where(ok & ~f, mid, hi)
+        cur = np.where(ok, lo, cur)
+    # the joint point: lower a failing axis until every axis passes
+    for _ in range(20):
+        f = _feasible(evaluate(cur, shapes), spec)
+        if np.all(f | ~ok):
+            break
+        cur = np.where(ok & ~f, np.maximum(cur * 0.9, family.lo), cur)
+    return cur, ok
+
+
+def search(loops: LoopSet, family: Family, spec: TuningSpec) -> SearchResult:
+    """The family's best gains on ``loops`` for ``spec`` (module docstring); :class:`TuningInfeasible` if none."""
+    evaluate = _Counter(loops, family)
+    per_shape = {}
+    for shape in family.shapes:
+        shapes = (shape,) * 4
+        scales, ok = _raise(evaluate, family, spec, shapes, np.full(4, family.lo))
+        m = evaluate(scales, shapes)
+        per_shape[shape] = (scales, ok & _feasible(m, spec), _objective(m, spec))
+    best_shapes, best_scales = [], np.zeros(4)
+    for j in range(4):
+        cands = [(obj[j], s) for s, (sc, ok, obj) in per_shape.items() if ok[j]]
+        if not cands:
+            _infeasible(loops, family, spec, j, evaluate)
+        _, s = max(cands, key=lambda c: c[0])
+        best_shapes.append(s)
+        best_scales[j] = per_shape[s][0][j]
+    shapes = tuple(best_shapes)
+    # the mixed point: re-raise from the chosen scales (the axes couple), then the joint check
+    m = evaluate(best_scales, shapes)
+    f = _feasible(m, spec)
+    for _ in range(20):
+        if np.all(f):
+            break
+        best_scales = np.where(f, best_scales, np.maximum(best_scales * 0.9, family.lo))
+        m = evaluate(best_scales, shapes)
+        f = _feasible(m, spec)
+    if not np.all(f):
+        _infeasible(loops, family, spec, int(np.flatnonzero(~f)[0]), evaluate)
+    cfg = _mixed_config(family, best_scales, shapes)
+    return SearchResult(family, best_scales, shapes, cfg, m, evaluate.n)
+
+
+def _infeasible(loops: LoopSet, family: Family, spec: TuningSpec, j: int, evaluate) -> None:
+    """Raise :class:`TuningInfeasible` for axis j: the constraint furthest from holding at the lowest scale (the
+    most robust point of the family) and the best value it reaches over the scan."""
+    best = None
+    for shape in family.shapes:
+        for s in np.geomspace(family.lo, family.hi, 8):
+            m = evaluate(np.full(4, s), (shape,) * 4)
+            cv = constraint_values(m, spec)
+            worst_name, worst_slack, worst_i = None, np.inf, 0
+            for name, v in cv.items():
+                col = np.nan_to_num(v[:, j], nan=-np.inf)
+                i = int(np.argmin(col))
+                if col[i] < worst_slack:
+                    worst_name, worst_slack, worst_i = name, float(col[i]), i
+            if best is None or worst_slack > best[1]:
+                best = (worst_name, worst_slack, worst_i, s, shape)
+    name, slack, i, s, shape = best
+    lim = _limit(spec.axis(j), name)
+    value = lim + slack if name != "peak sensitivity M_s" else lim - slack
+    raise TuningInfeasible(JOINT_NAMES[j], name, value, lim, loops.plants[i].label,
+                           f"{family.scale_name} {s:.4g} {family.scale_unit}, shape {shape}")  # fmt: skip
+
+
+def _limit(a: AxisSpec, name: str) -> float:
+    return {
+        "stability": 0.0,
+        "gain margin [dB]": a.min_gain_margin_db,
+        "phase margin [deg]": a.min_phase_margin_deg,
+        "delay margin [s]": a.min_delay_margin_s,
+        "peak sensitivity M_s": a.max_peak_sensitivity,
+    }[name]
+
+
+def conditions_for(spec: TuningSpec, conditions: Conditions) -> tuple[Conditions, int]:
+    """The loop conditions of the tuning (the scenario's sensing and friction) and the delay [servo samples]."""
+    delay = conditions.delay_samples if spec.delay_samples is None else spec.delay_samples
+    return conditions, int(delay)

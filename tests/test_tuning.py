@@ -1,0 +1,234 @@
+"""The tuner (scaralab.tuning): the spec, the fast loop evaluator against the exact loop analysis, tuned gains that
+meet the spec on plants the tuner did not see, an infeasible spec refused, the tuned scenario file, the CLI."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import scaralab
+from scaralab.analysis.loops import loop_analysis, stability_margins
+from scaralab.control import ServoConfig
+from scaralab.errors import ParameterError
+from scaralab.io import load_scenario
+from scaralab.sim.conditions import Conditions
+from scaralab.tuning import (
+    LoopSet,
+    NoTuningFamily,
+    PlantSet,
+    TuningInfeasible,
+    TuningSpec,
+    grid_margins,
+    load_spec,
+    plant_set,
+    spec_from_dict,
+    tune,
+    write_tuned_scenario,
+)
+
+EXAMPLE = "examples/scenarios/shoulder_180_independent.toml"
+SMALL = PlantSet(elbow_deg=(0.0, 120.0), wrist_deg=(0.0, 90.0), payloads_kg=(0.0, 1.0))
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return scaralab.paper_robot()
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(EXAMPLE)
+
+
+@pytest.fixture(scope="module")
+def tuned_cascade(scenario):
+    return tune(scenario, TuningSpec(plants=SMALL, delay_samples=1))
+
+
+def test_spec_defaults_and_file(tmp_path):
+    s = TuningSpec()
+    assert (s.shoulder.min_gain_margin_db, s.shoulder.min_phase_margin_deg, s.shoulder.max_peak_sensitivity) == (
+        8.0,
+        45.0,
+        1.6,
+    )
+    assert s.plants.size == 6 * 4 * 3
+    f = tmp_path / "spec.toml"
+    f.write_text(
+        "[tuning]\nobjective = 'bandwidth'\n[tuning.all]\nmin_gain_margin_db = 10.0\n"
+        "[tuning.axes.z]\nmin_gain_margin_db = 6.0\n[tuning.plants]\nelbow_deg = [0.0, 90.0]\n"
+    )
+    s = load_spec(f)
+    assert s.objective == "bandwidth"
+    assert s.shoulder.min_gain_margin_db == 10.0 and s.z.min_gain_margin_db == 6.0
+    assert s.plants.elbow_deg == (0.0, 90.0)
+
+
+@pytest.mark.parametrize(
+    "data, needle",
+    [
+        ({"tuning": {"objectiv": "bandwidth"}}, "tuning.objectiv"),
+        ({"tuning": {"axes": {"knee": {}}}}, "tuning.axes.knee"),
+        ({"tuning": {"all": {"min_gain_margin_db": -1.0}}}, "min_gain_margin_db"),
+        ({"tuning": {"plants": {"payloads_kg": [-0.5]}}}, "payloads_kg"),
+        ({"tuning": {"plants": {"elbow_deg": []}}}, "elbow_deg"),
+        ({"tuning": {"objective": "speed"}}, "objective"),
+    ],
+)
+def test_bad_spec_is_refused_naming_the_key(data, needle):
+    with pytest.raises(ParameterError, match=needle):
+        spec_from_dict(data)
+
+
+def test_grid_margins_agree_with_the_root_finding_margins():
+    # an independent check: k e^{-sT} / (s (s + a)) evaluated on a grid, against stability_margins' Brent refinement
+    w = np.logspace(-1, 3.2, 3000)
+
+    def loop(x, k):
+        s = 1j * np.asarray(x)
+        return k * np.exp(-s * 2e-3) / (s * (s + 20.0))
+
+    for k in (200.0, 800.0, 3000.0):
+        ref = stability_margins(lambda x: loop(x, k), w)
+        got = grid_margins(loop(w, k)[None], w)
+        assert got["gm_db"][0] == pytest.approx(ref.gain_margin_db, abs=0.01)
+        assert got["pm_deg"][0] == pytest.approx(ref.phase_margin_deg, abs=0.01)
+        assert got["dm_s"][0] == pytest.approx(ref.delay_margin_s, rel=1e-3)
+
+
+@pytest.mark.parametrize("law", ["independent", "computed_torque"])
+def test_fast_loops_equal_the_loop_analysis(robot, law):
+    """The tuner's evaluator (plant side once, the law's model per candidate, matrix algebra on a grid) against the
+    exact loop analysis (python-control interconnect, Brent-refined crossings) at well-damped plants."""
+    cfg = ServoConfig(law=law)
+    plants = plant_set(robot, PlantSet(elbow_deg=(90.0,), wrist_deg=(-90.0, 90.0), payloads_kg=(0.0, 1.0)))
+    cond = Conditions()
+    m = LoopSet(cfg, robot, plants, cond, 1).evaluate(cfg)
+    for i, p in enumerate(plants):
+        la = loop_analysis(cfg, p.robot, p.q, conditions=cond, nominal=robot, delay_samples=1)
+        assert bool(m.stable[i]) == la.stable
+        assert m.spectral_radius[i] == pytest.approx(la.spectral_radius, rel=1e-9)
+        for j, name in enumerate(("shoulder", "elbow", "wrist", "z")):
+            ax = la.axes[name]
+            assert m.gm_db[i, j] == pytest.approx(ax.margins.gain_margin_db, abs=0.05)
+            assert m.pm_deg[i, j] == pytest.approx(ax.margins.phase_margin_deg, abs=0.1)
+            assert m.ms[i, j] == pytest.approx(ax.peak_sensitivity, rel=0.01)
+            assert m.bandwidth[i, j] == pytest.approx(ax.bandwidth, rel=1e-3)
+
+
+def test_the_fast_loops_see_an_unstable_loop(robot):
+    cfg = ServoConfig()
+    axes = {n: getattr(cfg.cascade, n).model_copy(update={"speed_p": 3 * getattr(cfg.cascade, n).speed_p})
+            for n in ("shoulder", "elbow", "wrist", "z")}  # fmt: skip
+    cfg = cfg.model_copy(update={"cascade": cfg.cascade.model_validate(axes)})
+    plants = plant_set(robot, PlantSet(elbow_deg=(0.0,), wrist_deg=(0.0,), payloads_kg=(0.0,)))
+    m = LoopSet(cfg, robot, plants, Conditions(), 1).evaluate(cfg)
+    la = loop_analysis(cfg, plants[0].robot, plants[0].q, nominal=robot, delay_samples=1)
+    assert not la.stable and not m.stable[0]
+
+
+def test_tuned_cascade_meets_the_spec_on_plants_it_did_not_see(tuned_cascade, scenario):
+    r = tuned_cascade
+    assert r.certificate is not None and r.certificate.passed, r.certificate
+    assert r.certificate.between_grid_points == 2  # elbow 60 deg x wrist 45 deg, both payloads
+    # poses and payloads neither in the set nor between its grid points
+    for elbow, wrist, payload in ((30.0, 20.0, 0.5), (100.0, 70.0, 0.128)):
+        extra = plant_set(scenario.robot, PlantSet(elbow_deg=(elbow,), wrist_deg=(wrist,), payloads_kg=(payload,)))
+        p = extra[0]
+        la = loop_analysis(r.config, p.robot, p.q, conditions=scenario.conditions, nominal=scenario.robot,
+                           delay_samples=1)  # fmt: skip
+        assert la.stable
+        for name in ("shoulder", "elbow", "wrist", "z"):
+            ax = la.axes[name]
+            assert ax.margins.gain_margin_db >= 8.0 - 0.5, (name, p.label)
+            assert ax.margins.phase_margin_deg >= 45.0 - 2.0, (name, p.label)
+            assert ax.peak_sensitivity <= 1.6 + 0.05, (name, p.label)
+    # a P–PI cascade, the current PI by pole–zero cancellation (K_i / K_p = R / L)
+    for g, d in zip(r.config.cascade.as_tuple(), scenario.robot.drives.as_tuple()):
+        assert g.position_i == 0.0 and g.position_d == 0.0 and g.speed_i > 0.0
+        assert g.current_i / g.current_p == pytest.approx(d.motor.resistance / d.motor.inductance, rel=1e-12)
+
+
+def test_the_table2_loop_fails_the_spec_that_the_tuned_one_meets(tuned_cascade, scenario):
+    """Table 2 as the project reads it, with one servo sample of computation delay: a gain margin of a fraction of a
+    dB at the extended pose."""
+    p = plant_set(scenario.robot, PlantSet(elbow_deg=(0.0,), wrist_deg=(0.0,), payloads_kg=(0.0,)))[0]
+    la = loop_analysis(scenario.servo, p.robot, p.q, conditions=scenario.conditions, nominal=scenario.robot,
+                       delay_samples=1)  # fmt: skip
+    assert min(la.axes[n].margins.gain_margin_db for n in ("shoulder", "elbow", "wrist")) < 1.0
+    assert np.min(tuned_cascade.metrics.gm_db[:, :3]) >= 8.0
+
+
+def test_an_infeasible_spec_is_refused_naming_the_binding_constraint(scenario):
+    spec = TuningSpec(plants=PlantSet(elbow_deg=(0.0,), wrist_deg=(0.0,), payloads_kg=(0.0,)),
+                      shoulder={"min_phase_margin_deg": 85.0, "max_peak_sensitivity": 1.01})  # fmt: skip
+    with pytest.raises(TuningInfeasible, match=r"on the shoulder: (phase margin|peak sensitivity)") as err:
+        tune(scenario, spec, certify_result=False)
+    assert "elbow 0 deg" in str(err.value) and "reaches at best" in str(err.value)
+
+
+def test_a_law_without_a_tuning_family_is_refused(scenario):
+    with pytest.raises(NoTuningFamily, match="dob.*independent, decoupled_feedforward, computed_torque"):
+        tune(scenario, TuningSpec(plants=SMALL), law="dob")
+
+
+def test_tuned_computed_torque_meets_the_spec(scenario):
+    r = tune(scenario, TuningSpec(plants=SMALL), law="computed_torque")
+    assert r.law == "computed_torque" and r.certificate.passed, r.certificate
+    assert all(a.integral == 0.0 for a in r.config.computed_torque.as_tuple())
+
+
+def test_tuned_scenario_file_round_trips(tuned_cascade, scenario, tmp_path):
+    out = write_tuned_scenario(tuned_cascade, scenario, EXAMPLE, tmp_path / "sub" / "tuned.toml")
+    again = load_scenario(out)
+    assert again.servo == tuned_cascade.config
+    assert again.trajectory.duration == pytest.approx(scenario.trajectory.duration)
+    assert out.read_text().startswith("# tuned by scaralab tune")
+
+
+def test_cli_tune_writes_the_scenario_and_the_report(tmp_path):
+    from typer.testing import CliRunner
+
+    from scaralab.cli.app import app
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text("[tuning.plants]\nelbow_deg = [0.0, 120.0]\nwrist_deg = [0.0]\npayloads_kg = [0.0]\n")
+    out = tmp_path / "tuned.toml"
+    res = CliRunner().invoke(app, ["tune", EXAMPLE, "--spec", str(spec), "--out", str(out), "--report",
+                                   str(tmp_path / "rep")])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert "certificate" in res.output and "passed" in res.output
+    assert out.exists() and (tmp_path / "rep" / "tuning.json").exists()
+    assert (tmp_path / "rep" / "margins_heatmap.png").stat().st_size > 10_000
+    again = CliRunner().invoke(app, ["tune", EXAMPLE, "--spec", str(spec), "--out", str(out)])
+    assert again.exit_code == 2 and "exists" in again.output
+
+
+def test_analyze_says_unstable_where_a_loop_is_unstable(tmp_path):
+    from typer.testing import CliRunner
+
+    from scaralab.cli.app import app
+
+    text = open(EXAMPLE).read()
+    table = "[servo.cascade.elbow]\nvelocity_feedforward = 1.0\n"
+    assert table in text
+    sc = tmp_path / "s.toml"
+    sc.write_text(text.replace(table, table + "speed_p = 400.0\n"))
+    res = CliRunner().invoke(app, ["analyze", str(sc), "--pose", "extended", "--out", str(tmp_path / "a")])
+    assert res.exit_code == 0, res.output
+    assert "UNSTABLE" in res.output and "unstable" in res.output
+    assert "∞" not in res.output
+
+
+def test_zero_integral_gains_leave_no_unexcited_pole(robot):
+    """A P–PI cascade (position I = 0): the linear model leaves the idle integrator out, so the loop analysis
+    evaluates at ω = 0 and the closed loop has no pole at z = 1."""
+    cfg = ServoConfig()
+    axes = {n: getattr(cfg.cascade, n).model_copy(update={"position_i": 0.0}) for n in ("shoulder", "elbow",
+                                                                                        "wrist", "z")}  # fmt: skip
+    cfg = cfg.model_copy(update={"cascade": cfg.cascade.model_validate(axes)})
+    la = loop_analysis(cfg, robot, "folded")
+    assert la.stable and la.spectral_radius < 1.0 - 1e-9
+    assert math.isfinite(la.axes["shoulder"].bandwidth)
