@@ -19,7 +19,7 @@ runner = CliRunner()
 
 @pytest.fixture(scope="session")
 def simplified_model() -> lagrange.LagrangeModel:
-    """``derive(simplify=True)``, the model ``scaralab derive`` prints (about 10 s: derived once)."""
+    """``derive(simplify=True)``, the model ``scaralab derive`` prints (derived once)."""
     return lagrange.derive(simplify=True)
 
 
@@ -95,6 +95,12 @@ def test_simplified_model_equals_the_plain_one(lagrange_model, simplified_model)
     f_simple = sp.lambdify((simplified_model.params, simplified_model.q), list(simplified_model.M))
     for q in rng.uniform(-3, 3, (5, 4)):
         np.testing.assert_allclose(f_simple(pv, q), f_plain(pv, q), rtol=1e-13, atol=1e-15)
+    # and it is simplified: no sines, no shoulder angle, every entry in cos(q_E), cos(q_W), cos(q_E + q_W) only
+    q_s, q_e, q_w = simplified_model.q[:3]
+    allowed = {sp.cos(q_e), sp.cos(q_w), sp.cos(q_e + q_w)}
+    for e in simplified_model.M:
+        assert not e.has(sp.sin) and q_s not in e.free_symbols
+        assert e.atoms(sp.cos) <= allowed
 
 
 def test_version_and_no_arguments():

@@ -84,7 +84,8 @@ def param_values(robot: Robot) -> tuple[float, ...]:
 
 
 def derive(*, simplify: bool = False) -> LagrangeModel:
-    """Derive the equations of motion symbolically (about a second; ``simplify`` adds trig simplification)."""
+    """Derive the equations of motion symbolically (a few seconds; ``simplify`` writes M in cos(q_E), cos(q_W) and
+    cos(q_E + q_W), as ``scaralab derive`` prints it)."""
     R1, R2, R3, L1, L2, L3, I1, I2, I3, m1, m2, m3, mp, dp, Ip, mc, g = params = symbols_for()
     t = sp.Symbol("t", real=True)
     names = ("theta_S", "theta_E", "theta_W", "z")
@@ -131,8 +132,12 @@ def derive(*, simplify: bool = False) -> LagrangeModel:
     n = 4
     M = sp.Matrix(n, n, lambda i, j: sp.expand(sp.diff(kin_s, qd[i], qd[j])))
     if simplify:
+        from sympy.simplify.fu import TR5, TR10i
+
+        # sin·sin + cos·cos → cos of the sum (TR10i), then sin² → 1 − cos² (TR5): on this model exactly what
+        # sp.trigsimp gives (the same 16 expressions, compared when this was written), in 0.5 s instead of 15 s
         trig = [sp.cos(q[1]), sp.cos(q[2]), sp.cos(q[1] + q[2])]
-        M = M.applyfunc(lambda e: sp.collect(sp.expand(sp.trigsimp(e)), trig))
+        M = M.applyfunc(lambda e: sp.collect(sp.expand(TR5(TR10i(e))), trig))
     C = sp.zeros(n, n)
     for k in range(n):
         for j in range(n):

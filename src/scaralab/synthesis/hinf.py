@@ -231,6 +231,13 @@ def _sigma_max(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, w: fl
     return float(np.linalg.svd(np.atleast_2d(h), compute_uv=False)[0])
 
 
+def _sigma_max_grid(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """:func:`_sigma_max` at every ω of ``w`` in one batched solve and SVD (the same LAPACK routines per matrix)."""
+    lhs = 1j * w[:, None, None] * np.eye(a.shape[0])[None] - a[None]
+    h = c[None] @ np.linalg.solve(lhs, np.broadcast_to(b.astype(complex), (w.size, *b.shape))) + d[None]
+    return np.linalg.svd(h, compute_uv=False)[:, 0]
+
+
 def _hinf_norm(sys: ct.StateSpace) -> float:
     """‖sys‖∞ of a stable system, as a peak of σ_max(jω) evaluated directly and maximised locally.
 
@@ -254,7 +261,7 @@ def _hinf_norm(sys: ct.StateSpace) -> float:
     lo = math.log10(mags.min()) - 2.0 if mags.size else -6.0
     hi = math.log10(mags.max()) + 2.0 if mags.size else 6.0
     grid = np.logspace(lo, hi, 600)
-    values = np.array([_sigma_max(a, b, c, d, w) for w in grid])
+    values = _sigma_max_grid(a, b, c, d, grid)
     seeds = [i for i in range(1, grid.size - 1) if values[i] >= values[i - 1] and values[i] >= values[i + 1]]
     seeds = sorted(seeds, key=lambda i: -values[i])[:6]
     brackets = [(math.log10(grid[i - 1]), math.log10(grid[i + 1])) for i in seeds]
