@@ -120,3 +120,24 @@ def test_matched_hinf_reaches_the_target_bandwidth():
         assert abs(math.log(d.margins.bandwidth / target)) < math.log(1.2)
     with pytest.raises(ValueError, match="bandwidth = -1.0 rad/s"):
         matched_hinf(ROBOT, "elbow", -1.0)
+
+
+def test_an_inline_hinf_loop_is_designed_on_the_nominal_robot(tmp_path):
+    """kind = "hinf" under a model mismatch: the design is the one on the robot the controller holds (the
+    scenario's nominal robot, drawn as simulate draws it), not on the true robot."""
+    from scaralab.sim.conditions import nominal_robot
+    from scaralab.synthesis import matched_hinf  # documented at scaralab.synthesis
+
+    assert callable(matched_hinf)
+    table = '[servo.outer.shoulder]\nkind = "hinf"\nbandwidth_hz = 20.0\npose = [0.0, 0.0, 0.0, 0.1]\n'
+    sc = scaralab.load_scenario(_scenario(tmp_path, table + "[mismatch]\ninertia = 1.3\n"))
+    dt = sc.servo.servo_period
+    nominal = nominal_robot(sc.robot, sc.mismatch, np.random.default_rng(sc.seed))
+
+    def block(robot):
+        d = design_hinf(robot, "shoulder", bandwidth_hz=20.0, pose=[0.0, 0.0, 0.0, 0.1], dt=dt, delay_samples=1)
+        return np.array(outer_loop(d.controller, dt).a)
+
+    got = np.array(sc.servo.outer.shoulder.a)
+    np.testing.assert_allclose(got, block(nominal), rtol=1e-12, atol=1e-12)
+    assert not np.allclose(got, block(sc.robot), rtol=1e-6, atol=0.0)

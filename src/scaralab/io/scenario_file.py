@@ -18,7 +18,7 @@ from ..control.servo import AxisOuterLoop, AxisPD, OuterLoops, ServoConfig
 from ..errors import ConfigFileError, ParameterError, ScaralabError
 from ..model.presets import paper_robot
 from ..model.records import JOINT_NAMES, Payload, Robot
-from ..sim.conditions import Conditions, Mismatch
+from ..sim.conditions import Conditions, Mismatch, nominal_robot
 from ..sim.safety import Safety
 from ..sim.sequence import InPosition, SequenceScenario
 from ..sim.simulate import Scenario
@@ -264,7 +264,7 @@ _OUTER_KEYS = {
 }
 
 
-def _servo(spec: dict, *, robot: Robot, base: Path, start, delay_samples: int) -> ServoConfig:
+def _servo(spec: dict, *, nominal: Robot, base: Path, start, delay_samples: int) -> ServoConfig:
     """``[servo]``: ``law = "…"`` selects a registered control law; the tables it reads (``[servo.cascade.*]``,
     ``[servo.computed_torque.*]``, ``[servo.outer.*]``, or its own, e.g. ``[servo.dob.*]``) follow. A table for a
     law that is not selected is refused, as is the old key ``kind`` (named with its new form)."""
@@ -310,16 +310,18 @@ def _servo(spec: dict, *, robot: Robot, base: Path, start, delay_samples: int) -
     _check_keys(outer, {"shoulder", "elbow", "wrist", "z"}, "servo.outer")
     loops = {
         axis: _outer(
-            axis, table, robot=robot, base=base, dt=config.servo_period, start=start, delay_samples=delay_samples
+            axis, table, nominal=nominal, base=base, dt=config.servo_period, start=start, delay_samples=delay_samples
         )
         for axis, table in outer.items()
     }
     return config.model_copy(update={"outer": OuterLoops(**loops)})
 
 
-def _outer(axis: str, t: dict, *, robot: Robot, base: Path, dt: float, start, delay_samples: int):
+def _outer(axis: str, t: dict, *, nominal: Robot, base: Path, dt: float, start, delay_samples: int):
     """One ``[servo.outer.<axis>]`` table → the compiled block (kind = "pd", "statespace", "hinf", or "block": the
-    compiled block's own matrices at the servo period, taken as written — what :func:`servo_table` writes)."""
+    compiled block's own matrices at the servo period, taken as written — what :func:`servo_table` writes). An
+    H∞ loop is designed on ``nominal``, the robot the controller holds (the true robot under the scenario's
+    mismatch, drawn as :func:`scaralab.simulate` draws it), not on the true robot."""
     where = f"servo.outer.{axis}"
     if not isinstance(t, dict):
         raise ParameterError([(where, "must be a table with a 'kind'")])
@@ -347,7 +349,7 @@ def _outer(axis: str, t: dict, *, robot: Robot, base: Path, dt: float, start, de
         pose = t.get("pose", "start")
         q = start if pose == "start" else pose
         design = design_hinf(
-            robot,
+            nominal,
             axis,
             bandwidth_hz=t.get("bandwidth_hz"),
             peak_sensitivity=t.get("peak_sensitivity", 2.0),
@@ -489,17 +491,22 @@ def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -
         duration = _finite(duration, "duration", seconds=True)
     conditions = _section(Conditions, data.get("conditions", {}), "conditions")
     start = np.asarray(traj.sample(np.array([0.0])).q[0], float)
-    servo = _servo(data.get("servo", {}), robot=robot, base=base, start=start, delay_samples=conditions.delay_samples)
     seed = data.get("seed", 0)
-    if not isinstance(seed, int) or seed < 0:
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise ParameterError([("seed", f"= {seed!r}: must be an integer >= 0")])
+    mismatch = _section(Mismatch, data.get("mismatch", {}), "mismatch")
+    # the robot the controller holds, drawn as simulate() draws it (the seed's first draws): what an H∞ outer
+    # loop of kind = "hinf" is designed on
+    nominal = nominal_robot(robot, mismatch, np.random.default_rng(seed))
+    servo = _servo(data.get("servo", {}), nominal=nominal, base=base, start=start,
+                   delay_samples=conditions.delay_samples)  # fmt: skip
     return (Scenario if seq is None else SequenceScenario)(
         **({} if seq is None else seq),
         robot=robot,
         trajectory=traj,
         servo=servo,
         conditions=conditions,
-        mismatch=_section(Mismatch, data.get("mismatch", {}), "mismatch"),
+        mismatch=mismatch,
         duration=None if duration is None else float(duration),
         seed=seed,
         name=str(data.get("name", "scenario")),

@@ -15,5 +15,7 @@ __all__ = [
     "pd_outer_loop",
 ]
 from .hinf import HinfDesign, LoopMargins, MixedSensitivityResult, design_hinf, loop_margins, mixed_sensitivity
+from .matching import matched_hinf
 
-__all__ += ["HinfDesign", "LoopMargins", "MixedSensitivityResult", "design_hinf", "loop_margins", "mixed_sensitivity"]
+__all__ += ["HinfDesign", "LoopMargins", "MixedSensitivityResult", "design_hinf", "loop_margins", "mixed_sensitivity",
+            "matched_hinf"]  # fmt: skip
