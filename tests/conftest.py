@@ -30,4 +30,3 @@ def lagrange_model() -> lagrange.LagrangeModel:
 def robot():
     """The paper's Table 3 rigid-body robot (no drives, so no rotor inertias: the values Table 3 gives)."""
     return paper_robot(drives=False)
-

@@ -232,3 +232,21 @@ def test_zero_integral_gains_leave_no_unexcited_pole(robot):
     la = loop_analysis(cfg, robot, "folded")
     assert la.stable and la.spectral_radius < 1.0 - 1e-9
     assert math.isfinite(la.axes["shoulder"].bandwidth)
+
+
+def test_equal_robustness_compares_controllers_tuned_to_one_spec():
+    """The paper's pair and computed torque, each tuned to the same spec, on the paper's moves: the pair shares
+    its feedback gains (it differs only in the decoupling), and every tuned loop passed its certificate."""
+    from scaralab.experiments.equal_robustness import equal_robustness
+    from scaralab.experiments.paper import ReproductionSpec
+
+    spec = TuningSpec(plants=PlantSet(elbow_deg=(0.0, 120.0), wrist_deg=(0.0,), payloads_kg=(0.0,)), delay_samples=1)
+    er = equal_robustness(scaralab.paper_robot(), spec, reproduction=ReproductionSpec.quick())
+    assert all(t.certificate.passed for t in er.tuned.values())
+    assert set(er.peaks) == {"folded_to_extended", "shoulder_0_180"}
+    for move in er.peaks:
+        r = er.ratios(move)
+        assert set(r) == {"decoupled_feedforward", "computed_torque"}
+        assert all(np.all(np.isfinite(v)) and np.all(v > 0) for v in r.values())
+    rows = er.rows()
+    assert len(rows) == 6 and rows[0]["controller"] == "independent" and rows[0]["shoulder ratio"] == 1.0

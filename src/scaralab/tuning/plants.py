@@ -33,7 +33,11 @@ from ..sim.conditions import Conditions, nominal_robot
 from ..sim.simulate import Scenario
 from .spec import PlantSet
 
-__all__ = ["Plant", "plant_set", "LoopSet", "LoopMetrics", "grid_margins"]
+__all__ = ["Plant", "plant_set", "LoopSet", "LoopMetrics", "grid_margins", "GRID_POINTS"]
+
+#: points of the search's log frequency grid (0.05 Hz to 0.98 of the servo Nyquist frequency): 3 % spacing, within
+#: the grid allowance of a well-damped loop's margins (tests/test_tuning.py); more points cost time linearly
+GRID_POINTS = 360
 
 
 @dataclasses.dataclass(frozen=True)
@@ -173,7 +177,8 @@ class LoopSet:
 
         self.config, self.nominal, self.plants, self.conditions, self.delay = config, nominal, plants, conditions, delay
         self.ts = config.servo_period
-        self.w = _loops.default_frequencies(config, 600) if frequencies is None else np.asarray(frequencies, float)
+        w = _loops.default_frequencies(config, GRID_POINTS) if frequencies is None else frequencies
+        self.w = np.asarray(w, float)
         self.z = np.exp(1j * self.w * self.ts)
         names = _loops._names
         ss, self.freq = [], []

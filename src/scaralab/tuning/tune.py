@@ -39,7 +39,7 @@ _FAMILIES = {
 }
 TUNABLE_LAWS = tuple(_FAMILIES)
 
-#: what the search demands beyond the spec on its grid (its margins are read off a 600-point grid by linear
+#: what the search demands beyond the spec on its grid (its margins are read off a 360-point grid by linear
 #: interpolation; the exact analysis of the certificate differs from them by up to these on a sharp resonance,
 #: tests/test_tuning.py), so that the exact check passes where the grid does
 GRID_ALLOWANCE = {"gm_db": 0.3, "pm_deg": 1.0, "ms": 0.02}
