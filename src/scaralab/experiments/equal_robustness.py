@@ -46,8 +46,14 @@ class EqualRobustness:
     conditions: str
 
     def ratios(self, move: str) -> dict[str, np.ndarray]:
+        """independent ÷ controller per axis (the reproduction's conventions: x ÷ 0 = inf, 0 ÷ 0 = NaN)."""
         base = self.peaks[move]["independent"]
-        return {c: base / p for c, p in self.peaks[move].items() if c != "independent"}
+        out = {}
+        for c, p in self.peaks[move].items():
+            if c != "independent":
+                safe = np.where(p > 0, p, 1.0)
+                out[c] = np.where(p > 0, base / safe, np.where(base > 0, np.inf, np.nan))
+        return out
 
     def rows(self) -> list[dict]:
         out = []
