@@ -175,7 +175,8 @@ def test_a_law_without_a_tuning_family_is_refused(scenario):
 
 
 def test_tuned_computed_torque_meets_the_spec(scenario):
-    r = tune(scenario, TuningSpec(plants=SMALL), law="computed_torque")
+    plants = PlantSet(elbow_deg=(0.0, 120.0), wrist_deg=(0.0,), payloads_kg=(0.0, 1.0))
+    r = tune(scenario, TuningSpec(plants=plants), law="computed_torque")
     assert r.law == "computed_torque" and r.certificate.passed, r.certificate
     assert all(a.integral == 0.0 for a in r.config.computed_torque.as_tuple())
 
