@@ -58,13 +58,15 @@ def tune(
     con.print(f"[bold]{escape(sc.name)}[/]: {res.law} tuned to {escape(sp.describe())} "
               f"in {res.wall_s:.1f} s ({res.evaluations} evaluations of the plant set)", highlight=False)  # fmt: skip
     t = Table("axis", escape("min GM [dB]"), escape("min PM [deg]"), escape("min delay margin [ms]"), "max M_s",
-              "peak compliance", escape("min bandwidth [Hz]"), "binding")  # fmt: skip
+              escape("peak compliance [rad/(N·m); z m/N]"), escape("min bandwidth [Hz]"))  # fmt: skip
     for r in res.rows():
         t.add_row(r["axis"], _cell(r["min GM [dB]"], ".1f"), _cell(r["min PM [deg]"], ".1f"),
                   _cell(r["min delay margin [ms]"], ".3g"), _cell(r["max M_s"], ".3f"),
-                  _cell(r["peak compliance"], ".3g"), _cell(r["min bandwidth [Hz]"], ".1f"),
-                  escape(r["binding"]))  # fmt: skip
+                  _cell(r["peak compliance"], ".3g"), _cell(r["min bandwidth [Hz]"], ".1f"))  # fmt: skip
     con.print(t)
+    con.print("binding (the constraint closest to its limit, where):", highlight=False)
+    for r in res.rows():
+        con.print(f"  {r['axis']}: {escape(r['binding'])}", highlight=False)
     c = res.certificate
     if c is not None:
         verdict = "[green]passed[/]" if c.passed else "[red]FAILED[/]"

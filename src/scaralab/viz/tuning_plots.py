@@ -43,8 +43,9 @@ def plot_margin_heatmap(result, *, title: str = "") -> Figure:
                                 cmap="viridis", vmin=0.0, vmax=vmax)  # fmt: skip
                 for a in range(n_e):
                     for b in range(n_w):
+                        light = np.isfinite(gm[p, a, b]) and gm[p, a, b] > 0.6 * vmax  # dark text on light cells
                         ax.text(b, a, f"{pm[p, a, b]:.0f}°\n{ms[p, a, b]:.2f}", ha="center", va="center",
-                                fontsize=6, color="white")  # fmt: skip
+                                fontsize=6, color="black" if light else "white")  # fmt: skip
                 if worst[0] == p:
                     ax.add_patch(_outline(worst[2], worst[1]))
                 ax.set_xticks(range(n_w), [f"{v:g}" for v in ps.wrist_deg])
@@ -54,9 +55,10 @@ def plot_margin_heatmap(result, *, title: str = "") -> Figure:
                     ax.set_xlabel("wrist [deg]")
                 if j == 0:
                     ax.set_ylabel("elbow [deg]")
-            fig.colorbar(img, ax=axs[:, j], label="gain margin [dB]", shrink=0.8)
-        return _finish(fig, title or "tuned loops over the plant set: gain margin (colour), phase margin and M_s "
-                       "(text); outlined: the binding plant")  # fmt: skip
+            bar = fig.colorbar(img, ax=axs[:, j], label="gain margin [dB]", shrink=0.8)
+            bar.ax.axhline(spec.axis(j).min_gain_margin_db, color="red", linewidth=1.5)  # the spec's minimum
+        return _finish(fig, title or "tuned loops over the plant set: gain margin (colour; red line on the bar: the "
+                       "spec's minimum), phase margin and M_s (text); outlined: the binding plant")  # fmt: skip
 
 
 def _outline(x: int, y: int):
