@@ -28,7 +28,7 @@ import numpy as np
 from ..analysis import loops as _loops
 from ..control.servo import ServoConfig
 from ..model.dynamics import mass_matrix
-from ..model.records import JOINT_NAMES, Payload, Robot, replace
+from ..model.records import Payload, Robot, replace
 from ..sim.conditions import Conditions, nominal_robot
 from ..sim.simulate import Scenario
 from .spec import PlantSet
@@ -289,6 +289,3 @@ def reference_inertias(plants: list[Plant], *, heaviest: bool = False) -> np.nda
     included) [kg·m², kg for z]."""
     d = [np.diag(mass_matrix(p.robot, p.q)) for p in plants]
     return np.max(d, axis=0) if heaviest else np.min(d, axis=0)
-
-
-JOINTS = JOINT_NAMES

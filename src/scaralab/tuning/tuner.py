@@ -213,7 +213,7 @@ def _mixed_config(family: Family, scales, shapes) -> ServoConfig:
     return first.model_copy(update=upd)
 
 
-def _raise(evaluate, family: Family, spec: TuningSpec, shapes, start: np.ndarray, n_scan: int = 12, n_bisect: int = 7):
+def _raise(evaluate, family: Family, spec: TuningSpec, shapes, n_scan: int = 12, n_bisect: int = 7):
     """Every axis' highest feasible scale with the others at theirs (module docstring). Returns (scales, ok)."""
     grid = np.geomspace(family.lo, family.hi, n_scan)
     feas = np.zeros((n_scan, 4), bool)
@@ -254,7 +254,7 @@ def search(loops: LoopSet, family: Family, spec: TuningSpec) -> SearchResult:
     per_shape = {}
     for shape in family.shapes:
         shapes = (shape,) * 4
-        scales, ok = _raise(evaluate, family, spec, shapes, np.full(4, family.lo))
+        scales, ok = _raise(evaluate, family, spec, shapes)
         m = evaluate(scales, shapes)
         per_shape[shape] = (scales, ok & _feasible(m, spec), _objective(m, spec))
     best_shapes, best_scales = [], np.zeros(4)
