@@ -16,10 +16,10 @@ order a drive is tuned.
 
 The search: for each shape, every axis' scale is raised as far as all its constraints hold at every plant, with the
 other axes at their current scales — all four axes at once, each with its own bracket, one evaluation of the whole
-set per step (:class:`~scaralab.tuning.plants.LoopSet`): first a scan over a log grid of scales (which finds the
-highest feasible scale even where feasibility is not monotone in the scale: a loop can regain its margins above an
-infeasible band, and the scan keeps the highest feasible point below the first failure above it), then bisection
-between the last feasible and the first infeasible grid point. The joint point is checked again (the axes couple)
+set per step (:class:`~scaralab.tuning.plants.LoopSet`): first a scan over a log grid of scales, then bisection
+between the last feasible and the first infeasible grid point of the *lowest* feasible band (feasibility need not
+be monotone in the scale; a band above an infeasible one is not used: a loop there turns infeasible when its gain
+falls, as it does when the inertia grows). The joint point is checked again (the axes couple)
 and an axis that fails is lowered until all pass. Among the shapes the objective chooses, per axis. The chosen
 gains are then checked by the exact loop analysis at every plant (the certificate of :func:`tune`); the grid
 margins it searched on agree with the exact ones within the grid's resolution (tests/test_tuning.py).
