@@ -503,8 +503,9 @@ def test_reproduce_refuses_a_robot_without_drives():
 @pytest.fixture(scope="module")
 def units_rep() -> Reproduction:
     spec = ReproductionSpec.quick(
-        readings=tuple(Table2Reading), settle_time=2.0, sensitivity_spreads=(0.1,), filter_cutoffs_hz=(100.0,)
-    )
+        readings=tuple(Table2Reading), settle_time=2.0, sensitivity_spreads=(0.1,), filter_cutoffs_hz=(100.0,),
+        hinf_candidates=1,  # the units study reads the cascade's runs; the H∞ matching is tested on `rep`
+    )  # fmt: skip
     return reproduce(ROBOT, spec)
 
 

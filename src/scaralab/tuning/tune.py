@@ -222,16 +222,14 @@ def tune(scenario: Scenario, spec: TuningSpec | None = None, *, law: str | None 
     seed_cfg = family.config(np.full(4, family.lo), family.shapes[0])
     loops = LoopSet(seed_cfg, nominal, plants, cond_t, delay, frequencies)
     found = search(loops, family, _tightened(spec))
-    m = loops.evaluate(found.config)
+    m = found.metrics  # the loops of found.config on every plant (the search's last evaluation)
     objective = {
         "kind": spec.objective,
         **{f"{n} peak compliance": float(np.max(m.compliance[:, j])) for j, n in enumerate(JOINT_NAMES)},
         **{f"{n} min bandwidth [Hz]": float(np.nanmin(m.bandwidth[:, j])) / (2 * math.pi)
            for j, n in enumerate(JOINT_NAMES)},
     }  # fmt: skip
-    params = family.describe(found.scales, found.shapes[0])
-    for j in range(4):
-        params[j] = family.describe(found.scales, found.shapes[j])[j]
+    params = [family.describe(found.scales, found.shapes[j])[j] for j in range(4)]
     result = TuningResult(name, spec, found.config, family, params, plants, m, _binding(m, spec, plants), objective,
                           found.evaluations, time.perf_counter() - t0)  # fmt: skip
     if certify_result:

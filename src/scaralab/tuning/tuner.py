@@ -266,7 +266,7 @@ def search(loops: LoopSet, family: Family, spec: TuningSpec) -> SearchResult:
         best_shapes.append(s)
         best_scales[j] = per_shape[s][0][j]
     shapes = tuple(best_shapes)
-    # the mixed point: re-raise from the chosen scales (the axes couple), then the joint check
+    # the mixed point (each axis at its own shape): checked jointly, a failing axis lowered (the axes couple)
     m = evaluate(best_scales, shapes)
     f = _feasible(m, spec)
     for _ in range(20):
