@@ -563,11 +563,21 @@ def loop_analysis(
     if not stable:
         notes.append("the closed loop is UNSTABLE (a pole outside the unit circle): margins describe no stable loop")
 
+    # the grid's responses are computed once: the margins, peaks and bandwidths evaluate the loops on the grid
+    # ``w`` again and again (identity-checked: a refinement's single frequencies are computed as they come)
+    grid: dict = {}
+
     def lmat(x):
+        if x is w and "lm" in grid:
+            return grid["lm"]
         return -_freq(model.broken, x, dt)
+
+    grid["lm"] = lmat(w)
 
     def loop_j(j):
         def f(x):
+            if x is w and j in grid:
+                return grid[j]
             lm = lmat(x)
             o = [k for k in range(4) if k != j]
             ljj = lm[:, j, j]
@@ -575,7 +585,10 @@ def loop_analysis(
             loj = lm[:, o, j][:, :, None]
             loo = lm[:, o][:, :, o]
             corr = ljo @ np.linalg.solve(np.eye(3)[None] + loo, loj)
-            return ljj - corr[:, 0, 0]
+            out = ljj - corr[:, 0, 0]
+            if x is w:
+                grid[j] = out
+            return out
 
         return f
 
@@ -592,7 +605,7 @@ def loop_analysis(
     ref, fb, sens = closed_parts(w)
     ref0, fb0, _ = closed_parts(np.array([0.0]))
     axes = {}
-    lm = lmat(w)
+    lm = grid["lm"]
     for j, name in enumerate(JOINT_NAMES):
         fj = loop_j(j)
         lj = fj(w)
