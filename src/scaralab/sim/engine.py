@@ -122,9 +122,9 @@ N_CC = 3
 _jit = nb.njit(cache=True, nogil=True)
 # Speed rules of the loop (measured): an array crossing a compiled-function boundary costs reference counting,
 # which once was most of the loop's time. So the plant is evaluated on tuples of scalars (state, inputs, parameters),
-# the functions that carry the constant plant model down to the branches on it (run_loop, rk4_step, plant_rhs,
-# _axis) are inlined at the numba IR level so the compiler can drop the branches, and the pure scalar helpers are
-# ordinary compiled functions that LLVM inlines by itself (IR-level inlining of everything triples compile time).
+# the plant's own layers (rk4_step, plant_rhs, _axis) are inlined at the numba IR level into the one compiled plant
+# (plant_substeps), and the pure scalar helpers are ordinary compiled functions that LLVM inlines by itself (IR-level
+# inlining of everything triples compile time).
 _jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
 #: plant models (current loop × friction), a run-time argument of the loop: one compiled loop serves all four (the
@@ -368,13 +368,6 @@ def plant_substeps(model, pt, pl, xs, u, hs, substeps):
     return xs
 
 
-def _constant_model(model, name: str) -> int:
-    """The value of ``model`` (a loop variant's MODEL_SAFETY part) given to an overload as a numba literal."""
-    if not isinstance(model, types.IntegerLiteral):
-        raise TypingError(f"{name}: the loop variant must be a compile-time constant")
-    return model.literal_value
-
-
 # The drive safety functions enter the loop through these hooks. Each resolves at compile time on the loop
 # variant's constant ``variant`` (MODEL_SAFETY or 0): in a safety variant to the safety kernels, in a plain one to
 # nothing, so a plain variant neither carries nor compiles any safety code (not even the safety form of the plant).
@@ -427,7 +420,9 @@ def hook_tick_end(variant, scfg, sst, sev, n, k, x, w_before, i_meas, qm, ctrl_s
 
 def _safety_model(variant, name):
     """Whether the constant ``variant`` (a numba literal: MODEL_SAFETY or 0) is a safety variant."""
-    return _constant_model(variant, name) >= MODEL_SAFETY
+    if not isinstance(variant, types.IntegerLiteral):
+        raise TypingError(f"{name}: the loop variant must be a compile-time constant")
+    return variant.literal_value >= MODEL_SAFETY
 
 
 # each hook's compiled form: the hook itself in a safety variant, nothing in a plain one (inlined at the numba IR

@@ -129,12 +129,10 @@ def grid_margins(loop: np.ndarray, w: np.ndarray) -> dict[str, np.ndarray]:
         lc = lw2[r, k] + t * (lw2[r, k + 1] - lw2[r, k])
         wx = w[k] + t * (w[k + 1] - w[k])
         p = np.degrees(np.angle(-lc))
-        order = np.lexsort((p, r))
-        for idx in order:
-            row = r[idx]
-            dm[row] = min(dm[row], max(p[idx], 0.0) * math.pi / 180.0 / wx[idx])
-            if p[idx] < pm[row]:
-                pm[row], wc[row] = p[idx], wx[idx]
+        np.minimum.at(dm, r, np.maximum(p, 0.0) * math.pi / 180.0 / wx)
+        np.minimum.at(pm, r, p)
+        at = p == pm[r]  # the crossover where each loop's smallest phase margin is attained
+        wc[r[at]] = wx[at]
     return {
         "gm_db": gm.reshape(lead),
         "pm_deg": pm.reshape(lead),
@@ -179,9 +177,8 @@ class LoopSet:
         self.ts = config.servo_period
         w = _loops.default_frequencies(config, GRID_POINTS) if frequencies is None else frequencies
         self.w = np.asarray(w, float)
-        self.z = np.exp(1j * self.w * self.ts)
         names = _loops._names
-        ss, self.freq = [], []
+        ss, freq = [], []
         for p in plants:
             parts = [_loops._plant(p.robot, p.q, config, conditions, nominal), _loops._delay_line(delay, self.ts),
                      _loops._sensing(config, conditions)[0]]  # fmt: skip
@@ -190,9 +187,9 @@ class LoopSet:
             if np.any(d != 0.0):  # pragma: no cover - the lifted plant is strictly proper at the servo rate
                 raise ValueError("the plant side has a direct feedthrough: the closed-loop formula needs D = 0")
             ss.append((a, b, c))
-            self.freq.append(_loops._freq((a, b, c, d), self.w, self.ts))  # (n_w, 8, 4)
+            freq.append(_loops._freq((a, b, c, d), self.w, self.ts))  # (n_w, 8, 4)
         self._ss = ss
-        self._g = np.stack(self.freq)
+        self._g = np.stack(freq)  # (n_plants, n_w, 8, 4): c -> (q, w) on the grid
         self.kt = np.array([[dd.motor.torque_constant for dd in p.robot.drives.as_tuple()] for p in plants])
         # poses: the law's linear model depends on the pose only through the nominal robot at q
         self._pose_keys = [tuple(np.round(p.q, 12)) for p in plants]
