@@ -12,7 +12,10 @@ extended pose, the three rotary axes, with :func:`scaralab.measure_frf`'s defaul
   > 0.9, and how many lines that is;
 * ``extended_wrist_one_transient_period``: the extended pose's wrist with one transient period per realisation
   (Table 2's loop has a pole at |z| = 0.9993 there: its ringing outlasts one period);
-* ``friction_on``: the same worst differences with the scenario's friction on;
+* ``friction_on``: with the scenario's friction on (the paper robot's LuGre model), a shorter measurement (4 A,
+  40 lines, 1024 samples a period: 6.1 s) held still (against the linearisation with the friction left out, and
+  with its linearisation at rest) and with the three rotary axes drifting at 0.1 rad/s (against the linearisation
+  of sliding axes: :func:`scaralab.analysis.frf.analytic_plant_of`);
 * ``simulated_margins``: :func:`scaralab.tuning.frd.simulated_margins` at elbow 60°, wrist −30° (4 A, 40 lines:
   with the defaults a phase crossover at 1.6–1.8 kHz lies in a band of low coherence and is refused) against
   ``loop_analysis``;
@@ -36,7 +39,13 @@ AXES = ("shoulder", "elbow", "wrist")
 
 def run() -> dict:
     from scaralab import simulate
-    from scaralab.analysis.frf import _constant_scenario, analytic_plant, measure_frf, model_difference
+    from scaralab.analysis.frf import (
+        _constant_scenario,
+        analytic_plant,
+        analytic_plant_of,
+        measure_frf,
+        model_difference,
+    )
     from scaralab.analysis.loops import loop_analysis
     from scaralab.io import load_scenario
     from scaralab.tuning import TuningSpec
@@ -71,11 +80,22 @@ def run() -> dict:
         ref.append(time.perf_counter() - t)
     fr = dataclasses.replace(sc, conditions=sc.conditions.model_copy(update={"friction": True}))
     friction = []
+    short = dict(samples_per_period=1024, n_lines=40, f_max=600.0, amplitude=4.0, seed=3)  # 6.1 s simulated
     for a in AXES:
         q = poses["elbow 60, wrist -30"]
-        m = measure_frf(fr, pose=q, axis=a)
-        db, deg, n = model_difference(m, analytic_plant(fr, q, a, m.frequencies), f_max_hz=m.servo_rate_hz / 8)
-        friction.append({"axis": a, "worst_db": db, "worst_deg": deg, "lines": n})
+        row = {"axis": a, "measurement": short}
+        for how, drift in (("held", None), ("drifting", [0.1, 0.1, 0.1, 0.0])):
+            m = measure_frf(fr, pose=q, axis=a, drift=drift, **short)
+            fs8 = m.servo_rate_hz / 8
+            row[how] = dict(zip(("worst_db", "worst_deg", "lines"),
+                                model_difference(m, analytic_plant_of(fr, m), f_max_hz=fs8)))  # fmt: skip
+            if drift is None:  # the bristles' linearisation at rest, every axis: what a stuck LuGre axis would be
+                rest = analytic_plant(fr, q, a, m.frequencies, friction="rest")
+                row[how]["rest_reading_worst_db"] = model_difference(m, rest, f_max_hz=fs8)[0]
+            else:
+                row[how].update(drift=drift, span_rad=m.metadata["drift_span"][:3],
+                                slowest=m.metadata["slowest_drift_speed"])  # fmt: skip
+        friction.append(row)
     q = poses["elbow 60, wrist -30"]
     sm = simulated_margins(sc, pose=q, amplitude=4.0, n_lines=40)  # defaults: refused (a crossover at 1.6 kHz)
     la = loop_analysis(sc, pose=q)
@@ -120,7 +140,9 @@ def run() -> dict:
         "friction_on": friction,
         "simulated_margins": margins,
         "frd_tuning": {"wall_s": tune_s, "evaluations": res.evaluations, "axes": res.rows()[:3], "model": checked},
-        "pass": ok and all(r["worst_db"] < 1.0 and r["worst_deg"] < 5.0 for r in rows),
+        "pass": ok
+        and all(r["worst_db"] < 1.0 and r["worst_deg"] < 5.0 for r in rows)
+        and all(r["drifting"]["worst_db"] < 1.0 and r["drifting"]["worst_deg"] < 5.0 for r in friction),
     }
 
 

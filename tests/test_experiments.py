@@ -557,11 +557,39 @@ def _units(rep: Reproduction, exp: str, reading: Table2Reading, ff: Feedforward)
 
 @pytest.mark.parametrize("ff", list(Feedforward))
 @pytest.mark.parametrize("exp", EXPERIMENTS)
-def test_default_reading_settles_within_half_a_second_of_every_move(units_rep, exp, ff):
+def test_default_reading_never_settles_its_elbow_and_wrist_with_lugre_friction(units_rep, exp, ff):
+    """Table 2's series reading ends both moves at the extended pose, where its loop has 0.05–0.15 dB of gain
+    margin: with the paper robot's LuGre friction nothing damps it at rest, and the independent cascade's elbow and
+    wrist never stay inside ±20 counts for 50 ms (the ring: the next test), though they end within 2 counts."""
     p = _units(units_rep, exp, Table2Reading.SERIES, ff)
-    for m in (p.independent, p.decoupled):
-        times = [m.axes[a].settling_time_s for a in ROTARY]
-        assert all(math.isfinite(t) and t < 0.55 for t in times), times
+    for a in ("elbow", "wrist"):
+        assert math.isnan(p.independent.axes[a].settling_time_s), a
+        assert abs(p.independent.axes[a].end_error_rad) < 2 * Q_ROT, a
+
+
+def test_table2_rings_at_370_hz_with_lugre_and_holds_still_with_the_smoothed_friction():
+    """The same hold after the shoulder move (Table 2 series, velocity feedforward, realistic): with LuGre friction
+    a 370 Hz limit cycle of tens of counts on the elbow and wrist 1.5–2 s after the move (the coupled mode at
+    |z| = 0.9992 of docs/loop-analysis.md); with the smoothed friction, whose tanh acts at rest as 250 and
+    70 N·m·s/rad of damping, still within 2 counts (docs/reproduction.md, "Friction at rest")."""
+    g = scaralab.control.AxisCascadeGains.table2(Table2Reading.SERIES, velocity_feedforward=1.0)
+    servo = ServoConfig(law="independent", cascade=scaralab.control.CascadeGains(shoulder=g, elbow=g, wrist=g, z=g))
+    spec = ReproductionSpec()
+    tails = {}
+    for friction in ("lugre", "smoothed"):
+        robot = scaralab.paper_robot(friction=friction)
+        move = [m for m in paper_moves(robot, settle_time=2.0) if m.name == "shoulder_0_180"][0]
+        sc = Scenario(robot=robot, trajectory=move.trajectory, servo=servo, mismatch=spec.mismatch,
+                      conditions=Conditions(delay_samples=1), duration=move.duration, seed=spec.seed)  # fmt: skip
+        res = simulate(sc)
+        n = int(round((move.trajectory.duration + 1.5) * servo.servo_rate_hz))
+        tails[friction] = (res.q_ref - res.q_meas)[n : n + 2000, :3] / Q_ROT
+    ring = tails["lugre"]
+    assert np.all(np.max(np.abs(ring[:, 1:]), axis=0) > 20.0)
+    freq = np.fft.rfftfreq(ring.shape[0], 1.0 / servo.servo_rate_hz)
+    peak = freq[np.argmax(np.abs(np.fft.rfft(ring - ring.mean(axis=0), axis=0)), axis=0)]
+    assert np.all(np.abs(peak[1:] - 370.0) < 10.0), peak
+    assert np.max(np.abs(tails["smoothed"])) <= 2.0
 
 
 def test_parallel_reading_settles_only_with_velocity_feedforward(units_rep):

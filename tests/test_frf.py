@@ -77,14 +77,67 @@ def test_chirp_and_schroeder_measure_the_same_plant(scenario):
         assert n > 30 and db < 1.0 and deg < 5.0, (kw, n, db, deg)
 
 
+def _with_friction(scenario):
+    return dataclasses.replace(scenario, conditions=scenario.conditions.model_copy(update={"friction": True}))
+
+
 def test_friction_bias_is_not_flagged(scenario):
-    """With the simulator's smoothed Coulomb/Stribeck friction on, the measured plant is friction's describing-
-    function plant, not the linearisation: coherent (periodic in every realisation) and more than 1 dB off.
-    The check of the docs is made with that friction off (docs/tuning.md)."""
-    sc = dataclasses.replace(scenario, conditions=scenario.conditions.model_copy(update={"friction": True}))
+    """Held still with the Coulomb/Stribeck friction on (the paper robot's LuGre model), the measured plant is
+    friction's describing-function plant: coherent (periodic in every realisation) and more than 1 dB off the
+    linearisation with the friction left out, and further off the bristles' linearisation at rest (the excitation
+    slides them). Measuring while drifting fixes it (the next test)."""
+    sc = _with_friction(scenario)
+    assert scaralab.paper_robot().drives.wrist.friction.model.value == "lugre"
     m = measure_frf(sc, pose=POSE, axis="wrist", **FAST)
     db, _, n = model_difference(m, analytic_plant(sc, POSE, "wrist", m.frequencies), f_max_hz=500.0)
     assert n > 20 and db > 1.0
+    db_rest, _, _ = model_difference(m, analytic_plant(sc, POSE, "wrist", m.frequencies, friction="rest"),
+                                     f_max_hz=500.0)  # fmt: skip
+    assert db_rest > 5.0
+
+
+@pytest.fixture(scope="module")
+def drifting(scenario):
+    """The three rotary axes measured with friction on while all three drift at 0.1 rad/s (FAST's 6.1 s: a
+    0.61 rad ramp centred on the pose)."""
+    sc = _with_friction(scenario)
+    return sc, {a: measure_frf(sc, pose=POSE, axis=a, drift=[0.1, 0.1, 0.1, 0.0], **FAST) for a in ROTARY}
+
+
+def test_measured_plant_with_friction_while_drifting_equals_the_linearisation(drifting):
+    """With every rotary axis sliding, the friction is a constant level plus the viscous term: the measured plant
+    equals the linearisation (friction's rest linearisation on the axes that do not slide: Z) within 1 dB / 5°
+    up to f_servo/8 where the coherence exceeds 0.9 — the FRF check of docs/tuning.md with friction on. Measured
+    0.24–0.40 dB, 1.1–2.3° (benchmarks/bench_frf.py, friction_on)."""
+    from scaralab.analysis.frf import analytic_plant_of
+
+    sc, measured = drifting
+    for a, m in measured.items():
+        assert m.metadata["drift"] == [0.1, 0.1, 0.1, 0.0]
+        assert all(v > 0.0 for v in m.metadata["slowest_drift_speed"].values())  # never stuck
+        assert m.metadata["drift_span"][0] == pytest.approx(0.1 * m.metadata["simulated_s"])
+        model = analytic_plant_of(sc, m)
+        db, deg, n = model_difference(m, model, f_max_hz=m.servo_rate_hz / 8)
+        assert n >= 0.8 * int(np.sum(m.frequencies_hz <= m.servo_rate_hz / 8)), (a, n)
+        assert db < 1.0 and deg < 5.0, (a, db, deg)
+        # the check can fail: the same measurement against the reading with the other axes stuck is far off
+        stuck = analytic_plant(sc, POSE, a, m.frequencies, friction="rest", sliding=(a,))
+        assert model_difference(m, stuck, f_max_hz=m.servo_rate_hz / 8)[0] > 2.0, a
+
+
+def test_a_drift_that_stops_or_leaves_the_limits_is_refused(scenario):
+    sc = _with_friction(scenario)
+    few = dict(samples_per_period=256, n_lines=10, f_max=400.0, realisations=2, seed=1)
+    with pytest.raises(FrfError, match=r"drift of the shoulder = 0.001 rad/s: it stopped or reversed on \d+ of"):
+        measure_frf(sc, pose=POSE, axis="shoulder", drift=0.001, amplitude=4.0, **few)
+    with pytest.raises(FrfError, match=r"drift of the elbow = 5 rad/s: must be finite and at most half its velocity"):
+        measure_frf(sc, pose=POSE, axis="shoulder", drift=[0.1, 5.0, 0.0, 0.0], **few)
+    with pytest.raises(FrfError, match="the ramp leaves the joint limits"):
+        measure_frf(sc, pose=[0.0, 3.0, 0.0, 0.1], axis="elbow", drift=0.5, **few)
+    for bad, words in ((0.0, "must not be 0"), ([0.0] * 4, "at least one axis"), ([0.1, 0.1], "one speed"),
+                       ("fast", "one speed"), (math.nan, "must be finite")):  # fmt: skip
+        with pytest.raises(FrfError, match=words):
+            measure_frf(sc, pose=POSE, axis="shoulder", drift=bad, **few)
 
 
 def test_simulated_margins_match_the_loop_analysis(scenario):
@@ -168,6 +221,14 @@ def test_cli_measure_frf(tmp_path):
     data = json.loads((out / "wrist" / "frd.json").read_text())
     assert data["axis"] == "wrist" and len(data["frequencies_hz"]) == len(data["model"]["re"])
     assert (out / "wrist" / "bode.png").stat().st_size > 0
+    assert "friction on and no --drift" in " ".join(r.output.split())  # the example has friction on
+    r = CliRunner().invoke(app, ["measure-frf", EXAMPLE, "--pose", "60,-30", "--axis", "wrist", "--out", str(out),
+                                 "--samples", "512", "--lines", "20", "--f-max", "600", "--drift", "0.1,0.1,0.1,0"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "no --drift" not in r.output
+    assert json.loads((out / "wrist" / "frd.json").read_text())["metadata"]["drift"] == [0.1, 0.1, 0.1, 0.0]
+    r = CliRunner().invoke(app, ["measure-frf", EXAMPLE, "--drift", "0.1,0.2", "--out", str(out)])
+    assert r.exit_code == 2 and "--drift = '0.1,0.2': 2 values; must be one speed or four" in r.output
     r = CliRunner().invoke(app, ["measure-frf", EXAMPLE, "--pose", "200,0", "--axis", "elbow", "--out", str(out)])
     assert r.exit_code == 2 and "outside its joint limits" in r.output
 

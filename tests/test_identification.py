@@ -86,7 +86,7 @@ def test_regressor_times_base_parameters_is_the_inverse_dynamics_plus_friction()
     rng = np.random.default_rng(7)
     for k in range(8):
         robot = random_robot(rng)
-        drives = PAPER.drives.to_dict()
+        drives = scaralab.paper_robot(friction="smoothed").drives.to_dict()  # the regressor's friction model
         for d in drives.values():
             d["motor"]["rotor_inertia"] = float(rng.uniform(0.0, 0.01))
             d["friction"].update(viscous=float(rng.uniform(0, 1)), coulomb=float(rng.uniform(0, 2)), stribeck=0.0)

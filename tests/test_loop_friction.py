@@ -3,6 +3,8 @@ flag (LoopAnalysis.friction_held), where the tables show it, and that it says wh
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -15,7 +17,8 @@ from scaralab.sim import Scenario
 from scaralab.sim.conditions import Conditions
 from scaralab.trajectory import Hold
 
-ROBOT = scaralab.paper_robot()
+ROBOT = scaralab.paper_robot(friction="smoothed")  # the model whose damping at rest holds a loop (the flag's case)
+SMOOTHED_FILE = Path(__file__).resolve().parents[1] / "examples" / "robots" / "paper_smoothed.toml"
 REALISTIC = Conditions(ideal_sensors=False, ideal_velocity=False, friction=True, delay_samples=1)
 GRID = default_frequencies(ServoConfig(), 200)
 
@@ -98,7 +101,7 @@ def test_report_and_cli_show_the_flag(tmp_path):
     speed_p = 80.0 * 1.05
     axes = "".join(f"[servo.cascade.{a}]\nspeed_p = {speed_p}\n" for a in ("shoulder", "elbow", "wrist", "z"))
     scen.write_text(
-        'name = "held"\nduration = 0.1\n[robot]\npreset = "paper"\n[trajectory]\nkind = "joint"\n'
+        f'name = "held"\nduration = 0.1\n[robot]\nfile = "{SMOOTHED_FILE.as_posix()}"\n[trajectory]\nkind = "joint"\n'
         'start = [0.0, 0.0, 0.0, 0.1]\nend = [0.0, 0.0, 0.0, 0.1]\nlaw = "quintic"\nmove_time = 0.1\n'
         '[servo]\nlaw = "independent"\n[conditions]\nfriction = true\nideal_sensors = false\ndelay_samples = 1\n' + axes
     )

@@ -7,6 +7,7 @@ single-axis case, the rotary axes are checked by linearisation and in free motio
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -81,7 +82,7 @@ def test_rest_linearisation_of_each_model():
 
 
 def test_with_lugre_friction_follows_its_documented_rule():
-    base = scaralab.paper_robot()
+    base = scaralab.paper_robot(friction="smoothed")
     r = with_lugre_friction(base)
     m = np.diag(mass_matrix(base, np.zeros(4)))
     for j, name in enumerate(JOINT_NAMES):
@@ -166,7 +167,8 @@ def test_steady_sliding_friction_is_the_stribeck_curve(model, v_star):
     """The Z axis pushed by a constant force slides at the speed where the force meets the friction curve
     F_v·v + (F_c + F_s·exp(−(v/v_s)²)) (× tanh(v/v_smooth) for the smoothed model): the terminal speed of the
     simulation equals that root. (A large viscous term makes the terminal speed unique and quickly reached.)"""
-    base = with_lugre_friction(scaralab.paper_robot()) if model == "lugre" else scaralab.paper_robot()
+    smoothed = scaralab.paper_robot(friction="smoothed")
+    base = with_lugre_friction(smoothed) if model == "lugre" else smoothed
     data = base.to_dict()
     data["drives"]["z"]["friction"]["viscous"] = 2000.0  # > the Stribeck slope (≤ 430 N·s/m): a unique root
     robot = Robot.from_dict(data)
@@ -250,7 +252,7 @@ def test_linearisation_at_rest_of_every_axis_is_documented():
     """The compiled plant's friction torque linearised at rest (central differences in q̇ and z at q̇ = z = 0):
     LuGre −(σ1 + F_v)·δq̇ − σ0·δz on each axis, the smoothed map −(F_v + (F_c + F_s)/v_smooth)·δq̇ —
     Friction.rest_linearisation plus viscous, what the loop analysis adds as the friction's rest evaluation."""
-    for robot in (with_lugre_friction(scaralab.paper_robot()), scaralab.paper_robot()):
+    for robot in (with_lugre_friction(scaralab.paper_robot()), scaralab.paper_robot(friction="smoothed")):
         pt, pl, plant, model = _arrays(robot)
         u = (0.0,) * 12
         for j, d in enumerate(robot.drives.as_tuple()):
@@ -303,13 +305,35 @@ def test_energy_is_dissipated_never_created():
         assert np.min(force * v - f.bristle_stiffness * z * zd) >= -1e-12 * np.max(np.abs(force * v))
 
 
-def test_lugre_with_safety_functions_is_refused():
-    from scaralab.sim import Safety, Scenario
-    from scaralab.trajectory import Hold
+def test_lugre_with_safety_functions_sto_coasts_to_rest_on_the_bristles_and_matches_the_reference_engine():
+    # STO during a slow shoulder move, simulated windings: the power stages open and the LuGre friction alone stops
+    # the arm; once stopped it sticks (it stays within the pre-sliding deflection δ = 20 µrad of where it stopped,
+    # no creep), a braked Z catches after its delay; the compiled safety variant equals the interpreted loop to the bit
+    from scaralab.control.servo import ServoConfig
+    from scaralab.model.friction import PRESLIDING_DISPLACEMENT
+    from scaralab.sim import AxisSafety, Conditions, Engine, Safety, Scenario
+    from scaralab.trajectory import joint_move
 
-    sc = Scenario(with_lugre_friction(scaralab.paper_robot()), Hold(np.zeros(4), 0.01), safety=Safety(), duration=0.01)
-    with pytest.raises(ParameterError, match="LuGre friction are not supported"):
-        scaralab.simulate(sc)
+    robot = scaralab.paper_robot()
+    assert all(d.friction.model is FrictionModel.LUGRE for d in robot.drives.as_tuple())  # the default robot's
+    move = joint_move(robot, [0.0, 0.5, 0.0, 0.1], [0.01, 0.5, 0.0, 0.1])
+    t_sto = 0.5 * move.duration
+    safety = Safety(sto_time=t_sto, z=AxisSafety(brake=True, brake_torque=400.0, brake_delay=0.005))
+    cond = Conditions(ideal_sensors=True, ideal_velocity=True, delay_samples=0)
+    sc = Scenario(robot, move, servo=ServoConfig(), conditions=cond, duration=1.5, safety=safety)
+    fast = scaralab.simulate(sc)
+    n = int(np.ceil(t_sto / ServoConfig().servo_period - 1e-9))
+    assert fast.qd[n, 0] > 0.2 and np.all(fast.current[n + 1 :] == 0.0)  # moving at the STO, no current after it
+    slow_enough = np.flatnonzero(np.abs(fast.qd[n:, 0]) < 1e-3)
+    assert slow_enough.size and fast.t[n + slow_enough[0]] < 1.2  # Coulomb friction stops it in finite time …
+    stop = n + slow_enough[0]
+    assert np.max(np.abs(fast.q[stop:, :3] - fast.q[stop, :3])) < 2.0 * PRESLIDING_DISPLACEMENT[0]  # … and it sticks
+    assert {"sto", "brake_engaged", "brake_holding"} <= {e.kind for e in fast.events}
+    short = dataclasses.replace(sc, duration=0.08)
+    slow = scaralab.simulate(short, engine_kind=Engine.REFERENCE)
+    fast = scaralab.simulate(short)
+    for name in ("q", "qd", "current_cmd", "current", "drive_state"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
 
 
 def test_outside_engine_plant_with_lugre_equals_the_engine_bit_for_bit():

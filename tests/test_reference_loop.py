@@ -46,7 +46,7 @@ from scaralab.model.newton_euler import rnea
 from scaralab.model.records import Payload, Robot
 from scaralab.sim import AxisDisturbance, Conditions, Disturbances, Scenario, simulate
 
-ROBOT = scaralab.paper_robot()
+ROBOT = scaralab.paper_robot(friction="smoothed")  # the friction this reference writes (LuGre: test_lugre_friction)
 
 # Agreement, measured on the three cases below (paper robot, 30–50 ms each): the true positions, the encoder
 # positions and the velocity estimates agree to the bit; the true velocities to 2e-15 rad/s, the current commands

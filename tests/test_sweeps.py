@@ -408,7 +408,7 @@ def test_runs_of_two_plant_models_in_one_chunk(tmp_path):
 
     factory = ScenarioFactory(spec)
     chunk = prepare_chunk(spec, factory, design(spec), range(3))
-    assert sorted(m for m, _ in chunk.batches) == [0, 3]  # MODEL_IDEAL and MODEL_SIMULATED_FRICTION
+    assert sorted(m for m, _ in chunk.batches) == [0, 11]  # MODEL_IDEAL and MODEL_SIMULATED_FRICTION + MODEL_LUGRE
     result = sweep(spec)
     _check_rows_equal_single_runs(spec, result, range(3))
 

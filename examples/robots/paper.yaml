@@ -72,6 +72,9 @@ drives:
       stribeck: 0.1
       stribeck_velocity: 0.01
       smoothing_velocity: 0.001
+      model: lugre
+      bristle_stiffness: 20000.0
+      bristle_damping: 16.240765252906034
   elbow:
     motor:
       torque_constant: 0.8
@@ -90,6 +93,9 @@ drives:
       stribeck: 0.05
       stribeck_velocity: 0.01
       smoothing_velocity: 0.001
+      model: lugre
+      bristle_stiffness: 12499.999999999998
+      bristle_damping: 6.0372075498528295
   wrist:
     motor:
       torque_constant: 0.15
@@ -108,6 +114,9 @@ drives:
       stribeck: 0.02
       stribeck_velocity: 0.01
       smoothing_velocity: 0.001
+      model: lugre
+      bristle_stiffness: 3500.0
+      bristle_damping: 0.9895428237322526
   z:
     motor:
       torque_constant: 100.0
@@ -126,3 +135,6 @@ drives:
       stribeck: 5.0
       stribeck_velocity: 0.01
       smoothing_velocity: 0.001
+      model: lugre
+      bristle_stiffness: 2999999.9999999995
+      bristle_damping: 866.0254037844387

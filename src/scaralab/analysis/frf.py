@@ -40,11 +40,13 @@ from . import loops as _loops
 
 __all__ = [
     "FRD_LAWS",
+    "FRICTION_READINGS",
     "SIGNALS",
     "Excitation",
     "FrfError",
     "FrfMeasurement",
     "analytic_plant",
+    "analytic_plant_of",
     "current_loop_torque",
     "excitation",
     "measure_frf",
@@ -208,6 +210,50 @@ def _constant_scenario(scenario: Scenario, q: np.ndarray, duration: float) -> Sc
                                safety=None)  # fmt: skip
 
 
+def _drift_speeds(robot: Robot, j: int, drift) -> np.ndarray:
+    """The per-axis drift speeds (4,) of ``drift``: one speed for axis j, or four (0: that axis holds), each finite
+    and at most half its axis' velocity limit; not all zero."""
+    try:
+        if isinstance(drift, (bool, str, bytes)):
+            raise TypeError
+        arr = np.asarray(drift, float)
+    except (TypeError, ValueError):
+        raise FrfError(f"drift = {drift!r}: must be one speed (the measured axis) or four (one per axis)") from None
+    if arr.ndim == 0:
+        v = np.zeros(4)
+        v[j] = float(arr)
+        if v[j] == 0.0:
+            raise FrfError(f"drift = {drift!r}: must not be 0 (None: no drift)")
+    elif arr.shape == (4,):
+        v = arr.copy()
+        if not np.any(v != 0.0):
+            raise FrfError(f"drift = {drift!r}: at least one axis must drift (None: no drift)")
+    else:
+        raise FrfError(f"drift = {drift!r}: must be one speed (the measured axis) or four (one per axis)")
+    for k, name in enumerate(JOINT_NAMES):
+        unit = "m/s" if k == 3 else "rad/s"
+        top = 0.5 * robot.limits.as_tuple()[k].velocity
+        if not (math.isfinite(v[k]) and abs(v[k]) <= top):
+            raise FrfError(f"drift of the {name} = {v[k]:g} {unit}: must be finite and at most half its velocity "
+                           f"limit ({top:g} {unit})")  # fmt: skip
+    return v
+
+
+def _drift_reference(robot: Robot, q: np.ndarray, v: np.ndarray, total: int, rate: float):
+    """The reference of a measurement with drift speeds ``v`` (4,): each drifting axis ramps through q at mid-run
+    (the others hold), as (t, ref_q, ref_qd, ref_qdd) for :func:`prepare_run`; the ramp's ends checked against the
+    joint limits."""
+    t = np.arange(total) / rate
+    ref_q = q[None, :] + v[None, :] * (t - 0.5 * total / rate)[:, None]
+    for end in (ref_q[0], ref_q[-1]):
+        try:
+            _check_pose(robot, end)
+        except FrfError as exc:
+            raise FrfError(f"drift over {total / rate:.4g} s: the ramp leaves the joint limits ({exc}): lower the "
+                           "drift or measure at another pose") from None  # fmt: skip
+    return t, np.ascontiguousarray(ref_q), np.tile(v, (total, 1)), np.zeros((total, 4))
+
+
 def measure_frf(
     scenario: Scenario,
     *,
@@ -224,6 +270,7 @@ def measure_frf(
     realisations: int | None = None,
     n_lines: int | None = 60,
     seed: int | None = None,
+    drift: float | None = None,
 ) -> FrfMeasurement:
     """Measure axis ``axis``'s plant and open loop at ``pose`` on the compiled closed loop of ``scenario``
     (module docstring).
@@ -240,6 +287,13 @@ def measure_frf(
     realisation). ``samples_per_period``: servo samples per period (the line spacing is the servo rate divided by
     it); ``f_min``, ``f_max`` [Hz]: the band (default the second line to 0.45 of the servo rate);
     ``n_lines``: the excited lines, log-spaced over the band (None: every line of the band).
+    ``drift`` [rad/s; m/s on z]: one speed (the measured axis) or four (per axis, 0: it holds): measure while the
+    axes move at these constant speeds through ``pose`` (each reference a ramp centred on it at mid-run), as drives
+    measure an axis with Coulomb friction: sliding, its friction is a constant level whose linearisation is the
+    viscous term, where at rest it sticks on its bristles and a torque excitation measures the friction's
+    describing function, not the plant (:func:`analytic_plant`'s ``friction``; docs/tuning.md). Each speed must
+    keep its sign over the measured periods (checked: a stop or reversal is refused, naming how often and the
+    slowest speed; the slowest are in ``metadata``), the ramps stay within the joint limits. Default: no drift.
     Bad input (a pose outside the joint limits, an amplitude at the current limit, a band above the Nyquist
     frequency, too few periods, a law whose loop-at-a-time plant a measurement does not estimate) raises
     :class:`FrfError` naming the quantity, the value and the limit; a run that reaches the current limit too.
@@ -297,7 +351,12 @@ def measure_frf(
     excs = [excitation(signal, n, lines, phases=phases, seed=int(rng.integers(2**31))) for _ in range(realisations)]
     per = int(periods) + int(transient_periods)
     total = realisations * per * n
-    run = prepare_run(_constant_scenario(scenario, q, total / rate))
+    base = _constant_scenario(scenario, q, total / rate)
+    reference, speeds = None, None
+    if drift is not None:
+        speeds = _drift_speeds(robot, j, drift)
+        reference = _drift_reference(robot, q, speeds, total, rate)
+    run = prepare_run(base, reference=reference)
     limit = float(run.gains[j, G_IMAX])
     hold = float(abs(run.x[8 + j]))  # the holding current (gravity on z)
     amp = 0.1 * limit if amplitude is None else float(amplitude)
@@ -325,6 +384,25 @@ def measure_frf(
     if peak >= limit * (1 - 1e-9):
         raise FrfError(f"the {JOINT_NAMES[j]}'s current command reached its limit {limit:g} A during the measurement "
                        f"(amplitude {amp:g} A): lower the amplitude")  # fmt: skip
+    q_meas = res.q_meas
+    slowest = None
+    if speeds is not None:
+        start = int(transient_periods) * n  # the measured periods of each realisation
+        moving = np.flatnonzero(speeds)
+        along = np.asarray(res.qd)[:, moving] * np.sign(speeds[moving])
+        measured = along.reshape(realisations, per * n, moving.size)[:, start:]
+        worst = np.min(measured, axis=(0, 1))
+        slowest = {JOINT_NAMES[k]: float(w * np.sign(speeds[k])) for k, w in zip(moving, worst)}
+        if np.min(worst) <= 0.0:
+            k = int(moving[np.argmin(worst)])
+            unit = "m/s" if k == 3 else "rad/s"
+            count = int(np.sum(measured[..., int(np.argmin(worst))] <= 0.0))
+            raise FrfError(
+                f"drift of the {JOINT_NAMES[k]} = {speeds[k]:g} {unit}: it stopped or reversed on {count} of "
+                f"{measured.shape[0] * measured.shape[1]} measured samples (slowest {slowest[JOINT_NAMES[k]]:.4g} "
+                f"{unit}): raise the drift or lower the amplitude ({amp:g} A)"
+            )
+        q_meas = q_meas - (run.ref_q - q[None, :])  # the ramps out: what is left is periodic
 
     def spectra(sig):
         """(units, lines): the periods' DFTs at the lines; with several realisations, each realisation's periods
@@ -335,7 +413,7 @@ def measure_frf(
 
     dd = spectra(d_servo)
     x_all = current_loop_torque(robot, servo, 2 * math.pi * f0 * lines)
-    yy = np.stack([spectra(res.q_meas[:, k]) for k in range(4)], axis=-1)  # (units, lines, 4)
+    yy = np.stack([spectra(q_meas[:, k]) for k in range(4)], axis=-1)  # (units, lines, 4)
     uu = x_all * np.stack([spectra(res.current_cmd[:, k]) for k in range(4)], axis=-1)  # the controllers' torques X·a
     tt = uu.copy()
     tt[..., j] += dd  # the total torques
@@ -352,22 +430,41 @@ def measure_frf(
         "line_spacing_hz": f0, "f_min_hz": float(lines[0] * f0), "f_max_hz": float(lines[-1] * f0),
         "peak_current_a": peak, "current_limit_a": limit, "law": servo.law, "scenario": scenario.name,
         "conditions": scenario.conditions.model_dump(mode="json"), "ideal_current_loop": servo.ideal_current_loop,
-        "simulated_s": total / rate, "wall_s": wall,
+        "simulated_s": total / rate, "wall_s": wall, "drift": None if speeds is None else speeds.tolist(),
+        "drift_span": None if speeds is None else (speeds * total / rate).tolist(),
+        "slowest_drift_speed": slowest,
     }  # fmt: skip
     return FrfMeasurement(JOINT_NAMES[j], q, rate, int(run.delay), 2 * math.pi * f0 * lines, plant, open_loop,
                           np.clip(coh, 0.0, 1.0), h_dy, h_dt, meta)  # fmt: skip
 
 
-def analytic_plant(scenario: Scenario, pose, axis, frequencies, *, config=None) -> np.ndarray:
+#: what :func:`analytic_plant` does with the Coulomb/Stribeck friction: leave it out, or add its linearisation at
+#: rest (:func:`scaralab.analysis.loops.rest_friction`: LuGre's bristle spring and micro-damping) on the axes that
+#: do not slide
+FRICTION_READINGS = ("off", "rest")
+
+
+def analytic_plant(scenario: Scenario, pose, axis, frequencies, *, config=None, friction: str = "off",
+                   sliding=()) -> np.ndarray:  # fmt: skip
     """The linear model's loop-at-a-time plant of ``axis`` at ``pose`` on ``frequencies`` [rad/s]: from the joint
     torque held over the servo period to the sampled position, the other axes' loops closed (``config``'s gains,
     default the scenario's), axis j's own current command cut — exact at the servo samples
-    (:mod:`scaralab.analysis.loops`: plant with a torque input, delay line, sensing, the law's linear model)."""
+    (:mod:`scaralab.analysis.loops`: plant with a torque input, delay line, sensing, the law's linear model).
+
+    ``friction`` (with the scenario's friction on; :data:`FRICTION_READINGS`): ``"off"`` leaves the Coulomb/Stribeck
+    friction out (viscous only); ``"rest"`` adds the linearisation at rest (with LuGre, the small-signal plant while
+    the bristles stick) on every axis but those named in ``sliding`` (names or indices: axes that move at a constant
+    speed, their friction a constant level, left out: what :func:`measure_frf` with ``drift`` estimates)."""
     import control as ct
 
+    if friction not in FRICTION_READINGS:
+        raise FrfError(f"friction = {friction!r}: must be one of {', '.join(FRICTION_READINGS)}")
     cfg = scenario.servo if config is None else config
     _, robot, cond, nominal = _loops._resolve(scenario, None, None, None)
     j = _axis_index(axis)
+    rest = np.full(4, friction == "rest")
+    for k in sliding:
+        rest[_axis_index(k)] = False
     q = _loops.named_pose(pose)
     ts = cfg.servo_period
     law = cfg.control_law
@@ -375,13 +472,26 @@ def analytic_plant(scenario: Scenario, pose, axis, frequencies, *, config=None) 
     nmat[j, :] = 0.0  # axis j's loop open: its command never reaches its current loop
     eye = np.eye(4)
     names = _loops._names
-    parts = [_loops._plant(robot, q, cfg, cond, nominal, torque_input=True),
+    parts = [_loops._plant(robot, q, cfg, cond, nominal, rest, torque_input=True),
              _loops._delay_line(cond.delay_samples, ts), *_loops._sensing(cfg, cond),
              law.linear_controller(cfg, nominal, q), _loops._ss([], [], [], -eye, ts, names("q"), names("e"), "error"),
              _loops._ss([], [], [], nmat, ts, names("uc"), names("c"), "N")]  # fmt: skip
     sys = ct.interconnect(parts, inplist=[f"t{j}"], outlist=[f"q{j}"], check_unused=False, name="plant_j")
     abcd = tuple(np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
     return _loops._freq(abcd, np.asarray(frequencies, float), ts)[:, 0, 0]
+
+
+def analytic_plant_of(scenario: Scenario, meas: FrfMeasurement, *, config=None) -> np.ndarray:
+    """:func:`analytic_plant` of what ``meas`` measured: at its pose and axis and lines, and with the scenario's
+    friction on, the reading that matches how it was measured — the drifting axes sliding, the others at rest, for
+    a measurement with ``drift``; the friction left out for one without (at rest the Coulomb/Stribeck friction has
+    no linearisation a torque excitation of this amplitude measures: docs/tuning.md)."""
+    drift = meas.metadata.get("drift")
+    if drift is None or not scenario.conditions.friction:
+        return analytic_plant(scenario, meas.q, meas.axis, meas.frequencies, config=config)
+    sliding = tuple(k for k, v in enumerate(drift) if v != 0.0)
+    return analytic_plant(scenario, meas.q, meas.axis, meas.frequencies, config=config, friction="rest",
+                          sliding=sliding)  # fmt: skip
 
 
 def model_difference(meas: FrfMeasurement, model: np.ndarray, *, f_max_hz: float, coherence: float = 0.9):

@@ -274,21 +274,23 @@ def _plant(
     """The plant lifted to the servo rate: inputs a{j} (the active current command) and, with simulated windings,
     w{j} (the velocity estimate the back-EMF feedforward reads, held over the period); outputs q{j}, qd{j}. With
     ``rest`` (and ``conditions.friction``) the Coulomb/Stribeck friction's linearisation at rest is added
-    (:func:`rest_friction`: a spring and a damper per axis).
+    (:func:`rest_friction`: a spring and a damper per axis); ``rest`` is one flag or one per axis.
 
     ``torque_input`` adds inputs t{j} (a torque at the joint held over the servo period: the simulator's disturbance
     input) and outputs m{j}, the motor torque K_t·i at the sampling instant (K_t·a with an ideal current loop)."""
     ts, r = config.servo_period, config.current_loop_ratio
     h = config.base_period
+    rest = np.broadcast_to(np.asarray(rest, bool), (4,))
     m_true = mass_matrix(robot, q)
     motors = [dd.motor for dd in robot.drives.as_tuple()]
     kt = np.array([m.torque_constant for m in motors])
     ke_nom = np.array([dd.motor.back_emf for dd in nominal.drives.as_tuple()])
     fv = np.array([dd.friction.viscous for dd in robot.drives.as_tuple()]) if cond.friction else np.zeros(4)
     kf = np.zeros(4)
-    if rest and cond.friction:
+    if np.any(rest) and cond.friction:
         kf, df = rest_friction(robot)
-        fv = fv + df
+        kf = np.where(rest, kf, 0.0)
+        fv = fv + np.where(rest, df, 0.0)
     minv = np.linalg.inv(m_true)
     z4 = np.zeros((4, 4))
     eye = np.eye(4)

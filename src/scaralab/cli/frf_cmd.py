@@ -33,6 +33,18 @@ def parse_frf_pose(text: str, robot):
     return values
 
 
+def parse_drift(text: str) -> float | list[float]:
+    """--drift: one speed or four, comma-separated."""
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise ScaralabError(f"--drift = {text!r}: must be one speed or four, comma-separated numbers") from None
+    if len(values) not in (1, 4):
+        raise ScaralabError(f"--drift = {text!r}: {len(values)} values; must be one speed or four")
+    return values[0] if len(values) == 1 else values
+
+
 def measure_frf_command(
     scenario: Path = typer.Argument(..., help="Scenario file (.toml/.yaml): its servo, robot and conditions."),
     pose: str = typer.Option("extended", "--pose", help="folded | extended | ELBOW,WRIST [deg] | q1,q2,q3[,z]."),
@@ -47,10 +59,17 @@ def measure_frf_command(
     f_min: float = typer.Option(None, "--f-min", help="Lowest line [Hz]."),
     f_max: float = typer.Option(None, "--f-max", help="Highest line [Hz] (below the servo Nyquist frequency)."),
     seed: int = typer.Option(None, "--seed", help="Seed of the random phases (default: the scenario's)."),
+    drift: str = typer.Option(
+        None,
+        "--drift",
+        help="Measure while moving at constant speed, so that Coulomb friction "
+        "slides: one speed (the measured axis) or four, comma-separated [rad/s; m/s on z]; "
+        "e.g. 0.1,0.1,0.1,0 with friction on (docs/tuning.md).",
+    ),
 ) -> None:
     """Measure the loop-at-a-time plant (joint torque → measured position, the other axes closed) of each axis at a
     pose on the compiled closed loop by a multisine or chirp injection, with the analytic model beside it."""
-    from ..analysis.frf import analytic_plant, measure_frf, model_difference
+    from ..analysis.frf import analytic_plant_of, measure_frf, model_difference
     from ..io import load_scenario
     from ..io.frd_file import write_frd
     from ..viz.frf_plots import plot_frd
@@ -63,14 +82,15 @@ def measure_frf_command(
         names = [a.strip() for a in axis.split(",") if a.strip()]
         if not names:
             raise ScaralabError("--axis: name at least one axis")
+        speeds = None if drift is None else parse_drift(drift)
         check_out_dir(out)
         table = Table("axis", "lines", escape("coherent (>0.9)"), escape("worst |Δ| [dB]"), escape("worst |Δ∠| [deg]"),
                       escape("inertia [kg·m²]"), escape("wall [s]"))  # fmt: skip
         for name in names:
             m = measure_frf(sc, pose=q, axis=name, signal=signal, amplitude=amplitude, periods=periods,
                             realisations=realisations, samples_per_period=samples, n_lines=lines or None,
-                            f_min=f_min, f_max=f_max, seed=seed)  # fmt: skip
-            model = analytic_plant(sc, m.q, m.axis, m.frequencies)
+                            f_min=f_min, f_max=f_max, seed=seed, drift=speeds)  # fmt: skip
+            model = analytic_plant_of(sc, m)
             db, deg, n = model_difference(m, model, f_max_hz=m.servo_rate_hz / 8)
             folder = out / m.axis
             written = write_frd(m, folder, model=model)
@@ -87,3 +107,8 @@ def measure_frf_command(
     con.print(f"[bold]{escape(sc.name)}[/]: measured plant vs the analytic linearisation up to f_servo/8, on lines "
               "with coherence > 0.9", highlight=False)  # fmt: skip
     con.print(table)
+    if sc.conditions.friction and drift is None:
+        con.print("note: friction on and no --drift: held still, the Coulomb/Stribeck friction sticks and the "
+                  "measured plant is its describing function, not the linearisation (compared here with the "
+                  "friction left out); measure with --drift 0.1,0.1,0.1,0 (docs/tuning.md)", markup=False,
+                  highlight=False)  # fmt: skip

@@ -9,7 +9,21 @@ from __future__ import annotations
 
 from types import MappingProxyType
 
-from .records import Drive, Drives, Encoder, Friction, JointLimit, Limits, Link, Links, Motor, Robot, ZAxis
+from .friction import with_lugre_friction
+from .records import (
+    Drive,
+    Drives,
+    Encoder,
+    Friction,
+    FrictionModel,
+    JointLimit,
+    Limits,
+    Link,
+    Links,
+    Motor,
+    Robot,
+    ZAxis,
+)
 
 __all__ = ["paper_robot", "PAPER_ROBOT_ASSUMPTIONS", "PAPER_ROBOT_SOURCES"]
 
@@ -68,16 +82,25 @@ PAPER_ROBOT_ASSUMPTIONS = MappingProxyType(
         "drives.*.friction": "viscous 0.05, 0.04, 0.01 N·m·s/rad and 5 N·s/m; Coulomb 0.3, 0.2, 0.05 N·m and 10 N; "
         "Stribeck 0.1, 0.05, 0.02 N·m and 5 N below 0.01 rad/s (m/s): bearing friction of "
         "direct-drive joints (no gears)",
+        "drives.*.friction.model": "lugre (scaralab.model.friction): σ0 = breakaway / 20 µrad (5 µm on Z), "
+        "σ1 = 2·0.05·√(σ0·M_jj) at the extended pose: 2.0·10⁴, 1.25·10⁴, 3.5·10³ N·m/rad and 3·10⁶ N/m; 16, 6.0, "
+        "0.99 N·m·s/rad and 866 N·s/m. At rest the smoothed map's tanh would act as 400, 250, 70 N·m·s/rad of damping "
+        "and hide a marginal loop (docs/simulation.md, 'Friction models')",
     }
 )
 
 
-def paper_robot(*, drives: bool = True) -> Robot:
+def paper_robot(*, drives: bool = True, friction: str = "lugre") -> Robot:
     """The direct-drive wafer-handling SCARA robot of the paper (Table 3 links, assumed Z axis, limits and drives).
 
     ``drives=False`` gives the bare Table 3 rigid-body model (no motors: no rotor inertias), as the paper's
-    equations describe it.
+    equations describe it. ``friction``: the drives' Coulomb/Stribeck friction model, ``"lugre"`` (the default: the
+    bristle parameters of :func:`~scaralab.model.friction.with_lugre_friction`, ``PROVENANCE``) or ``"smoothed"``
+    (the tanh map, the default before issue 20: at rest it acts as 70–400 N·m·s/rad of damping).
     """
+    model = FrictionModel(friction) if friction in ("lugre", "smoothed") else None
+    if model is None:
+        raise ValueError(f'friction = {friction!r}: must be "lugre" or "smoothed"')
     robot = Robot(
         name="paper-table3",
         links=Links(
@@ -100,7 +123,9 @@ def paper_robot(*, drives: bool = True) -> Robot:
             z=_drive(100.0, 3.0, 6e-3, 0.0, 6.0, 3.0, 1e7, 5.0, 10.0, 5.0),
         ),
     )
-    return robot if drives else robot.model_copy(update={"drives": None})
+    if not drives:
+        return robot.model_copy(update={"drives": None})
+    return with_lugre_friction(robot) if model is FrictionModel.LUGRE else robot
 
 
 def _drive(kt, r, ind, rotor, ipk, icont, counts, visc, coul, strib) -> Drive:

@@ -144,7 +144,8 @@ MODEL_SIMULATED_FRICTION = 3  # simulated windings, viscous + Coulomb/Stribeck f
 #: functions is the same loop as before they existed
 MODEL_SAFETY = 4
 #: added to a friction model (MODEL_IDEAL_FRICTION or MODEL_SIMULATED_FRICTION: 9, 11): some axis has LuGre friction
-#: (its bristle states integrated by :func:`rk4_step_lugre`); not combined with MODEL_SAFETY (simulate refuses it)
+#: (its bristle states integrated by :func:`rk4_step_lugre`); with MODEL_SAFETY as well (13, 15), the same step takes
+#: the power stages and brake locks of the safety functions' plant
 MODEL_LUGRE = 8
 
 
@@ -388,15 +389,19 @@ def rk4_step_safe(model, pt, pl, x, u, h):
 def _lugre_axis(model, pl, j, x, u, a0):
     """Joint torque, winding current derivative and the bristle's N = ż + a0·z of axis j (see :func:`_axis`): a
     LuGre axis (σ0 > 0 in its plant row) has τ_f = σ0·z + σ1·exp(−(q̇/v_s)²)·ż + F_v·q̇; another axis the
-    smoothed map of :func:`_coulomb_stribeck` and N = 0 (its z stays zero)."""
+    smoothed map of :func:`_coulomb_stribeck` and N = 0 (its z stays zero). ``u``: the plain 12 inputs or the
+    safety variants' 20 (power stages, brake locks: :func:`_power_on`)."""
     base = j * N_PLANT
     w = x[4 + j]
     if _is_ideal(model):
         cur = u[j]
         didt = 0.0
-    else:
+    elif _power_on(u, j):
         cur = x[8 + j]
         didt = (u[4 + j] - pl[base + PL_R] * cur - pl[base + PL_KE] * w) / pl[base + PL_L]
+    else:  # a safety variant's axis with its power stage off: the winding open, i = 0 (as :func:`_axis_safe`)
+        cur = 0.0
+        didt = 0.0
     tau = pl[base + PL_KT] * cur + u[8 + j] - pl[base + PL_FV] * w
     s0 = pl[base + PL_S0]
     if s0 > 0.0:
@@ -454,15 +459,49 @@ def _etd_coefficients(a0, h):
             h * (4.0 * p3 - p2))  # fmt: skip
 
 
+def _power_on(u, j):
+    """Whether axis j's power stage is on: always with the plain 12 inputs, u[12 + j] != 0 with the safety variants'
+    20 (:func:`plant_rhs_safe`). Compiled per input length (the overload below), so the plain LuGre plant holds no
+    test."""
+    return len(u) <= 12 or u[12 + j] != 0.0
+
+
+def _joint_accelerations(pt, x, u, t0, t1, t2, t3):
+    """q̈ for the joint torques: the forward dynamics with the plain 12 inputs, with the brake locks u[16..19] (a
+    locked joint does not accelerate) with the safety variants' 20."""
+    if len(u) <= 12:
+        return forward_dynamics_scalars(pt, x[1], x[2], x[4], x[5], x[6], t0, t1, t2, t3)
+    return locked_forward_dynamics_scalars(pt, x[1], x[2], x[4], x[5], x[6], t0, t1, t2, t3, u[16], u[17], u[18],
+                                           u[19])  # fmt: skip
+
+
+@overload(_power_on, inline="always")
+def _power_on_compiled(u, j):
+    if u.count <= 12:
+        return lambda u, j: True
+    return lambda u, j: u[12 + j] != 0.0
+
+
+@overload(_joint_accelerations, inline="always")
+def _joint_accelerations_compiled(pt, x, u, t0, t1, t2, t3):
+    if u.count <= 12:
+        return lambda pt, x, u, t0, t1, t2, t3: forward_dynamics_scalars(pt, x[1], x[2], x[4], x[5], x[6], t0, t1,
+                                                                         t2, t3)  # fmt: skip
+    return lambda pt, x, u, t0, t1, t2, t3: locked_forward_dynamics_scalars(
+        pt, x[1], x[2], x[4], x[5], x[6], t0, t1, t2, t3, u[16], u[17], u[18], u[19]
+    )
+
+
 @_jit
 def plant_rhs_lugre(model, pt, pl, x, u, a0):
     """dx/dt of the LuGre plant for the 16-tuple ``x``, except that the bristle entries hold N_j = ż_j + a0_j·z_j
-    (``a0``: the frozen rates of the substep, a 4-tuple; see :func:`rk4_step_lugre`)."""
+    (``a0``: the frozen rates of the substep, a 4-tuple; see :func:`rk4_step_lugre`). With the safety variants'
+    20 inputs (``u``), an axis' power stage and brake act as in :func:`plant_rhs_safe`."""
     t0, e0, n0 = _lugre_axis(model, pl, 0, x, u, a0[0])
     t1, e1, n1 = _lugre_axis(model, pl, 1, x, u, a0[1])
     t2, e2, n2 = _lugre_axis(model, pl, 2, x, u, a0[2])
     t3, e3, n3 = _lugre_axis(model, pl, 3, x, u, a0[3])
-    a_0, a_1, a_2, a_3 = forward_dynamics_scalars(pt, x[1], x[2], x[4], x[5], x[6], t0, t1, t2, t3)
+    a_0, a_1, a_2, a_3 = _joint_accelerations(pt, x, u, t0, t1, t2, t3)
     return (x[4], x[5], x[6], x[7], a_0, a_1, a_2, a_3, e0, e1, e2, e3, n0, n1, n2, n3)
 
 
@@ -478,8 +517,8 @@ def _lugre_stage(x, c, k, z0, z1, z2, z3):
 def rk4_step_lugre(model, pt, pl, x, u, h):
     """One step of length ``h`` of the LuGre plant (16-tuple ``x``): the ETDRK4 of the section comment, the
     classical RK4 on q, q̇, i and the exponential stages on the bristle states z (the rate a0 = σ0·|q̇|/g(q̇) frozen
-    at the step's start and solved exactly). An ordinary compiled function called by :func:`plant_substeps`: the
-    other plant models never enter it."""
+    at the step's start and solved exactly). An ordinary compiled function called by :func:`plant_substeps` (and,
+    with the 20 safety inputs, by a safety variant's :func:`hook_plant`): the other plant models never enter it."""
     a0 = (_lugre_rate(pl, 0, x[4]), _lugre_rate(pl, 1, x[5]), _lugre_rate(pl, 2, x[6]), _lugre_rate(pl, 3, x[7]))
     c0 = _etd_coefficients(a0[0], h)
     c1 = _etd_coefficients(a0[1], h)
@@ -571,6 +610,10 @@ def hook_plant(variant, model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, sub
               dist_row[0] + aux[2, 0], dist_row[1] + aux[2, 1], dist_row[2] + aux[2, 2], dist_row[3] + aux[2, 3],
               aux[0, 0], aux[0, 1], aux[0, 2], aux[0, 3], aux[1, 0], aux[1, 1], aux[1, 2], aux[1, 3])
         # fmt: on
+        if model >= MODEL_LUGRE:  # the LuGre plant with the power stages and brakes (its bristles go on)
+            for s in range(substeps):
+                xs = rk4_step_lugre(model, pt, pl, xs, us, hs)
+            return xs
         x = (xs[0], xs[1], xs[2], xs[3], xs[4], xs[5], xs[6], xs[7], xs[8], xs[9], xs[10], xs[11])
         for s in range(substeps):
             x = rk4_step_safe(model, pt, pl, x, us, hs)

@@ -207,12 +207,6 @@ def prepare_run(scenario: Scenario, *, reference=None) -> PreparedRun:
     if scenario.safety is not None:
         if not isinstance(scenario.safety, Safety):
             raise ValueError(f"scenario.safety = {scenario.safety!r}: must be a Safety record or None")
-        if engine.is_lugre_model(model):
-            raise ParameterError(
-                [("scenario.safety", "drive safety functions with LuGre friction are not supported: the safety "
-                  'functions\' plant (an axis powered off or braked) has the smoothed friction only; use model = '
-                  '"smoothed" in the robot file\'s friction tables or run without safety functions')]
-            )  # fmt: skip
         model += engine.MODEL_SAFETY
         safety = safety_arrays(
             scenario.safety, robot, gains, base_period=cfg_s.base_period, ratio=cfg_s.current_loop_ratio
