@@ -12,10 +12,11 @@ Cases (each timed ``REPEATS`` times after one untimed warm-up call; median, min 
   quantised encoders, one RK4 step per current-loop period), loop time: the issue's "full cascade with simulated
   current loops".
 * ``cascade_friction`` — ``scenarios/cascade_friction.toml``: the same with the paper robot's Coulomb and
-  Stribeck friction (a tanh and an exp per axis and RK4 stage while a joint is slow); reported, no target.
-* ``cascade_lugre`` — ``scenarios/cascade_lugre.toml``: the same with the friction as LuGre bristles
-  (``examples/robots/paper_lugre.toml``; the exponential RK4 of the bristle states, docs/simulation.md); reported beside
-  ``cascade_friction``, no target.
+  Stribeck friction as the smoothed map (``examples/robots/paper_smoothed.toml``: a tanh and an exp per axis and
+  RK4 stage while a joint is slow); reported, no target.
+* ``cascade_lugre`` — ``scenarios/cascade_lugre.toml``: the same with the friction as LuGre bristles (the paper
+  robot's default, ``examples/robots/paper_lugre.toml``; the exponential RK4 of the bristle states,
+  docs/simulation.md); reported beside ``cascade_friction``, no target.
 * ``ct_ideal_outer8`` — the same scenario with an 8th-order state-space outer loop on every axis (the PD through
   four high-frequency biquads), loop time; target ≤ 1.5 × ``ct_ideal`` (issue "PD plus robust").
 * ``ct_ideal_safety``, ``cascade_full_safety`` — the same scenarios with every drive safety function on and none

@@ -222,8 +222,8 @@ def test_cli_measure_frf(tmp_path):
     assert data["axis"] == "wrist" and len(data["frequencies_hz"]) == len(data["model"]["re"])
     assert (out / "wrist" / "bode.png").stat().st_size > 0
     assert "friction on and no --drift" in " ".join(r.output.split())  # the example has friction on
-    r = CliRunner().invoke(app, ["measure-frf", EXAMPLE, "--pose", "60,-30", "--axis", "wrist", "--out", str(out),
-                                 "--samples", "512", "--lines", "20", "--f-max", "600", "--drift", "0.1,0.1,0.1,0"])  # fmt: skip
+    args = ["--pose", "60,-30", "--samples", "512", "--lines", "20", "--f-max", "600", "--drift", "0.1,0.1,0.1,0"]
+    r = CliRunner().invoke(app, ["measure-frf", EXAMPLE, "--axis", "wrist", "--out", str(out), *args])
     assert r.exit_code == 0, r.output
     assert "no --drift" not in r.output
     assert json.loads((out / "wrist" / "frd.json").read_text())["metadata"]["drift"] == [0.1, 0.1, 0.1, 0.0]

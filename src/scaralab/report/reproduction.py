@@ -514,6 +514,25 @@ def _headline(rep: Reproduction, exp: str) -> str:
     return " / ".join(format_ratio(r[a]) for a in _ROT)
 
 
+def _table2_unsettled(rep: Reproduction) -> str:
+    """A sentence naming the rotary axes of the paper's moves whose Table-2 independent run never stays in position
+    (the spec's settling criterion), or an empty string where all settle."""
+    missing = [
+        f"{mv.name} {a}"
+        for mv in rep.moves
+        for a in _ROT
+        if not math.isfinite(rep.run(mv.name, "independent").metrics.axes[a].settling_time_s)
+    ]
+    if not missing:
+        return ""
+    return (
+        f" At Table 2's gains the independent cascade never settles (±{rep.spec.settle_counts:g} counts held "
+        f"{rep.spec.settle_hold * 1e3:g} ms) on {len(missing)} of {len(rep.moves) * len(_ROT)} rotary axes "
+        f"({', '.join(missing)}): its loop rings after the move (Loop analysis, below; docs/reproduction.md, "
+        "'Friction at rest')."
+    )
+
+
 def _equal_robustness_blocks(rep: Reproduction) -> list[pg.Block]:
     """The summary's second comparison: every controller tuned to one spec (experiments.equal_robustness), with
     Table 2's margins over the same plants beside its ratios."""
@@ -628,7 +647,7 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
             f"acceleration feedforward of their own: {_headline(rep, sh)} on the shoulder 0 → 180° move (the "
             f"paper's experiment, Figs. 15–17) and {_headline(rep, fe)} on the folded → extended move (the paper's "
             "simulation study, Figs. 11–13). The paper reports 4–20×: elbow about 20×, shoulder and wrist "
-            "roughly 4–8×."
+            "roughly 4–8×." + _table2_unsettled(rep)
         )
     )
     att = rep.attribution(sh)

@@ -168,9 +168,10 @@ def simulator_check(result: TuningResult, scenario: Scenario, *, seed: int = 0) 
     Conditions: the scenario's velocity estimate, windings and delay, with the encoder quantisation and the
     Coulomb/Stribeck friction off. Quantised, the loop's response above a few hundred Hz is below one encoder count
     and its coherence falls under 0.9 where a phase crossover lies (measured: the shoulder at 600–780 Hz with the
-    tuned cascade), so its gain margin cannot be read; the smoothed friction acts at rest as tens to hundreds of
-    N·m·s/rad of damping that the linear loop has not, which moves the measured plant 4.5–10 dB off the
-    linearisation (tests/test_frf.py). A margin passes within the measurement's resolution
+    tuned cascade), so its gain margin cannot be read; held still, the Coulomb friction sticks and the sweep
+    measures its describing function, 1.4–5.5 dB off the linearisation (tests/test_frf.py; a measurement with
+    friction needs the drift of :func:`scaralab.analysis.frf.measure_frf`, whose arc would blur the between-grid
+    poses checked here). A margin passes within the measurement's resolution
     (:data:`SWEEP_RESOLUTION`); an axis whose crossover still falls in a band of low coherence fails, naming it."""
     from ..analysis.frf import FrfError
     from .frd import simulated_margins
