@@ -36,6 +36,7 @@ from ..experiments.paper import (
     realistic_conditions,
 )
 from ..model.records import JOINT_NAMES
+from .facts import drive_rows, facts
 
 __all__ = ["metrics_document", "metrics_rows", "run_path", "json_number"]
 
@@ -148,12 +149,15 @@ def metrics_document(rep: Reproduction) -> dict:
             for ctrl, per_pose in rep.loops.items()
         },
         "pose_sweeps": {ctrl: sw.rows() for ctrl, sw in rep.pose_sweeps.items()},
+        "drive_data": [
+            {"quantity": r[0], **dict(zip(JOINT_NAMES, r[1:5])), "source": r[5]} for r in drive_rows(rep.robot)
+        ],
         "equal_robustness": None if rep.equal_robustness is None else rep.equal_robustness.to_dict(),
         "paper": PAPER_REPORTED,
         "conditions": {
             "realistic": {
                 **realistic_conditions(spec).model_dump(mode="json"),
-                "current_loop": "simulated windings, current PI at 16 kHz",
+                "current_loop": facts(rep).current_loop,
                 "mismatch": spec.mismatch.model_dump(mode="json"),
             },
             "ideal": {

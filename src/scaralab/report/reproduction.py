@@ -28,6 +28,7 @@ from ..viz import figure_png_svg_bytes, plot_curves, plot_errors, plot_metric_ba
 from ..viz.loop_plots import plot_loop_bode, plot_margins_vs_pose, plot_singular_values
 from . import page as pg
 from .document import CSV_COLUMNS, metrics_document, metrics_rows, run_path
+from .facts import drive_rows, facts
 
 __all__ = ["ReportFiles", "write_reproduction", "report_blocks", "reproduction_figures", "format_ratio"]
 
@@ -182,6 +183,7 @@ def reproduction_figures(rep: Reproduction) -> dict[str, tuple[object, str]]:
                 f"{rep.spec.seed}.",
             )
     if rep.loops:
+        fx = facts(rep)
         figs["loops_bode_extended"] = (
             plot_loop_bode(
                 rep.loops["independent"]["extended"],
@@ -189,8 +191,8 @@ def reproduction_figures(rep: Reproduction) -> dict[str, tuple[object, str]]:
                 title="Independent cascade, extended pose: loop-at-a-time open loops",
             ),
             "Bode plot of each rotary axis' loop of the independent cascade at the extended pose (loop broken at the "
-            "current command, the other axes closed; realistic sensing, simulated current loops, one sample of "
-            "delay), margins marked.",
+            f"current command, the other axes closed; realistic sensing, {fx.current_loop_short}, {fx.delay_short}), "
+            "margins marked.",
         )
         figs["loops_coupling_folded"] = (
             plot_singular_values(
@@ -231,9 +233,9 @@ def _loops_table(rep: Reproduction) -> pg.Table:
     return pg.Table(
         ("controller", "pose", "axis", "GM [dB]", "PM [deg]", "delay margin [ms]", "M_s", "bandwidth [Hz]", "loop"),
         tuple(rows),
-        "Loop-at-a-time margins of the linearised servo (scaralab.loop_analysis; realistic sensing, simulated current "
-        "loops, one servo sample of delay, exact model; the decoupled cascade's feedback loops are the "
-        "independent cascade's).",
+        f"Loop-at-a-time margins of the linearised servo (scaralab.loop_analysis; realistic sensing, "
+        f"{facts(rep).current_loop_short}, {facts(rep).delay_short}, exact model; the decoupled cascade's feedback "
+        "loops are the independent cascade's).",
     )
 
 
@@ -678,21 +680,21 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
 
     b.extend(_equal_robustness_blocks(rep))
 
+    fx = facts(rep)
     b.append(pg.Heading("Conditions", 2))
     b.append(
         pg.Bullets(
             (
-                "Realistic (default): 4·10⁶-count encoders (quantised position, 1.571 µrad a count; velocity "
-                "estimated from encoder differences through a 1.5 kHz low-pass), simulated windings with 16 kHz "
-                f"current PI loops, joint friction (viscous, Coulomb, Stribeck), {spec.delay_samples} servo sample "
-                f"of computation delay, and a seeded model mismatch of the controller's nominal robot: every link "
-                f"mass, inertia and centroid scaled by an independent factor U(1 ± {mis.random_spread:g}), torque "
-                f"constants {mis.torque_constant - 1:+.0%}. Friction is never in the controller's model.",
+                f"Realistic (default): {fx.encoders} ({fx.velocity}), {fx.current_loop}, {fx.friction}, "
+                f"{fx.delay}, and a seeded model mismatch of the controller's nominal robot: every link mass, "
+                f"inertia and centroid scaled by an independent factor U(1 ± {mis.random_spread:g}), torque "
+                f"constants {mis.torque_constant - 1:+.0%}. Friction is never in the controller's model. The drive "
+                "data are listed below.",
                 "Ideal (contrast): exact position and velocity, ideal current loop, no friction, no delay, exact "
                 "model.",
-                "Servo: 4 kHz position/speed loops, Table 2 gains on every axis under the series reading (integral "
-                "rates, K_i = P·I; D = 10 ms; see Appendix A), acceleration feedforward low-passed at "
-                f"{_f(spec.acceleration_filter_hz)} Hz (the paper's filter).",
+                f"Servo: {fx.servo_rate} position/speed loops, Table 2 gains on every axis under the series "
+                "reading (integral rates, K_i = P·I; D = 10 ms; see Appendix A), acceleration feedforward low-passed "
+                f"at {_f(spec.acceleration_filter_hz)} Hz (the paper's filter).",
                 "Computed torque: τ = M̂(q)(q̈_d + K_p e + K_d ė + K_i∫e) + Ĉq̇ + Ĝ with ζ = 1 and ωn chosen axis by "
                 "axis so that its closed loop has the same −3 dB bandwidth as the cascade's position loop at the "
                 "extended pose (M_jj, ideal current loop; the pose the H∞ outer loops are matched at, on both "
@@ -703,6 +705,18 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
                 "same conditions, the same mismatch draw (same seed) and the same gains; they differ only in the "
                 "decoupling feedforward.",
             )
+        )
+    )
+    b.append(
+        pg.Table(
+            ("quantity", *JOINT_NAMES, "source"),
+            drive_rows(rep.robot),
+            f"Drive data of the simulated robot ({rep.robot.name}) per axis, Z's units in brackets, "
+            + (
+                "with the source of each value (the paper gives none of them)."
+                if fx.paper_robot
+                else "as its robot file gives them."
+            ),  # fmt: skip
         )
     )
     ct_rows = []
@@ -736,7 +750,7 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
                 mv.name,
                 conditions="realistic",
                 caption="Realistic conditions, velocity feedforward in both cascades. Counts are encoder counts "
-                "(1.571 µrad); 'at tool' multiplies each joint's error by its lever arm to the tool point.",
+                f"({fx.count_quantum}); 'at tool' multiplies each joint's error by its lever arm to the tool point.",
             )
         )
         for ff in Feedforward:
@@ -977,8 +991,8 @@ def _hinf_blocks(rep: Reproduction) -> list[pg.Block]:
             "The paper's 'three PD plus robust controllers' (Section III-B): computed torque whose outer loop on each "
             "rotary axis is a mixed-sensitivity H∞ controller (W_S with integral action from the bandwidth and the "
             "peak sensitivity, W_KS from the acceleration the drive can give, W_T from the roll-off), compiled into "
-            "the servo as a 10th-order state-space block (Tustin at 4 kHz). It runs as the controller "
-            "'computed_torque_hinf' in every table above. The Z axis keeps its PID."
+            f"the servo as a 10th-order state-space block (Tustin at {facts(rep).servo_rate}). It runs as the "
+            "controller 'computed_torque_hinf' in every table above. The Z axis keeps its PID."
         ),
         _hinf_table(rep),
         pg.Heading("Does the robust loop beat PD alone?", 3),
@@ -1012,18 +1026,18 @@ def _loop_blocks(rep: Reproduction) -> list[pg.Block]:
         return []
     pose, axis, gm, pm = _weakest_loop(rep, "independent")
     pose_ct, axis_ct, gm_ct, pm_ct = _weakest_loop(rep, "computed_torque")
+    fx = facts(rep)
     return [
         pg.Heading("Loop analysis", 2),
         pg.Para(
             "Each controller linearised at rest at the folded and extended poses (scaralab.loop_analysis: the true "
-            "mass matrix with rotor inertias, windings and 16 kHz current PI loops, the 4 kHz servo laws, the velocity "
-            "estimate and one servo sample of delay; exact at the servo samples, checked against sine sweeps of the "
+            f"mass matrix with rotor inertias, {fx.current_loop}, the {fx.servo_rate} servo laws, the velocity "
+            f"estimate and {fx.delay_short}; exact at the servo samples, checked against sine sweeps of the "
             "simulator to 0.01 %). The independent cascade's weakest loop is the "
-            f"{axis} at the {pose} pose: gain margin {_f(gm)} dB, phase margin {_f(pm)}°. With the assumed drives "
-            "(torque constants chosen for stability without delay) the one-sample computation delay leaves the "
-            "cascade's fast speed loops at the edge of stability where the effective inertia is smallest; the "
-            "simulator shows the same as a lightly damped oscillation of the current at the predicted frequency. "
-            f"Computed torque's weakest loop: {axis_ct} at the {pose_ct} pose, {_f(gm_ct)} dB and {_f(pm_ct)}°. The "
+            f"{axis} at the {pose} pose: gain margin {_f(gm)} dB, phase margin {_f(pm)}°. "
+            + _edge_sentence(fx, gm)
+            + f"Computed torque's weakest loop: {axis_ct} at the {pose_ct} pose, {_f(gm_ct)} dB and {_f(pm_ct)}°. "
+            "The "
             "coupling figures show why decoupling helps: the cascade's axes answer each other's references, computed "
             "torque's hardly at all."
         ),
@@ -1034,6 +1048,16 @@ def _loop_blocks(rep: Reproduction) -> list[pg.Block]:
         *[pg.FigureRef(f"loops_margins_{c}", "") for c in rep.pose_sweeps],
         _pose_sweep_table(rep),
     ]
+
+
+def _edge_sentence(fx, gm_db: float) -> str:
+    """What the weakest margin means, said only where it holds: a loop within 1 dB of instability."""
+    if not (math.isfinite(gm_db) and gm_db < 1.0):
+        return ""
+    why = ("With the assumed drives (torque constants chosen for stability without delay), "
+           if fx.paper_robot else "With these drives, ")  # fmt: skip
+    return (why + f"{fx.delay} leaves the cascade's fast speed loops at the edge of stability where the effective "
+            "inertia is smallest (a fraction of a dB of gain margin). ")  # fmt: skip
 
 
 def _filter_sentence(rep: Reproduction) -> str:

@@ -1,0 +1,77 @@
+"""The reproduction report's statements about its inputs are read from them (scaralab.report.facts): run on the
+paper robot and on a robot that differs in the encoders, the friction model and the delay, the text says what each
+had, and the drive-data table lists each robot's values with their source."""
+
+from __future__ import annotations
+
+import pytest
+
+import scaralab
+from scaralab.control import Table2Reading
+from scaralab.experiments.paper import ReproductionSpec, reproduce
+from scaralab.model.presets import PAPER_ROBOT_ASSUMPTIONS
+from scaralab.model.records import Robot
+from scaralab.report import page
+from scaralab.report.document import metrics_document
+from scaralab.report.facts import drive_rows, facts, is_paper_robot, power_of_ten
+from scaralab.report.reproduction import report_blocks
+
+#: the smallest reproduction that still has every section the facts enter: one reading, one spread, one cut-off
+SMALL = dict(readings=(Table2Reading.SERIES,), sensitivity_spreads=(0.1,), filter_cutoffs_hz=(100.0,),
+             hinf_candidates=1, equal_robustness=False)  # fmt: skip
+
+
+def _other_robot() -> Robot:
+    """The paper robot with 2·10⁶-count rotary encoders, the smoothed friction map, another elbow motor and its
+    own name."""
+    data = scaralab.paper_robot(friction="smoothed").to_dict()
+    data["name"] = "other-arm"
+    for axis in ("shoulder", "elbow", "wrist"):
+        data["drives"][axis]["encoder"]["counts"] = 2_000_000
+    data["drives"]["elbow"]["motor"].update(torque_constant=0.9, back_emf=0.9)
+    return Robot.from_dict(data)
+
+
+@pytest.fixture(scope="module")
+def reports():
+    paper = reproduce(scaralab.paper_robot(), ReproductionSpec.quick(**SMALL))
+    other = reproduce(_other_robot(), ReproductionSpec.quick(delay_samples=2, **SMALL))
+    return {name: (rep, page.to_markdown(report_blocks(rep))) for name, rep in (("paper", paper), ("other", other))}
+
+
+def test_power_of_ten():
+    assert [power_of_ten(v) for v in (4e6, 1e7, 2500.0, 2.5e4, 3e6)] == ["4·10⁶", "10⁷", "2500", "2.5·10⁴", "3·10⁶"]
+
+
+def test_the_paper_robots_report_states_its_inputs(reports):
+    rep, md = reports["paper"]
+    fx = facts(rep)
+    assert fx.paper_robot and is_paper_robot(rep.robot)
+    assert "4·10⁶-count encoders (1.571 µrad a count)" in md
+    assert "simulated windings with 16 kHz current PI loops" in md
+    assert "one servo sample of computation delay" in md
+    assert "the LuGre model, which sticks at rest" in md
+    rows = {r[0]: r for r in drive_rows(rep.robot)}
+    assert rows["torque constant K_t [N·m/A (N/A)]"][1:5] == ("3", "0.8", "0.15", "100")
+    assert rows["torque constant K_t [N·m/A (N/A)]"][5] == PAPER_ROBOT_ASSUMPTIONS["drives.*.motor.torque_constant"]
+    assert rows["encoder [counts/rev (counts/m)]"][1:5] == ("4·10⁶", "4·10⁶", "4·10⁶", "10⁷")
+    assert rows["friction model"][1:5] == ("lugre",) * 4 and "bristle stiffness σ0 [N·m/rad (N/m)]" in rows
+    assert "3·10⁶" in md  # Z's bristle stiffness, in the drive table of the page
+
+
+def test_another_robots_report_states_its_own_inputs(reports):
+    rep, md = reports["other"]
+    assert not facts(rep).paper_robot
+    assert "2·10⁶-count encoders (3.142 µrad a count)" in md
+    assert "two servo samples of computation delay" in md and "two servo samples of delay" in md
+    assert "the smoothed tanh map" in md and "LuGre" not in md.split("## Conditions")[1].split("##")[0]
+    for stale in ("4·10⁶-count", "1.571 µrad", "one servo sample"):  # the paper robot's facts, nowhere
+        assert stale not in md, stale
+    rows = {r[0]: r for r in drive_rows(rep.robot)}
+    assert rows["torque constant K_t [N·m/A (N/A)]"][1:5] == ("3", "0.9", "0.15", "100")
+    assert all(r[5] == "the robot file (other-arm)" for r in rows.values())
+    assert "bristle stiffness σ0 [N·m/rad (N/m)]" not in rows  # no LuGre axis: no bristle rows
+    doc = metrics_document(rep)
+    assert doc["drive_data"][0] == {"quantity": "torque constant K_t [N·m/A (N/A)]", "shoulder": "3", "elbow": "0.9",
+                                    "wrist": "0.15", "z": "100", "source": "the robot file (other-arm)"}  # fmt: skip
+    assert doc["conditions"]["realistic"]["current_loop"] == "simulated windings with 16 kHz current PI loops"
