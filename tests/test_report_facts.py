@@ -75,3 +75,41 @@ def test_another_robots_report_states_its_own_inputs(reports):
     assert doc["drive_data"][0] == {"quantity": "torque constant K_t [N·m/A (N/A)]", "shoulder": "3", "elbow": "0.9",
                                     "wrist": "0.15", "z": "100", "source": "the robot file (other-arm)"}  # fmt: skip
     assert doc["conditions"]["realistic"]["current_loop"] == "simulated windings with 16 kHz current PI loops"
+
+
+def test_the_summary_opens_with_the_headline_table_against_the_paper(reports):
+    from scaralab.experiments.paper import Feedforward
+    from scaralab.report.reproduction import format_ratio
+
+    rep, md = reports["paper"]
+    summary = md.split("## Summary")[1].split("\n## ")[0]
+    assert summary.index("| move | axis | paper |") < summary.index("Peak following-error ratio")  # first
+    rows = {tuple(c.strip() for c in line.strip("|").split("|"))[:2]: [c.strip() for c in line.strip("|").split("|")]
+            for line in summary.split("\n") if line.startswith("| shoulder_0_180 |")
+            or line.startswith("| folded_to_extended |")}  # fmt: skip
+    assert len(rows) == 6
+    for (move, axis), cells in rows.items():
+        with_ff = rep.ratios(move)["decoupled_feedforward"][axis]
+        drawn = rep.ratios(move, feedforward=Feedforward.NONE)["decoupled_feedforward"][axis]
+        assert cells[3] == format_ratio(with_ff) and cells[4] == format_ratio(drawn)
+        if move == "shoulder_0_180":
+            lo, hi = {"elbow": (16.0, 25.0)}.get(axis, (4.0, 8.0))  # the paper's ≈ 20× within ×1.25 either way
+        else:
+            lo, hi = 4.0, 20.0
+        assert cells[5] == ("inside" if lo <= with_ff <= hi else f"{'below' if with_ff < lo else 'above'} "
+                            f"({lo:.3g}–{hi:.3g}×)")  # fmt: skip
+        ind = rep.run(move, "independent").metrics.axes[axis]
+        assert cells[6].split(" / ")[0] == f"{ind.peak_error_counts:.3g}"
+    paper_peak = rows[("folded_to_extended", "shoulder")][2]
+    dec = rep.run("folded_to_extended", "decoupled_feedforward").metrics.axes["shoulder"].peak_error_rad
+    assert paper_peak.startswith("decoupled peak 100 mrad, here") and f"{dec * 1e3:.3g} mrad" in paper_peak
+    assert rows[("shoulder_0_180", "elbow")][2] == "≈ 20×"
+
+
+def test_numbers_a_reader_trusts():
+    from scaralab.report.reproduction import _settle, format_ratio
+
+    assert [format_ratio(x) for x in (5538.2, 999.5, 12.345, 0.0512, 2e4, float("inf"), float("nan"))] == [
+        "5540×", "1000×", "12.3×", "0.0512×", "> 10⁴", "> 10⁴", "—"]  # fmt: skip
+    assert _settle(0.0) == "in position at the move's end" and _settle(0.2615) == "0.262 s"
+    assert _settle(float("nan")) == "not within the run"

@@ -59,6 +59,9 @@ def _f(x, digits: int = 3) -> str:
         return "∞"
     if x == 0:
         return "0"
+    rounded = float(f"{x:.{digits}g}")
+    if 10 ** (digits - 1) <= abs(rounded) < 1e6:  # no exponent where the digits fit: '37700', not '3.77e+04'
+        return f"{rounded:.0f}"
     return f"{x:.{digits}g}"
 
 
@@ -68,11 +71,18 @@ def format_ratio(r: float) -> str:
         return "—"
     if math.isinf(r) or r > 1e4:
         return "> 10⁴"
+    r3 = float(f"{r:.3g}")
+    if r3 >= 100.0:  # three significant digits without an exponent: '5540×', not '5.54e+03×'
+        return f"{r3:.0f}×"
     return f"{r:.3g}×"
 
 
 def _settle(t: float) -> str:
-    return "not within the run" if math.isnan(t) else f"{t:.3f} s"
+    """A settling time for a table: 'in position at the move's end' for 0 (inside the band from the move's end on,
+    not '0.000 s'), 'not within the run' where it never settles."""
+    if math.isnan(t):
+        return "not within the run"
+    return "in position at the move's end" if t == 0.0 else f"{t:.3f} s"
 
 
 def _quantum(rep: Reproduction, axis: str) -> float:
@@ -516,6 +526,85 @@ def _headline(rep: Reproduction, exp: str) -> str:
     return " / ".join(format_ratio(r[a]) for a in _ROT)
 
 
+#: a point value of the paper's (the elbow's ≈ 20×) counts as met within this factor either way
+_PAPER_POINT_TOLERANCE = 1.25
+
+
+def _paper_range(exp: str, axis: str) -> tuple[float, float] | None:
+    """The paper's ratio range for ``axis`` on ``exp`` (a point value widened by the tolerance), or its overall
+    4–20× where it gives no figure for the axis; None where it reports no ratio for the move."""
+    pr = PAPER_REPORTED.get(exp, {})
+    lo, hi = pr.get("ratio_range", {}).get(axis, pr.get("overall_ratio_range", (4.0, 20.0)))
+    if lo == hi:
+        return lo / _PAPER_POINT_TOLERANCE, hi * _PAPER_POINT_TOLERANCE
+    return lo, hi
+
+
+def _paper_cell(exp: str, axis: str, decoupled_peak_rad: float) -> str:
+    """The paper's figure for the axis: its ratio range, or its decoupled peak beside ours (both in mrad)."""
+    pr = PAPER_REPORTED.get(exp, {})
+    if axis in pr.get("ratio_range", {}):
+        lo, hi = pr["ratio_range"][axis]
+        return f"≈ {lo:g}×" if lo == hi else f"{lo:g}–{hi:g}×"
+    if axis in pr.get("decoupled_peak_error_rad", {}):
+        theirs = pr["decoupled_peak_error_rad"][axis]
+        return (f"decoupled peak {theirs * 1e3:g} mrad, here {_f(decoupled_peak_rad * 1e3)} mrad "
+                f"({format_ratio(theirs / decoupled_peak_rad)} smaller); no ratio given")  # fmt: skip
+    return "—"
+
+
+def _flag(r: float, band: tuple[float, float] | None) -> str:
+    if band is None or not math.isfinite(r):
+        return ""
+    if r < band[0]:
+        return f"below ({band[0]:.3g}–{band[1]:.3g}×)"
+    if r > band[1]:
+        return f"above ({band[0]:.3g}–{band[1]:.3g}×)"
+    return "inside"
+
+
+def _headline_table(rep: Reproduction) -> pg.Table:
+    """The first screen: per move and rotary axis, the paper's figure, the ratio with velocity feedforward in both
+    cascades and as drawn (none), a flag against the paper's range, both cascades' peaks in counts and µm at the
+    tool, and Table 2's gain margin where both moves end."""
+    end_gm = {}
+    if rep.loops and "extended" in rep.loops.get("independent", {}):
+        end_gm = {r["axis"]: r for r in rep.loops["independent"]["extended"].table()}
+    rows = []
+    for mv in rep.moves:
+        with_ff = rep.ratios(mv.name)["decoupled_feedforward"]
+        drawn = rep.ratios(mv.name, feedforward=Feedforward.NONE)["decoupled_feedforward"]
+        ind = rep.run(mv.name, "independent").metrics.axes
+        dec = rep.run(mv.name, "decoupled_feedforward").metrics.axes
+        for a in _ROT:
+            band = _paper_range(mv.name, a) if "ratio_range" in PAPER_REPORTED.get(mv.name, {}) else (4.0, 20.0)
+            gm = _margin_cells(end_gm[a], ("gain_margin_db",))[0] if a in end_gm else "—"
+            rows.append((mv.name, a, _paper_cell(mv.name, a, dec[a].peak_error_rad), format_ratio(with_ff[a]),
+                         format_ratio(drawn[a]),
+                         _flag(with_ff[a], band), f"{_f(ind[a].peak_error_counts)} / {_f(ind[a].peak_error_um)}",
+                         f"{_f(dec[a].peak_error_counts)} / {_f(dec[a].peak_error_um)}", gm))  # fmt: skip
+    return pg.Table(
+        (
+            "move",
+            "axis",
+            "paper",
+            "ratio, velocity ff",
+            "ratio, as drawn",
+            "against the paper",
+            "independent peak [counts / µm at tool]",
+            "decoupled peak [counts / µm at tool]",
+            "Table 2 GM, extended [dB]",
+        ),  # fmt: skip
+        tuple(rows),
+        "Independent ÷ decoupled peak following error at Table 2's gains, realistic conditions; 'velocity ff': both "
+        "cascades with velocity feedforward (the headline), 'as drawn': neither (the paper's block diagram). "
+        "Against the paper: the velocity-ff ratio against the paper's range for the axis (its ≈ 20× taken as "
+        f"{20 / _PAPER_POINT_TOLERANCE:g}–{20 * _PAPER_POINT_TOLERANCE:g}×), or its overall 4–20× where it gives "
+        "none. The last column: the independent cascade's loop-at-a-time gain margin at the extended pose, where "
+        "both moves end.",
+    )
+
+
 def _table2_unsettled(rep: Reproduction) -> str:
     """A sentence naming the rotary axes of the paper's moves whose Table-2 independent run never stays in position
     (the spec's settling criterion), or an empty string where all settle."""
@@ -642,6 +731,7 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
     b.append(pg.Heading("Summary", 2))
     fe = "folded_to_extended"
     sh = "shoulder_0_180"
+    b.append(_headline_table(rep))
     b.append(
         pg.Para(
             "Peak following-error ratio, independent cascade ÷ decoupled cascade (shoulder / elbow / wrist), under "
@@ -685,7 +775,7 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
     b.append(
         pg.Bullets(
             (
-                f"Realistic (default): {fx.encoders} ({fx.velocity}), {fx.current_loop}, {fx.friction}, "
+                f"Realistic (default): {fx.encoders}, {fx.velocity}, {fx.current_loop}, {fx.friction}, "
                 f"{fx.delay}, and a seeded model mismatch of the controller's nominal robot: every link mass, "
                 f"inertia and centroid scaled by an independent factor U(1 ± {mis.random_spread:g}), torque "
                 f"constants {mis.torque_constant - 1:+.0%}. Friction is never in the controller's model. The drive "
