@@ -339,8 +339,14 @@ def test_sample_equals_single_simulate(tmp_path):
 
 def test_a_sweep_over_safety_settings_gives_each_run_its_single_simulate_bits_and_events(tmp_path):
     """Safety functions in a sweep (the batched safety variant): the velocity limit trips in one grid point and not
-    in the other; metrics and the first event equal those of ``simulate`` on the same scenario."""
-    scenario = CT_SCENARIO + "[safety.shoulder]\nvelocity_limit = 100.0\n"
+    in the other; metrics and the first event equal those of ``simulate`` on the same scenario. The cascade with the
+    decoupling feedforward (it reads the reference's velocity and acceleration, which the safety functions
+    overwrite with the ramp each axis follows, as computed torque does): the cascade's safety loop variant is one
+    the suite compiles anyway (the shipped drive-safety scenario); a computed-torque safety loop would be compiled
+    for this test alone."""
+    scenario = CT_SCENARIO.replace('law = "computed_torque"', 'law = "decoupled_feedforward"')
+    assert scenario != CT_SCENARIO
+    scenario += "[safety.shoulder]\nvelocity_limit = 100.0\n"
     body = """
     [parameters."safety.shoulder.velocity_limit"]
     values = [1.0, 100.0]
@@ -617,37 +623,45 @@ def test_kill_9_mid_sweep_then_resume(tmp_path):
 # ------------------------------------------------------------------------------------------------------- Dask
 
 
-def test_dask_local_cluster_gives_the_local_table(tmp_path):
+@pytest.fixture(scope="module")
+def dask_cluster():
+    """One local Dask cluster (two worker processes) for the module's Dask tests: its start-up and the workers'
+    first import of scaralab are paid once. The lost-worker test kills one of its workers; the cluster's nanny
+    starts a new one."""
     distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        yield cluster
+
+
+def test_dask_local_cluster_gives_the_local_table(tmp_path, dask_cluster):
     spec = load_sweep(_sweep_file(tmp_path, MASS_SWEEP))
     local = sweep(spec, figures=False)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        remote = sweep(spec, tmp_path / "dask", scheduler=cluster.scheduler_address, figures=False)
+    remote = sweep(spec, tmp_path / "dask", scheduler=dask_cluster.scheduler_address, figures=False)
     assert _same_table(remote.table, local.table)
     assert remote.ran == spec.total
 
 
-def test_dask_a_lost_worker_loses_no_chunk(tmp_path):
+def test_dask_a_lost_worker_loses_no_chunk(tmp_path, dask_cluster):
     """A worker killed with SIGKILL mid-sweep: the scheduler runs its tasks elsewhere; the table is complete and
     equals the local one."""
     import os
     import signal
 
-    distributed = pytest.importorskip("distributed")
+    import distributed
+
     body = MASS_SWEEP.replace("samples = 3", "samples = 12")
     spec = load_sweep(_sweep_file(tmp_path, body))
     local = sweep(spec, figures=False)
     killed = []
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        with distributed.Client(cluster) as client:
+    with distributed.Client(dask_cluster) as client:
 
-            def kill_one(done, total, ran, elapsed):
-                if ran and not killed:
-                    pid = next(iter(client.run(os.getpid).values()))
-                    os.kill(pid, signal.SIGKILL)
-                    killed.append(pid)
+        def kill_one(done, total, ran, elapsed):
+            if ran and not killed:
+                pid = next(iter(client.run(os.getpid).values()))
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
 
-            remote = sweep(spec, tmp_path / "dask", scheduler=client, progress=kill_one, figures=False)
+        remote = sweep(spec, tmp_path / "dask", scheduler=client, progress=kill_one, figures=False)
     assert killed
     assert _same_table(remote.table, local.table)
 

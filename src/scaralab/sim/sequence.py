@@ -244,7 +244,8 @@ class _Chunks:
         # fmt: on
         wall = time.perf_counter()
         if self.loop is not None:
-            done = int(self.loop(*args, run.model, False, *engine.no_safety_arrays()))
+            with engine.first_compile(self.loop):  # two processes needing it at once compile it once
+                done = int(self.loop(*args, run.model, False, *engine.no_safety_arrays()))
         else:
             safe = engine.is_safety_model(run.model)
             done = int(engine.run_loop(*args, run.model, safe, run.law, False, *engine.no_safety_arrays()))

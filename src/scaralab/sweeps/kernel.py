@@ -39,12 +39,15 @@ def _compile_batch_for(safe: bool, law: str):
     its own safety arrays (rows of SCFG, SST, SEV) and the worker's copies of the reference (RQ, RQD, RQDD: the loop
     overwrites them with the reference each axis follows); the metrics measure the error from the planned reference,
     as ``run_metrics`` of a ``simulate`` result does. A plain variant is passed one-row placeholders it never
-    reads."""
+    reads. ``compact`` (always True: the compact record layout) is a run-time argument, not the constant ``True``
+    written into the call: a constant reaches the loop variant as a literal type, a signature of its own, so every
+    variant that single runs also use was compiled twice (once for ``simulate``'s run-time False, once for the
+    batch's literal True); passed in, it is the same ``bool`` signature, compiled once and loaded by both."""
 
     # fmt: off
     def batch(PT, PL, PLANT, CFG, GAINS, NOM, STATE, X, T, REFQ, REFQD, REFQDD, TRIG, ref_idx, DIST, dist_idx, n_servo,
               ratio, substeps, delay, h, RUNAWAY, quanta, lengths, move_end, settle, REC, OUT, TOOL, FAIL, NDONE,
-              SCFG, SST, SEV, RQ, RQD, RQDD, SSTATE, model):
+              SCFG, SST, SEV, RQ, RQD, RQDD, SSTATE, model, compact):
         n_workers = REC.shape[0]
         n_runs = PT.shape[0]
         for w in nb.prange(n_workers):
@@ -66,7 +69,7 @@ def _compile_batch_for(safe: bool, law: str):
                     rq, rqd, rqdd = REFQ[ri, :n], REFQD[ri, :n], REFQDD[ri, :n]
                 NDONE[r] = run_loop(pt, pl, PLANT[r], CFG[r], GAINS[r], NOM[r], STATE[r], X[r], rq, rqd, rqdd,
                                     DIST[di, :k], ratio[r], substeps[r], delay[r], h[r], RUNAWAY[r], rec[:n], FAIL[r],
-                                    model, safe, law, True, SCFG[s], SST[s], SEV[s], SSTATE[w if safe else 0, :n])
+                                    model, safe, law, compact, SCFG[s], SST[s], SEV[s], SSTATE[w if safe else 0, :n])
                 if FAIL[r, 0] == 0.0:
                     metrics_kernel(T[ri, :n], REFQ[ri, :n], rec[:n, CC_Q, :], rec[:n, CC_TAU, :], rec[:n, CC_I, :],
                                    TRIG[ri, :n], quanta[r], lengths[r], move_end[r], settle[0], settle[1], settle[2],
@@ -205,4 +208,4 @@ def run_batch(model: int, law: str, *args) -> None:
     """Call the compiled batch loop of ``model`` and ``law`` (arguments as built by :meth:`BatchArrays.execute`)."""
     batch = compiled_batch(model, law)
     with engine.first_compile(batch):
-        batch(*args, model)
+        batch(*args, model, True)
