@@ -1,5 +1,5 @@
-"""Shared fixtures: a deterministic hypothesis profile, one symbolic Lagrange derivation per session, and one
-tuning cache per test run."""
+"""Shared fixtures: a deterministic hypothesis profile, one symbolic Lagrange derivation per session, one tuning
+cache per test run, and the test files' order (the longest first, for the workers of ``make test``)."""
 
 from __future__ import annotations
 
@@ -50,3 +50,37 @@ def pytest_configure(config):
 def pytest_unconfigure(config):
     if getattr(config, "_scaralab_owns_cache", False):
         shutil.rmtree(os.environ.pop("SCARALAB_CACHE_DIR"), ignore_errors=True)
+
+
+# The test files that take longest (warm numba cache, 2 workers on 2 cores: tens of seconds each), longest first.
+# ``make test`` hands whole files to its workers in collection order (pytest-xdist's --dist loadfile with
+# --no-loadscope-reorder): started first, they no longer leave one worker alone with a long file at the end. The
+# reproduction (test_experiments.py) and the report's reproduce command (test_report.py) go to the same worker one
+# after the other (the first and third unit: each worker takes two to start with), so the second reads the first's
+# tunings from the run's tuning cache instead of waiting on them. Every other file keeps its place after these.
+LONGEST_FIRST = (
+    "test_experiments.py",
+    "test_tuning.py",
+    "test_report.py",
+    "test_sweeps.py",
+    "test_excitation.py",
+    "contract/test_law_contract.py",
+    "test_dynamics_crosscheck.py",
+    "test_tuning_hinf.py",
+    "test_sim.py",
+    "test_hinf.py",
+    "test_identification.py",
+    "test_frf.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The files of :data:`LONGEST_FIRST` first, in that order (a stable sort: tests within a file, and the other
+    files, keep their order)."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+
+    def key(item):
+        path = item.nodeid.split("::", 1)[0].removeprefix("tests/")
+        return rank.get(path, len(rank))
+
+    items.sort(key=key)

@@ -12,6 +12,7 @@ Three kinds, all calling the same scalar kernels (so a state gives the same bits
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba as nb
@@ -29,8 +30,26 @@ _inline = nb.njit(cache=True, nogil=True, inline="always")
 
 
 def rows_driver(serial, parallel, n_rows: int):
-    """The driver for a batch of ``n_rows``: serial below :data:`SERIAL_ROWS`, else parallel."""
-    return serial if n_rows < SERIAL_ROWS else parallel
+    """The driver for a batch of ``n_rows``: serial below :data:`SERIAL_ROWS`, else parallel; called with the
+    inputs as read-only arrays (:func:`_read_only_call`)."""
+    return functools.partial(_read_only_call, serial if n_rows < SERIAL_ROWS else parallel)
+
+
+def _read_only_call(driver, *args):
+    """``driver(*args)`` with every array argument but the last (the output) passed as a read-only view. numba
+    compiles one machine-code version per signature, and an array's writeability is part of its type: inputs that
+    arrive writable from one caller and read-only from another (broadcast views, a robot's packed parameters) would
+    compile each driver once per mix (up to three times seen in the test suite); as read-only views they share one
+    (the drivers never write their inputs)."""
+    *inputs, out = args
+    return driver(*(_read_only(a) for a in inputs), out)
+
+
+def _read_only(a):
+    if isinstance(a, np.ndarray) and a.flags.writeable:
+        a = a.view()
+        a.flags.writeable = False
+    return a
 
 
 # ---- finiteness ---------------------------------------------------------------------------------------------
