@@ -30,26 +30,21 @@ _inline = nb.njit(cache=True, nogil=True, inline="always")
 
 
 def rows_driver(serial, parallel, n_rows: int):
-    """The driver for a batch of ``n_rows``: serial below :data:`SERIAL_ROWS`, else parallel; called with the
-    inputs as read-only arrays (:func:`_read_only_call`)."""
-    return functools.partial(_read_only_call, serial if n_rows < SERIAL_ROWS else parallel)
+    """The driver for a batch of ``n_rows``: serial below :data:`SERIAL_ROWS`, else parallel; called with writable
+    row inputs (:func:`_writable_rows_call`)."""
+    return functools.partial(_writable_rows_call, serial if n_rows < SERIAL_ROWS else parallel)
 
 
-def _read_only_call(driver, *args):
-    """``driver(*args)`` with every array argument but the last (the output) passed as a read-only view. numba
-    compiles one machine-code version per signature, and an array's writeability is part of its type: inputs that
-    arrive writable from one caller and read-only from another (broadcast views, a robot's packed parameters) would
-    compile each driver once per mix (up to three times seen in the test suite); as read-only views they share one
-    (the drivers never write their inputs)."""
+def _writable_rows_call(driver, p, *args):
+    """``driver(p, *args)`` with the row inputs (every argument between the packed parameters ``p``, always
+    read-only, and the output, the last) writable: a read-only one (a broadcast view, a record's cached array) is
+    copied. numba compiles one machine-code version per signature and an array's writeability is part of its type,
+    so inputs arriving writable from one caller and read-only from another compiled each driver once per mix (up
+    to three times in the test suite); this way each compiles once. (Writable, not read-only: numba's dispatcher
+    recognises writable C-contiguous arrays on its fast path; read-only views made a 1000-row call 4 times
+    slower.)"""
     *inputs, out = args
-    return driver(*(_read_only(a) for a in inputs), out)
-
-
-def _read_only(a):
-    if isinstance(a, np.ndarray) and a.flags.writeable:
-        a = a.view()
-        a.flags.writeable = False
-    return a
+    return driver(p, *(a if a.flags.writeable else np.array(a) for a in inputs), out)
 
 
 # ---- finiteness ---------------------------------------------------------------------------------------------
