@@ -54,6 +54,7 @@ def test_backward_link2_convention_explains_row_one_and_newton_euler(states):
     pv = pack(ROBOT)
     pv[P_R2] *= -1
     pv[P_L2] *= -1
+    pv.flags.writeable = False  # as the library passes them (packed): the kernel's signature it compiles anyway
     out = np.empty((4, 4))
     kernels.mass_matrix_into(pv, np.append(q[0], 0.0), out)
     np.testing.assert_allclose(out[:3, :3], d["M"][0], rtol=1e-12, atol=1e-14)

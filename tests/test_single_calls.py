@@ -57,6 +57,7 @@ def _pad(x):
 def _kernel_reference(name, robot, q, qd, x):
     """One state straight through the scalar kernel of kernels.py (zero-padded to 4 components)."""
     p = pack(robot)
+    p.flags.writeable = False  # as the library passes them (packed): the kernels' signature it compiles anyway
     n = q.shape[0]
     q4, qd4, x4 = _pad(q), _pad(qd), _pad(x)
     if name == "inverse_dynamics":
