@@ -40,9 +40,9 @@ def _writable_rows_call(driver, p, *args):
     read-only, and the output, the last) writable: a read-only one (a broadcast view, a record's cached array) is
     copied. numba compiles one machine-code version per signature and an array's writeability is part of its type,
     so inputs arriving writable from one caller and read-only from another compiled each driver once per mix (up
-    to three times in the test suite); this way each compiles once. (Writable, not read-only: numba's dispatcher
-    recognises writable C-contiguous arrays on its fast path; read-only views made a 1000-row call 4 times
-    slower.)"""
+    to three times in the test suite); this way each compiles once. (Writable, not read-only views: numba's
+    dispatcher types writable C-contiguous arrays on its fast path; with read-only views a 1000-row
+    inverse_dynamics call measured about 200 µs against 42 µs.)"""
     *inputs, out = args
     return driver(p, *(a if a.flags.writeable else np.array(a) for a in inputs), out)
 
