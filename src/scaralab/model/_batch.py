@@ -12,6 +12,7 @@ Three kinds, all calling the same scalar kernels (so a state gives the same bits
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba as nb
@@ -29,8 +30,21 @@ _inline = nb.njit(cache=True, nogil=True, inline="always")
 
 
 def rows_driver(serial, parallel, n_rows: int):
-    """The driver for a batch of ``n_rows``: serial below :data:`SERIAL_ROWS`, else parallel."""
-    return serial if n_rows < SERIAL_ROWS else parallel
+    """The driver for a batch of ``n_rows``: serial below :data:`SERIAL_ROWS`, else parallel; called with writable
+    row inputs (:func:`_writable_rows_call`)."""
+    return functools.partial(_writable_rows_call, serial if n_rows < SERIAL_ROWS else parallel)
+
+
+def _writable_rows_call(driver, p, *args):
+    """``driver(p, *args)`` with the row inputs (every argument between the packed parameters ``p``, always
+    read-only, and the output, the last) writable: a read-only one (a broadcast view, a record's cached array) is
+    copied. numba compiles one machine-code version per signature and an array's writeability is part of its type,
+    so inputs arriving writable from one caller and read-only from another compiled each driver once per mix (up
+    to three times in the test suite); this way each compiles once. (Writable, not read-only views: numba's
+    dispatcher types writable C-contiguous arrays on its fast path; with read-only views a 1000-row
+    inverse_dynamics call measured about 200 µs against 42 µs.)"""
+    *inputs, out = args
+    return driver(p, *(a if a.flags.writeable else np.array(a) for a in inputs), out)
 
 
 # ---- finiteness ---------------------------------------------------------------------------------------------
