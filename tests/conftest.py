@@ -71,6 +71,7 @@ LONGEST_FIRST = (
     "test_hinf.py",
     "test_identification.py",
     "test_frf.py",
+    "test_report_facts.py",
 )
 
 
