@@ -213,3 +213,26 @@ def test_style_is_local(tmp_path):
     save_figure(plot_response(runs), tmp_path / "r")
     after = dict(mpl.rcParams)
     assert {k: v for k, v in after.items() if before.get(k) != v} == {}
+
+
+def test_long_runs_are_drawn_as_their_min_max_envelope():
+    """A 100 000-sample line is drawn with about MAX_LINE_POINTS points: each bucket's minimum and maximum in time
+    order, so the drawn extremes are the data's, bucket by bucket (a spike of one sample survives)."""
+    from scaralab.viz.plots import MAX_LINE_POINTS, envelope
+
+    rng = np.random.default_rng(4)
+    t = np.arange(100_000) / 4000.0
+    y = rng.normal(size=t.size)
+    y[31_337] = 50.0  # one spike
+    y[77] = np.nan
+    te, ye = envelope(t, y)
+    size = -(-t.size // (MAX_LINE_POINTS // 2))
+    buckets = -(-t.size // size)
+    assert te.size == ye.size == 2 * buckets and MAX_LINE_POINTS - 20 < te.size <= MAX_LINE_POINTS
+    assert np.all(np.diff(te) >= 0)
+    assert np.nanmax(ye) == 50.0 and np.nanmin(ye) == np.nanmin(y)
+    for b in (0, 417, buckets - 1):
+        chunk = y[b * size : (b + 1) * size]
+        assert set(ye[2 * b : 2 * b + 2]) == {np.nanmin(chunk), np.nanmax(chunk)}
+    short_t, short_y = envelope(t[:500], y[:500])
+    assert short_t is not None and short_y.size == 500 and np.array_equal(short_y, y[:500], equal_nan=True)

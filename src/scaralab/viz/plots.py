@@ -30,6 +30,8 @@ __all__ = [
     "save_figure",
     "figure_png_bytes",
     "figure_png_svg_bytes",
+    "envelope",
+    "MAX_LINE_POINTS",
 ]
 
 #: Factor from rad to each unit accepted for rotary axes.
@@ -93,6 +95,42 @@ def _runs(results: Mapping[str, SimulationResult]) -> tuple[list[str], list[Simu
 LOG_DECADES = 6
 
 
+#: the most points a time-series line is drawn with: beyond it, its min/max envelope over as many buckets as half
+#: this (at the figures' 8 in and 150 dpi, more than one bucket a pixel: the picture is the same, every peak kept),
+#: so that the PNG and SVG of a 4 kHz run of seconds do not carry tens of thousands of vertices
+#: (benchmarks/bench_reproduce.py; tests/test_viz.py)
+MAX_LINE_POINTS = 3000
+
+
+def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_LINE_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) reduced to at most ``max_points`` samples: unchanged if it has no more, else for each of at most
+    ``max_points // 2`` consecutive buckets of equal length its minimum and its maximum, in time order (the min/max
+    envelope of the line; NaN samples ignored within a bucket)."""
+    t, y = np.asarray(t), np.asarray(y)
+    n = y.shape[0]
+    if n <= max_points:
+        return t, y
+    size = -(-n // (max_points // 2))  # samples a bucket
+    buckets = -(-n // size)  # no bucket left empty
+    pad = buckets * size - n
+    yy = np.concatenate([y, np.full(pad, np.nan)]).reshape(buckets, size)
+    finite = np.isfinite(yy)
+    if not finite.all():
+        lo_src, hi_src = np.where(finite, yy, np.inf), np.where(finite, yy, -np.inf)
+    else:
+        lo_src, hi_src = yy, yy
+    lo, hi = np.argmin(lo_src, axis=1), np.argmax(hi_src, axis=1)
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    idx = np.stack([first, second], axis=1) + (np.arange(buckets) * size)[:, None]
+    idx = np.minimum(idx.ravel(), n - 1)
+    return t[idx], y[idx]
+
+
+def _line(ax, t, y, *args, **kwargs):
+    """``ax.plot`` of a time series through its :func:`envelope`."""
+    return ax.plot(*envelope(t, y), *args, **kwargs)
+
+
 def _log_axis(ax, values: list[np.ndarray]) -> None:
     top = max((float(np.nanmax(v)) for v in values if np.any(v > 0)), default=0.0)
     if top > 0:
@@ -136,7 +174,7 @@ def plot_errors(
                 if log:
                     e = np.abs(e)
                 drawn.append(e)
-                ax.plot(r.t, e, color=cols[label], linestyle=styles[label], label=label)
+                _line(ax, r.t, e, color=cols[label], linestyle=styles[label], label=label)
             if log:
                 _log_axis(ax, drawn)
                 ax.set_ylabel(f"|{JOINT_NAMES[j]} error| [{u}]")
@@ -168,14 +206,14 @@ def plot_response(
             (pu, pf), (eu, ef) = (_Z_POSITION, _Z_ERROR) if name == "z" else (("deg", deg), ("mrad", mrad))
             top, bottom = grid[0, col], grid[1, col]
             ref0 = runs[0]
-            top.plot(ref0.t, ref0.q_ref[:, j] * pf, "--", color=REFERENCE_COLOUR, label="reference")
+            _line(top, ref0.t, ref0.q_ref[:, j] * pf, "--", color=REFERENCE_COLOUR, label="reference")
             for label, r in zip(labels[1:], runs[1:]):
                 same = r.q_ref.shape == ref0.q_ref.shape and np.allclose(r.q_ref[:, j], ref0.q_ref[:, j])
                 if not same:
-                    top.plot(r.t, r.q_ref[:, j] * pf, "--", color=cols[label], label=f"{label} reference")
+                    _line(top, r.t, r.q_ref[:, j] * pf, "--", color=cols[label], label=f"{label} reference")
             for label, r in zip(labels, runs):
-                top.plot(r.t, r.q[:, j] * pf, color=cols[label], linestyle=styles[label], label=label, alpha=0.9)
-                bottom.plot(r.t, r.error[:, j] * ef, color=cols[label], linestyle=styles[label], label=label)
+                _line(top, r.t, r.q[:, j] * pf, color=cols[label], linestyle=styles[label], label=label, alpha=0.9)
+                _line(bottom, r.t, r.error[:, j] * ef, color=cols[label], linestyle=styles[label], label=label)
             bottom.axhline(0.0, color=REFERENCE_COLOUR, linewidth=0.6)
             top.set_title(name)
             top.set_ylabel(f"{name} position [{pu}]")
@@ -213,7 +251,7 @@ def plot_drive_signals(
         for ax, j in zip(subs, idx):
             for (name, label), style in zip(series, ("-", "--")):
                 colour = cols[label]
-                ax.plot(result.t, getattr(result, name)[:, j], color=colour, linestyle=style, label=label)
+                _line(ax, result.t, getattr(result, name)[:, j], color=colour, linestyle=style, label=label)
             ax.axhline(0.0, color=REFERENCE_COLOUR, linewidth=0.6)
             ax.set_ylabel(f"{JOINT_NAMES[j]} {signal} [{z_unit if JOINT_NAMES[j] == 'z' else unit}]")
         subs[-1].set_xlabel("time [s]")
