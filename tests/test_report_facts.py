@@ -113,3 +113,18 @@ def test_numbers_a_reader_trusts():
         "5540×", "1000×", "12.3×", "0.0512×", "> 10⁴", "> 10⁴", "—"]  # fmt: skip
     assert _settle(0.0) == "in position at the move's end" and _settle(0.2615) == "0.262 s"
     assert _settle(float("nan")) == "not within the run"
+
+
+def test_one_unit_per_quantity_in_the_design_tables(reports):
+    """Bandwidths in Hz and gain margins in dB in the H∞ and computed-torque tables, as in the loop tables."""
+    import math
+
+    rep, md = reports["paper"]
+    assert "target bandwidth [rad/s]" not in md and "GM [-]" not in md and "cascade bandwidth [rad/s]" not in md
+    header = "| axis | target bandwidth [Hz] | achieved [Hz] |"
+    line = [ln for ln in md.split("\n") if ln.startswith("| shoulder |") and md.index(header) < md.index(ln)][0]
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    d = rep.hinf_design["shoulder"]
+    assert float(cells[1]) == pytest.approx(d["target_bandwidth_rad_s"] / (2 * math.pi), rel=5e-3)
+    assert float(cells[7]) == pytest.approx(20 * math.log10(d["margin_gain_margin"]), rel=5e-3)
+    assert "| experiment | axis | cascade bandwidth [Hz] | computed-torque ωn/2π [Hz] |" in md

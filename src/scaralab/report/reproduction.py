@@ -285,19 +285,22 @@ def _weakest_loop(rep: Reproduction, ctrl: str) -> tuple[str, str, float, float]
     return best or ("—", "—", math.nan, math.nan)
 
 
+_TWO_PI = 2.0 * math.pi
+
+
 def _hinf_table(rep: Reproduction) -> pg.Table:
     rows = []
     for a, d in rep.hinf_design.items():
         rows.append(
             (
                 a,
-                _f(d["target_bandwidth_rad_s"]),
-                _f(d["bandwidth_rad_s"]),
+                _f(d["target_bandwidth_rad_s"] / _TWO_PI),
+                _f(d["bandwidth_rad_s"] / _TWO_PI),
                 _f(d["ws_crossover_hz"]),
                 _f(d["roll_off_hz"]),
                 _f(d["gamma"], 4) + ("" if d["gamma"] <= 1.0 else " (> 1: weights not met)"),
                 f"{d['order']} ({d['discrete_order']})",
-                _f(d["margin_gain_margin"]),
+                _f(20.0 * math.log10(d["margin_gain_margin"])) if d["margin_gain_margin"] > 0 else "—",
                 _f(d["margin_phase_margin"]),
                 _f(d["margin_delay_margin"] * 1e3),
                 _f(d["margin_peak_sensitivity"]),
@@ -306,13 +309,13 @@ def _hinf_table(rep: Reproduction) -> pg.Table:
     return pg.Table(
         (
             "axis",
-            "target bandwidth [rad/s]",
-            "achieved [rad/s]",
+            "target bandwidth [Hz]",
+            "achieved [Hz]",
             "W_S crossover [Hz]",
             "W_T roll-off [Hz]",
             "γ",
             "order (discrete)",
-            "GM [-]",
+            "GM [dB]",
             "PM [deg]",
             "delay margin [ms]",
             "M_s",
@@ -814,11 +817,17 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
         for a in _ROT:
             d = design[a]
             ct_rows.append(
-                (exp, a, _f(d["cascade_bandwidth_rad_s"]), _f(d["natural_frequency_rad_s"]), _f(d["integral_per_s3"]))
+                (
+                    exp,
+                    a,
+                    _f(d["cascade_bandwidth_rad_s"] / _TWO_PI),
+                    _f(d["natural_frequency_rad_s"] / _TWO_PI),
+                    _f(d["integral_per_s3"]),
+                )  # fmt: skip
             )
     b.append(
         pg.Table(
-            ("experiment", "axis", "cascade bandwidth [rad/s]", "computed-torque ωn [rad/s]", "K_i [1/s³]"),
+            ("experiment", "axis", "cascade bandwidth [Hz]", "computed-torque ωn/2π [Hz]", "K_i [1/s³]"),
             tuple(ct_rows),
             "Computed torque matched to the cascade (T = L/(1+L) of each, −3 dB).",
         )
