@@ -128,3 +128,21 @@ def test_one_unit_per_quantity_in_the_design_tables(reports):
     assert float(cells[1]) == pytest.approx(d["target_bandwidth_rad_s"] / (2 * math.pi), rel=5e-3)
     assert float(cells[7]) == pytest.approx(20 * math.log10(d["margin_gain_margin"]), rel=5e-3)
     assert "| experiment | axis | cascade bandwidth [Hz] | computed-torque ωn/2π [Hz] |" in md
+
+
+def test_study_tables_and_appendices_are_folded(reports):
+    """The page reads in a few screens: the study tables and the appendices sit in <details> blocks, in the HTML
+    and in the Markdown, with their contents rendered inside."""
+    fold = page.Fold("the tables", (page.Para("inside"), page.Table(("a", "b"), (("1", "2"),), "cap")))
+    html = page.to_html([page.Para("before"), fold], {}, title="t")
+    i = html.index('<details class="fold"><summary>the tables</summary>')
+    assert i < html.index("<p>inside</p>") < html.index("<table><caption>cap</caption>") < html.index("</details>")
+    md = page.to_markdown([fold])
+    assert md.startswith("<details><summary>the tables</summary>\n\ninside\n\n*cap*") and md.rstrip().endswith(
+        "</details>")  # fmt: skip
+    _, report = reports["paper"]
+    for summary, inside in (("Every case of the robustness study (table)", "| experiment | disturbance |"),
+                            ("Each reading of the unstated Table 2 units (text and table)", "Table 2 prints P, I, D"),
+                            ("One realistic condition at a time (table)", "only friction")):  # fmt: skip
+        start = report.index(f"<details><summary>{summary}</summary>")
+        assert start < report.index(inside, start) < report.index("</details>", start), summary

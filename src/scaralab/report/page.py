@@ -8,7 +8,7 @@ import html
 from dataclasses import dataclass
 from typing import Mapping, Sequence, Union
 
-__all__ = ["Heading", "Para", "Bullets", "Table", "FigureRef", "Details", "Block", "to_markdown", "to_html"]
+__all__ = ["Heading", "Para", "Bullets", "Table", "FigureRef", "Details", "Fold", "Block", "to_markdown", "to_html"]
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,17 @@ class Details:
     text: str
 
 
-Block = Union[Heading, Para, Bullets, Table, FigureRef, Details]
+@dataclass(frozen=True)
+class Fold:
+    """Blocks shown collapsed under a one-line ``summary`` (HTML ``<details>``; in Markdown the same element, which
+    renderers of GitHub's dialect fold too): the study tables and appendices, so that the page reads in a few
+    screens."""
+
+    summary: str
+    blocks: tuple
+
+
+Block = Union[Heading, Para, Bullets, Table, FigureRef, Details, Fold]
 
 
 def _md_cell(s: str) -> str:
@@ -58,6 +68,10 @@ def _md_cell(s: str) -> str:
 
 
 def to_markdown(blocks: Sequence[Block], *, figure_dir: str = "figures") -> str:
+    return "\n\n".join(_md_blocks(blocks, figure_dir)) + "\n"
+
+
+def _md_blocks(blocks: Sequence[Block], figure_dir: str) -> list[str]:
     out: list[str] = []
     for b in blocks:
         if isinstance(b, Heading):
@@ -78,9 +92,12 @@ def to_markdown(blocks: Sequence[Block], *, figure_dir: str = "figures") -> str:
             out.append(f"![{b.caption}]({figure_dir}/{b.name}.png)\n\n*{b.caption}* ([SVG]({figure_dir}/{b.name}.svg))")
         elif isinstance(b, Details):
             out.append(f"<details><summary>{html.escape(b.summary)}</summary>\n\n```\n{b.text}\n```\n\n</details>")
+        elif isinstance(b, Fold):
+            inner = "\n\n".join(_md_blocks(b.blocks, figure_dir))
+            out.append(f"<details><summary>{html.escape(b.summary)}</summary>\n\n{inner}\n\n</details>")
         else:  # pragma: no cover - the union is closed
             raise TypeError(f"unknown block {b!r}")
-    return "\n\n".join(out) + "\n"
+    return out
 
 
 _CSS = """
@@ -98,6 +115,7 @@ figure { margin: 1.2em 0; }
 figure img { max-width: 100%; border: 1px solid #eee; }
 figcaption { font-style: italic; color: #444; font-size: 13px; margin-top: .3em; }
 details { margin: .4em 0; } summary { cursor: pointer; color: #1f5f9f; }
+details.fold { border-left: 3px solid #dde6ef; padding-left: .8em; }
 pre { background: #f7f7f7; padding: .8em; overflow-x: auto; font-size: 12px; }
 """
 
@@ -111,6 +129,14 @@ def to_html(blocks: Sequence[Block], images: Mapping[str, bytes], *, title: str)
         f"<title>{esc(title)}</title>",
         f"<style>{_CSS}</style></head><body>",
     ]
+    out.extend(_html_blocks(blocks, images))
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"
+
+
+def _html_blocks(blocks: Sequence[Block], images: Mapping[str, bytes]) -> list[str]:
+    esc = html.escape
+    out: list[str] = []
     for b in blocks:
         if isinstance(b, Heading):
             out.append(f"<h{b.level}>{esc(b.text)}</h{b.level}>")
@@ -131,7 +157,10 @@ def to_html(blocks: Sequence[Block], images: Mapping[str, bytes], *, title: str)
             )
         elif isinstance(b, Details):
             out.append(f"<details><summary>{esc(b.summary)}</summary><pre>{esc(b.text)}</pre></details>")
+        elif isinstance(b, Fold):
+            out.append(f'<details class="fold"><summary>{esc(b.summary)}</summary>')
+            out.extend(_html_blocks(b.blocks, images))
+            out.append("</details>")
         else:  # pragma: no cover
             raise TypeError(f"unknown block {b!r}")
-    out.append("</body></html>")
-    return "\n".join(out) + "\n"
+    return out

@@ -843,36 +843,48 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
         )
         b.append(pg.FigureRef(f"{mv.name}_paper", ""))
         b.append(pg.FigureRef(f"{mv.name}_controllers", ""))
+        ratio_tables = tuple(
+            pg.Table(
+                ("controller", *_ROT),
+                tuple(_ratio_rows(rep, mv.name, "realistic", ff)),
+                f"Ratios independent ÷ controller, feedforward setting '{ff.value}' in both cascades "
+                "(computed torque uses q̇_d in its own law).",
+            )
+            for ff in Feedforward
+        )
         b.append(
-            _metrics_table(
-                rep,
-                mv.name,
-                conditions="realistic",
-                caption="Realistic conditions, velocity feedforward in both cascades. Counts are encoder counts "
-                f"({fx.count_quantum}); 'at tool' multiplies each joint's error by its lever arm to the tool point.",
+            pg.Fold(
+                "Every controller's metrics and ratios, realistic conditions (tables)",
+                (
+                    _metrics_table(
+                        rep,
+                        mv.name,
+                        conditions="realistic",
+                        caption="Realistic conditions, velocity feedforward in both cascades. Counts are encoder "
+                        f"counts ({fx.count_quantum}); 'at tool' multiplies each joint's error by its lever arm to the "
+                        "tool point.",
+                    ),
+                    *ratio_tables,
+                ),
             )
         )
-        for ff in Feedforward:
-            b.append(
-                pg.Table(
-                    ("controller", *_ROT),
-                    tuple(_ratio_rows(rep, mv.name, "realistic", ff)),
-                    f"Ratios independent ÷ controller, feedforward setting '{ff.value}' in both cascades "
-                    "(computed torque uses q̇_d in its own law).",
-                )
-            )
         b.append(pg.Heading("Attribution", 3))
         b.append(_attribution_table(rep, mv.name))
         b.append(pg.FigureRef(f"{mv.name}_attribution", ""))
         b.append(pg.Heading("Ideal conditions", 3))
         b.append(pg.FigureRef(f"{mv.name}_ideal", ""))
-        b.append(_metrics_table(rep, mv.name, conditions="ideal", caption="Ideal conditions."))
         b.append(
-            pg.Table(
-                ("controller", *_ROT),
-                tuple(_ratio_rows(rep, mv.name, "ideal", Feedforward.VELOCITY)),
-                "Ratios under ideal conditions: with an exact model decoupling is limited only by the sampling and "
-                "the acceleration filter.",
+            pg.Fold(
+                "Metrics and ratios under ideal conditions (tables)",
+                (
+                    _metrics_table(rep, mv.name, conditions="ideal", caption="Ideal conditions."),
+                    pg.Table(
+                        ("controller", *_ROT),
+                        tuple(_ratio_rows(rep, mv.name, "ideal", Feedforward.VELOCITY)),
+                        "Ratios under ideal conditions: with an exact model decoupling is limited only by the "
+                        "sampling and the acceleration filter.",
+                    ),
+                ),
             )
         )
 
@@ -889,8 +901,8 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
     for mv in rep.moves:
         b.append(pg.FigureRef(f"{mv.name}_model_error", ""))
         b.append(pg.FigureRef(f"{mv.name}_filter", ""))
-        b.append(_model_error_table(rep, mv.name))
-        b.append(_filter_table(rep, mv.name))
+        b.append(pg.Fold(f"{mv.title}: the model-error and filter studies (tables)",
+                         (_model_error_table(rep, mv.name), _filter_table(rep, mv.name))))  # fmt: skip
     b.append(pg.Heading("What limits the ratio", 3))
     b.append(
         pg.Para(
@@ -900,7 +912,7 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
             "not cancel."
         )
     )
-    b.append(_conditions_table(rep))
+    b.append(pg.Fold("One realistic condition at a time (table)", (_conditions_table(rep),)))
 
     b.extend(_hinf_blocks(rep))
     b.extend(_loop_blocks(rep))
@@ -911,40 +923,38 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
     b.extend(_event_blocks(rep))
 
     b.append(pg.Heading("Appendix A: the units of Table 2", 2))
-    b.append(
-        pg.Para(
-            "Table 2 prints P, I, D without units or the PID form. The readings measured here: 'series' (default) "
-            "reads each I as an integral rate 1/T_i of the ideal form P·(e + I∫e), so K_i = P·I (position 1000 /s², "
-            "speed 800 A/rad, current 5000 V/(A·s)), and D = 10 ms; 'series_td' the ideal form throughout, "
-            "K_d = P·T_d = 1 s; 'parallel' I as a plain gain (position 10 /s², current 500 V/(A·s)), D = 10 ms; "
-            "'parallel_d_seconds' the same with D = 10 s; 'integral_time_ms' I as an integral time in ms "
-            "(K_i = P/T_i). The default is the only reading under which both cascades are in position within about "
-            "0.5 s of the end of either move, with or without velocity feedforward (steady state in about 2 s from "
-            "the start of the 1.5 s shoulder move, as the paper says), and the only one whose current PI zero "
-            "(I = 500 /s) sits on a realistic winding pole (L/R = 2 ms, the usual K_p/K_i = L/R design); the paper "
-            "robot's windings are assumed so. Under 'parallel' the position integrator's zero is at 0.1 rad/s: with "
-            "velocity feedforward the loops settle, without it (the paper's structure as drawn) the error after a "
-            "move decays with τ ≈ 10 s. 'series_td' leaves a limit cycle of tens of counts, 'parallel_d_seconds' one "
-            "of thousands, and 'integral_time_ms' drives the wrist into errors of tenths of a radian."
-        )
+    units_para = pg.Para(
+        "Table 2 prints P, I, D without units or the PID form. The readings measured here: 'series' (default) "
+        "reads each I as an integral rate 1/T_i of the ideal form P·(e + I∫e), so K_i = P·I (position 1000 /s², "
+        "speed 800 A/rad, current 5000 V/(A·s)), and D = 10 ms; 'series_td' the ideal form throughout, "
+        "K_d = P·T_d = 1 s; 'parallel' I as a plain gain (position 10 /s², current 500 V/(A·s)), D = 10 ms; "
+        "'parallel_d_seconds' the same with D = 10 s; 'integral_time_ms' I as an integral time in ms "
+        "(K_i = P/T_i). With the smoothed friction map (the paper robot's until issue 20) the default was the "
+        "only reading under which both cascades are in position within about 0.5 s of the end of either move, "
+        "with or without velocity feedforward (steady state in about 2 s from the start of the 1.5 s shoulder "
+        "move, as the paper says); with friction that does not damp at rest its loop rings where both moves end "
+        "(the summary names the axes that never settle). It is the only reading whose current PI zero "
+        "(I = 500 /s) sits on a realistic winding pole (L/R = 2 ms, the usual K_p/K_i = L/R design); the paper "
+        "robot's windings are assumed so. Under 'parallel' the position integrator's zero is at 0.1 rad/s: with "
+        "velocity feedforward the loops settle, without it (the paper's structure as drawn) the error after a "
+        "move decays with τ ≈ 10 s. 'series_td' leaves a limit cycle of tens of counts, 'parallel_d_seconds' one "
+        "of thousands, and 'integral_time_ms' drives the wrist into errors of tenths of a radian."
     )
-    b.append(_units_table(rep))
+    b.append(pg.Fold("Each reading of the unstated Table 2 units (text and table)", (units_para, _units_table(rep))))
 
     b.append(pg.Heading("Appendix B: configuration, versions, files", 2))
-    b.append(
-        pg.Bullets(
-            (
-                "metrics.json / metrics.csv: every metric of every kept run, the ratios, attribution and sweeps.",
-                "runs/<experiment>/<conditions>_<feedforward>_<controller>.npz: the time series of every kept run "
-                "(scaralab.load_result; scaralab compare).",
-                "config.json: the full configuration of every kept run (servo, conditions, mismatch, seed).",
-                "Versions: " + ", ".join(f"{k} {v}" for k, v in rep.versions.items()),
-                f"Specification: {json.dumps(spec.model_dump(mode='json'))}",
-            )
+    files = pg.Bullets(
+        (
+            "metrics.json / metrics.csv: every metric of every kept run, the ratios, attribution and sweeps.",
+            "runs/<experiment>/<conditions>_<feedforward>_<controller>.npz: the time series of every kept run "
+            "(scaralab.load_result; scaralab compare).",
+            "config.json: the full configuration of every kept run (servo, conditions, mismatch, seed).",
+            "Versions: " + ", ".join(f"{k} {v}" for k, v in rep.versions.items()),
+            f"Specification: {json.dumps(spec.model_dump(mode='json'))}",
         )
     )
-    for r in rep.runs:
-        b.append(pg.Details(f"{r.experiment} / {r.key}", json.dumps(_run_config(r), indent=1)))
+    configs = tuple(pg.Details(f"{r.experiment} / {r.key}", json.dumps(_run_config(r), indent=1)) for r in rep.runs)
+    b.append(pg.Fold("Files, versions, the specification and every kept run's configuration", (files, *configs)))
     return b
 
 
@@ -1106,7 +1116,7 @@ def _hinf_blocks(rep: Reproduction) -> list[pg.Block]:
             + ". "
             + _verdict(wins, losses, len(vals))
         ),
-        _robust_table(rep),
+        pg.Fold("Every case of the robustness study (table)", (_robust_table(rep),)),
     ]
 
 
@@ -1140,12 +1150,12 @@ def _loop_blocks(rep: Reproduction) -> list[pg.Block]:
             "coupling figures show why decoupling helps: the cascade's axes answer each other's references, computed "
             "torque's hardly at all."
         ),
-        _loops_table(rep),
+        pg.Fold("Every controller's margins at the folded and extended poses (table)", (_loops_table(rep),)),
         pg.FigureRef("loops_bode_extended", ""),
         pg.FigureRef("loops_coupling_folded", ""),
         pg.FigureRef("loops_coupling_folded_ct", ""),
         *[pg.FigureRef(f"loops_margins_{c}", "") for c in rep.pose_sweeps],
-        _pose_sweep_table(rep),
+        pg.Fold("Margins from folded to extended (table)", (_pose_sweep_table(rep),)),
     ]
 
 
