@@ -236,3 +236,15 @@ def test_long_runs_are_drawn_as_their_min_max_envelope():
         assert set(ye[2 * b : 2 * b + 2]) == {np.nanmin(chunk), np.nanmax(chunk)}
     short_t, short_y = envelope(t[:500], y[:500])
     assert short_t is not None and short_y.size == 500 and np.array_equal(short_y, y[:500], equal_nan=True)
+
+
+def test_log_error_axis_stops_at_the_floor_asked_for(runs):
+    """With a floor (the report's tenth of an encoder count) the log axis ends there instead of six decades below
+    its top; a floor above the data's top is ignored."""
+    top = float(np.max(np.abs(runs["independent"].error[:, 0]))) * 1e3
+    free = plot_errors(runs, axes=("shoulder",), log=True).get_axes()[0].get_ylim()
+    floor_rad = top * 1e-3 * 1e-2  # two decades below the top, in rad
+    cut = plot_errors(runs, axes=("shoulder",), log=True, floor={"shoulder": floor_rad}).get_axes()[0].get_ylim()
+    assert free[0] < cut[0] == pytest.approx(floor_rad * 1e3) and cut[1] == free[1]
+    high = plot_errors(runs, axes=("shoulder",), log=True, floor={"shoulder": 10.0}).get_axes()[0].get_ylim()
+    assert high == free

@@ -117,10 +117,11 @@ def reproduction_figures(rep: Reproduction) -> dict[str, tuple[object, str]]:
             )
         figs[f"{mv.name}_paper"] = (fig, cap)
         allc = {c: rep.run(mv.name, c).result for c in CONTROLLERS}
+        tenth = {a: 0.1 * _quantum(rep, a) for a in JOINT_NAMES}  # below a tenth of a count: quantisation noise
         figs[f"{mv.name}_controllers"] = (
-            plot_errors(allc, log=True, title=f"{mv.title}: all controllers, |error| (log scale)"),
+            plot_errors(allc, log=True, floor=tenth, title=f"{mv.title}: all controllers, |error| (log scale)"),
             f"{mv.title}: |tracking error| of every controller on a log scale ({cond}; computed torque with its "
-            "bandwidth-matched PID outer loop).",
+            "bandwidth-matched PID outer loop), down to a tenth of an encoder count.",
         )
         ideal = {c: rep.run(mv.name, c, conditions="ideal").result for c in CONTROLLERS}
         figs[f"{mv.name}_ideal"] = (

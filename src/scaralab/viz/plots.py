@@ -131,11 +131,14 @@ def _line(ax, t, y, *args, **kwargs):
     return ax.plot(*envelope(t, y), *args, **kwargs)
 
 
-def _log_axis(ax, values: list[np.ndarray]) -> None:
+def _log_axis(ax, values: list[np.ndarray], floor: float | None = None) -> None:
     top = max((float(np.nanmax(v)) for v in values if np.any(v > 0)), default=0.0)
     if top > 0:
         ax.set_yscale("log", nonpositive="mask")
-        ax.set_ylim(top * 10.0**-LOG_DECADES, top * 2.0)
+        low = top * 10.0**-LOG_DECADES
+        if floor is not None and 0.0 < floor < top:
+            low = max(low, floor)
+        ax.set_ylim(low, top * 2.0)
 
 
 def _finish(fig: Figure, title: str) -> Figure:
@@ -153,11 +156,14 @@ def plot_errors(
     title: str = "",
     unit: str = "mrad",
     log: bool = False,
+    floor: Mapping[str, float] | None = None,
 ) -> Figure:
     """Tracking error q_ref − q against time, one subplot per axis, one line per labelled run.
 
     ``unit`` is that of the rotary axes (``ANGLE_UNITS``); Z is in µm. With ``log=True`` the subplots show |e| on
-    a log scale (errors of different controllers differ 10–1000×); zero samples are left out there.
+    a log scale (errors of different controllers differ 10–1000×); zero samples are left out there, and the axis
+    spans :data:`LOG_DECADES` decades below its largest value, or down to ``floor[axis]`` [rad; m on Z] where that
+    is higher (a tenth of an encoder count, say: below it is quantisation noise).
     """
     labels, runs, cols = _runs(results)
     styles = _styles(cols)
@@ -176,7 +182,8 @@ def plot_errors(
                 drawn.append(e)
                 _line(ax, r.t, e, color=cols[label], linestyle=styles[label], label=label)
             if log:
-                _log_axis(ax, drawn)
+                low = None if floor is None or JOINT_NAMES[j] not in floor else floor[JOINT_NAMES[j]] * f
+                _log_axis(ax, drawn, low)
                 ax.set_ylabel(f"|{JOINT_NAMES[j]} error| [{u}]")
             else:
                 ax.axhline(0.0, color=REFERENCE_COLOUR, linewidth=0.6)
