@@ -180,6 +180,21 @@ def test_frd_tuned_gains_meet_the_spec_on_the_model(scenario):
             assert x.gain_margin_db >= 8.0 and x.phase_margin_deg >= 45.0 and x.peak_sensitivity <= 1.6, (q, a)
 
 
+def test_gains_tuned_from_frds_measured_with_friction_while_drifting_meet_the_spec_on_the_model(scenario):
+    """As a drive tunes an axis with Coulomb friction: the three rotary FRDs measured with the paper robot's LuGre
+    friction on, every rotary axis drifting at 0.1 rad/s (12.3 s: a 1.23 rad ramp centred on the pose), then tuned
+    and checked by the exact loop analysis at the pose (the default spec)."""
+    sc = _with_friction(scenario)
+    wide = {**FAST, "f_max": 1200.0, "samples_per_period": 2048, "n_lines": 60}
+    frds = [measure_frf(sc, pose=POSE, axis=a, drift=[0.1, 0.1, 0.1, 0.0], **wide) for a in ROTARY]
+    res = tune_from_frd(sc, frds, TuningSpec(delay_samples=1))
+    la = loop_analysis(res.config, sc.robot, POSE, conditions=sc.conditions, delay_samples=1)
+    assert la.stable
+    for a in ROTARY:
+        x = la.axes[a]
+        assert x.gain_margin_db >= 8.0 and x.phase_margin_deg >= 45.0 and x.peak_sensitivity <= 1.6, a
+
+
 @pytest.mark.parametrize(
     "kw, needle",
     [

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -270,7 +271,7 @@ def measure_frf(
     realisations: int | None = None,
     n_lines: int | None = 60,
     seed: int | None = None,
-    drift: float | None = None,
+    drift: float | Sequence[float] | None = None,
 ) -> FrfMeasurement:
     """Measure axis ``axis``'s plant and open loop at ``pose`` on the compiled closed loop of ``scenario``
     (module docstring).
