@@ -146,3 +146,12 @@ def test_study_tables_and_appendices_are_folded(reports):
                             ("One realistic condition at a time (table)", "only friction")):  # fmt: skip
         start = report.index(f"<details><summary>{summary}</summary>")
         assert start < report.index(inside, start) < report.index("</details>", start), summary
+
+
+def test_an_empty_note_column_is_left_out():
+    from scaralab.report.reproduction import _without_empty_notes
+
+    empty = page.Table(("cut-off", "shoulder", "note"), (("5 Hz", "2×", ""), ("off", "3×", "")), "cap")
+    assert _without_empty_notes(empty) == page.Table(("cut-off", "shoulder"), (("5 Hz", "2×"), ("off", "3×")), "cap")
+    kept = page.Table(("cut-off", "shoulder", "note"), (("5 Hz", "2×", "diverged"), ("off", "3×", "")), "cap")
+    assert _without_empty_notes(kept) is kept

@@ -444,13 +444,26 @@ def _model_error_table(rep: Reproduction, exp: str) -> pg.Table:
     return pg.Table(("model error", *_ROT), tuple(rows), cap)
 
 
+def _without_empty_notes(table: pg.Table) -> pg.Table:
+    """``table`` without its "note" column where no row has a note."""
+    if "note" not in table.header:
+        return table
+    k = table.header.index("note")
+    if any(row[k] for row in table.rows):
+        return table
+    drop = lambda cells: tuple(c for i, c in enumerate(cells) if i != k)  # noqa: E731
+    return pg.Table(drop(table.header), tuple(drop(r) for r in table.rows), table.caption)
+
+
 def _filter_table(rep: Reproduction, exp: str) -> pg.Table:
     pts = sorted(rep.sweep(exp, "filter"), key=lambda p: math.inf if p.value is None else float(p.value))
     rows = tuple(
         ("off" if p.value is None else f"{float(p.value):g} Hz", *(format_ratio(x) for x in p.ratio[:3]), p.failure)
         for p in pts
     )
-    return pg.Table(("cut-off", *_ROT, "note"), rows, "Ratio per axis against the feedforward filter's cut-off.")
+    return _without_empty_notes(
+        pg.Table(("cut-off", *_ROT, "note"), rows, "Ratio per axis against the feedforward filter's cut-off.")
+    )
 
 
 def _conditions_table(rep: Reproduction) -> pg.Table:
@@ -505,20 +518,22 @@ def _units_table(rep: Reproduction) -> pg.Table:
                     "",
                 )
             )
-    return pg.Table(
-        (
-            "experiment",
-            "Table 2 reading",
-            "velocity feedforward",
-            "controller",
-            "peak |e| S/E/W [mrad]",
-            "settling S/E/W [s] (— : not within the run)",
-            "|end e| S/E/W [counts]",
-            "note",
-        ),
-        tuple(rows),
-        "Each reading of the unstated Table 2 units, both cascades, each feedforward setting, realistic conditions "
-        "(motor data unchanged).",
+    return _without_empty_notes(
+        pg.Table(
+            (
+                "experiment",
+                "Table 2 reading",
+                "velocity feedforward",
+                "controller",
+                "peak |e| S/E/W [mrad]",
+                "settling S/E/W [s] (— : not within the run)",
+                "|end e| S/E/W [counts]",
+                "note",
+            ),
+            tuple(rows),
+            "Each reading of the unstated Table 2 units, both cascades, each feedforward setting, realistic conditions "
+            "(motor data unchanged).",
+        )
     )
 
 
