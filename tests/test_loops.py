@@ -199,7 +199,8 @@ def test_model_mismatch_couples_computed_torque_and_state_space_outer_loop_equal
 
 def test_pose_sweep_and_the_paper_defaults_are_stable_with_margins():
     sweep = pose_sweep(ServoConfig(), ROBOT, 4)
-    assert sweep.elbow_deg[0] == pytest.approx(170.0) and sweep.elbow_deg[-1] == pytest.approx(0.0)
+    # folded to extended, closer together towards extended, where the margins fall fastest
+    np.testing.assert_allclose(sweep.elbow_deg, [170.0, 170.0 * 4 / 9, 170.0 / 9, 0.0])
     assert sweep.stable.all()
     assert len(sweep.rows()) == 16
     for name in scaralab.JOINT_NAMES:
@@ -208,6 +209,12 @@ def test_pose_sweep_and_the_paper_defaults_are_stable_with_margins():
         assert np.all(sweep.bandwidth_hz[name] > 5.0)
     # the shoulder inertia grows about 4× from folded to extended: its crossover moves
     assert sweep.crossover_hz["shoulder"][0] != pytest.approx(sweep.crossover_hz["shoulder"][-1], rel=0.05)
+    # its figure runs as its title says: folded (170°) on the left, extended (0°) on the right
+    from scaralab.viz.loop_plots import plot_margins_vs_pose
+
+    axes = plot_margins_vs_pose(sweep).get_axes()
+    assert all(ax.get_xlim()[0] > ax.get_xlim()[1] for ax in axes)
+    assert axes[-1].get_xlabel() == "elbow angle [deg] (wrist = −elbow): folded → extended"
 
 
 def test_bad_input_is_refused():

@@ -789,14 +789,15 @@ class PoseSweep:
 def pose_sweep(config, robot: Robot | None = None, poses=None, **kwargs) -> PoseSweep:
     """:func:`loop_analysis` at each of ``poses`` and its margins per axis.
 
-    ``poses``: elbow angles [deg] (wrist = −elbow, shoulder 0, z 0), an int n (n angles from 170° to 0°; default
-    10), or an (N, 4) array of q. Other keywords go to :func:`loop_analysis`.
+    ``poses``: elbow angles [deg] (wrist = −elbow, shoulder 0, z 0), an int n (n angles from 170° to 0°, closer
+    together towards the extended pose, where the margins fall fastest: 170·(1 − k/(n − 1))²; default 10), or an
+    (N, 4) array of q. Other keywords go to :func:`loop_analysis`.
     """
     if poses is None or isinstance(poses, (int, np.integer)):
         n = 10 if poses is None else int(poses)
         if n < 2:
             raise ValueError(f"poses = {poses!r}: at least 2 poses")
-        poses = np.linspace(170.0, 0.0, n)
+        poses = 170.0 * (1.0 - np.arange(n) / (n - 1)) ** 2
     arr = np.asarray(poses, float)
     if arr.ndim == 1:
         qs = np.array([[0.0, math.radians(e), -math.radians(e), 0.0] for e in arr])

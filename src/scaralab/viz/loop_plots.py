@@ -169,6 +169,8 @@ def plot_margins_vs_pose(sweep: PoseSweep, *, title: str = "") -> Figure:
                 ax.plot(sweep.elbow_deg, getattr(sweep, key)[a], marker=".", label=a)
             ax.set_ylabel(label)
         for ax in axs[2:]:
-            ax.set_xlabel("elbow angle [deg] (wrist = −elbow)")
+            ax.set_xlabel("elbow angle [deg] (wrist = −elbow): folded → extended")
+        if sweep.elbow_deg.size > 1 and sweep.elbow_deg[0] > sweep.elbow_deg[-1]:
+            axs[0].invert_xaxis()  # shared by all four: folded on the left, extended on the right, as the title says
         axs[0].legend(fontsize="small")
         return _finish(fig, title or "margins and bandwidth from folded to extended")
