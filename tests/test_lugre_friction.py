@@ -350,3 +350,18 @@ def test_outside_engine_plant_with_lugre_equals_the_engine_bit_for_bit():
     assert np.max(np.abs(ours.qd)) > 0.1  # it slid
     for name in ("q", "qd", "current_cmd", "current", "voltage"):
         np.testing.assert_array_equal(getattr(outside, name), getattr(ours, name), err_msg=name)
+
+
+def test_rescaled_bristles_follow_the_rule_for_a_new_breakaway_level():
+    """rescaled_bristles (the identified robot's LuGre axes) equals with_lugre_friction's rule applied afresh to the
+    new sliding level: the same pre-sliding displacement and bristle damping ratio."""
+    from scaralab.model.friction import rescaled_bristles
+
+    lugre = scaralab.paper_robot()
+    data = scaralab.paper_robot(friction="smoothed").to_dict()
+    data["drives"]["elbow"]["friction"].update(coulomb=0.13, stribeck=0.0)
+    fresh = with_lugre_friction(Robot.from_dict(data)).drives.elbow.friction
+    got = rescaled_bristles(lugre.drives.elbow.friction, 0.13)
+    assert got["bristle_stiffness"] == pytest.approx(fresh.bristle_stiffness, rel=1e-12)
+    assert got["bristle_damping"] == pytest.approx(fresh.bristle_damping, rel=1e-12)
+    assert rescaled_bristles(lugre.drives.elbow.friction, 0.0)["model"] == "smoothed"

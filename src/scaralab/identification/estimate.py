@@ -19,13 +19,13 @@ The model (:mod:`scaralab.model.regressor`) is τ = Y(q, q̇, q̈)·β, β the 1
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import linalg, optimize
 
 from ..errors import ParameterError
+from ..model.friction import rescaled_bristles
 from ..model.records import JOINT_NAMES, Robot, replace
 from ..model.regressor import BASE_PARAMETERS, N_BASE, base_parameters, base_regressor
 from .log import DriveLog
@@ -300,29 +300,13 @@ def identified_robot(nominal: Robot, beta, *, unseparable=None) -> Robot:
             fv, fc = (_snap(float(v), 0.0, np.inf, 1e-9) for v in (beta[7 + j], beta[11 + j]))
             fr.update(viscous=fv, coulomb=fc, stribeck=0.0)
             if fr.get("model") == "lugre":  # the bristles are not identified: the nominal's rule kept
-                fr.update(_rescaled_bristles(nominal.drives.as_tuple()[j].friction, fc))
+                fr.update(rescaled_bristles(nominal.drives.as_tuple()[j].friction, fc))
         changes["drives"] = drives
     name = nominal.name if nominal.name.endswith("-identified") else f"{nominal.name}-identified"
     try:
         return replace(nominal, name=name, **changes)
     except ParameterError as exc:
         raise ParameterError([(f"identified {path}", msg) for path, msg in exc.problems]) from None
-
-
-def _rescaled_bristles(nominal, coulomb: float) -> dict:
-    """The LuGre bristle parameters of an axis whose breakaway level the identification set to ``coulomb`` (its
-    Stribeck part is not identified: 0): the nominal's pre-sliding displacement δ = (F_c + F_s)/σ0 and its bristle
-    damping ratio kept (σ0 = F_c/δ, σ1 ∝ √σ0: :func:`scaralab.model.with_lugre_friction`'s rule); an axis
-    identified without Coulomb friction has nothing that sticks and takes the smoothed model (with F_c = 0 it is
-    viscous friction alone)."""
-    if coulomb <= 0.0:
-        return {"model": "smoothed", "bristle_stiffness": None, "bristle_damping": None}
-    delta = (nominal.coulomb + nominal.stribeck) / nominal.bristle_stiffness
-    s0 = coulomb / delta
-    return {
-        "bristle_stiffness": s0,
-        "bristle_damping": nominal.bristle_damping * math.sqrt(s0 / nominal.bristle_stiffness),
-    }
 
 
 def _snap(v: float, lo: float, hi: float, tol: float) -> float:

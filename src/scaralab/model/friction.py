@@ -27,7 +27,7 @@ import numpy as np
 from .dynamics import mass_matrix
 from .records import JOINT_NAMES, Robot
 
-__all__ = ["with_lugre_friction", "PRESLIDING_DISPLACEMENT", "BRISTLE_DAMPING_RATIO"]
+__all__ = ["with_lugre_friction", "rescaled_bristles", "PRESLIDING_DISPLACEMENT", "BRISTLE_DAMPING_RATIO"]
 
 #: default pre-sliding displacement δ per axis: 20 µrad on the rotary axes, 5 µm on Z (see the module)
 PRESLIDING_DISPLACEMENT: tuple[float, float, float, float] = (20e-6, 20e-6, 20e-6, 5e-6)
@@ -65,3 +65,16 @@ def with_lugre_friction(
         f.update(model="lugre", bristle_stiffness=float(s0),
                  bristle_damping=float(2.0 * damping_ratio * math.sqrt(s0 * m[j])))  # fmt: skip
     return Robot.from_dict(data)
+
+
+def rescaled_bristles(friction, breakaway: float) -> dict:
+    """The LuGre bristle parameters of ``friction`` (a LuGre :class:`~scaralab.model.records.Friction`) for a new
+    breakaway level F_c + F_s = ``breakaway`` by the module's rule, its pre-sliding displacement δ = (F_c + F_s)/σ0
+    and its bristle damping ratio kept: σ0 = breakaway/δ, σ1 ∝ √σ0 (the same axis, so the same M_jj). A level of
+    0 leaves nothing that sticks: the smoothed model (with no Coulomb friction, viscous friction alone). The fields
+    to update, as a dict."""
+    if breakaway <= 0.0:
+        return {"model": "smoothed", "bristle_stiffness": None, "bristle_damping": None}
+    s0 = breakaway * friction.bristle_stiffness / (friction.coulomb + friction.stribeck)
+    s1 = friction.bristle_damping * math.sqrt(s0 / friction.bristle_stiffness)
+    return {"bristle_stiffness": s0, "bristle_damping": s1}

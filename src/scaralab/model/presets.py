@@ -15,7 +15,6 @@ from .records import (
     Drives,
     Encoder,
     Friction,
-    FrictionModel,
     JointLimit,
     Limits,
     Link,
@@ -98,8 +97,7 @@ def paper_robot(*, drives: bool = True, friction: str = "lugre") -> Robot:
     bristle parameters of :func:`~scaralab.model.friction.with_lugre_friction`, ``PROVENANCE``) or ``"smoothed"``
     (the tanh map, the default before issue 20: at rest it acts as 70–400 N·m·s/rad of damping).
     """
-    model = FrictionModel(friction) if friction in ("lugre", "smoothed") else None
-    if model is None:
+    if friction not in ("lugre", "smoothed"):
         raise ValueError(f'friction = {friction!r}: must be "lugre" or "smoothed"')
     robot = Robot(
         name="paper-table3",
@@ -125,7 +123,7 @@ def paper_robot(*, drives: bool = True, friction: str = "lugre") -> Robot:
     )
     if not drives:
         return robot.model_copy(update={"drives": None})
-    return with_lugre_friction(robot) if model is FrictionModel.LUGRE else robot
+    return with_lugre_friction(robot) if friction == "lugre" else robot
 
 
 def _drive(kt, r, ind, rotor, ipk, icont, counts, visc, coul, strib) -> Drive:

@@ -233,6 +233,7 @@ def reproduction_figures(rep: Reproduction) -> dict[str, tuple[object, str]]:
 
 
 def _loops_table(rep: Reproduction) -> pg.Table:
+    fx = facts(rep)
     rows = []
     for ctrl, per_pose in rep.loops.items():
         for pose, la in per_pose.items():
@@ -245,7 +246,7 @@ def _loops_table(rep: Reproduction) -> pg.Table:
         ("controller", "pose", "axis", "GM [dB]", "PM [deg]", "delay margin [ms]", "M_s", "bandwidth [Hz]", "loop"),
         tuple(rows),
         f"Loop-at-a-time margins of the linearised servo (scaralab.loop_analysis; realistic sensing, "
-        f"{facts(rep).current_loop_short}, {facts(rep).delay_short}, exact model; the decoupled cascade's feedback "
+        f"{fx.current_loop_short}, {fx.delay_short}, exact model; the decoupled cascade's feedback "
         "loops are the independent cascade's).",
     )
 
