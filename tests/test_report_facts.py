@@ -56,6 +56,8 @@ def test_the_paper_robots_report_states_its_inputs(reports):
     assert rows["torque constant K_t [N·m/A (N/A)]"][5] == PAPER_ROBOT_ASSUMPTIONS["drives.*.motor.torque_constant"]
     assert rows["encoder [counts/rev (counts/m)]"][1:5] == ("4·10⁶", "4·10⁶", "4·10⁶", "10⁷")
     assert rows["friction model"][1:5] == ("lugre",) * 4 and "bristle stiffness σ0 [N·m/rad (N/m)]" in rows
+    assert rows["Coulomb friction [N·m (N)]"][5] == "as above"  # the friction assumption once, on its first row
+    assert rows["viscous friction [N·m·s/rad (N·s/m)]"][5] == PAPER_ROBOT_ASSUMPTIONS["drives.*.friction"]
     assert "3·10⁶" in md  # Z's bristle stiffness, in the drive table of the page
 
 

@@ -145,14 +145,17 @@ def _value(v) -> str:
 def drive_rows(robot: Robot) -> tuple[tuple[str, ...], ...]:
     """(quantity [unit], shoulder, elbow, wrist, z, source) per drive quantity of ``robot``: units on Z in
     brackets; the source the paper robot's documented assumption (the paper gives no drive data) or, for any other
-    robot, its robot file. A LuGre quantity is listed only where some axis has LuGre friction."""
+    robot, its robot file ("as above" where the paper robot's assumption is the previous row's). A LuGre quantity
+    is listed only where some axis has LuGre friction."""
     drives = robot.drives.as_tuple()
     paper = is_paper_robot(robot)
     lugre = any(d.friction.model is FrictionModel.LUGRE for d in drives)
-    rows = []
+    rows, previous = [], None
     for label, unit, read, key in _DRIVE_FIELDS:
         if key == "drives.*.friction.model" and label.startswith("bristle") and not lugre:
             continue
         source = PAPER_ROBOT_ASSUMPTIONS[key] if paper else f"the robot file ({robot.name})"
-        rows.append((f"{label} [{unit}]" if unit else label, *(_value(read(d)) for d in drives), source))
+        shown = "as above" if paper and source == previous else source  # one assumption's text once, not five times
+        rows.append((f"{label} [{unit}]" if unit else label, *(_value(read(d)) for d in drives), shown))
+        previous = source
     return tuple(rows)

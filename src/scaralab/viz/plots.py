@@ -189,7 +189,8 @@ def plot_errors(
                 ax.axhline(0.0, color=REFERENCE_COLOUR, linewidth=0.6)
                 ax.set_ylabel(f"{JOINT_NAMES[j]} error [{u}]")
         subs[-1].set_xlabel("time [s]")
-        subs[0].legend(loc="best")
+        # above the top subplot, one row, outside the data (a legend inside covered the curves of long runs)
+        subs[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.02), ncols=min(len(labels), 3), frameon=False)
         return _finish(fig, title)
 
 
