@@ -16,22 +16,21 @@ import scaralab
 from scaralab.analysis import run_metrics
 from scaralab.control import AxisPD, ComputedTorqueGains, ServoConfig, Table2Reading
 from scaralab.experiments.paper import (
-    CONDITION_NAMES,
     CONTROLLERS,
-    ROBUST_DISTURBANCES,
     Feedforward,
     Reproduction,
     ReproductionSpec,
     paper_moves,
     reproduce,
 )
+from scaralab.experiments.studies import CONDITION_NAMES, ROBUST_DISTURBANCES
 from scaralab.model.records import JOINT_NAMES, replace
-from scaralab.report import page
 from scaralab.report.document import metrics_document
 from scaralab.report.reproduction import report_blocks
 from scaralab.sim import Conditions, Mismatch, Scenario, simulate
 from scaralab.sim.conditions import nominal_robot
 from scaralab.trajectory import Hold
+from scaralab.viz import page
 
 ROBOT = scaralab.paper_robot()
 ROTARY = JOINT_NAMES[:3]
@@ -406,79 +405,90 @@ def test_settled_start_holds_z_against_gravity_under_model_mismatch(kind, ideal_
 
 
 def metrics_ratio(point) -> dict[str, float]:
-    num = np.array([point.independent.axes[a].peak_error_rad for a in JOINT_NAMES])
-    den = np.array([point.decoupled.axes[a].peak_error_rad for a in JOINT_NAMES])
+    num = np.array([point.baseline.axes[a].peak_error_rad for a in JOINT_NAMES])
+    den = np.array([point.other.axes[a].peak_error_rad for a in JOINT_NAMES])
     return ratio_dict(num, den)
 
 
 @pytest.mark.parametrize("exp", EXPERIMENTS)
 def test_model_error_points_cover_every_spread_and_seed(rep, exp):
     spec = rep.spec
-    pts = rep.sweep(exp, "model_error")
-    assert len(pts) == len(spec.sensitivity_spreads) * spec.sensitivity_seeds
+    res = rep.study("model_error")
+    per = res.points[exp]
+    assert list(per) == list(spec.sensitivity_spreads)
+    pts = [c for cs in per.values() for c in cs]
     for s in spec.sensitivity_spreads:
-        at = [p for p in pts if p.value == s]
-        assert len(at) == spec.sensitivity_seeds, s
-        assert len({p.seed for p in at}) == spec.sensitivity_seeds, s
+        assert len(per[s]) == spec.sensitivity_seeds, s
+        assert len({c.seed for c in per[s]}) == spec.sensitivity_seeds, s
+        # the summary is the one aggregation rule over the seeds' ratios
+        for j, a in enumerate(ROTARY):
+            assert res.summary[exp][s][a].median == pytest.approx(float(np.median([c.ratio[j] for c in per[s]])))
     for p in pts:
         assert p.failure == ""
-        assert p.independent is not None and p.decoupled is not None
+        assert p.baseline is not None and p.other is not None
         assert_ratios_equal(dict(zip(JOINT_NAMES, p.ratio)), metrics_ratio(p))
         for a in ROTARY:
-            assert p.independent.axes[a].peak_error_rad > 0
+            assert p.baseline.axes[a].peak_error_rad > 0
     # the model error reaches the decoupled cascade (its feedforward reads the nominal model)
-    assert len({p.decoupled.axes["elbow"].peak_error_rad for p in pts}) == len(pts)
+    assert len({p.other.axes["elbow"].peak_error_rad for p in pts}) == len(pts)
 
 
 @pytest.mark.parametrize("exp", EXPERIMENTS)
 def test_filter_points_use_the_main_independent_run_as_baseline(rep, exp):
     spec = rep.spec
-    pts = rep.sweep(exp, "filter")
-    assert [p.value for p in pts] == list(spec.filter_cutoffs_hz)
+    per = rep.study("filter").points[exp]
+    assert list(per) == list(spec.filter_cutoffs_hz)
     main = rep.run(exp, "independent")
-    for p in pts:
+    for p in per.values():
         assert p.failure == ""
-        assert p.independent.as_dict() == main.metrics.as_dict()
+        assert p.baseline.as_dict() == main.metrics.as_dict()
         assert p.seed == spec.seed
         assert_ratios_equal(dict(zip(JOINT_NAMES, p.ratio)), metrics_ratio(p))
     # the point at the main run's cut-off is the main comparison (same scenario, deterministic simulation)
-    at_main = next(p for p in pts if p.value == spec.acceleration_filter_hz)
-    assert at_main.decoupled.as_dict() == rep.run(exp, "decoupled_feedforward").metrics.as_dict()
+    at_main = per[spec.acceleration_filter_hz]
+    assert at_main.other.as_dict() == rep.run(exp, "decoupled_feedforward").metrics.as_dict()
     assert_ratios_equal(dict(zip(JOINT_NAMES, at_main.ratio)), rep.ratios(exp)["decoupled_feedforward"])
     # and the cut-off matters
-    assert len({p.decoupled.axes["shoulder"].peak_error_rad for p in pts}) == len(pts)
+    assert len({p.other.axes["shoulder"].peak_error_rad for p in per.values()}) == len(per)
 
 
 @pytest.mark.parametrize("exp", EXPERIMENTS)
 def test_units_points_cover_every_reading(rep, exp):
-    pts = rep.sweep(exp, "units")
-    expected = sorted((rd.value, ff.value) for rd in rep.spec.readings for ff in Feedforward)
-    assert sorted((p.value, p.feedforward.value) for p in pts) == expected
-    for p in pts:
+    res = rep.study("units")
+    per = res.points[exp]
+    assert sorted((rd.value, ff.value) for rd, ff in per) == sorted(
+        (rd.value, ff.value) for rd in rep.spec.readings for ff in Feedforward
+    )
+    for p in per.values():
         assert p.failure == ""
         assert_ratios_equal(dict(zip(JOINT_NAMES, p.ratio)), metrics_ratio(p))
     # the main runs use the default reading (SERIES): its points repeat the main comparison of each setting
     for ff in Feedforward:
-        series = next(p for p in pts if p.value == "series" and p.feedforward is ff)
-        assert series.independent.as_dict() == rep.run(exp, "independent", feedforward=ff).metrics.as_dict()
-        assert series.decoupled.as_dict() == rep.run(exp, "decoupled_feedforward", feedforward=ff).metrics.as_dict()
-        parallel = next(p for p in pts if p.value == "parallel" and p.feedforward is ff)
-        assert parallel.independent.as_dict() != series.independent.as_dict()
+        series = res.point(exp, Table2Reading.SERIES, ff)
+        assert series.baseline.as_dict() == rep.run(exp, "independent", feedforward=ff).metrics.as_dict()
+        assert series.other.as_dict() == rep.run(exp, "decoupled_feedforward", feedforward=ff).metrics.as_dict()
+        parallel = res.point(exp, Table2Reading.PARALLEL, ff)
+        assert parallel.baseline.as_dict() != series.baseline.as_dict()
 
 
-def test_sweeps_hold_only_the_six_studies(rep):
+def test_the_studies_run_exactly_their_jobs(rep):
+    """The reproduction ran the default studies, in report order, and nothing else: its runs are the main runs and
+    the studies' jobs, each study's job count that of its spec."""
     spec = rep.spec
-    per_move = (
-        len(spec.sensitivity_spreads) * spec.sensitivity_seeds
-        + len(spec.filter_cutoffs_hz)
-        + len(CONDITION_NAMES)
-        + 1  # the ideal case without the feedforward filter
-        + len(spec.readings) * len(Feedforward)
-        + len(spec.robust_spreads) * spec.robust_seeds * len(ROBUST_DISTURBANCES)
-    )
-    assert len(rep.sweeps) == 2 * per_move
-    assert {p.study for p in rep.sweeps} == {"model_error", "filter", "ideal_filter", "conditions", "units", "robust"}
-    assert {p.experiment for p in rep.sweeps} == set(EXPERIMENTS)
+    assert rep.study_names == ("model_error", "filter", "conditions", "robust", "units")
+    per_move = {
+        "model_error": len(spec.sensitivity_spreads) * spec.sensitivity_seeds * 2,
+        "filter": len(spec.filter_cutoffs_hz) + 1,  # the decoupled runs, and the ideal one without the filter
+        "conditions": len(CONDITION_NAMES) * 2,
+        "robust": len(spec.robust_spreads) * spec.robust_seeds * len(ROBUST_DISTURBANCES) * 2,
+        "units": len(spec.readings) * len(Feedforward) * 2,
+    }
+    n_equal = sum(len(p) + 1 for p in rep.equal_robustness.peaks.values())
+    assert rep.runs_simulated == len(rep.runs) + 2 * sum(per_move.values()) + n_equal
+    for name in per_move:
+        assert set(rep.study(name).points) == set(EXPERIMENTS)
+    with pytest.raises(KeyError, match="no study 'nope'.*model_error, filter"):
+        rep.study("nope")
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -551,8 +561,7 @@ def units_rep() -> Reproduction:
 
 
 def _units(rep: Reproduction, exp: str, reading: Table2Reading, ff: Feedforward):
-    (p,) = [q for q in rep.sweep(exp, "units") if q.value == reading.value and q.feedforward is ff]
-    return p
+    return rep.study("units").point(exp, reading, ff)
 
 
 @pytest.mark.parametrize("ff", list(Feedforward))
@@ -563,8 +572,8 @@ def test_default_reading_never_settles_its_elbow_and_wrist_with_lugre_friction(u
     wrist never stay inside ±20 counts for 50 ms (the ring: the next test), though they end within 2 counts."""
     p = _units(units_rep, exp, Table2Reading.SERIES, ff)
     for a in ("elbow", "wrist"):
-        assert math.isnan(p.independent.axes[a].settling_time_s), a
-        assert abs(p.independent.axes[a].end_error_rad) < 2 * Q_ROT, a
+        assert math.isnan(p.baseline.axes[a].settling_time_s), a
+        assert abs(p.baseline.axes[a].end_error_rad) < 2 * Q_ROT, a
 
 
 def test_table2_rings_at_370_hz_with_lugre_and_holds_still_with_the_smoothed_friction():
@@ -594,11 +603,11 @@ def test_table2_rings_at_370_hz_with_lugre_and_holds_still_with_the_smoothed_fri
 
 def test_parallel_reading_settles_only_with_velocity_feedforward(units_rep):
     with_ff = _units(units_rep, "shoulder_0_180", Table2Reading.PARALLEL, Feedforward.VELOCITY)
-    assert all(math.isfinite(with_ff.independent.axes[a].settling_time_s) for a in ROTARY)
+    assert all(math.isfinite(with_ff.baseline.axes[a].settling_time_s) for a in ROTARY)
     without = _units(units_rep, "shoulder_0_180", Table2Reading.PARALLEL, Feedforward.NONE)
-    end = abs(without.independent.axes["shoulder"].end_error_rad) / Q_ROT
+    end = abs(without.baseline.axes["shoulder"].end_error_rad) / Q_ROT
     assert end > 500  # about 1500 counts left 2 s after the move
-    assert math.isnan(without.independent.axes["shoulder"].settling_time_s)
+    assert math.isnan(without.baseline.axes["shoulder"].settling_time_s)
 
 
 def test_parallel_reading_tail_decays_with_a_time_constant_of_seconds():
@@ -626,13 +635,13 @@ def test_parallel_reading_tail_decays_with_a_time_constant_of_seconds():
 @pytest.mark.parametrize("exp", EXPERIMENTS)
 def test_series_td_reading_leaves_a_limit_cycle(units_rep, exp):
     p = _units(units_rep, exp, Table2Reading.SERIES_TD, Feedforward.VELOCITY)
-    assert any(math.isnan(p.independent.axes[a].settling_time_s) for a in ROTARY)
+    assert any(math.isnan(p.baseline.axes[a].settling_time_s) for a in ROTARY)
 
 
 @pytest.mark.parametrize("exp", EXPERIMENTS)
 def test_d_in_seconds_leaves_an_oscillation_of_hundreds_of_counts(units_rep, exp):
     p = _units(units_rep, exp, Table2Reading.PARALLEL_D_SECONDS, Feedforward.VELOCITY)
-    for m in (p.independent, p.decoupled):
+    for m in (p.baseline, p.other):
         assert max(abs(m.axes[a].end_error_rad) / Q_ROT for a in ROTARY) > 200
         assert all(math.isnan(m.axes[a].settling_time_s) for a in ROTARY)
 
@@ -640,7 +649,7 @@ def test_d_in_seconds_leaves_an_oscillation_of_hundreds_of_counts(units_rep, exp
 @pytest.mark.parametrize("exp", EXPERIMENTS)
 def test_integral_time_reading_drives_the_wrist_far_off(units_rep, exp):
     p = _units(units_rep, exp, Table2Reading.INTEGRAL_TIME_MS, Feedforward.VELOCITY)
-    assert p.independent.axes["wrist"].peak_error_rad > 0.1
+    assert p.baseline.axes["wrist"].peak_error_rad > 0.1
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -650,8 +659,9 @@ def test_integral_time_reading_drives_the_wrist_far_off(units_rep, exp):
 
 @pytest.mark.parametrize("exp", EXPERIMENTS)
 def test_conditions_study_switches_on_one_condition_at_a_time(rep, exp):
-    pts = rep.sweep(exp, "conditions")
-    assert [p.value for p in pts] == list(CONDITION_NAMES)
+    per = rep.study("conditions").points[exp]
+    assert list(per) == list(CONDITION_NAMES)
+    pts = list(per.values())
     for p in pts:
         assert p.failure == ""
         assert_ratios_equal(dict(zip(JOINT_NAMES, p.ratio)), metrics_ratio(p))
@@ -662,7 +672,7 @@ def test_conditions_study_switches_on_one_condition_at_a_time(rep, exp):
 
 
 def test_friction_caps_the_ratio_of_the_moving_shoulder(rep):
-    (p,) = [q for q in rep.sweep("shoulder_0_180", "conditions") if q.value == "friction"]
+    p = rep.study("conditions").points["shoulder_0_180"]["friction"]
     ideal = rep.ratios("shoulder_0_180", conditions="ideal")["decoupled_feedforward"]
     assert p.ratio[0] < 0.5 * ideal["shoulder"]
 
@@ -685,8 +695,8 @@ def test_computed_torque_hunts_against_friction_and_settles_without_it(rep):
 def test_the_filter_bounds_the_ideal_ratio(rep, exp):
     # under ideal conditions the 100 Hz acceleration filter is what holds decoupling to tens of times: without it,
     # hundreds (the report's claim)
-    (p,) = rep.sweep(exp, "ideal_filter")
-    assert p.independent.as_dict() == rep.run(exp, "independent", conditions="ideal").metrics.as_dict()
+    p = rep.study("filter").ideal_unfiltered[exp]
+    assert p.baseline.as_dict() == rep.run(exp, "independent", conditions="ideal").metrics.as_dict()
     ideal = rep.ratios(exp, conditions="ideal")["decoupled_feedforward"]
     for j, a in enumerate(ROTARY):
         assert p.ratio[j] > 100 and p.ratio[j] > 5 * ideal[a]
@@ -716,23 +726,24 @@ def test_hinf_designs_are_stable_and_matched_to_the_cascade(rep):
     for a in ROTARY:
         d = rep.hinf_design[a]
         assert d["stable"]
-        assert d["margin_phase_margin"] > 30 and d["margin_gain_margin"] > 2
+        assert d["phase_margin_deg"] > 30 and d["gain_margin_db"] > 20 * math.log10(2)
         # matched in closed-loop bandwidth to the cascade within 30 % (the quick run tries 5 W_S crossovers)
-        assert abs(d["bandwidth_rad_s"] / d["target_bandwidth_rad_s"] - 1) < 0.3
+        assert abs(d["bandwidth_hz"] / d["target_bandwidth_hz"] - 1) < 0.3
 
 
 @pytest.mark.parametrize("exp", EXPERIMENTS)
 def test_robust_points_compare_pid_with_hinf_under_each_disturbance(rep, exp):
-    pts = rep.sweep(exp, "robust")
-    assert {p.disturbance for p in pts} == set(ROBUST_DISTURBANCES)
+    per = rep.study("robust").points[exp]
+    assert {d for _, d in per} == set(ROBUST_DISTURBANCES)
+    pts = [c for cs in per.values() for c in cs]
     for p in pts:
         assert p.labels == ("computed_torque", "computed_torque_hinf")
         assert p.failure == ""
         assert_ratios_equal(dict(zip(JOINT_NAMES, p.ratio)), metrics_ratio(p))
     # a disturbance makes the errors larger than without it (the study really injects it)
-    none = next(p for p in pts if p.disturbance == "none")
-    sine = next(p for p in pts if p.disturbance == "elbow_sine")
-    assert sine.independent.axes["elbow"].peak_error_rad > 1.5 * none.independent.axes["elbow"].peak_error_rad
+    spread = rep.spec.robust_spreads[0]
+    none, sine = per[(spread, "none")][0], per[(spread, "elbow_sine")][0]
+    assert sine.baseline.axes["elbow"].peak_error_rad > 1.5 * none.baseline.axes["elbow"].peak_error_rad
 
 
 def test_the_weak_loop_of_the_cascade_shows_in_the_simulator(rep):

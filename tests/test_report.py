@@ -18,11 +18,11 @@ from typer.testing import CliRunner
 
 import scaralab
 from scaralab._files import atomic_write_bytes
-from scaralab.analysis import AXIS_METRIC_FIELDS, run_metrics
+from scaralab.analysis import AXIS_METRIC_FIELDS, axis_metric_name, run_metrics
 from scaralab.cli.app import app
 from scaralab.experiments import Feedforward, reproduce
 from scaralab.model.records import JOINT_NAMES
-from scaralab.report import page
+from scaralab.viz import page
 
 runner = CliRunner()
 
@@ -71,18 +71,25 @@ def test_the_drive_events_section_names_the_safety_functions_and_their_actions()
 
 
 def test_reproduce_applies_the_safety_functions_to_every_run():
-    from scaralab.control import OuterLoops
-    from scaralab.experiments.paper import ReproductionSpec, _plan, paper_moves
+    """Every run the reproduction plans — its main runs and every study's — gets the spec's safety functions."""
+    from scaralab.control import ComputedTorqueGains, OuterLoops
+    from scaralab.experiments import default_studies
+    from scaralab.experiments.paper import ReproductionSpec, Setup, _main_jobs, paper_moves
     from scaralab.model import paper_robot
     from scaralab.sim import AxisSafety, Safety
 
     robot = paper_robot()
     safety = Safety(z=AxisSafety(brake=True))
     moves = paper_moves(robot, settle_time=0.2)
-    jobs, _ = _plan(robot, ReproductionSpec.quick(safety=safety), moves, OuterLoops())
-    assert jobs and all(j.scenario.safety == safety for j in jobs)
-    plain, _ = _plan(robot, ReproductionSpec.quick(), moves, OuterLoops())
-    assert len(plain) == len(jobs) and all(j.scenario.safety is None for j in plain)
+
+    def scenarios(spec):
+        setup = Setup(robot, spec, moves, ComputedTorqueGains(), OuterLoops())
+        return [j.scenario for j in _main_jobs(setup)] + [j.scenario for s in default_studies() for j in s.jobs(setup)]
+
+    with_safety = scenarios(ReproductionSpec.quick(safety=safety))
+    assert with_safety and all(sc.safety == safety for sc in with_safety)
+    plain = scenarios(ReproductionSpec.quick())
+    assert len(plain) == len(with_safety) and all(sc.safety is None for sc in plain)
 
 
 def test_reproduce_refuses_a_safety_file_without_a_safety_table(tmp_path):
@@ -150,11 +157,11 @@ def test_metrics_json_equals_metrics_recomputed_from_the_saved_runs(out):
     for exp, ctrl, entry in _run_entries(doc):
         res = scaralab.load_result(folder / entry["run"])
         m = run_metrics(res, robot, settle_counts=spec["settle_counts"], settle_hold=spec["settle_hold"]).as_dict()
-        assert m["axes"] == entry["axes"], (exp, ctrl, entry["run"])
+        assert {a: {axis_metric_name(k, a): v for k, v in f.items()} for a, f in m["axes"].items()} == entry["axes"]
         assert m["tool_peak_error_um"] == entry["tool_peak_error_um"]
         peak = np.abs(res.error).max(axis=0)
         for j, a in enumerate(JOINT_NAMES):
-            assert entry["axes"][a]["peak_error_rad"] == peak[j]
+            assert entry["axes"][a]["peak_error_m" if a == "z" else "peak_error_rad"] == peak[j]
         seen.add(entry["run"])
     assert len(seen) == 26
 
@@ -162,7 +169,15 @@ def test_metrics_json_equals_metrics_recomputed_from_the_saved_runs(out):
 def test_metrics_json_layout_and_fair_ratios(out):
     folder, _ = out
     doc = json.loads((folder / "metrics.json").read_text())
-    assert {"experiments", "attribution", "conditions", "versions", "sensitivity", "units_appendix"} <= set(doc)
+    assert {"experiments", "attribution", "conditions", "versions", "studies"} <= set(doc)
+    assert list(doc["studies"]) == ["model_error", "filter", "conditions", "robust", "units"]
+    # the prismatic axis' metrics are named in its units (m, N), a rotary axis' in rad and N·m
+    z = doc["experiments"]["shoulder_0_180"]["controllers"]["independent"]["axes"]["z"]
+    assert {"peak_error_m", "end_error_m", "peak_force_n", "rms_force_n"} <= set(z) and "peak_error_rad" not in z
+    # a ratio beyond 10⁴ (an error at numerical zero) is written as "> 1e4", the rule of every output
+    every = [v for e in doc["experiments"].values() for blk in (e, e["ideal"], *e["settings"].values())
+             for r in blk["ratios"].values() for v in r.values()]  # fmt: skip
+    assert all(v is None or v == "> 1e4" or (isinstance(v, float) and v <= 1e4) for v in every)
     for name in ("shoulder_0_180", "folded_to_extended"):
         e = doc["experiments"][name]
         assert set(e["controllers"]) >= {"independent", "decoupled_feedforward", "computed_torque"}
@@ -179,7 +194,7 @@ def test_metrics_json_layout_and_fair_ratios(out):
         for c, ratios in e["ratios"].items():
             for a in ("shoulder", "elbow", "wrist"):
                 expected = ind[a]["peak_error_rad"] / e["controllers"][c]["axes"][a]["peak_error_rad"]
-                assert ratios[a] == pytest.approx(expected, rel=1e-12)
+                assert ratios[a] == ("> 1e4" if expected > 1e4 else pytest.approx(expected, rel=1e-12))
                 if c == "decoupled_feedforward":
                     assert ratios[a] > 1.0
         att = doc["attribution"][name]
@@ -201,8 +216,9 @@ def test_metrics_csv_matches_metrics_json(out):
     for _, _, entry in _run_entries(doc):
         for a in JOINT_NAMES:
             row = by_run[(entry["run"], a)]
+            assert (row["position_unit"], row["effort_unit"]) == (("m", "N") if a == "z" else ("rad", "N·m"))
             for f in AXIS_METRIC_FIELDS:
-                v = entry["axes"][a][f]
+                v = entry["axes"][a][axis_metric_name(f, a)]
                 if v is None:
                     assert math.isnan(float(row[f])) or math.isinf(float(row[f]))
                 else:

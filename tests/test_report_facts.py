@@ -11,10 +11,10 @@ from scaralab.control import Table2Reading
 from scaralab.experiments.paper import ReproductionSpec, reproduce
 from scaralab.model.presets import PAPER_ROBOT_ASSUMPTIONS
 from scaralab.model.records import Robot
-from scaralab.report import page
 from scaralab.report.document import metrics_document
 from scaralab.report.facts import drive_rows, facts, is_paper_robot, power_of_ten
 from scaralab.report.reproduction import report_blocks
+from scaralab.viz import page
 
 #: the smallest reproduction that still has every section the facts enter: one reading, one spread, one cut-off
 SMALL = dict(readings=(Table2Reading.SERIES,), sensitivity_spreads=(0.1,), filter_cutoffs_hz=(100.0,),
@@ -119,7 +119,6 @@ def test_numbers_a_reader_trusts():
 
 def test_one_unit_per_quantity_in_the_design_tables(reports):
     """Bandwidths in Hz and gain margins in dB in the H∞ and computed-torque tables, as in the loop tables."""
-    import math
 
     rep, md = reports["paper"]
     assert "target bandwidth [rad/s]" not in md and "GM [-]" not in md and "cascade bandwidth [rad/s]" not in md
@@ -127,8 +126,14 @@ def test_one_unit_per_quantity_in_the_design_tables(reports):
     line = [ln for ln in md.split("\n") if ln.startswith("| shoulder |") and md.index(header) < md.index(ln)][0]
     cells = [c.strip() for c in line.strip("|").split("|")]
     d = rep.hinf_design["shoulder"]
-    assert float(cells[1]) == pytest.approx(d["target_bandwidth_rad_s"] / (2 * math.pi), rel=5e-3)
-    assert float(cells[7]) == pytest.approx(20 * math.log10(d["margin_gain_margin"]), rel=5e-3)
+    assert float(cells[1]) == pytest.approx(d["target_bandwidth_hz"], rel=5e-3)
+    assert float(cells[7]) == pytest.approx(d["gain_margin_db"], rel=5e-3)
+    # metrics.json carries the same units: no bandwidth in rad/s, no gain margin as a factor
+    doc = metrics_document(rep)
+    assert not any(k.endswith("bandwidth_rad_s") or k == "margin_gain_margin" for a in doc["hinf_design"].values()
+                   for k in a)  # fmt: skip
+    ct = doc["experiments"]["shoulder_0_180"]["computed_torque_design"]["shoulder"]
+    assert set(ct) == {"cascade_bandwidth_hz", "natural_frequency_hz", "damping", "integral_per_s3"}
     assert "| experiment | axis | cascade bandwidth [Hz] | computed-torque ωn/2π [Hz] |" in md
 
 

@@ -188,6 +188,39 @@ def test_plot_curves_with_bands_and_reference_band():
         plot_curves(x, curves, xlabel="x [m]", ylabel="y [m]", reference_band=(1.0,))
 
 
+def test_plot_curves_ranges_stand_side_by_side_and_log_ticks_read_as_plain_numbers():
+    """The study figures' fixes (issue 21, item 6): min–max ranges as error bars shifted apart along x (no shaded
+    bands over each other), one "dotted: no filter" legend entry for the reference lines, plain tick labels on log
+    axes (no '6×10⁰')."""
+    x = np.array([5.0, 20.0, 100.0])
+    curves = {"shoulder": np.array([3.0, 5.0, 6.0]), "elbow": np.array([3.2, 5.1, 6.5])}
+    ranges = {k: (v * 0.9, v * 1.1) for k, v in curves.items()}
+    fig = plot_curves(x, curves, xlabel="cut-off [Hz]", ylabel="ratio [-]", logx=True, logy=True, ranges=ranges,
+                      reference_lines={"shoulder": 7.0, "elbow": 8.0}, reference_lines_label="no filter")  # fmt: skip
+    ax = fig.get_axes()[0]
+    from matplotlib.collections import LineCollection, PolyCollection
+
+    assert not any(isinstance(c, PolyCollection) for c in ax.collections)  # no shaded bands
+    assert sum(isinstance(c, LineCollection) for c in ax.collections) >= 2  # an error bar set per curve
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    xs = {k: lines[k].get_xdata() for k in curves}
+    assert np.all(xs["shoulder"] < x) and np.all(xs["elbow"] > x)  # dodged apart, each within 10 % of its x
+    assert np.all(np.abs(np.log10(xs["elbow"] / x)) < 0.1)
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert legend.count("dotted: no filter") == 1 and "shoulder range" not in legend
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig).draw()
+    labels = [t.get_text() for t in ax.yaxis.get_ticklabels(which="both") if t.get_text()]
+    labels += [t.get_text() for t in ax.xaxis.get_ticklabels(which="both") if t.get_text()]
+    assert labels and not any("10^" in t or "×" in t or "times" in t or "$" in t for t in labels), labels
+    assert "100" in labels and "5" in labels  # a major tick, and a minor one where a decade or less shows
+    with pytest.raises(ValueError, match=r"ranges\['wrist'\]: no curve of that label"):
+        plot_curves(x, curves, xlabel="x", ylabel="y", ranges={"wrist": (1, 2)})
+    with pytest.raises(ValueError, match="log x axis needs every x > 0"):
+        plot_curves(np.array([0.0, 1.0, 2.0]), curves, xlabel="x", ylabel="y", logx=True)
+
+
 def test_save_figure_writes_png_and_svg(runs, tmp_path):
     fig = plot_errors(runs)
     png, svg = save_figure(fig, tmp_path / "sub" / "errors")

@@ -23,6 +23,7 @@ __all__ = [
     "AxisMetrics",
     "RunMetrics",
     "AXIS_METRIC_FIELDS",
+    "axis_metric_name",
     "run_metrics",
     "ratios",
 ]
@@ -102,6 +103,21 @@ class AxisMetrics:
 
 
 AXIS_METRIC_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(AxisMetrics))
+
+
+def axis_metric_name(field: str, axis: str) -> str:
+    """The name of ``field`` as written for ``axis`` (metrics.json): the fields are named for a rotary axis (rad,
+    N·m); the prismatic Z axis' hold metres and newtons, so there ``_rad`` reads ``_m`` and ``_nm`` reads ``_n``
+    (``peak_error_rad`` → ``peak_error_m``, ``peak_torque_nm`` → ``peak_force_n``)."""
+    if field not in AXIS_METRIC_FIELDS:
+        raise ValueError(f"field = {field!r}: must be one of {', '.join(AXIS_METRIC_FIELDS)}")
+    if axis != "z":
+        return field
+    if field.endswith("_torque_nm"):
+        return field[: -len("_torque_nm")] + "_force_n"
+    if field.endswith("_rad"):
+        return field[: -len("_rad")] + "_m"
+    return field
 
 
 @dataclass(frozen=True)

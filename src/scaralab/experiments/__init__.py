@@ -4,11 +4,10 @@
 """
 
 from .paper import (
-    CONDITION_NAMES,
+    CASCADES,
     CONTROLLERS,
     LAW_CONTROLLERS,
     PAPER_REPORTED,
-    ROBUST_DISTURBANCES,
     Feedforward,
     Move,
     Reproduction,
@@ -19,8 +18,10 @@ from .paper import (
     realistic_conditions,
     reproduce,
 )
+from .studies import CONDITION_NAMES, ROBUST_DISTURBANCES, Study, StudyJob, default_studies
 
 __all__ = [
+    "CASCADES",
     "CONDITION_NAMES",
     "CONTROLLERS",
     "LAW_CONTROLLERS",
@@ -31,6 +32,9 @@ __all__ = [
     "Reproduction",
     "ReproductionSpec",
     "Run",
+    "Study",
+    "StudyJob",
+    "default_studies",
     "ideal_conditions",
     "paper_moves",
     "realistic_conditions",

@@ -41,6 +41,7 @@ from ..sim.simulate import SimulationDiverged
 from ..tuning import LoopSet, TuningResult, TuningSpec, plant_set, tune
 from ..tuning.plants import scenario_parts
 from ..tuning.tuner import conditions_for
+from ..viz.formatting import ratio_for_json
 from .paper import ReproductionSpec, _scenario, paper_moves, realistic_conditions
 
 __all__ = ["EqualRobustness", "equal_robustness", "CONTROLLERS", "table2_servo"]
@@ -125,11 +126,13 @@ class EqualRobustness:
         moves = {}
         for move, per in self.peaks.items():
             moves[move] = {
-                "peak_rad": {c: {a: num(p[j]) for j, a in enumerate(JOINT_NAMES)} for c, p in per.items()},
-                "ratio_independent_over": {c: {a: num(r[j]) for j, a in enumerate(_ROT)}
+                # peak errors in rad, Z's in m
+                "peak_error": {c: {a: num(p[j]) for j, a in enumerate(JOINT_NAMES)} for c, p in per.items()},
+                "ratio_independent_over": {c: {a: ratio_for_json(float(r[j])) for j, a in enumerate(_ROT)}
                                            for c, r in self.ratios(move).items()},
-                "table2_independent_peak_rad": {a: num(v) for a, v in zip(JOINT_NAMES, self.table2_peaks[move])},
-                "table2_over_tuned_independent": {a: num(v) for a, v in zip(_ROT, self.table2_over_tuned(move))},
+                "table2_independent_peak_error": {a: num(v) for a, v in zip(JOINT_NAMES, self.table2_peaks[move])},
+                "table2_over_tuned_independent": {a: ratio_for_json(float(v))
+                                                  for a, v in zip(_ROT, self.table2_over_tuned(move))},
             }  # fmt: skip
         return {
             "spec": self.spec.model_dump(mode="json"),

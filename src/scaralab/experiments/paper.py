@@ -40,7 +40,7 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
 from importlib import metadata as _md
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 from pydantic import Field, field_validator
@@ -57,10 +57,10 @@ from ..control.servo import (
     ServoConfig,
     Table2Reading,
 )
-from ..model.kinematics import forward_kinematics, jacobian
+from ..errors import ParameterError
 from ..model.records import JOINT_NAMES, Record, Robot
 from ..sim.batch import default_workers, iter_simulate, warm_up
-from ..sim.conditions import AxisDisturbance, Conditions, Disturbances, Mismatch
+from ..sim.conditions import Conditions, Mismatch
 from ..sim.result import SimulationResult
 from ..sim.safety import Safety
 from ..sim.simulate import Scenario, SimulationDiverged
@@ -73,16 +73,16 @@ from ..trajectory.limits import stretch_to_limits
 from ..tuning.spec import PlantSet
 
 __all__ = [
+    "CASCADES",
     "CONTROLLERS",
-    "CONDITION_NAMES",
     "LAW_CONTROLLERS",
-    "ROBUST_DISTURBANCES",
     "PAPER_REPORTED",
     "Feedforward",
     "Move",
     "ReproductionSpec",
     "Run",
-    "SweepPoint",
+    "Setup",
+    "StudyOutcome",
     "Reproduction",
     "paper_moves",
     "realistic_conditions",
@@ -106,16 +106,12 @@ _LAW = {
     "computed_torque_hinf": "computed_torque",
     "dob": "dob",
 }
+#: The compared pair of the headline: the independent cascade and the same cascade with the decoupling feedforward.
+CASCADES: tuple[str, str] = ("independent", "decoupled_feedforward")
 #: Controllers whose law tracks q̇_d by itself (no feedforward setting applies).
 LAW_CONTROLLERS = frozenset({"computed_torque", "computed_torque_hinf"})
-#: Disturbances of the robustness study (PD against PD plus robust): name → what it is.
-ROBUST_DISTURBANCES = {
-    "none": "no disturbance",
-    "blade_step": "a 5 N step force on the blade, perpendicular to the arm at the start pose (joint torques "
-    "J(q₀)ᵀF), at half the move",
-    "elbow_sine": "a 0.5 N·m, 8 Hz sine torque on the elbow",
-}
 _ROTARY = JOINT_NAMES[:3]
+_TWO_PI = 2.0 * math.pi
 
 #: What the paper reports, for the side-by-side table (values as printed).
 PAPER_REPORTED = {
@@ -340,23 +336,11 @@ class Run:
 
 
 @dataclass(frozen=True)
-class SweepPoint:
-    """One point of a sensitivity study: the independent ÷ decoupled peak-error ratio per axis (NaN if a run
-    diverged, with the message in ``failure``)."""
+class StudyOutcome:
+    """A study the reproduction ran (a :class:`scaralab.experiments.studies.Study`) and its typed result."""
 
-    experiment: str
-    study: str  # "model_error", "filter", "ideal_filter", "conditions", "units" or "robust"
-    value: float | str | None  # spread, cut-off [Hz] (None: off), the condition switched on, or the Table 2 reading
-    seed: int
-    ratio: tuple[float, float, float, float]
-    independent: RunMetrics | None = None
-    decoupled: RunMetrics | None = None
-    failure: str = ""
-    feedforward: Feedforward = Feedforward.VELOCITY  # the setting shared by both cascades of the point
-    #: the controllers whose metrics ``independent`` and ``decoupled`` hold (the robustness study compares
-    #: computed torque's PID with its H∞ outer loop)
-    labels: tuple[str, str] = ("independent", "decoupled_feedforward")
-    disturbance: str = "none"
+    study: object
+    result: object
 
 
 @dataclass(frozen=True)
@@ -367,7 +351,8 @@ class Reproduction:
     robot: Robot
     moves: tuple[Move, ...]
     runs: tuple[Run, ...]
-    sweeps: tuple[SweepPoint, ...]
+    #: the studies run beside the main runs, in report order (scaralab.experiments.studies)
+    studies: tuple[StudyOutcome, ...]
     computed_torque_design: dict[str, dict[str, dict[str, float]]]
     hinf_design: dict[str, dict]
     loops: dict[str, dict[str, object]]
@@ -401,7 +386,8 @@ class Reproduction:
         base = self.run(experiment, "independent", conditions=conditions, feedforward=feedforward).metrics
         return {
             c: ratios(base, self.run(experiment, c, conditions=conditions, feedforward=feedforward).metrics)
-            for c in CONTROLLERS[1:]
+            for c in CONTROLLERS
+            if c != "independent"
         }
 
     def attribution(self, experiment: str) -> dict[str, dict[str, float]]:
@@ -419,8 +405,16 @@ class Reproduction:
             "decoupling_given_velocity_feedforward": ratios(vff, both),
         }
 
-    def sweep(self, experiment: str, study: str) -> list[SweepPoint]:
-        return [p for p in self.sweeps if p.experiment == experiment and p.study == study]
+    def study(self, name: str):
+        """The result of the study called ``name`` (KeyError naming the studies run where it was not run)."""
+        for s in self.studies:
+            if s.study.name == name:
+                return s.result
+        raise KeyError(f"no study {name!r} in this reproduction; it ran: {', '.join(self.study_names) or 'none'}")
+
+    @property
+    def study_names(self) -> tuple[str, ...]:
+        return tuple(s.study.name for s in self.studies)
 
 
 def _cascade(reading: Table2Reading, ff: Feedforward) -> CascadeGains:
@@ -437,9 +431,9 @@ def _ct_gains(robot: Robot, reading: Table2Reading, q) -> tuple[ComputedTorqueGa
     for name, p, g in zip(JOINT_NAMES, pd.as_tuple(), cascade.as_tuple()):
         rate = g.position_i / g.position_p if g.position_p > 0 else 0.0
         axes[name] = AxisPD(natural_frequency=p.natural_frequency, damping=p.damping, integral=rate * p.kp)
-        design[name] = {
-            "cascade_bandwidth_rad_s": bws[name],
-            "natural_frequency_rad_s": p.natural_frequency,
+        design[name] = {  # one unit per quantity in every output: frequencies in Hz
+            "cascade_bandwidth_hz": bws[name] / _TWO_PI,
+            "natural_frequency_hz": p.natural_frequency / _TWO_PI,
             "damping": p.damping,
             "integral_per_s3": rate * p.kp,
         }
@@ -464,61 +458,86 @@ def _hinf_loops(robot: Robot, spec: "ReproductionSpec", reading: Table2Reading) 
             candidates=spec.hinf_candidates,
         )
         loops[axis] = outer_loop(d.controller, servo.servo_period, method="tustin", label="hinf")
-        summary[axis] = {
-            "target_bandwidth_rad_s": bws[axis],
-            "bandwidth_rad_s": d.margins.bandwidth,
+        m = d.margins
+        summary[axis] = {  # one unit per quantity in every output: frequencies in Hz, gain margins in dB
+            "target_bandwidth_hz": bws[axis] / _TWO_PI,
+            "bandwidth_hz": m.bandwidth / _TWO_PI,
             "ws_crossover_hz": d.spec["bandwidth_hz"],
             "peak_sensitivity_spec": d.spec["peak_sensitivity"],
             "roll_off_hz": d.spec["roll_off_hz"],
-            "shift_rad_s": d.spec["shift"],
+            "shift_rad_s": d.spec["shift"],  # the synthesis' ε shift of the integrators (a pole, not a bandwidth)
             "gamma": d.gamma,
             "order": int(d.controller.nstates),
             "discrete_order": loops[axis].order,
-            **{f"margin_{k}": v for k, v in d.margins.as_dict().items()},
+            "gain_margin_db": _db(m.gain_margin),
+            "lower_gain_margin_db": _db(m.lower_gain_margin),
+            "phase_margin_deg": m.phase_margin,
+            "delay_margin_ms": m.delay_margin * 1e3,
+            "crossover_hz": m.crossover / _TWO_PI,
+            "peak_sensitivity": m.peak_sensitivity,
+            "sensitivity_bandwidth_hz": m.sensitivity_bandwidth / _TWO_PI,
             "stable": d.stable,
         }
     return OuterLoops(**loops), summary
 
 
-def _blade_step(robot: Robot, q0: np.ndarray, at: float) -> Disturbances:
-    """A 5 N step force on the blade, perpendicular to the arm's reach at ``q0``, as joint torques J(q₀)ᵀF."""
-    p = forward_kinematics(robot, q0[:3])
-    direction = np.array([-p[1], p[0]]) / max(float(np.hypot(p[0], p[1])), 1e-9)
-    tau = jacobian(robot, q0[:3])[:2, :].T @ (5.0 * direction)
-    return Disturbances(**{a: AxisDisturbance(step=float(t), step_time=at) for a, t in zip(JOINT_NAMES[:3], tau)})
+def _db(factor: float) -> float:
+    """A gain margin factor in dB (inf stays inf; 0, "any reduction is safe", is −inf)."""
+    return 20.0 * math.log10(factor) if factor > 0 else -math.inf
 
 
-def _disturbance(name: str, robot: Robot, move) -> Disturbances:
-    if name == "blade_step":
-        return _blade_step(robot, move.q_start, 0.5 * move.move_time)
-    if name == "elbow_sine":
-        return Disturbances(elbow=AxisDisturbance(sine_amplitude=0.5, sine_frequency=8.0))
-    return Disturbances()
+_FILTER_OF_SPEC = object()  # Setup.servo's default: the spec's acceleration filter (None means no filter)
 
 
-#: The realistic conditions, one at a time, in report order (the study "conditions").
-CONDITION_NAMES: tuple[str, ...] = (
-    "encoders",
-    "current_loop",
-    "friction",
-    "delay",
-    "torque_constant_error",
-    "link_parameter_error",
-)
+@dataclass(frozen=True)
+class Setup:
+    """What the main runs and every study plan their runs against: the robot, the spec, the moves, the realistic
+    and the ideal conditions, and the servo of each controller (Table 2's cascade under a reading, computed torque
+    matched to it, the H∞ outer loops)."""
 
+    robot: Robot
+    spec: ReproductionSpec
+    moves: tuple[Move, ...]
+    computed_torque: ComputedTorqueGains
+    hinf: OuterLoops
 
-def _one_condition_at_a_time(spec: ReproductionSpec) -> dict[str, tuple[Conditions, Mismatch, bool]]:
-    """name → (conditions, mismatch, ideal current loop) of the ideal case with one realistic condition on."""
-    ideal = ideal_conditions()
-    exact = Mismatch()
-    return {
-        "encoders": (ideal.model_copy(update={"ideal_sensors": False, "ideal_velocity": False}), exact, True),
-        "current_loop": (ideal, exact, False),
-        "friction": (ideal.model_copy(update={"friction": True}), exact, True),
-        "delay": (ideal.model_copy(update={"delay_samples": spec.delay_samples}), exact, True),
-        "torque_constant_error": (ideal, Mismatch(torque_constant=1.0 + spec.torque_constant_error), True),
-        "link_parameter_error": (ideal, Mismatch(random_spread=spec.model_spread), True),
-    }
+    @property
+    def realistic(self) -> Conditions:
+        return realistic_conditions(self.spec)
+
+    @property
+    def ideal(self) -> Conditions:
+        return ideal_conditions()
+
+    def servo(
+        self,
+        controller: str,
+        feedforward: Feedforward | None = Feedforward.VELOCITY,
+        *,
+        ideal_current: bool = False,
+        reading: Table2Reading = Table2Reading.SERIES,
+        acceleration_filter_hz=_FILTER_OF_SPEC,
+    ) -> ServoConfig:
+        """The servo of ``controller`` (one of :data:`CONTROLLERS`) with the cascade's velocity feedforward
+        ``feedforward`` (None: the law's own, for computed torque), Table 2 under ``reading`` and the spec's
+        acceleration filter unless one is given (None: no filter)."""
+        if controller not in _LAW:
+            raise ValueError(f"controller = {controller!r}: must be one of {', '.join(CONTROLLERS)}")
+        acc = self.spec.acceleration_filter_hz if acceleration_filter_hz is _FILTER_OF_SPEC else acceleration_filter_hz
+        return ServoConfig(
+            law=_LAW[controller],
+            cascade=_cascade(reading, feedforward or Feedforward.VELOCITY),
+            computed_torque=self.computed_torque,
+            outer=self.hinf if controller == "computed_torque_hinf" else OuterLoops(),
+            ideal_current_loop=ideal_current,
+            acceleration_filter_hz=acc,
+        )
+
+    def scenario(self, move: Move, servo: ServoConfig, conditions: Conditions, mismatch: Mismatch, seed: int,
+                 name: str) -> Scenario:  # fmt: skip
+        """One run of ``move`` (the spec's safety functions, if any, on every run)."""
+        sc = _scenario(move, self.robot, servo, conditions, mismatch, seed, name)
+        return sc if self.spec.safety is None else replace(sc, safety=self.spec.safety)
 
 
 @dataclass(frozen=True)
@@ -528,9 +547,6 @@ class _Job:
     feedforward: Feedforward | None
     controller: str
     scenario: Scenario
-    keep: bool  # a main run (kept with its time series) or a sweep run (metrics only)
-    study: str = ""
-    value: float | str | None = None
 
 
 def _scenario(move, robot, servo, conditions, mismatch, seed, name) -> Scenario:
@@ -546,30 +562,15 @@ def _scenario(move, robot, servo, conditions, mismatch, seed, name) -> Scenario:
     )
 
 
-def _plan(robot: Robot, spec: ReproductionSpec, moves, hinf: OuterLoops) -> tuple[list[_Job], dict]:
+def _main_jobs(setup: Setup) -> list[_Job]:
+    """The kept runs: every controller on both moves, realistic under both feedforward settings, ideal under the
+    headline one (the contrast)."""
     jobs: list[_Job] = []
-    design = {}
-    real, ideal = realistic_conditions(spec), ideal_conditions()
-    reading = Table2Reading.SERIES
-    # computed torque's PID is matched at the extended pose, the pose the H∞ outer loops are matched at
-    # (_hinf_loops): one matching pose for both outer loops, on both moves
-    matched_at = np.zeros(4)
-    for mv in moves:
-        ct_gains, design[mv.name] = _ct_gains(robot, reading, matched_at)
-
-        def servo(ctrl, ff, *, ideal_current=False, rd=reading, acc=spec.acceleration_filter_hz, gains=ct_gains):
-            return ServoConfig(
-                law=_LAW[ctrl],
-                cascade=_cascade(rd, ff or Feedforward.VELOCITY),
-                computed_torque=gains,
-                outer=hinf if ctrl == "computed_torque_hinf" else OuterLoops(),
-                ideal_current_loop=ideal_current,
-                acceleration_filter_hz=acc,
-            )
-
+    spec = setup.spec
+    for mv in setup.moves:
         for cond_name, cond, mism, ideal_current in (
-            ("realistic", real, spec.mismatch, False),
-            ("ideal", ideal, Mismatch(), True),
+            ("realistic", setup.realistic, spec.mismatch, False),
+            ("ideal", setup.ideal, Mismatch(), True),
         ):
             for ctrl in CONTROLLERS:
                 ffs = (None,) if ctrl in LAW_CONTROLLERS else (Feedforward.NONE, Feedforward.VELOCITY)
@@ -577,69 +578,10 @@ def _plan(robot: Robot, spec: ReproductionSpec, moves, hinf: OuterLoops) -> tupl
                     if cond_name == "ideal" and ff is Feedforward.NONE:
                         continue  # the contrast is shown under the headline setting only
                     name = f"{mv.name}/{cond_name}/{ff.value if ff else 'law'}/{ctrl}"
-                    sc = _scenario(mv, robot, servo(ctrl, ff, ideal_current=ideal_current), cond, mism, spec.seed, name)
-                    jobs.append(_Job(mv.name, cond_name, ff, ctrl, sc, True))
-        vel = Feedforward.VELOCITY
-        # sensitivity to model error: independent ÷ decoupled over spreads and seeds (same seed for both runs)
-        for s in spec.sensitivity_spreads:
-            mism = Mismatch(random_spread=s, torque_constant=1.0 + spec.torque_constant_error)
-            for k in range(spec.sensitivity_seeds):
-                seed = spec.seed + 1000 + k
-                for ctrl in CONTROLLERS[:2]:
-                    sc = _scenario(mv, robot, servo(ctrl, vel), real, mism, seed, f"{mv.name}/spread {s:g}/seed {seed}")
-                    jobs.append(_Job(mv.name, "realistic", vel, ctrl, sc, False, "model_error", s))
-        # sensitivity to the acceleration-feedforward filter (the independent cascade does not read it: its
-        # baseline is the main realistic run, identical by construction, so only the decoupled runs are made)
-        for fc in spec.filter_cutoffs_hz:
-            name = f"{mv.name}/filter {fc if fc is not None else 'off'}"
-            sc = _scenario(mv, robot, servo("decoupled_feedforward", vel, acc=fc), real, spec.mismatch, spec.seed, name)
-            jobs.append(_Job(mv.name, "realistic", vel, "decoupled_feedforward", sc, False, "filter", fc))
-        # which realistic condition limits the ratio: the ideal case with one condition switched on at a time
-        for cname, (cond, mism, ideal_current) in _one_condition_at_a_time(spec).items():
-            for ctrl in CONTROLLERS[:2]:
-                sc = _scenario(
-                    mv,
-                    robot,
-                    servo(ctrl, vel, ideal_current=ideal_current),
-                    cond,
-                    mism,
-                    spec.seed,
-                    f"{mv.name}/only {cname}",
-                )
-                jobs.append(_Job(mv.name, "ideal+" + cname, vel, ctrl, sc, False, "conditions", cname))
-        # the ideal case without the feedforward filter: what the filter alone costs (its baseline, the ideal
-        # independent cascade, does not read the filtered signal)
-        sc = _scenario(
-            mv,
-            robot,
-            servo("decoupled_feedforward", vel, ideal_current=True, acc=None),
-            ideal,
-            Mismatch(),
-            spec.seed,
-            f"{mv.name}/ideal, no filter",
-        )
-        jobs.append(_Job(mv.name, "ideal", vel, "decoupled_feedforward", sc, False, "ideal_filter", None))
-        # robustness: computed torque's PID against its H∞ outer loop over seeded model error and disturbances
-        for s_ in spec.robust_spreads:
-            mism = Mismatch(random_spread=s_, torque_constant=1.0 + spec.torque_constant_error)
-            for k in range(spec.robust_seeds):
-                seed = spec.seed + 2000 + k
-                for dname in ROBUST_DISTURBANCES:
-                    cond = real.model_copy(update={"disturbance": _disturbance(dname, robot, mv)})
-                    for ctrl in ("computed_torque", "computed_torque_hinf"):
-                        name = f"{mv.name}/robust {s_:g}/{dname}/seed {seed}/{ctrl}"
-                        sc = _scenario(mv, robot, servo(ctrl, None), cond, mism, seed, name)
-                        jobs.append(_Job(mv.name, "realistic", None, ctrl, sc, False, "robust", (s_, dname)))
-        # units appendix: each Table 2 reading, both cascades, both feedforward settings (motor data unchanged)
-        for rd in spec.readings:
-            for ff in Feedforward:
-                for ctrl in CONTROLLERS[:2]:
-                    name = f"{mv.name}/{rd.value}/{ff.value}"
-                    sc = _scenario(mv, robot, servo(ctrl, ff, rd=rd), real, spec.mismatch, spec.seed, name)
-                    jobs.append(_Job(mv.name, "realistic", ff, ctrl, sc, False, "units", rd.value))
-    if spec.safety is not None:
-        jobs = [replace(j, scenario=replace(j.scenario, safety=spec.safety)) for j in jobs]
-    return jobs, design
+                    servo = setup.servo(ctrl, ff, ideal_current=ideal_current)
+                    jobs.append(_Job(mv.name, cond_name, ff, ctrl, setup.scenario(mv, servo, cond, mism, spec.seed,
+                                                                                  name)))  # fmt: skip
+    return jobs
 
 
 def versions() -> dict[str, str]:
@@ -663,12 +605,16 @@ def reproduce(
     quick: bool = False,
     progress: ProgressFn | None = None,
     tuning_cache=None,
+    studies: Sequence | None = None,
 ) -> Reproduction:
     """Run the paper's experiments on ``robot`` (see the module docstring) and return what was measured.
 
     ``spec`` defaults to :class:`ReproductionSpec` (or its :meth:`~ReproductionSpec.quick` variant with
     ``quick``). ``progress(done, total, label)`` is called before each run. A main run that diverges raises
-    :class:`~scaralab.sim.SimulationDiverged`; a sweep run that diverges is recorded as a failed point.
+    :class:`~scaralab.sim.SimulationDiverged`; a study's run that diverges is given to the study as the message of
+    its divergence (each study records it as a failed point). ``studies``: the studies run beside the main runs, in
+    report order (:class:`scaralab.experiments.studies.Study` objects; default
+    :func:`~scaralab.experiments.studies.default_studies`; ``()``: none).
     ``tuning_cache``: where the comparison at equal robustness keeps its tunings (``scaralab.tune``'s ``cache``:
     a folder, True for the default one; None: tuned afresh).
     """
@@ -681,7 +627,14 @@ def reproduce(
     if progress is not None:
         progress(0, 1, "designing the H∞ outer loops")
     hinf, hinf_summary = _hinf_loops(robot, spec, Table2Reading.SERIES)
-    jobs, design = _plan(robot, spec, moves, hinf)
+    # computed torque's PID is matched at the extended pose, the pose the H∞ outer loops are matched at
+    # (_hinf_loops): one matching pose for both outer loops, on both moves
+    ct_gains, ct_design = _ct_gains(robot, Table2Reading.SERIES, np.zeros(4))
+    setup = Setup(robot, spec, moves, ct_gains, hinf)
+    studies = _checked_studies(studies)
+    main_jobs = _main_jobs(setup)
+    study_jobs = [(k, job) for k, st in enumerate(studies) for job in _checked_jobs(st, st.jobs(setup))]
+    scenarios = [j.scenario for j in main_jobs] + [job.scenario for _, job in study_jobs]
     # the comparison at equal robustness: its tunings (a search and an exact certificate each, Python and NumPy on
     # one core) in worker processes beside the compiles and the main runs, forked before either starts, into the
     # tuning cache (a temporary one without ``tuning_cache``), from which equal_robustness reads them afterwards;
@@ -706,37 +659,36 @@ def reproduce(
                 equal_pool = equal_jobs = None
     # on a machine whose numba cache lacks the loop variants the runs need, they compile in one process per core
     # first (sim.batch.warm_up; nothing is started when the cache has them)
-    compiling = warm_up([job.scenario for job in jobs], workers=min(2, default_workers()), wait=False)
+    compiling = warm_up(scenarios, workers=min(2, default_workers()), wait=False)
     if progress is not None and compiling.variants:
-        progress(0, len(jobs), f"compiling {compiling.variants} simulation loops (first run on this machine only)")
+        progress(0, len(scenarios), f"compiling {compiling.variants} simulation loops (first run on this machine only)")
     compiling.wait()
     runs: list[Run] = []
-    pending: dict[tuple, RunMetrics | str] = {}
-    sweeps: list[SweepPoint] = []
+    outcomes: list[dict] = [{} for _ in studies]
+
+    def metrics(res) -> RunMetrics:
+        return run_metrics(res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold)
+
     # two runs at a time (threads: the compiled loop releases the GIL), results taken in plan order
-    results = iter_simulate([job.scenario for job in jobs], workers=min(2, default_workers()))
-    for i, (job, res) in enumerate(zip(jobs, results)):
+    results = iter_simulate(scenarios, workers=min(2, default_workers()))
+    for i, (sc, res) in enumerate(zip(scenarios, results)):
         if progress is not None:
-            progress(i, len(jobs), job.scenario.name)
-        if job.keep:
+            progress(i, len(scenarios), sc.name)
+        if i < len(main_jobs):
             if isinstance(res, SimulationDiverged):
                 raise res
-            m = run_metrics(res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold)
-            runs.append(Run(job.experiment, job.conditions, job.feedforward, job.controller, job.scenario, res, m))
+            job = main_jobs[i]
+            runs.append(Run(job.experiment, job.conditions, job.feedforward, job.controller, sc, res, metrics(res)))
             continue
-        got: RunMetrics | str = (
-            str(res)
-            if isinstance(res, SimulationDiverged)
-            else run_metrics(res, robot, settle_counts=spec.settle_counts, settle_hold=spec.settle_hold)
-        )
-        pending[(job.experiment, job.study, job.value, job.scenario.seed, job.feedforward, job.controller)] = got
+        k, job = study_jobs[i - len(main_jobs)]
+        outcomes[k][job.key] = str(res) if isinstance(res, SimulationDiverged) else metrics(res)
     if progress is not None:
-        progress(len(jobs), len(jobs), "done")
+        progress(len(scenarios), len(scenarios), "done")
     loops, sweeps_of_poses = _loop_analyses(robot, spec, moves, hinf)
     equal = None
     if spec.equal_robustness:
         if progress is not None:
-            progress(len(jobs), len(jobs), "tuning every controller to one spec (equal robustness)")
+            progress(len(scenarios), len(scenarios), "tuning every controller to one spec (equal robustness)")
         try:
             here = set()
             if equal_jobs is not None:
@@ -753,27 +705,43 @@ def reproduce(
         finally:
             if equal_tmp is not None:
                 equal_tmp.cleanup()
+    design = {mv.name: ct_design for mv in moves}
     partial = Reproduction(
         spec, robot, moves, tuple(runs), (), design, hinf_summary, loops, sweeps_of_poses, versions(), 0.0, quick
     )
-    for (exp, study, value, seed, ff, ctrl), got in pending.items():
-        if study == "robust":
-            if ctrl == "computed_torque_hinf":
-                base = pending[(exp, study, value, seed, ff, "computed_torque")]
-                point = _point(exp, study, value[0], seed, Feedforward.VELOCITY, base, got)
-                sweeps.append(replace(point, labels=("computed_torque", "computed_torque_hinf"), disturbance=value[1]))
-            continue
-        if ctrl != "decoupled_feedforward":
-            continue
-        if study in ("filter", "ideal_filter"):
-            cond = "ideal" if study == "ideal_filter" else "realistic"
-            base: RunMetrics | str = partial.run(exp, "independent", conditions=cond).metrics
-        else:
-            base = pending[(exp, study, value, seed, ff, "independent")]
-        sweeps.append(_point(exp, study, value, seed, ff, base, got))
+    done = tuple(StudyOutcome(st, st.result(partial, outcomes[k])) for k, st in enumerate(studies))
     n_equal = 0 if equal is None else sum(len(p) + 1 for p in equal.peaks.values())
-    return replace(partial, sweeps=tuple(sweeps), wall_time_s=time.perf_counter() - wall,
-                   runs_simulated=len(jobs) + n_equal, equal_robustness=equal)  # fmt: skip
+    return replace(partial, studies=done, wall_time_s=time.perf_counter() - wall,
+                   runs_simulated=len(scenarios) + n_equal, equal_robustness=equal)  # fmt: skip
+
+
+def _checked_studies(studies) -> tuple:
+    """The studies to run (default: every shipped one), each a Study, their names distinct."""
+    from .studies import Study, default_studies  # the studies build on this module
+
+    if studies is None:
+        return default_studies()
+    studies = tuple(studies)
+    names = []
+    for st in studies:
+        if not isinstance(st, Study):
+            raise ParameterError(
+                [("studies", f"holds {st!r}: every study must be a scaralab.experiments.studies.Study")]
+            )
+        if st.name in names:
+            raise ParameterError([("studies", f"holds two studies named {st.name!r}: every name must be distinct")])
+        names.append(st.name)
+    return studies
+
+
+def _checked_jobs(study, jobs) -> list:
+    keys = set()
+    for job in jobs:
+        if job.key in keys:
+            raise ParameterError([(f"study {study.name!r}", f"plans two runs under the key {job.key!r}: keys must "
+                                  "be unique")])  # fmt: skip
+        keys.add(job.key)
+    return list(jobs)
 
 
 def _loop_analyses(robot: Robot, spec: ReproductionSpec, moves, hinf: OuterLoops):
@@ -804,11 +772,3 @@ def _loop_analyses(robot: Robot, spec: ReproductionSpec, moves, hinf: OuterLoops
         for ctrl in ("independent", "computed_torque_hinf")
     }
     return loops, sweeps
-
-
-def _point(exp, study, value, seed, ff, base: RunMetrics | str, other: RunMetrics | str) -> SweepPoint:
-    if isinstance(base, str) or isinstance(other, str):
-        failure = base if isinstance(base, str) else other
-        return SweepPoint(exp, study, value, seed, (math.nan,) * 4, None, None, str(failure), ff)
-    r = tuple(ratios(base, other)[a] for a in JOINT_NAMES)
-    return SweepPoint(exp, study, value, seed, r, base, other, "", ff)

@@ -10,9 +10,8 @@
         "computed_torque_design": {AXIS: {...}}}},
      "attribution": {NAME: {"baseline": ..., "velocity_feedforward_alone": {AXIS}, "decoupling_alone": {AXIS},
                             "both": {AXIS}, "decoupling_given_velocity_feedforward": {AXIS}}},
-     "sensitivity": {"model_error": {NAME: [...]}, "filter": {NAME: [...]}, "conditions": {NAME: [...]},
-                     "ideal_filter": {NAME: [...]}},
-     "units_appendix": {NAME: [...]},
+     "studies": {STUDY: its document (scaralab.experiments.studies: model_error, filter, conditions, robust,
+                 units; each with its "measure" and "points": {NAME: [...]})},
      "paper": {...}, "conditions": {...}, "spec": {...}, "versions": {...}, "wall_time_s": ...}
 
 ``controllers`` and ``ratios`` at the top of an experiment are those of the default (realistic) conditions under the
@@ -24,18 +23,18 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ..analysis.metrics import AXIS_METRIC_FIELDS, RunMetrics
+from ..analysis.metrics import AXIS_METRIC_FIELDS, axis_metric_name
 from ..experiments.paper import (
     CONTROLLERS,
     PAPER_REPORTED,
     Feedforward,
     Reproduction,
     Run,
-    SweepPoint,
     ideal_conditions,
     realistic_conditions,
 )
 from ..model.records import JOINT_NAMES
+from ..viz.formatting import ratio_for_json
 from .facts import drive_rows, facts
 
 __all__ = ["metrics_document", "metrics_rows", "run_path", "json_number"]
@@ -61,6 +60,16 @@ def run_path(run: Run) -> str:
     return f"runs/{run.experiment}/{run.key}.npz"
 
 
+def _axes_entry(axes: dict) -> dict:
+    """Per axis its metrics under their names for that axis (Z: metres and newtons, analysis.axis_metric_name)."""
+    return {a: {axis_metric_name(k, a): v for k, v in m.items()} for a, m in axes.items()}
+
+
+def _ratio_entry(r: dict) -> dict:
+    """A ratio per axis as metrics.json writes it (beyond 10⁴: the string "> 1e4"; viz.formatting.ratio_for_json)."""
+    return {a: ratio_for_json(v) for a, v in r.items()}
+
+
 def _run_entry(run: Run) -> dict:
     d = run.metrics.as_dict()
     return {
@@ -69,34 +78,15 @@ def _run_entry(run: Run) -> dict:
         "run": run_path(run),
         "seed": run.scenario.seed,
         **{k: v for k, v in d.items() if k != "axes"},
-        "axes": d["axes"],
+        "axes": _axes_entry(d["axes"]),
     }
 
 
 def _block(rep: Reproduction, exp: str, conditions: str, ff: Feedforward) -> dict:
     return {
         "controllers": {c: _run_entry(rep.run(exp, c, conditions=conditions, feedforward=ff)) for c in CONTROLLERS},
-        "ratios": rep.ratios(exp, conditions=conditions, feedforward=ff),
+        "ratios": {c: _ratio_entry(r) for c, r in rep.ratios(exp, conditions=conditions, feedforward=ff).items()},
     }
-
-
-def _sweep_entry(p: SweepPoint) -> dict:
-    out: dict[str, Any] = {
-        "value": p.value,
-        "seed": p.seed,
-        "feedforward": p.feedforward.value,
-        "ratio": dict(zip(JOINT_NAMES, p.ratio)),
-    }
-    for name, m in zip(p.labels, (p.independent, p.decoupled)):
-        if isinstance(m, RunMetrics):
-            out[f"{name}_peak_error_rad"] = {a: m.axes[a].peak_error_rad for a in JOINT_NAMES}
-            out[f"{name}_settling_time_s"] = {a: m.axes[a].settling_time_s for a in JOINT_NAMES}
-    if p.study == "robust":
-        out["disturbance"] = p.disturbance
-        out["controllers"] = list(p.labels)
-    if p.failure:
-        out["failure"] = p.failure
-    return out
 
 
 def metrics_document(rep: Reproduction) -> dict:
@@ -124,26 +114,14 @@ def metrics_document(rep: Reproduction) -> dict:
         attribution[mv.name] = {
             "baseline": "independent cascade, no velocity feedforward, realistic conditions",
             "measure": "baseline peak error / peak error of the configuration",
-            **rep.attribution(mv.name),
+            **{k: _ratio_entry(r) for k, r in rep.attribution(mv.name).items()},
         }
     spec = rep.spec
     doc = {
         "experiments": experiments,
         "attribution": attribution,
-        "sensitivity": {
-            "model_error": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "model_error")] for mv in rep.moves},
-            "filter": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "filter")] for mv in rep.moves},
-            "conditions": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "conditions")] for mv in rep.moves},
-            "ideal_filter": {
-                mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "ideal_filter")] for mv in rep.moves
-            },
-        },
-        "units_appendix": {mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "units")] for mv in rep.moves},
+        "studies": {st.study.name: st.study.document(st.result) for st in rep.studies},
         "hinf_design": rep.hinf_design,
-        "robustness": {
-            "measure": "computed_torque peak error / computed_torque_hinf peak error (> 1: H∞ better)",
-            **{mv.name: [_sweep_entry(p) for p in rep.sweep(mv.name, "robust")] for mv in rep.moves},
-        },
         "loop_analysis": {
             ctrl: {pose: {"stable": la.stable, "axes": la.table()} for pose, la in per_pose.items()}
             for ctrl, per_pose in rep.loops.items()
@@ -178,11 +156,15 @@ def metrics_document(rep: Reproduction) -> dict:
 
 
 #: Columns of ``metrics.csv``, in order.
-CSV_COLUMNS = ("experiment", "conditions", "feedforward", "controller", "axis", *AXIS_METRIC_FIELDS, "run")
+CSV_COLUMNS = (
+    "experiment", "conditions", "feedforward", "controller", "axis", "position_unit", "effort_unit",
+    *AXIS_METRIC_FIELDS, "run",
+)  # fmt: skip
 
 
 def metrics_rows(rep: Reproduction) -> list[dict]:
-    """One row per kept run and axis (every metric of :class:`~scaralab.analysis.AxisMetrics`)."""
+    """One row per kept run and axis (every metric of :class:`~scaralab.analysis.AxisMetrics`, its columns named
+    for a rotary axis; ``position_unit`` and ``effort_unit`` say what a row's *_rad and *_nm columns hold)."""
     rows = []
     for run in rep.runs:
         for axis in JOINT_NAMES:
@@ -194,6 +176,9 @@ def metrics_rows(rep: Reproduction) -> list[dict]:
                     "feedforward": run.feedforward.value if run.feedforward is not None else "law",
                     "controller": run.controller,
                     "axis": axis,
+                    # the columns are named for a rotary axis (rad, N·m); a Z row holds m and N
+                    "position_unit": "m" if axis == "z" else "rad",
+                    "effort_unit": "N" if axis == "z" else "N·m",
                     **{f: getattr(m, f) for f in AXIS_METRIC_FIELDS},
                     "run": run_path(run),
                 }

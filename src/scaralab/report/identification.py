@@ -10,7 +10,7 @@ from pathlib import Path
 from .._files import atomic_write_bytes, atomic_write_text
 from ..identification import KEPT_NOMINAL, Identification, Validation
 from ..model.records import JOINT_NAMES
-from .page import Bullets, FigureRef, Heading, Para, Table, to_html, to_markdown
+from ..viz.page import Bullets, FigureRef, Heading, Para, Table, to_html, to_markdown
 
 __all__ = ["identification_blocks", "write_identification_report"]
 
@@ -28,7 +28,7 @@ def _fit_rows(v: Validation) -> tuple[tuple[str, ...], ...]:
 
 
 def identification_blocks(ident: Identification, *, validation: Validation | None = None, validation_name: str = ""):
-    """The report's blocks (see :mod:`scaralab.report.page`)."""
+    """The report's blocks (see :mod:`scaralab.viz.page`)."""
     proc = ident.processed
     how = (
         f"{proc.periods} period(s) averaged, the Fourier series up to {proc.cutoff_hz:.4g} Hz ({proc.harmonics} "

@@ -21,12 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from .._files import atomic_write_bytes
-from ..experiments.paper import CONTROLLERS, PAPER_REPORTED, ROBUST_DISTURBANCES, Feedforward, Reproduction, Run
+from ..experiments.paper import CONTROLLERS, PAPER_REPORTED, Feedforward, Reproduction, Run
 from ..model.records import JOINT_NAMES
 from ..sim.batch import map_forked
-from ..viz import figure_png_svg_bytes, plot_curves, plot_errors, plot_metric_bars, plot_response
+from ..viz import figure_png_svg_bytes, plot_errors, plot_metric_bars, plot_response
+from ..viz import page as pg
+from ..viz.formatting import format_ratio, number, settling
 from ..viz.loop_plots import plot_loop_bode, plot_margins_vs_pose, plot_singular_values
-from . import page as pg
 from .document import CSV_COLUMNS, metrics_document, metrics_rows, run_path
 from .facts import drive_rows, facts
 
@@ -52,37 +53,8 @@ class ReportFiles:
 # --------------------------------------------------------------------------------------------------- formatting
 
 
-def _f(x, digits: int = 3) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "—"
-    if isinstance(x, float) and math.isinf(x):
-        return "∞"
-    if x == 0:
-        return "0"
-    rounded = float(f"{x:.{digits}g}")
-    if 10 ** (digits - 1) <= abs(rounded) < 1e6:  # no exponent where the digits fit: '37700', not '3.77e+04'
-        return f"{rounded:.0f}"
-    return f"{x:.{digits}g}"
-
-
-def format_ratio(r: float) -> str:
-    """A ratio for a table: '4.25×', '> 10⁴' beyond ten thousand (an error at numerical zero), '—' if undefined."""
-    if r is None or math.isnan(r):
-        return "—"
-    if math.isinf(r) or r > 1e4:
-        return "> 10⁴"
-    r3 = float(f"{r:.3g}")
-    if r3 >= 100.0:  # three significant digits without an exponent: '5540×', not '5.54e+03×'
-        return f"{r3:.0f}×"
-    return f"{r:.3g}×"
-
-
-def _settle(t: float) -> str:
-    """A settling time for a table: 'in position at the move's end' for 0 (inside the band from the move's end on,
-    not '0.000 s'), 'not within the run' where it never settles."""
-    if math.isnan(t):
-        return "not within the run"
-    return "in position at the move's end" if t == 0.0 else f"{t:.3f} s"
+_f = number
+_settle = settling
 
 
 def _quantum(rep: Reproduction, axis: str) -> float:
@@ -140,59 +112,6 @@ def reproduction_figures(rep: Reproduction) -> dict[str, tuple[object, str]]:
             plot_metric_bars(table, ylabel="peak |error| [mrad]", title=f"{mv.title}: attribution"),
             f"{mv.title}: peak error of the four cascade configurations of the attribution (realistic conditions).",
         )
-        pts = [p for p in rep.sweep(mv.name, "model_error")]
-        spreads = sorted({float(p.value) for p in pts})
-        if spreads:
-            med, lo, hi = {}, {}, {}
-            for j, a in enumerate(_ROT):
-                vals = [[p.ratio[j] for p in pts if p.value == s] for s in spreads]
-                med[a] = np.array([np.nanmedian(v) if np.any(np.isfinite(v)) else np.nan for v in vals])
-                lo[a] = np.array([np.nanmin(v) if np.any(np.isfinite(v)) else np.nan for v in vals])
-                hi[a] = np.array([np.nanmax(v) if np.any(np.isfinite(v)) else np.nan for v in vals])
-            seeds = rep.spec.sensitivity_seeds
-            fig = plot_curves(
-                np.array(spreads) * 100,
-                med,
-                xlabel="model error: spread of link masses, inertias, centroids [± %]",
-                ylabel="independent ÷ decoupled peak error [-]",
-                title=f"{mv.title}: decoupling gain vs model error",
-                logy=True,
-                bands={a: (lo[a], hi[a]) for a in _ROT} if seeds > 1 else None,
-                reference_band=(4.0, 20.0, "paper: 4–20×"),
-            )
-            figs[f"{mv.name}_model_error"] = (
-                fig,
-                f"{mv.title}: peak-error ratio per axis against the model error (median over {seeds} seeds"
-                + (", band: min–max" if seeds > 1 else "")
-                + f"; torque-constant error {rep.spec.torque_constant_error:+.0%} throughout; realistic conditions, "
-                "velocity feedforward in both cascades). Shaded: the paper's 4–20×.",
-            )
-        fpts = rep.sweep(mv.name, "filter")
-        finite = [p for p in fpts if p.value is not None]
-        if finite:
-            x = np.array([float(p.value) for p in finite])
-            order = np.argsort(x)
-            curves = {a: np.array([finite[i].ratio[j] for i in order]) for j, a in enumerate(_ROT)}
-            fig = plot_curves(
-                x[order],
-                curves,
-                xlabel="acceleration-feedforward low-pass cut-off [Hz]",
-                ylabel="independent ÷ decoupled peak error [-]",
-                title=f"{mv.title}: decoupling gain vs feedforward filter",
-                logy=True,
-            )
-            ax = fig.axes[0]
-            ax.set_xscale("log")
-            off = [p for p in fpts if p.value is None]
-            if off:
-                for j, line in enumerate(ax.get_lines()[: len(_ROT)]):
-                    ax.axhline(off[0].ratio[j], color=line.get_color(), linestyle=":", linewidth=1.0)
-            figs[f"{mv.name}_filter"] = (
-                fig,
-                f"{mv.title}: peak-error ratio per axis against the cut-off of the low-pass on the acceleration "
-                "feedforward (the paper's filter); dotted lines: no filter. Realistic conditions, seed "
-                f"{rep.spec.seed}.",
-            )
     if rep.loops:
         fx = facts(rep)
         figs["loops_bode_extended"] = (
@@ -226,6 +145,8 @@ def reproduction_figures(rep: Reproduction) -> dict[str, tuple[object, str]]:
             f"{ctrl}: gain, phase and delay margins and bandwidth per axis against the elbow angle (wrist = −elbow), "
             "from folded (170°) to extended (0°); linearised with realistic sensing, windings and delay.",
         )
+    for st in rep.studies:
+        figs.update(st.study.figures(rep, st.result))
     return figs
 
 
@@ -296,16 +217,16 @@ def _hinf_table(rep: Reproduction) -> pg.Table:
         rows.append(
             (
                 a,
-                _f(d["target_bandwidth_rad_s"] / _TWO_PI),
-                _f(d["bandwidth_rad_s"] / _TWO_PI),
+                _f(d["target_bandwidth_hz"]),
+                _f(d["bandwidth_hz"]),
                 _f(d["ws_crossover_hz"]),
                 _f(d["roll_off_hz"]),
                 _f(d["gamma"], 4) + ("" if d["gamma"] <= 1.0 else " (> 1: weights not met)"),
                 f"{d['order']} ({d['discrete_order']})",
-                _f(20.0 * math.log10(d["margin_gain_margin"])) if d["margin_gain_margin"] > 0 else "—",
-                _f(d["margin_phase_margin"]),
-                _f(d["margin_delay_margin"] * 1e3),
-                _f(d["margin_peak_sensitivity"]),
+                _f(d["gain_margin_db"]),
+                _f(d["phase_margin_deg"]),
+                _f(d["delay_margin_ms"]),
+                _f(d["peak_sensitivity"]),
             )
         )
     return pg.Table(
@@ -326,33 +247,6 @@ def _hinf_table(rep: Reproduction) -> pg.Table:
         "H∞ outer loops (mixed sensitivity S/KS/T on the double integrator with the computation delay as a Padé "
         "approximant and the current loop's lag; integrators shifted by ε for the synthesis, margins on the unshifted "
         "design plant), designed at the extended pose and matched to the cascade's closed-loop bandwidth there.",
-    )
-
-
-def _robust_summary(rep: Reproduction) -> dict[tuple[str, str, float], tuple[float, float, float]]:
-    """(experiment, disturbance, spread) → median PD ÷ H∞ peak-error ratio per rotary axis over the seeds."""
-    out = {}
-    for mv in rep.moves:
-        pts = rep.sweep(mv.name, "robust")
-        keys = sorted({(p.disturbance, float(p.value)) for p in pts})
-        for dist, spread in keys:
-            sel = [p for p in pts if p.disturbance == dist and float(p.value) == spread]
-            med = tuple(float(np.nanmedian([p.ratio[j] for p in sel])) for j in range(3))
-            out[(mv.name, dist, spread)] = med
-    return out
-
-
-def _robust_table(rep: Reproduction) -> pg.Table:
-    rows = tuple(
-        (exp, dist, f"± {spread * 100:g} %", *(format_ratio(x) for x in med))
-        for (exp, dist, spread), med in _robust_summary(rep).items()
-    )
-    return pg.Table(
-        ("experiment", "disturbance", "model error", *_ROT),
-        rows,
-        f"Computed torque: PID peak error ÷ H∞ peak error (> 1: the robust loop is better), median over "
-        f"{rep.spec.robust_seeds} seeds; realistic conditions, torque-constant error "
-        f"{rep.spec.torque_constant_error:+.0%}.",
     )
 
 
@@ -398,7 +292,7 @@ def _metrics_table(rep: Reproduction, exp: str, *, conditions: str, caption: str
 
 def _ratio_rows(rep: Reproduction, exp: str, conditions: str, ff: Feedforward) -> list[tuple[str, ...]]:
     r = rep.ratios(exp, conditions=conditions, feedforward=ff)
-    return [(c, *(format_ratio(r[c][a]) for a in _ROT)) for c in CONTROLLERS[1:]]
+    return [(c, *(format_ratio(r[c][a]) for a in _ROT)) for c in CONTROLLERS if c != "independent"]
 
 
 def _attribution_table(rep: Reproduction, exp: str) -> pg.Table:
@@ -418,33 +312,6 @@ def _attribution_table(rep: Reproduction, exp: str) -> pg.Table:
     )
 
 
-def _model_error_summary(rep: Reproduction, exp: str) -> dict[float, dict[str, tuple[float, float, float]]]:
-    """spread → axis → (median, min, max) of the ratio over the seeds (NaN-aware)."""
-    out: dict[float, dict[str, tuple[float, float, float]]] = {}
-    pts = rep.sweep(exp, "model_error")
-    for s_ in sorted({float(p.value) for p in pts}):
-        row = {}
-        for j, a in enumerate(_ROT):
-            v = np.array([p.ratio[j] for p in pts if float(p.value) == s_], float)
-            v = v[np.isfinite(v)]
-            row[a] = (float(np.median(v)), float(v.min()), float(v.max())) if v.size else (math.nan,) * 3
-        out[s_] = row
-    return out
-
-
-def _model_error_table(rep: Reproduction, exp: str) -> pg.Table:
-    rows = []
-    for s_, row in _model_error_summary(rep, exp).items():
-        rows.append(
-            (f"± {s_ * 100:g} %", *(f"{format_ratio(m)} ({_f(lo)}–{_f(hi)})" for m, lo, hi in (row[a] for a in _ROT)))
-        )
-    failures = [p.failure for p in rep.sweep(exp, "model_error") if p.failure]
-    cap = f"Ratio per axis, median (min–max) over {rep.spec.sensitivity_seeds} seeds."
-    if failures:
-        cap += f" {len(failures)} runs diverged: {failures[0]}"
-    return pg.Table(("model error", *_ROT), tuple(rows), cap)
-
-
 def _without_empty_notes(table: pg.Table) -> pg.Table:
     """``table`` without its "note" column where no row has a note."""
     if "note" not in table.header:
@@ -454,88 +321,6 @@ def _without_empty_notes(table: pg.Table) -> pg.Table:
         return table
     drop = lambda cells: tuple(c for i, c in enumerate(cells) if i != k)  # noqa: E731
     return pg.Table(drop(table.header), tuple(drop(r) for r in table.rows), table.caption)
-
-
-def _filter_table(rep: Reproduction, exp: str) -> pg.Table:
-    pts = sorted(rep.sweep(exp, "filter"), key=lambda p: math.inf if p.value is None else float(p.value))
-    rows = tuple(
-        ("off" if p.value is None else f"{float(p.value):g} Hz", *(format_ratio(x) for x in p.ratio[:3]), p.failure)
-        for p in pts
-    )
-    return _without_empty_notes(
-        pg.Table(("cut-off", *_ROT, "note"), rows, "Ratio per axis against the feedforward filter's cut-off.")
-    )
-
-
-def _conditions_table(rep: Reproduction) -> pg.Table:
-    rows = []
-    for mv in rep.moves:
-        ideal = rep.ratios(mv.name, conditions="ideal")["decoupled_feedforward"]
-        real = rep.ratios(mv.name)["decoupled_feedforward"]
-        rows.append((mv.name, "ideal (none on)", *(format_ratio(ideal[a]) for a in _ROT)))
-        for p in rep.sweep(mv.name, "conditions"):
-            rows.append((mv.name, f"only {str(p.value).replace('_', ' ')}", *(format_ratio(x) for x in p.ratio[:3])))
-        rows.append((mv.name, "realistic (all on)", *(format_ratio(real[a]) for a in _ROT)))
-    return pg.Table(
-        ("experiment", "conditions", *_ROT),
-        tuple(rows),
-        "Independent ÷ decoupled peak error, velocity feedforward in both cascades, starting from the ideal case and "
-        "switching one realistic condition on at a time.",
-    )
-
-
-def _limiting_condition(rep: Reproduction, exp: str, axis: str) -> tuple[str, float]:
-    j = _ROT.index(axis)
-    pts = [p for p in rep.sweep(exp, "conditions") if math.isfinite(p.ratio[j])]
-    if not pts:
-        return "—", math.nan
-    p = min(pts, key=lambda q: q.ratio[j])
-    return str(p.value).replace("_", " "), p.ratio[j]
-
-
-def _units_table(rep: Reproduction) -> pg.Table:
-    rows = []
-    for mv in rep.moves:
-        for p in rep.sweep(mv.name, "units"):
-            for name, m in (("independent", p.independent), ("decoupled_feedforward", p.decoupled)):
-                if m is None:
-                    rows.append((mv.name, str(p.value), p.feedforward.value, name, "diverged", "", "", p.failure))
-                    continue
-                pk = "/".join(_f(m.axes[a].peak_error_rad * 1e3) for a in _ROT)
-                st = "/".join(
-                    "—" if math.isnan(m.axes[a].settling_time_s) else f"{m.axes[a].settling_time_s:.2f}" for a in _ROT
-                )
-                end = "/".join(_f(abs(m.axes[a].end_error_rad) / _quantum(rep, a), 2) for a in _ROT)
-                rows.append((mv.name, str(p.value), p.feedforward.value, name, pk, st, end, ""))
-            rows.append(
-                (
-                    mv.name,
-                    str(p.value),
-                    p.feedforward.value,
-                    "ratio",
-                    "/".join(format_ratio(x) for x in p.ratio[:3]),
-                    "",
-                    "",
-                    "",
-                )
-            )
-    return _without_empty_notes(
-        pg.Table(
-            (
-                "experiment",
-                "Table 2 reading",
-                "velocity feedforward",
-                "controller",
-                "peak |e| S/E/W [mrad]",
-                "settling S/E/W [s] (— : not within the run)",
-                "|end e| S/E/W [counts]",
-                "note",
-            ),
-            tuple(rows),
-            "Each reading of the unstated Table 2 units, both cascades, each feedforward setting, realistic conditions "
-            "(motor data unchanged).",
-        )
-    )
 
 
 # ------------------------------------------------------------------------------------------------------- text
@@ -803,8 +588,8 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
                 "Ideal (contrast): exact position and velocity, ideal current loop, no friction, no delay, exact "
                 "model.",
                 f"Servo: {fx.servo_rate} position/speed loops, Table 2 gains on every axis under the series "
-                "reading (integral rates, K_i = P·I; D = 10 ms; see Appendix A), acceleration feedforward low-passed "
-                f"at {_f(spec.acceleration_filter_hz)} Hz (the paper's filter).",
+                "reading (integral rates, K_i = P·I; D = 10 ms; the appendix on Table 2's units), acceleration "
+                f"feedforward low-passed at {_f(spec.acceleration_filter_hz)} Hz (the paper's filter).",
                 "Computed torque: τ = M̂(q)(q̈_d + K_p e + K_d ė + K_i∫e) + Ĉq̇ + Ĝ with ζ = 1 and ωn chosen axis by "
                 "axis so that its closed loop has the same −3 dB bandwidth as the cascade's position loop at the "
                 "extended pose (M_jj, ideal current loop; the pose the H∞ outer loops are matched at, on both "
@@ -837,8 +622,8 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
                 (
                     exp,
                     a,
-                    _f(d["cascade_bandwidth_rad_s"] / _TWO_PI),
-                    _f(d["natural_frequency_rad_s"] / _TWO_PI),
+                    _f(d["cascade_bandwidth_hz"]),
+                    _f(d["natural_frequency_hz"]),
                     _f(d["integral_per_s3"]),
                 )  # fmt: skip
             )
@@ -905,64 +690,31 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
             )
         )
 
-    b.append(pg.Heading("Sensitivity", 2))
-    b.append(
-        pg.Para(
-            "The paper's 4–20× depends on how well the controller's model matches the arm: decoupling removes the "
-            "coupling only as far as M̂, Ĉ and Ĝ are right. The model-error study redraws the mismatch per seed at "
-            "each spread (the torque-constant error stays), both cascades with the same seed. The filter study "
-            "varies the cut-off of the low-pass on the acceleration feedforward, including no filter; the "
-            "independent cascade does not read that signal, so its run is the main one."
-        )
-    )
-    for mv in rep.moves:
-        b.append(pg.FigureRef(f"{mv.name}_model_error", ""))
-        b.append(pg.FigureRef(f"{mv.name}_filter", ""))
-        b.append(pg.Fold(f"{mv.title}: the model-error and filter studies (tables)",
-                         (_model_error_table(rep, mv.name), _filter_table(rep, mv.name))))  # fmt: skip
-    b.append(pg.Heading("What limits the ratio", 3))
-    b.append(
-        pg.Para(
-            "The ideal case with one realistic condition switched on at a time shows which one holds the decoupling "
-            "gain down. Friction, which neither controller models, acts on both cascades alike and so caps the "
-            "ratio of the axes it loads; model and torque-constant errors leave coupling that the feedforward does "
-            "not cancel."
-        )
-    )
-    b.append(pg.Fold("One realistic condition at a time (table)", (_conditions_table(rep),)))
-
     b.extend(_hinf_blocks(rep))
     b.extend(_loop_blocks(rep))
+    for st in rep.studies:
+        if st.study.placement == "body":
+            b.extend(st.study.blocks(rep, st.result))
 
     b.append(pg.Heading("Against the paper", 2))
     b.extend(_paper_comparison(rep))
 
     b.extend(_event_blocks(rep))
 
-    b.append(pg.Heading("Appendix A: the units of Table 2", 2))
-    units_para = pg.Para(
-        "Table 2 prints P, I, D without units or the PID form. The readings measured here: 'series' (default) "
-        "reads each I as an integral rate 1/T_i of the ideal form P·(e + I∫e), so K_i = P·I (position 1000 /s², "
-        "speed 800 A/rad, current 5000 V/(A·s)), and D = 10 ms; 'series_td' the ideal form throughout, "
-        "K_d = P·T_d = 1 s; 'parallel' I as a plain gain (position 10 /s², current 500 V/(A·s)), D = 10 ms; "
-        "'parallel_d_seconds' the same with D = 10 s; 'integral_time_ms' I as an integral time in ms "
-        "(K_i = P/T_i). With the smoothed friction map (the paper robot's until issue 20) the default was the "
-        "only reading under which both cascades are in position within about 0.5 s of the end of either move, "
-        "with or without velocity feedforward (steady state in about 2 s from the start of the 1.5 s shoulder "
-        "move, as the paper says); with friction that does not damp at rest its loop rings where both moves end "
-        "(the summary names the axes that never settle). It is the only reading whose current PI zero "
-        "(I = 500 /s) sits on a realistic winding pole (L/R = 2 ms, the usual K_p/K_i = L/R design); the paper "
-        "robot's windings are assumed so. Under 'parallel' the position integrator's zero is at 0.1 rad/s: with "
-        "velocity feedforward the loops settle, without it (the paper's structure as drawn) the error after a "
-        "move decays with τ ≈ 10 s. 'series_td' leaves a limit cycle of tens of counts, 'parallel_d_seconds' one "
-        "of thousands, and 'integral_time_ms' drives the wrist into errors of tenths of a radian."
-    )
-    b.append(pg.Fold("Each reading of the unstated Table 2 units (text and table)", (units_para, _units_table(rep))))
-
-    b.append(pg.Heading("Appendix B: configuration, versions, files", 2))
+    appendices = [st for st in rep.studies if st.study.placement == "appendix"]
+    for letter, st in zip("ABCDEFGHIJKLMNOPQRSTUVWXYZ", appendices):
+        blocks = st.study.blocks(rep, st.result)
+        if blocks and isinstance(blocks[0], pg.Heading):  # its heading, lettered as an appendix
+            text = blocks[0].text
+            blocks = [pg.Heading(f"Appendix {letter}: {text[:1].lower()}{text[1:]}", 2), *blocks[1:]]
+        b.extend(blocks)
+    last = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"[len(appendices)]
+    b.append(pg.Heading(f"Appendix {last}: configuration, versions, files", 2))
     files = pg.Bullets(
         (
-            "metrics.json / metrics.csv: every metric of every kept run, the ratios, attribution and sweeps.",
+            "metrics.json / metrics.csv: every metric of every kept run, the ratios, the attribution and every study ("
+            + ", ".join(rep.study_names or ("none",))
+            + ").",
             "runs/<experiment>/<conditions>_<feedforward>_<controller>.npz: the time series of every kept run "
             "(scaralab.load_result; scaralab compare).",
             "config.json: the full configuration of every kept run (servo, conditions, mismatch, seed).",
@@ -1022,69 +774,53 @@ def _paper_comparison(rep: Reproduction) -> list[pg.Block]:
             return "not all axes within the run"
         return f"{move + max(ts):.2f} s"
 
+    def peak(axis: str) -> str:
+        return f"{_f(fe.metrics.axes[axis].peak_error_rad * 1e3)} mrad"
+
     rows = [
-        (
-            "decoupled peak error, folded → extended (Figs. 11–13), shoulder",
-            f"≈ {paper_fe['shoulder']} rad",
-            f"{fe.metrics.axes['shoulder'].peak_error_rad:.2g} rad",
-        ),
-        ("… elbow", f"≈ {paper_fe['elbow']} rad", f"{fe.metrics.axes['elbow'].peak_error_rad:.2g} rad"),
-        ("… wrist", f"≈ {paper_fe['wrist']} rad", f"{fe.metrics.axes['wrist'].peak_error_rad:.2g} rad"),
+        ("decoupled peak error, folded → extended (Figs. 11–13), shoulder", f"≈ {paper_fe['shoulder'] * 1e3:g} mrad",
+         peak("shoulder")),
+        ("… elbow", f"≈ {paper_fe['elbow'] * 1e3:g} mrad", peak("elbow")),
+        ("… wrist", f"≈ {paper_fe['wrist'] * 1e3:g} mrad", peak("wrist")),
         ("error reduction, shoulder move (Figs. 15–17), shoulder", "4–8×", format_ratio(r["shoulder"])),
         ("… elbow", "≈ 20×", format_ratio(r["elbow"])),
         ("… wrist", "4–8×", format_ratio(r["wrist"])),
         ("steady state (from the start), independent", "≈ 2 s", steady(ind)),
         ("steady state (from the start), decoupled", "≈ 2 s, similar speed", steady(dec)),
-    ]
+    ]  # fmt: skip
     out: list[pg.Block] = [pg.Table(("quantity", "paper", "this reproduction (realistic)"), tuple(rows))]
     lo, hi = 4.0, 20.0
     inside = [a for a in _ROT if lo <= r[a] <= hi]
-    ideal = rep.ratios("shoulder_0_180", conditions="ideal")["decoupled_feedforward"]
-    unfiltered = rep.sweep("shoulder_0_180", "ideal_filter")
-    limits = {a: _limiting_condition(rep, "shoulder_0_180", a) for a in _ROT}
-    summary = _model_error_summary(rep, "shoulder_0_180")
-    spreads = sorted(summary)
-    trend = ""
-    if len(spreads) >= 2:
-        s0, s1 = spreads[0], spreads[-1]
-        trend = (
-            " Against the model error (median over seeds), the shoulder move's ratio goes from "
-            + " / ".join(format_ratio(summary[s0][a][0]) for a in _ROT)
-            + f" at ± {s0 * 100:g} % to "
-            + " / ".join(format_ratio(summary[s1][a][0]) for a in _ROT)
-            + f" at ± {s1 * 100:g} % (shoulder / elbow / wrist)."
+    settled = [steady(ind), steady(dec)]
+    if any(x.startswith("not") for x in settled):
+        settle_text = (
+            "Settling: at Table 2's gains not every axis of the shoulder move settles within the run (independent: "
+            f"{settled[0]}; decoupled: {settled[1]}), where the paper reports steady state in about 2 s for both; "
+            "the summary names the axes, and the loop analysis shows why (a fraction of a dB of gain margin where "
+            "the move ends, which friction without damping at rest does not hold)."
         )
+    else:
+        settle_text = (
+            f"Settling: steady state {settled[0]} (independent) and {settled[1]} (decoupled) from the start of the "
+            f"{move:.2f} s move, against the paper's about 2 s for both."
+        )
+    findings = [f for st in rep.studies for f in st.study.findings(rep, st.result)]
     out.append(
         pg.Bullets(
             (
                 f"Ratios: {', '.join(inside) if inside else 'no axis'} of the shoulder move fall inside the paper's "
-                f"4–20×; the elbow's {format_ratio(r['elbow'])} is below the paper's ≈ 20×. Under ideal conditions the "
-                "ratios are " + " / ".join(format_ratio(ideal[a]) for a in _ROT) + ", bounded there by the "
-                f"{_f(rep.spec.acceleration_filter_hz)} Hz feedforward filter"
-                + (
-                    " (without it: " + " / ".join(format_ratio(x) for x in unfiltered[0].ratio[:3]) + ")"
-                    if unfiltered
-                    else ""
-                )
-                + ". Of the realistic conditions taken one at a time, the one that "
-                "holds each axis lowest is "
-                + ", ".join(f"{a}: {limits[a][0]} ({format_ratio(limits[a][1])})" for a in _ROT)
-                + "."
-                + trend
-                + " The conditions were not tuned to land on the paper's numbers: the ±10 % spread "
-                "and the −5 % torque-constant error are stated assumptions about a CAD-based model and catalogue "
-                "motor data, and the friction is the robot file's.",
+                f"4–20×; the elbow's {format_ratio(r['elbow'])} against the paper's ≈ 20×. The conditions were not "
+                f"tuned to land on the paper's numbers: the ±{rep.spec.model_spread * 100:g} % spread and the "
+                f"{rep.spec.torque_constant_error:+.0%} torque-constant error are stated assumptions about a CAD-based "
+                "model and catalogue motor data, and the friction is the robot file's.",
+                *findings,
                 "Simulated peak errors (Figs. 11–13): the paper's 0.1 rad shoulder error with decoupling would be "
                 "5.7° — 75 mm at the tool — which no stable reading of Table 2 on this model produces (the largest, "
-                "with the 'parallel' reading and no velocity feedforward, is tens of mrad: Appendix A); its printed "
-                "equations and unstated Simulink drive data (errata in docs/errata.md) leave its simulation "
-                "unreproducible in absolute terms. The ratios, which the paper reports from its experiment, are the "
-                "comparable quantity.",
-                "Settling: with the default reading both cascades are in position within a fraction of a second of "
-                "the move's end, which with the 1.5 s move is 'steady state in about 2 s' from the start, as the "
-                "paper says; under the 'parallel' reading without velocity feedforward the error left after the "
-                "move decays with τ ≈ 10 s (Appendix A).",
-                _filter_sentence(rep),
+                "with the 'parallel' reading and no velocity feedforward, is tens of mrad: the appendix on Table 2's "
+                "units); its printed equations and unstated Simulink drive data (errata in docs/errata.md) leave its "
+                "simulation unreproducible in absolute terms. The ratios, which the paper reports from its "
+                "experiment, are the comparable quantity.",
+                settle_text,
                 "Computed torque, matched to the cascade in reference bandwidth, is much softer against disturbances: "
                 "the cascade's speed loop adds stiffness. Under realistic conditions its PID outer loop hunts "
                 "against Coulomb and Stribeck friction (a stick-slip cycle of hundreds of counts after the move; "
@@ -1099,52 +835,17 @@ def _paper_comparison(rep: Reproduction) -> list[pg.Block]:
 def _hinf_blocks(rep: Reproduction) -> list[pg.Block]:
     if not rep.hinf_design:
         return []
-    summary = _robust_summary(rep)
-    vals = [x for med in summary.values() for x in med if math.isfinite(x)]
-    wins = sum(1 for x in vals if x > 1.05)
-    losses = sum(1 for x in vals if x < 1 / 1.05)
-    by_dist = {}
-    for (exp, dist, spread), med in summary.items():
-        by_dist.setdefault(dist, []).extend(x for x in med if math.isfinite(x))
-    dist_text = "; ".join(
-        f"{d}: median {format_ratio(float(np.median(v)))} (range {_f(min(v))}–{_f(max(v))})"
-        for d, v in by_dist.items()
-        if v
-    )
     return [
         pg.Heading("PD plus robust: H∞ outer loops", 2),
         pg.Para(
             "The paper's 'three PD plus robust controllers' (Section III-B): computed torque whose outer loop on each "
             "rotary axis is a mixed-sensitivity H∞ controller (W_S with integral action from the bandwidth and the "
             "peak sensitivity, W_KS from the acceleration the drive can give, W_T from the roll-off), compiled into "
-            f"the servo as a 10th-order state-space block (Tustin at {facts(rep).servo_rate}). It runs as the "
-            "controller 'computed_torque_hinf' in every table above. The Z axis keeps its PID."
+            f"the servo as a state-space block (Tustin at {facts(rep).servo_rate}; orders in the table). It runs as "
+            "the controller 'computed_torque_hinf' in every table above. The Z axis keeps its PID."
         ),
         _hinf_table(rep),
-        pg.Heading("Does the robust loop beat PD alone?", 3),
-        pg.Para(
-            "Both computed-torque variants, with the same closed-loop bandwidth and integral action, over seeded "
-            "model error and disturbances ("
-            + "; ".join(f"{k}: {v}" for k, v in ROBUST_DISTURBANCES.items())
-            + "). Of the "
-            f"{len(vals)} (experiment, disturbance, model error, axis) cases, the H∞ loop has a peak error more than "
-            f"5 % smaller in {wins} and more than 5 % larger in {losses}; by disturbance, "
-            + dist_text
-            + ". "
-            + _verdict(wins, losses, len(vals))
-        ),
-        pg.Fold("Every case of the robustness study (table)", (_robust_table(rep),)),
     ]
-
-
-def _verdict(wins: int, losses: int, n: int) -> str:
-    if n == 0:
-        return "No case was run."
-    if wins >= 2 * max(losses, 1) and wins > n / 2:
-        return "Under these conditions the robust loop is the better one in most cases."
-    if losses >= 2 * max(wins, 1) and losses > n / 2:
-        return "Under these conditions PD alone is the better one in most cases: the robust design buys no accuracy."
-    return "Neither loop dominates under these conditions: which one is better depends on the axis and the case."
 
 
 def _loop_blocks(rep: Reproduction) -> list[pg.Block]:
@@ -1184,28 +885,6 @@ def _edge_sentence(fx, gm_db: float) -> str:
            if fx.paper_robot else "With these drives, ")  # fmt: skip
     return (why + f"{fx.delay} leaves the cascade's fast speed loops at the edge of stability where the effective "
             "inertia is smallest (a fraction of a dB of gain margin). ")  # fmt: skip
-
-
-def _filter_sentence(rep: Reproduction) -> str:
-    """How the feedforward filter's cut-off moves the ratio, relative to no filter, over both moves and axes."""
-    rel = []
-    for mv in rep.moves:
-        pts = rep.sweep(mv.name, "filter")
-        off = [p for p in pts if p.value is None]
-        if not off:
-            continue
-        for p in pts:
-            if p.value is not None:
-                rel.extend(p.ratio[j] / off[0].ratio[j] for j in range(3) if off[0].ratio[j] > 0)
-    rel = [r for r in rel if math.isfinite(r)]
-    if not rel:
-        return "Feedforward filter: not studied in this run."
-    return (
-        "Feedforward filter: over the cut-offs studied, the ratio is "
-        f"{min(rel):.2f}–{max(rel):.2f} times the unfiltered one (both moves, all axes): on this rigid model, which "
-        "has no structural resonance, the filter buys nothing and a low cut-off costs decoupling by delaying the "
-        "feedforward; the paper adds it against motor noise from high-frequency dynamics the model does not have."
-    )
 
 
 def _run_config(r: Run) -> dict:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import Formatter
 
 from ..model.records import JOINT_NAMES
 from ..sim.result import SimulationResult
@@ -327,17 +328,26 @@ def plot_curves(
     ylabel: str,
     title: str = "",
     logy: bool = False,
+    logx: bool = False,
     bands: Mapping[str, tuple[object, object]] | None = None,
+    ranges: Mapping[str, tuple[object, object]] | None = None,
     reference_band: tuple | None = None,
+    reference_lines: Mapping[str, float] | None = None,
+    reference_lines_label: str = "reference",
 ) -> Figure:
-    """Lines ``curves[label]`` against ``x`` (one axes), with optional shaded ``bands[label] = (low, high)``
-    (e.g. the min–max over seeds, in the colour of the curve of the same label) and an optional horizontal
-    ``reference_band = (low, high[, legend label])`` (e.g. a range a paper reports; default label "reference").
-    The labels should carry the units."""
+    """Lines ``curves[label]`` against ``x`` (one axes). Optional: shaded ``bands[label] = (low, high)``, in the
+    colour of the curve of the same label; ``ranges[label] = (low, high)`` drawn instead as error bars at each point,
+    each label's bars shifted a little along x so that the ranges of several curves never cover each other (use
+    these for a min–max over seeds); a horizontal ``reference_band = (low, high[, legend label])`` (e.g. a range a
+    paper reports); ``reference_lines[label] = y``, a dotted horizontal line in the curve's colour, named once in the
+    legend as ``reference_lines_label`` (e.g. "no filter"). Log axes label their ticks as plain numbers (0.5, 6, 20,
+    300; no "6×10⁰"). The labels should carry the units."""
     x = np.asarray(x, dtype=float)
     if x.ndim != 1 or x.size == 0:
         raise ValueError(f"x has shape {x.shape}: must be a non-empty 1-D array")
     n = x.size
+    if logx and not np.all(x > 0):
+        raise ValueError(f"x holds {x.min():g}: a log x axis needs every x > 0")
     if not isinstance(curves, Mapping) or len(curves) == 0:
         raise ValueError("curves: must be a non-empty mapping label -> array")
     ys = {}
@@ -347,6 +357,10 @@ def plot_curves(
             raise ValueError(f"curves[{label!r}] has shape {y.shape}: must be ({n},) like x")
         ys[str(label)] = y
     bands = dict(bands or {})
+    ranges = {str(k): _band_pair(f"ranges[{k!r}]", v, n) for k, v in (ranges or {}).items()}
+    for k in ranges:
+        if k not in ys:
+            raise ValueError(f"ranges[{k!r}]: no curve of that label (curves: {', '.join(ys)})")
     cols = colours(list(ys) + [str(k) for k in bands if str(k) not in ys])
     with plot_style():
         fig = Figure(figsize=(6.4, 4.0), layout="constrained")
@@ -363,14 +377,76 @@ def plot_curves(
             ax.fill_between(
                 x, low, high, color=cols[key], alpha=0.2, linewidth=0, label=None if key in ys else f"{key} range"
             )
+        shifts = _dodge(x, [k for k in ys if k in ranges], logx)
         for label, y in ys.items():
-            ax.plot(x, y, color=cols[label], marker="o" if n <= 30 else None, markersize=3.5, label=label)
+            xs = shifts.get(label, x)
+            ax.plot(xs, y, color=cols[label], marker="o" if n <= 30 else None, markersize=3.5, label=label)
+            if label in ranges:
+                low, high = ranges[label]
+                err = np.vstack([np.clip(y - low, 0, None), np.clip(high - y, 0, None)])
+                ax.errorbar(xs, y, yerr=np.nan_to_num(err), fmt="none", ecolor=cols[label], elinewidth=1.0,
+                            capsize=2.5, alpha=0.8)  # fmt: skip
+        if reference_lines:
+            drawn = 0
+            for label, yref in reference_lines.items():
+                if np.isfinite(yref):
+                    ax.axhline(float(yref), color=cols.get(str(label), REFERENCE_COLOUR), linestyle=":", linewidth=1.2)
+                    drawn += 1
+            if drawn:  # one legend entry for all of them, in the neutral colour: "dotted: <label>"
+                ax.plot([], [], color=REFERENCE_COLOUR, linestyle=":", linewidth=1.2,
+                        label=f"dotted: {reference_lines_label}")  # fmt: skip
         if logy:
             ax.set_yscale("log", nonpositive="mask")
+            _plain_log_ticks(ax.yaxis)
+        if logx:
+            ax.set_xscale("log")
+            _plain_log_ticks(ax.xaxis)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         ax.legend(loc="best")
         return _finish(fig, title)
+
+
+def _dodge(x: np.ndarray, labels: list[str], logx: bool) -> dict[str, np.ndarray]:
+    """x positions of each label's points, spread around x by a fraction of the smallest spacing, so that error
+    bars at the same x stand side by side."""
+    if len(labels) < 2 or x.size < 1:
+        return {}
+    base = np.log10(x) if logx else x
+    gaps = np.diff(np.unique(base))
+    step = 0.12 * (gaps.min() if gaps.size else (abs(base[0]) or 1.0)) / max(len(labels) - 1, 1)
+    out = {}
+    for k, label in enumerate(labels):
+        off = (k - (len(labels) - 1) / 2) * step
+        out[label] = 10 ** (base + off) if logx else base + off
+    return out
+
+
+def _plain(v: float) -> str:
+    if v <= 0 or not np.isfinite(v):
+        return ""
+    return f"{v:.4g}" if 1e-3 <= v < 1e5 else f"{v:.0e}"
+
+
+class _PlainLog(Formatter):
+    """Log-axis tick labels as plain numbers ('6', '0.05', '300'; no '6×10⁰'); ``minor``: only where at most a
+    decade is shown (decided when drawn, with the final limits). A class at module level: figures travel to the
+    drawing processes by pickle."""
+
+    def __init__(self, minor: bool = False):
+        self.minor = minor
+
+    def __call__(self, v, pos=None):
+        if self.minor:
+            lo, hi = self.axis.get_view_interval()
+            if not (lo > 0 and hi > 0) or np.log10(hi / lo) > 1.0:
+                return ""
+        return _plain(v)
+
+
+def _plain_log_ticks(axis) -> None:
+    axis.set_major_formatter(_PlainLog())
+    axis.set_minor_formatter(_PlainLog(minor=True))
 
 
 def _stem(stem: str | Path) -> Path:
