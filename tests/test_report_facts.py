@@ -4,6 +4,9 @@ had, and the drive-data table lists each robot's values with their source."""
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pytest
 
 import scaralab
@@ -15,6 +18,8 @@ from scaralab.report.document import metrics_document
 from scaralab.report.facts import drive_rows, facts, is_paper_robot, power_of_ten
 from scaralab.report.reproduction import report_blocks
 from scaralab.viz import page
+
+JOINT = ("shoulder", "elbow", "wrist")
 
 #: the smallest reproduction that still has every section the facts enter: one reading, one spread, one cut-off
 SMALL = dict(readings=(Table2Reading.SERIES,), sensitivity_spreads=(0.1,), filter_cutoffs_hz=(100.0,),
@@ -162,3 +167,64 @@ def test_an_empty_note_column_is_left_out():
     assert _without_empty_notes(empty) == page.Table(("cut-off", "shoulder"), (("5 Hz", "2×"), ("off", "3×")), "cap")
     kept = page.Table(("cut-off", "shoulder", "note"), (("5 Hz", "2×", "diverged"), ("off", "3×", "")), "cap")
     assert _without_empty_notes(kept) is kept
+
+
+def test_figures_inside_folds_get_their_captions_and_empty_folds_go():
+    """A figure folded away (the attribution's, the ideal runs', the coupling) is drawn and captioned like any
+    other; a fold left empty because its figure has no data is dropped, not printed as an empty <details>."""
+    from scaralab.report.reproduction import _with_captions
+
+    figs = {"a": (None, "caption of a")}
+    a, b = page.FigureRef("a", ""), page.FigureRef("b", "")
+    blocks = [page.Fold("has a", (a, page.Para("p"))), page.Fold("only b", (b,)), b, a]
+    got = _with_captions(blocks, figs)
+    assert got == [page.Fold("has a", (page.FigureRef("a", "caption of a"), page.Para("p"))),
+                   page.FigureRef("a", "caption of a")]  # fmt: skip
+
+
+def test_table2_margins_are_said_only_of_stable_loops():
+    """The equal-robustness paragraph gives Table 2's worst margins over the plants whose closed loop is stable,
+    and says how many are unstable (on a robot whose Table 2 loop the linearisation finds unstable, a negative
+    phase margin would describe no loop)."""
+    from scaralab.report.reproduction import table2_margins_phrase
+
+    stable = {a: {"gm_db": 0.061, "pm_deg": 0.44, "ms": 42.3, "unstable_plants": 0, "plants": 4} for a in JOINT}
+    assert table2_margins_phrase(stable, 4).startswith("whose worst loop-at-a-time margins over 4 plants")
+    some = {a: {**v, "unstable_plants": 1} for a, v in stable.items()}
+    assert "unstable at 1 of the 4 plants" in table2_margins_phrase(some, 4)
+    every = {a: {"gm_db": float("nan"), "pm_deg": float("nan"), "ms": float("nan"), "unstable_plants": 4}
+             for a in JOINT}  # fmt: skip
+    text = table2_margins_phrase(every, 4)
+    assert "unstable at every one of the 4 plants" in text and "GM" not in text
+
+
+def test_table2_worst_margins_skip_the_unstable_plants():
+    """equal_robustness' Table 2 margins, on a robot whose Table 2 loop is unstable at some plants
+    (examples/robots/compact.toml: shorter links, lighter elbow and wrist loads): the count of unstable plants, and
+    margins only where a plant's loop is stable (recomputed here plant by plant)."""
+    import dataclasses
+    from pathlib import Path
+
+    from scaralab.experiments import equal_robustness as er
+    from scaralab.io.robot_file import load_robot
+    from scaralab.tuning import LoopSet, TuningSpec, plant_set
+    from scaralab.tuning.plants import PlantSet, scenario_parts
+    from scaralab.tuning.tuner import conditions_for
+
+    robot = load_robot(Path(__file__).resolve().parents[1] / "examples" / "robots" / "compact.toml")
+    rep_spec = ReproductionSpec.quick()
+    spec = TuningSpec(plants=PlantSet(elbow_deg=(0.0, 90.0, 150.0), wrist_deg=(0.0,), payloads_kg=(0.0,)))
+    _, _, seed_sc = er._setting(robot, rep_spec, spec)
+    sc = dataclasses.replace(seed_sc, servo=er.table2_servo(rep_spec))
+    got = er._set_margins(sc, spec)
+    servo, rob, nominal, cond = scenario_parts(sc)
+    cond_t, delay = conditions_for(spec, cond)
+    m = LoopSet(servo, nominal, plant_set(rob, spec.plants), cond_t, delay).evaluate(servo)
+    st = np.asarray(m.stable, bool)
+    assert not st.all()  # the case this test is for
+    for j, a in enumerate(JOINT):
+        assert got[a]["unstable_plants"] == int((~st).sum()) and got[a]["plants"] == 3
+        if st.any():
+            assert got[a]["gm_db"] == pytest.approx(float(np.nanmin(m.gm_db[st, j])))
+        else:
+            assert math.isnan(got[a]["gm_db"])

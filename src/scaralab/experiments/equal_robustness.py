@@ -190,15 +190,21 @@ def table2_servo(rep: ReproductionSpec) -> ServoConfig:
 
 def _set_margins(scenario, spec: TuningSpec) -> dict[str, dict[str, float]]:
     """A configuration's worst grid margins per axis over the spec's plant set (the tuner's evaluator: GM [dB] and
-    PM [°] at the crossings, M_s; a set with an unstable closed loop reports that)."""
+    PM [°] at the crossings, M_s), taken over the plants whose closed loop is stable, and how many of the plants
+    are unstable (``unstable_plants`` of ``plants``)."""
     servo, robot, nominal, cond = scenario_parts(scenario)
     plants = plant_set(robot, spec.plants)
     cond_t, delay = conditions_for(spec, cond)
     m = LoopSet(servo, nominal, plants, cond_t, delay).evaluate(servo)
     out = {}
+    stable = np.asarray(m.stable, bool)
     for j, a in enumerate(JOINT_NAMES):
-        out[a] = {"gm_db": float(np.nanmin(m.gm_db[:, j])), "pm_deg": float(np.nanmin(m.pm_deg[:, j])),
-                  "ms": float(np.nanmax(m.ms[:, j])), "unstable_plants": int(np.sum(~m.stable))}  # fmt: skip
+        # the worst over the plants whose closed loop is stable: a margin of an unstable loop describes no loop
+        # (NaN where none is stable)
+        worst = {k: float(f(v[stable, j])) if stable.any() else math.nan
+                 for k, f, v in (("gm_db", np.nanmin, m.gm_db), ("pm_deg", np.nanmin, m.pm_deg),
+                                 ("ms", np.nanmax, m.ms))}  # fmt: skip
+        out[a] = {**worst, "unstable_plants": int(np.sum(~stable)), "plants": int(stable.size)}
     return out
 
 

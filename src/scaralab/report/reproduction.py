@@ -429,6 +429,31 @@ def _table2_unsettled(rep: Reproduction) -> str:
     )
 
 
+def table2_margins_phrase(t2: dict, n_plants: int) -> str:
+    """Table 2's worst loop-at-a-time margins over the tuning plants, in words: over the plants whose closed loop is
+    stable, and first how many are unstable where any is (a margin of an unstable loop describes no loop)."""
+    unstable = max((int(t2[a].get("unstable_plants", 0)) for a in _ROT), default=0)
+    if unstable >= n_plants:
+        return (f"whose linearised closed loop is unstable at every one of the {n_plants} plants (the poses and "
+                "payloads below; in the simulation only friction holds it), so that it has no margins")  # fmt: skip
+    if unstable:
+        where = (f"whose linearised closed loop is unstable at {unstable} of the {n_plants} plants (the poses and "
+                 "payloads below; in the simulation only friction holds it) and whose worst margins at the others "
+                 "are")  # fmt: skip
+    else:
+        where = f"whose worst loop-at-a-time margins over {n_plants} plants (the poses and payloads below) are"
+    return (
+        where
+        + " GM "
+        + " / ".join(f"{_f(t2[a]['gm_db'], 2)}" for a in _ROT)
+        + " dB, PM "
+        + " / ".join(f"{_f(t2[a]['pm_deg'], 2)}" for a in _ROT)
+        + "°, M_s "
+        + " / ".join(f"{_f(t2[a]['ms'], 3)}" for a in _ROT)
+        + " (shoulder / elbow / wrist; the tuner's 360-point grid)"
+    )
+
+
 def _equal_robustness_blocks(rep: Reproduction) -> list[pg.Block]:
     """The summary's second comparison: every controller tuned to one spec (experiments.equal_robustness), with
     Table 2's margins over the same plants beside its ratios."""
@@ -442,15 +467,10 @@ def _equal_robustness_blocks(rep: Reproduction) -> list[pg.Block]:
     blocks: list[pg.Block] = [pg.Heading("At equal robustness", 3)]
     blocks.append(
         pg.Para(
-            "The ratios above rest on Table 2's cascade as the project reads it, whose worst loop-at-a-time margins "
-            f"over {n_plants} plants (the poses and payloads below) are GM "
-            + " / ".join(f"{_f(t2[a]['gm_db'], 2)}" for a in _ROT)
-            + " dB, PM "
-            + " / ".join(f"{_f(t2[a]['pm_deg'], 2)}" for a in _ROT)
-            + "°, M_s "
-            + " / ".join(f"{_f(t2[a]['ms'], 3)}" for a in _ROT)
-            + " (shoulder / elbow / wrist; the tuner's 360-point grid): a loop no drive engineer would commission. "
-            "Here each controller is instead tuned by scaralab.tune to one specification — GM ≥ "
+            "The ratios above rest on Table 2's cascade as the project reads it, "
+            + table2_margins_phrase(t2, n_plants)
+            + ": a loop no drive engineer would commission. Here each controller is instead tuned by scaralab.tune "
+            "to one specification — GM ≥ "
             f"{a0.min_gain_margin_db:g} dB, PM ≥ {a0.min_phase_margin_deg:g}°, M_s ≤ {a0.max_peak_sensitivity:g} "
             f"on every axis at all {n_plants} plants (elbow {', '.join(f'{v:g}' for v in sp.plants.elbow_deg)}°; "
             f"wrist {', '.join(f'{v:g}' for v in sp.plants.wrist_deg)}°; payloads "
@@ -484,8 +504,11 @@ def _equal_robustness_blocks(rep: Reproduction) -> list[pg.Block]:
         cost = f"{t.wall_s:.1f} / {c.wall_s:.1f} ({t.evaluations})" + (" cached" if t.from_cache else "")
         mrows.append((name, *cells, verdict, cost))
     cells = (f"{_f(t2[a]['gm_db'], 2)} / {_f(t2[a]['pm_deg'], 2)} / {_f(t2[a]['ms'], 3)}" for a in _ROT)
-    mrows.append(("Table 2 (as read)", *cells, "fails the spec", "—"))
-    blocks.append(
+    n_unstable = max(int(t2[a].get("unstable_plants", 0)) for a in _ROT)
+    verdict = "fails the spec" + (f" (unstable at {n_unstable} of {n_plants} plants)" if n_unstable else "")
+    mrows.append(("Table 2 (as read)", *cells, verdict, "—"))
+    details: list[pg.Block] = []
+    details.append(
         pg.Table(
             (
                 "tuning",
@@ -504,7 +527,7 @@ def _equal_robustness_blocks(rep: Reproduction) -> list[pg.Block]:
         tuned = er.peaks[mv.name]["independent"]
         t2p = er.table2_peaks[mv.name]
         prow.append((mv.name, *(f"{_f(tuned[j] * 1e3, 3)} / {_f(t2p[j] * 1e3, 3)}" for j in range(3))))
-    blocks.append(
+    details.append(
         pg.Table(
             ("move", *(f"{a}: tuned / Table 2 [mrad]" for a in _ROT)),
             tuple(prow),
@@ -513,6 +536,8 @@ def _equal_robustness_blocks(rep: Reproduction) -> list[pg.Block]:
             "tuned loop pays for its margins in following error.",
         )
     )
+    blocks.append(pg.Fold("Each tuning's certified margins, and what the tuned cascade pays in following error "
+                          "(tables)", tuple(details)))  # fmt: skip
     return blocks
 
 
@@ -561,17 +586,16 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
             "velocity feedforward in both."
         )
     )
-    b.append(
-        pg.Table(
-            ("experiment / controller", *_ROT),
-            tuple(
-                (f"{exp}: {row[0]}", *row[1:])
-                for exp in names
-                for row in _ratio_rows(rep, exp, "realistic", Feedforward.VELOCITY)
-            ),
-            "Ratios independent ÷ controller, peak error, realistic conditions, velocity feedforward in both cascades.",
-        )
+    every = pg.Table(
+        ("experiment / controller", *_ROT),
+        tuple(
+            (f"{exp}: {row[0]}", *row[1:])
+            for exp in names
+            for row in _ratio_rows(rep, exp, "realistic", Feedforward.VELOCITY)
+        ),
+        "Ratios independent ÷ controller, peak error, realistic conditions, velocity feedforward in both cascades.",
     )
+    b.append(pg.Fold("Every controller at Table 2's gains, against the independent cascade (table)", (every,)))
 
     b.extend(_equal_robustness_blocks(rep))
 
@@ -584,7 +608,7 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
                 f"{fx.delay}, and a seeded model mismatch of the controller's nominal robot: every link mass, "
                 f"inertia and centroid scaled by an independent factor U(1 ± {mis.random_spread:g}), torque "
                 f"constants {mis.torque_constant - 1:+.0%}. Friction is never in the controller's model. The drive "
-                "data are listed below.",
+                "data are listed below (folded).",
                 "Ideal (contrast): exact position and velocity, ideal current loop, no friction, no delay, exact "
                 "model.",
                 f"Servo: {fx.servo_rate} position/speed loops, Table 2 gains on every axis under the series "
@@ -602,18 +626,17 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
             )
         )
     )
-    b.append(
-        pg.Table(
-            ("quantity", *JOINT_NAMES, "source"),
-            drive_rows(rep.robot),
-            f"Drive data of the simulated robot ({rep.robot.name}) per axis, Z's units in brackets, "
-            + (
-                "with the source of each value (the paper gives none of them)."
-                if fx.paper_robot
-                else "as its robot file gives them."
-            ),  # fmt: skip
-        )
+    drive = pg.Table(
+        ("quantity", *JOINT_NAMES, "source"),
+        drive_rows(rep.robot),
+        f"Drive data of the simulated robot ({rep.robot.name}) per axis, Z's units in brackets, "
+        + (
+            "with the source of each value (the paper gives none of them)."
+            if fx.paper_robot
+            else "as its robot file gives them."
+        ),  # fmt: skip
     )
+    b.append(pg.Fold("Drive data: every assumed value per axis and its source (table)", (drive,)))
     ct_rows = []
     for exp, design in rep.computed_torque_design.items():
         for a in _ROT:
@@ -627,13 +650,12 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
                     _f(d["integral_per_s3"]),
                 )  # fmt: skip
             )
-    b.append(
-        pg.Table(
-            ("experiment", "axis", "cascade bandwidth [Hz]", "computed-torque ωn/2π [Hz]", "K_i [1/s³]"),
-            tuple(ct_rows),
-            "Computed torque matched to the cascade (T = L/(1+L) of each, −3 dB).",
-        )
+    ct = pg.Table(
+        ("experiment", "axis", "cascade bandwidth [Hz]", "computed-torque ωn/2π [Hz]", "K_i [1/s³]"),
+        tuple(ct_rows),
+        "Computed torque matched to the cascade (T = L/(1+L) of each, −3 dB).",
     )
+    b.append(pg.Fold("Computed torque matched to the cascade (table)", (ct,)))
 
     for mv in rep.moves:
         b.append(pg.Heading(f"{mv.title} ({mv.paper_figures})", 2))
@@ -672,13 +694,12 @@ def report_blocks(rep: Reproduction) -> list[pg.Block]:
         )
         b.append(pg.Heading("Attribution", 3))
         b.append(_attribution_table(rep, mv.name))
-        b.append(pg.FigureRef(f"{mv.name}_attribution", ""))
-        b.append(pg.Heading("Ideal conditions", 3))
-        b.append(pg.FigureRef(f"{mv.name}_ideal", ""))
+        b.append(pg.Fold("The attribution's four cascade runs (figure)", (pg.FigureRef(f"{mv.name}_attribution", ""),)))
         b.append(
             pg.Fold(
-                "Metrics and ratios under ideal conditions (tables)",
+                "Ideal conditions, for contrast (figure and tables)",
                 (
+                    pg.FigureRef(f"{mv.name}_ideal", ""),
                     _metrics_table(rep, mv.name, conditions="ideal", caption="Ideal conditions."),
                     pg.Table(
                         ("controller", *_ROT),
@@ -865,15 +886,22 @@ def _loop_blocks(rep: Reproduction) -> list[pg.Block]:
             + _edge_sentence(fx, gm)
             + f"Computed torque's weakest loop: {axis_ct} at the {pose_ct} pose, {_f(gm_ct)} dB and {_f(pm_ct)}°. "
             "The "
-            "coupling figures show why decoupling helps: the cascade's axes answer each other's references, computed "
-            "torque's hardly at all."
+            "coupling figures (folded below) show why decoupling helps: the cascade's axes answer each other's "
+            "references, computed torque's hardly at all."
         ),
         pg.Fold("Every controller's margins at the folded and extended poses (table)", (_loops_table(rep),)),
         pg.FigureRef("loops_bode_extended", ""),
-        pg.FigureRef("loops_coupling_folded", ""),
-        pg.FigureRef("loops_coupling_folded_ct", ""),
-        *[pg.FigureRef(f"loops_margins_{c}", "") for c in rep.pose_sweeps],
-        pg.Fold("Margins from folded to extended (table)", (_pose_sweep_table(rep),)),
+        *[pg.FigureRef(f"loops_margins_{c}", "") for c in rep.pose_sweeps if c == "independent"],
+        pg.Fold(
+            "The coupling between axes, cascade and computed torque, and the other margins from folded to extended "
+            "(figures and table)",
+            (
+                pg.FigureRef("loops_coupling_folded", ""),
+                pg.FigureRef("loops_coupling_folded_ct", ""),
+                *[pg.FigureRef(f"loops_margins_{c}", "") for c in rep.pose_sweeps if c != "independent"],
+                _pose_sweep_table(rep),
+            ),
+        ),
     ]
 
 
@@ -913,6 +941,23 @@ def _render_all(figures: list) -> list[tuple[bytes, bytes]]:
     return map_forked(figure_png_svg_bytes, figures)
 
 
+def _with_captions(blocks, figs) -> list:
+    """The blocks with each figure's caption, folds included; a figure without data (a study left empty) is left
+    out, and a fold left empty by that with it."""
+    out = []
+    for b in blocks:
+        if isinstance(b, pg.FigureRef):
+            if b.name in figs:
+                out.append(pg.FigureRef(b.name, figs[b.name][1]))
+        elif isinstance(b, pg.Fold):
+            inner = _with_captions(b.blocks, figs)
+            if inner:
+                out.append(pg.Fold(b.summary, tuple(inner)))
+        else:
+            out.append(b)
+    return out
+
+
 def write_reproduction(rep: Reproduction, out: str | os.PathLike) -> ReportFiles:
     """Write the whole reproduction into folder ``out`` (created if missing) and return the paths written."""
     out = Path(out)
@@ -925,12 +970,7 @@ def write_reproduction(rep: Reproduction, out: str | os.PathLike) -> ReportFiles
         figs = reproduction_figures(rep)
         rendered = _render_all([fig for fig, _ in figs.values()])
         runs = [f.result() for f in saving]
-    # figures come with their captions; a figure without data (e.g. a study left empty) is left out
-    blocks = [
-        pg.FigureRef(b.name, figs[b.name][1]) if isinstance(b, pg.FigureRef) else b
-        for b in report_blocks(rep)
-        if not (isinstance(b, pg.FigureRef) and b.name not in figs)
-    ]
+    blocks = _with_captions(report_blocks(rep), figs)
     images: dict[str, bytes] = {}
     fig_paths = []
     for name, (png, svg) in zip(figs, rendered):
