@@ -9,7 +9,8 @@ Run over :data:`law_cases.CASES`, so a new law is tested by adding its case ther
 * its settled state is a fixed point of its step;
 * its step does not touch its inputs;
 * its parameters round-trip through a scenario file;
-* what it lacks (C code, here) raises the named error; nothing falls back to another law.
+* its C code (the export's hook) defines its entry; what a law lacks raises the named error; nothing falls back
+  to another law.
 """
 
 from __future__ import annotations
@@ -243,10 +244,12 @@ def test_parameters_round_trip_through_a_scenario_file(case, tmp_path):
 @pytest.mark.parametrize("name", sorted(LAWS))
 def test_what_a_law_lacks_is_refused_by_name(name):
     law = LAWS[name]
-    with pytest.raises(LawCapabilityMissing, match=f"control law '{name}' provides no C source"):
-        law.c_source()
+    # every registered law has C code (checked tick for tick in tests/test_codegen.py): it defines its entry
+    assert f"static inline void {law.c_entry}(" in law.c_source()
     bare = ControlLaw()
     bare.name = "bare"
+    with pytest.raises(LawCapabilityMissing, match="control law 'bare' provides no C source"):
+        bare.c_source()
     with pytest.raises(LawCapabilityMissing, match="control law 'bare' provides no linear model"):
         bare.linear_controller(None, ROBOT, np.zeros(4))
     with pytest.raises(LawCapabilityMissing, match="control law 'bare' provides no compiled step"):

@@ -1,4 +1,4 @@
-"""``scaralab export``: a saved run as Parquet or CSV, a robot as URDF or MJCF."""
+"""``scaralab export``: a saved run as Parquet or CSV, a robot as URDF or MJCF, a scenario's controller as C99."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ export_app = typer.Typer(
     rich_markup_mode=None,
     add_completion=False,
     no_args_is_help=True,
-    help="Export to other formats: a saved run as Parquet or CSV, a robot as URDF or MJCF.",
+    help="Export to other formats: a saved run as Parquet or CSV, a robot as URDF or MJCF, a controller as C99.",
 )
 
 
@@ -107,5 +107,37 @@ def _summary(path: Path, robot, bodies) -> None:
     Console(highlight=False, soft_wrap=True).print(
         f"wrote {path}: {robot.name}, {len(bodies)} bodies ({', '.join(b.name for b in bodies)}), "
         f"{moving:.6g} kg on the Z axis",
+        markup=False,
+    )
+
+
+@export_app.command("c")
+def export_c_command(
+    scenario: Path = typer.Argument(..., help="A scenario file (.toml/.yaml) whose servo controller to export."),
+    out: Optional[Path] = typer.Option(
+        None, "--out", "-o", help="The folder to write (replaced if an earlier export)."
+    ),
+    precision: str = typer.Option("double", "--precision", "-p", help="Arithmetic: double or float32."),
+    prefix: str = typer.Option("scaralab_servo", "--prefix", help="Name of the files and prefix of the C functions."),
+    vector_duration: float = typer.Option(0.25, "--vector-duration", help="Seconds of the run in the test vectors."),
+) -> None:
+    """Write the scenario's servo controller as dependency-free C99 (init, servo step, current-loop step, a state
+    struct the caller owns), with test vectors, a C harness and a Makefile: `make test` in the folder checks the C
+    against the vectors (docs/codegen.md)."""
+    from ..codegen import export_c
+    from ..io import load_scenario
+
+    if out is None:
+        fail(ScaralabError("--out: the folder to write the C files into is required"))
+    try:
+        sc = load_scenario(scenario)
+        done = export_c(sc, out, precision, prefix=prefix, vector_duration=vector_duration)
+    except (ScaralabError, ValueError) as exc:
+        fail(exc)
+    except OSError as exc:
+        fail(ScaralabError(f"{out}: cannot write: {exc}"))
+    Console(highlight=False, soft_wrap=True).print(
+        f"wrote {done.folder}: law {done.law}, {done.precision.value}, {', '.join(p.name for p in done.files.values())}"
+        f" ({done.vector_samples} servo samples of test vectors; `make -C {done.folder} test` checks them)",
         markup=False,
     )

@@ -27,6 +27,12 @@ K_t, which differs under a torque-constant mismatch); with simulated windings it
 ``u.voltage`` and returns their currents. It adds ``u.disturbance`` to the joint torques, and models its own
 friction: the scenario's friction (``conditions.friction``) and ``substeps`` belong to scaralab's plant and are not
 applied here. Drive safety functions run inside the compiled loop only; a scenario with them is refused.
+
+The controller, too, may be the caller's (``controller=``, an :class:`OutsideController`: generated C code in the
+loop, :mod:`scaralab.codegen`): it gets the prepared run once, then the encoder readings at every servo tick and
+the current commands and measured currents at every current-loop tick, and returns the commands. The default,
+:class:`LawController`, is the scenario's own law (its compiled step and the drive's current loop), so that
+``simulate_with_plant(s, EnginePlant(s))`` stays the engine's run bit for bit.
 """
 
 from __future__ import annotations
@@ -43,9 +49,18 @@ from ..control.layout import G_KT, N_WORK, S_ICMD, S_TAUFF, S_WEST
 from ..errors import ParameterError
 from . import engine
 from .result import SimulationResult
-from .simulate import Scenario, finish_run, prepare_run
+from .simulate import PreparedRun, Scenario, finish_run, prepare_run
 
-__all__ = ["PlantState", "PlantInput", "OutsidePlant", "EnginePlant", "simulate_with_plant"]
+__all__ = [
+    "PlantState",
+    "PlantInput",
+    "OutsidePlant",
+    "EnginePlant",
+    "ServoOutput",
+    "OutsideController",
+    "LawController",
+    "simulate_with_plant",
+]
 
 
 @dataclass(frozen=True)
@@ -118,6 +133,54 @@ class EnginePlant:
         return PlantState(q=x[:4], qd=x[4:8], current=x[8:12])
 
 
+@dataclass(frozen=True)
+class ServoOutput:
+    """What a controller returns for one servo tick, each (4,): the current command [A] (it enters the delay
+    line), the velocity estimate and the model torque (recorded as ``qd_est`` and ``torque_ff``)."""
+
+    current: np.ndarray
+    velocity_estimate: np.ndarray
+    model_torque: np.ndarray
+
+
+class OutsideController(Protocol):
+    """A controller :func:`simulate_with_plant` can run in the loop."""
+
+    def reset(self, run: PreparedRun) -> None:
+        """Start from ``run.state`` (the law's initial state, :func:`~scaralab.sim.simulate.prepare_run`), with
+        ``run.ref_q``, ``run.ref_qd``, ``run.ref_qdd`` the reference at the servo instants (called once)."""
+
+    def servo(self, n: int, q_meas: np.ndarray, qd_meas: np.ndarray) -> ServoOutput:
+        """Servo sample ``n`` from the encoder positions and the measured velocities (used only with an ideal
+        velocity sensor)."""
+
+    def current(self, i_cmd: np.ndarray, i_meas: np.ndarray) -> np.ndarray:
+        """One current-loop tick: the voltage command [V] (4,) for the active current command and the measured
+        winding current (called only with simulated windings)."""
+
+
+class LawController:
+    """The scenario's own control law as an :class:`OutsideController`: its compiled step on the prepared run's
+    arrays (advancing ``run.state`` in place) and the drive's current loop (:func:`scaralab.control.blocks.
+    current_step`)."""
+
+    def reset(self, run: PreparedRun) -> None:
+        self.cfg, self.gains, self.nominal, self.state = run.cfg, run.gains, run.p_nom, run.state
+        self.ref = (run.ref_q, run.ref_qd, run.ref_qdd)
+        self.step = kernel_step(run.law)
+        self.work = np.zeros((N_WORK, 4))
+        self.v = np.zeros(4)
+
+    def servo(self, n: int, q_meas: np.ndarray, qd_meas: np.ndarray) -> ServoOutput:
+        s = self.state
+        self.step(self.cfg, self.gains, self.nominal, s, q_meas, qd_meas, *self.ref, n, self.work)
+        return ServoOutput(s[:, S_ICMD].copy(), s[:, S_WEST].copy(), s[:, S_TAUFF].copy())
+
+    def current(self, i_cmd: np.ndarray, i_meas: np.ndarray) -> np.ndarray:
+        current_step(self.cfg, self.gains, self.state, i_cmd, i_meas, self.v)
+        return self.v.copy()
+
+
 def _checked_state(s, tick: int) -> PlantState:
     if not isinstance(s, PlantState):
         raise TypeError(f"plant.step returned {type(s).__name__} at tick {tick}: it must return a PlantState")
@@ -128,14 +191,17 @@ def _checked_state(s, tick: int) -> PlantState:
     return s
 
 
-def simulate_with_plant(scenario: Scenario, plant: OutsidePlant) -> SimulationResult:
-    """Run ``scenario``'s controller against ``plant`` (see the module) and return the :class:`SimulationResult`."""
+def simulate_with_plant(
+    scenario: Scenario, plant: OutsidePlant, *, controller: OutsideController | None = None
+) -> SimulationResult:
+    """Run ``scenario``'s controller (or ``controller``: :class:`OutsideController`) against ``plant`` (see the
+    module) and return the :class:`SimulationResult`."""
     if scenario.safety is not None:
         raise ParameterError(
             [("scenario.safety", "drive safety functions run inside the compiled loop only: simulate() runs them")]
         )
     run = prepare_run(scenario)
-    cfg, gains, nominal, state = run.cfg, run.gains, run.p_nom, run.state
+    gains = run.gains
     ideal = scenario.servo.ideal_current_loop
     ratio, delay, h = run.ratio, run.delay, run.h
     quantum = run.plant[:, engine.PL_QUANT]
@@ -143,11 +209,11 @@ def simulate_with_plant(scenario: Scenario, plant: OutsidePlant) -> SimulationRe
     n_servo = run.n_servo
     rec = np.zeros((n_servo, engine.N_CH, 4))
     fail = np.zeros(4)
-    work = np.zeros((N_WORK, 4))
-    servo_step = kernel_step(run.law)
+    ctrl = LawController() if controller is None else controller
     v = np.zeros(4)
-    line = np.repeat(state[:, S_ICMD][None, :], max(delay, 1), axis=0)  # the engine's delay line
-    i_act = state[:, S_ICMD].copy()
+    line = np.repeat(run.state[:, S_ICMD][None, :], max(delay, 1), axis=0)  # the engine's delay line
+    i_act = run.state[:, S_ICMD].copy()
+    ctrl.reset(run)
     x = run.x
     plant.reset(PlantState(q=x[:4].copy(), qd=x[4:8].copy(), current=x[8:12].copy()))
     q, qd, cur = x[:4].copy(), x[4:8].copy(), x[8:12].copy()
@@ -158,21 +224,21 @@ def simulate_with_plant(scenario: Scenario, plant: OutsidePlant) -> SimulationRe
             k = n * ratio + sub
             if sub == 0:
                 qm = np.where(quantum > 0.0, np.floor(q / np.where(quantum > 0, quantum, 1.0)) * quantum, q)
-                servo_step(cfg, gains, nominal, state, qm, qd.copy(), run.ref_q, run.ref_qd, run.ref_qdd, n, work)
+                out = ctrl.servo(n, qm, qd.copy())
                 if delay > 0:
                     slot = n % delay
                     i_act = line[slot].copy()
-                    line[slot] = state[:, S_ICMD]
+                    line[slot] = out.current
                 else:
-                    i_act = state[:, S_ICMD].copy()
+                    i_act = np.array(out.current, dtype=float)
                 r = rec[n]
                 r[engine.CH_Q], r[engine.CH_QD], r[engine.CH_QM] = q, qd, qm
-                r[engine.CH_WEST], r[engine.CH_ICMD] = state[:, S_WEST], i_act
-                r[engine.CH_TAU], r[engine.CH_TAUFF] = i_act * gains[:, G_KT], state[:, S_TAUFF]
+                r[engine.CH_WEST], r[engine.CH_ICMD] = out.velocity_estimate, i_act
+                r[engine.CH_TAU], r[engine.CH_TAUFF] = i_act * gains[:, G_KT], out.model_torque
                 r[engine.CH_DIST] = run.dist[k]
             i_meas = i_act.copy() if ideal else cur.copy()
             if not ideal:
-                current_step(cfg, gains, state, i_act, i_meas, v)
+                v = np.asarray(ctrl.current(i_act, i_meas), dtype=float)
             if sub == 0:
                 rec[n, engine.CH_I], rec[n, engine.CH_V] = i_meas, v
             u = PlantInput(

@@ -158,6 +158,8 @@ class ControlLaw:
     kernel_files : the source files its compiled step is built from (the cache key's digest; the shared blocks and
         the dynamics kernels are added by :attr:`compiled_key`)
     tracks_velocity : the law tracks q̇_d by itself (the feedforward settings of a comparison do not apply)
+    c_files : the C99 files of its step, in order (beside the law's module; the last one defines :attr:`c_entry`),
+        read by :meth:`c_source`; none: the law has no C export
     pose_independent_feedback : the linear controller's feedback part (its inputs e and w) is the same at every
         pose (the tuner then builds it once per candidate; the contract suite checks the claim at two poses); a
         configuration can still make it pose-dependent (:meth:`feedback_independent_of_pose`)
@@ -173,6 +175,7 @@ class ControlLaw:
     kernel_files: tuple[Path, ...] = ()
     tracks_velocity: bool = False
     pose_independent_feedback: bool = False
+    c_files: tuple[Path, ...] = ()
 
     # --------------------------------------------------------------------------------------- what a law defines
 
@@ -203,9 +206,18 @@ class ControlLaw:
         return np.eye(4)
 
     def c_source(self) -> str:
-        """The law's C99 step (the code-export hook: where a law's C code lives, checked tick for tick against its
-        compiled step by the export's back-to-back tests)."""
-        raise LawCapabilityMissing(self.name, "C source", "no C export is written for it yet")
+        """The law's C99 step (the code-export hook, :mod:`scaralab.codegen`): its :attr:`c_files`, which define
+        :attr:`c_entry` on the names the export generates (the law's gains ``K_<SLOT>[4]``, its state fields, the
+        configuration ``CFG_*``; docs/codegen.md). Checked tick for tick against the compiled step by the export's
+        back-to-back tests (tests/test_codegen.py)."""
+        if not self.c_files:
+            raise LawCapabilityMissing(self.name, "C source", "no C export is written for it yet")
+        return "\n".join(f"/* ---- {Path(f).name} ---- */\n{Path(f).read_text()}" for f in self.c_files)
+
+    @property
+    def c_entry(self) -> str:
+        """The C function of one servo sample that :meth:`c_source` defines: ``sl_<kernel>_step``."""
+        return f"sl_{self.kernel}_step"
 
     # --------------------------------------------------------------------------------------- shared machinery
 

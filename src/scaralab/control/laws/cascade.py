@@ -210,6 +210,7 @@ class CascadeLaw(ControlLaw):
     kernel = "cascade"
     pose_independent_feedback = True
     kernel_files = (Path(__file__),)
+    c_files = (Path(__file__).with_suffix(".c"),)
 
     def __init__(self, name: str, title: str, *, decouple: bool):
         self.name, self.title, self.decouple = name, title, decouple

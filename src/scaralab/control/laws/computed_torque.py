@@ -112,6 +112,7 @@ class ComputedTorqueLaw(ControlLaw):
     tables = ("cascade", "computed_torque", "outer")
     kernel = "computed_torque"
     kernel_files = (Path(__file__),)
+    c_files = (Path(__file__).with_suffix(".c"),)
     tracks_velocity = True
 
     def step_function(self):

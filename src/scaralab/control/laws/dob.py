@@ -148,6 +148,7 @@ class DobLaw(ControlLaw):
     params_type = DobGains
     kernel = "dob"
     kernel_files = (Path(__file__), Path(cascade.__file__))
+    c_files = (Path(cascade.__file__).with_suffix(".c"), Path(__file__).with_suffix(".c"))
 
     def step_function(self):
         return dob_step
