@@ -1,0 +1,180 @@
+"""The C export (issue 22): what an export costs and what the exported step costs per tick.
+
+* ``export_sil_<precision>``: ``scaralab.export_c`` of the decoupled-feedforward cascade on the folded → extended
+  paper move (the headline law; 0.25 s of test vectors), then ``scaralab.codegen.run_sil`` on the whole move (3 s:
+  emit, compile with ``cc -std=c99 -Wall -Wextra -Werror -pedantic -O2``, and the back-to-back run in the
+  simulator's Python-level outside loop), wall seconds, in one process after a warm-up run (numba's cache loaded).
+  The issue's target: export + compile + back-to-back run of one 3 s move in three precisions ≤ 20 s on 2 cores;
+  recorded here for the two precisions that exist (``export_sil_total``).
+* ``step_<law>_<precision>`` (every law, and computed torque with H∞ outer loops of order 10): host time per call
+  of ``<prefix>_step`` and ``<prefix>_current_step``, from a C loop (this file's ``_BENCH_C``, compiled with the
+  export's flags) over the export's recorded inputs (0.25 s of the
+  shoulder 0 → 180° move, 1000 servo samples, cycled 200 times), median of 7; as a ratio to the servo period
+  (250 µs) and the current-loop period (62.5 µs). The issue's target: step in double ≤ 2 µs for the cascade with
+  decoupling feedforward. With valgrind, ``callgrind_ir_per_step``: x86-64 instructions per call (callgrind counts
+  instructions whatever the machine's load), and at an assumed 1 cycle per instruction on a 200 MHz drive MCU
+  (``mcu_us_per_step``; an assumption, not a measurement: an MCU's instruction set and its float32/double FPU
+  differ from the host's).
+"""
+
+from __future__ import annotations
+
+import shutil
+import statistics
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import scaralab
+from scaralab.codegen import C_FLAGS, export_c, find_compiler, run_sil
+from scaralab.control import ServoConfig
+from scaralab.experiments.paper import paper_moves
+from scaralab.sim import Scenario
+
+MCU_HZ = 200e6
+MCU_CPI = 1.0
+SERVO_PERIOD_S = 250e-6
+CURRENT_PERIOD_S = 62.5e-6
+STEP_TARGET_US = 2.0
+EXPORT_TARGET_S = 20.0
+PASSES = 200
+
+_BENCH_C = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "scaralab_servo.h"
+
+static double num(FILE *f) { double x; int c;
+    while ((c = fgetc(f)) == '#') { while ((c = fgetc(f)) != '\n' && c != EOF) {} }
+    if (c != EOF) ungetc(c, f);
+    if (fscanf(f, "%lf", &x) != 1) exit(2);
+    return x; }
+static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
+
+int main(int argc, char **argv) {
+    FILE *f = fopen(argv[1], "r"); long passes = atol(argv[2]); long n, i, k; int per, ns, j;
+    long n_servo; double *in, *cur, t0, t1, t2; scaralab_servo_state s; scaralab_servo_real out[4], v[4];
+    scaralab_servo_pos qm[4], qr[4]; scaralab_servo_real qd[4], qdr[4], qddr[4], ic[4], im[4]; double sink = 0.0;
+    (void)argc;
+    n_servo = (long)num(f); per = (int)num(f); ns = (int)num(f); num(f);
+    for (k = 0; k < 12 + 4 * ns; ++k) num(f);
+    in = malloc(sizeof(double) * 28 * n_servo); cur = malloc(sizeof(double) * 12 * (n_servo * per + 1));
+    for (n = 0; n < n_servo; ++n) { for (k = 0; k < 28; ++k) in[28 * n + k] = num(f);
+        for (i = 0; i < per; ++i) for (k = 0; k < 12; ++k) cur[12 * (n * per + i) + k] = num(f); }
+    scaralab_servo_init(&s);
+    t0 = now();
+    for (i = 0; i < passes; ++i) for (n = 0; n < n_servo; ++n) { const double *r = in + 28 * n;
+        for (j = 0; j < 4; ++j) { qm[j] = r[j]; qd[j] = (scaralab_servo_real)r[4 + j]; qr[j] = r[8 + j];
+            qdr[j] = (scaralab_servo_real)r[12 + j]; qddr[j] = (scaralab_servo_real)r[16 + j]; }
+        scaralab_servo_step(&s, qm, qd, qr, qdr, qddr, out); sink += out[0]; }
+    t1 = now();
+    for (i = 0; i < passes; ++i) for (n = 0; n < n_servo * per; ++n) { const double *r = cur + 12 * n;
+        for (j = 0; j < 4; ++j) { ic[j] = (scaralab_servo_real)r[j]; im[j] = (scaralab_servo_real)r[4 + j]; }
+        scaralab_servo_current_step(&s, ic, im, v); sink += v[0]; }
+    t2 = now();
+    printf("%.9g %.9g %ld %ld %g\n", (t1 - t0) / (passes * n_servo), per ? (t2 - t1) / (passes * n_servo * per) : 0.0,
+           passes * n_servo, passes * n_servo * per, sink);
+    return 0;
+}
+"""
+
+
+def _scenario(law, move) -> Scenario:
+    robot = scaralab.paper_robot()
+    servo = law if isinstance(law, ServoConfig) else ServoConfig(law=law)
+    return Scenario(robot=robot, trajectory=move.trajectory, servo=servo, duration=move.duration,
+                    name=move.name)  # fmt: skip
+
+
+def _hinf() -> ServoConfig:
+    """Computed torque with H∞ outer loops (order 10 after Tustin) on the rotary axes, as tests/test_codegen.py."""
+    from scaralab.control.servo import OuterLoops
+    from scaralab.synthesis import design_hinf, outer_loop
+
+    robot, dt = scaralab.paper_robot(), ServoConfig().servo_period
+    loops = {
+        axis: outer_loop(design_hinf(robot, axis, bandwidth_hz=20.0, analyse=False).controller, dt, label="hinf")
+        for axis in ("shoulder", "elbow", "wrist")
+    }
+    return ServoConfig(law="computed_torque", outer=OuterLoops(**loops))
+
+
+def _export_sil(precision: str) -> dict:
+    folded, _ = paper_moves(scaralab.paper_robot())
+    scenario = _scenario("decoupled_feedforward", folded)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        export_c(scenario, Path(tmp) / "c", precision)
+        t1 = time.perf_counter()
+        sil = run_sil(scenario, precision, folder=Path(tmp) / "sil")
+        t2 = time.perf_counter()
+    return {"export_s": t1 - t0, "sil_s": t2 - t1, "sil_loop_s": sil.result.metadata["wall_time_s"],
+            "total_s": t2 - t0, "difference_to_peak": sil.difference_to_peak(),
+            "median_s": t2 - t0, "min_s": t2 - t0, "max_s": t2 - t0}  # fmt: skip
+
+
+def _step_cost(law: str, precision: str) -> dict:
+    _, shoulder = paper_moves(scaralab.paper_robot())
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "c"
+        export_c(_scenario(law, shoulder), folder, precision)
+        (folder / "bench.c").write_text(_BENCH_C)
+        exe = folder / "bench"
+        subprocess.run([find_compiler(), *C_FLAGS, "-o", str(exe), str(folder / "bench.c"),
+                        str(folder / "scaralab_servo.c"), "-lm"], check=True, capture_output=True)  # fmt: skip
+        samples = []
+        for _ in range(7):
+            out = subprocess.run([str(exe), str(folder / "vectors.txt"), str(PASSES)], check=True, capture_output=True,
+                                 text=True).stdout.split()  # fmt: skip
+            samples.append((float(out[0]), float(out[1])))
+        step = statistics.median(s[0] for s in samples)
+        current = statistics.median(s[1] for s in samples)
+        res = {
+            "step_us": step * 1e6,
+            "current_step_us": current * 1e6,
+            "step_of_servo_period": step / SERVO_PERIOD_S,
+            "current_step_of_current_period": current / CURRENT_PERIOD_S,
+            "step_samples_us": [s[0] * 1e6 for s in samples],
+            "median_s": step,
+            "min_s": min(s[0] for s in samples),
+            "max_s": max(s[0] for s in samples),
+        }
+        if shutil.which("valgrind"):
+            res.update(_callgrind(exe, folder))
+        if law == "decoupled_feedforward" and precision == "double":  # the issue's target
+            res["target_us"], res["pass"] = STEP_TARGET_US, step * 1e6 <= STEP_TARGET_US
+    return res
+
+
+def _callgrind(exe: Path, folder: Path) -> dict:
+    out = {}
+    for fn, key in (("scaralab_servo_step", "step"), ("scaralab_servo_current_step", "current_step")):
+        log = folder / f"cg.{key}.out"
+        cmd = ["valgrind", "--tool=callgrind", f"--toggle-collect={fn}", f"--callgrind-out-file={log}", str(exe),
+               str(folder / "vectors.txt"), "1"]  # fmt: skip
+        printed = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.split()
+        total = next(int(line.split()[1]) for line in log.read_text().splitlines() if line.startswith("summary:"))
+        calls = int(printed[2] if key == "step" else printed[3])  # one pass over the vectors' samples
+        ir = total / calls
+        out[f"callgrind_ir_per_{key}"] = ir
+        out[f"mcu_us_per_{key}"] = ir * MCU_CPI / MCU_HZ * 1e6
+    out["mcu_assumption"] = f"{MCU_CPI:g} cycle per x86-64 instruction at {MCU_HZ / 1e6:g} MHz"
+    return out
+
+
+def run() -> dict:
+    _export_sil("double")  # warm-up: numba's cache of the law's step and the plant loaded, the compiler's files cached
+    results = {f"export_sil_{p}": _export_sil(p) for p in ("double", "float32")}
+    total = sum(r["total_s"] for r in results.values())
+    results["export_sil_total"] = {"median_s": total, "min_s": total, "max_s": total, "target_s": EXPORT_TARGET_S,
+                                   "pass": total <= EXPORT_TARGET_S, "precisions": ["double", "float32"]}  # fmt: skip
+    laws = {name: name for name in ("independent", "decoupled_feedforward", "computed_torque", "dob")}
+    laws["computed_torque_hinf"] = _hinf()
+    for name, law in laws.items():
+        for p in ("double", "float32"):
+            results[f"step_{name}_{p}"] = _step_cost(law, p)
+    ok = all(r.get("pass", True) for r in results.values())
+    return {"results": results, "pass": ok, "mcu_hz": MCU_HZ, "mcu_cpi": MCU_CPI}
