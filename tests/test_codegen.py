@@ -36,11 +36,13 @@ from scaralab.codegen.sil import COMMANDS
 from scaralab.control import LawCapabilityMissing, ServoConfig
 from scaralab.control.laws.cascade import CascadeLaw
 from scaralab.control.servo import OuterLoops
+from scaralab.errors import ParameterError
 from scaralab.experiments.paper import paper_moves
 from scaralab.io import load_scenario
-from scaralab.sim import Scenario
+from scaralab.sim import AxisDisturbance, Conditions, Disturbances, Mismatch, Safety, Scenario
 from scaralab.sim.engine import PL_QUANT
 from scaralab.sim.simulate import prepare_run
+from scaralab.trajectory import TimeLaw, joint_move
 
 pytestmark = pytest.mark.skipif(
     shutil.which("cc") is None, reason="no C compiler (cc) on this machine: the C export's back-to-back tests need one"
@@ -131,6 +133,43 @@ def test_float32_stays_within_its_bounds(case):
     _assert_float32(run_sil(scenario, "float32"), run_sil(scenario, "double"), scenario, case)
 
 
+CONDITIONS = {
+    "computed torque, ideal current loop, delay 2": {
+        "servo": ServoConfig(law="computed_torque", ideal_current_loop=True),
+        "conditions": Conditions(delay_samples=2),
+    },
+    "decoupled cascade, mismatch, disturbance, cold start": {
+        "servo": ServoConfig(law="decoupled_feedforward"),
+        "mismatch": Mismatch(inertia=1.1, torque_constant=1.05, random_spread=0.05),
+        "conditions": Conditions(
+            settled_start=False,
+            disturbance=Disturbances(elbow=AxisDisturbance(step=0.3, step_time=0.05, noise_std=0.05)),
+        ),
+    },
+    "observer, ideal sensors and velocity sensor, delay 1": {
+        "servo": ServoConfig(law="dob"),
+        "conditions": Conditions(ideal_sensors=True, ideal_velocity=True, friction=False, delay_samples=1),
+    },
+    "cascade without anti-windup, filters or back-EMF feedforward": {
+        "servo": ServoConfig(
+            anti_windup=False, velocity_filter_hz=None, acceleration_filter_hz=None, back_emf_feedforward=False
+        ),  # fmt: skip
+    },
+}
+
+
+@pytest.mark.parametrize("case", list(CONDITIONS))
+def test_in_double_the_closed_loop_with_the_c_controller_is_the_engines_run_bit_for_bit(case):
+    """Every configuration flag the C code reads (ideal current loop, velocity sensor, anti-windup, filters off),
+    delay, mismatch, disturbance, a cold start: the C controller in the loop gives ``simulate``'s run."""
+    traj = joint_move(ROBOT, [0.0, 0.5, -0.5, 0.1], [0.6, 1.2, -0.2, 0.12], law=TimeLaw.QUINTIC, duration=0.08)
+    scenario = Scenario(robot=ROBOT, trajectory=traj, duration=0.1, seed=3, **CONDITIONS[case])
+    sil = run_sil(scenario, "double")
+    own = scaralab.simulate(scenario)
+    for name in ("q", "qd", "qd_est", "current_cmd", "current", "voltage", "torque_ff"):
+        np.testing.assert_array_equal(getattr(sil.result, name), getattr(own, name), err_msg=f"{case}: {name}")
+
+
 @pytest.mark.parametrize("precision", list(Precision))
 def test_the_generated_constants_read_back_as_the_packed_gains(precision):
     scenario = _scenario(_hinf())
@@ -205,6 +244,14 @@ def test_make_test_passes_beside_the_export_and_fails_on_a_tampered_vector(tmp_p
     (out / "vectors.txt").write_text("\n".join(lines))
     bad = subprocess.run(["make", "-C", str(out), "test"], capture_output=True, text=True)
     assert bad.returncode != 0 and "FAIL: 1 outputs" in bad.stdout and "shoulder current command" in bad.stderr
+
+
+def test_the_safety_functions_are_not_exported_and_the_sil_run_refuses_them(tmp_path):
+    scenario = dataclasses.replace(_scenario(ServoConfig(law="independent"), duration=0.01), safety=Safety())
+    done = export_c(scenario, tmp_path / "c", vector_duration=0.005)
+    assert json.loads(done.files["manifest"].read_text())["safety_functions"] == "not exported"
+    with pytest.raises(ParameterError, match="drive safety functions run inside the compiled loop only"):
+        run_sil(scenario)
 
 
 def test_a_law_without_c_code_is_refused_by_name_and_nothing_is_written(tmp_path, monkeypatch):

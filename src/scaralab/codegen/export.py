@@ -52,10 +52,11 @@ def export_c(
     ``precision``: "double" or "float32" (arithmetic in float32; positions and integrators in double:
     docs/codegen.md). Refused before anything is written: a law without C code
     (:class:`~scaralab.control.laws.LawCapabilityMissing`, naming the law), an unknown precision, a gain that is
-    not finite in the precision. The files are written into a temporary folder beside ``out_dir`` and renamed
-    into place, so ``out_dir`` holds a whole export or is left as it was; an existing ``out_dir`` is replaced only
-    if it is empty or an earlier export (it holds ``export.json``), and a folder that cannot be written is refused
-    naming it (:class:`ExportError`)."""
+    not finite in the precision. The drive safety functions (``scenario.safety``) are not part of the export
+    (``export.json`` says so; the vectors are recorded without them). The files are written into a temporary
+    folder beside ``out_dir`` and renamed into place, so ``out_dir`` holds a whole export or is left as it was; an
+    existing ``out_dir`` is replaced only if it is empty or an earlier export (it holds ``export.json``), and a
+    folder that cannot be written is refused naming it (:class:`ExportError`)."""
     precision = Precision.of(precision)
     out = Path(out_dir)
     if not (isinstance(vector_duration, (int, float)) and vector_duration > 0):
@@ -85,6 +86,7 @@ def export_c(
         "vector_samples": int(vectors.servo.shape[0]),
         "vector_tolerance_of_peak": TOLERANCE[precision],
         "files": {role: name for role, (name, _) in texts.items()},
+        "safety_functions": "none" if scenario.safety is None else "not exported",
     }
     texts["manifest"] = (MANIFEST, json.dumps(manifest, indent=2) + "\n")
     _write_whole(out, {name: text for name, text in texts.values()})

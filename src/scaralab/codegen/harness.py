@@ -71,8 +71,8 @@ class Vectors:
 
 def record_vectors(scenario, vector_duration: float) -> Vectors:
     """The first ``vector_duration`` seconds of ``scenario`` with its law's compiled step as the controller, on
-    scaralab's plant (no C compiler needed)."""
-    short = dataclasses.replace(scenario, duration=min(float(vector_duration), scenario.run_duration()))
+    scaralab's plant (no C compiler needed); without the drive safety functions, which the export does not hold."""
+    short = dataclasses.replace(scenario, duration=min(float(vector_duration), scenario.run_duration()), safety=None)
     rec = Recorder()
     simulate_with_plant(short, EnginePlant(short), controller=rec)
     servo = np.array(rec.servo_rows)
