@@ -8,6 +8,7 @@ simulator (SIL), tick for tick on the same inputs, over the paper's moves.
   encoder count);
 - the generated constants read back as the packed gains; the state mirror round-trips; two states in one library do
   not interfere (no globals); the standalone ``make test`` passes, and fails on a tampered vector;
+- a sweep with the C controller in the loop gives, in double, the engine's metrics per sample;
 - refusals: a law without C code, a folder that cannot be written or holds other files, an unknown precision —
   nothing written.
 
@@ -27,6 +28,7 @@ import pytest
 from typer.testing import CliRunner
 
 import scaralab
+from scaralab.analysis.metrics import run_metrics
 from scaralab.cli.app import app
 from scaralab.codegen import CLibrary, ExportError, Precision, compile_library, export_c, run_sil
 from scaralab.codegen.constants import scenario_digest
@@ -42,6 +44,9 @@ from scaralab.io import load_scenario
 from scaralab.sim import AxisDisturbance, Conditions, Disturbances, Mismatch, Safety, Scenario
 from scaralab.sim.engine import PL_QUANT
 from scaralab.sim.simulate import prepare_run
+from scaralab.sweeps import design, load_sweep
+from scaralab.sweeps.apply import ScenarioFactory
+from scaralab.sweeps.sil import sil_sweep
 from scaralab.trajectory import TimeLaw, joint_move
 
 pytestmark = pytest.mark.skipif(
@@ -252,6 +257,22 @@ def test_the_safety_functions_are_not_exported_and_the_sil_run_refuses_them(tmp_
     assert json.loads(done.files["manifest"].read_text())["safety_functions"] == "not exported"
     with pytest.raises(ParameterError, match="drive safety functions run inside the compiled loop only"):
         run_sil(scenario)
+
+
+def test_a_sweep_with_the_c_controller_in_the_loop_gives_the_engines_metrics_per_sample():
+    """SIL in the sweep: two samples of the example robustness sweep (no model error; ±10 %), shortened to 0.3 s,
+    each exported and run with its C controller; in double each sample's metrics are the engine's (bit for bit)."""
+    spec = load_sweep("examples/sweeps/decoupling_robustness.toml")
+    got = sil_sweep(spec, "double", samples=[0, 150], duration=0.3)
+    factory, plan = ScenarioFactory(spec), design(spec, [0, 150])
+    rows = got.table()
+    assert [r["sample"] for r in rows] == [0, 150] and [r["mismatch.random_spread"] for r in rows] == [0.0, 0.1]
+    for s in got.samples:
+        assert s.diverged == "" and max(s.difference_to_peak.values()) <= 1e-12
+        scenario = factory.scenario(plan.row(s.sample), seed=plan.seed(s.sample))
+        own = run_metrics(scaralab.simulate(dataclasses.replace(scenario, duration=0.3)))
+        assert s.metrics.as_dict() == own.as_dict()
+    assert rows[0]["tool_peak_error_um"] != rows[1]["tool_peak_error_um"]  # the samples differ
 
 
 def test_a_law_without_c_code_is_refused_by_name_and_nothing_is_written(tmp_path, monkeypatch):

@@ -72,13 +72,14 @@ class BackToBack:
 @dataclass(frozen=True)
 class SilRun:
     """A back-to-back run: the closed-loop ``result`` with the C controller in the loop, the command signals of
-    the C code (``c``) and of the compiled step on the same inputs (``law``), the precision and the build folder."""
+    the C code (``c``) and of the compiled step on the same inputs (``law``), the precision and the build folder
+    (None: a temporary one, removed)."""
 
     result: SimulationResult
     c: dict[str, np.ndarray]
     law: dict[str, np.ndarray]
     precision: Precision
-    folder: Path
+    folder: Path | None
 
     def difference_to_peak(self) -> dict[str, float]:
         """Per command signal: max over the run and the axes of |C − compiled| / (the compiled signal's peak on
@@ -96,14 +97,13 @@ class SilRun:
 def run_sil(
     scenario, precision="double", *, folder: str | Path | None = None, prefix: str = "scaralab_servo"
 ) -> SilRun:
-    """Export ``scenario``'s controller in ``precision``, compile it (into ``folder``, default a temporary one) and
-    run it back to back in the simulator (see the module)."""
+    """Export ``scenario``'s controller in ``precision``, compile it (into ``folder``; default a temporary one,
+    removed afterwards) and run it back to back in the simulator (see the module)."""
     precision = Precision.of(precision)
     run = prepare_run(scenario)
     sources = emit(scenario, run, precision, prefix=prefix, digest=scenario_digest(scenario, run.nominal))
-    if folder is None:
-        folder = Path(tempfile.mkdtemp(prefix="scaralab-sil-"))
-    path = compile_library(sources, folder)
-    ctrl = BackToBack(CLibrary(path, sources))
+    with tempfile.TemporaryDirectory(prefix="scaralab-sil-") as tmp:
+        build = Path(tmp) if folder is None else Path(folder)
+        ctrl = BackToBack(CLibrary(compile_library(sources, build), sources))  # loaded: the file may go
     result = simulate_with_plant(scenario, EnginePlant(scenario), controller=ctrl)
-    return SilRun(result, ctrl.c, ctrl.law, precision, Path(folder))
+    return SilRun(result, ctrl.c, ctrl.law, precision, None if folder is None else Path(folder))
