@@ -15,6 +15,12 @@
   instructions whatever the machine's load), and at an assumed 1 cycle per instruction on a 200 MHz drive MCU
   (``mcu_us_per_step``; an assumption, not a measurement: an MCU's instruction set and its float32/double FPU
   differ from the host's).
+* ``fidelity_<law>_<move>`` (every law and the H∞ computed torque, both whole paper moves, realistic conditions of
+  the example scenarios): the back-to-back differences of the commands (``run_sil``'s ``difference_to_peak``: max
+  |C − compiled| / the signal's peak on its axis, over the axes) in double and float32, and the closed loop's peak
+  tracking error of the rotary axes in float32 against double (the run's peak and the worst axis, relative);
+  ``fidelity_float32_accumulators_<law>``: the same float32 differences on the shoulder move with the integrators'
+  accumulators in float32 too (why the export keeps them in double). The table in docs/codegen.md.
 """
 
 from __future__ import annotations
@@ -165,6 +171,26 @@ def _callgrind(exe: Path, folder: Path) -> dict:
     return out
 
 
+def _peak_errors(sil):
+    import numpy as np
+
+    return np.max(np.abs(sil.result.q_ref - sil.result.q), axis=0)[:3]
+
+
+def _fidelity(servo, move) -> dict:
+    scenario = _scenario(servo, move)
+    s64, s32 = run_sil(scenario, "double"), run_sil(scenario, "float32")
+    e64, e32 = _peak_errors(s64), _peak_errors(s32)
+    wall = s64.result.metadata["wall_time_s"] + s32.result.metadata["wall_time_s"]
+    return {
+        "double": s64.difference_to_peak(),
+        "float32": s32.difference_to_peak(),
+        "float32_peak_error_change_run": float(abs(e32.max() - e64.max()) / e64.max()),
+        "float32_peak_error_change_worst_axis": float(max(abs(e32 - e64) / e64)),
+        "median_s": wall, "min_s": wall, "max_s": wall,
+    }  # fmt: skip
+
+
 def run() -> dict:
     _export_sil("double")  # warm-up: numba's cache of the law's step and the plant loaded, the compiler's files cached
     results = {f"export_sil_{p}": _export_sil(p) for p in ("double", "float32")}
@@ -176,5 +202,14 @@ def run() -> dict:
     for name, law in laws.items():
         for p in ("double", "float32"):
             results[f"step_{name}_{p}"] = _step_cost(law, p)
+    moves = paper_moves(scaralab.paper_robot())
+    for name, law in laws.items():
+        for move in moves:
+            results[f"fidelity_{name}_{move.name}"] = _fidelity(law, move)
+    for law in ("independent", "decoupled_feedforward"):
+        sil = run_sil(_scenario(law, moves[1]), "float32", accumulators="float32")
+        wall = sil.result.metadata["wall_time_s"]
+        results[f"fidelity_float32_accumulators_{law}"] = {"float32": sil.difference_to_peak(), "median_s": wall,
+                                                           "min_s": wall, "max_s": wall}  # fmt: skip
     ok = all(r.get("pass", True) for r in results.values())
     return {"results": results, "pass": ok, "mcu_hz": MCU_HZ, "mcu_cpi": MCU_CPI}

@@ -59,12 +59,13 @@ class CLibrary:
         self.sources = sources
         self.precision = sources.precision
         real = ctypes.c_double if self.precision is Precision.DOUBLE else ctypes.c_float
+        acc = ctypes.c_double if sources.accumulators is Precision.DOUBLE else ctypes.c_float
         self.real_dtype = self.precision.numpy
         layout = sources.law.layout
         self.fields = fields(layout.state)
         spec = []
         for f in self.fields:
-            ctype = real if f.kind == "real" else ctypes.c_double
+            ctype = {"real": real, "pos": ctypes.c_double}.get(f.kind, acc)
             spec.append((f.name, ctype * f.count if f.array else ctype))
         axis = type("Axis", (ctypes.Structure,), {"_fields_": spec})
         state = type("State", (ctypes.Structure,), {"_fields_": [("axis", axis * 4)]})

@@ -122,16 +122,16 @@ def literal(value: float, precision: Precision, what: str) -> str:
     return repr(v)
 
 
-def type_declarations(prefix: str, layout, precision: Precision) -> str:
-    """The header's types: the arithmetic and position types, one axis' state (the law's state slots as fields)
-    and the controller's state (four axes)."""
+def type_declarations(prefix: str, layout, precision: Precision, accumulators: Precision = Precision.DOUBLE) -> str:
+    """The header's types: the arithmetic, position and accumulator types, one axis' state (the law's state slots
+    as fields) and the controller's state (four axes)."""
     types = {"real": f"{prefix}_real", "pos": f"{prefix}_pos", "acc": f"{prefix}_acc"}
     lines = [
-        f"/* the arithmetic type ({precision.value}), and the types of absolute positions and of the integrators'",
-        " * accumulators (double in every precision) */",
+        f"/* the arithmetic type ({precision.value}), the type of absolute positions (double in every precision) and",
+        f" * of the integrators' accumulators ({accumulators.value}) */",
         f"typedef {precision.c_type} {types['real']};",
         f"typedef double {types['pos']};",
-        f"typedef double {types['acc']};",
+        f"typedef {accumulators.c_type} {types['acc']};",
         "",
         "/* one axis' controller state: the law's state slots (control/layout.py), in its layout's order */",
         "typedef struct {",

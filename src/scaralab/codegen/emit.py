@@ -49,6 +49,7 @@ class CSources:
     source: str
     servo_period: float
     current_loop_ratio: int
+    accumulators: Precision = Precision.DOUBLE
 
     @property
     def header_name(self) -> str:
@@ -69,7 +70,7 @@ def _signatures(prefix: str) -> tuple[str, str, str]:
     )
 
 
-def _header(prefix, law, precision, top, servo_period, ratio) -> str:
+def _header(prefix, law, precision, top, servo_period, ratio, accumulators) -> str:
     guard = f"{prefix.upper()}_H"
     init, step, current = _signatures(prefix)
     return "\n".join(
@@ -82,7 +83,7 @@ def _header(prefix, law, precision, top, servo_period, ratio) -> str:
             f"#define {prefix.upper()}_CURRENT_LOOP_RATIO {ratio} /* {prefix}_current_step this many times per servo"
             " period, after its step */",
             "",
-            type_declarations(prefix, law.layout, precision),
+            type_declarations(prefix, law.layout, precision, accumulators),
             "",
             "/* the drive just enabled: every loop memory zero (the first step starts the filters from its inputs) */",
             f"{init};",
@@ -115,11 +116,14 @@ def _keep_used(constants: str, code: str) -> str:
     return "\n".join(out)
 
 
-def emit(scenario, run, precision, *, prefix: str = "scaralab_servo", digest: str) -> CSources:
+def emit(scenario, run, precision, *, prefix: str = "scaralab_servo", digest: str, accumulators="double") -> CSources:
     """The header and source of ``scenario``'s controller with the arrays of its prepared ``run``
     (:func:`scaralab.sim.prepare_run`) in ``precision``. A law without C code is refused
-    (:class:`~scaralab.control.laws.LawCapabilityMissing`, naming the law)."""
+    (:class:`~scaralab.control.laws.LawCapabilityMissing`, naming the law). ``accumulators``: the integrators'
+    type, double (what an export writes); float32 only to measure what a float32 accumulator costs
+    (benchmarks/bench_codegen.py, docs/codegen.md)."""
     precision = Precision.of(precision)
+    accumulators = Precision.of(accumulators)
     if not _IDENT.match(prefix):
         raise ExportError(
             f"prefix = {prefix!r}: must be a C identifier (letters, digits, _; not starting with a digit)"
@@ -129,7 +133,7 @@ def emit(scenario, run, precision, *, prefix: str = "scaralab_servo", digest: st
     top = provenance(scenario, law, precision, digest)
     servo_period = scenario.servo.servo_period
     ratio = scenario.servo.current_loop_ratio
-    header = _header(prefix, law, precision, top, servo_period, ratio)
+    header = _header(prefix, law, precision, top, servo_period, ratio, accumulators)
     has_eprev = any(f.name == "eprev" for f in fields(law.layout.state))
     fl = precision is Precision.FLOAT32
     code = "\n".join(
@@ -163,7 +167,7 @@ def emit(scenario, run, precision, *, prefix: str = "scaralab_servo", digest: st
             code,
         ]
     )
-    return CSources(prefix, precision, law, digest, header, source, servo_period, ratio)
+    return CSources(prefix, precision, law, digest, header, source, servo_period, ratio, accumulators)
 
 
 def _api(prefix: str, law) -> str:

@@ -95,13 +95,20 @@ class SilRun:
 
 
 def run_sil(
-    scenario, precision="double", *, folder: str | Path | None = None, prefix: str = "scaralab_servo"
+    scenario,
+    precision="double",
+    *,
+    folder: str | Path | None = None,
+    prefix: str = "scaralab_servo",
+    accumulators="double",
 ) -> SilRun:
     """Export ``scenario``'s controller in ``precision``, compile it (into ``folder``; default a temporary one,
-    removed afterwards) and run it back to back in the simulator (see the module)."""
+    removed afterwards) and run it back to back in the simulator (see the module). ``accumulators``: the
+    integrators' type (:func:`~scaralab.codegen.emit.emit`; double, as an export writes them)."""
     precision = Precision.of(precision)
     run = prepare_run(scenario)
-    sources = emit(scenario, run, precision, prefix=prefix, digest=scenario_digest(scenario, run.nominal))
+    digest = scenario_digest(scenario, run.nominal)
+    sources = emit(scenario, run, precision, prefix=prefix, digest=digest, accumulators=accumulators)
     with tempfile.TemporaryDirectory(prefix="scaralab-sil-") as tmp:
         build = Path(tmp) if folder is None else Path(folder)
         ctrl = BackToBack(CLibrary(compile_library(sources, build), sources))  # loaded: the file may go
