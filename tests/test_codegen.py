@@ -312,6 +312,8 @@ def test_the_cli_writes_an_export_and_refuses_bad_input(tmp_path):
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     assert "law decoupled_feedforward, float32" in result.output
+    assert f"scenario file   : {EXAMPLE}" in (out / "scaralab_servo.h").read_text()
+    assert json.loads((out / "export.json").read_text())["scenario_file"] == EXAMPLE
     assert {p.name for p in out.iterdir()} == {"scaralab_servo.h", "scaralab_servo.c", "vectors.txt", "harness.c",
                                               "Makefile", "export.json"}  # fmt: skip
     bad = runner.invoke(app, ["export", "c", EXAMPLE, "--out", str(tmp_path / "d"), "--precision", "half"])

@@ -131,7 +131,7 @@ def export_c_command(
         fail(ScaralabError("--out: the folder to write the C files into is required"))
     try:
         sc = load_scenario(scenario)
-        done = export_c(sc, out, precision, prefix=prefix, vector_duration=vector_duration)
+        done = export_c(sc, out, precision, prefix=prefix, vector_duration=vector_duration, source=scenario)
     except (ScaralabError, ValueError) as exc:
         fail(exc)
     except OSError as exc:

@@ -116,12 +116,14 @@ def _keep_used(constants: str, code: str) -> str:
     return "\n".join(out)
 
 
-def emit(scenario, run, precision, *, prefix: str = "scaralab_servo", digest: str, accumulators="double") -> CSources:
+def emit(
+    scenario, run, precision, *, prefix: str = "scaralab_servo", digest: str, accumulators="double", source=None
+) -> CSources:
     """The header and source of ``scenario``'s controller with the arrays of its prepared ``run``
     (:func:`scaralab.sim.prepare_run`) in ``precision``. A law without C code is refused
     (:class:`~scaralab.control.laws.LawCapabilityMissing`, naming the law). ``accumulators``: the integrators'
     type, double (what an export writes); float32 only to measure what a float32 accumulator costs
-    (benchmarks/bench_codegen.py, docs/codegen.md)."""
+    (benchmarks/bench_codegen.py, docs/codegen.md). ``source``: the scenario's file, named in the provenance."""
     precision = Precision.of(precision)
     accumulators = Precision.of(accumulators)
     if not _IDENT.match(prefix):
@@ -130,7 +132,7 @@ def emit(scenario, run, precision, *, prefix: str = "scaralab_servo", digest: st
         )
     law = scenario.servo.control_law
     law_c = law.c_source()
-    top = provenance(scenario, law, precision, digest)
+    top = provenance(scenario, law, precision, digest, source=source, accumulators=accumulators)
     servo_period = scenario.servo.servo_period
     ratio = scenario.servo.current_loop_ratio
     header = _header(prefix, law, precision, top, servo_period, ratio, accumulators)

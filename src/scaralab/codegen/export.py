@@ -42,12 +42,14 @@ def export_c(
     *,
     prefix: str = "scaralab_servo",
     vector_duration: float = 0.25,
+    source: str | os.PathLike | None = None,
 ) -> ExportedController:
     """Write ``scenario``'s servo controller as C99 into ``out_dir``: ``<prefix>.h`` and ``<prefix>.c`` (one
     ``init``, one servo-tick ``step``, one current-loop ``step``, a caller-owned state struct; the law's gains and
     the nominal robot as constants with their units and provenance), ``vectors.txt`` (the first
     ``vector_duration`` seconds of the run: the law's inputs and outputs), ``harness.c`` and a ``Makefile`` whose
-    ``make test`` checks the C against the vectors, and ``export.json`` (provenance).
+    ``make test`` checks the C against the vectors, and ``export.json`` (provenance; ``source``, the scenario's
+    file if it came from one, is named there and in every file's header comment).
 
     ``precision``: "double" or "float32" (arithmetic in float32; positions and integrators in double:
     docs/codegen.md). Refused before anything is written: a law without C code
@@ -65,7 +67,8 @@ def export_c(
     _check_target(out)
     run = prepare_run(scenario)
     digest = scenario_digest(scenario, run.nominal)
-    sources = emit(scenario, run, precision, prefix=prefix, digest=digest)
+    source = None if source is None else str(source)
+    sources = emit(scenario, run, precision, prefix=prefix, digest=digest, source=source)
     vectors = record_vectors(scenario, vector_duration)
     texts = {
         "header": (sources.header_name, sources.header),
@@ -77,6 +80,7 @@ def export_c(
     manifest = {
         "generator": f"scaralab {__version__}",
         "scenario": scenario.name,
+        "scenario_file": source,
         "scenario_sha256": digest,
         "law": sources.law.name,
         "precision": precision.value,
