@@ -37,7 +37,7 @@ from scaralab.codegen.names import fields
 from scaralab.codegen.sil import COMMANDS
 from scaralab.control import LawCapabilityMissing, ServoConfig
 from scaralab.control.laws.cascade import CascadeLaw
-from scaralab.control.servo import OuterLoops
+from scaralab.control.servo import AxisCascadeGains, CascadeGains, OuterLoops
 from scaralab.errors import ParameterError
 from scaralab.experiments.paper import paper_moves
 from scaralab.io import load_scenario
@@ -238,8 +238,9 @@ def test_the_state_mirror_round_trips_and_two_states_do_not_interfere(tmp_path):
 def test_make_test_passes_beside_the_export_and_fails_on_a_tampered_vector(tmp_path):
     scenario = load_scenario(EXAMPLE)
     out = tmp_path / "c"
-    done = export_c(scenario, out, "float32", vector_duration=0.05)
+    done = export_c(scenario, out, "float32", vector_duration=0.05, prefix="arm_servo")
     assert json.loads((out / "export.json").read_text())["scenario_sha256"] == done.digest
+    assert "void arm_servo_step(arm_servo_state *s" in (out / "arm_servo.h").read_text()
     ok = subprocess.run(["make", "-C", str(out), "test"], capture_output=True, text=True)
     assert ok.returncode == 0 and "PASS: 200 servo samples" in ok.stdout, ok.stdout + ok.stderr
     lines = (out / "vectors.txt").read_text().split("\n")
@@ -299,6 +300,13 @@ def test_a_folder_that_cannot_be_written_or_holds_other_files_is_refused(tmp_pat
     assert [p.name for p in other.iterdir()] == ["notes.txt"]
     with pytest.raises(ExportError, match="precision = 'fixed'"):
         export_c(scenario, tmp_path / "c", "fixed")
+    with pytest.raises(ExportError, match="prefix = '2servo': must be a C identifier"):
+        export_c(scenario, tmp_path / "c", prefix="2servo")
+    with pytest.raises(ExportError, match="vector_duration = 0"):
+        export_c(scenario, tmp_path / "c", vector_duration=0)
+    huge = dataclasses.replace(scenario, servo=ServoConfig(cascade=CascadeGains(elbow=AxisCascadeGains(speed_p=1e39))))
+    with pytest.raises(ExportError, match="gain speed_p of the elbow = 1e\\+39: not a finite float32"):
+        export_c(huge, tmp_path / "c", "float32")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "other"]  # no temporary folder left
     done = export_c(scenario, tmp_path / "c", vector_duration=0.005)  # an earlier export is replaced whole
     again = export_c(scenario, tmp_path / "c", "float32", vector_duration=0.005)
