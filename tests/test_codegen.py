@@ -326,3 +326,17 @@ def test_the_cli_writes_an_export_and_refuses_bad_input(tmp_path):
                                               "Makefile", "export.json"}  # fmt: skip
     bad = runner.invoke(app, ["export", "c", EXAMPLE, "--out", str(tmp_path / "d"), "--precision", "half"])
     assert bad.exit_code == 2 and "precision = 'half'" in bad.output and not (tmp_path / "d").exists()
+
+
+def test_the_sweep_sil_command_prints_and_writes_the_table(tmp_path):
+    runner = CliRunner()
+    table = tmp_path / "sil.csv"
+    args = ["sweep", "sil", "examples/sweeps/decoupling_robustness.toml", "--samples", "150", "--duration", "0.05",
+            "--precision", "float32", "--csv", str(table)]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    header, row = table.read_text().splitlines()
+    assert header.startswith("sample,mismatch.random_spread,") and row.startswith("150,0.1,")
+    assert float(dict(zip(header.split(","), row.split(",")))["c_difference_to_peak"]) <= 1e-4
+    bad = runner.invoke(app, ["sweep", "sil", "examples/sweeps/decoupling_robustness.toml", "--samples", "0,x"])
+    assert bad.exit_code == 2 and "--samples '0,x'" in bad.output

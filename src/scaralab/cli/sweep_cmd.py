@@ -1,5 +1,6 @@
 """``scaralab sweep``: run a sweep file (``scaralab sweep FILE --out DIR``), re-run one of its samples
-(``scaralab sweep rerun DIR ID``)."""
+(``scaralab sweep rerun DIR ID``), run samples with the exported C controller in the loop (``scaralab sweep sil
+FILE --samples IDS``)."""
 
 from __future__ import annotations
 
@@ -126,3 +127,54 @@ def rerun_cmd(
         peaks = ", ".join(f"{a} {m.axes[a].peak_error_um:.4g}" for a in JOINT_NAMES)
         con.print(f"sample {sample}: peak error at the tool [µm]: {peaks}")
     con.print(f"scenario: {escape(str(r.scenario_file))}\nresult: {escape(str(r.result_file))}")
+
+
+def _sample_ids(text: str) -> list[int]:
+    try:
+        ids = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise ScaralabError(f"--samples {text!r}: must be sample ids separated by commas (e.g. 0,150)") from None
+    if not ids:
+        raise ScaralabError("--samples: give at least one sample id")
+    return ids
+
+
+@sweep_app.command("sil")
+def sil_cmd(
+    file: Path = typer.Argument(..., help="Sweep file (.toml/.yaml)."),
+    samples: str = typer.Option(..., "--samples", "-s", help="Sample ids, comma-separated (e.g. 0,150)."),
+    precision: str = typer.Option("double", "--precision", "-p", help="The C code's arithmetic: double or float32."),
+    duration: Optional[float] = typer.Option(None, "--duration", help="Shorten every run to this many seconds."),
+    csv: Optional[Path] = typer.Option(None, "--csv", help="Also write the table as CSV."),
+) -> None:
+    """Run samples of a sweep with their controller exported as C99, compiled and in the loop, back to back with
+    the compiled step (docs/codegen.md): the tool's peak error per sample and the C commands' largest difference."""
+    import csv as csv_module
+    import io
+
+    from .._files import atomic_write_text
+    from ..sweeps import load_sweep
+    from ..sweeps.sil import sil_sweep
+
+    try:
+        ids = _sample_ids(samples)
+        study = sil_sweep(load_sweep(file), precision, samples=ids, duration=duration)
+    except (ScaralabError, ValueError) as exc:
+        fail(exc)
+    rows = study.table()
+    table = Table("sample", "tool peak error [µm]", "C − compiled, of peak", "diverged")
+    for r in rows:
+        err = "" if r["tool_peak_error_um"] is None else f"{r['tool_peak_error_um']:.6g}"
+        diff = "" if r["c_difference_to_peak"] is None else f"{r['c_difference_to_peak']:.2g}"
+        table.add_row(str(r["sample"]), err, diff, r["diverged"])
+    Console().print(table)
+    if csv is not None:
+        buf = io.StringIO()
+        writer = csv_module.DictWriter(buf, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+        try:
+            atomic_write_text(csv, buf.getvalue())
+        except OSError as exc:
+            fail(ScaralabError(f"--csv {csv}: cannot write: {exc}"))
+        Console().print(f"wrote {csv}", markup=False)
