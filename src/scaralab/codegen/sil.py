@@ -45,6 +45,7 @@ class BackToBack:
         self.twin.reset(dataclasses.replace(run, state=run.state.copy()))
         self.ref = (run.ref_q, run.ref_qd, run.ref_qdd)
         n, r = run.n_servo, run.ratio
+        self.ratio = r
         self.c = {"current": np.zeros((n, 4)), "model_torque": np.zeros((n, 4)), "voltage": np.zeros((n * r, 4))}
         self.law = {k: np.zeros_like(v) for k, v in self.c.items()}
         self.tick = 0
@@ -58,7 +59,7 @@ class BackToBack:
         self.c["model_torque"][n] = lib.model_torque
         self.law["current"][n] = own.current
         self.law["model_torque"][n] = own.model_torque
-        self.tick = n * (self.c["voltage"].shape[0] // self.c["current"].shape[0])
+        self.tick = n * self.ratio  # the current-loop tick of this servo sample's first current step
         return ServoOutput(i_cmd, lib.velocity_estimate.astype(float), lib.model_torque.astype(float))
 
     def current(self, i_cmd: np.ndarray, i_meas: np.ndarray) -> np.ndarray:
