@@ -30,7 +30,7 @@ from typer.testing import CliRunner
 import scaralab
 from scaralab.analysis.metrics import run_metrics
 from scaralab.cli.app import app
-from scaralab.codegen import CLibrary, ExportError, Precision, compile_library, export_c, run_sil
+from scaralab.codegen import C_FLAGS, CLibrary, ExportError, Precision, compile_library, export_c, run_sil
 from scaralab.codegen.constants import scenario_digest
 from scaralab.codegen.emit import emit
 from scaralab.codegen.names import fields
@@ -197,6 +197,29 @@ def test_the_generated_constants_read_back_as_the_packed_gains(precision):
             np.testing.assert_array_equal(got.astype(np.float32), want.astype(np.float32), err_msg=names[f.slots[0]])
         read += 1
     assert read >= 10  # the PID gains, the limits, the current loop and the state-space matrices
+
+
+#: warnings beyond the issue's flags that embedded toolchains often add: none fires on an export
+STRICT = (
+    "-Wshadow",
+    "-Wconversion",
+    "-Wdouble-promotion",
+    "-Wcast-qual",
+    "-Wstrict-prototypes",
+    "-Wmissing-prototypes",
+)
+
+
+@pytest.mark.parametrize("precision", list(Precision))
+@pytest.mark.parametrize("law", ["independent", "decoupled_feedforward", "computed_torque", "dob"])
+def test_every_export_compiles_without_a_warning_under_stricter_flags(law, precision, tmp_path):
+    scenario = _scenario(ServoConfig(law=law), duration=0.01)
+    src = emit(scenario, prepare_run(scenario), precision, digest="0")
+    (tmp_path / src.header_name).write_text(src.header)
+    (tmp_path / src.source_name).write_text(src.source)
+    cmd = ["cc", *C_FLAGS, *STRICT, "-fsyntax-only", str(tmp_path / src.source_name)]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0 and not done.stderr, done.stderr
 
 
 def test_provenance_names_the_scenario_its_hash_and_the_version():
