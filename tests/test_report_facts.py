@@ -228,3 +228,27 @@ def test_table2_worst_margins_skip_the_unstable_plants():
             assert got[a]["gm_db"] == pytest.approx(float(np.nanmin(m.gm_db[st, j])))
         else:
             assert math.isnan(got[a]["gm_db"])
+
+
+def test_the_loop_analysis_never_calls_an_unstable_loop_the_weakest_stable_one():
+    """On a robot whose Table 2 loop is unstable at the extended pose (examples/robots/compact.toml: the summary
+    says "unstable (friction-held)"), the loop-analysis paragraph says so before it names the weakest stable loop."""
+    from types import SimpleNamespace
+
+    from scaralab.report.reproduction import _weakest_sentence
+
+    def la(stable, held=False):
+        rows = [{"axis": a, "stable": stable, "friction_held": held, "gain_margin_db": 7.0, "phase_margin_deg": 40.0}
+                for a in (*JOINT, "z")]  # fmt: skip
+        return SimpleNamespace(stable=stable, table=lambda: rows)
+
+    rep = SimpleNamespace(loops={"independent": {"folded": la(True), "extended": la(False, held=True)}})
+    text = _weakest_sentence(rep, "independent", "The independent cascade", "folded", "shoulder", 7.26, 46.7)
+    assert text.startswith("The independent cascade's linearised closed loop is unstable at the extended pose (held "
+                           "there only by friction in the simulation).")  # fmt: skip
+    assert "Of its stable loops the weakest is the shoulder at the folded pose: gain margin 7.26 dB" in text
+    fine = SimpleNamespace(loops={"independent": {"folded": la(True), "extended": la(True)}})
+    assert _weakest_sentence(fine, "independent", "The independent cascade", "extended", "elbow", 0.0525, 0.392) == (
+        "The independent cascade's weakest loop is the elbow at the extended pose: gain margin 0.0525 dB, phase "
+        "margin 0.392°. "
+    )

@@ -869,6 +869,31 @@ def _hinf_blocks(rep: Reproduction) -> list[pg.Block]:
     ]
 
 
+def _unstable_poses(rep: Reproduction, ctrl: str) -> list[tuple[str, bool]]:
+    """(pose, friction-held) of each pose at which ``ctrl``'s linearised closed loop is unstable."""
+    out = []
+    for pose, la in rep.loops.get(ctrl, {}).items():
+        if not la.stable:
+            rows = [r for r in la.table() if r["axis"] != "z"]
+            out.append((pose, any(r.get("friction_held") for r in rows)))
+    return out
+
+
+def _weakest_sentence(rep: Reproduction, ctrl: str, who: str, pose, axis, gm, pm) -> str:
+    """The weakest stable loop of ``ctrl``, said after the poses where its loop is unstable (whose margins describe
+    no loop), so that the sentence never calls a loop stable that is not."""
+    bad = _unstable_poses(rep, ctrl)
+    head = ""
+    if bad:
+        where = " and ".join(f"the {p} pose" + (" (held there only by friction in the simulation)" if held else "")
+                             for p, held in bad)  # fmt: skip
+        head = f"{who}'s linearised closed loop is unstable at {where}. "
+    if not math.isfinite(gm):
+        return head + (f"{who} has no stable loop among the poses analysed. " if bad else "")
+    lead = "Of its stable loops the weakest" if bad else f"{who}'s weakest loop"
+    return head + f"{lead} is the {axis} at the {pose} pose: gain margin {_f(gm)} dB, phase margin {_f(pm)}°. "
+
+
 def _loop_blocks(rep: Reproduction) -> list[pg.Block]:
     if not rep.loops:
         return []
@@ -881,12 +906,11 @@ def _loop_blocks(rep: Reproduction) -> list[pg.Block]:
             "Each controller linearised at rest at the folded and extended poses (scaralab.loop_analysis: the true "
             f"mass matrix with rotor inertias, {fx.current_loop}, the {fx.servo_rate} servo laws, the velocity "
             f"estimate and {fx.delay_short}; exact at the servo samples, checked against sine sweeps of the "
-            "simulator to 0.01 %). The independent cascade's weakest loop is the "
-            f"{axis} at the {pose} pose: gain margin {_f(gm)} dB, phase margin {_f(pm)}°. "
+            "simulator to 0.01 %). "
+            + _weakest_sentence(rep, "independent", "The independent cascade", pose, axis, gm, pm)
             + _edge_sentence(fx, gm)
-            + f"Computed torque's weakest loop: {axis_ct} at the {pose_ct} pose, {_f(gm_ct)} dB and {_f(pm_ct)}°. "
-            "The "
-            "coupling figures (folded below) show why decoupling helps: the cascade's axes answer each other's "
+            + _weakest_sentence(rep, "computed_torque", "Computed torque", pose_ct, axis_ct, gm_ct, pm_ct)
+            + "The coupling figures (folded below) show why decoupling helps: the cascade's axes answer each other's "
             "references, computed torque's hardly at all."
         ),
         pg.Fold("Every controller's margins at the folded and extended poses (table)", (_loops_table(rep),)),

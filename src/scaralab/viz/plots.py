@@ -429,9 +429,9 @@ def _plain(v: float) -> str:
 
 
 class _PlainLog(Formatter):
-    """Log-axis tick labels as plain numbers ('6', '0.05', '300'; no '6×10⁰'); ``minor``: only where at most a
-    decade is shown (decided when drawn, with the final limits). A class at module level: figures travel to the
-    drawing processes by pickle."""
+    """Log-axis tick labels as plain numbers ('6', '0.05', '300'; no '6×10⁰'); ``minor``: every one where at most a
+    decade is shown, 2 and 5 of each decade where up to three are (decided when drawn, with the final limits). A
+    class at module level: figures travel to the drawing processes by pickle."""
 
     def __init__(self, minor: bool = False):
         self.minor = minor
@@ -439,7 +439,12 @@ class _PlainLog(Formatter):
     def __call__(self, v, pos=None):
         if self.minor:
             lo, hi = self.axis.get_view_interval()
-            if not (lo > 0 and hi > 0) or np.log10(hi / lo) > 1.0:
+            if not (lo > 0 and hi > 0):
+                return ""
+            decades = np.log10(hi / lo)
+            mantissa = round(v / 10 ** np.floor(np.log10(v) + 1e-9))
+            # every minor tick labelled within a decade, 2 and 5 of each decade within three, none beyond
+            if decades > 3.0 or (decades > 1.0 and mantissa not in (2, 5)):
                 return ""
         return _plain(v)
 
