@@ -40,7 +40,12 @@ def _other_robot() -> Robot:
 @pytest.fixture(scope="module")
 def reports():
     paper = reproduce(scaralab.paper_robot(), ReproductionSpec.quick(**SMALL))
-    other = reproduce(_other_robot(), ReproductionSpec.quick(delay_samples=2, **SMALL))
+    other = reproduce(
+        _other_robot(),
+        ReproductionSpec.quick(
+            delay_samples=2, acceleration_filter_hz=50.0, model_spread=0.2, torque_constant_error=-0.08, **SMALL
+        ),
+    )
     return {name: (rep, page.to_markdown(report_blocks(rep))) for name, rep in (("paper", paper), ("other", other))}
 
 
@@ -71,6 +76,11 @@ def test_another_robots_report_states_its_own_inputs(reports):
     assert not facts(rep).paper_robot
     assert "2·10⁶-count encoders (3.142 µrad a count)" in md
     assert "two servo samples of computation delay" in md and "two servo samples of delay" in md
+    # the filter and the mismatch are the spec's, wherever the text states them
+    assert "low-passed at 50 Hz" in md and "U(1 ± 0.2)" in md and "torque constants -8%" in md
+    assert "bounded there by the 50 Hz feedforward filter" in md and "±20 % spread and the -8% torque-constant" in md
+    for stale in ("at 100 Hz (the paper's filter)", "U(1 ± 0.1)", "±10 % spread", "-5%"):
+        assert stale not in md, stale
     assert "the smoothed tanh map" in md and "LuGre" not in md.split("## Conditions")[1].split("##")[0]
     for stale in ("4·10⁶-count", "1.571 µrad", "one servo sample"):  # the paper robot's facts, nowhere
         assert stale not in md, stale
