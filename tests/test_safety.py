@@ -22,6 +22,7 @@ from scaralab.model.dynamics import inverse_dynamics, kinetic_energy
 from scaralab.model.kernels import holding_torques_scalars, locked_forward_dynamics_scalars
 from scaralab.model.params import pack
 from scaralab.model.presets import paper_robot
+from scaralab.model.records import JOINT_NAMES
 from scaralab.sim import AxisSafety, Conditions, Safety, Scenario, drive_state_name, load_result, simulate
 from scaralab.sim.conditions import AxisDisturbance, Disturbances
 from scaralab.trajectory import joint_move
@@ -162,6 +163,37 @@ def test_soft_position_limit_quick_stops_with_the_configured_ramp_and_holds():
     assert np.all(res.drive_state[:, 1:] == 0) and not _events(res, "stop_all")
 
 
+@pytest.mark.parametrize("phase", [1e-9, 0.5, 0.999])
+def test_the_overshoot_past_a_soft_limit_is_the_stopping_distance_plus_one_sample_of_reaction(phase):
+    # the limit crossed at ``phase`` of a servo period after sample m, at about 6 rad/s: the monitor sees it at
+    # sample m + 1, up to v·T_s past the limit, and the ramp from there stops v²/(2a) further (docs/safety.md)
+    a = 40.0
+    servo = ServoConfig(ideal_current_loop=True, law="computed_torque")  # tracks the ramp to a fraction of a tick
+    traj = joint_move(R, START, [3.0, 0.5, 0.0, 0.1])
+    plain = _run(traj, None, servo=servo)
+    m = int(0.45 * traj.duration / _dt())
+    v = plain.qd[m, 0]
+    hi = plain.q[m, 0] + phase * v * _dt()
+    axis = AxisSafety(position_limits=(-1.0, hi), quick_stop_deceleration=a, quick_stop_end="hold")
+    res = _run(traj, Safety(shoulder=axis, stop_all=False), servo=servo)
+    assert len(_events(res, "position_limit", "shoulder")) == 1
+    overshoot = res.q[:, 0].max() - hi
+    tick = v * servo.base_period
+    bound = v**2 / (2 * a) + v * _dt()  # the advice of docs/safety.md
+    assert overshoot <= bound + tick
+    assert overshoot == pytest.approx(v**2 / (2 * a) + (1.0 - phase) * v * _dt(), abs=tick)
+    if phase < 0.01:  # the worst case exceeds v²/(2a) alone by the whole sample
+        assert overshoot > v**2 / (2 * a) + 0.9 * v * _dt()
+
+
+def test_the_soft_limit_advice_includes_the_one_sample_reaction():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "safety.md").read_text(encoding="utf-8")
+    advice = " ".join(doc[doc.index("Place soft") :].split("\n\n")[0].split())
+    assert "v²/(2a) + v·T_s" in advice, advice
+
+
 def test_soft_position_limits_that_contain_the_move_do_not_trip():
     safety = Safety(shoulder=AxisSafety(position_limits=(-0.1, 1.1)))
     res = _run(_shoulder_move(1.0), safety)
@@ -280,8 +312,12 @@ def test_a_braked_rotary_joint_stays_locked_while_the_others_move():
         elbow=AxisSafety(following_error=0.005, fault_reaction="coast", brake=True, brake_torque=50.0, brake_delay=0),
     )
     res = _run(_shoulder_move(1.0), safety, conditions=cond)
-    hold = _events(res, "brake_holding", "elbow")[0]
-    n = int(round(hold.time / _dt())) + 1
+    # powered off in the tick of the fault (no torque), the elbow is at rest when its brake engages a tick later:
+    # the brake holds it from there (an axis moving on engagement would slip first, then hold: brake_holding)
+    engaged = _events(res, "brake_engaged", "elbow")[0]
+    assert engaged.time == pytest.approx(IDEAL_SERVO.base_period, abs=1e-12) and engaged.value == 0.0
+    assert not _events(res, "brake_slip", "elbow")
+    n = int(round(engaged.time / _dt())) + 1
     assert np.all(res.qd[n:, 1] == 0.0) and np.ptp(res.q[n:, 1]) == 0.0
     assert np.ptp(res.q[n:, 0]) > 0.5  # the shoulder went on with its move
 
@@ -403,9 +439,21 @@ def test_the_scenario_file_reads_safety_with_robot_limits():
         ({"stop_everything": True}, "safety.stop_everything", "not a known key"),
         ({"z": {"following_error": -1.0}}, "safety.z.following_error", "> 0"),
         ({"z": {"following_error": "0.01"}}, "safety.z.following_error", "not a string"),
-        ({"z": {"position_limits": [0.3, 0.1]}}, "safety.z", "lower < upper"),
+        ({"z": {"position_limits": [0.3, 0.1]}}, "safety.z.position_limits = [0.3, 0.1]", "lower < upper"),
         ({"z": {"position_limits": "joint"}}, "safety.z.position_limits", '"robot"'),
-        ({"z": {"brake_torque": 100.0}}, "safety.z", "brake = true"),
+        ({"z": {"brake_torque": 100.0}}, "safety.z.brake_torque = 100.0", "brake = true"),
+        # a one- or three-element list: the count it needs, not "position_limits.1: is required but missing"
+        ({"elbow": {"position_limits": [0.1]}}, "safety.elbow.position_limits = [0.1]", "needs two values"),
+        ({"elbow": {"position_limits": [0.1, 0.2, 0.3]}}, "safety.elbow.position_limits", "needs two values"),
+        # what can never act or contradicts the drive (checked against the robot): the value and the limit
+        (
+            {"elbow": {"position_limits": [-3.2, 1.0]}},
+            "safety.elbow.position_limits = [-3.2, 1.0] rad",
+            "[-3.05, 3.05]",
+        ),
+        ({"z": {"position_limits": [0.01, 0.4]}}, "safety.z.position_limits = [0.01, 0.4] m", "[0.0, 0.35] m"),
+        ({"z": {"i2t": True, "derate_current": 6.5}}, "safety.z.derate_current = 6.5 A", "peak current 6.0 A"),
+        ({"z": {"i2t": True, "i2t_trip": 4.01}}, "safety.z.i2t_trip = 4.01", "(6.0 A / 3.0 A)² = 4"),
         ({"z": {"fault_reaction": "explode"}}, "safety.z.fault_reaction", "quick_stop"),
         ({"sto_axes": ["knee"]}, "safety.sto_axes", "distinct axes"),
         ({"sto_time": -1.0}, "safety.sto_time", ">= 0"),
@@ -418,6 +466,21 @@ def test_bad_safety_settings_are_refused_naming_the_key(safety, path, words):
         _scenario(safety)
     text = str(err.value)
     assert path in text and words in text, text
+    assert "safety.z:" not in text and "safety.elbow:" not in text and ".1:" not in text, text
+
+
+def test_the_limits_of_the_drive_itself_are_accepted_and_checked_wherever_the_robot_is_known():
+    from scaralab.io import safety_of
+
+    ip, ic = R.drives.z.motor.peak_current, R.drives.z.motor.continuous_current
+    at_limits = {"position_limits": list(R.limits.z.position), "i2t": True, "derate_current": ip}
+    at_limits["i2t_trip"] = (ip / ic) ** 2
+    assert _scenario({"z": at_limits}).safety.z.derate_current == ip  # at the limit: accepted
+    bad = Safety(elbow=AxisSafety(position_limits=(-1.0, 3.5)))
+    with pytest.raises(ParameterError, match=r"safety\.elbow\.position_limits = \[-1\.0, 3\.5\] rad"):
+        Scenario(robot=R, trajectory=_shoulder_move(), safety=bad)  # the Python API, as the file
+    with pytest.raises(ParameterError, match=r"safety\.elbow\.position_limits"):
+        safety_of({"elbow": {"position_limits": [-1.0, 3.5]}}, R)  # reproduce --safety FILE
 
 
 def test_safety_series_and_events_survive_save_and_load(tmp_path):
@@ -465,3 +528,115 @@ def test_the_reference_engine_runs_the_same_safety_loop_to_the_bit():
     assert {"following_error", "sto", "brake_engaged"} <= {e.kind for e in fast.events}
     for name in ("q", "qd", "current_cmd", "q_cmd", "drive_state"):
         assert np.array_equal(getattr(fast, name), getattr(slow, name)), name
+
+
+# ---- power off: no current, no torque, the winding model's physics, i²t cooling ------------------------------------
+WINDINGS = ServoConfig()  # simulated 16 kHz current loops and windings (L di/dt = v − R i − K_e q̇)
+
+
+def _z_hold_then_power_off(t_qs=0.2, tau_th=0.05, derate=None, engine_kind=None, duration=0.3):
+    """Z holds against gravity (the arm still) with simulated windings and its i²t model on; an external quick stop
+    at ``t_qs`` finds Z at rest, so its ramp ends at once and the quick stop powers Z off from the servo-rate monitor
+    (no brake). ``derate``: a derating level used as a marker of the thermal load (the fold-back current is the
+    peak current, so derating changes nothing)."""
+    from scaralab.sim import Engine
+
+    ip = R.drives.z.motor.peak_current
+    axis = AxisSafety(i2t=True, thermal_time_constant=tau_th, i2t_derate=derate or 0.9, derate_current=ip)
+    safety = Safety(quick_stop_time=t_qs, z=axis)
+    sc = Scenario(
+        robot=R,
+        trajectory=joint_move(R, START, START),
+        servo=WINDINGS,
+        conditions=CLEAN,
+        duration=duration,
+        safety=safety,
+    )
+    return simulate(sc, engine_kind=engine_kind or Engine.COMPILED)
+
+
+def test_an_axis_powered_off_by_the_servo_rate_functions_carries_no_current_and_falls_freely():
+    res = _z_hold_then_power_off()
+    off = _events(res, "power_off", "z")
+    assert len(off) == 1
+    n = int(round(off[0].time / _dt()))
+    assert abs(res.current[n - 1, 3]) > 2.0  # it held Z's weight (m g / K_t ≈ 2.45 A) until then
+    # the bridge off: no current (the freewheeling time L·I/V_bus is below one base tick: docs/safety.md) …
+    assert np.all(res.current[n:, 3] == 0.0) and np.all(res.current_cmd[n:, 3] == 0.0)
+    assert np.all(res.torque_cmd[n:, 3] == 0.0)
+    # … hence no force: from the power-off sample on Z falls freely (no friction here), z = z0 + v0 τ − ½ g τ²
+    tau = res.t[n:] - res.t[n]
+    z0, v0 = res.q[n, 3], res.qd[n, 3]
+    assert np.allclose(res.qd[n:, 3], v0 - G * tau, rtol=0, atol=1e-9)
+    assert np.allclose(res.q[n:, 3], z0 + v0 * tau - 0.5 * G * tau**2, rtol=0, atol=1e-9)
+    assert abs(v0) < 1e-3  # at rest when the power went off: the tick of power off applied no force either
+    assert drive_state_name(res.drive_state[-1, 3]) == "Switch on disabled"
+
+
+def test_the_thermal_load_of_a_powered_off_axis_cools_at_its_time_constant():
+    tau_th = 0.05
+    i_hold = R.total_moving_mass * G / R.drives.z.motor.torque_constant
+    lam_hold = (i_hold / R.drives.z.motor.continuous_current) ** 2  # ≈ 0.67: the load of holding Z
+    level = 0.5 * lam_hold
+    res = _z_hold_then_power_off(tau_th=tau_th, derate=level)
+    derate = _events(res, "i2t_derate", "z")
+    restored = _events(res, "i2t_restored", "z")
+    off = _events(res, "power_off", "z")[0]
+    assert len(derate) == 1 and derate[0].time < off.time  # heating while it held Z
+    # after power off the load only falls: λ(t) = λ_off·e^(−(t − t_off)/τ), so it crosses 0.95·level at
+    assert len(restored) == 1 and restored[0].time > off.time
+    n = int(round(off.time / _dt()))
+    cur = np.repeat(res.current[:n, 3], WINDINGS.current_loop_ratio)  # the current held per tick (nearly constant)
+    d = math.exp(-WINDINGS.base_period / tau_th)
+    lam = 0.0
+    for i in cur:
+        lam = lam * d + (i / R.drives.z.motor.continuous_current) ** 2 * (1.0 - d)
+    t_cool = off.time + tau_th * math.log(lam / (0.95 * level))
+    assert restored[0].time == pytest.approx(t_cool, abs=2 * _dt())
+    assert not [e for e in _events(res, axis="z") if e.kind.startswith("i2t") and e.time > restored[0].time]
+
+
+def test_a_coast_reaction_on_the_arm_leaves_no_current_and_the_compiled_loop_equals_the_reference():
+    from scaralab.sim import Engine
+
+    cond = Conditions(initial_offset=(0.0, 0.02, 0.0, 0.0))  # friction, realistic sensors; the elbow 20 mrad off
+    safety = Safety(elbow=AxisSafety(following_error=0.005, fault_reaction="coast", i2t=True))
+    sc = Scenario(robot=R, trajectory=_shoulder_move(), servo=WINDINGS, conditions=cond, duration=0.03, safety=safety)
+    fast = simulate(sc)
+    slow = simulate(sc, engine_kind=Engine.REFERENCE)
+    off = _events(fast, "power_off", "elbow")
+    assert len(off) == 1 and _events(fast, "following_error", "elbow")[0].time == off[0].time
+    n = int(round(off[0].time / _dt()))
+    assert np.all(fast.current[n:, 1] == 0.0) and np.all(fast.current_cmd[n:, 1] == 0.0)
+    assert [e.kind for e in fast.events] == [e.kind for e in slow.events]
+    for name in ("q", "qd", "current", "current_cmd", "voltage", "q_cmd", "drive_state"):
+        assert np.array_equal(getattr(fast, name), getattr(slow, name)), name
+
+
+def test_the_example_without_hold_powers_the_arm_off_and_no_winding_keeps_a_current(tmp_path):
+    from pathlib import Path
+
+    from scaralab.io import load_scenario
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "shoulder_180_drive_safety.toml"
+    text = example.read_text(encoding="utf-8")
+    assert text.count('quick_stop_end = "hold"\n') == 3
+    (tmp_path / "no_hold.toml").write_text(text.replace('quick_stop_end = "hold"\n', ""), encoding="utf-8")
+    res = simulate(load_scenario(tmp_path / "no_hold.toml"))
+    for j, name in enumerate(JOINT_NAMES):
+        off = _events(res, "power_off", name)
+        assert len(off) == 1, name
+        n = int(round(off[0].time / (res.t[1] - res.t[0])))
+        assert np.all(res.current[n:, j] == 0.0), name
+        assert np.all(res.torque_cmd[n:, j] == 0.0), name
+
+
+def test_the_documented_freewheeling_times_of_the_paper_robot():
+    # docs/safety.md, "Power off": the current of a bridge switched off falls to zero in L·|i|/V_bus (against the
+    # bus voltage), at most 0.15 ms at the peak current; a shorted winding's L/R would be 2 ms
+    for drive in R.drives.as_tuple():
+        m = drive.motor
+        assert m.inductance * m.peak_current / m.bus_voltage <= 0.15e-3 + 1e-12
+        assert m.inductance / m.resistance == pytest.approx(2e-3)
+    z = R.drives.z.motor
+    assert z.inductance * z.peak_current / z.bus_voltage == pytest.approx(0.1125e-3)

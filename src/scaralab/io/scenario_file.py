@@ -19,7 +19,7 @@ from ..errors import ConfigFileError, ParameterError, ScaralabError
 from ..model.presets import paper_robot
 from ..model.records import JOINT_NAMES, Payload, Robot
 from ..sim.conditions import Conditions, Mismatch, nominal_robot
-from ..sim.safety import Safety
+from ..sim.safety import Safety, check_safety
 from ..sim.sequence import InPosition, SequenceScenario
 from ..sim.simulate import Scenario
 from ..trajectory import PlanningError, TimeLaw, WaferGrip, joint_move, plan_transfer, radial_move
@@ -456,7 +456,9 @@ def _safety(spec: dict, robot: Robot) -> Safety:
                     )
                 table[key] = value
         data[axis] = table
-    return _section(Safety, data, "safety")
+    safety = _section(Safety, data, "safety")
+    check_safety(safety, robot)  # what needs the robot: its joint limits and motors
+    return safety
 
 
 def safety_of(spec: dict[str, Any], robot: Robot) -> Safety:

@@ -24,9 +24,10 @@ With drive safety functions (the MODEL_SAFETY variants, :mod:`scaralab.sim.safet
 0. before everything: the STO request, the holding brakes (engaging, holding, slipping) and the power stages
    (a powered-off axis gets no current, its winding open);
 1. b′. each axis follows the trajectory while enabled, else its quick-stop ramp (the active reference, recorded);
-   the current command of a powered-off axis is zero; after the servo step the servo-rate safety functions
-   (ramp progress, quick-stop request, following error, soft limits, velocity limit) run, and their reactions
-   act from the next servo sample;
+   after the servo step the servo-rate safety functions (ramp progress, quick-stop request, following error, soft
+   limits, velocity limit) run, and their reactions act from the next servo sample — except power off (a coast
+   fault reaction, a quick stop ending in power off), which acts in this tick: the axis's current command is zero
+   and its bridge off, so the tick applies no voltage and its winding current is zero (docs/safety.md);
 3. after the plant step: a slipping brake whose axis stopped locks it; the i²t load advances with the tick's
    current (derating the current limit, tripping the axis).
 
@@ -593,11 +594,10 @@ def hook_after_servo(variant, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_se
     """After the servo step (safety variants): no current on a powered-off axis, the servo-rate monitors, the
     drive-state codes."""
     if variant >= MODEL_SAFETY:
-        for j in range(4):
+        sk.monitor(scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x)
+        for j in range(4):  # after the monitors: an axis they power off gets no current from this tick on
             if sst[j, sk.SS_STATE] == sk.DS_OFF:
                 i_act[j] = 0.0
-        sk.monitor(scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x)
-        for j in range(4):
             sstate[n, j] = sk.drive_state_code(sst, j)
 
 
@@ -605,6 +605,9 @@ def hook_plant(variant, model, pt, pl, xs, i_act, v, dist_row, aux, sst, hs, sub
     """The plant ``model`` (run time) over one tick: its safety form (an axis off or braked) in a safety variant where
     needed, else the plain plant."""
     if variant >= MODEL_SAFETY and sst[sk.GLOBAL, sk.G_PLANT] != 0.0:
+        for j in range(4):  # an axis powered off within this tick (by a servo-rate function) has its bridge off now
+            if sst[j, sk.SS_STATE] == sk.DS_OFF:
+                aux[0, j] = 0.0
         # fmt: off
         us = (i_act[0], i_act[1], i_act[2], i_act[3], v[0], v[1], v[2], v[3],
               dist_row[0] + aux[2, 0], dist_row[1] + aux[2, 1], dist_row[2] + aux[2, 2], dist_row[3] + aux[2, 3],

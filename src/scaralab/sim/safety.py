@@ -14,6 +14,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from ..control.layout import G_IMAX
+from ..errors import ParameterError
 from ..model.records import JOINT_NAMES, Record, Robot
 from . import safety_kernels as sk
 from .result import Event
@@ -25,6 +26,8 @@ __all__ = [
     "FaultReaction",
     "SafetyArrays",
     "safety_arrays",
+    "safety_problems",
+    "check_safety",
     "safety_events",
     "drive_state_name",
     "DRIVE_STATES",
@@ -86,14 +89,26 @@ class AxisSafety(Record):
     brake_torque: float | None = Field(default=None, gt=0.0)
     brake_delay: float = Field(default=0.02, ge=0.0)
 
+    @field_validator("position_limits", mode="before")
+    @classmethod
+    def _two_limits(cls, value):
+        if value is not None and (not isinstance(value, (list, tuple)) or len(value) != 2):
+            shown = list(value) if isinstance(value, (list, tuple)) else value
+            raise ValueError(f"= {shown!r}: needs two values [lower, upper]")
+        return value
+
     @model_validator(mode="after")
     def _consistent(self):
+        # ParameterError (a ValueError) with the key's path: the message reads safety.<axis>.<key> = …, the dotted
+        # path every other message uses
         if self.position_limits is not None:
             lo, hi = self.position_limits
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise ValueError(f"position_limits = [{lo!r}, {hi!r}]: must be finite with lower < upper")
+                raise ParameterError([("position_limits", f"= [{lo!r}, {hi!r}]: must be finite with lower < upper")])
         if self.brake_torque is not None and not self.brake:
-            raise ValueError(f"brake_torque = {self.brake_torque!r} is given but brake = false: set brake = true")
+            raise ParameterError(
+                [("brake_torque", f"= {self.brake_torque!r} is given but brake = false: set brake = true")]
+            )
         return self
 
 
@@ -126,6 +141,61 @@ class Safety(Record):
 
     def as_tuple(self) -> tuple[AxisSafety | None, ...]:
         return (self.shoulder, self.elbow, self.wrist, self.z)
+
+
+def safety_problems(safety: Safety, robot: Robot) -> list[tuple[str, str]]:
+    """What in ``safety`` contradicts ``robot`` or can never act, as ``(path, message)`` pairs (empty: nothing):
+    soft position limits outside the joint's hard limits (``limits.<axis>.position``), a fold-back current above
+    the motor's peak current, an i²t trip level above (I_peak / I_cont)², the largest thermal load the current
+    limit lets the winding reach (it approaches it only as t → ∞). The motor checks need the robot's drives and
+    are skipped without them (a run refuses such a robot anyway)."""
+    problems = []
+    drives = robot.drives.as_tuple() if robot.drives is not None else (None,) * 4
+    for j, (name, cfg, lim, drive) in enumerate(zip(JOINT_NAMES, safety.as_tuple(), robot.limits.as_tuple(), drives)):
+        if cfg is None:
+            continue
+        pos, _, _ = _unit(j)
+        where = f"safety.{name}"
+        if cfg.position_limits is not None:
+            lo, hi = cfg.position_limits
+            hlo, hhi = lim.position
+            if lo < hlo or hi > hhi:
+                problems.append(
+                    (
+                        f"{where}.position_limits",
+                        f"= [{lo!r}, {hi!r}] {pos}: outside the joint's hard limits [{hlo!r}, {hhi!r}] {pos} "
+                        f"(limits.{name}.position): soft limits must lie inside them (docs/safety.md)",
+                    )
+                )
+        if drive is None:
+            continue
+        motor = drive.motor
+        ip, ic = motor.peak_current, motor.continuous_current
+        if cfg.derate_current is not None and cfg.derate_current > ip:
+            problems.append(
+                (
+                    f"{where}.derate_current",
+                    f"= {cfg.derate_current!r} A: above the motor's peak current {ip!r} A "
+                    f"(drives.{name}.motor.peak_current): a fold-back can only lower the current limit",
+                )
+            )
+        top = (ip / ic) ** 2
+        if cfg.i2t and cfg.i2t_trip > top:
+            problems.append(
+                (
+                    f"{where}.i2t_trip",
+                    f"= {cfg.i2t_trip!r}: above (I_peak / I_cont)² = ({ip!r} A / {ic!r} A)² = {top:.6g}, the largest "
+                    "thermal load the current limit allows: the axis could never trip",
+                )
+            )
+    return problems
+
+
+def check_safety(safety: Safety, robot: Robot) -> None:
+    """Raise :class:`~scaralab.errors.ParameterError` naming every problem of :func:`safety_problems`."""
+    problems = safety_problems(safety, robot)
+    if problems:
+        raise ParameterError(problems)
 
 
 #: the recorded drive-state codes (DS_* + 8·fault) and their CiA 402 state names

@@ -19,7 +19,7 @@ from ..model.records import JOINT_NAMES, Robot
 from . import engine
 from .conditions import Conditions, Mismatch, disturbance_signal, nominal_robot
 from .result import Event, SimulationResult
-from .safety import Safety, SafetyArrays, safety_arrays, safety_events
+from .safety import Safety, SafetyArrays, check_safety, safety_arrays, safety_events
 
 __all__ = [
     "Engine",
@@ -80,6 +80,10 @@ class Scenario:
     nominal: Robot | None = None
     spec: dict[str, Any] = field(default_factory=dict)
     safety: Safety | None = None
+
+    def __post_init__(self):
+        if self.safety is not None:  # the table against the robot's joint limits and motors (safety_problems)
+            check_safety(self.safety, self.robot)
 
     def run_duration(self) -> float:
         return float(self.trajectory.duration if self.duration is None else self.duration)
