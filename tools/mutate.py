@@ -101,6 +101,7 @@ TESTS_BY_FILE: dict[str, tuple[str, ...]] = {
     ),
     "src/scaralab/trajectory/laws.py": (
         "tests/test_traj_joint.py",
+        "tests/test_traj_bounds.py",
         "tests/test_traj_limits.py",
         "tests/test_traj_radial.py",
     ),
