@@ -591,8 +591,8 @@ def hook_reference(variant, scfg, sst, ref_q, ref_qd, ref_qdd, n, dt_servo):
 
 
 def hook_after_servo(variant, scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x, i_act, sstate):
-    """After the servo step (safety variants): no current on a powered-off axis, the servo-rate monitors, the
-    drive-state codes."""
+    """After the servo step (safety variants): the servo-rate monitors, then no current on a powered-off axis (one
+    they power off now included), the drive-state codes."""
     if variant >= MODEL_SAFETY:
         sk.monitor(scfg, sst, sev, n, k, qm, ctrl_state, ref_q, dt_servo, x)
         for j in range(4):  # after the monitors: an axis they power off gets no current from this tick on
