@@ -31,6 +31,7 @@ import numpy as np
 
 from ...analysis.metrics import RunMetrics, ratios
 from ...model.records import JOINT_NAMES
+from ...sim.conditions import Mismatch
 from ...sim.simulate import Scenario
 from ...viz.formatting import ratio_for_json
 
@@ -38,7 +39,7 @@ if TYPE_CHECKING:  # the types only: the reproduction imports the studies, not t
     from ...viz.page import Block
     from ..paper import Reproduction, Setup
 
-__all__ = ["Study", "StudyJob", "Comparison", "Spread", "comparison_entry"]
+__all__ = ["Study", "StudyJob", "Comparison", "Spread", "comparison_entry", "mismatch_draws"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,17 @@ class Spread:
 
     def as_dict(self) -> dict[str, float | int]:
         return {"median": self.median, "min": self.low, "max": self.high, "n": self.n, "excluded": self.excluded}
+
+
+def mismatch_draws(spec, spreads: Sequence[float], seeds: int, seed_offset: int) -> list[tuple[float, Mismatch, int]]:
+    """(spread, mismatch, seed) of each seeded draw of the controller's model error: every link mass, inertia and
+    centroid scaled by U(1 ± spread), the spec's torque-constant error throughout, seeds ``spec.seed + seed_offset``
+    onwards (one set of seeds per study, so that two studies never share a draw by accident)."""
+    return [
+        (s, Mismatch(random_spread=s, torque_constant=1.0 + spec.torque_constant_error), spec.seed + seed_offset + k)
+        for s in spreads
+        for k in range(seeds)
+    ]
 
 
 def comparison_entry(c: Comparison, **fields: Any) -> dict:

@@ -13,16 +13,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...model.records import JOINT_NAMES
-from ...sim.conditions import Mismatch
 from ...viz import page as pg
 from ...viz import plot_curves
 from ...viz.formatting import format_ratio, number
 from ..paper import CASCADES
-from .base import Comparison, Spread, Study, StudyJob, comparison_entry
+from .base import Comparison, Spread, Study, StudyJob, comparison_entry, mismatch_draws
 
 __all__ = ["ModelErrorStudy", "ModelErrorResult"]
 
 _ROT = JOINT_NAMES[:3]
+_SEEDS = 1000  #: this study's seeds: spec.seed + 1000 onwards
 
 
 @dataclass(frozen=True)
@@ -43,14 +43,11 @@ class ModelErrorStudy(Study):
         spec = setup.spec
         out = []
         for mv in setup.moves:
-            for s in spec.sensitivity_spreads:
-                mism = Mismatch(random_spread=s, torque_constant=1.0 + spec.torque_constant_error)
-                for k in range(spec.sensitivity_seeds):
-                    seed = spec.seed + 1000 + k
-                    for ctrl in CASCADES:
-                        sc = setup.scenario(mv, setup.servo(ctrl), setup.realistic, mism, seed,
-                                            f"{mv.name}/spread {s:g}/seed {seed}/{ctrl}")  # fmt: skip
-                        out.append(StudyJob((mv.name, s, seed, ctrl), sc))
+            for s, mism, seed in mismatch_draws(spec, spec.sensitivity_spreads, spec.sensitivity_seeds, _SEEDS):
+                for ctrl in CASCADES:
+                    sc = setup.scenario(mv, setup.servo(ctrl), setup.realistic, mism, seed,
+                                        f"{mv.name}/spread {s:g}/seed {seed}/{ctrl}")  # fmt: skip
+                    out.append(StudyJob((mv.name, s, seed, ctrl), sc))
         return out
 
     def result(self, rep, outcomes):
@@ -66,7 +63,7 @@ class ModelErrorStudy(Study):
                         labels=CASCADES,
                         seed=seed,
                     )  # fmt: skip
-                    for seed in (spec.seed + 1000 + k for k in range(spec.sensitivity_seeds))
+                    for seed in (spec.seed + _SEEDS + k for k in range(spec.sensitivity_seeds))
                 )
             points[mv.name] = per
             summary[mv.name] = {

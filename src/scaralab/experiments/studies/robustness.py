@@ -14,15 +14,16 @@ import numpy as np
 
 from ...model.kinematics import forward_kinematics, jacobian
 from ...model.records import JOINT_NAMES, Robot
-from ...sim.conditions import AxisDisturbance, Disturbances, Mismatch
+from ...sim.conditions import AxisDisturbance, Disturbances
 from ...viz import page as pg
 from ...viz.formatting import format_ratio, number
-from .base import Comparison, Spread, Study, StudyJob, comparison_entry
+from .base import Comparison, Spread, Study, StudyJob, comparison_entry, mismatch_draws
 
 __all__ = ["ROBUST_DISTURBANCES", "RobustnessStudy", "RobustnessResult"]
 
 _ROT = JOINT_NAMES[:3]
 _PAIR = ("computed_torque", "computed_torque_hinf")
+_SEEDS = 2000  #: this study's seeds: spec.seed + 2000 onwards
 
 #: Disturbances of the robustness study: name → what it is.
 ROBUST_DISTURBANCES = {
@@ -75,21 +76,18 @@ class RobustnessStudy(Study):
         spec = setup.spec
         out = []
         for mv in setup.moves:
-            for s in spec.robust_spreads:
-                mism = Mismatch(random_spread=s, torque_constant=1.0 + spec.torque_constant_error)
-                for k in range(spec.robust_seeds):
-                    seed = spec.seed + 2000 + k
-                    for dname in ROBUST_DISTURBANCES:
-                        cond = setup.realistic.model_copy(update={"disturbance": disturbance(dname, setup.robot, mv)})
-                        for ctrl in _PAIR:
-                            sc = setup.scenario(mv, setup.servo(ctrl, None), cond, mism, seed,
-                                                f"{mv.name}/robust {s:g}/{dname}/seed {seed}/{ctrl}")  # fmt: skip
-                            out.append(StudyJob((mv.name, s, dname, seed, ctrl), sc))
+            for s, mism, seed in mismatch_draws(spec, spec.robust_spreads, spec.robust_seeds, _SEEDS):
+                for dname in ROBUST_DISTURBANCES:
+                    cond = setup.realistic.model_copy(update={"disturbance": disturbance(dname, setup.robot, mv)})
+                    for ctrl in _PAIR:
+                        sc = setup.scenario(mv, setup.servo(ctrl, None), cond, mism, seed,
+                                            f"{mv.name}/robust {s:g}/{dname}/seed {seed}/{ctrl}")  # fmt: skip
+                        out.append(StudyJob((mv.name, s, dname, seed, ctrl), sc))
         return out
 
     def result(self, rep, outcomes):
         spec = rep.spec
-        seeds = [spec.seed + 2000 + k for k in range(spec.robust_seeds)]
+        seeds = [spec.seed + _SEEDS + k for k in range(spec.robust_seeds)]
         points, summary = {}, {}
         for mv in rep.moves:
             per = {
