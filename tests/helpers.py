@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 
@@ -21,3 +23,34 @@ def max_rel_error(actual, expected) -> float:
     scale = np.max(np.abs(comp), axis=0)
     floor = max(float(np.max(scale)) * 1e-4, 1e-300)
     return float(np.max(np.abs(act - comp) / np.maximum(scale, floor)))
+
+
+# ---- messages ---------------------------------------------------------------------------------------------------
+#: what a message a user reads must never hold: NumPy and Python reprs of numbers and arrays
+_REPRS = ("np.float64(", "np.float32(", "np.int64(", "np.int32(", "np.bool_(", "np.str_(", "array(", "dtype=")
+#: a source-code location: a traceback line, a warning's origin, an installed or checked-out package's file
+_SOURCE = re.compile(r'\.py"|\.py:\d|site-packages|/src/scaralab|Traceback \(most recent call last\)')
+#: the same path twice in a row ("log.csv: log.csv: …")
+_DOUBLED = re.compile(r"(?<!\S)(\S+): \1:")
+_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?nan|[-+]?inf"
+#: a value message: "quantity = number unit"
+_VALUE = re.compile(rf"(\S+) = ({_NUMBER})(?![\w.])(\s+[^\s,;:)]+)?")
+UNITS = frozenset(
+    "s rad m rad/s m/s rad/s² m/s² A N N·m kg kg·m kg·m² Hz % ° mm V Ω H N·m/A N/A N·m·s/rad N·s/m".split()
+)
+
+
+def assert_clean_message(text: str, *, units: bool = False) -> None:
+    """Fail unless ``text`` (an error message, or a command's output) reads as written for a user: no NumPy or
+    Python repr (``np.float64(``, ``array(``), no source-code path (``.py"``, ``site-packages``,
+    ``/src/scaralab``, a traceback), no path doubled (``log.csv: log.csv:``). With ``units``, every value it
+    states as ``quantity = number`` is followed by its unit (one of :data:`UNITS`)."""
+    for bad in _REPRS:
+        assert bad not in text, f"a repr ({bad}) in: {text}"
+    assert not _SOURCE.search(text), f"a source-code path in: {text}"
+    doubled = _DOUBLED.search(text)
+    assert doubled is None, f"the path {doubled.group(1)} doubled in: {text}"
+    if units:
+        for m in _VALUE.finditer(text):
+            unit = (m.group(3) or "").strip()
+            assert unit in UNITS, f"{m.group(1)} = {m.group(2)} without its unit in: {text}"

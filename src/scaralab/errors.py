@@ -11,6 +11,7 @@ __all__ = [
     "ParameterError",
     "ConfigFileError",
     "UnreachableError",
+    "PoorlyExcitedError",
 ]
 
 
@@ -47,6 +48,19 @@ class ConfigFileError(ScaralabError, ValueError):
     def __init__(self, path: str, message: str):
         self.path = str(path)
         super().__init__(f"{self.path}: {message}")
+
+
+class PoorlyExcitedError(ParameterError):
+    """An identification whose log determines some parameters too poorly to trust them.
+
+    ``relative_std`` maps each such parameter's name to its relative standard deviation; ``threshold`` is the
+    largest one accepted.
+    """
+
+    def __init__(self, problems: list[tuple[str, str]], relative_std: dict[str, float], threshold: float):
+        self.relative_std = dict(relative_std)
+        self.threshold = float(threshold)
+        super().__init__(problems)
 
 
 class UnreachableError(ScaralabError, ValueError):

@@ -24,6 +24,12 @@ def identify(
     ),
     skip: float = typer.Option(0.0, "--skip", help="Drop the log's first seconds (a start transient) [s]."),
     cutoff_hz: Optional[float] = typer.Option(None, "--cutoff-hz", help="Low-pass cut-off [Hz] (default: 10 × band)."),
+    allow_poorly_excited: bool = typer.Option(
+        False,
+        "--allow-poorly-excited",
+        help="Write the robot even when a parameter's relative standard deviation exceeds the threshold "
+        "(docs/identification.md); the report then carries a warning.",
+    ),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing robot file."),
 ) -> None:
     """Identify the base parameters from a drive log; write the identified robot file (and a report)."""
@@ -43,7 +49,9 @@ def identify(
         nominal = paper_robot() if robot == "paper" else load_robot(robot)
         data = load_drive_log(log, nominal)
         per = period if period is not None else data.info.get("period")
-        ident = run_identification(data, nominal, period=per, skip=skip, cutoff_hz=cutoff_hz)
+        ident = run_identification(
+            data, nominal, period=per, skip=skip, cutoff_hz=cutoff_hz, allow_poorly_excited=allow_poorly_excited
+        )
         validation = None
         if validate_log is not None:
             vdata = load_drive_log(validate_log, nominal)
@@ -62,6 +70,8 @@ def identify(
                   markup=False)  # fmt: skip
     if ident.active_constraints:
         con.print(f"physical-consistency constraints active: {', '.join(ident.active_constraints)}", markup=False)
+    for text in ident.warnings:
+        Console(stderr=True, soft_wrap=True, highlight=False).print(f"warning: {text}", markup=False)
     try:
         save_robot(ident.robot, out)
         con.print(f"wrote {out}", markup=False)

@@ -19,19 +19,41 @@ The model (:mod:`scaralab.model.regressor`) is τ = Y(q, q̇, q̈)·β, β the 1
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import linalg, optimize
 
-from ..errors import ParameterError
+from ..errors import ParameterError, PoorlyExcitedError
 from ..model.friction import rescaled_bristles
 from ..model.records import JOINT_NAMES, Robot, replace
 from ..model.regressor import BASE_PARAMETERS, N_BASE, base_parameters, base_regressor
-from .log import DriveLog
+from .log import DriveLog, check_positions, check_speeds, num
 from .processing import Processed, process_log
 
-__all__ = ["Identification", "Validation", "identify", "identified_robot", "validate", "KEPT_NOMINAL"]
+__all__ = [
+    "Identification",
+    "Validation",
+    "identify",
+    "identified_robot",
+    "validate",
+    "KEPT_NOMINAL",
+    "POORLY_EXCITED",
+    "NEGLIGIBLE_EFFECT",
+    "BOUND_TOLERANCE",
+]
+
+#: the largest relative standard deviation of a parameter that :func:`identify` accepts without
+#: ``allow_poorly_excited`` (docs/identification.md, "Poorly excited logs": a 3-period excitation gives at most
+#: 0.03, its first second 0.3 to 1.1)
+POORLY_EXCITED = 0.5
+#: a parameter's relative standard deviation is measured against max(|value|, the value whose term reaches this
+#: fraction of its axis's peak torque): a term below 1 % of the torque is known well enough when known to itself
+NEGLIGIBLE_EFFECT = 0.01
+#: a physical bound broken by no more than this fraction of the parameter's scale (an inertia of −1.9e-11 kg·m²
+#: against A3 = 0.05 kg·m²: the optimiser's rounding) is met, the value snapped onto the bound
+BOUND_TOLERANCE = 1e-9
 
 #: what the torques cannot separate, kept at the nominal robot's values, and what was identified in their place
 KEPT_NOMINAL = {
@@ -75,6 +97,17 @@ class Identification:
     active_constraints: tuple[str, ...] = ()
     samples: int = 0
     log_name: str = "log"
+    scale: np.ndarray | None = field(default=None, repr=False)
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def relative_std(self) -> np.ndarray:
+        """Each parameter's standard deviation over max(|least-squares value|, the value whose term is a
+        negligible share of its axis's torque, :data:`NEGLIGIBLE_EFFECT`): what :data:`POORLY_EXCITED` is compared
+        with (before the physical-consistency step, which does not change the standard deviations)."""
+        scale = np.abs(self.least_squares) if self.scale is None else self.scale
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(scale > 0, self.std / scale, np.inf)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -83,8 +116,7 @@ class Identification:
     def table(self) -> list[dict]:
         """One row per base parameter: name, unit, meaning, nominal, identified, std, relative std."""
         rows = []
-        for p, nom, est, sd in zip(BASE_PARAMETERS, self.nominal_beta, self.beta, self.std):
-            rel = sd / abs(est) if est != 0 else float("inf")
+        for p, nom, est, sd, rel in zip(BASE_PARAMETERS, self.nominal_beta, self.beta, self.std, self.relative_std):
             row = {"name": p.name, "unit": p.unit, "meaning": p.meaning, "nominal": float(nom)}
             rows.append({**row, "identified": float(est), "std": float(sd), "relative_std": float(rel)})
         return rows
@@ -173,19 +205,33 @@ def _stack(nominal: Robot, proc: Processed):
 
 
 def identify(
-    log: DriveLog, nominal: Robot, *, period: float | None = None, skip: float = 0.0, cutoff_hz: float | None = None
+    log: DriveLog,
+    nominal: Robot,
+    *,
+    period: float | None = None,
+    skip: float = 0.0,
+    cutoff_hz: float | None = None,
+    allow_poorly_excited: bool = False,
 ) -> Identification:
     """Identify the base parameters of the robot that made ``log``, starting from ``nominal`` (see the module).
 
     ``period`` [s]: the excitation's period, when the log repeats it (periods are averaged; see
     :func:`~scaralab.identification.processing.process_log`); ``skip`` [s]: drop the log's start (a transient);
     ``cutoff_hz``: the low-pass cut-off (default: 10 × the motion's band).
+
+    A log whose positions leave the nominal robot's joint limits, or whose speeds exceed its speed limits
+    (:func:`~scaralab.identification.log.check_positions`, :func:`~scaralab.identification.log.check_speeds`: a
+    log in degrees, say) is refused. An estimate with a parameter's relative standard deviation above
+    :data:`POORLY_EXCITED` raises :class:`~scaralab.errors.PoorlyExcitedError` naming them, unless
+    ``allow_poorly_excited``: then it is returned with the same text in ``warnings``.
     """
     if not isinstance(log, DriveLog):
         raise TypeError(f"log must be a DriveLog (scaralab.io.load_drive_log reads files), not {type(log).__name__}")
     if not isinstance(nominal, Robot):
         raise TypeError(f"nominal must be a Robot record, not {type(nominal).__name__}")
+    check_positions(log, nominal)
     proc = process_log(log, period=period, skip=skip, cutoff_hz=cutoff_hz)
+    _check_speeds(log, nominal, proc, skip)
     y, tau, s = _stack(nominal, proc)
     _check_rank(y)
     ols, *_ = np.linalg.lstsq(y, tau, rcond=None)
@@ -198,6 +244,9 @@ def identify(
     dof = max(a.shape[0] - N_BASE, 1)
     s2 = float(np.sum((b - a @ beta_ls) ** 2) / dof)
     cov = s2 * np.linalg.inv(a.T @ a)
+    std = np.sqrt(np.diag(cov))
+    scale = np.maximum(np.abs(beta_ls), _negligible(y, tau, s))
+    warnings = _excitation_warnings(log.name, std / scale, allow_poorly_excited)
     real = _Realisation(nominal)
     beta, u, active = _physical(a, b, beta_ls, real)
     robot = identified_robot(nominal, beta, unseparable=u)
@@ -206,7 +255,7 @@ def identify(
     fit = Validation(_rms(measured - pred), _rms(measured), measured, pred)
     return Identification(
         beta=beta,
-        std=np.sqrt(np.diag(cov)),
+        std=std,
         nominal_beta=base_parameters(nominal),
         covariance=cov,
         robot=robot,
@@ -217,7 +266,48 @@ def identify(
         active_constraints=active,
         samples=s,
         log_name=log.name,
+        scale=scale,
+        warnings=warnings,
     )
+
+
+def _check_speeds(log: DriveLog, nominal: Robot, proc: Processed, skip: float) -> None:
+    """The processed (filtered) speeds against the limits; times those of the log (the first averaged period)."""
+    start = int(round(skip / log.dt))
+    n = proc.qd.shape[0]
+    keep = slice(proc.edge, n - proc.edge)
+    t = log.t[start : start + n]
+    check_speeds(log, nominal, proc.qd[keep], t[keep])
+
+
+def _negligible(y: np.ndarray, tau: np.ndarray, s: int) -> np.ndarray:
+    """Per parameter, the value at which its term reaches :data:`NEGLIGIBLE_EFFECT` of its axis's peak torque on
+    the first axis where it does (the smallest such value over the axes)."""
+    peak_y = np.max(np.abs(y.reshape(4, s, N_BASE)), axis=1)  # (4, P)
+    peak_tau = np.max(np.abs(tau.reshape(4, s)), axis=1)  # (4,)
+    with np.errstate(divide="ignore"):
+        value = np.where(peak_y > 0, NEGLIGIBLE_EFFECT * peak_tau[:, None] / peak_y, np.inf)
+    out = np.min(value, axis=0)
+    return np.where(np.isfinite(out), out, 0.0)
+
+
+def _excitation_warnings(name: str, rel: np.ndarray, allow: bool) -> tuple[str, ...]:
+    poor = [k for k in range(N_BASE) if not rel[k] <= POORLY_EXCITED]
+    if not poor:
+        return ()
+    listing = ", ".join(f"{BASE_PARAMETERS[k].name} {num(rel[k])}" for k in poor)
+    text = (
+        f"determines {listing} poorly (relative standard deviation above {num(POORLY_EXCITED)}): a log too short "
+        "for its excitation, or a periodic excitation identified without its period; log whole periods of an "
+        "excitation (scaralab excite) and give the period"
+    )
+    if not allow:
+        relative = {BASE_PARAMETERS[k].name: float(rel[k]) for k in poor}
+        refusal = (
+            f"{text}; allow_poorly_excited=True (scaralab identify --allow-poorly-excited) writes the robot anyway"
+        )
+        raise PoorlyExcitedError([(name, refusal)], relative, POORLY_EXCITED)
+    return (f"{name}: {text}",)
 
 
 def _rms(x: np.ndarray) -> np.ndarray:
@@ -228,7 +318,7 @@ def _physical(a, b, beta_ls, real: _Realisation):
     """(β, u, active constraints): β̂ of least squares when some physical robot realises it — u the unseparable
     parameters closest to the nominal ones that do (unchanged when the nominal ones do) — else the weighted
     least-squares β nearest to β̂ that some physical robot realises, with that robot's u."""
-    feasible = lambda g: bool(np.all(g >= -1e-12))  # noqa: E731
+    feasible = lambda g: bool(np.all(g >= -BOUND_TOLERANCE))  # noqa: E731
     if feasible(real.constraints(beta_ls, real.u0)):
         return beta_ls, real.u0.copy(), ()
     cons = [{"type": "ineq", "fun": lambda u: real.constraints(beta_ls, u)}]
@@ -252,8 +342,8 @@ def _physical(a, b, beta_ls, real: _Realisation):
     beta, u = sol.x[:n] * scale, sol.x[n:]
     beta[7:] = np.where((beta[7:] < 0) & (beta[7:] > -1e-9), 0.0, beta[7:])  # a friction on its bound, rounded
     g = real.constraints(beta, u)
-    if not feasible(np.where(np.abs(g) < 1e-9, 0.0, g)):
-        names = [real.NAMES[k] for k in np.flatnonzero(g < -1e-9)]
+    if not feasible(g):
+        names = [real.NAMES[k] for k in np.flatnonzero(g < -BOUND_TOLERANCE)]
         raise ParameterError(
             [
                 (
@@ -280,19 +370,33 @@ def identified_robot(nominal: Robot, beta, *, unseparable=None) -> Robot:
     u = real.u0 if unseparable is None else np.asarray(unseparable, float)
     (m1, l1, i1), (m2, l2, i2), (mw, lw, iw) = real.links(beta, u)
     s, e, w = nominal.links.as_tuple()
-    # rounding of an estimate on a constraint's boundary (an inertia of −1e-18) is not a physical violation
-    tol = 1e-12 * max(abs(beta[0]), abs(beta[1]), abs(beta[2]))
-    i1, i2, iw = (_snap(v, 0.0, np.inf, tol) for v in (i1, i2, iw))
-    l1, l2, lw = (_snap(v, 0.0, r, 1e-12 * r) for v, r in ((l1, s.length), (l2, e.length), (lw, w.length)))
+    # rounding of an estimate on a constraint's boundary (an inertia of −1.9e-11 kg·m²) is not a physical
+    # violation: within BOUND_TOLERANCE of the scale the physical-consistency step measures the constraint in (the
+    # nominal A the inertia comes from, the link's length, the nominal m_z), the value is snapped onto its bound
+    i1, i2, iw = (_snap(v, 0.0, np.inf, BOUND_TOLERANCE * a) for v, a in zip((i1, i2, iw), real.scale[:3]))
+    l1, l2, lw = (_snap(v, 0.0, r, BOUND_TOLERANCE * r) for v, r in ((l1, s.length), (l2, e.length), (lw, w.length)))
+    moving = _snap(
+        float(beta[5] - nominal.payload.mass - real.j[3]), m1 + m2 + mw, np.inf, BOUND_TOLERANCE * real.scale[3]
+    )
+    problems = []
+    for name, com, inertia, r in zip(("shoulder", "elbow", "wrist"), (l1, l2, lw), (i1, i2, iw), real.r):
+        if not inertia >= 0:
+            problems.append((f"identified links.{name}.inertia", f"= {num(inertia)} kg·m²: must be >= 0"))
+        if not 0 <= com <= r:
+            problems.append(
+                (f"identified links.{name}.com", f"= {num(com)} m: must lie on the link, in [0, {num(r)}] m")
+            )
+    if not moving >= m1 + m2 + mw:
+        why = f"must be at least the arm's mass {num(m1 + m2 + mw)} kg"
+        problems.append(("identified z_axis.moving_mass", f"= {num(moving)} kg: {why}"))
+    if problems:
+        raise ParameterError(problems)
     links = {
         "shoulder": {**s.to_dict(), "mass": float(m1), "com": float(l1), "inertia": float(i1)},
         "elbow": {**e.to_dict(), "mass": float(m2), "com": float(l2), "inertia": float(i2)},
         "wrist": {**w.to_dict(), "mass": float(mw), "com": float(lw), "inertia": float(iw)},
     }
-    changes = {
-        "links": links,
-        "z_axis": {**nominal.z_axis.to_dict(), "moving_mass": float(beta[5] - nominal.payload.mass - real.j[3])},
-    }
+    changes = {"links": links, "z_axis": {**nominal.z_axis.to_dict(), "moving_mass": float(moving)}}
     if nominal.drives is not None:
         drives = nominal.drives.to_dict()
         for j, name in enumerate(JOINT_NAMES):
@@ -301,12 +405,18 @@ def identified_robot(nominal: Robot, beta, *, unseparable=None) -> Robot:
             fr.update(viscous=fv, coulomb=fc, stribeck=0.0)
             if fr.get("model") == "lugre":  # the bristles are not identified: the nominal's rule kept
                 fr.update(rescaled_bristles(nominal.drives.as_tuple()[j].friction, fc))
+                if fr.get("bristle_damping") is not None:  # a Coulomb level far below the nominal's: σ1 ∝ √fc
+                    # shrinks slower than the passivity bound ∝ fc, so it is capped at that bound
+                    bound = 4.0 * fc * math.sqrt(2.0 * math.e) / fr["stribeck_velocity"]
+                    fr["bristle_damping"] = min(fr["bristle_damping"], bound)
         changes["drives"] = drives
     name = nominal.name if nominal.name.endswith("-identified") else f"{nominal.name}-identified"
     try:
         return replace(nominal, name=name, **changes)
     except ParameterError as exc:
-        raise ParameterError([(f"identified {path}", msg) for path, msg in exc.problems]) from None
+        raise ParameterError(
+            [(f"identified {path}" if path else "identified robot", msg) for path, msg in exc.problems]
+        ) from None
 
 
 def _snap(v: float, lo: float, hi: float, tol: float) -> float:
@@ -323,7 +433,9 @@ def validate(identification: Identification, log: DriveLog, **processing) -> Val
     is processed like the identification's (``processing``: ``period``, ``skip``, ``cutoff_hz``; the cut-off
     defaults to the identification's)."""
     processing.setdefault("cutoff_hz", identification.processed.cutoff_hz)
+    check_positions(log, identification.nominal)
     proc = process_log(log, **processing)
+    _check_speeds(log, identification.nominal, proc, processing.get("skip", 0.0))
     y, tau, s = _stack(identification.nominal, proc)
     pred = (y @ identification.beta).reshape(4, s).T
     measured = tau.reshape(4, s).T

@@ -13,7 +13,22 @@ import numpy as np
 from ..errors import ParameterError
 from ..model.records import JOINT_NAMES, Robot
 
-__all__ = ["DriveLog", "log_from_result", "torque_constants"]
+__all__ = [
+    "DriveLog",
+    "log_from_result",
+    "torque_constants",
+    "check_positions",
+    "check_speeds",
+    "POSITION_TOLERANCE",
+    "SPEED_TOLERANCE",
+]
+
+#: how far [fraction of the joint's range] a log's position may lie outside the nominal robot's joint limits
+#: before the log is refused: encoder rounding and a limit switch's travel, not a unit error (degrees are 57×)
+POSITION_TOLERANCE = 0.02
+#: how far [fraction of the limit] a log's speed may exceed the nominal robot's speed limits: a tracking
+#: overshoot and the filtered derivative's ripple (measured: under 1 %), not a unit error (degrees are 57×)
+SPEED_TOLERANCE = 0.2
 
 
 @dataclass(frozen=True)
@@ -33,37 +48,17 @@ class DriveLog:
         t = np.asarray(self.t, float)
         q = np.asarray(self.q, float)
         tau = np.asarray(self.tau, float)
-        problems = []
-        if t.ndim != 1 or t.size < 16:
-            problems.append(("t", f"has shape {t.shape}: a log needs at least 16 samples"))
-        for name, a in (("q", q), ("tau", tau)):
-            if a.shape != (t.size, 4):
-                problems.append((name, f"has shape {a.shape}: expected ({t.size}, 4), axes {', '.join(JOINT_NAMES)}"))
-            elif not np.all(np.isfinite(a)):
-                k, j = np.argwhere(~np.isfinite(a))[0]
-                problems.append((f"{name}_{JOINT_NAMES[j]}", f"is {a[k, j]!r} at t = {t[k]!r} s: must be finite"))
-        if not problems:
-            if not np.all(np.isfinite(t)):
-                problems.append(("t", "holds non-finite times"))
-            else:
-                dt = np.diff(t)
-                step = float(np.median(dt))
-                if not step > 0:
-                    problems.append(("t", "must increase"))
-                elif np.max(np.abs(dt - step)) > 1e-6 * step + 1e-12:
-                    k = int(np.argmax(np.abs(dt - step)))
-                    problems.append(
-                        (
-                            "t",
-                            f"step {dt[k]!r} s at t = {t[k]!r} s differs from the median step {step!r} s: the log must "
-                            "be sampled uniformly (resample it first)",
-                        )
-                    )
+        problems = _problems(t, q, tau, self.source)
         if problems:
-            raise ParameterError([(f"{self.name}: {p}", m) for p, m in problems])
+            raise named_problems(self.name, problems)
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "q", q)
         object.__setattr__(self, "tau", tau)
+
+    def column(self, quantity: str, axis: int) -> str:
+        """The log's name of axis ``axis``'s ``quantity`` ("q" or "tau"): ``q_elbow``, ``tau_z``, or
+        ``current_z`` when that axis's torque came from a current."""
+        return _column(quantity, axis, self.source)
 
     @property
     def dt(self) -> float:
@@ -75,6 +70,73 @@ class DriveLog:
         return float(self.t[-1] - self.t[0] + self.dt)
 
 
+def named_problems(name: str, problems: list[tuple[str, str]]) -> ParameterError:
+    """The problems of the log ``name``, its name said once: ``log.csv: q_z = …``, or ``log.csv: 2 problems:``
+    and one line each."""
+    if len(problems) == 1:
+        return ParameterError([(f"{name}: {problems[0][0]}", problems[0][1])])
+    return ParameterError([(name, str(ParameterError(problems)))])
+
+
+def num(x) -> str:
+    """A number as a message shows it: ``12.345``, ``nan``, ``-inf`` (never ``np.float64(12.345)``)."""
+    return f"{float(x):.6g}"
+
+
+def _column(quantity: str, j: int, source) -> str:
+    if quantity == "tau" and j < len(source) and source[j] == "current":
+        return f"current_{JOINT_NAMES[j]}"
+    return f"{quantity}_{JOINT_NAMES[j]}"
+
+
+def _problems(t: np.ndarray, q: np.ndarray, tau: np.ndarray, source) -> list[tuple[str, str]]:
+    """What is wrong with the samples, as (column, message) pairs; empty when nothing is."""
+    problems = []
+    if t.ndim != 1 or t.size < 16:
+        n = t.size if t.ndim == 1 else t.shape
+        problems.append(("t", f"holds {n} sample{'' if n == 1 else 's'}: a log needs at least 16 samples"))
+        return problems
+    for name, a in (("q", q), ("tau", tau)):
+        if a.shape != (t.size, 4):
+            problems.append((name, f"has shape {a.shape}: expected ({t.size}, 4), axes {', '.join(JOINT_NAMES)}"))
+        elif not np.all(np.isfinite(a)):
+            k, j = np.argwhere(~np.isfinite(a))[0]
+            unit = _unit(name, j, source)
+            problems.append(
+                (
+                    _column(name, j, source),
+                    f"= {num(a[k, j])} {unit} at t = {num(t[k])} s (sample {k}): must be finite",
+                )
+            )
+    if problems:
+        return problems
+    if not np.all(np.isfinite(t)):
+        k = int(np.flatnonzero(~np.isfinite(t))[0])
+        return [("t", f"= {num(t[k])} s at sample {k}: every time must be finite")]
+    dt = np.diff(t)
+    if np.any(dt < 0):
+        k = int(np.flatnonzero(dt < 0)[0])
+        why = f"= {num(t[k + 1])} s at sample {k + 1} follows {num(t[k])} s: the samples are out of order"
+        return [("t", f"{why} (sort the log by t)")]
+    if np.any(dt == 0):
+        k = int(np.flatnonzero(dt == 0)[0])
+        return [("t", f"= {num(t[k])} s repeats at samples {k} and {k + 1}: drop the duplicated sample")]
+    step = float(np.median(dt))
+    if np.max(np.abs(dt - step)) > 1e-6 * step + 1e-12:
+        k = int(np.argmax(np.abs(dt - step)))
+        why = f"step {num(dt[k])} s at t = {num(t[k])} s differs from the median step {num(step)} s"
+        return [("t", f"{why}: the log must be sampled uniformly (resample it first)")]
+    return problems
+
+
+def _unit(quantity: str, j: int, source) -> str:
+    if quantity == "q":
+        return "m" if JOINT_NAMES[j] == "z" else "rad"
+    if j < len(source) and source[j] == "current":
+        return "A"
+    return "N" if JOINT_NAMES[j] == "z" else "N·m"
+
+
 def torque_constants(nominal: Robot) -> np.ndarray:
     """The nominal robot's torque constants (4,) [N·m/A, N/A]: what a drive converts its currents with."""
     if nominal.drives is None:
@@ -84,6 +146,66 @@ def torque_constants(nominal: Robot) -> np.ndarray:
     return np.array([d.motor.torque_constant for d in nominal.drives.as_tuple()])
 
 
+def _deg(j: int) -> bool:
+    return JOINT_NAMES[j] != "z"
+
+
+def check_positions(log: DriveLog, nominal: Robot) -> None:
+    """Refuse a log whose positions leave the nominal robot's joint limits by more than
+    :data:`POSITION_TOLERANCE` of the range, naming the column, the value, the limits and the likely cause."""
+    problems = []
+    for j, lim in enumerate(nominal.limits.as_tuple()):
+        lo, hi = lim.position
+        slack = POSITION_TOLERANCE * (hi - lo)
+        x = log.q[:, j]
+        excess = np.maximum(lo - x, x - hi)
+        k = int(np.argmax(excess))
+        if excess[k] <= slack:
+            continue
+        axis, unit = JOINT_NAMES[j], "rad" if _deg(j) else "m"
+        scale, cause = (np.pi / 180, "in degrees") if _deg(j) else (1e-3, "in millimetres")
+        if np.all((x * scale >= lo - slack) & (x * scale <= hi + slack)):
+            why = f"positions {cause}? The log's positions are in {unit}"
+        else:
+            why = f"a zero or sign convention other than scaralab's (docs/conventions.md), or limits.{axis}.position"
+        problems.append(
+            (
+                f"q_{axis}",
+                f"= {num(x[k])} {unit} at t = {num(log.t[k])} s: outside the joint limits [{num(lo)}, {num(hi)}] "
+                f"{unit} of {nominal.name} (limits.{axis}.position); {why}",
+            )
+        )
+    if problems:
+        raise named_problems(log.name, problems)
+
+
+def check_speeds(log: DriveLog, nominal: Robot, qd: np.ndarray, t: np.ndarray) -> None:
+    """Refuse a log whose speeds ``qd`` (N, 4) [rad/s, m/s] at times ``t`` (N,) [s] — the processed log's —
+    exceed the nominal robot's speed limits by more than :data:`SPEED_TOLERANCE`, naming the column, the peak,
+    the limit and the likely cause."""
+    problems = []
+    for j, lim in enumerate(nominal.limits.as_tuple()):
+        v = np.abs(qd[:, j])
+        k = int(np.argmax(v))
+        if v[k] <= (1 + SPEED_TOLERANCE) * lim.velocity:
+            continue
+        axis, unit = JOINT_NAMES[j], "rad/s" if _deg(j) else "m/s"
+        scale, cause = (np.pi / 180, "in degrees") if _deg(j) else (1e-3, "in millimetres")
+        if v[k] * scale <= (1 + SPEED_TOLERANCE) * lim.velocity:
+            why = f"positions {cause}? The log's positions are in {'rad' if _deg(j) else 'm'}"
+        else:
+            why = "t in a unit other than s, or the positions in another unit"
+        problems.append(
+            (
+                f"d(q_{axis})/dt",
+                f"= {num(qd[k, j])} {unit} at t = {num(t[k])} s: beyond the speed limit {num(lim.velocity)} {unit} "
+                f"of {nominal.name} (limits.{axis}.velocity) by more than {100 * SPEED_TOLERANCE:.3g} %; {why}",
+            )
+        )
+    if problems:
+        raise named_problems(log.name, problems)
+
+
 def log_from_result(result, nominal: Robot, *, current_noise=0.0, rng=None, name: str = "result") -> DriveLog:
     """The drive log of a scaralab run (a :class:`~scaralab.sim.result.SimulationResult`): the encoder positions
     ``q_meas`` and the winding currents, plus white noise of ``current_noise`` [A, per axis or one value] standard
@@ -91,7 +213,7 @@ def log_from_result(result, nominal: Robot, *, current_noise=0.0, rng=None, name
     those)."""
     noise = np.broadcast_to(np.asarray(current_noise, float), (4,))
     if not np.all(np.isfinite(noise) & (noise >= 0)):
-        raise ParameterError([("current_noise", f"= {current_noise!r} A: must be finite and >= 0")])
+        raise ParameterError([("current_noise", f"= {current_noise} A: must be finite and >= 0 on every axis")])
     current = np.array(result.current, float)
     if np.any(noise > 0):
         if rng is None:

@@ -27,7 +27,7 @@ import numpy as np
 from scipy import signal
 
 from ..errors import ParameterError
-from .log import DriveLog
+from .log import DriveLog, num
 
 __all__ = ["Processed", "process_log", "motion_band"]
 
@@ -90,7 +90,9 @@ def motion_band(q: np.ndarray, dt: float) -> float:
 def _check_cutoff(cutoff_hz: float, dt: float) -> float:
     nyquist = 0.5 / dt
     if not (np.isfinite(cutoff_hz) and 0 < cutoff_hz < nyquist):
-        raise ParameterError([("cutoff_hz", f"= {cutoff_hz!r} Hz: must lie in (0, {nyquist!r}) Hz (the Nyquist rate)")])
+        raise ParameterError(
+            [("cutoff_hz", f"= {num(cutoff_hz)} Hz: must lie in (0, {num(nyquist)}) Hz (the Nyquist rate)")]
+        )
     return float(cutoff_hz)
 
 
@@ -98,7 +100,7 @@ def process_log(log: DriveLog, *, period: float | None = None, skip: float = 0.0
     """:class:`Processed` samples of ``log`` (see the module)."""
     dt = log.dt
     if not (np.isfinite(skip) and 0 <= skip < log.duration):
-        raise ParameterError([("skip", f"= {skip!r} s: must lie in [0, {log.duration!r}) s, the log's duration")])
+        raise ParameterError([("skip", f"= {num(skip)} s: must lie in [0, {num(log.duration)}) s, the log's duration")])
     start = int(round(skip / dt))
     q, tau = log.q[start:], log.tau[start:]
     if period is not None:
@@ -123,16 +125,24 @@ def process_log(log: DriveLog, *, period: float | None = None, skip: float = 0.0
 
 def _periodic(q, tau, dt, period, cutoff_hz):
     if not (np.isfinite(period) and period > 0):
-        raise ParameterError([("period", f"= {period!r} s: must be a finite time > 0")])
+        raise ParameterError([("period", f"= {num(period)} s: must be a finite time > 0")])
     n = period / dt
     if abs(n - round(n)) > 1e-6 * n:
         raise ParameterError(
-            [("period", f"= {period!r} s is not a whole number of samples ({n!r} × {dt!r} s): cannot average periods")]
+            [
+                (
+                    "period",
+                    f"= {num(period)} s is not a whole number of samples ({num(n)} × {num(dt)} s): cannot average "
+                    "periods",
+                )
+            ]
         )
     n = int(round(n))
     periods = len(q) // n
     if periods < 1:
-        raise ParameterError([("period", f"= {period!r} s is longer than the log after skip ({len(q) * dt!r} s)")])
+        raise ParameterError(
+            [("period", f"= {num(period)} s is longer than the log after skip ({num(len(q) * dt)} s)")]
+        )
     qa = q[: periods * n].reshape(periods, n, 4).mean(axis=0)
     ta = tau[: periods * n].reshape(periods, n, 4).mean(axis=0)
     f0 = 1.0 / period
@@ -146,7 +156,9 @@ def _periodic(q, tau, dt, period, cutoff_hz):
     cutoff_hz = _check_cutoff(cutoff_hz, dt)
     k_max = int(np.floor(cutoff_hz / f0 + 1e-9))
     if k_max < 1:
-        raise ParameterError([("cutoff_hz", f"= {cutoff_hz!r} Hz is below the period's first harmonic {f0!r} Hz")])
+        raise ParameterError(
+            [("cutoff_hz", f"= {num(cutoff_hz)} Hz is below the period's first harmonic {num(f0)} Hz")]
+        )
     k_max = min(k_max, (n - 1) // 2)
     # q, q̇, q̈ from the band-limited series of the averaged period, at every sample of it
     qc = np.fft.rfft(qa, axis=0)[: k_max + 1]

@@ -62,6 +62,8 @@ def identification_blocks(ident: Identification, *, validation: Validation | Non
             caption="Base parameters: nominal, identified, one standard deviation",
         ),
     ]
+    for text in ident.warnings:
+        blocks.append(Para(f"Warning: {text}. Accepted on request (allow_poorly_excited, --allow-poorly-excited)."))
     if ident.active_constraints:
         blocks.append(
             Para(
@@ -119,7 +121,8 @@ def write_identification_report(
         images[name] = png
     rows = ident.table()
     doc = {"log": ident.log_name, "nominal_robot": ident.nominal.name, "parameters": rows,
-           "active_constraints": list(ident.active_constraints), "cutoff_hz": ident.processed.cutoff_hz,
+           "active_constraints": list(ident.active_constraints), "warnings": list(ident.warnings),
+           "cutoff_hz": ident.processed.cutoff_hz,
            "periods_averaged": ident.processed.periods, "samples_per_axis": ident.samples,
            "fit": {"rms_error": ident.fit.rms_error.tolist(), "rms_torque": ident.fit.rms_torque.tolist()}}  # fmt: skip
     if validation is not None:
