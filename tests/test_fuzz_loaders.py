@@ -1,9 +1,13 @@
 """Fuzzing the file loaders: mutated and random files give a valid record or a ScaralabError, never another
-exception (a TypeError, KeyError, AttributeError … from deep inside would be a crash a user sees as a traceback).
+exception (a TypeError, KeyError, AttributeError … from deep inside would be a crash a user sees as a traceback),
+and every refusal reads as written for a user (``helpers.assert_clean_message``: no NumPy or Python repr, no
+source-code path, no doubled path).
 
 Each example mutates one of the shipped example files at one place — a value replaced by a value of another kind
 (string, boolean, integer, huge or non-finite float, list, table), a key removed, an unknown key added — or writes
-random text or bytes under the file's name.
+random text or bytes under the file's name. Drive logs (``load_drive_log``) are fuzzed alike: a valid CSV log with
+one cell, line or header name mutated, or random text or bytes as .csv, .parquet or .npz; their refusals must also
+state each value with its unit.
 """
 
 from __future__ import annotations
@@ -15,11 +19,13 @@ import tomllib
 from pathlib import Path
 
 import tomli_w
+from helpers import assert_clean_message
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from scaralab.errors import ScaralabError
 from scaralab.io import load_robot, load_scenario
+from scaralab.io.drive_log import load_drive_log
 from scaralab.io.stations_file import load_stations
 from scaralab.sweeps import load_sweep
 
@@ -87,8 +93,8 @@ def _mutate(tree: dict, data) -> dict:
 def _load(kind: str, path: Path) -> None:
     try:
         LOADERS[kind](path)
-    except ScaralabError:
-        pass  # a clear refusal is a valid outcome
+    except ScaralabError as exc:  # a clear refusal is a valid outcome
+        assert_clean_message(str(exc))
 
 
 def _setup(tmp: Path, kind: str) -> Path:
@@ -128,3 +134,101 @@ def test_random_content_is_refused_cleanly(tmp_path_factory, kind, raw):
     else:
         yaml_path.write_bytes(raw)
     _load(kind, yaml_path)
+
+
+# ---- drive logs -------------------------------------------------------------------------------------------------
+_ROBOT = load_robot(FILES["robot"])
+_AXES = ("shoulder", "elbow", "wrist", "z")
+_CELLS = st.one_of(
+    st.text(max_size=6),
+    st.sampled_from(["nan", "inf", "-inf", "1e400", "", " ", "0x10", "1,2", "1_0", "+-1", "1e-320"]),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(-(10**20), 10**20).map(str),
+)
+
+
+def _csv_log(currents: bool) -> list[str]:
+    """A valid 40-sample log: t at 500 Hz, small sinusoidal positions, torques or currents."""
+    kind = "current" if currents else "tau"
+    lines = [",".join(["t", *(f"q_{a}" for a in _AXES), *(f"{kind}_{a}" for a in _AXES)])]
+    for k in range(40):
+        t = k / 500
+        q = [0.3 * math.sin(2 * math.pi * t + j) for j in range(3)] + [0.1 + 0.05 * math.sin(2 * math.pi * t)]
+        tau = [2.0 * math.cos(2 * math.pi * t + j) for j in range(4)]
+        lines.append(",".join(repr(v) for v in [t, *q, *tau]))
+    return lines
+
+
+def _mutate_csv(lines: list[str], data) -> list[str]:
+    lines = list(lines)
+    action = data.draw(st.sampled_from(["cell", "cell", "delete", "duplicate", "swap", "truncate", "header", "add"]))
+    k = data.draw(st.integers(0, len(lines) - 1))
+    if action == "cell":
+        cells = lines[k].split(",")
+        cells[data.draw(st.integers(0, len(cells) - 1))] = data.draw(_CELLS)
+        lines[k] = ",".join(cells)
+    elif action == "delete":
+        del lines[k]
+    elif action == "duplicate":
+        lines.insert(k, lines[k])
+    elif action == "swap":
+        j = data.draw(st.integers(0, len(lines) - 1))
+        lines[k], lines[j] = lines[j], lines[k]
+    elif action == "truncate":
+        lines = lines[: data.draw(st.integers(0, 3))] if data.draw(st.booleans()) else lines[:k]
+    elif action == "header":
+        names = lines[0].split(",")
+        names[data.draw(st.integers(0, len(names) - 1))] = data.draw(
+            st.text(max_size=8).filter(lambda x: "\n" not in x)
+        )
+        lines[0] = ",".join(names)
+    else:
+        lines = [line + "," + data.draw(_CELLS).replace("\n", " ") for line in lines]
+    return lines
+
+
+def _load_log(path: Path) -> None:
+    try:
+        load_drive_log(path, _ROBOT)
+    except ScaralabError as exc:  # a clear refusal, its values with their units
+        assert_clean_message(str(exc), units=True)
+        assert str(exc).count(str(path)) == 1, str(exc)
+
+
+@settings(max_examples=200)
+@given(currents=st.booleans(), data=st.data())
+def test_mutated_drive_logs_load_or_are_refused_cleanly(tmp_path_factory, currents, data):
+    path = tmp_path_factory.mktemp("fuzz") / "log.csv"
+    path.write_text("\n".join(_mutate_csv(_csv_log(currents), data)) + "\n", encoding="utf-8")
+    _load_log(path)
+
+
+@settings(max_examples=100)
+@given(
+    suffix=st.sampled_from([".csv", ".parquet", ".npz"]), raw=st.one_of(st.binary(max_size=200), st.text(max_size=200))
+)
+def test_random_drive_logs_are_refused_cleanly(tmp_path_factory, suffix, raw):
+    path = tmp_path_factory.mktemp("fuzz") / f"log{suffix}"
+    if isinstance(raw, str):
+        path.write_text(raw, encoding="utf-8")
+    else:
+        path.write_bytes(raw)
+    _load_log(path)
+
+
+@settings(max_examples=40, deadline=None)
+@given(currents=st.booleans(), data=st.data())
+def test_the_identify_command_on_mutated_logs_exits_cleanly(tmp_path_factory, currents, data):
+    from typer.testing import CliRunner
+
+    from scaralab.cli.app import app
+
+    tmp = tmp_path_factory.mktemp("fuzz")
+    path = tmp / "log.csv"
+    path.write_text("\n".join(_mutate_csv(_csv_log(currents), data)) + "\n", encoding="utf-8")
+    out = tmp / "identified.toml"
+    res = CliRunner().invoke(app, ["identify", str(path), "--robot", str(FILES["robot"]), "--out", str(out)])
+    assert res.exit_code in (0, 2) and isinstance(res.exception, (SystemExit, type(None))), res.output
+    if res.exit_code == 2:
+        assert_clean_message(res.output, units=True)
+        assert res.output.count(str(path)) <= 1, res.output

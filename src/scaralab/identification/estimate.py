@@ -45,8 +45,8 @@ __all__ = [
 ]
 
 #: the largest relative standard deviation of a parameter that :func:`identify` accepts without
-#: ``allow_poorly_excited`` (docs/identification.md, "Poorly excited logs": a 3-period excitation gives at most
-#: 0.03, its first second 0.3 to 1.1)
+#: ``allow_poorly_excited``: above it the 2σ interval holds zero (docs/identification.md, "Poorly excited logs":
+#: well-excited logs measured at most 0.29, the first second of an excitation without its period 0.93 to 6)
 POORLY_EXCITED = 0.5
 #: a parameter's relative standard deviation is measured against max(|value|, the value whose term reaches this
 #: fraction of its axis's peak torque): a term below 1 % of the torque is known well enough when known to itself
@@ -102,10 +102,10 @@ class Identification:
 
     @property
     def relative_std(self) -> np.ndarray:
-        """Each parameter's standard deviation over max(|least-squares value|, the value whose term is a
-        negligible share of its axis's torque, :data:`NEGLIGIBLE_EFFECT`): what :data:`POORLY_EXCITED` is compared
-        with (before the physical-consistency step, which does not change the standard deviations)."""
-        scale = np.abs(self.least_squares) if self.scale is None else self.scale
+        """Each parameter's standard deviation over max(|value|, the value whose term is a negligible share of
+        its axis's torque, :data:`NEGLIGIBLE_EFFECT`), the value the physically consistent one: what
+        :data:`POORLY_EXCITED` is compared with."""
+        scale = np.abs(self.beta) if self.scale is None else self.scale
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(scale > 0, self.std / scale, np.inf)
 
@@ -173,14 +173,14 @@ class _Realisation:
         return float(np.sum((u[:3] - self.u0[:3]) ** 2) + ((u[3] - self.u0[3]) / self.r[0]) ** 2)
 
 
-def _check_rank(y: np.ndarray) -> None:
+def _check_rank(y: np.ndarray, name: str = "log") -> None:
     norms = np.linalg.norm(y, axis=0)
     # a column at rounding level (an axis at rest: its velocity and acceleration are zero but for the 1e-17 of the
     # differentiation) is no excitation, however it would look after scaling to unit norm
     dead = [BASE_PARAMETERS[k].name for k in np.flatnonzero(norms <= 1e-9 * norms.max())]
     if dead:
         why = "their regressor columns are zero (an axis that never moves, or never accelerates)"
-        raise ParameterError([("log", f"does not excite {', '.join(dead)}: {why}; log a motion of every axis")])
+        raise ParameterError([(name, f"does not excite {', '.join(dead)}: {why}; log a motion of every axis")])
     _, r, piv = linalg.qr(y / norms, mode="economic", pivoting=True)
     d = np.abs(np.diag(r))
     weak = [BASE_PARAMETERS[piv[k]].name for k in range(len(d)) if d[k] < 1e-8 * d[0]]
@@ -189,7 +189,7 @@ def _check_rank(y: np.ndarray) -> None:
         raise ParameterError(
             [
                 (
-                    "log",
+                    name,
                     f"does not separate {', '.join(weak)} from the other parameters ({why}); use an excitation "
                     "trajectory (scaralab excite)",
                 )
@@ -233,7 +233,7 @@ def identify(
     proc = process_log(log, period=period, skip=skip, cutoff_hz=cutoff_hz)
     _check_speeds(log, nominal, proc, skip)
     y, tau, s = _stack(nominal, proc)
-    _check_rank(y)
+    _check_rank(y, log.name)
     ols, *_ = np.linalg.lstsq(y, tau, rcond=None)
     res = (tau - y @ ols).reshape(4, s)
     sigma = np.sqrt(np.sum(res**2, axis=1) / max(s - N_BASE / 4, 1.0))
@@ -244,11 +244,13 @@ def identify(
     dof = max(a.shape[0] - N_BASE, 1)
     s2 = float(np.sum((b - a @ beta_ls) ** 2) / dof)
     cov = s2 * np.linalg.inv(a.T @ a)
-    std = np.sqrt(np.diag(cov))
-    scale = np.maximum(np.abs(beta_ls), _negligible(y, tau, s))
-    warnings = _excitation_warnings(log.name, std / scale, allow_poorly_excited)
     real = _Realisation(nominal)
     beta, u, active = _physical(a, b, beta_ls, real)
+    # measured against the physical estimate: a least-squares friction of −3 ± 0.2 that the bound sets to 0 is
+    # not known to 7 %, it is not known at all
+    std = np.sqrt(np.diag(cov))
+    scale = np.maximum(np.abs(beta), _negligible(y, tau, s))
+    warnings = _excitation_warnings(log.name, std / scale, allow_poorly_excited)
     robot = identified_robot(nominal, beta, unseparable=u)
     pred = (y @ beta).reshape(4, s).T
     measured = tau.reshape(4, s).T
@@ -277,7 +279,8 @@ def _check_speeds(log: DriveLog, nominal: Robot, proc: Processed, skip: float) -
     n = proc.qd.shape[0]
     keep = slice(proc.edge, n - proc.edge)
     t = log.t[start : start + n]
-    check_speeds(log, nominal, proc.qd[keep], t[keep])
+    raw = np.max(np.abs(np.gradient(log.q[start:], log.dt, axis=0)), axis=0)  # the log's own finite differences
+    check_speeds(log, nominal, proc.qd[keep], t[keep], raw=raw)
 
 
 def _negligible(y: np.ndarray, tau: np.ndarray, s: int) -> np.ndarray:
@@ -298,8 +301,8 @@ def _excitation_warnings(name: str, rel: np.ndarray, allow: bool) -> tuple[str, 
     listing = ", ".join(f"{BASE_PARAMETERS[k].name} {num(rel[k])}" for k in poor)
     text = (
         f"determines {listing} poorly (relative standard deviation above {num(POORLY_EXCITED)}): a log too short "
-        "for its excitation, or a periodic excitation identified without its period; log whole periods of an "
-        "excitation (scaralab excite) and give the period"
+        "for its excitation, or a periodic excitation identified without its period (or with another); log whole "
+        "periods of an excitation (scaralab excite) and give the period"
     )
     if not allow:
         relative = {BASE_PARAMETERS[k].name: float(rel[k]) for k in poor}

@@ -179,10 +179,11 @@ def check_positions(log: DriveLog, nominal: Robot) -> None:
         raise named_problems(log.name, problems)
 
 
-def check_speeds(log: DriveLog, nominal: Robot, qd: np.ndarray, t: np.ndarray) -> None:
+def check_speeds(log: DriveLog, nominal: Robot, qd: np.ndarray, t: np.ndarray, *, raw=None) -> None:
     """Refuse a log whose speeds ``qd`` (N, 4) [rad/s, m/s] at times ``t`` (N,) [s] — the processed log's —
     exceed the nominal robot's speed limits by more than :data:`SPEED_TOLERANCE`, naming the column, the peak,
-    the limit and the likely cause."""
+    the limit and the likely cause. ``raw`` (4,): the log's own peak speeds (finite differences); when they are
+    within the limits, the processing made the excess (a period that is not the log's) and the message says so."""
     problems = []
     for j, lim in enumerate(nominal.limits.as_tuple()):
         v = np.abs(qd[:, j])
@@ -191,7 +192,12 @@ def check_speeds(log: DriveLog, nominal: Robot, qd: np.ndarray, t: np.ndarray) -
             continue
         axis, unit = JOINT_NAMES[j], "rad/s" if _deg(j) else "m/s"
         scale, cause = (np.pi / 180, "in degrees") if _deg(j) else (1e-3, "in millimetres")
-        if v[k] * scale <= (1 + SPEED_TOLERANCE) * lim.velocity:
+        if raw is not None and raw[j] <= (1 + SPEED_TOLERANCE) * lim.velocity:
+            why = (
+                f"the log's own finite differences peak at {num(raw[j])} {unit}, within it: the processing made "
+                "the excess (a period that is not the log's, whose Fourier series jumps at each period's end?)"
+            )
+        elif v[k] * scale <= (1 + SPEED_TOLERANCE) * lim.velocity:
             why = f"positions {cause}? The log's positions are in {'rad' if _deg(j) else 'm'}"
         else:
             why = "t in a unit other than s, or the positions in another unit"

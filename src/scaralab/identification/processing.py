@@ -114,7 +114,7 @@ def process_log(log: DriveLog, *, period: float | None = None, skip: float = 0.0
     edge = 2 * settle
     if len(q) <= 2 * edge + 16:
         raise ParameterError(
-            [("log", f"{len(q)} samples after skip: too short for a {cutoff_hz:.3g} Hz filter's settling")]
+            [(log.name, f"{len(q)} samples after skip: too short for a {num(cutoff_hz)} Hz filter's settling")]
         )
     qf = signal.sosfiltfilt(sos, q, axis=0, padlen=min(4 * settle, len(q) - 1))
     qd = np.gradient(qf, dt, axis=0)
