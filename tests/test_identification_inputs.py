@@ -83,6 +83,18 @@ def test_a_z_axis_in_millimetres_is_refused_naming_the_cause():
     assert "q_z = " in text and "[0, 0.35] m" in text and "millimetres" in text and "q_shoulder" not in text
 
 
+def test_currents_in_milliamps_and_torques_beyond_the_drive_are_refused(tmp_path):
+    log = _log()
+    path = tmp_path / "ma.csv"
+    _write_csv(path, log, current_kt=KT / 1000)  # the currents ×1000: milliamps
+    text = _refusal(ParameterError, identify, load_drive_log(path, TRUE), TRUE, period=5.0)
+    assert "current_shoulder = " in text and " A at t = " in text and "peak current 20 A of drives.shoulder" in text
+    assert "currents in mA" in text and "tau_" not in text
+    big = DriveLog(log.t, log.q, log.tau * [1, 1, 1, 30], name="big")  # z: 30 × its force, under 1000 ×
+    text = _refusal(ParameterError, identify, big, TRUE, period=5.0)
+    assert "tau_z = " in text and "effort limit 600 N" in text and "another scale" in text and "shoulder" not in text
+
+
 # ---- poorly excited estimates -----------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def noisy():
@@ -249,6 +261,13 @@ def _cases(tmp):
     lines = good.read_text().splitlines()
     (tmp / "order.csv").write_text("\n".join(lines[:10] + [lines[11], lines[10]] + lines[12:]) + "\n")
     (tmp / "torn.csv").write_text("\n".join(lines[:20] + [lines[20][:5]] + lines[21:]) + "\n")
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    names = lines[0].split(",")
+    cols = {n: np.zeros(40) for n in names}
+    pq.write_table(pa.table({**cols, "q_elbow": ["x"] * 40}), tmp / "strings.parquet")
+    pq.write_table(pa.table({n: np.arange(3.0) for n in names}), tmp / "short.parquet")
     return [
         (tmp / "deg.csv", [], ["q_shoulder = ", " rad at t = ", "[-3.3, 3.3] rad", "degrees"]),
         (tmp / "mm.csv", [], ["q_z = ", "[0, 0.35] m", "millimetres"]),
@@ -264,6 +283,10 @@ def _cases(tmp):
         (good, ["--skip", "9"], ["skip = 9 s: must lie in [0, 5) s"]),
         (good, ["--cutoff-hz", "400"], ["cutoff_hz = 400 Hz: must lie in (0, 250) Hz"]),
         (cur, ["--robot", "bare"], ["robot.drives", "no drives"]),
+        (good, ["--validate", str(tmp / "deg.csv")], ["deg.csv: 3 problems:", "degrees"]),
+        (good, ["--validate", str(tmp / "empty.csv")], ["empty.csv: is empty"]),
+        (tmp / "strings.parquet", [], ["column q_elbow: holds string, not numbers"]),
+        (tmp / "short.parquet", [], ["t: holds 3 samples: a log needs at least 16 samples"]),
     ]
 
 

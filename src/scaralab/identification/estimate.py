@@ -29,7 +29,7 @@ from ..errors import ParameterError, PoorlyExcitedError
 from ..model.friction import rescaled_bristles
 from ..model.records import JOINT_NAMES, Robot, replace
 from ..model.regressor import BASE_PARAMETERS, N_BASE, base_parameters, base_regressor
-from .log import DriveLog, check_positions, check_speeds, num
+from .log import DriveLog, check_efforts, check_positions, check_speeds, num
 from .processing import Processed, process_log
 
 __all__ = [
@@ -219,17 +219,18 @@ def identify(
     :func:`~scaralab.identification.processing.process_log`); ``skip`` [s]: drop the log's start (a transient);
     ``cutoff_hz``: the low-pass cut-off (default: 10 × the motion's band).
 
-    A log whose positions leave the nominal robot's joint limits, or whose speeds exceed its speed limits
-    (:func:`~scaralab.identification.log.check_positions`, :func:`~scaralab.identification.log.check_speeds`: a
-    log in degrees, say) is refused. An estimate with a parameter's relative standard deviation above
-    :data:`POORLY_EXCITED` raises :class:`~scaralab.errors.PoorlyExcitedError` naming them, unless
-    ``allow_poorly_excited``: then it is returned with the same text in ``warnings``.
+    A log whose positions leave the nominal robot's joint limits, whose speeds exceed its speed limits or whose
+    torques its effort limits (:func:`~scaralab.identification.log.check_positions`, ``check_speeds``,
+    ``check_efforts``: a log in degrees, or of milliamps, say) is refused. An estimate with a parameter's
+    relative standard deviation above :data:`POORLY_EXCITED` raises :class:`~scaralab.errors.PoorlyExcitedError`
+    naming them, unless ``allow_poorly_excited``: then it is returned with the same text in ``warnings``.
     """
     if not isinstance(log, DriveLog):
         raise TypeError(f"log must be a DriveLog (scaralab.io.load_drive_log reads files), not {type(log).__name__}")
     if not isinstance(nominal, Robot):
         raise TypeError(f"nominal must be a Robot record, not {type(nominal).__name__}")
     check_positions(log, nominal)
+    check_efforts(log, nominal)
     proc = process_log(log, period=period, skip=skip, cutoff_hz=cutoff_hz)
     _check_speeds(log, nominal, proc, skip)
     y, tau, s = _stack(nominal, proc)
@@ -437,6 +438,7 @@ def validate(identification: Identification, log: DriveLog, **processing) -> Val
     defaults to the identification's)."""
     processing.setdefault("cutoff_hz", identification.processed.cutoff_hz)
     check_positions(log, identification.nominal)
+    check_efforts(log, identification.nominal)
     proc = process_log(log, **processing)
     _check_speeds(log, identification.nominal, proc, processing.get("skip", 0.0))
     y, tau, s = _stack(identification.nominal, proc)

@@ -19,8 +19,10 @@ __all__ = [
     "torque_constants",
     "check_positions",
     "check_speeds",
+    "check_efforts",
     "POSITION_TOLERANCE",
     "SPEED_TOLERANCE",
+    "EFFORT_TOLERANCE",
 ]
 
 #: how far [fraction of the joint's range] a log's position may lie outside the nominal robot's joint limits
@@ -29,6 +31,10 @@ POSITION_TOLERANCE = 0.02
 #: how far [fraction of the limit] a log's speed may exceed the nominal robot's speed limits: a tracking
 #: overshoot and the filtered derivative's ripple (measured: under 1 %), not a unit error (degrees are 57×)
 SPEED_TOLERANCE = 0.2
+#: how far [fraction of the limit] a log's torque (or current) may exceed the nominal robot's effort limit (its
+#: drive's peak current): a current sensor's noise, not a unit error (mA are 1000×; measured peaks in the
+#: excitation runs: 0.76 of the limit at most)
+EFFORT_TOLERANCE = 0.2
 
 
 @dataclass(frozen=True)
@@ -164,8 +170,12 @@ def check_positions(log: DriveLog, nominal: Robot) -> None:
             continue
         axis, unit = JOINT_NAMES[j], "rad" if _deg(j) else "m"
         scale, cause = (np.pi / 180, "in degrees") if _deg(j) else (1e-3, "in millimetres")
-        if np.all((x * scale >= lo - slack) & (x * scale <= hi + slack)):
+        fits = bool(np.all((x * scale >= lo - slack) & (x * scale <= hi + slack)))
+        # a unit's factor (57, 1000) shows beyond a turn (2π rad) or beyond a metre; nearer, an offset is as likely
+        if fits and np.max(np.abs(x)) > (2 * np.pi if _deg(j) else 1.0):
             why = f"positions {cause}? The log's positions are in {unit}"
+        elif fits:
+            why = f"positions {cause}, or another zero than scaralab's (docs/conventions.md)?"
         else:
             why = f"a zero or sign convention other than scaralab's (docs/conventions.md), or limits.{axis}.position"
         problems.append(
@@ -197,7 +207,7 @@ def check_speeds(log: DriveLog, nominal: Robot, qd: np.ndarray, t: np.ndarray, *
                 f"the log's own finite differences peak at {num(raw[j])} {unit}, within it: the processing made "
                 "the excess (a period that is not the log's, whose Fourier series jumps at each period's end?)"
             )
-        elif v[k] * scale <= (1 + SPEED_TOLERANCE) * lim.velocity:
+        elif v[k] * scale <= (1 + SPEED_TOLERANCE) * lim.velocity and v[k] > 2 * lim.velocity:
             why = f"positions {cause}? The log's positions are in {'rad' if _deg(j) else 'm'}"
         else:
             why = "t in a unit other than s, or the positions in another unit"
@@ -206,6 +216,39 @@ def check_speeds(log: DriveLog, nominal: Robot, qd: np.ndarray, t: np.ndarray, *
                 f"d(q_{axis})/dt",
                 f"= {num(qd[k, j])} {unit} at t = {num(t[k])} s: beyond the speed limit {num(lim.velocity)} {unit} "
                 f"of {nominal.name} (limits.{axis}.velocity) by more than {100 * SPEED_TOLERANCE:.3g} %; {why}",
+            )
+        )
+    if problems:
+        raise named_problems(log.name, problems)
+
+
+def check_efforts(log: DriveLog, nominal: Robot) -> None:
+    """Refuse a log whose torques exceed the nominal robot's effort limits (or, for a log of currents, whose
+    currents exceed the drives' peak currents) by more than :data:`EFFORT_TOLERANCE`, naming the column, the
+    value, the limit and the likely cause."""
+    kt = torque_constants(nominal) if "current" in log.source else None
+    problems = []
+    for j, lim in enumerate(nominal.limits.as_tuple()):
+        axis = JOINT_NAMES[j]
+        current = log.source[j] == "current"
+        x = log.tau[:, j] / kt[j] if current else log.tau[:, j]
+        limit = lim.effort / kt[j] if current else lim.effort
+        k = int(np.argmax(np.abs(x)))
+        if abs(x[k]) <= (1 + EFFORT_TOLERANCE) * limit:
+            continue
+        unit = "A" if current else ("N" if axis == "z" else "N·m")
+        which = f"peak current {num(limit)} A of drives.{axis}" if current else f"effort limit {num(limit)} {unit}"
+        if abs(x[k]) * 1e-3 <= (1 + EFFORT_TOLERANCE) * limit and abs(x[k]) > 100 * limit:
+            why = f"{'currents in mA' if current else 'torques in mN·m or mN'}? The log's are in {unit}"
+        elif current:
+            why = f"another torque constant or current scale than {nominal.name}'s ({num(kt[j])} N·m/A or N/A)"
+        else:
+            why = "currents in a tau_ column, or another scale"
+        problems.append(
+            (
+                _column("tau", j, log.source),
+                f"= {num(x[k])} {unit} at t = {num(log.t[k])} s: beyond the {which} of {nominal.name} by more "
+                f"than {100 * EFFORT_TOLERANCE:.3g} %; {why}",
             )
         )
     if problems:

@@ -46,7 +46,7 @@ def identification_blocks(ident: Identification, *, validation: Validation | Non
             "variance."
         ),
         Table(
-            ("parameter", "unit", "nominal", "identified", "std", "std / value", "what it is"),
+            ("parameter", "unit", "nominal", "identified", "std", "relative std", "what it is"),
             tuple(
                 (
                     r["name"],
@@ -59,7 +59,8 @@ def identification_blocks(ident: Identification, *, validation: Validation | Non
                 )
                 for r in ident.table()
             ),  # fmt: skip
-            caption="Base parameters: nominal, identified, one standard deviation",
+            caption="Base parameters: nominal, identified, one standard deviation, and the standard deviation "
+            "relative to max(|identified|, the value whose term is 1 % of its axis's peak torque)",
         ),
     ]
     for text in ident.warnings:
