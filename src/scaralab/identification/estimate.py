@@ -52,7 +52,7 @@ POORLY_EXCITED = 0.5
 #: fraction of its axis's peak torque): a term below 1 % of the torque is known well enough when known to itself
 NEGLIGIBLE_EFFECT = 0.01
 #: a physical bound broken by no more than this fraction of the parameter's scale (an inertia of −1.9e-11 kg·m²
-#: against A3 = 0.05 kg·m²: the optimiser's rounding) is met, the value snapped onto the bound
+#: against the paper robot's A3 = 0.028 kg·m²: the optimiser's rounding) is met, the value snapped onto the bound
 BOUND_TOLERANCE = 1e-9
 
 #: what the torques cannot separate, kept at the nominal robot's values, and what was identified in their place

@@ -61,11 +61,6 @@ class DriveLog:
         object.__setattr__(self, "q", q)
         object.__setattr__(self, "tau", tau)
 
-    def column(self, quantity: str, axis: int) -> str:
-        """The log's name of axis ``axis``'s ``quantity`` ("q" or "tau"): ``q_elbow``, ``tau_z``, or
-        ``current_z`` when that axis's torque came from a current."""
-        return _column(quantity, axis, self.source)
-
     @property
     def dt(self) -> float:
         """The sampling period [s]."""
@@ -84,9 +79,10 @@ def named_problems(name: str, problems: list[tuple[str, str]]) -> ParameterError
     return ParameterError([(name, str(ParameterError(problems)))])
 
 
-def num(x) -> str:
-    """A number as a message shows it: ``12.345``, ``nan``, ``-inf`` (never ``np.float64(12.345)``)."""
-    return f"{float(x):.6g}"
+def num(x, digits: int = 6) -> str:
+    """A number as a message shows it: ``12.345``, ``nan``, ``-inf`` (never ``np.float64(12.345)``), to
+    ``digits`` significant digits."""
+    return f"{float(x):.{digits}g}"
 
 
 def _column(quantity: str, j: int, source) -> str:
@@ -98,10 +94,11 @@ def _column(quantity: str, j: int, source) -> str:
 def _problems(t: np.ndarray, q: np.ndarray, tau: np.ndarray, source) -> list[tuple[str, str]]:
     """What is wrong with the samples, as (column, message) pairs; empty when nothing is."""
     problems = []
-    if t.ndim != 1 or t.size < 16:
-        n = t.size if t.ndim == 1 else t.shape
-        problems.append(("t", f"holds {n} sample{'' if n == 1 else 's'}: a log needs at least 16 samples"))
-        return problems
+    if t.ndim != 1:
+        return [("t", f"has shape {t.shape}: one time per sample (a 1-D array)")]
+    if t.size < 16:
+        n = t.size
+        return [("t", f"holds {n} sample{'' if n == 1 else 's'}: a log needs at least 16 samples")]
     for name, a in (("q", q), ("tau", tau)):
         if a.shape != (t.size, 4):
             problems.append((name, f"has shape {a.shape}: expected ({t.size}, 4), axes {', '.join(JOINT_NAMES)}"))
@@ -130,7 +127,7 @@ def _problems(t: np.ndarray, q: np.ndarray, tau: np.ndarray, source) -> list[tup
     step = float(np.median(dt))
     if np.max(np.abs(dt - step)) > 1e-6 * step + 1e-12:
         k = int(np.argmax(np.abs(dt - step)))
-        why = f"step {num(dt[k])} s at t = {num(t[k])} s differs from the median step {num(step)} s"
+        why = f"step {num(dt[k], 10)} s at t = {num(t[k])} s differs from the median step {num(step, 10)} s"
         return [("t", f"{why}: the log must be sampled uniformly (resample it first)")]
     return problems
 

@@ -7,9 +7,12 @@ A CSV or Parquet log has one row per sample and the columns
 - per axis either ``tau_<axis>`` [N·m; N on z] or ``current_<axis>`` [A] (converted to torque with the nominal
   robot's torque constant; a ``tau_`` column wins when both are there).
 
-Other columns are ignored. A saved scaralab run (``result.npz``, or its Parquet export) gives the encoder reading
-``q_meas`` and the measured winding current ``current`` (converted with the nominal torque constants) — what a
-drive would log.
+Other columns are ignored, numbers or not. A saved scaralab run (``result.npz``, or its Parquet export) gives the
+encoder reading ``q_meas`` and the measured winding current ``current`` (converted with the nominal torque
+constants) — what a drive would log.
+
+Every refusal is a :class:`~scaralab.errors.ConfigFileError` naming the file once, then the line or sample, the
+column as the file spells it, the value with its unit and the rule.
 """
 
 from __future__ import annotations
