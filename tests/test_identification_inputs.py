@@ -217,6 +217,8 @@ def test_samples_out_of_order_are_told_to_be_sorted(tmp_path):
         ("t,q_shoulder,q_elbow,q_wrist,q_z,tau_shoulder,tau_elbow,tau_wrist,tau_z\n0,0,x,0,0,0,0,0,0\n", "line 2, "
          "column q_elbow: 'x' is not a number"),
         ("t,t,q_shoulder\n", "repeats the column t"),
+        ("t;q_shoulder;q_elbow\n0;0;0\n", "separated by semicolons"),
+        ('"t","q_shoulder","q_elbow","q_wrist"\n', "missing column(s) q_z"),
     ],
 )  # fmt: skip
 def test_empty_header_only_and_malformed_csv_give_one_clear_message(tmp_path, content, words):

@@ -169,7 +169,13 @@ def _csv_header(path: Path) -> list[str]:
     first = next((line for line in text.splitlines() if line.strip()), None)
     if first is None:
         raise ConfigFileError(str(path), f"is empty: a drive log has a header row ({', '.join(LOG_COLUMNS)}, …)")
-    names = [h.strip() for h in first.split(",")]
+    if "," not in first:
+        for sep, what in ((";", "semicolons"), ("\t", "tabs"), (" ", "spaces")):
+            if sep in first.strip():
+                raise ConfigFileError(
+                    str(path), f"the header is separated by {what}: a CSV drive log is comma-separated"
+                )
+    names = [h.strip().strip('"').strip() for h in first.split(",")]
     seen = set()
     for name in names:
         if name in seen:
