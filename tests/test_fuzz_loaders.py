@@ -18,6 +18,7 @@ import shutil
 import tomllib
 from pathlib import Path
 
+import pytest
 import tomli_w
 from helpers import assert_clean_message
 from hypothesis import given, settings
@@ -116,6 +117,16 @@ def test_mutated_files_load_or_are_refused_cleanly(tmp_path_factory, kind, data)
     path = _setup(tmp, kind)
     path.write_text(tomli_w.dumps(mutated), encoding="utf-8")
     _load(kind, path)
+
+
+def test_a_huge_wafer_is_refused_not_overflowed(tmp_path):
+    # found by this file's fuzzer on a longer run: the wafer's mass (∝ diameter²) overflowed to an OverflowError
+    tree = tomllib.loads(FILES["radial"].read_text(encoding="utf-8"))
+    tree["payload"] = {"wafer": 2.6815615859885194e157}
+    path = tmp_path / "radial.toml"
+    path.write_text(tomli_w.dumps(tree), encoding="utf-8")
+    with pytest.raises(ScaralabError, match=r"payload.wafer = 2.68\d*e\+157 mm: must be a wafer diameter in"):
+        load_scenario(path)
 
 
 @settings(max_examples=150)

@@ -113,8 +113,8 @@ def _payload(spec: dict) -> Payload:
         if "inertia" in spec:
             raise ParameterError([("payload.inertia", "cannot be given with 'wafer' (a wafer's inertia is ½mr²)")])
         diameter = _finite(spec["wafer"], "payload.wafer")
-        if diameter <= 0:
-            raise ParameterError([("payload.wafer", f"= {diameter!r}: must be a wafer diameter in mm > 0")])
+        if not 0 < diameter <= 1000:  # beyond a metre the wafer's mass (∝ d²) overflows long before it means anything
+            raise ParameterError([("payload.wafer", f"= {diameter!r} mm: must be a wafer diameter in (0, 1000] mm")])
         offset = _finite(spec.get("offset", 0.0), "payload.offset")
         mass = spec.get("mass")
         return Payload.wafer(
