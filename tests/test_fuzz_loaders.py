@@ -91,11 +91,16 @@ def _mutate(tree: dict, data) -> dict:
     return tree
 
 
+#: the loaders whose every value message carries its unit (the rule of issue 23; the others' dimensionless
+#: counts and type errors still read "= value" alone)
+WITH_UNITS = frozenset({"stations"})
+
+
 def _load(kind: str, path: Path) -> None:
     try:
         LOADERS[kind](path)
     except ScaralabError as exc:  # a clear refusal is a valid outcome
-        assert_clean_message(str(exc))
+        assert_clean_message(str(exc), units=kind in WITH_UNITS)
 
 
 def _setup(tmp: Path, kind: str) -> Path:

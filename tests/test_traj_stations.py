@@ -70,6 +70,19 @@ def test_unknown_key_names_its_path(tmp_path):
             r"transfer\.speed",
         ),
         ("[station.a]\n", r"station: is not a known key"),
+        # a value with its unit, the rule with it (issue 23)
+        (
+            '[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = -0.6\nheight = 0.1\n',
+            r"stations\.a\.radius = -0\.6 m: must be > 0 m",
+        ),
+        (
+            '[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n[transfer]\ndwell = -1\n',
+            r"transfer\.dwell = -1 s: must be >= 0 s",
+        ),
+        (
+            '[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n[transfer]\nlaw = 0\n',
+            r"transfer\.law: 0 is not one of quintic",
+        ),
         ('[stations.a]\nkind = "chamber"\nangle_deg = 0\nradius = 0.6\nheight = 0.1\n[stations.b\n', r"invalid TOML"),
     ],
 )

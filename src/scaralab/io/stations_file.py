@@ -38,13 +38,14 @@ _OTHER = _COMMON | {"height"}
 _TRANSFER = {"lift", "retract_radius", "dwell", "law"}
 
 
-def _number(path, value, *, positive=False, nonneg=False):
+def _number(path, value, unit: str, *, positive=False, nonneg=False):
+    """``value`` as a float in ``unit``; refused naming the key, the value with its unit and the rule."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{path} = {value!r}: must be a finite number")
+        raise ValueError(f"{path} = {value!r}: must be a finite number (in {unit})")
     if positive and value <= 0:
-        raise ValueError(f"{path} = {value!r}: must be > 0")
+        raise ValueError(f"{path} = {value:g} {unit}: must be > 0 {unit}")
     if nonneg and value < 0:
-        raise ValueError(f"{path} = {value!r}: must be >= 0")
+        raise ValueError(f"{path} = {value:g} {unit}: must be >= 0 {unit}")
     return float(value)
 
 
@@ -76,22 +77,22 @@ def stations_from_dict(data: dict[str, Any]) -> tuple[StationMap, TransferOption
         kind_text = t.get("kind")
         kinds = {k.value: k for k in StationKind}
         if not isinstance(kind_text, str) or kind_text not in kinds:
-            raise ValueError(f"{path}.kind = {kind_text!r}: must be one of {', '.join(kinds)}")
+            raise ValueError(f"{path}.kind: {kind_text!r} is not one of {', '.join(kinds)}")
         kind = kinds[kind_text]
         if kind is StationKind.FOUP:
             _unknown(path, t, _FOUP)
             _require(path, t, ("angle_deg", "radius", "slot1_height", "slot_pitch", "slots"))
             slots = t["slots"]
             if isinstance(slots, bool) or not isinstance(slots, int) or slots < 1:
-                raise ValueError(f"{path}.slots = {slots!r}: must be a whole number >= 1")
-            height = _number(f"{path}.slot1_height", t["slot1_height"])
-            pitch = _number(f"{path}.slot_pitch", t["slot_pitch"], positive=True)
+                raise ValueError(f"{path}.slots: {slots!r} is not a whole number of slots >= 1")
+            height = _number(f"{path}.slot1_height", t["slot1_height"], "m")
+            pitch = _number(f"{path}.slot_pitch", t["slot_pitch"], "m", positive=True)
         else:
             _unknown(path, t, _OTHER)
             _require(path, t, ("angle_deg", "radius", "height"))
-            height, pitch, slots = _number(f"{path}.height", t["height"]), 0.0, 1
-        angle = math.radians(_number(f"{path}.angle_deg", t["angle_deg"]))
-        radius = _number(f"{path}.radius", t["radius"], positive=True)
+            height, pitch, slots = _number(f"{path}.height", t["height"], "m"), 0.0, 1
+        angle = math.radians(_number(f"{path}.angle_deg", t["angle_deg"], "°"))
+        radius = _number(f"{path}.radius", t["radius"], "m", positive=True)
         try:
             stations.append(Station(str(name), kind, angle, radius, height, slots, pitch))
         except ValueError as exc:
@@ -102,15 +103,15 @@ def stations_from_dict(data: dict[str, Any]) -> tuple[StationMap, TransferOption
         raise ValueError("transfer: must be a table")
     _unknown("transfer", tr, _TRANSFER)
     if "lift" in tr:
-        opts["lift"] = _number("transfer.lift", tr["lift"], positive=True)
+        opts["lift"] = _number("transfer.lift", tr["lift"], "m", positive=True)
     if "retract_radius" in tr:
-        opts["retract_radius"] = _number("transfer.retract_radius", tr["retract_radius"], positive=True)
+        opts["retract_radius"] = _number("transfer.retract_radius", tr["retract_radius"], "m", positive=True)
     if "dwell" in tr:
-        opts["dwell"] = _number("transfer.dwell", tr["dwell"], nonneg=True)
+        opts["dwell"] = _number("transfer.dwell", tr["dwell"], "s", nonneg=True)
     if "law" in tr:
         laws = {m.value: m for m in TimeLaw}
         if not isinstance(tr["law"], str) or tr["law"] not in laws:
-            raise ValueError(f"transfer.law = {tr['law']!r}: must be one of {', '.join(laws)}")
+            raise ValueError(f"transfer.law: {tr['law']!r} is not one of {', '.join(laws)}")
         opts["law"] = laws[tr["law"]]
     return StationMap(tuple(stations)), TransferOptions(**opts)
 
