@@ -63,9 +63,12 @@ class CLibrary:
         self.real_dtype = self.precision.numpy
         layout = sources.law.layout
         self.fields = fields(layout.state)
+        self.fixed = sources.fixed
         spec = []
         for f in self.fields:
             ctype = {"real": real, "pos": ctypes.c_double}.get(f.kind, acc)
+            if self.fixed is not None:  # the fixed-point state: int32 in each field's format, the model torque double
+                ctype = ctypes.c_double if f.name == "tauff" else ctypes.c_int32
             spec.append((f.name, ctype * f.count if f.array else ctype))
         axis = type("Axis", (ctypes.Structure,), {"_fields_": spec})
         state = type("State", (ctypes.Structure,), {"_fields_": [("axis", axis * 4)]})
@@ -98,19 +101,47 @@ class CLibrary:
         raw = np.frombuffer(self.state, dtype=np.uint8)
         stride = ctypes.sizeof(axis)
 
-        def view(name):
-            return np.ndarray((4,), self.real_dtype, buffer=raw, offset=getattr(axis, name).offset, strides=(stride,))
+        def view(name, dtype=self.real_dtype):
+            return np.ndarray((4,), dtype, buffer=raw, offset=getattr(axis, name).offset, strides=(stride,))
 
         self._raw = raw
-        self.current_command, self.model_torque, self.velocity_estimate = view("icmd"), view("tauff"), view("west")
+        if self.fixed is None:
+            self._icmd, self._tauff, self._west = view("icmd"), view("tauff"), view("west")
+        else:
+            self._icmd, self._tauff, self._west = view("icmd", np.int32), view("tauff", np.float64), view("west", np.int32)
+            self._load = getattr(self._lib, f"{p}_load")
+            self._load.argtypes, self._load.restype = [ps, pd, ctypes.c_int], None
+
+    def _real(self, v: np.ndarray, signal: str) -> np.ndarray:
+        return v if self.fixed is None else np.ldexp(v.astype(float), -self.fixed.frac[signal])
+
+    @property
+    def current_command(self) -> np.ndarray:
+        """The latest current command [A] (a view of the state in double and float32)."""
+        return self._real(self._icmd, "i")
+
+    @property
+    def model_torque(self) -> np.ndarray:
+        """The latest model torque [N·m, N] (a view of the state)."""
+        return self._tauff
+
+    @property
+    def velocity_estimate(self) -> np.ndarray:
+        """The latest velocity estimate [rad/s, m/s] (a view of the state in double and float32)."""
+        return self._real(self._west, "west")
 
     def init(self) -> None:
         """``<prefix>_init``: the drive just enabled."""
         self._init(self._pstate)
 
     def load_state(self, state: np.ndarray) -> None:
-        """Set the C state from a law's (4, n_state) state array (rounded to the export's type)."""
+        """Set the C state from a law's (4, n_state) state array (rounded to the export's type; in fixed point by
+        ``<prefix>_load``, which rounds each field to its format)."""
         state = np.asarray(state, float)
+        if self.fixed is not None:
+            flat = np.ascontiguousarray(state, dtype=float)
+            self._load(self._pstate, flat.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), int(state.shape[1]))
+            return
         for j in range(4):
             ax = self.state.axis[j]
             for f in self.fields:
@@ -122,7 +153,9 @@ class CLibrary:
                     setattr(ax, f.name, state[j, f.slots[0]])
 
     def read_state(self) -> np.ndarray:
-        """The C state as a law's (4, n_state) state array."""
+        """The C state as a law's (4, n_state) state array (in fixed point each field's integer in SI units)."""
+        from .fixed import FIELD_FORMAT
+
         out = np.zeros((4, self.sources.law.layout.n_state))
         for j in range(4):
             ax = self.state.axis[j]
@@ -131,6 +164,10 @@ class CLibrary:
                     out[j, list(f.slots)] = list(getattr(ax, f.name))
                 else:
                     out[j, f.slots[0]] = getattr(ax, f.name)
+        if self.fixed is not None:
+            for f in self.fields:
+                if f.name in FIELD_FORMAT:
+                    out[:, f.slots[0]] = np.ldexp(out[:, f.slots[0]], -self.fixed.frac[FIELD_FORMAT[f.name]])
         return out
 
     def step(self, q_meas, qd_meas, q_ref, qd_ref, qdd_ref) -> np.ndarray:

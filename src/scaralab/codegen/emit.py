@@ -50,6 +50,7 @@ class CSources:
     servo_period: float
     current_loop_ratio: int
     accumulators: Precision = Precision.DOUBLE
+    fixed: object = None  # the fixed-point Design (codegen/fixed.py) of a fixed-point export; None otherwise
 
     @property
     def header_name(self) -> str:

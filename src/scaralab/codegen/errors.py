@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..errors import ScaralabError
 
-__all__ = ["ExportError", "CompilerMissing", "CompileFailed"]
+__all__ = ["ExportError", "CompilerMissing", "CompileFailed", "FormatError"]
 
 
 class ExportError(ScaralabError, ValueError):
@@ -18,3 +18,12 @@ class CompilerMissing(ScaralabError, RuntimeError):
 
 class CompileFailed(ScaralabError, RuntimeError):
     """The C compiler refused the exported code; the message carries its diagnostics."""
+
+
+class FormatError(ExportError):
+    """A fixed-point format that cannot hold a signal: no 32-bit Q format holds its range with the margin at the
+    needed resolution, or the chosen format overflows on the run. ``signal`` names it (``"w of the shoulder"``)."""
+
+    def __init__(self, message: str, signal: str = ""):
+        super().__init__(message)
+        self.signal = signal

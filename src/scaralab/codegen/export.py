@@ -17,10 +17,12 @@ from .emit import emit
 from .errors import ExportError
 from .harness import TOLERANCE, harness_source, makefile, record_vectors, vectors_text
 
-__all__ = ["ExportedController", "export_c", "MANIFEST"]
+__all__ = ["ExportedController", "export_c", "MANIFEST", "FIXED"]
 
 #: the export's record of itself (its presence marks a folder an earlier export may replace)
 MANIFEST = "export.json"
+#: the fixed-point precision's name (export_c(..., precision=FIXED); docs/codegen.md)
+FIXED = "fixed"
 
 
 @dataclass(frozen=True)
@@ -30,7 +32,7 @@ class ExportedController:
     folder: Path
     files: dict[str, Path]
     law: str
-    precision: Precision
+    precision: Precision | str  # a Precision, or "fixed"
     digest: str
     vector_samples: int
 
@@ -43,6 +45,8 @@ def export_c(
     prefix: str = "scaralab_servo",
     vector_duration: float = 0.25,
     source: str | os.PathLike | None = None,
+    formats=None,
+    margin: float = 2.0,
 ) -> ExportedController:
     """Write ``scenario``'s servo controller as C99 into ``out_dir``: ``<prefix>.h`` and ``<prefix>.c`` (one
     ``init``, one servo-tick ``step``, one current-loop ``step``, a caller-owned state struct; the law's gains and
@@ -58,7 +62,16 @@ def export_c(
     (``export.json`` says so; the vectors are recorded without them). The files are written into a temporary
     folder beside ``out_dir`` and renamed into place, so ``out_dir`` holds a whole export or is left as it was; an
     existing ``out_dir`` is replaced only if it is empty or an earlier export (it holds ``export.json``), and a
-    folder that cannot be written is refused naming it (:class:`ExportError`)."""
+    folder that cannot be written is refused naming it (:class:`ExportError`).
+
+    ``precision="fixed"``: the cascade (``independent``, ``decoupled_feedforward``) in 32-bit fixed point on the
+    Q formats of ``formats`` (a :class:`~scaralab.codegen.advisor.FormatAdvice` or its ``design``; None: the
+    advisor's on this scenario with ``margin``), checked over the scenario's whole run by the integer emulation:
+    a format that overflows on it is refused (:class:`FormatError`, naming the signal), as is another law
+    (:class:`~scaralab.control.laws.LawCapabilityMissing`). The test vectors are the emulation's, so ``make test``
+    checks the C against the NumPy integer arithmetic (docs/codegen.md, "Fixed point")."""
+    if isinstance(precision, str) and precision == FIXED:
+        return _export_fixed(scenario, Path(out_dir), prefix, vector_duration, source, formats, margin)
     precision = Precision.of(precision)
     out = Path(out_dir)
     if not (isinstance(vector_duration, (int, float)) and vector_duration > 0):
@@ -96,6 +109,61 @@ def export_c(
     _write_whole(out, {name: text for name, text in texts.values()})
     return ExportedController(out, {role: out / name for role, (name, _) in texts.items()}, sources.law.name,
                               precision, digest, int(vectors.servo.shape[0]))  # fmt: skip
+
+
+def _export_fixed(scenario, out: Path, prefix, vector_duration, source, formats, margin) -> ExportedController:
+    from .advisor import FormatAdvice, advise_formats, check_formats
+    from .fixed import FixedCascade, check_law
+    from .fixed_emit import SPLIT, emit_fixed
+
+    if not (isinstance(vector_duration, (int, float)) and vector_duration > 0):
+        raise ExportError(f"vector_duration = {vector_duration!r} s: must be a number > 0")
+    check_law(scenario)  # another law is refused first, by name
+    _check_target(out)
+    run = prepare_run(scenario)
+    digest = scenario_digest(scenario, run.nominal)
+    advice = advise_formats(scenario, margin=margin) if formats is None else formats
+    design = advice.design if isinstance(advice, FormatAdvice) else advice
+    if not (isinstance(advice, FormatAdvice) and advice.digest == digest and advice.overflows == 0):
+        check_formats(scenario, design)  # the formats over this scenario's whole run: an overflow is refused
+    source = None if source is None else str(source)
+    sources = emit_fixed(scenario, run, design, prefix=prefix, digest=digest, source=source,
+                         advice=advice if isinstance(advice, FormatAdvice) else None)  # fmt: skip
+    vectors = record_vectors(scenario, vector_duration, FixedCascade(design))
+    texts = {
+        "header": (sources.header_name, sources.header),
+        "source": (sources.source_name, sources.source),
+        "vectors": ("vectors.txt", vectors_text(vectors, sources)),
+        "harness": ("harness.c", harness_source(sources)),
+        "makefile": ("Makefile", makefile(sources)),
+    }
+    manifest = {
+        "generator": f"scaralab {__version__}",
+        "scenario": scenario.name,
+        "scenario_file": source,
+        "scenario_sha256": digest,
+        "law": sources.law.name,
+        "precision": FIXED,
+        "prefix": prefix,
+        "servo_period_s": sources.servo_period,
+        "current_loop_ratio": sources.current_loop_ratio,
+        "vector_samples": int(vectors.servo.shape[0]),
+        "vector_tolerance_of_peak": TOLERANCE[sources.precision],
+        "vectors_from": "the NumPy emulation of the fixed-point arithmetic (scaralab.codegen.fixed.FixedCascade)",
+        "formats_fraction_bits": {name: [int(v) for v in fr] for name, fr in design.frac.items()},
+        "split": SPLIT if design.decouple else "everything in fixed point",
+        "files": {role: name for role, (name, _) in texts.items()},
+        "safety_functions": "none" if scenario.safety is None else "not exported",
+    }
+    if isinstance(advice, FormatAdvice):
+        manifest["formats_margin"] = advice.margin
+        manifest["formats_from"] = {"scenario": advice.scenario, "duration_s": advice.duration,
+                                    "scenario_sha256": advice.digest}  # fmt: skip
+        manifest["command_bound_of_peak"] = advice.command_bound
+    texts["manifest"] = (MANIFEST, json.dumps(manifest, indent=2) + "\n")
+    _write_whole(out, {name: text for name, text in texts.values()})
+    return ExportedController(out, {role: out / name for role, (name, _) in texts.items()}, sources.law.name,
+                              FIXED, digest, int(vectors.servo.shape[0]))  # fmt: skip
 
 
 def _check_target(out: Path) -> None:

@@ -28,24 +28,29 @@ __all__ = ["TOLERANCE", "Recorder", "record_vectors", "vectors_text", "harness_s
 TOLERANCE = {Precision.DOUBLE: 1e-12, Precision.FLOAT32: 1e-4}
 
 
-class Recorder(LawController):
-    """The law's own controller, recording its inputs and outputs (see the module)."""
+class Recorder:
+    """A controller (default the law's own, :class:`~scaralab.sim.outside.LawController`; the fixed-point export's
+    :class:`~scaralab.codegen.fixed.FixedCascade`) recording its inputs and outputs (see the module)."""
+
+    def __init__(self, inner=None):
+        self.inner = LawController() if inner is None else inner
 
     def reset(self, run: PreparedRun) -> None:
-        super().reset(run)
         self.initial = run.state.copy()
+        self.ref = (run.ref_q, run.ref_qd, run.ref_qdd)
+        self.inner.reset(run)
         self.servo_rows: list[np.ndarray] = []
         self.current_rows: list[np.ndarray] = []
 
     def servo(self, n: int, q_meas: np.ndarray, qd_meas: np.ndarray) -> ServoOutput:
-        out = super().servo(n, q_meas, qd_meas)
+        out = self.inner.servo(n, q_meas, qd_meas)
         rq, rqd, rqdd = self.ref
         self.servo_rows.append(np.concatenate([q_meas, qd_meas, rq[n], rqd[n], rqdd[n], out.current,
                                                out.model_torque]))  # fmt: skip
         return out
 
     def current(self, i_cmd: np.ndarray, i_meas: np.ndarray) -> np.ndarray:
-        v = super().current(i_cmd, i_meas)
+        v = self.inner.current(i_cmd, i_meas)
         self.current_rows.append(np.concatenate([i_cmd, i_meas, v]))
         return v
 
@@ -69,11 +74,12 @@ class Vectors:
         return np.vstack([i, t, v])
 
 
-def record_vectors(scenario, vector_duration: float) -> Vectors:
-    """The first ``vector_duration`` seconds of ``scenario`` with its law's compiled step as the controller, on
-    scaralab's plant (no C compiler needed); without the drive safety functions, which the export does not hold."""
+def record_vectors(scenario, vector_duration: float, controller=None) -> Vectors:
+    """The first ``vector_duration`` seconds of ``scenario`` with its law's compiled step (or ``controller``: the
+    fixed-point emulation) as the controller, on scaralab's plant (no C compiler needed); without the drive safety
+    functions, which the export does not hold."""
     short = dataclasses.replace(scenario, duration=min(float(vector_duration), scenario.run_duration()), safety=None)
-    rec = Recorder()
+    rec = Recorder(controller)
     simulate_with_plant(short, EnginePlant(short), controller=rec)
     servo = np.array(rec.servo_rows)
     current = np.array(rec.current_rows) if rec.current_rows else np.zeros((0, 12))
@@ -103,12 +109,17 @@ def vectors_text(vectors: Vectors, sources: CSources) -> str:
 
 
 def _load_state(sources: CSources) -> str:
+    p = sources.prefix
+    if sources.fixed is not None:  # each field rounded to its Q format by the export's own function
+        return f"static void load_state({p}_state *s, const double *v, int n_state)\n{{\n    {p}_load(s, v, n_state);\n}}"
     body = []
     for f in fields(sources.law.layout.state):
         for k, slot in enumerate(f.slots):
             target = f"s->axis[j].{f.name}[{k}]" if f.array else f"s->axis[j].{f.name}"
             body.append(f"        {target} = ({_ctype(sources, f.kind)})v[j * n_state + {slot}];")
-    return "\n".join(body)
+    lines = [f"static void load_state({p}_state *s, const double *v, int n_state)", "{", "    int j;",
+             "    for (j = 0; j < 4; ++j) {", *body, "    }", "}"]  # fmt: skip
+    return "\n".join(lines)
 
 
 def _ctype(sources: CSources, kind: str) -> str:
@@ -148,13 +159,7 @@ static double next(void)
     return x;
 }}
 
-static void load_state({p}_state *s, const double *v, int n_state)
-{{
-    int j;
-    for (j = 0; j < 4; ++j) {{
 {_load_state(sources)}
-    }}
-}}
 
 static const char *const SIGNAL[3] = {{"current command", "model torque", "voltage"}};
 static const char *const AXIS[4] = {{"shoulder", "elbow", "wrist", "z"}};

@@ -79,7 +79,7 @@ class SilRun:
     result: SimulationResult
     c: dict[str, np.ndarray]
     law: dict[str, np.ndarray]
-    precision: Precision
+    precision: Precision | str  # a Precision, or "fixed"
     folder: Path | None
 
     def difference_to_peak(self) -> dict[str, float]:
@@ -102,14 +102,30 @@ def run_sil(
     folder: str | Path | None = None,
     prefix: str = "scaralab_servo",
     accumulators="double",
+    formats=None,
 ) -> SilRun:
     """Export ``scenario``'s controller in ``precision``, compile it (into ``folder``; default a temporary one,
     removed afterwards) and run it back to back in the simulator (see the module). ``accumulators``: the
-    integrators' type (:func:`~scaralab.codegen.emit.emit`; double, as an export writes them)."""
-    precision = Precision.of(precision)
+    integrators' type (:func:`~scaralab.codegen.emit.emit`; double, as an export writes them).
+
+    ``precision="fixed"``: the fixed-point cascade on ``formats`` (a :class:`~scaralab.codegen.advisor.
+    FormatAdvice` or its design; None: :func:`~scaralab.codegen.advisor.advise_formats` on the scenario), back to
+    back with the law's compiled step in double: the differences are the fixed-point arithmetic's."""
+    fixed = isinstance(precision, str) and precision == "fixed"
     run = prepare_run(scenario)
     digest = scenario_digest(scenario, run.nominal)
-    sources = emit(scenario, run, precision, prefix=prefix, digest=digest, accumulators=accumulators)
+    if fixed:
+        from .advisor import FormatAdvice, advise_formats
+        from .fixed import check_law
+        from .fixed_emit import emit_fixed
+
+        check_law(scenario)
+        advice = advise_formats(scenario) if formats is None else formats
+        design = advice.design if isinstance(advice, FormatAdvice) else advice
+        sources = emit_fixed(scenario, run, design, prefix=prefix, digest=digest)
+    else:
+        precision = Precision.of(precision)
+        sources = emit(scenario, run, precision, prefix=prefix, digest=digest, accumulators=accumulators)
     with tempfile.TemporaryDirectory(prefix="scaralab-sil-") as tmp:
         build = Path(tmp) if folder is None else Path(folder)
         ctrl = BackToBack(CLibrary(compile_library(sources, build), sources))  # loaded: the file may go

@@ -1,0 +1,313 @@
+"""The fixed-point format advisor: Q formats for every internal signal of the cascade from a simulated run, checked
+by emulating the integer arithmetic of the fixed-point C in the closed loop (docs/codegen.md, "Fixed point").
+
+:func:`advise_formats` runs the scenario twice on scaralab's plant (:func:`scaralab.sim.outside.
+simulate_with_plant`):
+
+1. the law's compiled step as the controller (the double run), with the double emulator beside it recording every
+   signal (:class:`~scaralab.codegen.fixed.DoubleCascade`, equal to the compiled step: tests);
+2. the proposed formats' integer emulation as the controller (:class:`~scaralab.codegen.fixed.FixedCascade`, the
+   arithmetic of the fixed-point C bit for bit: tests), with the double emulator beside it on the same inputs.
+
+Per signal and axis the format holds ``margin`` times the peak of run 1 (the finest 32-bit Q format whose range
+covers it); run 2 gives the quantisation error (|fixed − double| on the same inputs), the overflows (saturations of
+the format), and, in the part of the run where the reference is at rest, whether the fixed-point arithmetic causes a
+limit cycle. The commands' largest difference from the double step on the same inputs is the bound the back-to-back
+run of the exported C is held to.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model.records import JOINT_NAMES
+from ..sim import engine
+from ..sim.outside import EnginePlant, LawController, simulate_with_plant
+from ..sim.simulate import prepare_run
+from .constants import scenario_digest
+from .errors import ExportError, FormatError
+from .fixed import MAX_FRAC, SIGNALS, Design, DoubleCascade, FixedCascade, Pair, check_law
+
+__all__ = ["SignalAdvice", "FormatAdvice", "advise_formats", "check_formats", "propose_format", "COMMANDS_FIXED"]
+
+#: the commands of the back-to-back comparison and the emulator's record names
+COMMANDS_FIXED = ("current", "model_torque", "voltage")
+_UNIT = {s[0]: s[1] for s in SIGNALS}
+_MEANING = {s[0]: s[2] for s in SIGNALS}
+_KIND = {s[0]: s[3] for s in SIGNALS}
+#: a limit cycle: in the second half of the rest window the fixed-point run's peak-to-peak exceeds the double run's
+#: by this factor plus this many LSB
+LIMIT_CYCLE_FACTOR, LIMIT_CYCLE_LSB = 1.5, 4
+
+
+def _unit(name: str, axis: int) -> str:
+    return _UNIT[name].replace("rad", "m") if axis == 3 else _UNIT[name]
+
+
+def propose_format(peak: float, margin: float) -> int:
+    """The fraction bits n of the finest Q(31−n).n that holds ``margin`` × ``peak`` (n ≤ MAX_FRAC; a signal that
+    is zero throughout gets Q0.31)."""
+    r = float(margin) * float(peak)
+    if r == 0.0:
+        return 31
+    n = min(MAX_FRAC, 31 - math.ceil(math.log2(r)))
+    while (2**31 - 1) * 2.0**-n < r:
+        n -= 1
+    return n
+
+
+@dataclass(frozen=True)
+class SignalAdvice:
+    """One signal of one axis: its peak on the double run, the margin, the proposed format (``frac`` bits,
+    ``format`` as Qm.n, its ``range`` and ``lsb``), the quantisation error (max |fixed − double| on the same
+    inputs, in SI and in LSB), the overflows on the fixed-point run, and the limit-cycle verdict (None: the run has
+    no rest window to judge it in) with the peak-to-peak of both runs there."""
+
+    name: str
+    axis: str
+    unit: str
+    meaning: str
+    peak: float
+    margin: float
+    frac: int
+    quantisation_error: float
+    overflows: int
+    limit_cycle: bool | None
+    rest_ptp_double: float
+    rest_ptp_fixed: float
+
+    @property
+    def format(self) -> str:
+        return f"Q{31 - self.frac}.{self.frac}"
+
+    @property
+    def range(self) -> float:
+        return (2**31 - 1) * 2.0**-self.frac
+
+    @property
+    def lsb(self) -> float:
+        return 2.0**-self.frac
+
+    @property
+    def quantisation_error_lsb(self) -> float:
+        return self.quantisation_error / self.lsb
+
+
+@dataclass(frozen=True)
+class FormatAdvice:
+    """The advisor's result (:func:`advise_formats`): per signal and axis a :class:`SignalAdvice`; the design the
+    export uses (``design``, the formats as fraction bits per axis in ``frac``); per command the largest |fixed −
+    double| / peak on the same inputs (``command_bound``, the back-to-back bound); the peak tracking error per axis
+    of the double and the fixed-point runs and the difference in encoder counts (``tracking_cost_counts``); the
+    rest window judged for limit cycles [s]; what it was computed from."""
+
+    scenario: str
+    digest: str
+    duration: float
+    margin: float
+    signals: tuple[SignalAdvice, ...]
+    frac: dict[str, np.ndarray]
+    design: Design
+    command_bound: dict[str, float]
+    peak_error_double: np.ndarray
+    peak_error_fixed: np.ndarray
+    count: np.ndarray
+    rest_window: float
+
+    @property
+    def tracking_cost_counts(self) -> np.ndarray:
+        """Per axis (peak error fixed − double) / encoder count (NaN where the encoder is ideal)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self.count > 0, (self.peak_error_fixed - self.peak_error_double) / self.count, np.nan)
+
+    @property
+    def overflows(self) -> int:
+        return int(sum(s.overflows for s in self.signals))
+
+    @property
+    def limit_cycles(self) -> tuple[SignalAdvice, ...]:
+        return tuple(s for s in self.signals if s.limit_cycle)
+
+    def signal(self, name: str, axis: str | int) -> SignalAdvice:
+        axis = JOINT_NAMES[axis] if isinstance(axis, int) else axis
+        for s in self.signals:
+            if s.name == name and s.axis == axis:
+                return s
+        raise KeyError(f"no signal {name!r} of the {axis} in the advice")
+
+    def table(self, axes: tuple[str, ...] | None = None) -> list[dict]:
+        """One row per signal and axis (``axes``: only those): name, axis, unit, peak, margin, format, range,
+        LSB, quantisation error (SI and LSB), overflows, limit cycle (yes / no / n/a)."""
+        rows = []
+        for s in self.signals:
+            if axes is not None and s.axis not in axes:
+                continue
+            rows.append({
+                "signal": s.name, "axis": s.axis, "unit": s.unit, "peak": s.peak, "margin": s.margin,
+                "format": s.format, "range": s.range, "lsb": s.lsb, "quantisation_error": s.quantisation_error,
+                "quantisation_error_lsb": s.quantisation_error_lsb, "overflows": s.overflows,
+                "limit_cycle": "n/a" if s.limit_cycle is None else ("yes" if s.limit_cycle else "no"),
+            })  # fmt: skip
+        return rows
+
+    def text(self, axes: tuple[str, ...] | None = None) -> str:
+        """The table as aligned text (a Markdown table)."""
+        head = "| signal | axis | unit | peak | margin | format | range | LSB | quant. error | in LSB | overflows | limit cycle |"
+        lines = [head, "|" + "---|" * 12]
+        for r in self.table(axes):
+            lines.append(
+                f"| {r['signal']} | {r['axis']} | {r['unit']} | {r['peak']:.3g} | {r['margin']:g} | {r['format']} | "
+                f"{r['range']:.3g} | {r['lsb']:.3g} | {r['quantisation_error']:.3g} | "
+                f"{r['quantisation_error_lsb']:.3g} | {r['overflows']} | {r['limit_cycle']} |"
+            )
+        return "\n".join(lines)
+
+
+def _needed_lsb(name: str, peak: float, count: float, min_bits: int) -> float:
+    if _KIND[name] == "position" and count > 0:
+        return count / 8.0
+    # a signal below the finest format's range needs no more than its resolution
+    return max(peak * 2.0**-min_bits, 2.0**-MAX_FRAC) if peak > 0 else math.inf
+
+
+def _rest_window(run) -> slice | None:
+    moving = (np.abs(run.ref_qd) > 0).any(axis=1) | (np.abs(run.ref_qdd) > 0).any(axis=1)
+    idx = np.flatnonzero(moving)
+    start = 0 if idx.size == 0 else idx[-1] + 1
+    if run.n_servo - start < 200:  # under 200 servo samples at rest: nothing to judge a limit cycle by
+        return None
+    return slice(start, run.n_servo)
+
+
+def _short(scenario, duration):
+    sc = dataclasses.replace(scenario, safety=None)
+    if duration is not None:
+        if not (isinstance(duration, (int, float)) and duration > 0):
+            raise ExportError(f"duration = {duration!r} s: must be a number > 0")
+        sc = dataclasses.replace(sc, duration=float(duration))
+    return sc
+
+
+def advise_formats(scenario, *, margin: float = 2.0, min_bits: int = 16, duration: float | None = None) -> FormatAdvice:
+    """Q formats for the fixed-point export of ``scenario``'s cascade (see the module): the run's (or the first
+    ``duration`` seconds') peak of every signal times ``margin`` (≥ 1) in the finest 32-bit format that holds it.
+    Refused: a law without a fixed-point export (:class:`~scaralab.control.laws.LawCapabilityMissing`, naming it),
+    a margin below 1, and a signal no 32-bit format holds at the needed resolution (:class:`FormatError` naming
+    the signal: the LSB must be at most an eighth of an encoder count for positions and position errors, else
+    ``2^-min_bits`` of the signal's peak)."""
+    check_law(scenario)
+    if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 1.0):
+        raise ExportError(f"margin = {margin!r}: must be a number >= 1 (the format's range over the observed peak)")
+    sc = _short(scenario, duration)
+    run = prepare_run(sc)
+    count = run.plant[:, engine.PL_QUANT].copy()
+    ref = DoubleCascade()
+    res_d = simulate_with_plant(sc, EnginePlant(sc), controller=Pair(LawController(), ref))
+    rd = ref.records()
+    peaks = {name: (np.max(np.abs(rd[name]), axis=0) if rd[name].size else np.zeros(4)) for name, *_ in SIGNALS}
+    design = Design.of(run, _formats(peaks, margin, count, min_bits))
+    advice, fixed_peaks = _assess(sc, run, design, margin, rd, res_d, count, peaks)
+    # the fixed-point run's quantisation noise can exceed a signal the double run holds near zero (a settled axis'
+    # current error): then the formats hold margin × the larger of the two runs' peaks
+    if any(np.any(fixed_peaks[n] * margin > (2**31 - 1) * 2.0 ** -design.frac[n]) for n in design.signals()):
+        peaks = {n: np.maximum(peaks[n], fixed_peaks.get(n, 0.0)) for n in peaks}
+        design = Design.of(run, _formats(peaks, margin, count, min_bits))
+        advice, _ = _assess(sc, run, design, margin, rd, res_d, count, peaks)
+    return advice
+
+
+def _formats(peaks, margin, count, min_bits) -> dict[str, np.ndarray]:
+    frac = {}
+    for name, *_ in SIGNALS:
+        fr = np.array([propose_format(p, margin) for p in peaks[name]], np.int64)
+        for j in range(4):
+            need = _needed_lsb(name, peaks[name][j], count[j], min_bits)
+            if 2.0 ** -fr[j] > need:
+                raise FormatError(
+                    f"signal {name} of the {JOINT_NAMES[j]}: peak {peaks[name][j]:.4g} {_unit(name, j)} × margin "
+                    f"{margin:g} needs Q{31 - fr[j]}.{fr[j]} (LSB {2.0 ** -fr[j]:.3g}), coarser than the needed "
+                    f"resolution {need:.3g} {_unit(name, j)}: no 32-bit format holds it (lower the margin)",
+                    f"{name} of the {JOINT_NAMES[j]}",
+                )
+        frac[name] = fr
+    return frac
+
+
+def check_formats(scenario, design: Design, *, duration: float | None = None) -> tuple[FixedCascade, DoubleCascade]:
+    """Run ``design``'s integer emulation as ``scenario``'s controller over its run (or ``duration`` seconds) with
+    the double emulator beside it; refused (:class:`FormatError`, naming the first signal, axis and time) if any
+    signal overflows its format. The two emulators, for their records."""
+    check_law(scenario)
+    sc = _short(scenario, duration)
+    fx, obs = FixedCascade(design), DoubleCascade()
+    simulate_with_plant(sc, EnginePlant(sc), controller=Pair(fx, obs))
+    _refuse_overflow(fx, sc)
+    return fx, obs
+
+
+def _refuse_overflow(fx: FixedCascade, sc) -> None:
+    worst = None
+    for name, counts in fx.overflows.items():
+        for j in range(4):
+            if counts[j] > 0:
+                t = fx.first[name][j] * (sc.servo.servo_period / (sc.servo.current_loop_ratio if name in
+                                                                    ("imeas", "ierr", "ic", "u") else 1))  # fmt: skip
+                if worst is None or t < worst[0]:
+                    worst = (t, name, j, int(counts[j]))
+    if worst is not None:
+        t, name, j, k = worst
+        rng = (2**31 - 1) * 2.0 ** -int(fx.d.frac[name][j])
+        raise FormatError(
+            f"signal {name} of the {JOINT_NAMES[j]} overflows its format Q{31 - fx.d.frac[name][j]}."
+            f"{fx.d.frac[name][j]} (range ±{rng:.4g} {_unit(name, j)}) at t = {t:.4g} s ({k} saturations on the "
+            f"run of '{sc.name}', {sc.run_duration():g} s): advise the formats on this run or with a larger margin",
+            f"{name} of the {JOINT_NAMES[j]}",
+        )
+
+
+def _assess(sc, run, design, margin, rd, res_d, count, peaks_from) -> FormatAdvice:
+    fx, obs = FixedCascade(design), DoubleCascade()
+    res_f = simulate_with_plant(sc, EnginePlant(sc), controller=Pair(fx, obs))
+    rf, ro = fx.records(), obs.records()
+    rest = _rest_window(run)
+    signals = []
+    active = design.signals()
+    for name, *_ in SIGNALS:
+        if name not in active:
+            continue
+        peaks = peaks_from[name]
+        qerr = np.max(np.abs(rf[name] - ro[name]), axis=0) if rf[name].size else np.zeros(4)
+        for j in range(4):
+            lsb = 2.0 ** -int(design.frac[name][j])
+            lc, pd, pf = None, math.nan, math.nan
+            if rest is not None:
+                sl = rest
+                if name in ("imeas", "ierr", "ic", "u"):
+                    r = sc.servo.current_loop_ratio
+                    sl = slice(rest.start * r, rest.stop * r)
+                a, b = rd[name][sl, j], rf[name][sl, j]
+                half = (len(a) // 2) if len(a) else 0
+                pd, pf = float(np.ptp(a[half:])), float(np.ptp(b[half:]))
+                lc = bool(pf > LIMIT_CYCLE_FACTOR * pd + LIMIT_CYCLE_LSB * lsb)
+            signals.append(SignalAdvice(name, JOINT_NAMES[j], _unit(name, j), _MEANING[name], float(peaks[j]),
+                                        float(margin), int(design.frac[name][j]), float(qerr[j]),
+                                        int(fx.overflows[name][j]), lc, pd, pf))  # fmt: skip
+    bound = {}
+    for c in COMMANDS_FIXED:
+        a, b = rf[c], ro[c]
+        peak = np.max(np.abs(b), axis=0)
+        diff = np.max(np.abs(a - b), axis=0)
+        rel = np.where(peak > 0, diff / np.where(peak > 0, peak, 1.0), np.where(diff > 0, np.inf, 0.0))
+        bound[c] = float(np.max(rel))
+    ped = np.max(np.abs(res_d.q_ref - res_d.q), axis=0)
+    pef = np.max(np.abs(res_f.q_ref - res_f.q), axis=0)
+    nom = run.nominal
+    fixed_peaks = {n: np.max(np.abs(rf[n]), axis=0) for n in active if rf[n].size}
+    return FormatAdvice(
+        sc.name, scenario_digest(sc, nom), sc.run_duration(), float(margin), tuple(signals), design.frac, design,
+        bound, ped, pef, count, 0.0 if rest is None else (rest.stop - rest.start) * sc.servo.servo_period,
+    ), fixed_peaks  # fmt: skip

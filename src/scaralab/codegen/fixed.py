@@ -1,0 +1,554 @@
+"""Fixed-point arithmetic of the exported cascade: 32-bit Q formats, the integer operations the C uses, and two
+emulators of the cascade (``independent``, ``decoupled_feedforward``) as simulator controllers — one in double that
+records every internal signal, one in the integer arithmetic of the fixed-point C, operation for operation.
+
+A signal in format Q(m).n (``m = 31 − n`` integer bits besides the sign) is the int32 ``round(x · 2ⁿ)``: its range
+is ±2^m, its resolution (LSB) 2⁻ⁿ; ``n`` may exceed 31 (a small signal, such as an integral of the position error,
+in a word of fine resolution). Every signal and gain of an axis has its own ``n``. The operations, the same in
+NumPy here and in ``codegen/fixed_cascade.c``:
+
+- a product ``k · x`` to format ``n_t``: the int64 product shifted right by ``n_k + n_x − n_t`` with rounding half
+  up (add 2^(s−1), arithmetic shift), or left by the difference with saturation (:func:`shift`);
+- a sum: the terms, each aligned to the result's format, added in int64, then saturated to int32 once
+  (:func:`saturate`; a saturation is an *overflow*, counted per signal by the emulator);
+- a real number in (an input, the float feedforward): ``floor(x · 2ⁿ + 0.5)``, saturated; out: ``v · 2⁻ⁿ``.
+
+The cascade is the law's (``control/laws/cascade.py``) with two rearrangements that a drive makes: the D filter as
+``df ← α df + β (e − e⁻)`` (α = T_f/(T_f+T), β = K_d/(T_f+T)) and the velocity estimate as ``ŵ ← (1−α_v) ŵ +
+(α_v/T) Δq``. The inverse-dynamics feedforward of ``decoupled_feedforward`` stays in double (the split of a motion
+controller computing the feedforward torque in floating point and a drive running the cascade in fixed point): its
+torque τ_ff is computed in double from the reference and the (dequantised) filtered acceleration and enters the
+fixed-point cascade as the current τ_ff/K_t, rounded to the feedforward current's format.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control.layout import (
+    C_ACC_ALPHA,
+    C_ANTI_WINDUP,
+    C_DT_CURRENT,
+    C_DT_SERVO,
+    C_IDEAL_CURRENT,
+    C_VEL_ALPHA,
+    C_VEL_MEASURED,
+    G_EMFF,
+    G_IMAX,
+    G_KCI,
+    G_KCP,
+    G_KE,
+    G_KT,
+    G_VMAX,
+    G_WMAX,
+)
+from ..control.laws.base import LawCapabilityMissing
+from ..control.laws.cascade import G_AFF, G_DEC, G_KPD, G_KPI, G_KPP, G_KVI, G_KVP, G_SCHED, G_TF, G_VFF
+from ..model.kernels import inverse_dynamics_scalars
+from ..sim.outside import ServoOutput
+from .errors import ExportError
+
+__all__ = [
+    "FIXED_LAWS",
+    "SIGNALS",
+    "GAINS",
+    "FIELD_FORMAT",
+    "Design",
+    "DoubleCascade",
+    "FixedCascade",
+    "Pair",
+    "shift",
+    "saturate",
+    "to_fixed",
+    "check_law",
+    "I32_MIN",
+    "I32_MAX",
+    "MAX_FRAC",
+]
+
+I32_MIN, I32_MAX = -(2**31), 2**31 - 1
+#: |a term| is clipped to 2⁶⁰ before a sum of at most four (far beyond int32, so the sum still saturates; no
+#: int64 overflow)
+BIG = 2**60
+#: the finest format offered: Q(−29).60
+MAX_FRAC = 60
+
+#: the laws with a fixed-point export
+FIXED_LAWS = ("independent", "decoupled_feedforward")
+
+#: the signals of one axis: name, unit (rotary axes; the Z axis' in m), what it is, and whether its resolution is
+#: measured against the encoder count ("position") or against its own peak
+SIGNALS = (
+    ("q", "rad", "absolute position: encoder reading and reference (input)", "position"),
+    ("qd_ref", "rad/s", "reference velocity (input)", "signal"),
+    ("qdd_ref", "rad/s^2", "reference acceleration (input)", "signal"),
+    ("qd_meas", "rad/s", "measured velocity (input; only with a velocity sensor)", "signal"),
+    ("dq", "rad", "encoder difference per servo sample", "position"),
+    ("west", "rad/s", "velocity estimate (state)", "signal"),
+    ("accf", "rad/s^2", "low-passed reference acceleration (state)", "signal"),
+    ("e", "rad", "position error", "position"),
+    ("de", "rad", "position-error difference (the D term's input)", "position"),
+    ("df", "rad/s", "filtered derivative term (state)", "signal"),
+    ("ip", "rad s", "position-loop integral (state)", "signal"),
+    ("w", "rad/s", "speed command before its limit", "signal"),
+    ("ev", "rad/s", "speed error", "signal"),
+    ("iff", "A", "feedforward current (tau_ff/K_t from the float feedforward, plus k_aff accf)", "signal"),
+    ("iv", "rad", "speed-loop integral (state)", "signal"),
+    ("i", "A", "current command before its limit", "signal"),
+    ("imeas", "A", "measured current (input of the current loop)", "signal"),
+    ("ierr", "A", "current error", "signal"),
+    ("ic", "A s", "current-loop integral (state)", "signal"),
+    ("u", "V", "voltage command before its limit", "signal"),
+)
+SIGNAL_NAMES = tuple(s[0] for s in SIGNALS)
+_CURRENT_LOOP = ("imeas", "ierr", "ic", "u")
+
+#: the fixed-point constants: name, meaning, the format of the signal whose limit it is (limits only)
+GAINS = (
+    ("kpp", "position P [1/s]"),
+    ("kpi", "position I [1/s^2]"),
+    ("al", "D filter pole T_f/(T_f + T) [-]"),
+    ("be", "D gain K_d/(T_f + T) [1/s]"),
+    ("vff", "velocity feedforward fraction [-]"),
+    ("kvp", "speed P [A s/rad]"),
+    ("kvi", "speed I [A/rad]"),
+    ("aff", "acceleration feedforward [A s^2/rad]"),
+    ("dt", "servo period [s]"),
+    ("wa", "velocity estimate: 1 - alpha_v [-]"),
+    ("wb", "velocity estimate: alpha_v / T [1/s]"),
+    ("aa0", "acceleration filter: 1 - alpha_a [-]"),
+    ("aa", "acceleration filter: alpha_a [-]"),
+    ("kcp", "current P [V/A]"),
+    ("kci", "current I [V/(A s)]"),
+    ("dtc", "current-loop period [s]"),
+    ("kemf", "back-EMF feedforward emff K_e [V s/rad]"),
+)
+LIMITS = (("wmax", "w", "speed command limit [rad/s]"), ("imax", "i", "current command limit [A]"),
+          ("vmax", "u", "voltage limit [V]"))  # fmt: skip
+
+#: the law's state slots and the signal format each is held in (init: 0/1; tauff: double, the float feedforward)
+FIELD_FORMAT = {"qprev": "q", "west": "west", "accf": "accf", "ic": "ic", "icmd": "i", "ip": "ip", "eprev": "e",
+                "df": "df", "iv": "iv"}  # fmt: skip
+
+
+def check_law(scenario) -> None:
+    """Refuse a law without a fixed-point export (:class:`LawCapabilityMissing`, naming it) and a speed loop with
+    a gain schedule (its scale M̂_jj(q)/J_s is not part of the fixed-point cascade)."""
+    law = scenario.servo.control_law
+    if law.name not in FIXED_LAWS:
+        raise LawCapabilityMissing(
+            law.name, "fixed-point C export", f"the fixed-point export covers {', '.join(FIXED_LAWS)}"
+        )
+    for j, cg in enumerate(scenario.servo.cascade.as_tuple()):
+        if cg.speed_schedule_inertia is not None:
+            raise ExportError(
+                f"servo.cascade axis {j} speed_schedule_inertia = {cg.speed_schedule_inertia!r}: the fixed-point "
+                "export has no speed-loop gain schedule (export in double or float32)"
+            )
+
+
+# ------------------------------------------------------------------------------------------------ the integer ops
+
+
+def shift(v: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """int64 ``v`` (per axis) moved by ``s`` fraction bits: s > 0 right with rounding half up (s > 62: 0), s < 0
+    left (by at most 62), the result clipped to ±2⁶⁰ (``sl_fx_shift`` in C): an operand aligned to a finer format
+    may exceed int32 (the difference of two large speeds in the speed error's format); the sum saturates once."""
+    return Shifter(s)(np.asarray(v, np.int64))
+
+
+class Shifter:
+    """:func:`shift` by a fixed ``s`` per axis (the formats fix every operation's shift), its masks precomputed."""
+
+    def __init__(self, s):
+        s = np.asarray(s, np.int64)
+        self.s = s
+        right = (s >= 0) & (s <= 62)
+        self.sr = np.where(right, s, 0)
+        self.add = np.where(s > 0, np.int64(1) << np.where(right & (s > 0), s - 1, 0), 0)
+        self.left = s < 0
+        self.has_left = bool(self.left.any())
+        self.m = np.minimum(np.where(self.left, -s, 0), 62)
+        self.hi = np.int64(BIG) >> self.m
+        self.zero = s > 62
+        self.has_zero = bool(self.zero.any())
+
+    def __call__(self, v: np.ndarray) -> np.ndarray:
+        r = (v + self.add) >> self.sr
+        if self.has_left:
+            lv = np.where(v > self.hi, _BIG, np.where(v < -self.hi, _NBIG, v << self.m))
+            r = np.where(self.left, lv, r)
+        if self.has_zero:
+            r = np.where(self.zero, 0, r)
+        return np.minimum(np.maximum(r, _NBIG), _BIG)
+
+
+_BIG, _NBIG = np.int64(BIG), np.int64(-BIG)
+_MAX, _MIN = np.int64(I32_MAX), np.int64(I32_MIN)
+
+
+def saturate(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """int64 ``v`` saturated to int32, and where it was (an overflow of the signal's format)."""
+    over = (v > _MAX) | (v < _MIN)
+    return np.minimum(np.maximum(v, _MIN), _MAX), over
+
+
+def to_fixed(x: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Real ``x`` in the format of ``n`` fraction bits: floor(x · 2ⁿ + 0.5), saturated to int32; NaN → 0
+    (``sl_fx_from`` in C)."""
+    y = np.floor(np.ldexp(np.asarray(x, float), np.asarray(n, np.int64)) + 0.5)
+    y = np.where(np.isnan(y), 0.0, np.minimum(np.maximum(y, float(I32_MIN)), float(I32_MAX)))
+    return y.astype(np.int64)
+
+
+def to_real(v: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """int ``v`` of ``n`` fraction bits as a real number (exact in double)."""
+    return np.ldexp(np.asarray(v, float), -np.asarray(n, np.int64))
+
+
+def gain_format(value: float) -> tuple[int, int]:
+    """A constant as (int32, fraction bits): the finest format (n ≤ 62) that holds it; zero is (0, 31)."""
+    v = float(value)
+    if v == 0.0:
+        return 0, 31
+    if not math.isfinite(v):
+        raise ExportError(f"constant {v!r}: not finite: no fixed-point format holds it")
+    n = min(62, 30 - math.floor(math.log2(abs(v))))
+    while abs(math.floor(v * 2.0**n + 0.5)) > I32_MAX:
+        n -= 1
+    if n < -31:
+        raise ExportError(f"constant {v!r}: beyond 2^62, no 32-bit format holds it")
+    return int(math.floor(v * 2.0**n + 0.5)), n
+
+
+# ------------------------------------------------------------------------------------------------ the design
+
+
+@dataclass(frozen=True)
+class Design:
+    """The fixed-point cascade of a prepared run: per signal the fraction bits per axis (``frac``), per constant
+    its int32 values and fraction bits (``k``, ``nk``) and real values (``value``), the limits in their signals'
+    formats, the double constants of the float feedforward (``kt``), and the configuration flags."""
+
+    frac: dict[str, np.ndarray]
+    k: dict[str, np.ndarray]
+    nk: dict[str, np.ndarray]
+    value: dict[str, np.ndarray]
+    limit: dict[str, np.ndarray]
+    limit_value: dict[str, np.ndarray]
+    kt: np.ndarray
+    measured: bool
+    ideal_current: bool
+    anti_windup: bool
+    decouple: bool
+
+    @classmethod
+    def of(cls, run, frac: dict[str, np.ndarray]) -> "Design":
+        cfg, g = run.cfg, run.gains
+        dt, dtc = cfg[C_DT_SERVO], cfg[C_DT_CURRENT]
+        av, aa = cfg[C_VEL_ALPHA], cfg[C_ACC_ALPHA]
+        ones = np.ones(4)
+        values = {
+            "kpp": g[:, G_KPP],
+            "kpi": g[:, G_KPI],
+            "al": g[:, G_TF] / (g[:, G_TF] + dt),
+            "be": g[:, G_KPD] / (g[:, G_TF] + dt),
+            "vff": g[:, G_VFF],
+            "kvp": g[:, G_KVP],
+            "kvi": g[:, G_KVI],
+            "aff": g[:, G_AFF],
+            "dt": dt * ones,
+            "wa": (1.0 - av) * ones,
+            "wb": (av / dt) * ones,
+            "aa0": (1.0 - aa) * ones,
+            "aa": aa * ones,
+            "kcp": g[:, G_KCP],
+            "kci": g[:, G_KCI],
+            "dtc": dtc * ones,
+            "kemf": g[:, G_EMFF] * g[:, G_KE],
+        }
+        k, nk = {}, {}
+        for name, vals in values.items():
+            pairs = [gain_format(v) for v in vals]
+            k[name] = np.array([p[0] for p in pairs], np.int64)
+            nk[name] = np.array([p[1] for p in pairs], np.int64)
+        frac = {name: np.asarray(frac[name], np.int64) for name in SIGNAL_NAMES}
+        limit, limit_value = {}, {}
+        for name, sig, _ in LIMITS:
+            lv = g[:, {"wmax": G_WMAX, "imax": G_IMAX, "vmax": G_VMAX}[name]]
+            limit_value[name] = np.asarray(lv, float)
+            limit[name] = np.minimum(to_fixed(lv, frac[sig]), I32_MAX)
+        return cls(
+            frac, k, nk, {n: np.asarray(v, float) for n, v in values.items()}, limit, limit_value,
+            np.asarray(g[:, G_KT], float), bool(cfg[C_VEL_MEASURED] != 0.0), bool(cfg[C_IDEAL_CURRENT] != 0.0),
+            bool(cfg[C_ANTI_WINDUP] != 0.0), bool(g[0, G_DEC] != 0.0),
+        )  # fmt: skip
+
+    def signals(self) -> tuple[str, ...]:
+        """The signals this design computes (no measured velocity without a sensor, no encoder difference with
+        one, no current-loop signals with an ideal current loop)."""
+        out = []
+        for name in SIGNAL_NAMES:
+            if name == "qd_meas" and not self.measured or name == "dq" and self.measured:
+                continue
+            if name in _CURRENT_LOOP and self.ideal_current:
+                continue
+            out.append(name)
+        return tuple(out)
+
+
+def _against(u, lim, err, aw: bool) -> np.ndarray:
+    """saturated_against, elementwise: the output saturates and integrating err drives it further in."""
+    return aw & (((u > lim) & (err >= 0)) | ((u < -lim) & (err <= 0)))
+
+
+# ------------------------------------------------------------------------------------------------ the emulators
+
+
+class _Recording:
+    """What both emulators share: the prepared run's arrays and the record of every signal, per tick."""
+
+    def _start(self, run) -> None:
+        self.cfg, self.gains, self.p_nom = run.cfg, run.gains, run.p_nom
+        self.ref = (run.ref_q, run.ref_qd, run.ref_qdd)
+        self.rec = {name: [] for name in SIGNAL_NAMES}
+        self.out = {"current": [], "model_torque": [], "voltage": []}
+
+    def _tau(self, n, accf) -> np.ndarray:
+        rq, rqd, _ = self.ref
+        if not self.decouple:
+            return np.zeros(4)
+        t = inverse_dynamics_scalars(self.p_nom, rq[n, 1], rq[n, 2], rqd[n, 0], rqd[n, 1], rqd[n, 2],
+                                     accf[0], accf[1], accf[2], accf[3])  # fmt: skip
+        return np.array(t, float)
+
+    def records(self) -> dict[str, np.ndarray]:
+        """Each signal over the run (n_ticks, 4) in SI units: servo signals per servo sample, the current loop's
+        per current-loop tick; and the commands ``current``, ``model_torque``, ``voltage``."""
+        out = {name: np.array(v, float).reshape(-1, 4) for name, v in self.rec.items()}
+        out.update({name: np.array(v, float).reshape(-1, 4) for name, v in self.out.items()})
+        return out
+
+
+class DoubleCascade(_Recording):
+    """The cascade in double, the law's operations in the law's order (equal to its compiled step: tests), as an
+    :class:`~scaralab.sim.outside.OutsideController` that records every internal signal (:data:`SIGNALS`)."""
+
+    def reset(self, run) -> None:
+        self._start(run)
+        s, lay = run.state, run.scenario.servo.control_law.layout
+        self.st = {name: s[:, lay.s(name)].astype(float).copy() for name in (*FIELD_FORMAT, "init", "tauff")}
+        cfg = self.cfg
+        self.measured, self.ideal = cfg[C_VEL_MEASURED] != 0.0, cfg[C_IDEAL_CURRENT] != 0.0
+        self.aw, self.decouple = cfg[C_ANTI_WINDUP] != 0.0, self.gains[0, G_DEC] != 0.0
+
+    def servo(self, n, q_meas, qd_meas) -> ServoOutput:
+        st, g, cfg, r = self.st, self.gains, self.cfg, self.rec
+        rq, rqd, rqdd = self.ref
+        dt, av, aa = cfg[C_DT_SERVO], cfg[C_VEL_ALPHA], cfg[C_ACC_ALPHA]
+        qm, qr, qdr, qddr = np.asarray(q_meas, float), rq[n], rqd[n], rqdd[n]
+        first = st["init"] == 0.0
+        st["qprev"] = np.where(first, qm, st["qprev"])
+        st["west"] = np.where(first, qd_meas if self.measured else 0.0, st["west"])
+        st["accf"] = np.where(first, qddr, st["accf"])
+        st["eprev"] = np.where(first, qr - qm, st["eprev"])
+        st["init"] = np.where(first, 1.0, st["init"])
+        if self.measured:
+            st["west"] = np.asarray(qd_meas, float).copy()
+            r["qd_meas"].append(st["west"].copy())
+        else:
+            dq = qm - st["qprev"]
+            st["west"] = st["west"] + av * (dq / dt - st["west"])
+            r["dq"].append(dq)
+        st["qprev"] = qm.copy()
+        st["accf"] = st["accf"] + aa * (qddr - st["accf"])
+        tau = self._tau(n, st["accf"])
+        e = qr - qm
+        de = e - st["eprev"]
+        st["df"] = (g[:, G_TF] * st["df"] + g[:, G_KPD] * de) / (g[:, G_TF] + dt)
+        st["eprev"] = e
+        w = g[:, G_KPP] * e + g[:, G_KPI] * st["ip"] + st["df"] + g[:, G_VFF] * qdr
+        wc = np.clip(w, -g[:, G_WMAX], g[:, G_WMAX])
+        st["ip"] = np.where(_against(w, g[:, G_WMAX], e, self.aw), st["ip"], st["ip"] + e * dt)
+        ev = wc - st["west"]
+        iff = tau / g[:, G_KT] + g[:, G_AFF] * st["accf"]
+        i = g[:, G_KVP] * ev + g[:, G_KVI] * st["iv"] + iff
+        st["icmd"] = np.clip(i, -g[:, G_IMAX], g[:, G_IMAX])
+        st["iv"] = np.where(_against(i, g[:, G_IMAX], ev, self.aw), st["iv"], st["iv"] + ev * dt)
+        st["tauff"] = tau
+        r["q"].append(np.maximum(np.abs(qm), np.abs(qr)))
+        for name, v in (("qd_ref", qdr), ("qdd_ref", qddr), ("west", st["west"]), ("accf", st["accf"]), ("e", e),
+                        ("de", de), ("df", st["df"]), ("ip", st["ip"]), ("w", w), ("ev", ev), ("iff", iff),
+                        ("iv", st["iv"]), ("i", i)):  # fmt: skip
+            r[name].append(np.array(v, float))
+        self.out["current"].append(st["icmd"].copy())
+        self.out["model_torque"].append(tau.copy())
+        return ServoOutput(st["icmd"].copy(), st["west"].copy(), tau.copy())
+
+    def current(self, i_cmd, i_meas) -> np.ndarray:
+        if self.ideal:
+            v = np.zeros(4)
+            self.out["voltage"].append(v)
+            return v
+        st, g, r = self.st, self.gains, self.rec
+        err = np.asarray(i_cmd, float) - np.asarray(i_meas, float)
+        u = g[:, G_KCP] * err + g[:, G_KCI] * st["ic"] + g[:, G_EMFF] * g[:, G_KE] * st["west"]
+        v = np.clip(u, -g[:, G_VMAX], g[:, G_VMAX])
+        st["ic"] = np.where(_against(u, g[:, G_VMAX], err, self.aw), st["ic"], st["ic"] + err * self.cfg[C_DT_CURRENT])
+        for name, x in (("imeas", i_meas), ("ierr", err), ("ic", st["ic"]), ("u", u)):
+            r[name].append(np.array(x, float))
+        self.out["voltage"].append(v.copy())
+        return v
+
+
+class FixedCascade(_Recording):
+    """The cascade in the integer arithmetic of the fixed-point C (``codegen/fixed_cascade.c``), operation for
+    operation, as an :class:`~scaralab.sim.outside.OutsideController` on a :class:`Design`. Records every signal
+    (dequantised) and counts its overflows per axis (``overflows``, with the first tick of each in ``first``)."""
+
+    def __init__(self, design: Design):
+        self.d = design
+
+    def reset(self, run) -> None:
+        self._start(run)
+        d = self.d
+        self.measured, self.ideal, self.aw, self.decouple = d.measured, d.ideal_current, d.anti_windup, d.decouple
+        s, lay = run.state, run.scenario.servo.control_law.layout
+        self.st = {f: to_fixed(s[:, lay.s(f)], d.frac[sig]) for f, sig in FIELD_FORMAT.items()}
+        self.st["init"] = (s[:, lay.s("init")] != 0.0).astype(np.int64)
+        self.tauff = s[:, lay.s("tauff")].astype(float).copy()
+        self.overflows = {name: np.zeros(4, np.int64) for name in SIGNAL_NAMES}
+        self.first = {name: np.full(4, -1, np.int64) for name in SIGNAL_NAMES}
+        self.tick = {"servo": 0, "current": 0}
+        # the shifts of every operation, fixed by the formats
+        f, nk = d.frac, d.nk
+        self.sh = {
+            "qe": f["q"] - f["e"], "qdq": f["q"] - f["dq"], "ede": f["e"] - f["de"],
+            "west_a": f["west"] + nk["wa"] - f["west"], "west_b": f["dq"] + nk["wb"] - f["west"],
+            "accf_a": f["accf"] + nk["aa0"] - f["accf"], "accf_b": f["qdd_ref"] + nk["aa"] - f["accf"],
+            "df_a": f["df"] + nk["al"] - f["df"], "df_b": f["de"] + nk["be"] - f["df"],
+            "w_e": f["e"] + nk["kpp"] - f["w"], "w_ip": f["ip"] + nk["kpi"] - f["w"], "w_df": f["df"] - f["w"],
+            "w_qd": f["qd_ref"] + nk["vff"] - f["w"], "ip": f["e"] + nk["dt"] - f["ip"],
+            "ev_w": f["w"] - f["ev"], "ev_west": f["west"] - f["ev"], "iff_a": f["accf"] + nk["aff"] - f["iff"],
+            "i_ev": f["ev"] + nk["kvp"] - f["i"], "i_iv": f["iv"] + nk["kvi"] - f["i"], "i_iff": f["iff"] - f["i"],
+            "iv": f["ev"] + nk["dt"] - f["iv"], "ie_i": f["i"] - f["ierr"], "ie_m": f["imeas"] - f["ierr"],
+            "u_e": f["ierr"] + nk["kcp"] - f["u"], "u_ic": f["ic"] + nk["kci"] - f["u"],
+            "u_w": f["west"] + nk["kemf"] - f["u"], "ic": f["ierr"] + nk["dtc"] - f["ic"],
+            "qdm": f["qd_meas"] - f["west"],
+        }  # fmt: skip
+        self.sh = {name: Shifter(v) for name, v in self.sh.items()}
+
+    def _sat(self, name: str, v: np.ndarray, which: str, where=None) -> np.ndarray:
+        out, over = saturate(v)
+        if where is not None:
+            over = over & where
+        if over.any():
+            self.overflows[name] += over
+            self.first[name] = np.where((self.first[name] < 0) & over, self.tick[which], self.first[name])
+        return out
+
+    def _rec(self, name: str, v: np.ndarray) -> None:
+        self.rec[name].append(to_real(v, self.d.frac[name]))
+
+    def servo(self, n, q_meas, qd_meas) -> ServoOutput:
+        d, st, sh, k = self.d, self.st, self.sh, self.d.k
+        f = d.frac
+        rq, rqd, rqdd = self.ref
+        self.tick["servo"] = n
+        qm, qr = to_fixed(q_meas, f["q"]), to_fixed(rq[n], f["q"])
+        qdr, qddr = to_fixed(rqd[n], f["qd_ref"]), to_fixed(rqdd[n], f["qdd_ref"])
+        first = st["init"] == 0
+        if first.any():
+            st["qprev"] = np.where(first, qm, st["qprev"])
+            st["west"] = np.where(first, to_fixed(qd_meas, f["west"]) if self.measured else 0, st["west"])
+            st["accf"] = np.where(first, to_fixed(rqdd[n], f["accf"]), st["accf"])
+            st["eprev"] = np.where(first, self._sat("e", sh["qe"](qr - qm), "servo"), st["eprev"])
+            st["init"] = np.where(first, 1, st["init"])
+        if self.measured:
+            qdm = to_fixed(qd_meas, f["qd_meas"])
+            st["west"] = self._sat("west", sh["qdm"](qdm), "servo")
+            self._rec("qd_meas", qdm)
+        else:
+            dq = self._sat("dq", sh["qdq"](qm - st["qprev"]), "servo")
+            st["west"] = self._sat("west", sh["west_a"](st["west"] * k["wa"]) + sh["west_b"](dq * k["wb"]),
+                                   "servo")  # fmt: skip
+            self._rec("dq", dq)
+        st["qprev"] = qm
+        st["accf"] = self._sat("accf", sh["accf_a"](st["accf"] * k["aa0"]) + sh["accf_b"](qddr * k["aa"]),
+                               "servo")  # fmt: skip
+        tau = self._tau(n, to_real(st["accf"], f["accf"]))
+        e = self._sat("e", sh["qe"](qr - qm), "servo")
+        de = self._sat("de", sh["ede"](e - st["eprev"]), "servo")
+        st["df"] = self._sat("df", sh["df_a"](st["df"] * k["al"]) + sh["df_b"](de * k["be"]), "servo")
+        st["eprev"] = e
+        w = self._sat("w", sh["w_e"](e * k["kpp"]) + sh["w_ip"](st["ip"] * k["kpi"])
+                      + sh["w_df"](st["df"]) + sh["w_qd"](qdr * k["vff"]), "servo")  # fmt: skip
+        wl = d.limit["wmax"]
+        wc = np.minimum(np.maximum(w, -wl), wl)
+        grow = ~_against(w, wl, e, self.aw)
+        st["ip"] = np.where(grow, self._sat("ip", st["ip"] + sh["ip"](e * k["dt"]), "servo", grow), st["ip"])
+        ev = self._sat("ev", sh["ev_w"](wc) - sh["ev_west"](st["west"]), "servo")
+        iff = self._sat("iff", to_fixed(tau / d.kt, f["iff"]) + sh["iff_a"](st["accf"] * k["aff"]), "servo")
+        i = self._sat("i", sh["i_ev"](ev * k["kvp"]) + sh["i_iv"](st["iv"] * k["kvi"])
+                      + sh["i_iff"](iff), "servo")  # fmt: skip
+        il = d.limit["imax"]
+        st["icmd"] = np.minimum(np.maximum(i, -il), il)
+        grow = ~_against(i, il, ev, self.aw)
+        st["iv"] = np.where(grow, self._sat("iv", st["iv"] + sh["iv"](ev * k["dt"]), "servo", grow), st["iv"])
+        self.tauff = tau
+        self.rec["q"].append(np.maximum(np.abs(to_real(qm, f["q"])), np.abs(to_real(qr, f["q"]))))
+        for name, v in (("qd_ref", qdr), ("qdd_ref", qddr), ("west", st["west"]), ("accf", st["accf"]), ("e", e),
+                        ("de", de), ("df", st["df"]), ("ip", st["ip"]), ("w", w), ("ev", ev), ("iff", iff),
+                        ("iv", st["iv"]), ("i", i)):  # fmt: skip
+            self._rec(name, v)
+        icmd = to_real(st["icmd"], f["i"])
+        self.out["current"].append(icmd)
+        self.out["model_torque"].append(tau.copy())
+        return ServoOutput(icmd, to_real(st["west"], f["west"]), tau.copy())
+
+    def current(self, i_cmd, i_meas) -> np.ndarray:
+        if self.ideal:
+            v = np.zeros(4)
+            self.out["voltage"].append(v)
+            return v
+        d, st, sh, k, f = self.d, self.st, self.sh, self.d.k, self.d.frac
+        ic_in, im = to_fixed(i_cmd, f["i"]), to_fixed(i_meas, f["imeas"])
+        err = self._sat("ierr", sh["ie_i"](ic_in) - sh["ie_m"](im), "current")
+        u = self._sat("u", sh["u_e"](err * k["kcp"]) + sh["u_ic"](st["ic"] * k["kci"])
+                      + sh["u_w"](st["west"] * k["kemf"]), "current")  # fmt: skip
+        vl = d.limit["vmax"]
+        vq = np.minimum(np.maximum(u, -vl), vl)
+        grow = ~_against(u, vl, err, self.aw)
+        st["ic"] = np.where(grow, self._sat("ic", st["ic"] + sh["ic"](err * k["dtc"]), "current", grow), st["ic"])
+        self.tick["current"] += 1
+        for name, x in (("imeas", im), ("ierr", err), ("ic", st["ic"]), ("u", u)):
+            self._rec(name, x)
+        v = to_real(vq, f["u"])
+        self.out["voltage"].append(v)
+        return v
+
+
+class Pair:
+    """Two controllers on the same inputs: ``driver``'s commands drive the plant, ``observer`` runs beside it on a
+    copy of the initial state (an :class:`~scaralab.sim.outside.OutsideController`)."""
+
+    def __init__(self, driver, observer):
+        self.driver, self.observer = driver, observer
+
+    def reset(self, run) -> None:
+        self.observer.reset(dataclasses.replace(run, state=run.state.copy()))
+        self.driver.reset(run)
+
+    def servo(self, n, q_meas, qd_meas) -> ServoOutput:
+        out = self.driver.servo(n, q_meas, qd_meas)
+        self.observer.servo(n, q_meas.copy(), qd_meas.copy())
+        return out
+
+    def current(self, i_cmd, i_meas) -> np.ndarray:
+        v = self.driver.current(i_cmd, i_meas)
+        self.observer.current(np.array(i_cmd, float), np.array(i_meas, float))
+        return v

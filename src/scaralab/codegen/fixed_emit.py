@@ -1,0 +1,238 @@
+"""The fixed-point C emitter: the header and source of a scenario's cascade in 32-bit fixed point on a
+:class:`~scaralab.codegen.fixed.Design` (the advisor's formats, :mod:`.advisor`).
+
+The interface is the double/float export's (``init``, ``step``, ``current_step`` on double inputs and outputs in SI
+units: the conversion to and from the Q formats is the first and last operation of each call, where a drive reads
+its encoder and writes its PWM) plus ``<prefix>_load``, which sets the state from a law's state in SI units (a
+settled start). The state is int32_t in each field's format; the model torque ``tauff`` is double (the float
+feedforward). The C of the cascade is ``codegen/fixed_cascade.c``; here the formats and constants are generated,
+each with its meaning, unit, format and (from an advice) the observed peak.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..model import kernels
+from ..model.records import JOINT_NAMES
+from .constants import Precision, comment, constant_declarations, provenance
+from .emit import _IDENT, CSources, _keep_used, _signatures
+from .errors import ExportError
+from .fixed import FIELD_FORMAT, GAINS, LIMITS, SIGNALS, Design
+from .names import fields
+
+__all__ = ["FIXED_C", "emit_fixed"]
+
+FIXED_C = Path(__file__).with_name("fixed_cascade.c")
+DYNAMICS_C = Path(kernels.__file__).with_suffix(".c")
+
+SPLIT = (
+    "mixed design: the inverse-dynamics feedforward torque in double (a motion controller's floating-point share), "
+    "the cascade and the current loop in 32-bit fixed point (the drive's)"
+)
+
+
+def _arr(values, ctype: str = "int") -> str:
+    return "{" + ", ".join(str(int(v)) for v in values) + "}"
+
+
+def _q(n: int) -> str:
+    return f"Q{31 - int(n)}.{int(n)}"
+
+
+def _signal_lines(design: Design, advice) -> list[str]:
+    out = ["/* ---- the signals' Q formats: fraction bits n of Q(31-n).n per axis {shoulder, elbow, wrist, z} ---- */"]
+    active = design.signals()
+    for name, unit, meaning, _ in SIGNALS:
+        fr = design.frac[name]
+        parts = []
+        for j in range(4):
+            rng = (2**31 - 1) * 2.0 ** -int(fr[j])
+            peak = ""
+            if advice is not None and name in active:
+                peak = f" peak {advice.signal(name, j).peak:.3g},"
+            parts.append(f"{JOINT_NAMES[j]} {_q(fr[j])} ({peak} range {rng:.3g})".replace("( ", "("))
+        margin = f"; margin {advice.margin:g} over the observed peak" if advice is not None else ""
+        used = "" if name in active else " (not computed by this configuration)"
+        out.append(f"/* {name}: {comment(meaning)} [{unit}; m for z]{used}: {'; '.join(parts)}{margin} */")
+        out.append(f"static const int N_{name.upper()}[4] = {_arr(fr)};")
+    return out
+
+
+def _constant_lines(design: Design) -> list[str]:
+    out = ["", "/* ---- the constants in fixed point: K_<NAME>[4] (int32_t) of NK_<NAME>[4] fraction bits ---- */"]
+    for name, meaning in GAINS:
+        vals = ", ".join(f"{v:.9g}" for v in design.value[name])
+        out.append(f"/* {name}: {comment(meaning)} = {{{vals}}} */")
+        out.append(f"static const int32_t K_{name.upper()}[4] = {_arr(design.k[name])};")
+        out.append(f"static const int NK_{name.upper()}[4] = {_arr(design.nk[name])};")
+    out.append("\n/* ---- the limits in their signals' formats ---- */")
+    for name, sig, meaning in LIMITS:
+        vals = ", ".join(f"{v:.9g}" for v in design.limit_value[name])
+        out.append(f"/* {name}: {comment(meaning)} = {{{vals}}}, in the format of {sig} */")
+        out.append(f"static const int32_t L_{name.upper()}[4] = {_arr(design.limit[name])};")
+    kt = ", ".join(repr(float(v)) for v in design.kt)
+    out.append("\n/* the nominal torque constant [N m/A or N/A] of the float feedforward tau_ff / K_t */")
+    out.append(f"static const double KT_D[4] = {{{kt}}};")
+    return out
+
+
+def _types(prefix: str, layout, design: Design) -> str:
+    lines = [
+        "#include <stdint.h>",
+        "",
+        "/* the interface type (double: inputs and outputs in SI units, converted at the entry and exit of each call) */",
+        f"typedef double {prefix}_real;",
+        f"typedef double {prefix}_pos;",
+        "",
+        "/* one axis' controller state: the law's state slots (control/layout.py), each int32_t in its signal's Q",
+        " * format (N_<SIGNAL> in the .c file); tauff, the float feedforward's torque, in double */",
+        "typedef struct {",
+    ]
+    for f in fields(layout.state):
+        if f.name == "tauff":
+            lines.append(f"    double tauff; /* {comment(f.meaning)} */")
+        elif f.name == "init":
+            lines.append(f"    int32_t init; /* {comment(f.meaning)} */")
+        else:
+            sig = FIELD_FORMAT[f.name]
+            fmts = ", ".join(_q(n) for n in design.frac[sig])
+            lines.append(f"    int32_t {f.name}; /* {comment(f.meaning)}: the format of {sig} ({fmts}) */")
+    lines += [
+        f"}} {prefix}_axis;",
+        "",
+        "/* the controller's state: the caller owns it (no globals, no allocation); axes shoulder, elbow, wrist, z */",
+        "typedef struct {",
+        f"    {prefix}_axis axis[4];",
+        f"}} {prefix}_state;",
+    ]
+    return "\n".join(lines)
+
+
+def _load_signature(prefix: str) -> str:
+    return f"void {prefix}_load({prefix}_state *s, const double *v, int n_state)"
+
+
+def _header(prefix, law, design, top, servo_period, ratio) -> str:
+    guard = f"{prefix.upper()}_H"
+    init, step, current = _signatures(prefix)
+    return "\n".join([
+        top,
+        f"#ifndef {guard}",
+        f"#define {guard}",
+        "",
+        f"#define {prefix.upper()}_SERVO_PERIOD_S {servo_period!r} /* call {prefix}_step once per servo period */",
+        f"#define {prefix.upper()}_CURRENT_LOOP_RATIO {ratio} /* {prefix}_current_step this many times per servo"
+        " period, after its step */",
+        f"#define {prefix.upper()}_FIXED_POINT 1 /* 32-bit fixed point, saturating; formats in {prefix}.c */",
+        "",
+        _types(prefix, law.layout, design),
+        "",
+        "/* the drive just enabled: every loop memory zero (the first step starts the filters from its inputs) */",
+        f"{init};",
+        "",
+        "/* set the state from a law's state in SI units: v[j * n_state + slot], the layout's slots (a settled start) */",
+        f"{_load_signature(prefix)};",
+        "",
+        "/* one servo sample: encoder positions q_meas [rad, m], measured velocities qd_meas (read only where the",
+        " * scenario has a velocity sensor), the reference q_ref, qd_ref, qdd_ref of this sample -> the current",
+        " * command i_cmd [A]; s->axis[j].tauff holds the model torque (double), s->axis[j].west the velocity estimate",
+        " * (in its Q format) */",
+        f"{step};",
+        "",
+        "/* one current-loop sample: the active current command and the measured winding current [A] -> the",
+        " * voltage command v_out [V] (zero with an ideal current loop) */",
+        f"{current};",
+        "",
+        f"#endif /* {guard} */",
+        "",
+    ])  # fmt: skip
+
+
+def _api(prefix: str, law) -> str:
+    init, step, current = _signatures(prefix)
+    flds = fields(law.layout.state)
+    zero = [f"        s->axis[j].{f.name} = 0;" for f in flds]
+    load = []
+    for f in flds:
+        src = f"v[j * n_state + {f.slots[0]}]"
+        if f.name == "tauff":
+            load.append(f"        s->axis[j].tauff = {src};")
+        elif f.name == "init":
+            load.append(f"        s->axis[j].init = {src} != 0.0 ? 1 : 0;")
+        else:
+            load.append(f"        s->axis[j].{f.name} = sl_fx_from({src}, N_{FIELD_FORMAT[f.name].upper()}[j]);")
+    return "\n".join([
+        "/* ---- the public functions ---- */",
+        init, "{", "    int j;", "    for (j = 0; j < 4; ++j) {", *zero, "    }", "}", "",
+        _load_signature(prefix), "{", "    int j;", "    for (j = 0; j < 4; ++j) {", *load, "    }", "}", "",
+        step, "{", "    int j;", "    sl_fixed_step(s->axis, q_meas, qd_meas, q_ref, qd_ref, qdd_ref);",
+        "    for (j = 0; j < 4; ++j) {", "        i_cmd[j] = sl_fx_to(s->axis[j].icmd, N_I[j]);", "    }", "}", "",
+        current, "{", "    sl_fixed_current_step(s->axis, i_cmd, i_meas, v_out);", "}", "",
+    ])  # fmt: skip
+
+
+def emit_fixed(scenario, run, design: Design, *, prefix: str = "scaralab_servo", digest: str, source=None,
+               advice=None) -> CSources:  # fmt: skip
+    """The header and source of ``scenario``'s cascade in fixed point on ``design`` (``advice``: the advisor's
+    result it came from, whose peaks the constants' comments quote)."""
+    if not _IDENT.match(prefix):
+        raise ExportError(
+            f"prefix = {prefix!r}: must be a C identifier (letters, digits, _; not starting with a digit)"
+        )
+    law = scenario.servo.control_law
+    top = provenance(scenario, law, Precision.DOUBLE, digest, source=source)
+    arith = " *   precision       : fixed point (32-bit Q formats, int64 intermediates, saturating); interface in double"
+    lines = [arith if "precision       :" in ln else ln for ln in top.split("\n")]
+    if design.decouple:
+        lines.insert(-1, f" *   split           : {comment(SPLIT)}")
+    top = "\n".join(lines)
+    header = _header(prefix, law, design, top, scenario.servo.servo_period, scenario.servo.current_loop_ratio)
+    nominal = ""
+    if design.decouple:
+        decl = constant_declarations(law, run.cfg, run.gains, run.p_nom, Precision.DOUBLE)
+        nom = "\n".join(ln for ln in decl.split("\n") if ln.startswith("static const real_t NOM_"))
+        dynamics = DYNAMICS_C.read_text()
+        nominal = "\n".join(["", "/* ---- the nominal robot of the float feedforward (payload folded into link 3) ---- */",
+                             _keep_used(nom, dynamics), "", f"/* ---- {DYNAMICS_C.name} ---- */", dynamics])  # fmt: skip
+    src = "\n".join([
+        top,
+        f'#include "{prefix}.h"',
+        "#include <math.h>",
+        "#include <stdint.h>",
+        "",
+        f"typedef {prefix}_real real_t;",
+        f"typedef {prefix}_pos pos_t;",
+        f"typedef {prefix}_axis sl_axis;",
+        "#define RL(x) ((real_t)(x))",
+        "#define SL_COS cos",
+        "#define SL_SIN sin",
+        f"#define SL_FX_MEASURED {1 if design.measured else 0} /* the velocity is measured (qd_meas) */",
+        f"#define SL_FX_IDEAL_CURRENT {1 if design.ideal_current else 0} /* ideal current loop: zero volts */",
+        f"#define SL_FX_ANTI_WINDUP {1 if design.anti_windup else 0} /* conditional integration in every PI */",
+        f"#define SL_FX_DECOUPLE {1 if design.decouple else 0} /* the inverse-dynamics feedforward, in double */",
+        "",
+        *_signal_lines(design, advice),
+        *_constant_lines(design),
+        nominal,
+        "",
+        f"/* ---- {FIXED_C.name} ---- */",
+        FIXED_C.read_text(),
+        _api(prefix, law),
+    ])  # fmt: skip
+    return CSources(prefix, Precision.DOUBLE, law, digest, header, src, scenario.servo.servo_period,
+                    scenario.servo.current_loop_ratio, fixed=design)  # fmt: skip
+
+
+def state_to_fixed(design: Design, layout, state: np.ndarray) -> np.ndarray:
+    """A law's (4, n_state) state in SI units as the fixed-point state's integers (what ``<prefix>_load`` sets)."""
+    from .fixed import to_fixed
+
+    out = np.zeros_like(state, dtype=float)
+    for name, sig in FIELD_FORMAT.items():
+        out[:, layout.s(name)] = to_fixed(state[:, layout.s(name)], design.frac[sig])
+    out[:, layout.s("init")] = state[:, layout.s("init")] != 0.0
+    out[:, layout.s("tauff")] = state[:, layout.s("tauff")]
+    return out
