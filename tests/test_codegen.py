@@ -321,8 +321,8 @@ def test_a_folder_that_cannot_be_written_or_holds_other_files_is_refused(tmp_pat
     with pytest.raises(ExportError, match="holds other files"):
         export_c(scenario, other)
     assert [p.name for p in other.iterdir()] == ["notes.txt"]
-    with pytest.raises(ExportError, match="precision = 'fixed'"):
-        export_c(scenario, tmp_path / "c", "fixed")
+    with pytest.raises(ExportError, match="precision = 'fixed16'"):  # fixed point: tests/test_codegen_fixed.py
+        export_c(scenario, tmp_path / "c", "fixed16")
     with pytest.raises(ExportError, match="prefix = '2servo': must be a C identifier"):
         export_c(scenario, tmp_path / "c", prefix="2servo")
     with pytest.raises(ExportError, match="vector_duration = 0"):

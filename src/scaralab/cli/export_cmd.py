@@ -117,13 +117,17 @@ def export_c_command(
     out: Optional[Path] = typer.Option(
         None, "--out", "-o", help="The folder to write (replaced if an earlier export)."
     ),
-    precision: str = typer.Option("double", "--precision", "-p", help="Arithmetic: double or float32."),
+    precision: str = typer.Option("double", "--precision", "-p", help="Arithmetic: double, float32 or fixed."),
+    margin: float = typer.Option(
+        2.0, "--margin", help="Fixed point: each Q format's range over the signal's peak on the run (>= 1)."
+    ),
     prefix: str = typer.Option("scaralab_servo", "--prefix", help="Name of the files and prefix of the C functions."),
     vector_duration: float = typer.Option(0.25, "--vector-duration", help="Seconds of the run in the test vectors."),
 ) -> None:
     """Write the scenario's servo controller as dependency-free C99 (init, servo step, current-loop step, a state
     struct the caller owns), with test vectors, a C harness and a Makefile: `make test` in the folder checks the C
-    against the vectors (docs/codegen.md)."""
+    against the vectors (docs/codegen.md). With --precision fixed the format advisor runs the scenario first
+    (its whole run, twice: double and the fixed-point emulation) and prints its table of the shoulder's signals."""
     from ..codegen import export_c
     from ..io import load_scenario
 
@@ -131,13 +135,31 @@ def export_c_command(
         fail(ScaralabError("--out: the folder to write the C files into is required"))
     try:
         sc = load_scenario(scenario)
-        done = export_c(sc, out, precision, prefix=prefix, vector_duration=vector_duration, source=scenario)
+        advice = None
+        if precision == "fixed":
+            from ..codegen import advise_formats
+
+            advice = advise_formats(sc, margin=margin)
+        done = export_c(
+            sc, out, precision, prefix=prefix, vector_duration=vector_duration, source=scenario, formats=advice
+        )
     except (ScaralabError, ValueError) as exc:
         fail(exc)
     except OSError as exc:
         fail(ScaralabError(f"{out}: cannot write: {exc}"))
-    Console(highlight=False, soft_wrap=True).print(
-        f"wrote {done.folder}: law {done.law}, {done.precision.value}, {', '.join(p.name for p in done.files.values())}"
+    console = Console(highlight=False, soft_wrap=True)
+    kind = getattr(done.precision, "value", done.precision)
+    console.print(
+        f"wrote {done.folder}: law {done.law}, {kind}, {', '.join(p.name for p in done.files.values())}"
         f" ({done.vector_samples} servo samples of test vectors; `make -C {done.folder} test` checks them)",
         markup=False,
     )
+    if advice is not None:
+        console.print(advice.text(axes=("shoulder",)), markup=False)
+        bound = ", ".join(f"{k} {v:.3g}" for k, v in advice.command_bound.items())
+        cost = " ".join(f"{c:+.3g}" for c in advice.tracking_cost_counts)
+        console.print(
+            f"commands' largest |fixed - double| / peak: {bound}; peak tracking error, fixed - double, in encoder "
+            f"counts per axis: {cost}; overflows: {advice.overflows}",
+            markup=False,
+        )

@@ -209,15 +209,46 @@ def advise_formats(scenario, *, margin: float = 2.0, min_bits: int = 16, duratio
     res_d = simulate_with_plant(sc, EnginePlant(sc), controller=Pair(LawController(), ref))
     rd = ref.records()
     peaks = {name: (np.max(np.abs(rd[name]), axis=0) if rd[name].size else np.zeros(4)) for name, *_ in SIGNALS}
+    for name, floor in _count_floor(Design.of(run, _formats(peaks, margin, count, min_bits)), count).items():
+        peaks[name] = np.maximum(peaks[name], floor)  # a position error moves by a count, whatever the double run held
     design = Design.of(run, _formats(peaks, margin, count, min_bits))
     advice, fixed_peaks = _assess(sc, run, design, margin, rd, res_d, count, peaks)
-    # the fixed-point run's quantisation noise can exceed a signal the double run holds near zero (a settled axis'
-    # current error): then the formats hold margin × the larger of the two runs' peaks
-    if any(np.any(fixed_peaks[n] * margin > (2**31 - 1) * 2.0 ** -design.frac[n]) for n in design.signals()):
-        peaks = {n: np.maximum(peaks[n], fixed_peaks.get(n, 0.0)) for n in peaks}
+    # the fixed-point run's quantisation noise can exceed a signal the double run holds near zero (a settled
+    # axis' speed error): then the formats hold margin × the larger of the two runs' peaks (a saturated signal's
+    # peak times 4), up to three times more
+    for _ in range(3):
+        over = {n for n in design.signals() if np.any(fixed_peaks[n] * margin > _range(design.frac[n]))}
+        if not over:
+            break
+        for n in over:
+            grow = np.where(advice_overflows(advice, n) > 0, 4.0, 1.0)
+            peaks[n] = np.maximum(peaks[n], fixed_peaks[n] * grow)
         design = Design.of(run, _formats(peaks, margin, count, min_bits))
-        advice, _ = _assess(sc, run, design, margin, rd, res_d, count, peaks)
+        advice, fixed_peaks = _assess(sc, run, design, margin, rd, res_d, count, peaks)
     return advice
+
+
+def _count_floor(design: Design, count: np.ndarray) -> dict[str, np.ndarray]:
+    """Per signal the loops' response to one encoder count of position error (and of velocity estimate): the
+    least range a format must hold, since the fixed-point run moves an axis by a count where the double run may
+    hold it still."""
+    v = design.value
+    c = np.asarray(count, float)
+    west = v["wb"] * c
+    w = (v["kpp"] + v["be"]) * c
+    ev = w + west
+    i = v["kvp"] * ev
+    return {"dq": c, "e": c, "de": c, "df": v["be"] * c, "ip": v["dt"] * c, "west": west, "w": w, "ev": ev,
+            "iv": v["dt"] * ev, "i": i, "ierr": i, "ic": v["dtc"] * i, "u": v["kcp"] * i + v["kemf"] * west}  # fmt: skip
+
+
+def _range(frac) -> np.ndarray:
+    return (2**31 - 1) * np.ldexp(1.0, -np.asarray(frac, np.int64))
+
+
+def advice_overflows(advice: FormatAdvice, name: str) -> np.ndarray:
+    """Per axis the overflows of signal ``name`` on the advice's fixed-point run."""
+    return np.array([advice.signal(name, j).overflows for j in range(4)])
 
 
 def _formats(peaks, margin, count, min_bits) -> dict[str, np.ndarray]:
@@ -299,6 +330,9 @@ def _assess(sc, run, design, margin, rd, res_d, count, peaks_from) -> FormatAdvi
     bound = {}
     for c in COMMANDS_FIXED:
         a, b = rf[c], ro[c]
+        if not a.size:  # no current-loop ticks with an ideal current loop
+            bound[c] = 0.0
+            continue
         peak = np.max(np.abs(b), axis=0)
         diff = np.max(np.abs(a - b), axis=0)
         rel = np.where(peak > 0, diff / np.where(peak > 0, peak, 1.0), np.where(diff > 0, np.inf, 0.0))
