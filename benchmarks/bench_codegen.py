@@ -21,6 +21,13 @@
   tracking error of the rotary axes in float32 against double (the run's peak and the worst axis, relative);
   ``fidelity_float32_accumulators_<law>``: the same float32 differences on the shoulder move with the integrators'
   accumulators in float32 too (why the export keeps them in double). The table in docs/codegen.md.
+* ``fixed_<law>`` (the cascade laws, the whole shoulder 0 → 180° move): ``scaralab.codegen.advise_formats`` (its
+  wall seconds, the command bounds, overflows, limit cycles, the tracking cost in encoder counts, the shoulder's
+  formats) and the back-to-back run of the fixed-point C in the simulator on its formats (``run_sil(...,
+  "fixed")``: the differences from the compiled double step, which must be within the advisor's bound);
+  ``step_<law>_fixed``: the fixed-point step's host time and callgrind count as above; ``export_sil_fixed``: export
+  + compile + back-to-back run of the folded move on given formats (the advisor's own time, two runs of the
+  NumPy emulation, is ``advise_s``).
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ import time
 from pathlib import Path
 
 import scaralab
-from scaralab.codegen import C_FLAGS, export_c, find_compiler, run_sil
+from scaralab.codegen import C_FLAGS, advise_formats, export_c, find_compiler, run_sil
 from scaralab.control import ServoConfig
 from scaralab.experiments.paper import paper_moves
 from scaralab.sim import Scenario
@@ -108,25 +115,26 @@ def _hinf() -> ServoConfig:
     return ServoConfig(law="computed_torque", outer=OuterLoops(**loops))
 
 
-def _export_sil(precision: str) -> dict:
+def _export_sil(precision: str, formats=None) -> dict:
     folded, _ = paper_moves(scaralab.paper_robot())
     scenario = _scenario("decoupled_feedforward", folded)
+    extra = {} if formats is None else {"formats": formats}
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        export_c(scenario, Path(tmp) / "c", precision)
+        export_c(scenario, Path(tmp) / "c", precision, **extra)
         t1 = time.perf_counter()
-        sil = run_sil(scenario, precision, folder=Path(tmp) / "sil")
+        sil = run_sil(scenario, precision, folder=Path(tmp) / "sil", **extra)
         t2 = time.perf_counter()
     return {"export_s": t1 - t0, "sil_s": t2 - t1, "sil_loop_s": sil.result.metadata["wall_time_s"],
             "total_s": t2 - t0, "difference_to_peak": sil.difference_to_peak(),
             "median_s": t2 - t0, "min_s": t2 - t0, "max_s": t2 - t0}  # fmt: skip
 
 
-def _step_cost(law: str, precision: str) -> dict:
+def _step_cost(law: str, precision: str, formats=None) -> dict:
     _, shoulder = paper_moves(scaralab.paper_robot())
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "c"
-        export_c(_scenario(law, shoulder), folder, precision)
+        export_c(_scenario(law, shoulder), folder, precision, **({} if formats is None else {"formats": formats}))
         (folder / "bench.c").write_text(_BENCH_C)
         exe = folder / "bench"
         subprocess.run([find_compiler(), *C_FLAGS, "-o", str(exe), str(folder / "bench.c"),
@@ -191,6 +199,36 @@ def _fidelity(servo, move) -> dict:
     }  # fmt: skip
 
 
+def _fixed(law: str) -> tuple[dict, object]:
+    import numpy as np
+
+    _, shoulder = paper_moves(scaralab.paper_robot())
+    scenario = _scenario(law, shoulder)
+    t0 = time.perf_counter()
+    advice = advise_formats(scenario)
+    t1 = time.perf_counter()
+    sil = run_sil(scenario, "fixed", formats=advice)
+    diff = sil.difference_to_peak()
+    e_c = np.max(np.abs(sil.result.q_ref - sil.result.q), axis=0)
+    res = {
+        "advise_s": t1 - t0,
+        "command_bound": advice.command_bound,
+        "sil_difference_to_peak": diff,
+        "pass": all(diff[k] <= v * (1 + 1e-9) for k, v in advice.command_bound.items()) and advice.overflows == 0,
+        "overflows": advice.overflows,
+        "limit_cycles": [f"{s.name} of the {s.axis}" for s in advice.limit_cycles],
+        "rest_window_s": advice.rest_window,
+        "peak_error_double": advice.peak_error_double.tolist(),
+        "peak_error_fixed": advice.peak_error_fixed.tolist(),
+        "peak_error_fixed_c": e_c.tolist(),
+        "tracking_cost_counts": advice.tracking_cost_counts.tolist(),
+        "shoulder_table": advice.table(axes=("shoulder",)),
+        "shoulder_text": advice.text(axes=("shoulder",)),
+        "median_s": t1 - t0, "min_s": t1 - t0, "max_s": t1 - t0,
+    }  # fmt: skip
+    return res, advice
+
+
 def run() -> dict:
     _export_sil("double")  # warm-up: numba's cache of the law's step and the plant loaded, the compiler's files cached
     results = {f"export_sil_{p}": _export_sil(p) for p in ("double", "float32")}
@@ -211,5 +249,20 @@ def run() -> dict:
         wall = sil.result.metadata["wall_time_s"]
         results[f"fidelity_float32_accumulators_{law}"] = {"float32": sil.difference_to_peak(), "median_s": wall,
                                                            "min_s": wall, "max_s": wall}  # fmt: skip
+    results.update(run_fixed(results))
     ok = all(r.get("pass", True) for r in results.values())
     return {"results": results, "pass": ok, "mcu_hz": MCU_HZ, "mcu_cpi": MCU_CPI}
+
+
+def run_fixed(earlier: dict | None = None) -> dict:
+    """The fixed-point entries (see the module)."""
+    results = {}
+    for law in ("independent", "decoupled_feedforward"):
+        results[f"fixed_{law}"], advice = _fixed(law)
+        results[f"step_{law}_fixed"] = _step_cost(law, "fixed", formats=advice)
+    folded, _ = paper_moves(scaralab.paper_robot())
+    t0 = time.perf_counter()
+    advice = advise_formats(_scenario("decoupled_feedforward", folded))
+    advise_s = time.perf_counter() - t0
+    results["export_sil_fixed"] = {**_export_sil("fixed", formats=advice), "advise_s": advise_s}
+    return results

@@ -186,8 +186,13 @@ def test_every_configuration_flag_the_fixed_c_reads(tmp_path):
         ),
         "no anti-windup, no filters": dataclasses.replace(
             base,
-            servo=ServoConfig(law="independent", anti_windup=False, velocity_filter_hz=None,
-                              acceleration_filter_hz=None, back_emf_feedforward=False),  # fmt: skip
+            servo=ServoConfig(
+                law="independent",
+                anti_windup=False,
+                velocity_filter_hz=None,
+                acceleration_filter_hz=None,
+                back_emf_feedforward=False,
+            ),  # fmt: skip
         ),
     }
     for what, sc in cases.items():

@@ -156,7 +156,10 @@ class FormatAdvice:
 
     def text(self, axes: tuple[str, ...] | None = None) -> str:
         """The table as aligned text (a Markdown table)."""
-        head = "| signal | axis | unit | peak | margin | format | range | LSB | quant. error | in LSB | overflows | limit cycle |"
+        head = (
+            "| signal | axis | unit | peak | margin | format | range | LSB | quant. error | in LSB | overflows "
+            "| limit cycle |"
+        )
         lines = [head, "|" + "---|" * 12]
         for r in self.table(axes):
             lines.append(
@@ -239,7 +242,8 @@ def _count_floor(design: Design, count: np.ndarray) -> dict[str, np.ndarray]:
     ev = w + west
     i = v["kvp"] * ev
     return {"dq": c, "e": c, "de": c, "df": v["be"] * c, "ip": v["dt"] * c, "west": west, "w": w, "ev": ev,
-            "iv": v["dt"] * ev, "i": i, "ierr": i, "ic": v["dtc"] * i, "u": v["kcp"] * i + v["kemf"] * west}  # fmt: skip
+            "iv": v["dt"] * ev, "i": i, "ierr": i, "ic": v["dtc"] * i,
+            "u": v["kcp"] * i + v["kemf"] * west}  # fmt: skip
 
 
 def _range(frac) -> np.ndarray:

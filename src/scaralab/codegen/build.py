@@ -108,7 +108,11 @@ class CLibrary:
         if self.fixed is None:
             self._icmd, self._tauff, self._west = view("icmd"), view("tauff"), view("west")
         else:
-            self._icmd, self._tauff, self._west = view("icmd", np.int32), view("tauff", np.float64), view("west", np.int32)
+            self._icmd, self._tauff, self._west = (
+                view("icmd", np.int32),
+                view("tauff", np.float64),
+                view("west", np.int32),
+            )
             self._load = getattr(self._lib, f"{p}_load")
             self._load.argtypes, self._load.restype = [ps, pd, ctypes.c_int], None
 

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..control.laws.base import LawCapabilityMissing
+from ..control.laws.cascade import G_AFF, G_DEC, G_KPD, G_KPI, G_KPP, G_KVI, G_KVP, G_TF, G_VFF
 from ..control.layout import (
     C_ACC_ALPHA,
     C_ANTI_WINDUP,
@@ -46,8 +48,6 @@ from ..control.layout import (
     G_VMAX,
     G_WMAX,
 )
-from ..control.laws.base import LawCapabilityMissing
-from ..control.laws.cascade import G_AFF, G_DEC, G_KPD, G_KPI, G_KPP, G_KVI, G_KVP, G_SCHED, G_TF, G_VFF
 from ..model.kernels import inverse_dynamics_scalars
 from ..sim.outside import ServoOutput
 from .errors import ExportError

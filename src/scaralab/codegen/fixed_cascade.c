@@ -101,7 +101,8 @@ static inline void sl_fixed_step(sl_axis ax[4], const pos_t q_meas[4], const rea
             a->west = sl_fx_sat(sl_fx_shift(qdm, N_QD_MEAS[j] - N_WEST[j]));
         } else {
             const int32_t dq = sl_fx_sat(sl_fx_shift((int64_t)qm - a->qprev, N_Q[j] - N_DQ[j]));
-            a->west = sl_fx_sat(sl_fx_mul(a->west, K_WA[j], NK_WA[j]) + sl_fx_mul(dq, K_WB[j], N_DQ[j] + NK_WB[j] - N_WEST[j]));
+            a->west = sl_fx_sat(sl_fx_mul(a->west, K_WA[j], NK_WA[j]) +
+                                sl_fx_mul(dq, K_WB[j], N_DQ[j] + NK_WB[j] - N_WEST[j]));
         }
         a->qprev = qm;
         a->accf = sl_fx_sat(sl_fx_mul(a->accf, K_AA0[j], NK_AA0[j]) +
@@ -110,8 +111,8 @@ static inline void sl_fixed_step(sl_axis ax[4], const pos_t q_meas[4], const rea
 #if SL_FX_DECOUPLE
     /* the feedforward torque in double (the motion controller's share of the split) */
     sl_inverse_dynamics((real_t)q_ref[1], (real_t)q_ref[2], qd_ref[0], qd_ref[1], qd_ref[2],
-                        sl_fx_to(ax[0].accf, N_ACCF[0]), sl_fx_to(ax[1].accf, N_ACCF[1]), sl_fx_to(ax[2].accf, N_ACCF[2]),
-                        sl_fx_to(ax[3].accf, N_ACCF[3]), tau);
+                        sl_fx_to(ax[0].accf, N_ACCF[0]), sl_fx_to(ax[1].accf, N_ACCF[1]),
+                        sl_fx_to(ax[2].accf, N_ACCF[2]), sl_fx_to(ax[3].accf, N_ACCF[3]), tau);
 #endif
     for (j = 0; j < 4; ++j) {
         sl_axis *a = &ax[j];

@@ -83,7 +83,8 @@ def _types(prefix: str, layout, design: Design) -> str:
     lines = [
         "#include <stdint.h>",
         "",
-        "/* the interface type (double: inputs and outputs in SI units, converted at the entry and exit of each call) */",
+        "/* the interface type (double: inputs and outputs in SI units, converted at the entry and exit of each",
+        " * call) */",
         f"typedef double {prefix}_real;",
         f"typedef double {prefix}_pos;",
         "",
@@ -133,7 +134,8 @@ def _header(prefix, law, design, top, servo_period, ratio) -> str:
         "/* the drive just enabled: every loop memory zero (the first step starts the filters from its inputs) */",
         f"{init};",
         "",
-        "/* set the state from a law's state in SI units: v[j * n_state + slot], the layout's slots (a settled start) */",
+        "/* set the state from a law's state in SI units: v[j * n_state + slot], the layout's slots (a settled",
+        " * start) */",
         f"{_load_signature(prefix)};",
         "",
         "/* one servo sample: encoder positions q_meas [rad, m], measured velocities qd_meas (read only where the",
@@ -184,7 +186,9 @@ def emit_fixed(scenario, run, design: Design, *, prefix: str = "scaralab_servo",
         )
     law = scenario.servo.control_law
     top = provenance(scenario, law, Precision.DOUBLE, digest, source=source)
-    arith = " *   precision       : fixed point (32-bit Q formats, int64 intermediates, saturating); interface in double"
+    arith = (
+        " *   precision       : fixed point (32-bit Q formats, int64 intermediates, saturating); interface in double"
+    )
     lines = [arith if "precision       :" in ln else ln for ln in top.split("\n")]
     if design.decouple:
         lines.insert(-1, f" *   split           : {comment(SPLIT)}")
@@ -195,8 +199,8 @@ def emit_fixed(scenario, run, design: Design, *, prefix: str = "scaralab_servo",
         decl = constant_declarations(law, run.cfg, run.gains, run.p_nom, Precision.DOUBLE)
         nom = "\n".join(ln for ln in decl.split("\n") if ln.startswith("static const real_t NOM_"))
         dynamics = DYNAMICS_C.read_text()
-        nominal = "\n".join(["", "/* ---- the nominal robot of the float feedforward (payload folded into link 3) ---- */",
-                             _keep_used(nom, dynamics), "", f"/* ---- {DYNAMICS_C.name} ---- */", dynamics])  # fmt: skip
+        title = "/* ---- the nominal robot of the float feedforward (payload folded into link 3) ---- */"
+        nominal = "\n".join(["", title, _keep_used(nom, dynamics), "", f"/* ---- {DYNAMICS_C.name} ---- */", dynamics])
     src = "\n".join([
         top,
         f'#include "{prefix}.h"',

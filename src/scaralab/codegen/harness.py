@@ -111,7 +111,9 @@ def vectors_text(vectors: Vectors, sources: CSources) -> str:
 def _load_state(sources: CSources) -> str:
     p = sources.prefix
     if sources.fixed is not None:  # each field rounded to its Q format by the export's own function
-        return f"static void load_state({p}_state *s, const double *v, int n_state)\n{{\n    {p}_load(s, v, n_state);\n}}"
+        return (
+            f"static void load_state({p}_state *s, const double *v, int n_state)\n{{\n    {p}_load(s, v, n_state);\n}}"
+        )
     body = []
     for f in fields(sources.law.layout.state):
         for k, slot in enumerate(f.slots):
