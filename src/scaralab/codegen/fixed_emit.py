@@ -13,8 +13,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from ..model import kernels
 from ..model.records import JOINT_NAMES
 from .constants import Precision, comment, constant_declarations, provenance
@@ -228,15 +226,3 @@ def emit_fixed(scenario, run, design: Design, *, prefix: str = "scaralab_servo",
     ])  # fmt: skip
     return CSources(prefix, Precision.DOUBLE, law, digest, header, src, scenario.servo.servo_period,
                     scenario.servo.current_loop_ratio, fixed=design)  # fmt: skip
-
-
-def state_to_fixed(design: Design, layout, state: np.ndarray) -> np.ndarray:
-    """A law's (4, n_state) state in SI units as the fixed-point state's integers (what ``<prefix>_load`` sets)."""
-    from .fixed import to_fixed
-
-    out = np.zeros_like(state, dtype=float)
-    for name, sig in FIELD_FORMAT.items():
-        out[:, layout.s(name)] = to_fixed(state[:, layout.s(name)], design.frac[sig])
-    out[:, layout.s("init")] = state[:, layout.s("init")] != 0.0
-    out[:, layout.s("tauff")] = state[:, layout.s("tauff")]
-    return out
