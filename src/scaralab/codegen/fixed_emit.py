@@ -69,7 +69,9 @@ def _constant_lines(design: Design) -> list[str]:
     out.append("\n/* ---- the limits in their signals' formats ---- */")
     for name, sig, meaning in LIMITS:
         vals = ", ".join(f"{v:.9g}" for v in design.limit_value[name])
-        out.append(f"/* {name}: {comment(meaning)} = {{{vals}}}, in the format of {sig} */")
+        beyond = [JOINT_NAMES[j] for j in range(4) if design.limit[name][j] >= 2**31 - 1]
+        note = f" (beyond the format's range on the {', '.join(beyond)}: never reached on the run)" if beyond else ""
+        out.append(f"/* {name}: {comment(meaning)} = {{{vals}}}, in the format of {sig}{note} */")
         out.append(f"static const int32_t L_{name.upper()}[4] = {_arr(design.limit[name])};")
     kt = ", ".join(repr(float(v)) for v in design.kt)
     out.append("\n/* the nominal torque constant [N m/A or N/A] of the float feedforward tau_ff / K_t */")
