@@ -217,6 +217,7 @@ def _fixed(law: str) -> tuple[dict, object]:
         "pass": all(diff[k] <= v * (1 + 1e-9) for k, v in advice.command_bound.items()) and advice.overflows == 0,
         "overflows": advice.overflows,
         "limit_cycles": [f"{s.name} of the {s.axis}" for s in advice.limit_cycles],
+        "limit_cycle_rows": [r for r in advice.table() if r["limit_cycle"] == "yes"],
         "rest_window_s": advice.rest_window,
         "peak_error_double": advice.peak_error_double.tolist(),
         "peak_error_fixed": advice.peak_error_fixed.tolist(),

@@ -141,7 +141,8 @@ class FormatAdvice:
 
     def table(self, axes: tuple[str, ...] | None = None) -> list[dict]:
         """One row per signal and axis (``axes``: only those): name, axis, unit, peak, margin, format, range,
-        LSB, quantisation error (SI and LSB), overflows, limit cycle (yes / no / n/a)."""
+        LSB, quantisation error (SI and LSB), overflows, limit cycle (yes / no / n/a) and the peak-to-peak of the
+        double and the fixed-point runs it was judged by."""
         rows = []
         for s in self.signals:
             if axes is not None and s.axis not in axes:
@@ -151,6 +152,7 @@ class FormatAdvice:
                 "format": s.format, "range": s.range, "lsb": s.lsb, "quantisation_error": s.quantisation_error,
                 "quantisation_error_lsb": s.quantisation_error_lsb, "overflows": s.overflows,
                 "limit_cycle": "n/a" if s.limit_cycle is None else ("yes" if s.limit_cycle else "no"),
+                "rest_ptp_double": s.rest_ptp_double, "rest_ptp_fixed": s.rest_ptp_fixed,
             })  # fmt: skip
         return rows
 
