@@ -42,6 +42,7 @@ from scaralab.codegen.fixed import (
 )
 from scaralab.control import LawCapabilityMissing, ServoConfig
 from scaralab.control.servo import AxisCascadeGains, CascadeGains
+from scaralab.model.records import JOINT_NAMES
 from scaralab.sim import Conditions
 from scaralab.sim.outside import EnginePlant, LawController, simulate_with_plant
 from scaralab.sim.simulate import prepare_run
@@ -125,12 +126,15 @@ def test_the_advisor_formats_hold_the_margin_in_the_finest_word(advised, law):
     assert advice.overflows == 0 and advice.margin == 2.0
     names = {s.name for s in advice.signals}
     assert {"q", "e", "ip", "w", "ev", "iv", "i", "ierr", "ic", "u"} <= names and "qd_meas" not in names
+    travel = [max(abs(lo), abs(hi)) for lo, hi in (getattr(sc.robot.limits, n).position for n in JOINT_NAMES)]
     for s in advice.signals:
-        assert s.range >= s.margin * s.peak, s
-        if s.peak == 0.0:
+        assert s.range >= s.sized >= s.margin * s.peak, s
+        if s.sized == 0.0:
             assert s.frac == 31
         elif s.frac < MAX_FRAC:
-            assert (2**31 - 1) * 2.0 ** -(s.frac + 1) < s.margin * s.peak, s  # one bit finer would not hold it
+            assert (2**31 - 1) * 2.0 ** -(s.frac + 1) < s.sized, s  # one bit finer would not hold it
+        if s.name == "q":
+            assert s.range >= travel[JOINT_NAMES.index(s.axis)], s  # the position word holds the joint's travel
         if s.name in ("q", "qd_ref", "qdd_ref", "imeas"):  # an input: rounded to the nearest LSB
             assert s.quantisation_error <= 0.5 * s.lsb * (1 + 1e-9), s
     ref = prepare_run(sc).ref_q[:, 0]

@@ -10,9 +10,11 @@ simulate_with_plant`):
    arithmetic of the fixed-point C bit for bit: tests), with the double emulator beside it on the same inputs.
 
 Per signal and axis the format holds ``margin`` times the peak of run 1 (the finest 32-bit Q format whose range
-covers it); run 2 gives the quantisation error (|fixed − double| on the same inputs), the overflows (saturations of
-the format), and, in the part of the run where the reference is at rest, whether the fixed-point arithmetic causes a
-limit cycle. The commands' largest difference from the double step on the same inputs is the bound the back-to-back
+covers it), and at least the joint's travel (the absolute position) and the loops' response to one encoder count
+(the position error and what the gains make of it); run 2 gives the quantisation error (|fixed − double| on the
+same inputs), the overflows (saturations of the format), and, in the part of the run where the reference is at rest,
+whether the fixed-point arithmetic causes a limit cycle. The commands' largest difference from the double step on
+the same inputs is the bound the back-to-back
 run of the exported C is held to.
 """
 
@@ -62,7 +64,9 @@ def propose_format(peak: float, margin: float) -> int:
 
 @dataclass(frozen=True)
 class SignalAdvice:
-    """One signal of one axis: its peak on the double run, the margin, the proposed format (``frac`` bits,
+    """One signal of one axis: its peak on the double run, the margin, the range the format was sized for
+    (``sized``: margin × the peak, or the floors: the joint's travel for the position, the loops' response to one
+    encoder count, the fixed-point run's own peak where it was larger), the proposed format (``frac`` bits,
     ``format`` as Qm.n, its ``range`` and ``lsb``), the quantisation error (max |fixed − double| on the same
     inputs, in SI and in LSB), the overflows on the fixed-point run, and the limit-cycle verdict (None: the run has
     no rest window to judge it in) with the peak-to-peak of both runs there."""
@@ -73,6 +77,7 @@ class SignalAdvice:
     meaning: str
     peak: float
     margin: float
+    sized: float
     frac: int
     quantisation_error: float
     overflows: int
@@ -148,7 +153,7 @@ class FormatAdvice:
             if axes is not None and s.axis not in axes:
                 continue
             rows.append({
-                "signal": s.name, "axis": s.axis, "unit": s.unit, "peak": s.peak, "margin": s.margin,
+                "signal": s.name, "axis": s.axis, "unit": s.unit, "peak": s.peak, "margin": s.margin, "sized": s.sized,
                 "format": s.format, "range": s.range, "lsb": s.lsb, "quantisation_error": s.quantisation_error,
                 "quantisation_error_lsb": s.quantisation_error_lsb, "overflows": s.overflows,
                 "limit_cycle": "n/a" if s.limit_cycle is None else ("yes" if s.limit_cycle else "no"),
@@ -213,11 +218,16 @@ def advise_formats(scenario, *, margin: float = 2.0, min_bits: int = 16, duratio
     ref = DoubleCascade()
     res_d = simulate_with_plant(sc, EnginePlant(sc), controller=Pair(LawController(), ref))
     rd = ref.records()
-    peaks = {name: (np.max(np.abs(rd[name]), axis=0) if rd[name].size else np.zeros(4)) for name, *_ in SIGNALS}
-    for name, floor in _count_floor(Design.of(run, _formats(peaks, margin, count, min_bits)), count).items():
-        peaks[name] = np.maximum(peaks[name], floor)  # a position error moves by a count, whatever the double run held
-    design = Design.of(run, _formats(peaks, margin, count, min_bits))
-    advice, fixed_peaks = _assess(sc, run, design, margin, rd, res_d, count, peaks)
+    observed = {name: (np.max(np.abs(rd[name]), axis=0) if rd[name].size else np.zeros(4)) for name, *_ in SIGNALS}
+    sizing = {name: v.copy() for name, v in observed.items()}
+    for name, floor in _count_floor(Design.of(run, _formats(sizing, margin, count, min_bits)), count).items():
+        sizing[name] = np.maximum(
+            sizing[name], floor
+        )  # a position error moves by a count, whatever the double run held
+    travel = np.array([max(abs(lo), abs(hi)) for lo, hi in (getattr(sc.robot.limits, n).position for n in JOINT_NAMES)])
+    sizing["q"] = np.maximum(sizing["q"], travel / margin)  # the absolute position word holds the joint's travel
+    design = Design.of(run, _formats(sizing, margin, count, min_bits))
+    advice, fixed_peaks = _assess(sc, run, design, margin, rd, res_d, count, observed, sizing)
     # the fixed-point run's quantisation noise can exceed a signal the double run holds near zero (a settled
     # axis' speed error): then the formats hold margin × the larger of the two runs' peaks (a saturated signal's
     # peak times 4), up to three times more
@@ -227,9 +237,9 @@ def advise_formats(scenario, *, margin: float = 2.0, min_bits: int = 16, duratio
             break
         for n in over:
             grow = np.where(advice_overflows(advice, n) > 0, 4.0, 1.0)
-            peaks[n] = np.maximum(peaks[n], fixed_peaks[n] * grow)
-        design = Design.of(run, _formats(peaks, margin, count, min_bits))
-        advice, fixed_peaks = _assess(sc, run, design, margin, rd, res_d, count, peaks)
+            sizing[n] = np.maximum(sizing[n], fixed_peaks[n] * grow)
+        design = Design.of(run, _formats(sizing, margin, count, min_bits))
+        advice, fixed_peaks = _assess(sc, run, design, margin, rd, res_d, count, observed, sizing)
     return advice
 
 
@@ -306,7 +316,7 @@ def _refuse_overflow(fx: FixedCascade, sc) -> None:
         )
 
 
-def _assess(sc, run, design, margin, rd, res_d, count, peaks_from) -> FormatAdvice:
+def _assess(sc, run, design, margin, rd, res_d, count, observed, sizing) -> FormatAdvice:
     fx, obs = FixedCascade(design), DoubleCascade()
     res_f = simulate_with_plant(sc, EnginePlant(sc), controller=Pair(fx, obs))
     rf, ro = fx.records(), obs.records()
@@ -316,7 +326,7 @@ def _assess(sc, run, design, margin, rd, res_d, count, peaks_from) -> FormatAdvi
     for name, *_ in SIGNALS:
         if name not in active:
             continue
-        peaks = peaks_from[name]
+        peaks, sized = observed[name], sizing[name]
         qerr = np.max(np.abs(rf[name] - ro[name]), axis=0) if rf[name].size else np.zeros(4)
         for j in range(4):
             lsb = 2.0 ** -int(design.frac[name][j])
@@ -331,8 +341,8 @@ def _assess(sc, run, design, margin, rd, res_d, count, peaks_from) -> FormatAdvi
                 pd, pf = float(np.ptp(a[half:])), float(np.ptp(b[half:]))
                 lc = bool(pf > LIMIT_CYCLE_FACTOR * pd + LIMIT_CYCLE_LSB * lsb)
             signals.append(SignalAdvice(name, JOINT_NAMES[j], _unit(name, j), _MEANING[name], float(peaks[j]),
-                                        float(margin), int(design.frac[name][j]), float(qerr[j]),
-                                        int(fx.overflows[name][j]), lc, pd, pf))  # fmt: skip
+                                        float(margin), float(margin * sized[j]), int(design.frac[name][j]),
+                                        float(qerr[j]), int(fx.overflows[name][j]), lc, pd, pf))  # fmt: skip
     bound = {}
     for c in COMMANDS_FIXED:
         a, b = rf[c], ro[c]
