@@ -14,8 +14,7 @@ covers it), and at least the joint's travel (the absolute position) and the loop
 (the position error and what the gains make of it); run 2 gives the quantisation error (|fixed − double| on the
 same inputs), the overflows (saturations of the format), and, in the part of the run where the reference is at rest,
 whether the fixed-point arithmetic causes a limit cycle. The commands' largest difference from the double step on
-the same inputs is the bound the back-to-back
-run of the exported C is held to.
+the same inputs is the bound the back-to-back run of the exported C is held to.
 """
 
 from __future__ import annotations
