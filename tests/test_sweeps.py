@@ -709,3 +709,24 @@ def test_the_benchmark_sweep_file_loads():
         spec = load_sweep(f)
         ScenarioFactory(spec)
     assert load_sweep(root / "benchmarks/sweeps/ct_ideal_mass.toml").total == 10000
+
+
+def test_compiled_loops_are_named_by_every_source_they_are_built_of():
+    """numba's disk cache checks only the file of the cached function: the simulator's loop variants and the sweeps'
+    batch loops carry a digest of the other files they call (the safety kernels; for a batch loop the engine and the
+    metrics kernel too) in their cache names, so an edit of one of them never leaves a stale compiled loop in use
+    (it did after the power-off change of issue 23: a sweep's safety runs differed from simulate's)."""
+    from scaralab.analysis import metrics_kernel
+    from scaralab.control.laws import get_law
+    from scaralab.control.laws.base import source_digest
+    from scaralab.sim import engine, safety_kernels
+    from scaralab.sweeps import kernel
+
+    law = get_law("independent").compiled_key
+    loop = engine._variant(True, law)
+    digest = source_digest(engine.__file__, safety_kernels.__file__)
+    assert digest in loop.py_func.__qualname__
+    batch = kernel.compiled_batch(engine.MODEL_SAFETY, law)
+    assert (
+        source_digest(engine.__file__, safety_kernels.__file__, metrics_kernel.__file__) in batch.py_func.__qualname__
+    )

@@ -58,6 +58,7 @@ except ImportError:  # pragma: no cover - not POSIX
 
 from ..control.blocks import current_step
 from ..control.laws import law_step
+from ..control.laws.base import source_digest
 from ..control.layout import G_KT, N_WORK, S_ICMD, S_TAUFF, S_WEST
 from ..model.kernels import forward_dynamics_scalars, locked_forward_dynamics_scalars
 from ..model.params import pack
@@ -804,8 +805,18 @@ def _compile_for(safety: bool, law: str):
                     return n + 1
         return n_servo
 
-    _own_cache_name(loop, "safety" if safety else "plain", law)
+    _own_cache_name(loop, "safety" if safety else "plain", law, loop_sources_digest())
     return _jit(loop)
+
+
+@functools.lru_cache(maxsize=None)
+def loop_sources_digest() -> str:
+    """A digest of the sources a compiled loop is built of beyond its law's (which :attr:`ControlLaw.compiled_key`
+    holds): this file and the safety kernels. Part of every loop variant's cache name (and of the sweeps' batch
+    loops, which call :func:`run_loop`): numba's disk cache checks only the file of the cached function, so without
+    it an edit of the safety kernels — or, for a batch loop, of this file — would leave a stale compiled loop in
+    use (a sweep's safety runs then differed from ``simulate``'s after the power-off change of issue 23)."""
+    return source_digest(__file__, sk.__file__)
 
 
 @functools.lru_cache(maxsize=None)

@@ -20,6 +20,7 @@ import numba as nb
 import numpy as np
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
+from ..analysis import metrics_kernel as metrics_kernel_module
 from ..analysis.metrics_kernel import N_AXIS_METRICS, N_TOOL_METRICS, N_TRIG, metrics_kernel, reference_trig
 from ..model.params import N_PARAMS
 from ..sim import engine
@@ -76,7 +77,9 @@ def _compile_batch_for(safe: bool, law: str):
                                    OUT[r], TOOL[r])
     # fmt: on
 
-    engine._own_cache_name(batch, "safety" if safe else "plain", law)
+    # the batch loop calls run_loop and metrics_kernel, whose files numba's cache of this function does not check
+    sources = engine.source_digest(engine.__file__, engine.sk.__file__, metrics_kernel_module.__file__)
+    engine._own_cache_name(batch, "safety" if safe else "plain", law, sources)
     return nb.njit(cache=True, nogil=True, parallel=True)(batch)
 
 
