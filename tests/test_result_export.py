@@ -92,7 +92,7 @@ def test_export_result_command_writes_parquet_and_csv(plain, tmp_path):
     "args, words",
     [
         (["--out", "run.txt"], "must name a .parquet or .csv file"),
-        ([], "must name a .parquet or .csv file"),
+        ([], "Missing option '--out'"),  # required: `--help` marks it so
     ],
 )
 def test_export_result_refuses_a_bad_output_naming_it(plain, tmp_path, args, words):

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
-
 import typer
 from rich.console import Console
 
@@ -19,9 +17,10 @@ export_app = typer.Typer(
 )
 
 
-def _out_file(out: Optional[Path], suffixes: tuple[str, ...], what: str) -> Path:
-    """``--out`` checked before any work: given, of a known type, not a folder, in a folder we can write."""
-    if out is None or out.suffix.lower() not in suffixes:
+def _out_file(out: Path, suffixes: tuple[str, ...], what: str) -> Path:
+    """``--out`` (required by the command) checked before any work: of a known type, not a folder, in a folder we
+    can write."""
+    if out.suffix.lower() not in suffixes:
         raise ScaralabError(f"--out = {out}: must name a {' or '.join(suffixes)} file ({what})")
     check_out_file(out, force=True)  # an export overwrites an older file, never a folder
     return out
@@ -30,8 +29,8 @@ def _out_file(out: Optional[Path], suffixes: tuple[str, ...], what: str) -> Path
 @export_app.command("result")
 def export_result(
     result: Path = typer.Argument(..., help="A saved run (.npz or .parquet)."),
-    out: Optional[Path] = typer.Option(
-        None, "--out", "-o", help="The file to write: .parquet (series, events, metadata) or .csv (series only)."
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="The file to write: .parquet (series, events, metadata) or .csv (series only)."
     ),
 ) -> None:
     """Write a saved run as Parquet or CSV: a column t and one column <series>.<axis> per signal, SI units."""
@@ -64,7 +63,7 @@ def _robot(robot: str):
 @export_app.command("urdf")
 def export_urdf(
     robot: str = typer.Argument(..., help=_ROBOT_HELP),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="The URDF file to write (.urdf)."),
+    out: Path = typer.Option(..., "--out", "-o", help="The URDF file to write (.urdf or .xml)."),
 ) -> None:
     """Write a robot as URDF: links, joints z/shoulder/elbow/wrist with their limits, inertias (rotor inertias
     included), payload and tool frame (docs/interop.md)."""
@@ -84,7 +83,7 @@ def export_urdf(
 @export_app.command("mjcf")
 def export_mjcf(
     robot: str = typer.Argument(..., help=_ROBOT_HELP),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="The MJCF file to write (.xml)."),
+    out: Path = typer.Option(..., "--out", "-o", help="The MJCF file to write (.xml or .mjcf)."),
     timestep: float = typer.Option(6.25e-5, "--timestep", help="The model's integration step [s] (RK4)."),
 ) -> None:
     """Write a robot as an MJCF (MuJoCo) model: the bodies of the URDF, a motor per joint, gravity, RK4, no
@@ -114,9 +113,7 @@ def _summary(path: Path, robot, bodies) -> None:
 @export_app.command("c")
 def export_c_command(
     scenario: Path = typer.Argument(..., help="A scenario file (.toml/.yaml) whose servo controller to export."),
-    out: Optional[Path] = typer.Option(
-        None, "--out", "-o", help="The folder to write (replaced if an earlier export)."
-    ),
+    out: Path = typer.Option(..., "--out", "-o", help="The folder to write (replaced if an earlier export)."),
     precision: str = typer.Option("double", "--precision", "-p", help="Arithmetic: double or float32."),
     prefix: str = typer.Option("scaralab_servo", "--prefix", help="Name of the files and prefix of the C functions."),
     vector_duration: float = typer.Option(0.25, "--vector-duration", help="Seconds of the run in the test vectors."),
@@ -127,8 +124,6 @@ def export_c_command(
     from ..codegen import export_c
     from ..io import load_scenario
 
-    if out is None:
-        fail(ScaralabError("--out: the folder to write the C files into is required"))
     try:
         sc = load_scenario(scenario)
         done = export_c(sc, out, precision, prefix=prefix, vector_duration=vector_duration, source=scenario)
