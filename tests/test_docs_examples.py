@@ -128,11 +128,19 @@ def extract(path: Path) -> list[Example]:
             continue
         prose.append((i + 1, lines[i]))
         i += 1
+    # Inline code spans, which may wrap onto the next line of their paragraph: per paragraph, whitespace closed up.
+    paragraphs: list[list[tuple[int, str]]] = [[]]
     for n, text in prose:
-        for m in INLINE.finditer(text):
-            found.append(Example(rel, n, "mention", m.group(1)))
-        for m in API.finditer(text):
-            found.append(Example(rel, n, "api", m.group(0).strip("`")))
+        if text.strip() and paragraphs[-1] and paragraphs[-1][-1][0] == n - 1:
+            paragraphs[-1].append((n, text))
+        else:
+            paragraphs.append([(n, text)] if text.strip() else [])
+    for para in filter(None, paragraphs):
+        text = "\n".join(t for _, t in para)
+        for pattern, kind in ((INLINE, "mention"), (API, "api")):
+            for m in pattern.finditer(text):
+                n = para[0][0] + text.count("\n", 0, m.start())
+                found.append(Example(rel, n, kind, " ".join(m.group(0).strip("`").split())))
     return found
 
 

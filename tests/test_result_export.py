@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 
 import numpy as np
 import pytest
@@ -101,6 +102,28 @@ def test_export_result_refuses_a_bad_output_naming_it(plain, tmp_path, args, wor
         app, ["export", "result", str(src), *[str(tmp_path / a) if a.endswith(".txt") else a for a in args]]
     )
     assert res.exit_code == 2 and words in res.output and "Traceback" not in res.output
+
+
+@pytest.mark.parametrize(
+    "command, first",
+    [
+        ("result", "run.npz"),
+        ("urdf", "paper"),
+        ("mjcf", "paper"),
+        ("c", "examples/scenarios/shoulder_180_independent.toml"),
+    ],
+)
+def test_every_export_marks_its_required_out_so_in_help(command, first):
+    """`--help` says what the command needs: each export refuses to run without --out, and its help marks it
+    [required] (before issue 23 the help of result, urdf and mjcf showed it as optional)."""
+    shown = runner.invoke(app, ["export", command, "--help"])
+    assert shown.exit_code == 0
+    rows = shown.output.splitlines()
+    k = next(i for i, row in enumerate(rows) if "--out" in row)
+    entry = [rows[k], *(row for row in itertools.takewhile(lambda r: r.startswith("    "), rows[k + 1 :]))]
+    assert "[required]" in " ".join(entry), entry
+    res = runner.invoke(app, ["export", command, first])
+    assert res.exit_code == 2 and "Missing option '--out'" in res.output
 
 
 def test_export_result_refuses_a_file_that_is_not_a_result(tmp_path):
