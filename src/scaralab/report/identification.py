@@ -46,7 +46,7 @@ def identification_blocks(ident: Identification, *, validation: Validation | Non
             "variance."
         ),
         Table(
-            ("parameter", "unit", "nominal", "identified", "std", "std / value", "what it is"),
+            ("parameter", "unit", "nominal", "identified", "std", "relative std", "what it is"),
             tuple(
                 (
                     r["name"],
@@ -59,9 +59,12 @@ def identification_blocks(ident: Identification, *, validation: Validation | Non
                 )
                 for r in ident.table()
             ),  # fmt: skip
-            caption="Base parameters: nominal, identified, one standard deviation",
+            caption="Base parameters: nominal, identified, one standard deviation, and the standard deviation "
+            "relative to max(|identified|, the value whose term is 1 % of its axis's peak torque)",
         ),
     ]
+    for text in ident.warnings:
+        blocks.append(Para(f"Warning: {text}. Accepted on request (allow_poorly_excited, --allow-poorly-excited)."))
     if ident.active_constraints:
         blocks.append(
             Para(
@@ -119,7 +122,8 @@ def write_identification_report(
         images[name] = png
     rows = ident.table()
     doc = {"log": ident.log_name, "nominal_robot": ident.nominal.name, "parameters": rows,
-           "active_constraints": list(ident.active_constraints), "cutoff_hz": ident.processed.cutoff_hz,
+           "active_constraints": list(ident.active_constraints), "warnings": list(ident.warnings),
+           "cutoff_hz": ident.processed.cutoff_hz,
            "periods_averaged": ident.processed.periods, "samples_per_axis": ident.samples,
            "fit": {"rms_error": ident.fit.rms_error.tolist(), "rms_torque": ident.fit.rms_torque.tolist()}}  # fmt: skip
     if validation is not None:
