@@ -53,6 +53,8 @@ API = re.compile(r"`scaralab(?:\.\w+)+(?:\([^`]*\))?`")
 # A placeholder in a synopsis: ROBOT.toml, LOG2, DIR, N, S, IDS, SWEEP.toml, NOMINAL.toml …
 PLACEHOLDER = re.compile(r"^[A-Z][A-Z0-9_]*(\.[a-z]+)?$")
 ELLIPSES = ("…", "...")
+PYTHONS = ("python", "python3", ".venv/bin/python")
+COMMAND_STARTS = ("scaralab ", "make ", "pip ", *(p + " " for p in PYTHONS))
 SYNOPSIS_MARKS = ("[", "]", "|", *ELLIPSES)
 
 runner = CliRunner()
@@ -87,7 +89,7 @@ def _commands(block_lines: list[str], first: int) -> list[tuple[int, str]]:
         text = raw.strip()
         if not text or text.startswith("#"):
             continue
-        starts = text.startswith(("scaralab ", "python ", "make ", "pip "))
+        starts = text.startswith(COMMAND_STARTS)
         if starts:
             out.append((first + k, text))
         elif out and (out[-1][1].endswith("\\") or raw[:1].isspace()):
@@ -117,7 +119,7 @@ def extract(path: Path) -> list[Example]:
             i = j + 1
             continue
         after_break = i == 0 or not lines[i - 1].strip() or NOT_RUN.search(lines[i - 1])
-        if lines[i].startswith("    ") and after_break and lines[i].strip().startswith(("scaralab ", "python ")):
+        if lines[i].startswith("    ") and after_break and lines[i].strip().startswith(COMMAND_STARTS):
             # an indented code block
             j = i
             while j < len(lines) and (lines[j].startswith("    ") or not lines[j].strip()):
@@ -289,12 +291,20 @@ def _run_line(command: str, where: str, not_run: str | None, cwd: Path) -> None:
         if concrete:
             done = subprocess.run(words, cwd=cwd, capture_output=True, text=True, timeout=120)
             assert done.returncode == 0, f"{where}: `{command}` exits {done.returncode}:\n{done.stdout[-3000:]}"
-    elif words[0] == "python":
+    elif words[0] in PYTHONS:
         script = ROOT / words[1]
         assert script.is_file(), f"{where}: {words[1]} does not exist"
         for arg in words[2:]:
-            if "/" in arg and not _is_synopsis(arg):
+            if "/" in arg and not _is_synopsis(arg) and not arg.startswith("-"):
                 assert (ROOT / arg).exists(), f"{where}: {arg} does not exist"
+        options = {w.split("=", 1)[0] for w in words[2:] if w.startswith("--")}
+        if options and not concrete:  # a script with options: its --help lists them
+            shown = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=60)
+            assert shown.returncode == 0, f"{where}: `{words[1]} --help` exits {shown.returncode}"
+            for name in options:
+                assert re.search(rf"(?<![\w-]){re.escape(name)}(?![\w-])", shown.stdout), (
+                    f"{where}: {words[1]} --help does not list {name}"
+                )
         if concrete:
             done = subprocess.run(
                 [sys.executable, str(script), *words[2:]], cwd=cwd, capture_output=True, text=True, timeout=120
