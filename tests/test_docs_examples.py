@@ -53,6 +53,7 @@ API = re.compile(r"`scaralab(?:\.\w+)+(?:\([^`]*\))?`")
 # A placeholder in a synopsis: ROBOT.toml, LOG2, DIR, N, S, IDS, SWEEP.toml, NOMINAL.toml …
 PLACEHOLDER = re.compile(r"^[A-Z][A-Z0-9_]*(\.[a-z]+)?$")
 ELLIPSES = ("…", "...")
+OPTIONAL = "\0"  # marks a word of a synopsis written inside [...]
 PYTHONS = ("python", "python3", ".venv/bin/python")
 COMMAND_STARTS = ("scaralab ", "make ", "pip ", *(p + " " for p in PYTHONS))
 SYNOPSIS_MARKS = ("[", "]", "|", *ELLIPSES)
@@ -185,8 +186,20 @@ def _help(path: tuple[str, ...]) -> str:
 
 
 def _tokens(command: str) -> list[str]:
-    text = re.sub(r"(?<=\S)\[", "", command)  # q1,q2,q3[,z] → q1,q2,q3,z; [--out DIR] → --out DIR
-    return shlex.split(text.replace("[", " ").replace("]", ""), comments=True)
+    """The words of ``command``, brackets dropped; a word written inside ``[…]`` (optional) is prefixed by OPTIONAL."""
+    text = re.sub(r"(?<=\S)\[([^\[\]\s]*)\]", r"\1", command)  # q1,q2,q3[,z] → q1,q2,q3,z
+    words: list[str] = []
+    depth = 0
+    for word in shlex.split(text.replace("[", " [ ").replace("]", " ] "), comments=True):
+        if word in ("[", "]"):
+            depth += 1 if word == "[" else -1
+        else:
+            words.append(OPTIONAL + word if depth > 0 else word)
+    return words
+
+
+def _plain(word: str) -> str:
+    return word.removeprefix(OPTIONAL)
 
 
 def _resolve(tokens: list[str]) -> list[tuple[tuple[str, ...], object, list[str]]]:
@@ -197,22 +210,23 @@ def _resolve(tokens: list[str]) -> list[tuple[tuple[str, ...], object, list[str]
 
     def walk(path: tuple[str, ...], cmd, rest: list[str]) -> None:
         while hasattr(cmd, "commands"):  # a group (typer vendors its own click: no isinstance here)
-            if rest and rest[0].startswith("-"):  # an option of the group itself (scaralab --debug …)
-                name = rest.pop(0)
+            if rest and _plain(rest[0]).startswith("-"):  # an option of the group itself (scaralab --debug …)
+                name = _plain(rest.pop(0))
                 assert any(name in p.opts + p.secondary_opts for p in cmd.params), (
                     f"`{name}` is not an option of `scaralab {' '.join(path)}`"
                 )
                 continue
             if not rest:
                 break
-            if PLACEHOLDER.match(rest[0]) or rest[0] in ELLIPSES:  # scaralab --debug COMMAND …: any command
+            word = _plain(rest[0])
+            if PLACEHOLDER.match(word) or word in ELLIPSES:  # scaralab --debug COMMAND …: any command
                 return
-            alts = rest[0].split("|")
+            alts = word.split("|")
             if all(a in cmd.commands for a in alts):
                 for a in alts:
                     walk((*path, a), cmd.commands[a], rest[1:])
                 return
-            assert "run" in cmd.commands, f"`{rest[0]}` is not a subcommand of `scaralab {' '.join(path)}`"
+            assert "run" in cmd.commands, f"`{word}` is not a subcommand of `scaralab {' '.join(path)}`"
             path, cmd = (*path, "run"), cmd.commands["run"]  # scaralab sweep FILE … = scaralab sweep run FILE …
         out.append((path, cmd, list(rest)))
 
@@ -230,8 +244,11 @@ def _is_argument(param) -> bool:
 
 def _check_synopsis(command: str, *, whole: bool | None) -> None:
     """Every option ``command`` uses is one its command lists in ``--help``; with ``whole`` (None: when it names all
-    the required arguments) it names every required argument and option too."""
-    for path, cmd, rest in _resolve(_tokens(command)):
+    the required arguments) it names every required argument and option too. A synopsis that writes its optional
+    parts in [brackets] writes no option with a default outside them (as if it were required)."""
+    tokens = _tokens(command)
+    bracketed = any(w.startswith(OPTIONAL) for w in tokens)  # the line writes its optional parts in [brackets]
+    for path, cmd, rest in _resolve(tokens):
         where = f"`scaralab {' '.join(path)}`"
         if not path:  # `scaralab --version` and the like
             continue
@@ -241,7 +258,7 @@ def _check_synopsis(command: str, *, whole: bool | None) -> None:
         positional: list[str] = []
         k = 0
         while k < len(rest):
-            tok = rest[k]
+            optional, tok = rest[k].startswith(OPTIONAL), _plain(rest[k])
             k += 1
             if tok.startswith("-") and tok not in ("-", "--"):
                 names = tok.split("=", 1)[0].split("/")
@@ -252,14 +269,21 @@ def _check_synopsis(command: str, *, whole: bool | None) -> None:
                     )
                     used.add(options[name].name)
                 param = options[names[0]]
-                if not param.is_flag and "=" not in tok and k < len(rest) and not rest[k].startswith("--"):
+                assert optional or not bracketed or param.required or param.is_flag, (
+                    f"`{command}` writes {names[0]} outside [brackets], as if required; {where} has a default for it"
+                )
+                if not param.is_flag and "=" not in tok and k < len(rest) and not _plain(rest[k]).startswith("--"):
                     k += 1  # its value
             elif tok not in ELLIPSES:
                 positional.append(tok)
         arguments = [p for p in cmd.params if _is_argument(p)]
         required_args = [p for p in arguments if p.required]
         if whole is None:  # a whole command line, or a mention of some of its options ("…" elides the rest)
-            whole = bool(required_args) and len(positional) >= len(required_args) and not set(rest) & set(ELLIPSES)
+            whole = (
+                bool(required_args)
+                and len(positional) >= len(required_args)
+                and not {_plain(w) for w in rest} & set(ELLIPSES)
+            )
         if not whole:
             continue
         assert len(positional) >= len(required_args), (
@@ -425,6 +449,10 @@ def test_the_extraction_finds_the_examples_and_the_checks_catch_drift():
         _check_synopsis("scaralab compare a.npz b.npz --no-such", whole=None)
     with pytest.raises(AssertionError, match="not a subcommand"):
         _check_synopsis("scaralab export pdf ROBOT.toml --out x", whole=None)
+    with pytest.raises(AssertionError, match="writes --out outside .brackets., as if required"):
+        _check_synopsis("scaralab design hinf ROBOT|paper [--bandwidth 30] --out design.toml", whole=None)
+    with pytest.raises(AssertionError, match="writes --pose outside"):
+        _check_synopsis("scaralab analyze SCENARIO.toml --pose folded|extended [--out DIR]", whole=None)
     _check_synopsis("scaralab tune --schedule", whole=None)  # a mention of one option, not a whole command
     _check_synopsis("scaralab export urdf|mjcf ROBOT.toml|paper --out FILE", whole=True)
     assert os.path.isdir(ROOT / "examples")
