@@ -171,7 +171,7 @@ def test_study_tables_and_appendices_are_folded(reports):
 
 
 def test_an_empty_note_column_is_left_out():
-    from scaralab.report.reproduction import _without_empty_notes
+    from scaralab.viz.page import without_empty_notes as _without_empty_notes
 
     empty = page.Table(("cut-off", "shoulder", "note"), (("5 Hz", "2×", ""), ("off", "3×", "")), "cap")
     assert _without_empty_notes(empty) == page.Table(("cut-off", "shoulder"), (("5 Hz", "2×"), ("off", "3×")), "cap")

@@ -312,17 +312,6 @@ def _attribution_table(rep: Reproduction, exp: str) -> pg.Table:
     )
 
 
-def _without_empty_notes(table: pg.Table) -> pg.Table:
-    """``table`` without its "note" column where no row has a note."""
-    if "note" not in table.header:
-        return table
-    k = table.header.index("note")
-    if any(row[k] for row in table.rows):
-        return table
-    drop = lambda cells: tuple(c for i, c in enumerate(cells) if i != k)  # noqa: E731
-    return pg.Table(drop(table.header), tuple(drop(r) for r in table.rows), table.caption)
-
-
 # ------------------------------------------------------------------------------------------------------- text
 
 

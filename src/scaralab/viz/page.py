@@ -8,7 +8,10 @@ import html
 from dataclasses import dataclass
 from typing import Mapping, Sequence, Union
 
-__all__ = ["Heading", "Para", "Bullets", "Table", "FigureRef", "Details", "Fold", "Block", "to_markdown", "to_html"]
+__all__ = [
+    "Heading", "Para", "Bullets", "Table", "FigureRef", "Details", "Fold", "Block", "to_markdown", "to_html",
+    "without_empty_notes",
+]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,20 @@ class Fold:
 
 
 Block = Union[Heading, Para, Bullets, Table, FigureRef, Details, Fold]
+
+
+def without_empty_notes(table: Table) -> Table:
+    """``table`` without its "note" column where no row has a note (a column no row fills says nothing)."""
+    if "note" not in table.header:
+        return table
+    k = table.header.index("note")
+    if any(row[k] for row in table.rows):
+        return table
+
+    def drop(cells):
+        return tuple(c for i, c in enumerate(cells) if i != k)
+
+    return Table(drop(table.header), tuple(drop(r) for r in table.rows), table.caption)
 
 
 def _md_cell(s: str) -> str:

@@ -118,10 +118,8 @@ class FilterStudy(Study):
              per[fc].failure)
             for fc in order
         )  # fmt: skip
-        header = ("cut-off", *_ROT, "note")
-        if not any(r[-1] for r in rows):  # no note column where no point failed
-            header, rows = header[:-1], tuple(r[:-1] for r in rows)
-        return pg.Table(header, rows, "Ratio per axis against the feedforward filter's cut-off.")
+        table = pg.Table(("cut-off", *_ROT, "note"), rows, "Ratio per axis against the feedforward filter's cut-off.")
+        return pg.without_empty_notes(table)
 
     def blocks(self, rep, result: FilterResult):
         b: list = [

@@ -108,13 +108,13 @@ class UnitsStudy(Study):
             "|end e| S/E/W [counts]",
             "note",
         )
-        if not any(r[-1] for r in rows):
-            header, rows = header[:-1], [r[:-1] for r in rows]
-        return pg.Table(
-            header,
-            tuple(rows),
-            "Each reading of the unstated Table 2 units, both cascades, each feedforward setting, realistic conditions "
-            "(motor data unchanged).",
+        return pg.without_empty_notes(
+            pg.Table(
+                header,
+                tuple(rows),
+                "Each reading of the unstated Table 2 units, both cascades, each feedforward setting, realistic "
+                "conditions (motor data unchanged).",
+            )
         )
 
     def blocks(self, rep, result: UnitsResult):
