@@ -83,32 +83,10 @@ def export_c(
     source = None if source is None else str(source)
     sources = emit(scenario, run, precision, prefix=prefix, digest=digest, source=source)
     vectors = record_vectors(scenario, vector_duration)
-    texts = {
-        "header": (sources.header_name, sources.header),
-        "source": (sources.source_name, sources.source),
-        "vectors": ("vectors.txt", vectors_text(vectors, sources)),
-        "harness": ("harness.c", harness_source(sources)),
-        "makefile": ("Makefile", makefile(sources)),
-    }
-    manifest = {
-        "generator": f"scaralab {__version__}",
-        "scenario": scenario.name,
-        "scenario_file": source,
-        "scenario_sha256": digest,
-        "law": sources.law.name,
-        "precision": precision.value,
-        "prefix": prefix,
-        "servo_period_s": sources.servo_period,
-        "current_loop_ratio": sources.current_loop_ratio,
-        "vector_samples": int(vectors.servo.shape[0]),
-        "vector_tolerance_of_peak": TOLERANCE[precision],
-        "files": {role: name for role, (name, _) in texts.items()},
-        "safety_functions": "none" if scenario.safety is None else "not exported",
-    }
-    texts["manifest"] = (MANIFEST, json.dumps(manifest, indent=2) + "\n")
-    _write_whole(out, {name: text for name, text in texts.values()})
-    return ExportedController(out, {role: out / name for role, (name, _) in texts.items()}, sources.law.name,
-                              precision, digest, int(vectors.servo.shape[0]))  # fmt: skip
+    texts = _texts(sources, vectors)
+    manifest = _manifest(scenario, sources, vectors, texts, source, digest, prefix, precision.value,
+                         TOLERANCE[precision])  # fmt: skip
+    return _finish(out, texts, manifest, sources, precision, digest, vectors)
 
 
 def _export_fixed(scenario, out: Path, prefix, vector_duration, source, formats, margin) -> ExportedController:
@@ -130,40 +108,58 @@ def _export_fixed(scenario, out: Path, prefix, vector_duration, source, formats,
     sources = emit_fixed(scenario, run, design, prefix=prefix, digest=digest, source=source,
                          advice=advice if isinstance(advice, FormatAdvice) else None)  # fmt: skip
     vectors = record_vectors(scenario, vector_duration, FixedCascade(design))
-    texts = {
+    texts = _texts(sources, vectors)
+    manifest = _manifest(scenario, sources, vectors, texts, source, digest, prefix, FIXED,
+                         TOLERANCE[sources.precision])  # fmt: skip
+    manifest.update({
+        "vectors_from": "the NumPy emulation of the fixed-point arithmetic (scaralab.codegen.fixed.FixedCascade)",
+        "formats_fraction_bits": {name: [int(v) for v in fr] for name, fr in design.frac.items()},
+        "split": SPLIT if design.decouple else "everything in fixed point",
+    })  # fmt: skip
+    if isinstance(advice, FormatAdvice):
+        manifest["formats_margin"] = advice.margin
+        manifest["formats_from"] = {"scenario": advice.scenario, "duration_s": advice.duration,
+                                    "scenario_sha256": advice.digest}  # fmt: skip
+        manifest["command_bound_of_peak"] = advice.command_bound
+    return _finish(out, texts, manifest, sources, FIXED, digest, vectors)
+
+
+def _texts(sources, vectors) -> dict[str, tuple[str, str]]:
+    """role → (file name, text) of an export's files but its manifest."""
+    return {
         "header": (sources.header_name, sources.header),
         "source": (sources.source_name, sources.source),
         "vectors": ("vectors.txt", vectors_text(vectors, sources)),
         "harness": ("harness.c", harness_source(sources)),
         "makefile": ("Makefile", makefile(sources)),
     }
-    manifest = {
+
+
+def _manifest(scenario, sources, vectors, texts, source, digest, prefix, precision: str, tolerance: float) -> dict:
+    """The provenance every export's export.json holds."""
+    return {
         "generator": f"scaralab {__version__}",
         "scenario": scenario.name,
         "scenario_file": source,
         "scenario_sha256": digest,
         "law": sources.law.name,
-        "precision": FIXED,
+        "precision": precision,
         "prefix": prefix,
         "servo_period_s": sources.servo_period,
         "current_loop_ratio": sources.current_loop_ratio,
         "vector_samples": int(vectors.servo.shape[0]),
-        "vector_tolerance_of_peak": TOLERANCE[sources.precision],
-        "vectors_from": "the NumPy emulation of the fixed-point arithmetic (scaralab.codegen.fixed.FixedCascade)",
-        "formats_fraction_bits": {name: [int(v) for v in fr] for name, fr in design.frac.items()},
-        "split": SPLIT if design.decouple else "everything in fixed point",
+        "vector_tolerance_of_peak": tolerance,
         "files": {role: name for role, (name, _) in texts.items()},
         "safety_functions": "none" if scenario.safety is None else "not exported",
     }
-    if isinstance(advice, FormatAdvice):
-        manifest["formats_margin"] = advice.margin
-        manifest["formats_from"] = {"scenario": advice.scenario, "duration_s": advice.duration,
-                                    "scenario_sha256": advice.digest}  # fmt: skip
-        manifest["command_bound_of_peak"] = advice.command_bound
-    texts["manifest"] = (MANIFEST, json.dumps(manifest, indent=2) + "\n")
+
+
+def _finish(out: Path, texts, manifest, sources, precision, digest, vectors) -> "ExportedController":
+    """Write the files whole (the manifest with them) and say what was written."""
+    texts = {**texts, "manifest": (MANIFEST, json.dumps(manifest, indent=2) + "\n")}
     _write_whole(out, {name: text for name, text in texts.values()})
     return ExportedController(out, {role: out / name for role, (name, _) in texts.items()}, sources.law.name,
-                              FIXED, digest, int(vectors.servo.shape[0]))  # fmt: skip
+                              precision, digest, int(vectors.servo.shape[0]))  # fmt: skip
 
 
 def _check_target(out: Path) -> None:
