@@ -122,6 +122,18 @@ def literal(value: float, precision: Precision, what: str) -> str:
     return repr(v)
 
 
+def state_struct_tail(prefix: str) -> list[str]:
+    """The lines that close the per-axis struct and declare the controller's state of four axes."""
+    return [
+        f"}} {prefix}_axis;",
+        "",
+        "/* the controller's state: the caller owns it (no globals, no allocation); axes shoulder, elbow, wrist, z */",
+        "typedef struct {",
+        f"    {prefix}_axis axis[4];",
+        f"}} {prefix}_state;",
+    ]
+
+
 def type_declarations(prefix: str, layout, precision: Precision, accumulators: Precision = Precision.DOUBLE) -> str:
     """The header's types: the arithmetic, position and accumulator types, one axis' state (the law's state slots
     as fields) and the controller's state (four axes)."""
@@ -140,15 +152,7 @@ def type_declarations(prefix: str, layout, precision: Precision, accumulators: P
         ctype = types[f.kind]
         decl = f"{f.name}[{f.count}]" if f.array else f.name
         lines.append(f"    {ctype} {decl}; /* {comment(f.meaning)} */")
-    lines += [
-        f"}} {prefix}_axis;",
-        "",
-        "/* the controller's state: the caller owns it (no globals, no allocation); axes shoulder, elbow, wrist, z */",
-        "typedef struct {",
-        f"    {prefix}_axis axis[4];",
-        f"}} {prefix}_state;",
-    ]
-    return "\n".join(lines)
+    return "\n".join([*lines, *state_struct_tail(prefix)])
 
 
 def _per_axis(gains: np.ndarray, f: Field, precision: Precision, law_name: str, slot_names) -> str:

@@ -71,7 +71,12 @@ def _signatures(prefix: str) -> tuple[str, str, str]:
     )
 
 
-def _header(prefix, law, precision, top, servo_period, ratio, accumulators) -> str:
+_STEP_NOTE = "s->axis[j].tauff holds the model torque, s->axis[j].west the velocity estimate"
+
+
+def header_text(prefix, top, servo_period, ratio, types, *, defines=(), declarations=(), step_note=_STEP_NOTE) -> str:
+    """The header of an export in any precision: the guard, the period macros (and ``defines``), the types, the
+    three functions (and ``declarations`` before the step), with what each takes and gives."""
     guard = f"{prefix.upper()}_H"
     init, step, current = _signatures(prefix)
     return "\n".join(
@@ -83,15 +88,17 @@ def _header(prefix, law, precision, top, servo_period, ratio, accumulators) -> s
             f"#define {prefix.upper()}_SERVO_PERIOD_S {servo_period!r} /* call {prefix}_step once per servo period */",
             f"#define {prefix.upper()}_CURRENT_LOOP_RATIO {ratio} /* {prefix}_current_step this many times per servo"
             " period, after its step */",
+            *defines,
             "",
-            type_declarations(prefix, law.layout, precision, accumulators),
+            types,
             "",
             "/* the drive just enabled: every loop memory zero (the first step starts the filters from its inputs) */",
             f"{init};",
             "",
+            *declarations,
             "/* one servo sample: encoder positions q_meas [rad, m], measured velocities qd_meas (read only where the",
             " * scenario has a velocity sensor), the reference q_ref, qd_ref, qdd_ref of this sample -> the current",
-            " * command i_cmd [A]; s->axis[j].tauff holds the model torque, s->axis[j].west the velocity estimate */",
+            f" * command i_cmd [A]; {step_note} */",
             f"{step};",
             "",
             "/* one current-loop sample: the active current command and the measured winding current [A] -> the",
@@ -102,6 +109,11 @@ def _header(prefix, law, precision, top, servo_period, ratio, accumulators) -> s
             "",
         ]
     )
+
+
+def _header(prefix, law, precision, top, servo_period, ratio, accumulators) -> str:
+    types = type_declarations(prefix, law.layout, precision, accumulators)
+    return header_text(prefix, top, servo_period, ratio, types)
 
 
 def _keep_used(constants: str, code: str) -> str:

@@ -15,8 +15,8 @@ from pathlib import Path
 
 from ..model import kernels
 from ..model.records import JOINT_NAMES
-from .constants import Precision, comment, constant_declarations, provenance
-from .emit import _IDENT, CSources, _keep_used, _signatures
+from .constants import Precision, comment, constant_declarations, provenance, state_struct_tail
+from .emit import _IDENT, CSources, _keep_used, _signatures, header_text
 from .errors import ExportError
 from .fixed import FIELD_FORMAT, GAINS, LIMITS, SIGNALS, Design
 from .names import fields
@@ -101,15 +101,7 @@ def _types(prefix: str, layout, design: Design) -> str:
             sig = FIELD_FORMAT[f.name]
             fmts = ", ".join(_q(n) for n in design.frac[sig])
             lines.append(f"    int32_t {f.name}; /* {comment(f.meaning)}: the format of {sig} ({fmts}) */")
-    lines += [
-        f"}} {prefix}_axis;",
-        "",
-        "/* the controller's state: the caller owns it (no globals, no allocation); axes shoulder, elbow, wrist, z */",
-        "typedef struct {",
-        f"    {prefix}_axis axis[4];",
-        f"}} {prefix}_state;",
-    ]
-    return "\n".join(lines)
+    return "\n".join([*lines, *state_struct_tail(prefix)])
 
 
 def _load_signature(prefix: str) -> str:
@@ -117,40 +109,15 @@ def _load_signature(prefix: str) -> str:
 
 
 def _header(prefix, law, design, top, servo_period, ratio) -> str:
-    guard = f"{prefix.upper()}_H"
-    init, step, current = _signatures(prefix)
-    return "\n".join([
-        top,
-        f"#ifndef {guard}",
-        f"#define {guard}",
-        "",
-        f"#define {prefix.upper()}_SERVO_PERIOD_S {servo_period!r} /* call {prefix}_step once per servo period */",
-        f"#define {prefix.upper()}_CURRENT_LOOP_RATIO {ratio} /* {prefix}_current_step this many times per servo"
-        " period, after its step */",
-        f"#define {prefix.upper()}_FIXED_POINT 1 /* 32-bit fixed point, saturating; formats in {prefix}.c */",
-        "",
-        _types(prefix, law.layout, design),
-        "",
-        "/* the drive just enabled: every loop memory zero (the first step starts the filters from its inputs) */",
-        f"{init};",
-        "",
-        "/* set the state from a law's state in SI units: v[j * n_state + slot], the layout's slots (a settled",
-        " * start) */",
-        f"{_load_signature(prefix)};",
-        "",
-        "/* one servo sample: encoder positions q_meas [rad, m], measured velocities qd_meas (read only where the",
-        " * scenario has a velocity sensor), the reference q_ref, qd_ref, qdd_ref of this sample -> the current",
-        " * command i_cmd [A]; s->axis[j].tauff holds the model torque (double), s->axis[j].west the velocity estimate",
-        " * (in its Q format) */",
-        f"{step};",
-        "",
-        "/* one current-loop sample: the active current command and the measured winding current [A] -> the",
-        " * voltage command v_out [V] (zero with an ideal current loop) */",
-        f"{current};",
-        "",
-        f"#endif /* {guard} */",
-        "",
-    ])  # fmt: skip
+    return header_text(
+        prefix, top, servo_period, ratio, _types(prefix, law.layout, design),
+        defines=(f"#define {prefix.upper()}_FIXED_POINT 1 /* 32-bit fixed point, saturating; formats in {prefix}.c"
+                 " */",),
+        declarations=("/* set the state from a law's state in SI units: v[j * n_state + slot], the layout's slots (a "
+                      "settled", " * start) */", f"{_load_signature(prefix)};", ""),
+        step_note="s->axis[j].tauff holds the model torque (double), s->axis[j].west the velocity estimate\n"
+                  " * (in its Q format)",
+    )  # fmt: skip
 
 
 def _api(prefix: str, law) -> str:
