@@ -18,11 +18,12 @@ demo: $(STAMP)
 	$(VENV)/bin/scaralab reproduce --out reproduction
 
 # the suite's time is mostly numba compiling its loop variants, single-threaded: one pytest worker per core (whole
-# test files each, so a file's fixtures are built once) compiles on every core at once; the files in collection
-# order (--no-loadscope-reorder), which tests/conftest.py starts with the longest
+# test files each, so a file's fixtures are built once, or the files of a group that share a costly session fixture:
+# --dist loadgroup with tests/conftest.py's marks) compiles on every core at once; the units in collection order
+# (--no-loadscope-reorder), which tests/conftest.py starts with the longest
 test: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks examples tools
-	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
+	$(PY) -m pytest -q -n auto --dist loadgroup --no-loadscope-reorder
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks examples tools

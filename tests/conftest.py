@@ -32,6 +32,16 @@ def lagrange_model() -> lagrange.LagrangeModel:
 
 
 @pytest.fixture(scope="session")
+def quick_reproduction():
+    """``reproduce(paper_robot(), quick=True)`` on the run's tuning cache, made once per worker and shared by the
+    files of the ``reproduction`` group (:data:`SHARED_GROUPS`): test_experiments.py checks it, test_report.py writes
+    it through the CLI, test_report_facts.py reads its report. Tests treat it as read-only."""
+    from scaralab.experiments import reproduce
+
+    return reproduce(paper_robot(), quick=True, tuning_cache=True)
+
+
+@pytest.fixture(scope="session")
 def robot():
     """The paper's Table 3 rigid-body robot (no drives, so no rotor inertias: the values Table 3 gives)."""
     return paper_robot(drives=False)
@@ -53,35 +63,47 @@ def pytest_unconfigure(config):
 
 
 # The test files that take longest (warm numba cache, 2 workers on 2 cores: tens of seconds each), longest first.
-# ``make test`` hands whole files to its workers in collection order (pytest-xdist's --dist loadfile with
-# --no-loadscope-reorder): started first, they no longer leave one worker alone with a long file at the end. The
-# reproduction (test_experiments.py) and the report's reproduce command (test_report.py) go to the same worker one
-# after the other (the first and third unit: each worker takes two to start with), so the second reads the first's
-# tunings from the run's tuning cache instead of waiting on them. Every other file keeps its place after these.
+# ``make test`` hands whole units (a file, or the files of a group) to its workers in collection order
+# (--no-loadscope-reorder): started first, they no longer leave one worker alone with a long file at the end. Every
+# other file keeps its place after these.
 LONGEST_FIRST = (
     "test_experiments.py",
-    "test_tuning.py",
     "test_report.py",
+    "test_report_facts.py",
+    "test_studies.py",
+    "test_tuning.py",
+    "test_tuning_hinf.py",
+    "test_codegen.py",
+    "test_codegen_fixed.py",
     "test_sweeps.py",
     "test_excitation.py",
     "contract/test_law_contract.py",
     "test_dynamics_crosscheck.py",
-    "test_tuning_hinf.py",
     "test_sim.py",
     "test_hinf.py",
     "test_identification.py",
     "test_frf.py",
-    "test_report_facts.py",
 )
+
+
+# Files that share a session fixture too costly to build twice go to one worker together: ``make test`` runs
+# pytest-xdist's --dist loadgroup, and every test is marked with its group, its file's path unless named here (so
+# every other file is one unit, as with --dist loadfile). The quick reproduction takes a minute or more to build.
+SHARED_GROUPS = {
+    "test_experiments.py": "reproduction",
+    "test_report.py": "reproduction",
+    "test_report_facts.py": "reproduction",
+}
+
+
+def _file(item) -> str:
+    return item.nodeid.split("::", 1)[0].removeprefix("tests/")
 
 
 def pytest_collection_modifyitems(config, items):
     """The files of :data:`LONGEST_FIRST` first, in that order (a stable sort: tests within a file, and the other
-    files, keep their order)."""
+    files, keep their order); every test marked with its worker group (:data:`SHARED_GROUPS`)."""
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
-
-    def key(item):
-        path = item.nodeid.split("::", 1)[0].removeprefix("tests/")
-        return rank.get(path, len(rank))
-
-    items.sort(key=key)
+    items.sort(key=lambda item: rank.get(_file(item), len(rank)))
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(SHARED_GROUPS.get(_file(item), _file(item))))

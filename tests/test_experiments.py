@@ -40,8 +40,8 @@ REL = 1e-12
 
 
 @pytest.fixture(scope="module")
-def rep() -> Reproduction:
-    return reproduce(ROBOT, quick=True, tuning_cache=True)  # the run's cache (conftest.py), shared with test_report
+def rep(quick_reproduction) -> Reproduction:
+    return quick_reproduction  # reproduce(ROBOT, quick=True), once per worker (conftest.py), shared with test_report
 
 
 def test_the_reproduction_compares_at_equal_robustness_beside_table2(rep):

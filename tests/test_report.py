@@ -28,10 +28,27 @@ runner = CliRunner()
 
 
 @pytest.fixture(scope="module")
-def out(tmp_path_factory) -> tuple[Path, str]:
+def out(tmp_path_factory, quick_reproduction) -> tuple[Path, str]:
+    """``scaralab reproduce --quick --out FOLDER``: the command's options turn into the reproduction that
+    test_experiments.py checks (asserted here: the paper robot, the quick spec, the run's tuning cache), and that
+    reproduction, built once per worker (conftest.py), is what the command writes and prints."""
+    import scaralab.experiments as experiments
+
+    calls = []
+
+    def same_reproduction(robot, spec, *, quick, progress, tuning_cache):
+        calls.append(spec)
+        assert robot.to_dict() == scaralab.paper_robot().to_dict()
+        assert spec == experiments.ReproductionSpec.quick() and quick is True and tuning_cache is True
+        progress(1, 1, "the shared quick reproduction")
+        return quick_reproduction
+
     folder = tmp_path_factory.mktemp("reproduction")
-    result = runner.invoke(app, ["reproduce", "--quick", "--out", str(folder)])
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(experiments, "reproduce", same_reproduction)
+        result = runner.invoke(app, ["reproduce", "--quick", "--out", str(folder)])
     assert result.exit_code == 0, result.output
+    assert len(calls) == 1
     return folder, result.output
 
 

@@ -38,8 +38,8 @@ def _other_robot() -> Robot:
 
 
 @pytest.fixture(scope="module")
-def reports():
-    paper = reproduce(scaralab.paper_robot(), ReproductionSpec.quick(**SMALL))
+def reports(quick_reproduction):
+    paper = quick_reproduction  # reproduce(paper_robot(), quick=True), once per worker (conftest.py)
     other = reproduce(
         _other_robot(),
         ReproductionSpec.quick(
@@ -101,8 +101,9 @@ def test_the_summary_opens_with_the_headline_table_against_the_paper(reports):
     rep, md = reports["paper"]
     summary = md.split("## Summary")[1].split("\n## ")[0]
     assert summary.index("| move | axis | paper |") < summary.index("Peak following-error ratio")  # first
+    table = summary.split("Peak following-error ratio")[0]  # the headline table, not the later ones
     rows = {tuple(c.strip() for c in line.strip("|").split("|"))[:2]: [c.strip() for c in line.strip("|").split("|")]
-            for line in summary.split("\n") if line.startswith("| shoulder_0_180 |")
+            for line in table.split("\n") if line.startswith("| shoulder_0_180 |")
             or line.startswith("| folded_to_extended |")}  # fmt: skip
     assert len(rows) == 6
     for (move, axis), cells in rows.items():
