@@ -8,7 +8,10 @@ the integer arithmetic, and the generated fixed-point C checked against both.
   closed loop with the C controller in the simulator equal to the closed loop with the emulation; the back-to-back
   run against the compiled double step within the advisor's bound in every command, no overflow, the tracking
   cost under one encoder count;
-- refusals: another law, a margin below 1 or too large for the resolution, formats that overflow on a longer run
+- every one of them for the three fixed-point laws (the cascade with and without the decoupling feedforward,
+  computed torque with the PID outer loop);
+- refusals: the disturbance observer and computed torque's state-space outer loop (naming the law and the block),
+  a margin below 1 or too large for the resolution, formats that overflow on a longer run or belong to another law
   (nothing written), a speed-loop gain schedule; the CLI.
 
 The tests that compile C skip, with the reason, where the machine has no C compiler (``make test`` also needs make).
@@ -34,14 +37,14 @@ from scaralab.codegen.fixed import (
     I32_MAX,
     I32_MIN,
     MAX_FRAC,
-    DoubleCascade,
     Pair,
+    fixed_law,
     gain_format,
     shift,
     to_fixed,
 )
 from scaralab.control import LawCapabilityMissing, ServoConfig
-from scaralab.control.servo import AxisCascadeGains, CascadeGains
+from scaralab.control.servo import AxisCascadeGains, AxisOuterLoop, CascadeGains, OuterLoops
 from scaralab.model.records import JOINT_NAMES
 from scaralab.sim import Conditions
 from scaralab.sim.outside import EnginePlant, LawController, simulate_with_plant
@@ -61,11 +64,14 @@ def _scenario(law: str, duration: float = SHORT, **changes):
     return dataclasses.replace(sc, duration=duration, **changes)
 
 
+LAWS = ("independent", "decoupled_feedforward", "computed_torque")
+
+
 @pytest.fixture(scope="module")
 def advised():
-    """The advisor on 0.2 s of the shoulder move, for both laws (computed once for the module)."""
+    """The advisor on 0.2 s of the shoulder move, for every fixed-point law (computed once for the module)."""
     out = {}
-    for law in ("independent", "decoupled_feedforward"):
+    for law in LAWS:
         sc = _scenario(law)
         out[law] = (sc, advise_formats(sc))
     return out
@@ -108,10 +114,10 @@ def test_a_constant_gets_the_finest_format_that_holds_it():
     assert gain_format(0.0) == (0, 31)
 
 
-@pytest.mark.parametrize("law", ["independent", "decoupled_feedforward"])
+@pytest.mark.parametrize("law", LAWS)
 def test_the_double_emulator_is_the_compiled_step(law):
     sc = _scenario(law, 0.2)
-    law_ctrl, twin = LawController(), DoubleCascade()
+    law_ctrl, twin = LawController(), fixed_law(law).double()
     res = simulate_with_plant(sc, EnginePlant(sc), controller=Pair(law_ctrl, twin))
     rec = twin.records()
     assert np.array_equal(rec["current"], res.current_cmd)  # delay 0: the active command is this sample's
@@ -120,12 +126,14 @@ def test_the_double_emulator_is_the_compiled_step(law):
     assert np.any(rec["current"] != 0.0)
 
 
-@pytest.mark.parametrize("law", ["independent", "decoupled_feedforward"])
+@pytest.mark.parametrize("law", LAWS)
 def test_the_advisor_formats_hold_the_margin_in_the_finest_word(advised, law):
     sc, advice = advised[law]
     assert advice.overflows == 0 and advice.margin == 2.0
     names = {s.name for s in advice.signals}
-    assert {"q", "e", "ip", "w", "ev", "iv", "i", "ierr", "ic", "u"} <= names and "qd_meas" not in names
+    loop = {"ed", "v", "acc"} if law == "computed_torque" else {"w", "ev", "iv", "iff"}
+    assert {"q", "e", "ip", "i", "ierr", "ic", "u"} | loop <= names and "qd_meas" not in names
+    assert names == set(fixed_law(law).signal_names) - {"qd_meas"}
     travel = [max(abs(lo), abs(hi)) for lo, hi in (getattr(sc.robot.limits, n).position for n in JOINT_NAMES)]
     for s in advice.signals:
         assert s.range >= s.sized >= s.margin * s.peak, s
@@ -151,7 +159,7 @@ def test_the_advisor_formats_hold_the_margin_in_the_finest_word(advised, law):
 
 
 @needs_cc
-@pytest.mark.parametrize("law", ["independent", "decoupled_feedforward"])
+@pytest.mark.parametrize("law", LAWS)
 def test_the_fixed_c_is_the_emulation_bit_for_bit_and_within_the_bound_of_the_double_step(advised, law, tmp_path):
     sc, advice = advised[law]
     done = export_c(sc, tmp_path / "c", "fixed", formats=advice, vector_duration=0.1)
@@ -163,7 +171,9 @@ def test_the_fixed_c_is_the_emulation_bit_for_bit_and_within_the_bound_of_the_do
             assert line.split(":")[-1].split() == ["0", "0", "0", "0"], line  # bit for bit
     header = (done.folder / "scaralab_servo.h").read_text()
     assert "fixed point" in header and "int32_t ip;" in header
-    assert ("split           : mixed design" in header) == (law == "decoupled_feedforward")
+    assert ("split           : mixed design" in header) == (law != "independent")
+    if law == "computed_torque":  # the float part named where a reader of the code looks
+        assert "the nominal inverse dynamics M(q) (accf + v) + c(q, west) + g and tau / K_t in double" in header
     manifest = json.loads((done.folder / "export.json").read_text())
     assert manifest["precision"] == "fixed" and manifest["formats_fraction_bits"]["e"] == advice.frac["e"].tolist()
     source = (done.folder / "scaralab_servo.c").read_text()
@@ -212,11 +222,21 @@ def test_every_configuration_flag_the_fixed_c_reads(tmp_path):
 
 
 def test_refusals_name_the_law_or_the_signal_and_write_nothing(tmp_path):
-    ct = _scenario("computed_torque", 0.05)
-    with pytest.raises(LawCapabilityMissing, match="'computed_torque' provides no fixed-point C export"):
-        advise_formats(ct)
-    with pytest.raises(LawCapabilityMissing, match="'computed_torque'"):
-        export_c(ct, tmp_path / "ct", "fixed")
+    dob = _scenario("independent", 0.05, servo=ServoConfig(law="dob"))
+    with pytest.raises(LawCapabilityMissing, match="'dob' provides no fixed-point C export: its disturbance observer"):
+        advise_formats(dob)
+    with pytest.raises(LawCapabilityMissing, match="'dob'"):
+        export_c(dob, tmp_path / "dob", "fixed")
+    lead = AxisOuterLoop(a=((0.5,),), b=((1.0, 0.0),), c=(100.0,), d=(3600.0, 120.0), dt=2.5e-4, label="lead")
+    ss = _scenario("computed_torque", 0.05, servo=ServoConfig(law="computed_torque", outer=OuterLoops(elbow=lead)))
+    match = "'computed_torque' provides no fixed-point C export of a state-space outer loop: the outer loop of the "
+    match += "elbow"
+    with pytest.raises(LawCapabilityMissing, match=match + " is a state-space block of order 1 \\(lead\\)"):
+        advise_formats(ss)
+    with pytest.raises(LawCapabilityMissing, match=match):
+        run_sil(ss, "fixed")
+    with pytest.raises(LawCapabilityMissing, match=match):
+        export_c(ss, tmp_path / "ss", "fixed")
     sc = _scenario("independent", 0.05)
     with pytest.raises(ExportError, match="margin = 0.5: must be a number >= 1"):
         advise_formats(sc, margin=0.5)
@@ -234,6 +254,9 @@ def test_refusals_name_the_law_or_the_signal_and_write_nothing(tmp_path):
     with pytest.raises(FormatError, match=r"signal \w+ of the \w+ overflows its format Q") as err:
         export_c(longer, out, "fixed", formats=early)
     assert " of the " in err.value.signal
+    ct = _scenario("computed_torque", 0.05)
+    with pytest.raises(ExportError, match="a design of the cascade law's signals, but the scenario's law is exported"):
+        export_c(ct, tmp_path / "ct", "fixed", formats=early.design)
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == []
 
 

@@ -1,12 +1,15 @@
-"""The fixed-point format advisor: Q formats for every internal signal of the cascade from a simulated run, checked
+"""The fixed-point format advisor: Q formats for every internal signal of a fixed-point law (the cascade, computed
+torque with the PID outer loop: :data:`~scaralab.codegen.fixed.FIXED_LAWS`) from a simulated run, checked
 by emulating the integer arithmetic of the fixed-point C in the closed loop (docs/codegen.md, "Fixed point").
 
 :func:`advise_formats` runs the scenario twice on scaralab's plant (:func:`scaralab.sim.outside.
 simulate_with_plant`):
 
 1. the law's compiled step as the controller (the double run), with the double emulator beside it recording every
-   signal (:class:`~scaralab.codegen.fixed.DoubleCascade`, equal to the compiled step: tests);
-2. the proposed formats' integer emulation as the controller (:class:`~scaralab.codegen.fixed.FixedCascade`, the
+   signal (:class:`~scaralab.codegen.fixed.DoubleCascade`, :class:`~scaralab.codegen.fixed_ct.DoubleComputedTorque`:
+   equal to the compiled step, tests);
+2. the proposed formats' integer emulation as the controller (:class:`~scaralab.codegen.fixed.FixedCascade`,
+   :class:`~scaralab.codegen.fixed_ct.FixedComputedTorque`: the
    arithmetic of the fixed-point C bit for bit: tests), with the double emulator beside it on the same inputs.
 
 Per signal and axis the format holds ``margin`` times the peak of run 1 (the finest 32-bit Q format whose range
@@ -32,14 +35,22 @@ from ..sim.simulate import prepare_run
 from .constants import scenario_digest
 from .errors import ExportError, FormatError
 from .fixed import MAX_FRAC, SIGNALS, Design, DoubleCascade, FixedCascade, Pair, check_law
+from .fixed_ct import CT_SIGNALS
 
-__all__ = ["SignalAdvice", "FormatAdvice", "advise_formats", "check_formats", "propose_format", "COMMANDS_FIXED"]
+__all__ = [
+    "SignalAdvice",
+    "FormatAdvice",
+    "advise_formats",
+    "check_formats",
+    "check_design",
+    "propose_format",
+    "COMMANDS_FIXED",
+]
 
 #: the commands of the back-to-back comparison and the emulator's record names
 COMMANDS_FIXED = ("current", "model_torque", "voltage")
-_UNIT = {s[0]: s[1] for s in SIGNALS}
-_MEANING = {s[0]: s[2] for s in SIGNALS}
-_KIND = {s[0]: s[3] for s in SIGNALS}
+_UNIT = {s[0]: s[1] for s in (*SIGNALS, *CT_SIGNALS)}
+_KIND = {s[0]: s[3] for s in (*SIGNALS, *CT_SIGNALS)}
 #: a limit cycle: in the second half of the rest window the fixed-point run's peak-to-peak exceeds the double run's
 #: by this factor plus this many LSB
 LIMIT_CYCLE_FACTOR, LIMIT_CYCLE_LSB = 1.5, 4
@@ -202,30 +213,32 @@ def _short(scenario, duration):
 
 
 def advise_formats(scenario, *, margin: float = 2.0, min_bits: int = 16, duration: float | None = None) -> FormatAdvice:
-    """Q formats for the fixed-point export of ``scenario``'s cascade (see the module): the run's (or the first
+    """Q formats for the fixed-point export of ``scenario``'s law (see the module): the run's (or the first
     ``duration`` seconds') peak of every signal times ``margin`` (≥ 1) in the finest 32-bit format that holds it.
     Refused: a law without a fixed-point export (:class:`~scaralab.control.laws.LawCapabilityMissing`, naming it),
     a margin below 1, and a signal no 32-bit format holds at the needed resolution (:class:`FormatError` naming
     the signal: the LSB must be at most an eighth of an encoder count for positions and position errors, else
     ``2^-min_bits`` of the signal's peak)."""
-    check_law(scenario)
+    spec = check_law(scenario)
     if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 1.0):
         raise ExportError(f"margin = {margin!r}: must be a number >= 1 (the format's range over the observed peak)")
     sc = _short(scenario, duration)
     run = prepare_run(sc)
     count = run.plant[:, engine.PL_QUANT].copy()
-    ref = DoubleCascade()
+    ref = spec.double()
     res_d = simulate_with_plant(sc, EnginePlant(sc), controller=Pair(LawController(), ref))
     rd = ref.records()
-    observed = {name: (np.max(np.abs(rd[name]), axis=0) if rd[name].size else np.zeros(4)) for name, *_ in SIGNALS}
+    observed = {name: (np.max(np.abs(rd[name]), axis=0) if rd[name].size else np.zeros(4))
+                for name in spec.signal_names}  # fmt: skip
     sizing = {name: v.copy() for name, v in observed.items()}
-    for name, floor in _count_floor(Design.of(run, _formats(sizing, margin, count, min_bits)), count).items():
+    for name, floor in spec.count_floor(Design.of(run, _formats(spec, sizing, margin, count, min_bits)), count,
+                                        run).items():  # fmt: skip
         sizing[name] = np.maximum(
             sizing[name], floor
         )  # a position error moves by a count, whatever the double run held
     travel = np.array([max(abs(lo), abs(hi)) for lo, hi in (getattr(sc.robot.limits, n).position for n in JOINT_NAMES)])
     sizing["q"] = np.maximum(sizing["q"], travel / margin)  # the absolute position word holds the joint's travel
-    design = Design.of(run, _formats(sizing, margin, count, min_bits))
+    design = Design.of(run, _formats(spec, sizing, margin, count, min_bits))
     advice, fixed_peaks = _assess(sc, run, design, margin, rd, res_d, count, observed, sizing)
     # the fixed-point run's quantisation noise can exceed a signal the double run holds near zero (a settled
     # axis' speed error): then the formats hold margin × the larger of the two runs' peaks (a saturated signal's
@@ -237,24 +250,9 @@ def advise_formats(scenario, *, margin: float = 2.0, min_bits: int = 16, duratio
         for n in over:
             grow = np.where(advice_overflows(advice, n) > 0, 4.0, 1.0)
             sizing[n] = np.maximum(sizing[n], fixed_peaks[n] * grow)
-        design = Design.of(run, _formats(sizing, margin, count, min_bits))
+        design = Design.of(run, _formats(spec, sizing, margin, count, min_bits))
         advice, fixed_peaks = _assess(sc, run, design, margin, rd, res_d, count, observed, sizing)
     return advice
-
-
-def _count_floor(design: Design, count: np.ndarray) -> dict[str, np.ndarray]:
-    """Per signal the loops' response to one encoder count of position error (and of velocity estimate): the
-    least range a format must hold, since the fixed-point run moves an axis by a count where the double run may
-    hold it still."""
-    v = design.value
-    c = np.asarray(count, float)
-    west = v["wb"] * c
-    w = (v["kpp"] + v["be"]) * c
-    ev = w + west
-    i = v["kvp"] * ev
-    return {"dq": c, "e": c, "de": c, "df": v["be"] * c, "ip": v["dt"] * c, "west": west, "w": w, "ev": ev,
-            "iv": v["dt"] * ev, "i": i, "ierr": i, "ic": v["dtc"] * i,
-            "u": v["kcp"] * i + v["kemf"] * west}  # fmt: skip
 
 
 def _range(frac) -> np.ndarray:
@@ -266,9 +264,9 @@ def advice_overflows(advice: FormatAdvice, name: str) -> np.ndarray:
     return np.array([advice.signal(name, j).overflows for j in range(4)])
 
 
-def _formats(peaks, margin, count, min_bits) -> dict[str, np.ndarray]:
+def _formats(spec, peaks, margin, count, min_bits) -> dict[str, np.ndarray]:
     frac = {}
-    for name, *_ in SIGNALS:
+    for name in spec.signal_names:
         fr = np.array([propose_format(p, margin) for p in peaks[name]], np.int64)
         for j in range(4):
             need = _needed_lsb(name, peaks[name][j], count[j], min_bits)
@@ -287,12 +285,21 @@ def check_formats(scenario, design: Design, *, duration: float | None = None) ->
     """Run ``design``'s integer emulation as ``scenario``'s controller over its run (or ``duration`` seconds) with
     the double emulator beside it; refused (:class:`FormatError`, naming the first signal, axis and time) if any
     signal overflows its format. The two emulators, for their records."""
-    check_law(scenario)
+    check_design(check_law(scenario), design)
     sc = _short(scenario, duration)
-    fx, obs = FixedCascade(design), DoubleCascade()
+    fx, obs = design.spec.fixed(design), design.spec.double()
     simulate_with_plant(sc, EnginePlant(sc), controller=Pair(fx, obs))
     _refuse_overflow(fx, sc)
     return fx, obs
+
+
+def check_design(spec, design: Design) -> None:
+    """Refuse formats made for another law's fixed-point design than ``spec``'s (:class:`ExportError`)."""
+    if design.spec is not spec:
+        raise ExportError(
+            f"formats: a design of the {design.spec.name} law's signals, but the scenario's law is exported as "
+            f"{spec.name}: advise the formats on this scenario"
+        )
 
 
 def _refuse_overflow(fx: FixedCascade, sc) -> None:
@@ -316,13 +323,13 @@ def _refuse_overflow(fx: FixedCascade, sc) -> None:
 
 
 def _assess(sc, run, design, margin, rd, res_d, count, observed, sizing) -> FormatAdvice:
-    fx, obs = FixedCascade(design), DoubleCascade()
+    fx, obs = design.spec.fixed(design), design.spec.double()
     res_f = simulate_with_plant(sc, EnginePlant(sc), controller=Pair(fx, obs))
     rf, ro = fx.records(), obs.records()
     rest = _rest_window(run)
     signals = []
     active = design.signals()
-    for name, *_ in SIGNALS:
+    for name in design.spec.signal_names:
         if name not in active:
             continue
         peaks, sized = observed[name], sizing[name]
@@ -339,9 +346,10 @@ def _assess(sc, run, design, margin, rd, res_d, count, observed, sizing) -> Form
                 half = (len(a) // 2) if len(a) else 0
                 pd, pf = float(np.ptp(a[half:])), float(np.ptp(b[half:]))
                 lc = bool(pf > LIMIT_CYCLE_FACTOR * pd + LIMIT_CYCLE_LSB * lsb)
-            signals.append(SignalAdvice(name, JOINT_NAMES[j], _unit(name, j), _MEANING[name], float(peaks[j]),
-                                        float(margin), float(margin * sized[j]), int(design.frac[name][j]),
-                                        float(qerr[j]), int(fx.overflows[name][j]), lc, pd, pf))  # fmt: skip
+            signals.append(SignalAdvice(name, JOINT_NAMES[j], _unit(name, j), design.spec.meaning(name),
+                                        float(peaks[j]), float(margin), float(margin * sized[j]),
+                                        int(design.frac[name][j]), float(qerr[j]), int(fx.overflows[name][j]), lc,
+                                        pd, pf))  # fmt: skip
     bound = {}
     for c in COMMANDS_FIXED:
         a, b = rf[c], ro[c]

@@ -158,8 +158,6 @@ class CLibrary:
 
     def read_state(self) -> np.ndarray:
         """The C state as a law's (4, n_state) state array (in fixed point each field's integer in SI units)."""
-        from .fixed import FIELD_FORMAT
-
         out = np.zeros((4, self.sources.law.layout.n_state))
         for j in range(4):
             ax = self.state.axis[j]
@@ -170,8 +168,9 @@ class CLibrary:
                     out[j, f.slots[0]] = getattr(ax, f.name)
         if self.fixed is not None:
             for f in self.fields:
-                if f.name in FIELD_FORMAT:
-                    out[:, f.slots[0]] = np.ldexp(out[:, f.slots[0]], -self.fixed.frac[FIELD_FORMAT[f.name]])
+                sig = self.fixed.spec.field_format.get(f.name)
+                if sig is not None:
+                    out[:, f.slots[0]] = np.ldexp(out[:, f.slots[0]], -self.fixed.frac[sig])
         return out
 
     def step(self, q_meas, qd_meas, q_ref, qd_ref, qdd_ref) -> np.ndarray:

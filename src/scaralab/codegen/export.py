@@ -90,31 +90,33 @@ def export_c(
 
 
 def _export_fixed(scenario, out: Path, prefix, vector_duration, source, formats, margin) -> ExportedController:
-    from .advisor import FormatAdvice, advise_formats, check_formats
-    from .fixed import FixedCascade, check_law
-    from .fixed_emit import SPLIT, emit_fixed
+    from .advisor import FormatAdvice, advise_formats, check_design, check_formats
+    from .fixed import check_law
+    from .fixed_emit import emit_fixed
 
     if not (isinstance(vector_duration, (int, float)) and vector_duration > 0):
         raise ExportError(f"vector_duration = {vector_duration!r} s: must be a number > 0")
-    check_law(scenario)  # another law is refused first, by name
+    spec = check_law(scenario)  # another law is refused first, by name
     _check_target(out)
     run = prepare_run(scenario)
     digest = scenario_digest(scenario, run.nominal)
     advice = advise_formats(scenario, margin=margin) if formats is None else formats
     design = advice.design if isinstance(advice, FormatAdvice) else advice
+    check_design(spec, design)
     if not (isinstance(advice, FormatAdvice) and advice.digest == digest and advice.overflows == 0):
         check_formats(scenario, design)  # the formats over this scenario's whole run: an overflow is refused
     source = None if source is None else str(source)
     sources = emit_fixed(scenario, run, design, prefix=prefix, digest=digest, source=source,
                          advice=advice if isinstance(advice, FormatAdvice) else None)  # fmt: skip
-    vectors = record_vectors(scenario, vector_duration, FixedCascade(design))
+    vectors = record_vectors(scenario, vector_duration, spec.fixed(design))
     texts = _texts(sources, vectors)
     manifest = _manifest(scenario, sources, vectors, texts, source, digest, prefix, FIXED,
                          TOLERANCE[sources.precision])  # fmt: skip
     manifest.update({
-        "vectors_from": "the NumPy emulation of the fixed-point arithmetic (scaralab.codegen.fixed.FixedCascade)",
+        "vectors_from": "the NumPy emulation of the fixed-point arithmetic (scaralab.codegen."
+                        f"{spec.fixed.__module__.rsplit('.', 1)[-1]}.{spec.fixed.__name__})",
         "formats_fraction_bits": {name: [int(v) for v in fr] for name, fr in design.frac.items()},
-        "split": SPLIT if design.decouple else "everything in fixed point",
+        "split": spec.split(design) or "everything in fixed point",
     })  # fmt: skip
     if isinstance(advice, FormatAdvice):
         manifest["formats_margin"] = advice.margin

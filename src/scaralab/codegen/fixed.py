@@ -25,7 +25,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -77,8 +79,8 @@ BIG = 2**60
 #: the finest format offered: Q(−29).60
 MAX_FRAC = 60
 
-#: the laws with a fixed-point export
-FIXED_LAWS = ("independent", "decoupled_feedforward")
+#: the laws with a fixed-point export (computed torque with its PID outer loop: :mod:`.fixed_ct`)
+FIXED_LAWS = ("independent", "decoupled_feedforward", "computed_torque")
 
 #: the signals of one axis: name, unit (rotary axes; the Z axis' in m), what it is, and whether its resolution is
 #: measured against the encoder count ("position") or against its own peak
@@ -107,16 +109,8 @@ SIGNALS = (
 SIGNAL_NAMES = tuple(s[0] for s in SIGNALS)
 _CURRENT_LOOP = ("imeas", "ierr", "ic", "u")
 
-#: the fixed-point constants: name, meaning, the format of the signal whose limit it is (limits only)
-GAINS = (
-    ("kpp", "position P [1/s]"),
-    ("kpi", "position I [1/s^2]"),
-    ("al", "D filter pole T_f/(T_f + T) [-]"),
-    ("be", "D gain K_d/(T_f + T) [1/s]"),
-    ("vff", "velocity feedforward fraction [-]"),
-    ("kvp", "speed P [A s/rad]"),
-    ("kvi", "speed I [A/rad]"),
-    ("aff", "acceleration feedforward [A s^2/rad]"),
+#: the constants every fixed-point law has: the sensing's and the current loop's
+COMMON_GAINS = (
     ("dt", "servo period [s]"),
     ("wa", "velocity estimate: 1 - alpha_v [-]"),
     ("wb", "velocity estimate: alpha_v / T [1/s]"),
@@ -127,6 +121,19 @@ GAINS = (
     ("dtc", "current-loop period [s]"),
     ("kemf", "back-EMF feedforward emff K_e [V s/rad]"),
 )
+#: the cascade's fixed-point constants: name and meaning (then :data:`COMMON_GAINS`)
+GAINS = (
+    ("kpp", "position P [1/s]"),
+    ("kpi", "position I [1/s^2]"),
+    ("al", "D filter pole T_f/(T_f + T) [-]"),
+    ("be", "D gain K_d/(T_f + T) [1/s]"),
+    ("vff", "velocity feedforward fraction [-]"),
+    ("kvp", "speed P [A s/rad]"),
+    ("kvi", "speed I [A/rad]"),
+    ("aff", "acceleration feedforward [A s^2/rad]"),
+    *COMMON_GAINS,
+)
+#: the limits: name, the signal in whose format it is held, meaning
 LIMITS = (("wmax", "w", "speed command limit [rad/s]"), ("imax", "i", "current command limit [A]"),
           ("vmax", "u", "voltage limit [V]"))  # fmt: skip
 
@@ -135,20 +142,71 @@ FIELD_FORMAT = {"qprev": "q", "west": "west", "accf": "accf", "ic": "ic", "icmd"
                 "df": "df", "iv": "iv"}  # fmt: skip
 
 
-def check_law(scenario) -> None:
-    """Refuse a law without a fixed-point export (:class:`LawCapabilityMissing`, naming it) and a speed loop with
-    a gain schedule (its scale M̂_jj(q)/J_s is not part of the fixed-point cascade)."""
+@dataclass(frozen=True)
+class FixedLaw:
+    """What the fixed-point export knows of one law (:func:`fixed_law`): its signals (:data:`SIGNALS`' rows), its
+    constants (name, meaning) and limits (name, signal, meaning), the format of each state slot, its C file, the
+    floating-point part of the design (``split``, None: fixed point throughout), the law's own constants from a
+    prepared run (``values``), its two emulators (``double``: records every signal; ``fixed``: the integer
+    arithmetic on a :class:`Design`) and the loops' response to one encoder count (``count_floor``)."""
+
+    name: str
+    signals: tuple
+    gains: tuple
+    limits: tuple
+    field_format: dict
+    c_file: Path
+    split: Callable
+    values: Callable
+    double: Callable
+    fixed: Callable
+    count_floor: Callable
+
+    @property
+    def signal_names(self) -> tuple[str, ...]:
+        return tuple(s[0] for s in self.signals)
+
+    def unit(self, name: str) -> str:
+        return next(s[1] for s in self.signals if s[0] == name)
+
+    def meaning(self, name: str) -> str:
+        return next(s[2] for s in self.signals if s[0] == name)
+
+
+def fixed_law(name: str) -> FixedLaw:
+    """The fixed-point export of law ``name`` (one of :data:`FIXED_LAWS`)."""
+    if name == "computed_torque":
+        from .fixed_ct import COMPUTED_TORQUE_FIXED
+
+        return COMPUTED_TORQUE_FIXED
+    return CASCADE_FIXED
+
+
+def check_law(scenario) -> FixedLaw:
+    """Refuse a law without a fixed-point export (:class:`LawCapabilityMissing`, naming it; the disturbance
+    observer among them, naming its Q-filter), a speed loop with a gain schedule (its scale M̂_jj(q)/J_s is not part
+    of the fixed-point cascade) and computed torque with a state-space outer loop (naming the axis and the block:
+    :func:`~scaralab.codegen.fixed_ct.check_outer_loops`). The law's :class:`FixedLaw`."""
     law = scenario.servo.control_law
     if law.name not in FIXED_LAWS:
-        raise LawCapabilityMissing(
-            law.name, "fixed-point C export", f"the fixed-point export covers {', '.join(FIXED_LAWS)}"
-        )
-    for j, cg in enumerate(scenario.servo.cascade.as_tuple()):
-        if cg.speed_schedule_inertia is not None:
-            raise ExportError(
-                f"servo.cascade axis {j} speed_schedule_inertia = {cg.speed_schedule_inertia!r}: the fixed-point "
-                "export has no speed-loop gain schedule (export in double or float32)"
-            )
+        what = f"the fixed-point export covers {', '.join(FIXED_LAWS)}"
+        if law.name == "dob":
+            what = ("its disturbance observer (the Q-filter sections and the nominal-inertia inversion) has no "
+                    f"fixed-point arithmetic; {what} (export the observer in double or float32)")  # fmt: skip
+        raise LawCapabilityMissing(law.name, "fixed-point C export", what)
+    spec = fixed_law(law.name)
+    if spec is CASCADE_FIXED:
+        for j, cg in enumerate(scenario.servo.cascade.as_tuple()):
+            if cg.speed_schedule_inertia is not None:
+                raise ExportError(
+                    f"servo.cascade axis {j} speed_schedule_inertia = {cg.speed_schedule_inertia!r}: the fixed-point "
+                    "export has no speed-loop gain schedule (export in double or float32)"
+                )
+    else:
+        from .fixed_ct import check_outer_loops
+
+        check_outer_loops(scenario)
+    return spec
 
 
 # ------------------------------------------------------------------------------------------------ the integer ops
@@ -228,11 +286,46 @@ def gain_format(value: float) -> tuple[int, int]:
 # ------------------------------------------------------------------------------------------------ the design
 
 
+def common_values(run) -> dict[str, np.ndarray]:
+    """The constants of :data:`COMMON_GAINS` from a prepared run, per axis."""
+    cfg, g = run.cfg, run.gains
+    dt, dtc = cfg[C_DT_SERVO], cfg[C_DT_CURRENT]
+    av, aa = cfg[C_VEL_ALPHA], cfg[C_ACC_ALPHA]
+    ones = np.ones(4)
+    return {
+        "dt": dt * ones,
+        "wa": (1.0 - av) * ones,
+        "wb": (av / dt) * ones,
+        "aa0": (1.0 - aa) * ones,
+        "aa": aa * ones,
+        "kcp": g[:, G_KCP],
+        "kci": g[:, G_KCI],
+        "dtc": dtc * ones,
+        "kemf": g[:, G_EMFF] * g[:, G_KE],
+    }
+
+
+def _cascade_values(run) -> dict[str, np.ndarray]:
+    g, dt = run.gains, run.cfg[C_DT_SERVO]
+    return {
+        "kpp": g[:, G_KPP],
+        "kpi": g[:, G_KPI],
+        "al": g[:, G_TF] / (g[:, G_TF] + dt),
+        "be": g[:, G_KPD] / (g[:, G_TF] + dt),
+        "vff": g[:, G_VFF],
+        "kvp": g[:, G_KVP],
+        "kvi": g[:, G_KVI],
+        "aff": g[:, G_AFF],
+    }
+
+
 @dataclass(frozen=True)
 class Design:
-    """The fixed-point cascade of a prepared run: per signal the fraction bits per axis (``frac``), per constant
+    """The fixed-point design of a prepared run: per signal the fraction bits per axis (``frac``), per constant
     its int32 values and fraction bits (``k``, ``nk``) and real values (``value``), the limits in their signals'
-    formats, the double constants of the float feedforward (``kt``), and the configuration flags."""
+    formats, the double constants of the float part (``kt``), the configuration flags (``decouple``: the float
+    inverse dynamics runs: the feedforward of ``decoupled_feedforward``, computed torque's model) and the law's
+    :class:`FixedLaw` (``spec``)."""
 
     frac: dict[str, np.ndarray]
     k: dict[str, np.ndarray]
@@ -245,54 +338,36 @@ class Design:
     ideal_current: bool
     anti_windup: bool
     decouple: bool
+    spec: FixedLaw = None  # type: ignore[assignment]  # set by Design.of
 
     @classmethod
     def of(cls, run, frac: dict[str, np.ndarray]) -> "Design":
         cfg, g = run.cfg, run.gains
-        dt, dtc = cfg[C_DT_SERVO], cfg[C_DT_CURRENT]
-        av, aa = cfg[C_VEL_ALPHA], cfg[C_ACC_ALPHA]
-        ones = np.ones(4)
-        values = {
-            "kpp": g[:, G_KPP],
-            "kpi": g[:, G_KPI],
-            "al": g[:, G_TF] / (g[:, G_TF] + dt),
-            "be": g[:, G_KPD] / (g[:, G_TF] + dt),
-            "vff": g[:, G_VFF],
-            "kvp": g[:, G_KVP],
-            "kvi": g[:, G_KVI],
-            "aff": g[:, G_AFF],
-            "dt": dt * ones,
-            "wa": (1.0 - av) * ones,
-            "wb": (av / dt) * ones,
-            "aa0": (1.0 - aa) * ones,
-            "aa": aa * ones,
-            "kcp": g[:, G_KCP],
-            "kci": g[:, G_KCI],
-            "dtc": dtc * ones,
-            "kemf": g[:, G_EMFF] * g[:, G_KE],
-        }
+        spec = fixed_law(run.scenario.servo.control_law.name)
+        values = {**spec.values(run), **common_values(run)}
         k, nk = {}, {}
         for name, vals in values.items():
             pairs = [gain_format(v) for v in vals]
             k[name] = np.array([p[0] for p in pairs], np.int64)
             nk[name] = np.array([p[1] for p in pairs], np.int64)
-        frac = {name: np.asarray(frac[name], np.int64) for name in SIGNAL_NAMES}
+        frac = {name: np.asarray(frac[name], np.int64) for name in spec.signal_names}
         limit, limit_value = {}, {}
-        for name, sig, _ in LIMITS:
+        for name, sig, _ in spec.limits:
             lv = g[:, {"wmax": G_WMAX, "imax": G_IMAX, "vmax": G_VMAX}[name]]
             limit_value[name] = np.asarray(lv, float)
             limit[name] = np.minimum(to_fixed(lv, frac[sig]), I32_MAX)
+        decouple = spec is not CASCADE_FIXED or bool(g[0, G_DEC] != 0.0)
         return cls(
             frac, k, nk, {n: np.asarray(v, float) for n, v in values.items()}, limit, limit_value,
             np.asarray(g[:, G_KT], float), bool(cfg[C_VEL_MEASURED] != 0.0), bool(cfg[C_IDEAL_CURRENT] != 0.0),
-            bool(cfg[C_ANTI_WINDUP] != 0.0), bool(g[0, G_DEC] != 0.0),
+            bool(cfg[C_ANTI_WINDUP] != 0.0), decouple, spec,
         )  # fmt: skip
 
     def signals(self) -> tuple[str, ...]:
         """The signals this design computes (no measured velocity without a sensor, no encoder difference with
         one, no current-loop signals with an ideal current loop)."""
         out = []
-        for name in SIGNAL_NAMES:
+        for name in self.spec.signal_names:
             if name == "qd_meas" and not self.measured or name == "dq" and self.measured:
                 continue
             if name in _CURRENT_LOOP and self.ideal_current:
@@ -315,7 +390,8 @@ class _Recording:
     def _start(self, run) -> None:
         self.cfg, self.gains, self.p_nom = run.cfg, run.gains, run.p_nom
         self.ref = (run.ref_q, run.ref_qd, run.ref_qdd)
-        self.rec = {name: [] for name in SIGNAL_NAMES}
+        self.spec = fixed_law(run.scenario.servo.control_law.name)
+        self.rec = {name: [] for name in self.spec.signal_names}
         self.out = {"current": [], "model_torque": [], "voltage": []}
 
     def _tau(self, n, accf) -> np.ndarray:
@@ -336,26 +412,33 @@ class _Recording:
 
 class DoubleCascade(_Recording):
     """The cascade in double, the law's operations in the law's order (equal to its compiled step: tests), as an
-    :class:`~scaralab.sim.outside.OutsideController` that records every internal signal (:data:`SIGNALS`)."""
+    :class:`~scaralab.sim.outside.OutsideController` that records every internal signal (:data:`SIGNALS`). The
+    sensing and the current loop are every fixed-point law's (:class:`~scaralab.codegen.fixed_ct.
+    DoubleComputedTorque` inherits them)."""
 
     def reset(self, run) -> None:
         self._start(run)
         s, lay = run.state, run.scenario.servo.control_law.layout
-        self.st = {name: s[:, lay.s(name)].astype(float).copy() for name in (*FIELD_FORMAT, "init", "tauff")}
+        self.st = {name: s[:, lay.s(name)].astype(float).copy()
+                   for name in (*self.spec.field_format, "init", "tauff")}  # fmt: skip
         cfg = self.cfg
         self.measured, self.ideal = cfg[C_VEL_MEASURED] != 0.0, cfg[C_IDEAL_CURRENT] != 0.0
         self.aw, self.decouple = cfg[C_ANTI_WINDUP] != 0.0, self.gains[0, G_DEC] != 0.0
 
-    def servo(self, n, q_meas, qd_meas) -> ServoOutput:
-        st, g, cfg, r = self.st, self.gains, self.cfg, self.rec
-        rq, rqd, rqdd = self.ref
+    def _sense(self, n, q_meas, qd_meas, eprev: bool):
+        """The sensing (blocks.sense): the velocity estimate and the filtered acceleration, with the first
+        sample's start (``eprev``: the law's previous position error too). The measured position and the
+        reference position of the sample."""
+        st, cfg, r = self.st, self.cfg, self.rec
+        rq, _, rqdd = self.ref
         dt, av, aa = cfg[C_DT_SERVO], cfg[C_VEL_ALPHA], cfg[C_ACC_ALPHA]
-        qm, qr, qdr, qddr = np.asarray(q_meas, float), rq[n], rqd[n], rqdd[n]
+        qm, qr, qddr = np.asarray(q_meas, float), rq[n], rqdd[n]
         first = st["init"] == 0.0
         st["qprev"] = np.where(first, qm, st["qprev"])
         st["west"] = np.where(first, qd_meas if self.measured else 0.0, st["west"])
         st["accf"] = np.where(first, qddr, st["accf"])
-        st["eprev"] = np.where(first, qr - qm, st["eprev"])
+        if eprev:
+            st["eprev"] = np.where(first, qr - qm, st["eprev"])
         st["init"] = np.where(first, 1.0, st["init"])
         if self.measured:
             st["west"] = np.asarray(qd_meas, float).copy()
@@ -366,6 +449,23 @@ class DoubleCascade(_Recording):
             r["dq"].append(dq)
         st["qprev"] = qm.copy()
         st["accf"] = st["accf"] + aa * (qddr - st["accf"])
+        r["q"].append(np.maximum(np.abs(qm), np.abs(qr)))
+        r["qdd_ref"].append(np.array(qddr, float))
+        r["west"].append(st["west"].copy())
+        r["accf"].append(st["accf"].copy())
+        return qm, qr
+
+    def _out(self) -> ServoOutput:
+        st = self.st
+        self.out["current"].append(st["icmd"].copy())
+        self.out["model_torque"].append(st["tauff"].copy())
+        return ServoOutput(st["icmd"].copy(), st["west"].copy(), st["tauff"].copy())
+
+    def servo(self, n, q_meas, qd_meas) -> ServoOutput:
+        st, g, r = self.st, self.gains, self.rec
+        dt = self.cfg[C_DT_SERVO]
+        qm, qr = self._sense(n, q_meas, qd_meas, True)
+        qdr = self.ref[1][n]
         tau = self._tau(n, st["accf"])
         e = qr - qm
         de = e - st["eprev"]
@@ -380,14 +480,10 @@ class DoubleCascade(_Recording):
         st["icmd"] = np.clip(i, -g[:, G_IMAX], g[:, G_IMAX])
         st["iv"] = np.where(_against(i, g[:, G_IMAX], ev, self.aw), st["iv"], st["iv"] + ev * dt)
         st["tauff"] = tau
-        r["q"].append(np.maximum(np.abs(qm), np.abs(qr)))
-        for name, v in (("qd_ref", qdr), ("qdd_ref", qddr), ("west", st["west"]), ("accf", st["accf"]), ("e", e),
-                        ("de", de), ("df", st["df"]), ("ip", st["ip"]), ("w", w), ("ev", ev), ("iff", iff),
-                        ("iv", st["iv"]), ("i", i)):  # fmt: skip
+        for name, v in (("qd_ref", qdr), ("e", e), ("de", de), ("df", st["df"]), ("ip", st["ip"]), ("w", w),
+                        ("ev", ev), ("iff", iff), ("iv", st["iv"]), ("i", i)):  # fmt: skip
             r[name].append(np.array(v, float))
-        self.out["current"].append(st["icmd"].copy())
-        self.out["model_torque"].append(tau.copy())
-        return ServoOutput(st["icmd"].copy(), st["west"].copy(), tau.copy())
+        return self._out()
 
     def current(self, i_cmd, i_meas) -> np.ndarray:
         if self.ideal:
@@ -408,7 +504,9 @@ class DoubleCascade(_Recording):
 class FixedCascade(_Recording):
     """The cascade in the integer arithmetic of the fixed-point C (``codegen/fixed_cascade.c``), operation for
     operation, as an :class:`~scaralab.sim.outside.OutsideController` on a :class:`Design`. Records every signal
-    (dequantised) and counts its overflows per axis (``overflows``, with the first tick of each in ``first``)."""
+    (dequantised) and counts its overflows per axis (``overflows``, with the first tick of each in ``first``). The
+    sensing and the current loop (``codegen/fixed_common.c``) are every fixed-point law's
+    (:class:`~scaralab.codegen.fixed_ct.FixedComputedTorque` inherits them)."""
 
     def __init__(self, design: Design):
         self.d = design
@@ -418,55 +516,67 @@ class FixedCascade(_Recording):
         d = self.d
         self.measured, self.ideal, self.aw, self.decouple = d.measured, d.ideal_current, d.anti_windup, d.decouple
         s, lay = run.state, run.scenario.servo.control_law.layout
-        self.st = {f: to_fixed(s[:, lay.s(f)], d.frac[sig]) for f, sig in FIELD_FORMAT.items()}
+        self.st = {f: to_fixed(s[:, lay.s(f)], d.frac[sig]) for f, sig in d.spec.field_format.items()}
         self.st["init"] = (s[:, lay.s("init")] != 0.0).astype(np.int64)
         self.tauff = s[:, lay.s("tauff")].astype(float).copy()
-        self.overflows = {name: np.zeros(4, np.int64) for name in SIGNAL_NAMES}
-        self.first = {name: np.full(4, -1, np.int64) for name in SIGNAL_NAMES}
+        names = d.spec.signal_names
+        self.overflows = {name: np.zeros(4, np.int64) for name in names}
+        self.first = {name: np.full(4, -1, np.int64) for name in names}
         self.tick = {"servo": 0, "current": 0}
         # the shifts of every operation, fixed by the formats
         f, nk = d.frac, d.nk
-        self.sh = {
-            "qe": f["q"] - f["e"], "qdq": f["q"] - f["dq"], "ede": f["e"] - f["de"],
+        sh = {
+            "qe": f["q"] - f["e"], "qdq": f["q"] - f["dq"],
             "west_a": f["west"] + nk["wa"] - f["west"], "west_b": f["dq"] + nk["wb"] - f["west"],
             "accf_a": f["accf"] + nk["aa0"] - f["accf"], "accf_b": f["qdd_ref"] + nk["aa"] - f["accf"],
-            "df_a": f["df"] + nk["al"] - f["df"], "df_b": f["de"] + nk["be"] - f["df"],
+            "ie_i": f["i"] - f["ierr"], "ie_m": f["imeas"] - f["ierr"],
+            "u_e": f["ierr"] + nk["kcp"] - f["u"], "u_ic": f["ic"] + nk["kci"] - f["u"],
+            "u_w": f["west"] + nk["kemf"] - f["u"], "ic": f["ierr"] + nk["dtc"] - f["ic"],
+            "qdm": f["qd_meas"] - f["west"], **self._law_shifts(f, nk),
+        }  # fmt: skip
+        self.sh = {name: Shifter(v) for name, v in sh.items()}
+
+    def _law_shifts(self, f, nk) -> dict[str, np.ndarray]:
+        return {
+            "ede": f["e"] - f["de"], "df_a": f["df"] + nk["al"] - f["df"], "df_b": f["de"] + nk["be"] - f["df"],
             "w_e": f["e"] + nk["kpp"] - f["w"], "w_ip": f["ip"] + nk["kpi"] - f["w"], "w_df": f["df"] - f["w"],
             "w_qd": f["qd_ref"] + nk["vff"] - f["w"], "ip": f["e"] + nk["dt"] - f["ip"],
             "ev_w": f["w"] - f["ev"], "ev_west": f["west"] - f["ev"], "iff_a": f["accf"] + nk["aff"] - f["iff"],
             "i_ev": f["ev"] + nk["kvp"] - f["i"], "i_iv": f["iv"] + nk["kvi"] - f["i"], "i_iff": f["iff"] - f["i"],
-            "iv": f["ev"] + nk["dt"] - f["iv"], "ie_i": f["i"] - f["ierr"], "ie_m": f["imeas"] - f["ierr"],
-            "u_e": f["ierr"] + nk["kcp"] - f["u"], "u_ic": f["ic"] + nk["kci"] - f["u"],
-            "u_w": f["west"] + nk["kemf"] - f["u"], "ic": f["ierr"] + nk["dtc"] - f["ic"],
-            "qdm": f["qd_meas"] - f["west"],
+            "iv": f["ev"] + nk["dt"] - f["iv"],
         }  # fmt: skip
-        self.sh = {name: Shifter(v) for name, v in self.sh.items()}
 
     def _sat(self, name: str, v: np.ndarray, which: str, where=None) -> np.ndarray:
         out, over = saturate(v)
         if where is not None:
             over = over & where
         if over.any():
-            self.overflows[name] += over
-            self.first[name] = np.where((self.first[name] < 0) & over, self.tick[which], self.first[name])
+            self._overflow(name, over, which)
         return out
+
+    def _overflow(self, name: str, over: np.ndarray, which: str) -> None:
+        self.overflows[name] += over
+        self.first[name] = np.where((self.first[name] < 0) & over, self.tick[which], self.first[name])
 
     def _rec(self, name: str, v: np.ndarray) -> None:
         self.rec[name].append(to_real(v, self.d.frac[name]))
 
-    def servo(self, n, q_meas, qd_meas) -> ServoOutput:
+    def _sense(self, n, q_meas, qd_meas, eprev: bool):
+        """The sensing in fixed point (``sl_fx_sense``); the measured and reference positions in the position's
+        format."""
         d, st, sh, k = self.d, self.st, self.sh, self.d.k
         f = d.frac
-        rq, rqd, rqdd = self.ref
+        rq, _, rqdd = self.ref
         self.tick["servo"] = n
         qm, qr = to_fixed(q_meas, f["q"]), to_fixed(rq[n], f["q"])
-        qdr, qddr = to_fixed(rqd[n], f["qd_ref"]), to_fixed(rqdd[n], f["qdd_ref"])
+        qddr = to_fixed(rqdd[n], f["qdd_ref"])
         first = st["init"] == 0
         if first.any():
             st["qprev"] = np.where(first, qm, st["qprev"])
             st["west"] = np.where(first, to_fixed(qd_meas, f["west"]) if self.measured else 0, st["west"])
             st["accf"] = np.where(first, to_fixed(rqdd[n], f["accf"]), st["accf"])
-            st["eprev"] = np.where(first, self._sat("e", sh["qe"](qr - qm), "servo"), st["eprev"])
+            if eprev:
+                st["eprev"] = np.where(first, self._sat("e", sh["qe"](qr - qm), "servo"), st["eprev"])
             st["init"] = np.where(first, 1, st["init"])
         if self.measured:
             qdm = to_fixed(qd_meas, f["qd_meas"])
@@ -480,6 +590,24 @@ class FixedCascade(_Recording):
         st["qprev"] = qm
         st["accf"] = self._sat("accf", sh["accf_a"](st["accf"] * k["aa0"]) + sh["accf_b"](qddr * k["aa"]),
                                "servo")  # fmt: skip
+        self.rec["q"].append(np.maximum(np.abs(to_real(qm, f["q"])), np.abs(to_real(qr, f["q"]))))
+        for name, v in (("qdd_ref", qddr), ("west", st["west"]), ("accf", st["accf"])):
+            self._rec(name, v)
+        return qm, qr
+
+    def _out(self, tau) -> ServoOutput:
+        f = self.d.frac
+        self.tauff = tau
+        icmd = to_real(self.st["icmd"], f["i"])
+        self.out["current"].append(icmd)
+        self.out["model_torque"].append(tau.copy())
+        return ServoOutput(icmd, to_real(self.st["west"], f["west"]), tau.copy())
+
+    def servo(self, n, q_meas, qd_meas) -> ServoOutput:
+        d, st, sh, k = self.d, self.st, self.sh, self.d.k
+        f = d.frac
+        qm, qr = self._sense(n, q_meas, qd_meas, True)
+        qdr = to_fixed(self.ref[1][n], f["qd_ref"])
         tau = self._tau(n, to_real(st["accf"], f["accf"]))
         e = self._sat("e", sh["qe"](qr - qm), "servo")
         de = self._sat("de", sh["ede"](e - st["eprev"]), "servo")
@@ -499,16 +627,10 @@ class FixedCascade(_Recording):
         st["icmd"] = np.minimum(np.maximum(i, -il), il)
         grow = ~_against(i, il, ev, self.aw)
         st["iv"] = np.where(grow, self._sat("iv", st["iv"] + sh["iv"](ev * k["dt"]), "servo", grow), st["iv"])
-        self.tauff = tau
-        self.rec["q"].append(np.maximum(np.abs(to_real(qm, f["q"])), np.abs(to_real(qr, f["q"]))))
-        for name, v in (("qd_ref", qdr), ("qdd_ref", qddr), ("west", st["west"]), ("accf", st["accf"]), ("e", e),
-                        ("de", de), ("df", st["df"]), ("ip", st["ip"]), ("w", w), ("ev", ev), ("iff", iff),
-                        ("iv", st["iv"]), ("i", i)):  # fmt: skip
+        for name, v in (("qd_ref", qdr), ("e", e), ("de", de), ("df", st["df"]), ("ip", st["ip"]), ("w", w),
+                        ("ev", ev), ("iff", iff), ("iv", st["iv"]), ("i", i)):  # fmt: skip
             self._rec(name, v)
-        icmd = to_real(st["icmd"], f["i"])
-        self.out["current"].append(icmd)
-        self.out["model_torque"].append(tau.copy())
-        return ServoOutput(icmd, to_real(st["west"], f["west"]), tau.copy())
+        return self._out(tau)
 
     def current(self, i_cmd, i_meas) -> np.ndarray:
         if self.ideal:
@@ -552,3 +674,43 @@ class Pair:
         v = self.driver.current(i_cmd, i_meas)
         self.observer.current(np.array(i_cmd, float), np.array(i_meas, float))
         return v
+
+
+def cascade_count_floor(design: Design, count: np.ndarray, run) -> dict[str, np.ndarray]:
+    """Per signal the cascade's response to one encoder count of position error (and of velocity estimate): the
+    least range a format must hold, since the fixed-point run moves an axis by a count where the double run may
+    hold it still."""
+    v = design.value
+    c = np.asarray(count, float)
+    west = v["wb"] * c
+    w = (v["kpp"] + v["be"]) * c
+    ev = w + west
+    i = v["kvp"] * ev
+    return {"dq": c, "e": c, "de": c, "df": v["be"] * c, "ip": v["dt"] * c, "west": west, "w": w, "ev": ev,
+            "iv": v["dt"] * ev, **current_loop_floor(v, i, west)}  # fmt: skip
+
+
+def current_loop_floor(v: dict[str, np.ndarray], i: np.ndarray, west: np.ndarray) -> dict[str, np.ndarray]:
+    """The current loop's share of a count floor, for a current command ``i`` and a velocity estimate ``west``."""
+    return {"i": i, "ierr": i, "ic": v["dtc"] * i, "u": v["kcp"] * i + v["kemf"] * west}
+
+
+#: the split of ``decoupled_feedforward``'s export: what stays in floating point
+CASCADE_SPLIT = (
+    "mixed design: the inverse-dynamics feedforward torque in double (a motion controller's floating-point share), "
+    "the cascade and the current loop in 32-bit fixed point (the drive's)"
+)
+
+CASCADE_FIXED = FixedLaw(
+    name="cascade",
+    signals=SIGNALS,
+    gains=GAINS,
+    limits=LIMITS,
+    field_format=FIELD_FORMAT,
+    c_file=Path(__file__).with_name("fixed_cascade.c"),
+    split=lambda design: CASCADE_SPLIT if design.decouple else None,
+    values=_cascade_values,
+    double=DoubleCascade,
+    fixed=FixedCascade,
+    count_floor=cascade_count_floor,
+)

@@ -18,18 +18,15 @@ from ..model.records import JOINT_NAMES
 from .constants import Precision, comment, constant_declarations, provenance, state_struct_tail
 from .emit import _IDENT, CSources, _keep_used, _signatures, header_text
 from .errors import ExportError
-from .fixed import FIELD_FORMAT, GAINS, LIMITS, SIGNALS, Design
+from .fixed import Design
 from .names import fields
 
 __all__ = ["FIXED_C", "emit_fixed"]
 
-FIXED_C = Path(__file__).with_name("fixed_cascade.c")
+#: the C every fixed-point law shares (the operations, the sensing, the current loop); the law's servo step is its
+#: :class:`~scaralab.codegen.fixed.FixedLaw`'s ``c_file``
+FIXED_C = Path(__file__).with_name("fixed_common.c")
 DYNAMICS_C = Path(kernels.__file__).with_suffix(".c")
-
-SPLIT = (
-    "mixed design: the inverse-dynamics feedforward torque in double (a motion controller's floating-point share), "
-    "the cascade and the current loop in 32-bit fixed point (the drive's)"
-)
 
 
 def _arr(values, ctype: str = "int") -> str:
@@ -43,7 +40,7 @@ def _q(n: int) -> str:
 def _signal_lines(design: Design, advice) -> list[str]:
     out = ["/* ---- the signals' Q formats: fraction bits n of Q(31-n).n per axis {shoulder, elbow, wrist, z} ---- */"]
     active = design.signals()
-    for name, unit, meaning, _ in SIGNALS:
+    for name, unit, meaning, _ in design.spec.signals:
         fr = design.frac[name]
         parts = []
         for j in range(4):
@@ -61,20 +58,20 @@ def _signal_lines(design: Design, advice) -> list[str]:
 
 def _constant_lines(design: Design) -> list[str]:
     out = ["", "/* ---- the constants in fixed point: K_<NAME>[4] (int32_t) of NK_<NAME>[4] fraction bits ---- */"]
-    for name, meaning in GAINS:
+    for name, meaning in design.spec.gains:
         vals = ", ".join(f"{v:.9g}" for v in design.value[name])
         out.append(f"/* {name}: {comment(meaning)} = {{{vals}}} */")
         out.append(f"static const int32_t K_{name.upper()}[4] = {_arr(design.k[name])};")
         out.append(f"static const int NK_{name.upper()}[4] = {_arr(design.nk[name])};")
     out.append("\n/* ---- the limits in their signals' formats ---- */")
-    for name, sig, meaning in LIMITS:
+    for name, sig, meaning in design.spec.limits:
         vals = ", ".join(f"{v:.9g}" for v in design.limit_value[name])
         beyond = [JOINT_NAMES[j] for j in range(4) if design.limit[name][j] >= 2**31 - 1]
         note = f" (beyond the format's range on the {', '.join(beyond)}: never reached on the run)" if beyond else ""
         out.append(f"/* {name}: {comment(meaning)} = {{{vals}}}, in the format of {sig}{note} */")
         out.append(f"static const int32_t L_{name.upper()}[4] = {_arr(design.limit[name])};")
     kt = ", ".join(repr(float(v)) for v in design.kt)
-    out.append("\n/* the nominal torque constant [N m/A or N/A] of the float feedforward tau_ff / K_t */")
+    out.append("\n/* the nominal torque constant [N m/A or N/A] of the float part's tau / K_t */")
     out.append(f"static const double KT_D[4] = {{{kt}}};")
     return out
 
@@ -97,8 +94,10 @@ def _types(prefix: str, layout, design: Design) -> str:
             lines.append(f"    double tauff; /* {comment(f.meaning)} */")
         elif f.name == "init":
             lines.append(f"    int32_t init; /* {comment(f.meaning)} */")
+        elif f.name not in design.spec.field_format:  # the state-space outer loop's states: refused in fixed point
+            lines.append(f"    int32_t {f.name}[{f.count}]; /* {comment(f.meaning)}: unused (zero) in fixed point */")
         else:
-            sig = FIELD_FORMAT[f.name]
+            sig = design.spec.field_format[f.name]
             fmts = ", ".join(_q(n) for n in design.frac[sig])
             lines.append(f"    int32_t {f.name}; /* {comment(f.meaning)}: the format of {sig} ({fmts}) */")
     return "\n".join([*lines, *state_struct_tail(prefix)])
@@ -120,23 +119,31 @@ def _header(prefix, law, design, top, servo_period, ratio) -> str:
     )  # fmt: skip
 
 
-def _api(prefix: str, law) -> str:
+def _api(prefix: str, law, design: Design) -> str:
     init, step, current = _signatures(prefix)
     flds = fields(law.layout.state)
-    zero = [f"        s->axis[j].{f.name} = 0;" for f in flds]
-    load = []
+    zero, load = [], []
+    for f in flds:
+        if f.array:
+            zero.extend(f"        s->axis[j].{f.name}[{k}] = 0;" for k in range(f.count))
+        else:
+            zero.append(f"        s->axis[j].{f.name} = 0;")
     for f in flds:
         src = f"v[j * n_state + {f.slots[0]}]"
+        if f.array:
+            continue  # unused in fixed point: zero from init
         if f.name == "tauff":
             load.append(f"        s->axis[j].tauff = {src};")
         elif f.name == "init":
             load.append(f"        s->axis[j].init = {src} != 0.0 ? 1 : 0;")
         else:
-            load.append(f"        s->axis[j].{f.name} = sl_fx_from({src}, N_{FIELD_FORMAT[f.name].upper()}[j]);")
+            sig = design.spec.field_format[f.name].upper()
+            load.append(f"        s->axis[j].{f.name} = sl_fx_from({src}, N_{sig}[j]);")
     return "\n".join([
         "/* ---- the public functions ---- */",
         init, "{", "    int j;", "    for (j = 0; j < 4; ++j) {", *zero, "    }", "}", "",
-        _load_signature(prefix), "{", "    int j;", "    for (j = 0; j < 4; ++j) {", *load, "    }", "}", "",
+        _load_signature(prefix), "{", "    int j;", f"    {prefix}_init(s);", "    for (j = 0; j < 4; ++j) {", *load,
+        "    }", "}", "",
         step, "{", "    int j;", "    sl_fixed_step(s->axis, q_meas, qd_meas, q_ref, qd_ref, qdd_ref);",
         "    for (j = 0; j < 4; ++j) {", "        i_cmd[j] = sl_fx_to(s->axis[j].icmd, N_I[j]);", "    }", "}", "",
         current, "{", "    sl_fixed_current_step(s->axis, i_cmd, i_meas, v_out);", "}", "",
@@ -157,8 +164,9 @@ def emit_fixed(scenario, run, design: Design, *, prefix: str = "scaralab_servo",
         " *   precision       : fixed point (32-bit Q formats, int64 intermediates, saturating); interface in double"
     )
     lines = [arith if "precision       :" in ln else ln for ln in top.split("\n")]
-    if design.decouple:
-        lines.insert(-1, f" *   split           : {comment(SPLIT)}")
+    split = design.spec.split(design)
+    if split is not None:
+        lines.insert(-1, f" *   split           : {comment(split)}")
     top = "\n".join(lines)
     header = _header(prefix, law, design, top, scenario.servo.servo_period, scenario.servo.current_loop_ratio)
     nominal = ""
@@ -183,7 +191,7 @@ def emit_fixed(scenario, run, design: Design, *, prefix: str = "scaralab_servo",
         f"#define SL_FX_MEASURED {1 if design.measured else 0} /* the velocity is measured (qd_meas) */",
         f"#define SL_FX_IDEAL_CURRENT {1 if design.ideal_current else 0} /* ideal current loop: zero volts */",
         f"#define SL_FX_ANTI_WINDUP {1 if design.anti_windup else 0} /* conditional integration in every PI */",
-        f"#define SL_FX_DECOUPLE {1 if design.decouple else 0} /* the inverse-dynamics feedforward, in double */",
+        f"#define SL_FX_DECOUPLE {1 if design.decouple else 0} /* the nominal inverse dynamics runs, in double */",
         "",
         *_signal_lines(design, advice),
         *_constant_lines(design),
@@ -191,7 +199,9 @@ def emit_fixed(scenario, run, design: Design, *, prefix: str = "scaralab_servo",
         "",
         f"/* ---- {FIXED_C.name} ---- */",
         FIXED_C.read_text(),
-        _api(prefix, law),
+        f"/* ---- {design.spec.c_file.name} ---- */",
+        design.spec.c_file.read_text(),
+        _api(prefix, law, design),
     ])  # fmt: skip
     return CSources(prefix, Precision.DOUBLE, law, digest, header, src, scenario.servo.servo_period,
                     scenario.servo.current_loop_ratio, fixed=design)  # fmt: skip

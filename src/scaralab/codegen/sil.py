@@ -115,13 +115,14 @@ def run_sil(
     run = prepare_run(scenario)
     digest = scenario_digest(scenario, run.nominal)
     if fixed:
-        from .advisor import FormatAdvice, advise_formats
+        from .advisor import FormatAdvice, advise_formats, check_design
         from .fixed import check_law
         from .fixed_emit import emit_fixed
 
-        check_law(scenario)
+        spec = check_law(scenario)
         advice = advise_formats(scenario) if formats is None else formats
         design = advice.design if isinstance(advice, FormatAdvice) else advice
+        check_design(spec, design)
         sources = emit_fixed(scenario, run, design, prefix=prefix, digest=digest)
     else:
         precision = Precision.of(precision)
