@@ -21,17 +21,21 @@
   tracking error of the rotary axes in float32 against double (the run's peak and the worst axis, relative);
   ``fidelity_float32_accumulators_<law>``: the same float32 differences on the shoulder move with the integrators'
   accumulators in float32 too (why the export keeps them in double). The table in docs/codegen.md.
-* ``fixed_<law>`` (the cascade laws, the whole shoulder 0 → 180° move): ``scaralab.codegen.advise_formats`` (its
-  wall seconds, the command bounds, overflows, limit cycles, the tracking cost in encoder counts, the shoulder's
-  formats) and the back-to-back run of the fixed-point C in the simulator on its formats (``run_sil(...,
-  "fixed")``: the differences from the compiled double step, which must be within the advisor's bound);
-  ``step_<law>_fixed``: the fixed-point step's host time and callgrind count as above; ``export_sil_fixed``: export
-  + compile + back-to-back run of the folded move on given formats (the advisor's own time, two runs of the
-  NumPy emulation, is ``advise_s``).
+* ``fixed_<law>`` (the fixed-point laws: the cascades and computed torque with the PID outer loop, the whole
+  shoulder 0 → 180° move): ``scaralab.codegen.advise_formats`` (its wall and CPU seconds, the command bounds,
+  overflows, limit cycles, the tracking cost in encoder counts, the shoulder's formats) and the back-to-back run
+  of the fixed-point C in the simulator on its formats (``run_sil(..., "fixed")``: the differences from the
+  compiled double step, which must be within the advisor's bound); ``step_<law>_fixed``: the fixed-point step's
+  host time and callgrind count as above; ``export_sil_fixed``: export + compile + back-to-back run of the folded
+  move on given formats (the advisor's own time, two runs of the emulation, is ``advise_s``);
+  ``export_sil_total_three``: the issue's target in three precisions, double + float32 + the advisor + fixed
+  (``python benchmarks/bench_codegen.py --fixed`` runs these entries alone and merges them into the results file,
+  with the machine and its load average as ``machine_fixed``).
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import statistics
 import subprocess
@@ -52,6 +56,8 @@ CURRENT_PERIOD_S = 62.5e-6
 STEP_TARGET_US = 2.0
 EXPORT_TARGET_S = 20.0
 PASSES = 200
+#: the laws with a fixed-point export
+FIXED_LAWS = ("independent", "decoupled_feedforward", "computed_torque")
 
 _BENCH_C = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -204,14 +210,15 @@ def _fixed(law: str) -> tuple[dict, object]:
 
     _, shoulder = paper_moves(scaralab.paper_robot())
     scenario = _scenario(law, shoulder)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     advice = advise_formats(scenario)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     sil = run_sil(scenario, "fixed", formats=advice)
     diff = sil.difference_to_peak()
     e_c = np.max(np.abs(sil.result.q_ref - sil.result.q), axis=0)
     res = {
         "advise_s": t1 - t0,
+        "advise_cpu_s": c1 - c0,
         "command_bound": advice.command_bound,
         "sil_difference_to_peak": diff,
         "pass": all(diff[k] <= v * (1 + 1e-9) for k, v in advice.command_bound.items()) and advice.overflows == 0,
@@ -256,9 +263,11 @@ def run() -> dict:
 
 
 def run_fixed(earlier: dict | None = None) -> dict:
-    """The fixed-point entries (see the module)."""
+    """The fixed-point entries (see the module), and ``export_sil_total_three``: the issue's target in three
+    precisions on the folded move, the advisor included (``earlier``: run()'s double and float32 entries; without
+    them they are measured here, after a warm-up)."""
     results = {}
-    for law in ("independent", "decoupled_feedforward"):
+    for law in FIXED_LAWS:
         results[f"fixed_{law}"], advice = _fixed(law)
         results[f"step_{law}_fixed"] = _step_cost(law, "fixed", formats=advice)
     folded, _ = paper_moves(scaralab.paper_robot())
@@ -266,4 +275,41 @@ def run_fixed(earlier: dict | None = None) -> dict:
     advice = advise_formats(_scenario("decoupled_feedforward", folded))
     advise_s = time.perf_counter() - t0
     results["export_sil_fixed"] = {**_export_sil("fixed", formats=advice), "advise_s": advise_s}
+    if earlier is None:
+        _export_sil("double")  # warm-up
+        earlier = {f"export_sil_{p}": _export_sil(p) for p in ("double", "float32")}
+        results.update(earlier)
+    parts = {"double": earlier["export_sil_double"]["total_s"], "float32": earlier["export_sil_float32"]["total_s"],
+             "fixed_advise": advise_s, "fixed": results["export_sil_fixed"]["total_s"]}  # fmt: skip
+    total = sum(parts.values())
+    results["export_sil_total_three"] = {"median_s": total, "min_s": total, "max_s": total, "parts_s": parts,
+                                         "target_s": EXPORT_TARGET_S, "pass": total <= EXPORT_TARGET_S,
+                                         "precisions": ["double", "float32", "fixed"]}  # fmt: skip
     return results
+
+
+def update_fixed() -> dict:
+    """Run :func:`run_fixed` alone and merge its entries into results/codegen.json (the machine it ran on as
+    ``machine_fixed``): ``python benchmarks/bench_codegen.py --fixed``."""
+    import json
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from run_all import machine_info
+
+    path = Path(__file__).parent / "results" / "codegen.json"
+    data = json.loads(path.read_text())
+    load = os.getloadavg()
+    fixed = run_fixed()
+    data["results"].update(fixed)
+    data["machine_fixed"] = {**machine_info(), "load_average_before": load, "load_average_after": os.getloadavg()}
+    data["pass"] = all(r.get("pass", True) for r in data["results"].values())
+    path.write_text(json.dumps(data, indent=2) + "\n")
+    return fixed
+
+
+if __name__ == "__main__":
+    import sys
+
+    if "--fixed" in sys.argv[1:]:
+        update_fixed()

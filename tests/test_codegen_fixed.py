@@ -38,6 +38,8 @@ from scaralab.codegen.fixed import (
     I32_MIN,
     MAX_FRAC,
     Pair,
+    _from1,
+    _shift1,
     fixed_law,
     gain_format,
     shift,
@@ -95,14 +97,17 @@ def test_the_integer_operations_are_exact_integer_arithmetic():
                 want = x * (1 << m)
             want = max(-big, min(big, want))
             assert int(got[j]) == want, (x, k)
+            assert _shift1(x, k) == want, (x, k)  # the emulators' scalar twin
     x = rng.normal(0.0, 3.0, 1000) * 10.0 ** rng.integers(-12, 3, 1000)
     for n in (0, 17, 31, 45, 60):
         q = to_fixed(x, np.full(x.shape, n))
         exact = np.clip(np.floor(np.ldexp(x, n) + 0.5), I32_MIN, I32_MAX)
         assert np.array_equal(q, exact.astype(np.int64))
+        assert [_from1(v, 2.0**n) for v in x.tolist()] == q.tolist()
         inside = np.abs(np.ldexp(x, n)) < I32_MAX
         assert np.all(np.abs(np.ldexp(q[inside].astype(float), -n) - x[inside]) <= 2.0 ** -(n + 1))
     assert to_fixed(np.array([np.nan, 1e300, -1e300]), np.array([10, 10, 10])).tolist() == [0, I32_MAX, I32_MIN]
+    assert [_from1(v, 2.0**10) for v in (math.nan, 1e300, -1e300, math.inf)] == [0, I32_MAX, I32_MIN, I32_MAX]
 
 
 def test_a_constant_gets_the_finest_format_that_holds_it():
@@ -124,6 +129,10 @@ def test_the_double_emulator_is_the_compiled_step(law):
     assert np.array_equal(rec["model_torque"], res.torque_ff)
     assert np.array_equal(rec["west"], res.qd_est)
     assert np.any(rec["current"] != 0.0)
+    # the emulator as the controller (the advisor's double run) is the law's closed loop, voltages included
+    alone = simulate_with_plant(sc, EnginePlant(sc), controller=fixed_law(law).double())
+    for name in ("q", "current_cmd", "voltage", "current"):
+        assert np.array_equal(getattr(alone, name), getattr(res, name)), name
 
 
 @pytest.mark.parametrize("law", LAWS)

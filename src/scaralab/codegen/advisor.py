@@ -5,9 +5,9 @@ by emulating the integer arithmetic of the fixed-point C in the closed loop (doc
 :func:`advise_formats` runs the scenario twice on scaralab's plant (:func:`scaralab.sim.outside.
 simulate_with_plant`):
 
-1. the law's compiled step as the controller (the double run), with the double emulator beside it recording every
-   signal (:class:`~scaralab.codegen.fixed.DoubleCascade`, :class:`~scaralab.codegen.fixed_ct.DoubleComputedTorque`:
-   equal to the compiled step, tests);
+1. the double emulator as the controller, recording every signal (:class:`~scaralab.codegen.fixed.DoubleCascade`,
+   :class:`~scaralab.codegen.fixed_ct.DoubleComputedTorque`): it is the law's compiled step bit for bit (tests), so
+   this is the law's own closed-loop run (the double run);
 2. the proposed formats' integer emulation as the controller (:class:`~scaralab.codegen.fixed.FixedCascade`,
    :class:`~scaralab.codegen.fixed_ct.FixedComputedTorque`: the
    arithmetic of the fixed-point C bit for bit: tests), with the double emulator beside it on the same inputs.
@@ -30,7 +30,7 @@ import numpy as np
 
 from ..model.records import JOINT_NAMES
 from ..sim import engine
-from ..sim.outside import EnginePlant, LawController, simulate_with_plant
+from ..sim.outside import EnginePlant, simulate_with_plant
 from ..sim.simulate import prepare_run
 from .constants import scenario_digest
 from .errors import ExportError, FormatError
@@ -226,7 +226,8 @@ def advise_formats(scenario, *, margin: float = 2.0, min_bits: int = 16, duratio
     run = prepare_run(sc)
     count = run.plant[:, engine.PL_QUANT].copy()
     ref = spec.double()
-    res_d = simulate_with_plant(sc, EnginePlant(sc), controller=Pair(LawController(), ref))
+    # the double emulator drives the plant: it is the compiled step bit for bit (tests), so this is the double run
+    res_d = simulate_with_plant(sc, EnginePlant(sc), controller=ref)
     rd = ref.records()
     observed = {name: (np.max(np.abs(rd[name]), axis=0) if rd[name].size else np.zeros(4))
                 for name in spec.signal_names}  # fmt: skip

@@ -376,38 +376,59 @@ class Design:
         return tuple(out)
 
 
-def _against(u, lim, err, aw: bool) -> np.ndarray:
-    """saturated_against, elementwise: the output saturates and integrating err drives it further in."""
-    return aw & (((u > lim) & (err >= 0)) | ((u < -lim) & (err <= 0)))
-
-
 # ------------------------------------------------------------------------------------------------ the emulators
 
 
 class _Recording:
-    """What both emulators share: the prepared run's arrays and the record of every signal, per tick."""
+    """What both emulators share: the prepared run's arrays and the record of every signal, per tick. The
+    emulators compute per axis on Python floats and ints (a servo tick is some hundred scalar operations: on
+    arrays of four, NumPy's per-call cost would be most of the advisor's time, benchmarks/bench_codegen.py)."""
 
     def _start(self, run) -> None:
         self.cfg, self.gains, self.p_nom = run.cfg, run.gains, run.p_nom
-        self.ref = (run.ref_q, run.ref_qd, run.ref_qdd)
+        self.ref = tuple(a.tolist() for a in (run.ref_q, run.ref_qd, run.ref_qdd))
         self.spec = fixed_law(run.scenario.servo.control_law.name)
         self.rec = {name: [] for name in self.spec.signal_names}
         self.out = {"current": [], "model_torque": [], "voltage": []}
+        self.g = {name: run.gains[:, idx].tolist() for name, idx in _GAIN_SLOTS.items()}
+        self.g.update(self._law_gains(run.gains))
 
-    def _tau(self, n, accf) -> np.ndarray:
-        rq, rqd, _ = self.ref
+    def _law_gains(self, gains) -> dict[str, list[float]]:
+        return {name: gains[:, idx].tolist() for name, idx in _CASCADE_SLOTS.items()}
+
+    def _tau(self, n, accf) -> list[float]:
         if not self.decouple:
-            return np.zeros(4)
-        t = inverse_dynamics_scalars(self.p_nom, rq[n, 1], rq[n, 2], rqd[n, 0], rqd[n, 1], rqd[n, 2],
-                                     accf[0], accf[1], accf[2], accf[3])  # fmt: skip
-        return np.array(t, float)
+            return [0.0, 0.0, 0.0, 0.0]
+        rq, rqd, _ = self.ref
+        return list(inverse_dynamics_scalars(self.p_nom, rq[n][1], rq[n][2], rqd[n][0], rqd[n][1], rqd[n][2],
+                                             accf[0], accf[1], accf[2], accf[3]))  # fmt: skip
+
+    def _real(self, name: str, v) -> np.ndarray:
+        return np.array(v, float).reshape(-1, 4)
 
     def records(self) -> dict[str, np.ndarray]:
         """Each signal over the run (n_ticks, 4) in SI units: servo signals per servo sample, the current loop's
         per current-loop tick; and the commands ``current``, ``model_torque``, ``voltage``."""
-        out = {name: np.array(v, float).reshape(-1, 4) for name, v in self.rec.items()}
+        out = {name: self._real(name, v) for name, v in self.rec.items()}
         out.update({name: np.array(v, float).reshape(-1, 4) for name, v in self.out.items()})
         return out
+
+
+#: the common layout's gains the emulators read, and the cascade's
+_GAIN_SLOTS = {"kt": G_KT, "imax": G_IMAX, "vmax": G_VMAX, "wmax": G_WMAX, "kcp": G_KCP, "kci": G_KCI,
+               "emff": G_EMFF, "ke": G_KE}  # fmt: skip
+_CASCADE_SLOTS = {"tf": G_TF, "kpd": G_KPD, "kpp": G_KPP, "kpi": G_KPI, "vff": G_VFF, "kvp": G_KVP, "kvi": G_KVI,
+                  "aff": G_AFF}  # fmt: skip
+_AXES = range(4)
+
+
+def _against1(u, lim, err, aw: bool) -> bool:
+    """saturated_against on scalars."""
+    return aw and ((u > lim and err >= 0) or (u < -lim and err <= 0))
+
+
+def _clip1(x, lim):
+    return lim if x > lim else (-lim if x < -lim else x)
 
 
 class DoubleCascade(_Recording):
@@ -419,94 +440,141 @@ class DoubleCascade(_Recording):
     def reset(self, run) -> None:
         self._start(run)
         s, lay = run.state, run.scenario.servo.control_law.layout
-        self.st = {name: s[:, lay.s(name)].astype(float).copy()
-                   for name in (*self.spec.field_format, "init", "tauff")}  # fmt: skip
+        self.st = {name: [float(x) for x in s[:, lay.s(name)]] for name in (*self.spec.field_format, "init", "tauff")}
         cfg = self.cfg
         self.measured, self.ideal = cfg[C_VEL_MEASURED] != 0.0, cfg[C_IDEAL_CURRENT] != 0.0
-        self.aw, self.decouple = cfg[C_ANTI_WINDUP] != 0.0, self.gains[0, G_DEC] != 0.0
+        self.aw, self.decouple = bool(cfg[C_ANTI_WINDUP] != 0.0), bool(self.gains[0, G_DEC] != 0.0)
+        self.dt, self.av, self.aa = float(cfg[C_DT_SERVO]), float(cfg[C_VEL_ALPHA]), float(cfg[C_ACC_ALPHA])
+        self.dtc = float(cfg[C_DT_CURRENT])
 
     def _sense(self, n, q_meas, qd_meas, eprev: bool):
         """The sensing (blocks.sense): the velocity estimate and the filtered acceleration, with the first
         sample's start (``eprev``: the law's previous position error too). The measured position and the
-        reference position of the sample."""
-        st, cfg, r = self.st, self.cfg, self.rec
-        rq, _, rqdd = self.ref
-        dt, av, aa = cfg[C_DT_SERVO], cfg[C_VEL_ALPHA], cfg[C_ACC_ALPHA]
-        qm, qr, qddr = np.asarray(q_meas, float), rq[n], rqdd[n]
-        first = st["init"] == 0.0
-        st["qprev"] = np.where(first, qm, st["qprev"])
-        st["west"] = np.where(first, qd_meas if self.measured else 0.0, st["west"])
-        st["accf"] = np.where(first, qddr, st["accf"])
-        if eprev:
-            st["eprev"] = np.where(first, qr - qm, st["eprev"])
-        st["init"] = np.where(first, 1.0, st["init"])
+        reference position of the sample (lists)."""
+        st, r = self.st, self.rec
+        dt, av, aa = self.dt, self.av, self.aa
+        qm, qr, qddr = q_meas.tolist(), self.ref[0][n], self.ref[2][n]
+        qdm = qd_meas.tolist()
+        init, qprev, west, accf = st["init"], st["qprev"], st["west"], st["accf"]
+        for j in _AXES:
+            if init[j] == 0.0:
+                qprev[j] = qm[j]
+                west[j] = qdm[j] if self.measured else 0.0
+                accf[j] = qddr[j]
+                if eprev:
+                    st["eprev"][j] = qr[j] - qm[j]
+                init[j] = 1.0
+            if self.measured:
+                west[j] = qdm[j]
+            else:
+                west[j] = west[j] + av * ((qm[j] - qprev[j]) / dt - west[j])
+            accf[j] = accf[j] + aa * (qddr[j] - accf[j])
         if self.measured:
-            st["west"] = np.asarray(qd_meas, float).copy()
-            r["qd_meas"].append(st["west"].copy())
+            r["qd_meas"].extend(qdm)
         else:
-            dq = qm - st["qprev"]
-            st["west"] = st["west"] + av * (dq / dt - st["west"])
-            r["dq"].append(dq)
-        st["qprev"] = qm.copy()
-        st["accf"] = st["accf"] + aa * (qddr - st["accf"])
-        r["q"].append(np.maximum(np.abs(qm), np.abs(qr)))
-        r["qdd_ref"].append(np.array(qddr, float))
-        r["west"].append(st["west"].copy())
-        r["accf"].append(st["accf"].copy())
+            r["dq"].extend([qm[j] - qprev[j] for j in _AXES])
+        st["qprev"] = qm
+        r["q"].extend([max(abs(qm[j]), abs(qr[j])) for j in _AXES])
+        r["qdd_ref"].extend(qddr)
+        r["west"].extend(west)
+        r["accf"].extend(accf)
         return qm, qr
 
     def _out(self) -> ServoOutput:
         st = self.st
-        self.out["current"].append(st["icmd"].copy())
-        self.out["model_torque"].append(st["tauff"].copy())
-        return ServoOutput(st["icmd"].copy(), st["west"].copy(), st["tauff"].copy())
+        self.out["current"].extend(st["icmd"])
+        self.out["model_torque"].extend(st["tauff"])
+        return ServoOutput(np.array(st["icmd"]), np.array(st["west"]), np.array(st["tauff"]))
 
     def servo(self, n, q_meas, qd_meas) -> ServoOutput:
-        st, g, r = self.st, self.gains, self.rec
-        dt = self.cfg[C_DT_SERVO]
+        st, g, r, dt, aw = self.st, self.g, self.rec, self.dt, self.aw
         qm, qr = self._sense(n, q_meas, qd_meas, True)
         qdr = self.ref[1][n]
         tau = self._tau(n, st["accf"])
-        e = qr - qm
-        de = e - st["eprev"]
-        st["df"] = (g[:, G_TF] * st["df"] + g[:, G_KPD] * de) / (g[:, G_TF] + dt)
-        st["eprev"] = e
-        w = g[:, G_KPP] * e + g[:, G_KPI] * st["ip"] + st["df"] + g[:, G_VFF] * qdr
-        wc = np.clip(w, -g[:, G_WMAX], g[:, G_WMAX])
-        st["ip"] = np.where(_against(w, g[:, G_WMAX], e, self.aw), st["ip"], st["ip"] + e * dt)
-        ev = wc - st["west"]
-        iff = tau / g[:, G_KT] + g[:, G_AFF] * st["accf"]
-        i = g[:, G_KVP] * ev + g[:, G_KVI] * st["iv"] + iff
-        st["icmd"] = np.clip(i, -g[:, G_IMAX], g[:, G_IMAX])
-        st["iv"] = np.where(_against(i, g[:, G_IMAX], ev, self.aw), st["iv"], st["iv"] + ev * dt)
+        ip, df, iv, eprev = st["ip"], st["df"], st["iv"], st["eprev"]
+        west, accf, icmd = st["west"], st["accf"], st["icmd"]
+        for j in _AXES:
+            e = qr[j] - qm[j]
+            de = e - eprev[j]
+            df[j] = (g["tf"][j] * df[j] + g["kpd"][j] * de) / (g["tf"][j] + dt)
+            eprev[j] = e
+            w = g["kpp"][j] * e + g["kpi"][j] * ip[j] + df[j] + g["vff"][j] * qdr[j]
+            wl = g["wmax"][j]
+            wc = _clip1(w, wl)
+            if not _against1(w, wl, e, aw):
+                ip[j] = ip[j] + e * dt
+            ev = wc - west[j]
+            iff = tau[j] / g["kt"][j] + g["aff"][j] * accf[j]
+            i = g["kvp"][j] * ev + g["kvi"][j] * iv[j] + iff
+            il = g["imax"][j]
+            icmd[j] = _clip1(i, il)
+            if not _against1(i, il, ev, aw):
+                iv[j] = iv[j] + ev * dt
+            for name, v in (("qd_ref", qdr[j]), ("e", e), ("de", de), ("df", df[j]), ("ip", ip[j]), ("w", w),
+                            ("ev", ev), ("iff", iff), ("iv", iv[j]), ("i", i)):  # fmt: skip
+                r[name].append(v)
         st["tauff"] = tau
-        for name, v in (("qd_ref", qdr), ("e", e), ("de", de), ("df", st["df"]), ("ip", st["ip"]), ("w", w),
-                        ("ev", ev), ("iff", iff), ("iv", st["iv"]), ("i", i)):  # fmt: skip
-            r[name].append(np.array(v, float))
         return self._out()
 
     def current(self, i_cmd, i_meas) -> np.ndarray:
         if self.ideal:
-            v = np.zeros(4)
-            self.out["voltage"].append(v)
-            return v
-        st, g, r = self.st, self.gains, self.rec
-        err = np.asarray(i_cmd, float) - np.asarray(i_meas, float)
-        u = g[:, G_KCP] * err + g[:, G_KCI] * st["ic"] + g[:, G_EMFF] * g[:, G_KE] * st["west"]
-        v = np.clip(u, -g[:, G_VMAX], g[:, G_VMAX])
-        st["ic"] = np.where(_against(u, g[:, G_VMAX], err, self.aw), st["ic"], st["ic"] + err * self.cfg[C_DT_CURRENT])
-        for name, x in (("imeas", i_meas), ("ierr", err), ("ic", st["ic"]), ("u", u)):
-            r[name].append(np.array(x, float))
-        self.out["voltage"].append(v.copy())
-        return v
+            self.out["voltage"].extend((0.0, 0.0, 0.0, 0.0))
+            return np.zeros(4)
+        st, g, r, aw, dtc = self.st, self.g, self.rec, self.aw, self.dtc
+        ic, west = st["ic"], st["west"]
+        icl, iml = i_cmd.tolist(), i_meas.tolist()
+        out = [0.0, 0.0, 0.0, 0.0]
+        for j in _AXES:
+            err = icl[j] - iml[j]
+            u = g["kcp"][j] * err + g["kci"][j] * ic[j] + g["emff"][j] * g["ke"][j] * west[j]
+            vl = g["vmax"][j]
+            out[j] = _clip1(u, vl)
+            if not _against1(u, vl, err, aw):
+                ic[j] = ic[j] + err * dtc
+            r["ierr"].append(err)
+            r["ic"].append(ic[j])
+            r["u"].append(u)
+        r["imeas"].extend(iml)
+        self.out["voltage"].extend(out)
+        return np.array(out)
+
+
+_B = BIG
+
+
+def _shift1(v: int, s: int) -> int:
+    """:func:`shift` on one Python int (``sl_fx_shift``)."""
+    if s > 0:
+        if s > 62:
+            return 0
+        r = (v + (1 << (s - 1))) >> s
+        return _B if r > _B else (-_B if r < -_B else r)
+    if s == 0:
+        return _B if v > _B else (-_B if v < -_B else v)
+    m = -s if s > -62 else 62
+    hi = _B >> m
+    return _B if v > hi else (-_B if v < -hi else v << m)
+
+
+def _from1(x: float, scale: float) -> int:
+    """:func:`to_fixed` on one float, ``scale`` = 2ⁿ (``sl_fx_from``)."""
+    y = x * scale + 0.5
+    if y != y:
+        return 0
+    if y >= 2147483647.0:
+        return I32_MAX
+    if y < -2147483647.0:
+        return I32_MIN
+    return math.floor(y)
 
 
 class FixedCascade(_Recording):
     """The cascade in the integer arithmetic of the fixed-point C (``codegen/fixed_cascade.c``), operation for
-    operation, as an :class:`~scaralab.sim.outside.OutsideController` on a :class:`Design`. Records every signal
-    (dequantised) and counts its overflows per axis (``overflows``, with the first tick of each in ``first``). The
-    sensing and the current loop (``codegen/fixed_common.c``) are every fixed-point law's
-    (:class:`~scaralab.codegen.fixed_ct.FixedComputedTorque` inherits them)."""
+    operation, on Python ints (the int64 intermediates exactly, clipped as the C clips them), as an
+    :class:`~scaralab.sim.outside.OutsideController` on a :class:`Design`. Records every signal (dequantised) and
+    counts its overflows per axis (``overflows``, with the first tick of each in ``first``). The sensing and the
+    current loop (``codegen/fixed_common.c``) are every fixed-point law's (:class:`~scaralab.codegen.fixed_ct.
+    FixedComputedTorque` inherits them)."""
 
     def __init__(self, design: Design):
         self.d = design
@@ -516,15 +584,15 @@ class FixedCascade(_Recording):
         d = self.d
         self.measured, self.ideal, self.aw, self.decouple = d.measured, d.ideal_current, d.anti_windup, d.decouple
         s, lay = run.state, run.scenario.servo.control_law.layout
-        self.st = {f: to_fixed(s[:, lay.s(f)], d.frac[sig]) for f, sig in d.spec.field_format.items()}
-        self.st["init"] = (s[:, lay.s("init")] != 0.0).astype(np.int64)
+        self.st = {f: to_fixed(s[:, lay.s(f)], d.frac[sig]).tolist() for f, sig in d.spec.field_format.items()}
+        self.st["init"] = [1 if x != 0.0 else 0 for x in s[:, lay.s("init")]]
         self.tauff = s[:, lay.s("tauff")].astype(float).copy()
         names = d.spec.signal_names
-        self.overflows = {name: np.zeros(4, np.int64) for name in names}
-        self.first = {name: np.full(4, -1, np.int64) for name in names}
+        self.over = {name: [0, 0, 0, 0] for name in names}
+        self.first_tick = {name: [-1, -1, -1, -1] for name in names}
         self.tick = {"servo": 0, "current": 0}
-        # the shifts of every operation, fixed by the formats
         f, nk = d.frac, d.nk
+        # the shifts of every operation, fixed by the formats, per axis
         sh = {
             "qe": f["q"] - f["e"], "qdq": f["q"] - f["dq"],
             "west_a": f["west"] + nk["wa"] - f["west"], "west_b": f["dq"] + nk["wb"] - f["west"],
@@ -534,7 +602,28 @@ class FixedCascade(_Recording):
             "u_w": f["west"] + nk["kemf"] - f["u"], "ic": f["ierr"] + nk["dtc"] - f["ic"],
             "qdm": f["qd_meas"] - f["west"], **self._law_shifts(f, nk),
         }  # fmt: skip
-        self.sh = {name: Shifter(v) for name, v in sh.items()}
+        self.sh = {name: [int(x) for x in v] for name, v in sh.items()}
+        self.k = {name: [int(x) for x in v] for name, v in d.k.items()}
+        self.scale = {name: [2.0 ** int(x) for x in v] for name, v in f.items()}
+        self.unscale = {name: [2.0 ** -int(x) for x in v] for name, v in f.items()}
+        self.lim = {name: [int(x) for x in v] for name, v in d.limit.items()}
+        self.kt = d.kt.tolist()
+        # the current loop's constants per axis, in the order it reads them (it runs four times per servo tick)
+        if not self.ideal:
+            sh, k, sc = self.sh, self.k, self.scale
+            self.cur = [(sc["i"][j], sc["imeas"][j], sh["ie_i"][j], sh["ie_m"][j], k["kcp"][j], sh["u_e"][j],
+                         k["kci"][j], sh["u_ic"][j], k["kemf"][j], sh["u_w"][j], self.lim["vmax"][j], k["dtc"][j],
+                         sh["ic"][j], self.unscale["u"][j]) for j in _AXES]  # fmt: skip
+
+    @property
+    def overflows(self) -> dict[str, np.ndarray]:
+        """Per signal the saturations of its format per axis on the run so far."""
+        return {name: np.array(v, np.int64) for name, v in self.over.items()}
+
+    @property
+    def first(self) -> dict[str, np.ndarray]:
+        """Per signal and axis the tick (servo or current loop) of its first saturation (−1: none)."""
+        return {name: np.array(v, np.int64) for name, v in self.first_tick.items()}
 
     def _law_shifts(self, f, nk) -> dict[str, np.ndarray]:
         return {
@@ -546,112 +635,130 @@ class FixedCascade(_Recording):
             "iv": f["ev"] + nk["dt"] - f["iv"],
         }  # fmt: skip
 
-    def _sat(self, name: str, v: np.ndarray, which: str, where=None) -> np.ndarray:
-        out, over = saturate(v)
-        if where is not None:
-            over = over & where
-        if over.any():
-            self._overflow(name, over, which)
-        return out
+    def _sat(self, name: str, j: int, v: int, which: str) -> int:
+        if v > I32_MAX:
+            self._overflow(name, j, which)
+            return I32_MAX
+        if v < I32_MIN:
+            self._overflow(name, j, which)
+            return I32_MIN
+        return v
 
-    def _overflow(self, name: str, over: np.ndarray, which: str) -> None:
-        self.overflows[name] += over
-        self.first[name] = np.where((self.first[name] < 0) & over, self.tick[which], self.first[name])
+    def _overflow(self, name: str, j: int, which: str) -> None:
+        self.over[name][j] += 1
+        if self.first_tick[name][j] < 0:
+            self.first_tick[name][j] = self.tick[which]
 
-    def _rec(self, name: str, v: np.ndarray) -> None:
-        self.rec[name].append(to_real(v, self.d.frac[name]))
+    def _real(self, name: str, v) -> np.ndarray:
+        return np.ldexp(np.array(v, float).reshape(-1, 4), -self.d.frac[name])
 
     def _sense(self, n, q_meas, qd_meas, eprev: bool):
         """The sensing in fixed point (``sl_fx_sense``); the measured and reference positions in the position's
-        format."""
-        d, st, sh, k = self.d, self.st, self.sh, self.d.k
-        f = d.frac
-        rq, _, rqdd = self.ref
+        format (lists of ints)."""
+        st, sh, k, sc, r = self.st, self.sh, self.k, self.scale, self.rec
         self.tick["servo"] = n
-        qm, qr = to_fixed(q_meas, f["q"]), to_fixed(rq[n], f["q"])
-        qddr = to_fixed(rqdd[n], f["qdd_ref"])
-        first = st["init"] == 0
-        if first.any():
-            st["qprev"] = np.where(first, qm, st["qprev"])
-            st["west"] = np.where(first, to_fixed(qd_meas, f["west"]) if self.measured else 0, st["west"])
-            st["accf"] = np.where(first, to_fixed(rqdd[n], f["accf"]), st["accf"])
-            if eprev:
-                st["eprev"] = np.where(first, self._sat("e", sh["qe"](qr - qm), "servo"), st["eprev"])
-            st["init"] = np.where(first, 1, st["init"])
-        if self.measured:
-            qdm = to_fixed(qd_meas, f["qd_meas"])
-            st["west"] = self._sat("west", sh["qdm"](qdm), "servo")
-            self._rec("qd_meas", qdm)
-        else:
-            dq = self._sat("dq", sh["qdq"](qm - st["qprev"]), "servo")
-            st["west"] = self._sat("west", sh["west_a"](st["west"] * k["wa"]) + sh["west_b"](dq * k["wb"]),
-                                   "servo")  # fmt: skip
-            self._rec("dq", dq)
-        st["qprev"] = qm
-        st["accf"] = self._sat("accf", sh["accf_a"](st["accf"] * k["aa0"]) + sh["accf_b"](qddr * k["aa"]),
-                               "servo")  # fmt: skip
-        self.rec["q"].append(np.maximum(np.abs(to_real(qm, f["q"])), np.abs(to_real(qr, f["q"]))))
-        for name, v in (("qdd_ref", qddr), ("west", st["west"]), ("accf", st["accf"])):
-            self._rec(name, v)
+        rq, _, rqdd = self.ref
+        qml, qrl, qddl = q_meas.tolist(), rq[n], rqdd[n]
+        qdl = qd_meas.tolist()
+        init, qprev, west, accf = st["init"], st["qprev"], st["west"], st["accf"]
+        qm, qr = [0, 0, 0, 0], [0, 0, 0, 0]
+        sat = self._sat
+        for j in _AXES:
+            qm[j] = m = _from1(qml[j], sc["q"][j])
+            qr[j] = _from1(qrl[j], sc["q"][j])
+            qddr = _from1(qddl[j], sc["qdd_ref"][j])
+            if init[j] == 0:
+                qprev[j] = m
+                west[j] = _from1(qdl[j], sc["west"][j]) if self.measured else 0
+                accf[j] = _from1(qddl[j], sc["accf"][j])
+                if eprev:
+                    st["eprev"][j] = sat("e", j, _shift1(qr[j] - m, sh["qe"][j]), "servo")
+                init[j] = 1
+            if self.measured:
+                qdm = _from1(qdl[j], sc["qd_meas"][j])
+                west[j] = sat("west", j, _shift1(qdm, sh["qdm"][j]), "servo")
+                r["qd_meas"].append(qdm)
+            else:
+                dq = sat("dq", j, _shift1(m - qprev[j], sh["qdq"][j]), "servo")
+                west[j] = sat("west", j, _shift1(west[j] * k["wa"][j], sh["west_a"][j])
+                              + _shift1(dq * k["wb"][j], sh["west_b"][j]), "servo")  # fmt: skip
+                r["dq"].append(dq)
+            qprev[j] = m
+            accf[j] = sat("accf", j, _shift1(accf[j] * k["aa0"][j], sh["accf_a"][j])
+                          + _shift1(qddr * k["aa"][j], sh["accf_b"][j]), "servo")  # fmt: skip
+            r["q"].append(max(abs(m), abs(qr[j])))
+            r["qdd_ref"].append(qddr)
+        r["west"].extend(west)
+        r["accf"].extend(accf)
         return qm, qr
 
     def _out(self, tau) -> ServoOutput:
-        f = self.d.frac
-        self.tauff = tau
-        icmd = to_real(self.st["icmd"], f["i"])
-        self.out["current"].append(icmd)
-        self.out["model_torque"].append(tau.copy())
-        return ServoOutput(icmd, to_real(self.st["west"], f["west"]), tau.copy())
+        u = self.unscale
+        self.tauff = np.array(tau, float)
+        icmd = [self.st["icmd"][j] * u["i"][j] for j in _AXES]
+        self.out["current"].extend(icmd)
+        self.out["model_torque"].extend(tau)
+        return ServoOutput(np.array(icmd), np.array([self.st["west"][j] * u["west"][j] for j in _AXES]),
+                           self.tauff.copy())  # fmt: skip
 
     def servo(self, n, q_meas, qd_meas) -> ServoOutput:
-        d, st, sh, k = self.d, self.st, self.sh, self.d.k
-        f = d.frac
+        st, sh, k, sc, r, aw, sat = self.st, self.sh, self.k, self.scale, self.rec, self.aw, self._sat
         qm, qr = self._sense(n, q_meas, qd_meas, True)
-        qdr = to_fixed(self.ref[1][n], f["qd_ref"])
-        tau = self._tau(n, to_real(st["accf"], f["accf"]))
-        e = self._sat("e", sh["qe"](qr - qm), "servo")
-        de = self._sat("de", sh["ede"](e - st["eprev"]), "servo")
-        st["df"] = self._sat("df", sh["df_a"](st["df"] * k["al"]) + sh["df_b"](de * k["be"]), "servo")
-        st["eprev"] = e
-        w = self._sat("w", sh["w_e"](e * k["kpp"]) + sh["w_ip"](st["ip"] * k["kpi"])
-                      + sh["w_df"](st["df"]) + sh["w_qd"](qdr * k["vff"]), "servo")  # fmt: skip
-        wl = d.limit["wmax"]
-        wc = np.minimum(np.maximum(w, -wl), wl)
-        grow = ~_against(w, wl, e, self.aw)
-        st["ip"] = np.where(grow, self._sat("ip", st["ip"] + sh["ip"](e * k["dt"]), "servo", grow), st["ip"])
-        ev = self._sat("ev", sh["ev_w"](wc) - sh["ev_west"](st["west"]), "servo")
-        iff = self._sat("iff", to_fixed(tau / d.kt, f["iff"]) + sh["iff_a"](st["accf"] * k["aff"]), "servo")
-        i = self._sat("i", sh["i_ev"](ev * k["kvp"]) + sh["i_iv"](st["iv"] * k["kvi"])
-                      + sh["i_iff"](iff), "servo")  # fmt: skip
-        il = d.limit["imax"]
-        st["icmd"] = np.minimum(np.maximum(i, -il), il)
-        grow = ~_against(i, il, ev, self.aw)
-        st["iv"] = np.where(grow, self._sat("iv", st["iv"] + sh["iv"](ev * k["dt"]), "servo", grow), st["iv"])
-        for name, v in (("qd_ref", qdr), ("e", e), ("de", de), ("df", st["df"]), ("ip", st["ip"]), ("w", w),
-                        ("ev", ev), ("iff", iff), ("iv", st["iv"]), ("i", i)):  # fmt: skip
-            self._rec(name, v)
+        qdl = self.ref[1][n]
+        accf, west, ip, df, iv = st["accf"], st["west"], st["ip"], st["df"], st["iv"]
+        eprev, icmd = st["eprev"], st["icmd"]
+        tau = self._tau(n, [accf[j] * self.unscale["accf"][j] for j in _AXES])
+        wlim, ilim = self.lim["wmax"], self.lim["imax"]
+        for j in _AXES:
+            qdr = _from1(qdl[j], sc["qd_ref"][j])
+            e = sat("e", j, _shift1(qr[j] - qm[j], sh["qe"][j]), "servo")
+            de = sat("de", j, _shift1(e - eprev[j], sh["ede"][j]), "servo")
+            df[j] = sat("df", j, _shift1(df[j] * k["al"][j], sh["df_a"][j]) + _shift1(de * k["be"][j], sh["df_b"][j]),
+                        "servo")  # fmt: skip
+            eprev[j] = e
+            w = sat("w", j, _shift1(e * k["kpp"][j], sh["w_e"][j]) + _shift1(ip[j] * k["kpi"][j], sh["w_ip"][j])
+                    + _shift1(df[j], sh["w_df"][j]) + _shift1(qdr * k["vff"][j], sh["w_qd"][j]), "servo")  # fmt: skip
+            wl = wlim[j]
+            wc = _clip1(w, wl)
+            if not _against1(w, wl, e, aw):
+                ip[j] = sat("ip", j, ip[j] + _shift1(e * k["dt"][j], sh["ip"][j]), "servo")
+            ev = sat("ev", j, _shift1(wc, sh["ev_w"][j]) - _shift1(west[j], sh["ev_west"][j]), "servo")
+            iff = sat("iff", j, _from1(tau[j] / self.kt[j], sc["iff"][j])
+                      + _shift1(accf[j] * k["aff"][j], sh["iff_a"][j]), "servo")  # fmt: skip
+            i = sat("i", j, _shift1(ev * k["kvp"][j], sh["i_ev"][j]) + _shift1(iv[j] * k["kvi"][j], sh["i_iv"][j])
+                    + _shift1(iff, sh["i_iff"][j]), "servo")  # fmt: skip
+            il = ilim[j]
+            icmd[j] = _clip1(i, il)
+            if not _against1(i, il, ev, aw):
+                iv[j] = sat("iv", j, iv[j] + _shift1(ev * k["dt"][j], sh["iv"][j]), "servo")
+            for name, v in (("qd_ref", qdr), ("e", e), ("de", de), ("df", df[j]), ("ip", ip[j]), ("w", w),
+                            ("ev", ev), ("iff", iff), ("iv", iv[j]), ("i", i)):  # fmt: skip
+                r[name].append(v)
         return self._out(tau)
 
     def current(self, i_cmd, i_meas) -> np.ndarray:
         if self.ideal:
-            v = np.zeros(4)
-            self.out["voltage"].append(v)
-            return v
-        d, st, sh, k, f = self.d, self.st, self.sh, self.d.k, self.d.frac
-        ic_in, im = to_fixed(i_cmd, f["i"]), to_fixed(i_meas, f["imeas"])
-        err = self._sat("ierr", sh["ie_i"](ic_in) - sh["ie_m"](im), "current")
-        u = self._sat("u", sh["u_e"](err * k["kcp"]) + sh["u_ic"](st["ic"] * k["kci"])
-                      + sh["u_w"](st["west"] * k["kemf"]), "current")  # fmt: skip
-        vl = d.limit["vmax"]
-        vq = np.minimum(np.maximum(u, -vl), vl)
-        grow = ~_against(u, vl, err, self.aw)
-        st["ic"] = np.where(grow, self._sat("ic", st["ic"] + sh["ic"](err * k["dtc"]), "current", grow), st["ic"])
+            self.out["voltage"].extend((0.0, 0.0, 0.0, 0.0))
+            return np.zeros(4)
+        st, r, aw, sat, sh1 = self.st, self.rec, self.aw, self._sat, _shift1
+        ic, west = st["ic"], st["west"]
+        icl, iml = i_cmd.tolist(), i_meas.tolist()
+        out = [0.0, 0.0, 0.0, 0.0]
+        r_im, r_err, r_ic, r_u = r["imeas"], r["ierr"], r["ic"], r["u"]
+        for j, (sci, scm, s_i, s_m, kcp, s_e, kci, s_c, kemf, s_w, vl, dtc, s_ic, un) in enumerate(self.cur):
+            im = _from1(iml[j], scm)
+            err = sat("ierr", j, sh1(_from1(icl[j], sci), s_i) - sh1(im, s_m), "current")
+            u = sat("u", j, sh1(err * kcp, s_e) + sh1(ic[j] * kci, s_c) + sh1(west[j] * kemf, s_w), "current")
+            out[j] = (vl if u > vl else (-vl if u < -vl else u)) * un
+            if not (aw and ((u > vl and err >= 0) or (u < -vl and err <= 0))):
+                ic[j] = sat("ic", j, ic[j] + sh1(err * dtc, s_ic), "current")
+            r_im.append(im)
+            r_err.append(err)
+            r_ic.append(ic[j])
+            r_u.append(u)
         self.tick["current"] += 1
-        for name, x in (("imeas", im), ("ierr", err), ("ic", st["ic"]), ("u", u)):
-            self._rec(name, x)
-        v = to_real(vq, f["u"])
-        self.out["voltage"].append(v)
-        return v
+        self.out["voltage"].extend(out)
+        return np.array(out)
 
 
 class Pair:

@@ -22,23 +22,22 @@ import numpy as np
 
 from ..control.laws.base import LawCapabilityMissing
 from ..control.laws.computed_torque import G_CTD, G_CTI, G_CTP
-from ..control.layout import C_DT_SERVO, G_IMAX, G_KT
 from ..model.dynamics import mass_matrix
 from ..model.kernels import inverse_dynamics_scalars
 from ..model.records import JOINT_NAMES
 from ..sim.outside import ServoOutput
 from .fixed import (
+    _AXES,
     COMMON_GAINS,
-    I32_MAX,
-    I32_MIN,
     SIGNALS,
     DoubleCascade,
     FixedCascade,
     FixedLaw,
-    _against,
+    _against1,
+    _clip1,
+    _from1,
+    _shift1,
     current_loop_floor,
-    to_fixed,
-    to_real,
 )
 
 __all__ = [
@@ -113,23 +112,29 @@ class DoubleComputedTorque(DoubleCascade):
     compiled step: tests), recording every signal (:data:`CT_SIGNALS`); the sensing and the current loop are
     :class:`~scaralab.codegen.fixed.DoubleCascade`'s."""
 
+    def _law_gains(self, gains) -> dict[str, list[float]]:
+        return {"kp": gains[:, G_CTP].tolist(), "kd": gains[:, G_CTD].tolist(), "ki": gains[:, G_CTI].tolist()}
+
     def servo(self, n, q_meas, qd_meas) -> ServoOutput:
-        st, g, r = self.st, self.gains, self.rec
-        dt = self.cfg[C_DT_SERVO]
+        st, g, r, dt, aw = self.st, self.g, self.rec, self.dt, self.aw
         qm, qr = self._sense(n, q_meas, qd_meas, False)
         qdr = self.ref[1][n]
-        w = st["west"]
-        e = qr - qm
-        ed = qdr - w
-        v = g[:, G_CTP] * e + g[:, G_CTD] * ed + g[:, G_CTI] * st["ip"]
-        acc = st["accf"] + v
-        tau = np.array(inverse_dynamics_scalars(self.p_nom, qm[1], qm[2], w[0], w[1], w[2], *acc), float)
-        i = tau / g[:, G_KT]
-        st["icmd"] = np.clip(i, -g[:, G_IMAX], g[:, G_IMAX])
-        st["ip"] = np.where(_against(i, g[:, G_IMAX], e, self.aw), st["ip"], st["ip"] + e * dt)
+        w, ip, icmd = st["west"], st["ip"], st["icmd"]
+        e = [qr[j] - qm[j] for j in _AXES]
+        ed = [qdr[j] - w[j] for j in _AXES]
+        v = [g["kp"][j] * e[j] + g["kd"][j] * ed[j] + g["ki"][j] * ip[j] for j in _AXES]
+        acc = [st["accf"][j] + v[j] for j in _AXES]
+        tau = list(inverse_dynamics_scalars(self.p_nom, qm[1], qm[2], w[0], w[1], w[2], *acc))
+        for j in _AXES:
+            i = tau[j] / g["kt"][j]
+            il = g["imax"][j]
+            icmd[j] = _clip1(i, il)
+            if not _against1(i, il, e[j], aw):
+                ip[j] = ip[j] + e[j] * dt
+            for name, x in (("qd_ref", qdr[j]), ("e", e[j]), ("ed", ed[j]), ("v", v[j]), ("acc", acc[j]),
+                            ("ip", ip[j]), ("i", i)):  # fmt: skip
+                r[name].append(x)
         st["tauff"] = tau
-        for name, x in (("qd_ref", qdr), ("e", e), ("ed", ed), ("v", v), ("acc", acc), ("ip", st["ip"]), ("i", i)):
-            r[name].append(np.array(x, float))
         return self._out()
 
 
@@ -138,6 +143,9 @@ class FixedComputedTorque(FixedCascade):
     operation for operation (the inverse dynamics in double: see the module); the sensing, the current loop, the
     records and the overflow counts are :class:`~scaralab.codegen.fixed.FixedCascade`'s."""
 
+    def _law_gains(self, gains) -> dict[str, list[float]]:
+        return {}
+
     def _law_shifts(self, f, nk) -> dict[str, np.ndarray]:
         return {
             "ed_r": f["qd_ref"] - f["ed"], "ed_w": f["west"] - f["ed"], "v_e": f["e"] + nk["kp"] - f["v"],
@@ -145,33 +153,37 @@ class FixedComputedTorque(FixedCascade):
             "acc_v": f["v"] - f["acc"], "ip": f["e"] + nk["dt"] - f["ip"],
         }  # fmt: skip
 
-    def _from(self, name: str, x: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """A real number from the float part in ``name``'s format, its saturation counted as an overflow."""
-        y = np.floor(np.ldexp(x, n) + 0.5)
-        over = (y > I32_MAX) | (y < I32_MIN)
-        if over.any():
-            self._overflow(name, over, "servo")
-        return to_fixed(x, n)
-
     def servo(self, n, q_meas, qd_meas) -> ServoOutput:
-        d, st, sh, k = self.d, self.st, self.sh, self.d.k
-        f = d.frac
+        st, sh, k, sc, un, r, aw, sat = self.st, self.sh, self.k, self.scale, self.unscale, self.rec, self.aw, self._sat
         qm, qr = self._sense(n, q_meas, qd_meas, False)
-        qdr = to_fixed(self.ref[1][n], f["qd_ref"])
-        e = self._sat("e", sh["qe"](qr - qm), "servo")
-        ed = self._sat("ed", sh["ed_r"](qdr) - sh["ed_w"](st["west"]), "servo")
-        v = self._sat("v", sh["v_e"](e * k["kp"]) + sh["v_ed"](ed * k["kd"]) + sh["v_ip"](st["ip"] * k["ki"]),
-                      "servo")  # fmt: skip
-        acc = self._sat("acc", sh["acc_a"](st["accf"]) + sh["acc_v"](v), "servo")
-        qd, wd, ad = to_real(qm, f["q"]), to_real(st["west"], f["west"]), to_real(acc, f["acc"])
-        tau = np.array(inverse_dynamics_scalars(self.p_nom, qd[1], qd[2], wd[0], wd[1], wd[2], *ad), float)
-        i = self._from("i", tau / d.kt, f["i"])
-        il = d.limit["imax"]
-        st["icmd"] = np.minimum(np.maximum(i, -il), il)
-        grow = ~_against(i, il, e, self.aw)
-        st["ip"] = np.where(grow, self._sat("ip", st["ip"] + sh["ip"](e * k["dt"]), "servo", grow), st["ip"])
-        for name, x in (("qd_ref", qdr), ("e", e), ("ed", ed), ("v", v), ("acc", acc), ("ip", st["ip"]), ("i", i)):
-            self._rec(name, x)
+        qdl = self.ref[1][n]
+        west, accf, ip, icmd = st["west"], st["accf"], st["ip"], st["icmd"]
+        e, acc_d = [0, 0, 0, 0], [0.0, 0.0, 0.0, 0.0]
+        for j in _AXES:
+            qdr = _from1(qdl[j], sc["qd_ref"][j])
+            e[j] = sat("e", j, _shift1(qr[j] - qm[j], sh["qe"][j]), "servo")
+            ed = sat("ed", j, _shift1(qdr, sh["ed_r"][j]) - _shift1(west[j], sh["ed_w"][j]), "servo")
+            v = sat("v", j, _shift1(e[j] * k["kp"][j], sh["v_e"][j]) + _shift1(ed * k["kd"][j], sh["v_ed"][j])
+                    + _shift1(ip[j] * k["ki"][j], sh["v_ip"][j]), "servo")  # fmt: skip
+            acc = sat("acc", j, _shift1(accf[j], sh["acc_a"][j]) + _shift1(v, sh["acc_v"][j]), "servo")
+            acc_d[j] = acc * un["acc"][j]
+            for name, x in (("qd_ref", qdr), ("e", e[j]), ("ed", ed), ("v", v), ("acc", acc)):
+                r[name].append(x)
+        wd = [west[j] * un["west"][j] for j in range(3)]
+        tau = list(inverse_dynamics_scalars(self.p_nom, qm[1] * un["q"][1], qm[2] * un["q"][2], *wd, *acc_d))
+        ilim = self.lim["imax"]
+        for j in _AXES:
+            x = tau[j] / self.kt[j]
+            i = _from1(x, sc["i"][j])
+            y = x * sc["i"][j] + 0.5
+            if y >= 2147483648.0 or y < -2147483648.0:  # the float part's current beyond the format: saturated
+                self._overflow("i", j, "servo")
+            il = ilim[j]
+            icmd[j] = _clip1(i, il)
+            if not _against1(i, il, e[j], aw):
+                ip[j] = sat("ip", j, ip[j] + _shift1(e[j] * k["dt"][j], sh["ip"][j]), "servo")
+            r["ip"].append(ip[j])
+            r["i"].append(i)
         return self._out(tau)
 
 
