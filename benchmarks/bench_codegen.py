@@ -29,8 +29,10 @@
   host time and callgrind count as above; ``export_sil_fixed``: export + compile + back-to-back run of the folded
   move on given formats (the advisor's own time, two runs of the emulation, is ``advise_s``);
   ``export_sil_total_three``: the issue's target in three precisions, double + float32 + the advisor + fixed
-  (``python benchmarks/bench_codegen.py --fixed`` runs these entries alone and merges them into the results file,
-  with the machine and its load average as ``machine_fixed``).
+  (also in CPU seconds, ``cpu_s``: what the wall would be on idle cores); ``fixed_decoupled_feedforward_deadband``:
+  the same with the integrators' input dead bands, for the standstill (``standstill`` in every ``fixed_*`` entry:
+  ``FormatAdvice.standstill``). ``python benchmarks/bench_codegen.py --fixed`` (or ``--standstill``, ``--total``)
+  runs these entries alone and merges them into the results file, with the machine and its load average.
 """
 
 from __future__ import annotations
@@ -126,13 +128,13 @@ def _export_sil(precision: str, formats=None) -> dict:
     scenario = _scenario("decoupled_feedforward", folded)
     extra = {} if formats is None else {"formats": formats}
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu()
         export_c(scenario, Path(tmp) / "c", precision, **extra)
         t1 = time.perf_counter()
         sil = run_sil(scenario, precision, folder=Path(tmp) / "sil", **extra)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), _cpu()
     return {"export_s": t1 - t0, "sil_s": t2 - t1, "sil_loop_s": sil.result.metadata["wall_time_s"],
-            "total_s": t2 - t0, "difference_to_peak": sil.difference_to_peak(),
+            "total_s": t2 - t0, "total_cpu_s": c2 - c0, "difference_to_peak": sil.difference_to_peak(),
             "median_s": t2 - t0, "min_s": t2 - t0, "max_s": t2 - t0}  # fmt: skip
 
 
@@ -205,13 +207,13 @@ def _fidelity(servo, move) -> dict:
     }  # fmt: skip
 
 
-def _fixed(law: str) -> tuple[dict, object]:
+def _fixed(law: str, integrator_deadband: bool = False) -> tuple[dict, object]:
     import numpy as np
 
     _, shoulder = paper_moves(scaralab.paper_robot())
     scenario = _scenario(law, shoulder)
     t0, c0 = time.perf_counter(), time.process_time()
-    advice = advise_formats(scenario)
+    advice = advise_formats(scenario, integrator_deadband=integrator_deadband)
     t1, c1 = time.perf_counter(), time.process_time()
     sil = run_sil(scenario, "fixed", formats=advice)
     diff = sil.difference_to_peak()
@@ -230,6 +232,9 @@ def _fixed(law: str) -> tuple[dict, object]:
         "peak_error_fixed": advice.peak_error_fixed.tolist(),
         "peak_error_fixed_c": e_c.tolist(),
         "tracking_cost_counts": advice.tracking_cost_counts.tolist(),
+        "standstill": list(advice.standstill),
+        "standstill_text": advice.standstill_text(),
+        "limit_cycle_causes": {f"{s.name} of the {s.axis}": s.limit_cycle_cause for s in advice.limit_cycles},
         "shoulder_table": advice.table(axes=("shoulder",)),
         "shoulder_text": advice.text(axes=("shoulder",)),
         "median_s": t1 - t0, "min_s": t1 - t0, "max_s": t1 - t0,
@@ -258,39 +263,73 @@ def run() -> dict:
         results[f"fidelity_float32_accumulators_{law}"] = {"float32": sil.difference_to_peak(), "median_s": wall,
                                                            "min_s": wall, "max_s": wall}  # fmt: skip
     results.update(run_fixed(results))
+    results.update(run_standstill())
     ok = all(r.get("pass", True) for r in results.values())
     return {"results": results, "pass": ok, "mcu_hz": MCU_HZ, "mcu_cpi": MCU_CPI}
 
 
 def run_fixed(earlier: dict | None = None) -> dict:
-    """The fixed-point entries (see the module), and ``export_sil_total_three``: the issue's target in three
-    precisions on the folded move, the advisor included (``earlier``: run()'s double and float32 entries; without
-    them they are measured here, after a warm-up)."""
+    """The fixed-point entries (see the module), and ``export_sil_total_three`` (:func:`run_total_three`)."""
     results = {}
     for law in FIXED_LAWS:
         results[f"fixed_{law}"], advice = _fixed(law)
         results[f"step_{law}_fixed"] = _step_cost(law, "fixed", formats=advice)
+    results.update(run_total_three(earlier))
+    return results
+
+
+def run_total_three(earlier: dict | None = None) -> dict:
+    """``export_sil_fixed`` and ``export_sil_total_three``: the issue's target in three precisions on the folded
+    move, the advisor included, in wall seconds and in CPU seconds of this process and its children (the
+    compiler; the CPU seconds are what the wall would be on an otherwise idle core). ``earlier``: run()'s double
+    and float32 entries; without them they are measured here, after a warm-up."""
+    results = {}
     folded, _ = paper_moves(scaralab.paper_robot())
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu()
     advice = advise_formats(_scenario("decoupled_feedforward", folded))
-    advise_s = time.perf_counter() - t0
-    results["export_sil_fixed"] = {**_export_sil("fixed", formats=advice), "advise_s": advise_s}
+    advise_s, advise_cpu_s = time.perf_counter() - t0, _cpu() - c0
+    results["export_sil_fixed"] = {**_export_sil("fixed", formats=advice), "advise_s": advise_s,
+                                   "advise_cpu_s": advise_cpu_s}  # fmt: skip
     if earlier is None:
         _export_sil("double")  # warm-up
         earlier = {f"export_sil_{p}": _export_sil(p) for p in ("double", "float32")}
         results.update(earlier)
     parts = {"double": earlier["export_sil_double"]["total_s"], "float32": earlier["export_sil_float32"]["total_s"],
              "fixed_advise": advise_s, "fixed": results["export_sil_fixed"]["total_s"]}  # fmt: skip
+    cpu = {"double": earlier["export_sil_double"].get("total_cpu_s"),
+           "float32": earlier["export_sil_float32"].get("total_cpu_s"), "fixed_advise": advise_cpu_s,
+           "fixed": results["export_sil_fixed"]["total_cpu_s"]}  # fmt: skip
     total = sum(parts.values())
+    total_cpu = sum(cpu.values()) if None not in cpu.values() else None
     results["export_sil_total_three"] = {"median_s": total, "min_s": total, "max_s": total, "parts_s": parts,
-                                         "target_s": EXPORT_TARGET_S, "pass": total <= EXPORT_TARGET_S,
+                                         "cpu_s": total_cpu, "parts_cpu_s": cpu, "target_s": EXPORT_TARGET_S,
+                                         "pass": total <= EXPORT_TARGET_S, "pass_cpu": total_cpu is not None
+                                         and total_cpu <= EXPORT_TARGET_S,
                                          "precisions": ["double", "float32", "fixed"]}  # fmt: skip
     return results
 
 
-def update_fixed() -> dict:
-    """Run :func:`run_fixed` alone and merge its entries into results/codegen.json (the machine it ran on as
-    ``machine_fixed``): ``python benchmarks/bench_codegen.py --fixed``."""
+def _cpu() -> float:
+    """CPU seconds of this process and its finished children (the C compiler, make)."""
+    import resource
+
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + ch.ru_utime + ch.ru_stime
+
+
+def run_standstill() -> dict:
+    """``fixed_decoupled_feedforward_deadband``: the decoupled cascade's fixed-point design with the integrators'
+    input dead bands (``advise_formats(..., integrator_deadband=True)``) on the shoulder move, its standstill and
+    tracking against the plain design's (``fixed_decoupled_feedforward``)."""
+    res, _ = _fixed("decoupled_feedforward", integrator_deadband=True)
+    return {"fixed_decoupled_feedforward_deadband": res}
+
+
+def update_fixed(what: str = "--fixed") -> dict:
+    """Run :func:`run_fixed` and :func:`run_standstill` (``--fixed``), or :func:`run_standstill` alone
+    (``--standstill``), or :func:`run_total_three` alone (``--total``), and merge their entries into
+    results/codegen.json (the machine it ran on, with its load average, as ``machine_fixed``,
+    ``machine_standstill`` or ``machine_total``): ``python benchmarks/bench_codegen.py --fixed``."""
     import json
     import sys
 
@@ -300,9 +339,11 @@ def update_fixed() -> dict:
     path = Path(__file__).parent / "results" / "codegen.json"
     data = json.loads(path.read_text())
     load = os.getloadavg()
-    fixed = run_fixed()
+    run_part = {"--standstill": run_standstill, "--total": run_total_three}.get(what)
+    fixed = run_part() if run_part else {**run_fixed(), **run_standstill()}
     data["results"].update(fixed)
-    data["machine_fixed"] = {**machine_info(), "load_average_before": load, "load_average_after": os.getloadavg()}
+    key = {"--standstill": "machine_standstill", "--total": "machine_total"}.get(what, "machine_fixed")
+    data[key] = {**machine_info(), "load_average_before": load, "load_average_after": os.getloadavg()}
     data["pass"] = all(r.get("pass", True) for r in data["results"].values())
     path.write_text(json.dumps(data, indent=2) + "\n")
     return fixed
@@ -311,5 +352,6 @@ def update_fixed() -> dict:
 if __name__ == "__main__":
     import sys
 
-    if "--fixed" in sys.argv[1:]:
-        update_fixed()
+    for flag in ("--fixed", "--standstill", "--total"):
+        if flag in sys.argv[1:]:
+            update_fixed(flag)

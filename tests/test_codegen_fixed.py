@@ -49,8 +49,10 @@ from scaralab.control import LawCapabilityMissing, ServoConfig
 from scaralab.control.servo import AxisCascadeGains, AxisOuterLoop, CascadeGains, OuterLoops
 from scaralab.model.records import JOINT_NAMES
 from scaralab.sim import Conditions
+from scaralab.sim.engine import PL_QUANT
 from scaralab.sim.outside import EnginePlant, LawController, simulate_with_plant
 from scaralab.sim.simulate import prepare_run
+from scaralab.trajectory.joint import TimeLaw, joint_move
 
 needs_cc = pytest.mark.skipif(
     shutil.which("cc") is None or shutil.which("make") is None,
@@ -198,6 +200,57 @@ def test_the_fixed_c_is_the_emulation_bit_for_bit_and_within_the_bound_of_the_do
         assert np.array_equal(sil.c[name], emu[name]), name  # the C controller's closed loop is the emulation's
 
 
+def test_the_standstill_report_is_the_emulations_rest_and_names_the_cause():
+    # computed torque after a 1° move in 50 ms, 0.25 s at rest: the shoulder hunts by encoder counts in fixed point
+    sc = _scenario("computed_torque", 0.3)
+    sc = dataclasses.replace(sc, trajectory=joint_move(sc.robot, [0.0, 0.0, 0.0, 0.1], [math.radians(1.0), 0.0, 0.0,
+                                                       0.1], law=TimeLaw.QUINTIC, duration=0.05))  # fmt: skip
+    advice = advise_formats(sc)
+    assert advice.rest_window == pytest.approx(0.25) and all(s.limit_cycle is not None for s in advice.signals)
+    for s in advice.signals:  # the cause: the fixed run's cycle against the double law's on the same measurements
+        arith = s.rest_ptp_fixed > 1.5 * s.rest_ptp_same_inputs + 4 * s.lsb
+        assert s.limit_cycle_cause == (None if not s.limit_cycle else ("arithmetic" if arith else "loop")), s
+    # the report against the records of an independent run of the emulation on the same formats
+    fx, obs = check_formats(sc, advice.design)
+    rf, ro = fx.records(), obs.records()
+    half = slice(200 + 500, 1200)  # the rest window: servo samples 200 to 1200; its second half
+    count = prepare_run(sc).plant[:, PL_QUANT]
+    for j, row in enumerate(advice.standstill):
+        assert row["axis"] == JOINT_NAMES[j]
+        if count[j] > 0:
+            assert row["position_ptp_counts"] == pytest.approx(np.ptp(rf["e"][half, j]) / count[j])
+        assert row["current_ptp_fixed"] == np.ptp(rf["current"][half, j])
+        assert row["current_ptp_same_inputs"] == np.ptp(ro["current"][half, j])
+        causes = {s.limit_cycle_cause for s in advice.signals if s.axis == row["axis"]} - {None}
+        assert row["cause"] == ("arithmetic" if "arithmetic" in causes else ("loop" if causes else "none"))
+    assert any(r["cause"] != "none" for r in advice.standstill)  # the shoulder hunts
+    assert "| shoulder |" in advice.standstill_text()
+
+
+@needs_cc
+def test_the_integrator_deadband_stops_the_integrals_within_a_count_in_the_emulation_and_the_c(tmp_path):
+    sc = _scenario("decoupled_feedforward", 0.3)
+    sc = dataclasses.replace(sc, trajectory=joint_move(sc.robot, [0.0, 0.0, 0.0, 0.1], [math.radians(1.0), 0.0, 0.0,
+                                                       0.1], law=TimeLaw.QUINTIC, duration=0.05))  # fmt: skip
+    advice = advise_formats(sc, integrator_deadband=True)
+    d = advice.design
+    run = prepare_run(sc)
+    count = run.plant[:, PL_QUANT]
+    assert d.has_deadband and d.deadband["e"].tolist() == to_fixed(count, d.frac["e"]).tolist()
+    assert d.deadband["ev"].tolist() == to_fixed(count * d.value["wb"], d.frac["ev"]).tolist()
+    fx, _ = check_formats(sc, d)
+    rec = fx.records()
+    for name, integral in (("e", "ip"), ("ev", "iv")):
+        held = np.abs(rec[name][1:]) <= d.deadband[name] * 2.0 ** -d.frac[name]  # within the band: no integration
+        step = np.diff(rec[integral], axis=0)
+        assert np.all(step[held] == 0.0) and held.any() and np.any(step[~held] != 0.0), name
+    done = export_c(sc, tmp_path / "c", "fixed", formats=advice, vector_duration=0.3)
+    res = subprocess.run(["make", "-C", str(done.folder), "test"], capture_output=True, text=True)
+    assert res.returncode == 0 and "PASS: 1200 servo samples" in res.stdout, res.stdout + res.stderr
+    assert "dead band       : the integrators stop" in (done.folder / "scaralab_servo.h").read_text()
+    assert json.loads((done.folder / "export.json").read_text())["integrator_deadband"]["e"] == d.deadband["e"].tolist()
+
+
 @needs_cc
 def test_every_configuration_flag_the_fixed_c_reads(tmp_path):
     base = _scenario("decoupled_feedforward", 0.1)
@@ -279,6 +332,10 @@ def test_the_cli_exports_fixed_point_with_the_advisors_table(tmp_path):
     assert res.exit_code == 0, res.output
     assert "law independent, fixed" in res.output and "| q | shoulder | rad |" in res.output
     assert "overflows: 0" in res.output
-    assert json.loads((out / "export.json").read_text())["precision"] == "fixed"
+    manifest = json.loads((out / "export.json").read_text())
+    assert manifest["precision"] == "fixed" and manifest["integrator_deadband"] is None
+    res = CliRunner().invoke(app, [*args, "--integrator-deadband"])
+    assert res.exit_code == 0, res.output
+    assert json.loads((out / "export.json").read_text())["integrator_deadband"]["e"][0] > 0
     bad = CliRunner().invoke(app, [*args[:4], str(tmp_path / "m"), "--precision", "fixed", "--margin", "0.5"])
     assert bad.exit_code != 0 and "margin = 0.5" in bad.output and not (tmp_path / "m").exists()

@@ -119,6 +119,12 @@ def export_c_command(
     margin: float = typer.Option(
         2.0, "--margin", help="Fixed point: each Q format's range over the signal's peak on the run (>= 1)."
     ),
+    integrator_deadband: bool = typer.Option(
+        False,
+        "--integrator-deadband",
+        help="Fixed point: the integrators stop within one encoder count (a remedy for standstill hunting; changes "
+        "the law).",
+    ),
     prefix: str = typer.Option("scaralab_servo", "--prefix", help="Name of the files and prefix of the C functions."),
     vector_duration: float = typer.Option(0.25, "--vector-duration", help="Seconds of the run in the test vectors."),
 ) -> None:
@@ -135,7 +141,7 @@ def export_c_command(
         if precision == "fixed":
             from ..codegen import advise_formats
 
-            advice = advise_formats(sc, margin=margin)
+            advice = advise_formats(sc, margin=margin, integrator_deadband=integrator_deadband)
         done = export_c(
             sc, out, precision, prefix=prefix, vector_duration=vector_duration, source=scenario, formats=advice
         )

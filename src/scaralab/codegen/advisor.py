@@ -79,7 +79,8 @@ class SignalAdvice:
     encoder count, the fixed-point run's own peak where it was larger), the proposed format (``frac`` bits,
     ``format`` as Qm.n, its ``range`` and ``lsb``), the quantisation error (max |fixed − double| on the same
     inputs, in SI and in LSB), the overflows on the fixed-point run, and the limit-cycle verdict (None: the run has
-    no rest window to judge it in) with the peak-to-peak of both runs there."""
+    no rest window to judge it in) with the peak-to-peak of both runs there and of the double emulator on the
+    fixed-point run's inputs (``rest_ptp_same_inputs``), which gives the cycle's cause (:attr:`limit_cycle_cause`)."""
 
     name: str
     axis: str
@@ -94,6 +95,19 @@ class SignalAdvice:
     limit_cycle: bool | None
     rest_ptp_double: float
     rest_ptp_fixed: float
+    rest_ptp_same_inputs: float = math.nan
+
+    @property
+    def limit_cycle_cause(self) -> str | None:
+        """Of a limit cycle: ``"arithmetic"`` where the double law on the fixed-point run's own measurements does
+        not cycle so (the fixed-point peak-to-peak above 1.5 × its plus 4 LSB: the integer arithmetic makes it),
+        ``"loop"`` where it does (the law itself, fed those encoder counts, commands the same cycle: the loop
+        hunts by encoder counts, and the double closed loop may or may not settle where the fixed one does not);
+        None without a limit cycle."""
+        if not self.limit_cycle:
+            return None
+        arith = self.rest_ptp_fixed > LIMIT_CYCLE_FACTOR * self.rest_ptp_same_inputs + LIMIT_CYCLE_LSB * self.lsb
+        return "arithmetic" if arith else "loop"
 
     @property
     def format(self) -> str:
@@ -118,7 +132,8 @@ class FormatAdvice:
     export uses (``design``, the formats as fraction bits per axis in ``frac``); per command the largest |fixed −
     double| / peak on the same inputs (``command_bound``, the back-to-back bound); the peak tracking error per axis
     of the double and the fixed-point runs and the difference in encoder counts (``tracking_cost_counts``); the
-    rest window judged for limit cycles [s]; what it was computed from."""
+    rest window judged for limit cycles [s] and per axis what happens there (``standstill``: see
+    :meth:`standstill_text`); what it was computed from."""
 
     scenario: str
     digest: str
@@ -132,6 +147,7 @@ class FormatAdvice:
     peak_error_fixed: np.ndarray
     count: np.ndarray
     rest_window: float
+    standstill: tuple[dict, ...] = ()
 
     @property
     def tracking_cost_counts(self) -> np.ndarray:
@@ -166,10 +182,30 @@ class FormatAdvice:
                 "signal": s.name, "axis": s.axis, "unit": s.unit, "peak": s.peak, "margin": s.margin, "sized": s.sized,
                 "format": s.format, "range": s.range, "lsb": s.lsb, "quantisation_error": s.quantisation_error,
                 "quantisation_error_lsb": s.quantisation_error_lsb, "overflows": s.overflows,
-                "limit_cycle": "n/a" if s.limit_cycle is None else ("yes" if s.limit_cycle else "no"),
+                "limit_cycle": "n/a" if s.limit_cycle is None else (f"yes ({s.limit_cycle_cause})" if s.limit_cycle
+                                                                     else "no"),
                 "rest_ptp_double": s.rest_ptp_double, "rest_ptp_fixed": s.rest_ptp_fixed,
+                "rest_ptp_same_inputs": s.rest_ptp_same_inputs,
             })  # fmt: skip
         return rows
+
+    def standstill_text(self) -> str:
+        """Per axis, over the second half of the rest window: the position's peak-to-peak in encoder counts and how
+        often it changes, the current command's peak-to-peak in the double run, the fixed-point run and the double
+        law on the fixed-point run's inputs, and the cause of a limit cycle (:attr:`SignalAdvice.
+        limit_cycle_cause`: ``arithmetic`` if any signal of the axis has it, else ``loop``; ``none``)."""
+        if not self.standstill:
+            return "no rest window: no standstill to judge"
+        head = ("| axis | position p-p [counts] | position changes [1/s] | current p-p, double run [A] | fixed run [A] "
+                "| double law on the fixed run's inputs [A] | limit cycle |")  # fmt: skip
+        lines = [head, "|" + "---|" * 7]
+        for r in self.standstill:
+            lines.append(
+                f"| {r['axis']} | {r['position_ptp_counts']:.3g} | {r['position_changes_per_s']:.4g} | "
+                f"{r['current_ptp_double']:.3g} | {r['current_ptp_fixed']:.3g} | {r['current_ptp_same_inputs']:.3g} | "
+                f"{r['cause']} |"
+            )
+        return "\n".join(lines)
 
     def text(self, axes: tuple[str, ...] | None = None) -> str:
         """The table as aligned text (a Markdown table)."""
@@ -212,13 +248,22 @@ def _short(scenario, duration):
     return sc
 
 
-def advise_formats(scenario, *, margin: float = 2.0, min_bits: int = 16, duration: float | None = None) -> FormatAdvice:
+def advise_formats(
+    scenario,
+    *,
+    margin: float = 2.0,
+    min_bits: int = 16,
+    duration: float | None = None,
+    integrator_deadband: bool = False,
+) -> FormatAdvice:
     """Q formats for the fixed-point export of ``scenario``'s law (see the module): the run's (or the first
     ``duration`` seconds') peak of every signal times ``margin`` (≥ 1) in the finest 32-bit format that holds it.
     Refused: a law without a fixed-point export (:class:`~scaralab.control.laws.LawCapabilityMissing`, naming it),
     a margin below 1, and a signal no 32-bit format holds at the needed resolution (:class:`FormatError` naming
     the signal: the LSB must be at most an eighth of an encoder count for positions and position errors, else
-    ``2^-min_bits`` of the signal's peak)."""
+    ``2^-min_bits`` of the signal's peak). ``integrator_deadband``: the design's integrators stop while their input
+    is within one encoder count (:func:`~scaralab.codegen.fixed.deadbands`; a change of the law, off by default):
+    the remedy for a standstill hunting by encoder counts, whose cost the advice then reports against the law."""
     spec = check_law(scenario)
     if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 1.0):
         raise ExportError(f"margin = {margin!r}: must be a number >= 1 (the format's range over the observed peak)")
@@ -239,7 +284,7 @@ def advise_formats(scenario, *, margin: float = 2.0, min_bits: int = 16, duratio
         )  # a position error moves by a count, whatever the double run held
     travel = np.array([max(abs(lo), abs(hi)) for lo, hi in (getattr(sc.robot.limits, n).position for n in JOINT_NAMES)])
     sizing["q"] = np.maximum(sizing["q"], travel / margin)  # the absolute position word holds the joint's travel
-    design = Design.of(run, _formats(spec, sizing, margin, count, min_bits))
+    design = Design.of(run, _formats(spec, sizing, margin, count, min_bits), integrator_deadband=integrator_deadband)
     advice, fixed_peaks = _assess(sc, run, design, margin, rd, res_d, count, observed, sizing)
     # the fixed-point run's quantisation noise can exceed a signal the double run holds near zero (a settled
     # axis' speed error): then the formats hold margin × the larger of the two runs' peaks (a saturated signal's
@@ -251,7 +296,8 @@ def advise_formats(scenario, *, margin: float = 2.0, min_bits: int = 16, duratio
         for n in over:
             grow = np.where(advice_overflows(advice, n) > 0, 4.0, 1.0)
             sizing[n] = np.maximum(sizing[n], fixed_peaks[n] * grow)
-        design = Design.of(run, _formats(spec, sizing, margin, count, min_bits))
+        design = Design.of(run, _formats(spec, sizing, margin, count, min_bits),
+                           integrator_deadband=integrator_deadband)  # fmt: skip
         advice, fixed_peaks = _assess(sc, run, design, margin, rd, res_d, count, observed, sizing)
     return advice
 
@@ -343,14 +389,14 @@ def _assess(sc, run, design, margin, rd, res_d, count, observed, sizing) -> Form
                 if name in ("imeas", "ierr", "ic", "u"):
                     r = sc.servo.current_loop_ratio
                     sl = slice(rest.start * r, rest.stop * r)
-                a, b = rd[name][sl, j], rf[name][sl, j]
+                a, b, c = rd[name][sl, j], rf[name][sl, j], ro[name][sl, j]
                 half = (len(a) // 2) if len(a) else 0
-                pd, pf = float(np.ptp(a[half:])), float(np.ptp(b[half:]))
+                pd, pf, po = float(np.ptp(a[half:])), float(np.ptp(b[half:])), float(np.ptp(c[half:]))
                 lc = bool(pf > LIMIT_CYCLE_FACTOR * pd + LIMIT_CYCLE_LSB * lsb)
             signals.append(SignalAdvice(name, JOINT_NAMES[j], _unit(name, j), design.spec.meaning(name),
                                         float(peaks[j]), float(margin), float(margin * sized[j]),
                                         int(design.frac[name][j]), float(qerr[j]), int(fx.overflows[name][j]), lc,
-                                        pd, pf))  # fmt: skip
+                                        pd, pf, po if rest is not None else math.nan))  # fmt: skip
     bound = {}
     for c in COMMANDS_FIXED:
         a, b = rf[c], ro[c]
@@ -365,7 +411,28 @@ def _assess(sc, run, design, margin, rd, res_d, count, observed, sizing) -> Form
     pef = np.max(np.abs(res_f.q_ref - res_f.q), axis=0)
     nom = run.nominal
     fixed_peaks = {n: np.max(np.abs(rf[n]), axis=0) for n in active if rf[n].size}
+    standstill = () if rest is None else _standstill(rest, sc.servo.servo_period, signals, count, rd, rf, ro)
     return FormatAdvice(
         sc.name, scenario_digest(sc, nom), sc.run_duration(), float(margin), tuple(signals), design.frac, design,
         bound, ped, pef, count, 0.0 if rest is None else (rest.stop - rest.start) * sc.servo.servo_period,
+        standstill,
     ), fixed_peaks  # fmt: skip
+
+
+def _standstill(rest: slice, dt: float, signals, count, rd, rf, ro) -> tuple[dict, ...]:
+    """Per axis over the second half of the rest window (see :meth:`FormatAdvice.standstill_text`)."""
+    half = slice(rest.start + (rest.stop - rest.start) // 2, rest.stop)
+    out = []
+    for j, axis in enumerate(JOINT_NAMES):
+        e = rf["e"][half, j]
+        causes = {s.limit_cycle_cause for s in signals if s.axis == axis} - {None}
+        out.append({
+            "axis": axis,
+            "position_ptp_counts": float(np.ptp(e) / count[j]) if count[j] > 0 else math.nan,
+            "position_changes_per_s": float(np.count_nonzero(np.diff(e)) / (len(e) * dt)),
+            "current_ptp_double": float(np.ptp(rd["current"][half, j])),
+            "current_ptp_fixed": float(np.ptp(rf["current"][half, j])),
+            "current_ptp_same_inputs": float(np.ptp(ro["current"][half, j])),
+            "cause": "arithmetic" if "arithmetic" in causes else ("loop" if causes else "none"),
+        })  # fmt: skip
+    return tuple(out)

@@ -117,6 +117,8 @@ def _export_fixed(scenario, out: Path, prefix, vector_duration, source, formats,
                         f"{spec.fixed.__module__.rsplit('.', 1)[-1]}.{spec.fixed.__name__})",
         "formats_fraction_bits": {name: [int(v) for v in fr] for name, fr in design.frac.items()},
         "split": spec.split(design) or "everything in fixed point",
+        "integrator_deadband": {name: [int(x) for x in v] for name, v in design.deadband.items()}
+        if design.has_deadband else None,
     })  # fmt: skip
     if isinstance(advice, FormatAdvice):
         manifest["formats_margin"] = advice.margin

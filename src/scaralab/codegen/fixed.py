@@ -1,17 +1,20 @@
-"""Fixed-point arithmetic of the exported cascade: 32-bit Q formats, the integer operations the C uses, and two
-emulators of the cascade (``independent``, ``decoupled_feedforward``) as simulator controllers — one in double that
-records every internal signal, one in the integer arithmetic of the fixed-point C, operation for operation.
+"""Fixed-point arithmetic of the exported laws: 32-bit Q formats, the integer operations the C uses, what each
+fixed-point law is (:class:`FixedLaw`, :func:`fixed_law`: the cascade here, computed torque in :mod:`.fixed_ct`),
+and two emulators of the cascade (``independent``, ``decoupled_feedforward``) as simulator controllers — one in
+double that records every internal signal, one in the integer arithmetic of the fixed-point C, operation for
+operation. The sensing and the current loop of both emulators are every fixed-point law's.
 
 A signal in format Q(m).n (``m = 31 − n`` integer bits besides the sign) is the int32 ``round(x · 2ⁿ)``: its range
 is ±2^m, its resolution (LSB) 2⁻ⁿ; ``n`` may exceed 31 (a small signal, such as an integral of the position error,
-in a word of fine resolution). Every signal and gain of an axis has its own ``n``. The operations, the same in
-NumPy here and in ``codegen/fixed_cascade.c``:
+in a word of fine resolution). Every signal and gain of an axis has its own ``n``. The operations, the same here
+(on NumPy arrays: :func:`shift`, :func:`to_fixed`; on the emulators' Python ints: ``_shift1``, ``_from1``, checked
+against them and against exact integer arithmetic) and in ``codegen/fixed_common.c``:
 
 - a product ``k · x`` to format ``n_t``: the int64 product shifted right by ``n_k + n_x − n_t`` with rounding half
   up (add 2^(s−1), arithmetic shift), or left by the difference with saturation (:func:`shift`);
-- a sum: the terms, each aligned to the result's format, added in int64, then saturated to int32 once
-  (:func:`saturate`; a saturation is an *overflow*, counted per signal by the emulator);
-- a real number in (an input, the float feedforward): ``floor(x · 2ⁿ + 0.5)``, saturated; out: ``v · 2⁻ⁿ``.
+- a sum: the terms, each aligned to the result's format, added in int64, then saturated to int32 once (a
+  saturation is an *overflow*, counted per signal by the emulator);
+- a real number in (an input, the float part's result): ``floor(x · 2ⁿ + 0.5)``, saturated; out: ``v · 2⁻ⁿ``.
 
 The cascade is the law's (``control/laws/cascade.py``) with two rearrangements that a drive makes: the D filter as
 ``df ← α df + β (e − e⁻)`` (α = T_f/(T_f+T), β = K_d/(T_f+T)) and the velocity estimate as ``ŵ ← (1−α_v) ŵ +
@@ -51,6 +54,7 @@ from ..control.layout import (
     G_WMAX,
 )
 from ..model.kernels import inverse_dynamics_scalars
+from ..sim.engine import PL_QUANT
 from ..sim.outside import ServoOutput
 from .errors import ExportError
 
@@ -64,9 +68,13 @@ __all__ = [
     "FixedCascade",
     "Pair",
     "shift",
-    "saturate",
     "to_fixed",
+    "to_real",
     "check_law",
+    "fixed_law",
+    "FixedLaw",
+    "CASCADE_FIXED",
+    "COMMON_GAINS",
     "I32_MIN",
     "I32_MAX",
     "MAX_FRAC",
@@ -249,12 +257,6 @@ _BIG, _NBIG = np.int64(BIG), np.int64(-BIG)
 _MAX, _MIN = np.int64(I32_MAX), np.int64(I32_MIN)
 
 
-def saturate(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """int64 ``v`` saturated to int32, and where it was (an overflow of the signal's format)."""
-    over = (v > _MAX) | (v < _MIN)
-    return np.minimum(np.maximum(v, _MIN), _MAX), over
-
-
 def to_fixed(x: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Real ``x`` in the format of ``n`` fraction bits: floor(x · 2ⁿ + 0.5), saturated to int32; NaN → 0
     (``sl_fx_from`` in C)."""
@@ -319,6 +321,25 @@ def _cascade_values(run) -> dict[str, np.ndarray]:
     }
 
 
+#: the integrators whose input may have a dead band: the input signal of each (the position error, the speed error)
+DEADBAND_INPUTS = ("e", "ev")
+
+
+def deadbands(spec: FixedLaw, frac, value, count, on: bool) -> dict[str, np.ndarray]:
+    """The integrators' input dead bands of a design, per input signal (:data:`DEADBAND_INPUTS` the law has) the
+    threshold per axis in that signal's format: the position integral stops while |e| is at most one encoder count,
+    the speed integral while |ev| is at most the velocity estimate's step for one count (count · α_v/T); −1 (none)
+    everywhere unless ``on``. A remedy for the standstill hunting by encoder counts (docs/codegen.md, "Fixed
+    point"), and a change of the law: the double law integrates every error."""
+    c = np.asarray(count, float)
+    step = {"e": c, "ev": c * value["wb"]}
+    out = {}
+    for name in DEADBAND_INPUTS:
+        if name in spec.signal_names:
+            out[name] = to_fixed(step[name], frac[name]) if on else np.full(4, -1, np.int64)
+    return out
+
+
 @dataclass(frozen=True)
 class Design:
     """The fixed-point design of a prepared run: per signal the fraction bits per axis (``frac``), per constant
@@ -339,9 +360,16 @@ class Design:
     anti_windup: bool
     decouple: bool
     spec: FixedLaw = None  # type: ignore[assignment]  # set by Design.of
+    #: the integrators' input dead bands (:func:`deadbands`), per integrator input signal its threshold per axis in
+    #: the signal's format (−1: none; the default, the law's own integrators)
+    deadband: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+
+    @property
+    def has_deadband(self) -> bool:
+        return any(np.any(v >= 0) for v in self.deadband.values())
 
     @classmethod
-    def of(cls, run, frac: dict[str, np.ndarray]) -> "Design":
+    def of(cls, run, frac: dict[str, np.ndarray], *, integrator_deadband: bool = False) -> "Design":
         cfg, g = run.cfg, run.gains
         spec = fixed_law(run.scenario.servo.control_law.name)
         values = {**spec.values(run), **common_values(run)}
@@ -357,10 +385,12 @@ class Design:
             limit_value[name] = np.asarray(lv, float)
             limit[name] = np.minimum(to_fixed(lv, frac[sig]), I32_MAX)
         decouple = spec is not CASCADE_FIXED or bool(g[0, G_DEC] != 0.0)
+        value = {n: np.asarray(v, float) for n, v in values.items()}
+        db = deadbands(spec, frac, value, run.plant[:, PL_QUANT], integrator_deadband)
         return cls(
-            frac, k, nk, {n: np.asarray(v, float) for n, v in values.items()}, limit, limit_value,
+            frac, k, nk, value, limit, limit_value,
             np.asarray(g[:, G_KT], float), bool(cfg[C_VEL_MEASURED] != 0.0), bool(cfg[C_IDEAL_CURRENT] != 0.0),
-            bool(cfg[C_ANTI_WINDUP] != 0.0), decouple, spec,
+            bool(cfg[C_ANTI_WINDUP] != 0.0), decouple, spec, db,
         )  # fmt: skip
 
     def signals(self) -> tuple[str, ...]:
@@ -608,6 +638,7 @@ class FixedCascade(_Recording):
         self.unscale = {name: [2.0 ** -int(x) for x in v] for name, v in f.items()}
         self.lim = {name: [int(x) for x in v] for name, v in d.limit.items()}
         self.kt = d.kt.tolist()
+        self.db = {name: [int(x) for x in v] for name, v in d.deadband.items()}
         # the current loop's constants per axis, in the order it reads them (it runs four times per servo tick)
         if not self.ideal:
             sh, k, sc = self.sh, self.k, self.scale
@@ -709,6 +740,7 @@ class FixedCascade(_Recording):
         eprev, icmd = st["eprev"], st["icmd"]
         tau = self._tau(n, [accf[j] * self.unscale["accf"][j] for j in _AXES])
         wlim, ilim = self.lim["wmax"], self.lim["imax"]
+        dbe, dbv = self.db["e"], self.db["ev"]
         for j in _AXES:
             qdr = _from1(qdl[j], sc["qd_ref"][j])
             e = sat("e", j, _shift1(qr[j] - qm[j], sh["qe"][j]), "servo")
@@ -720,7 +752,7 @@ class FixedCascade(_Recording):
                     + _shift1(df[j], sh["w_df"][j]) + _shift1(qdr * k["vff"][j], sh["w_qd"][j]), "servo")  # fmt: skip
             wl = wlim[j]
             wc = _clip1(w, wl)
-            if not _against1(w, wl, e, aw):
+            if not _against1(w, wl, e, aw) and abs(e) > dbe[j]:
                 ip[j] = sat("ip", j, ip[j] + _shift1(e * k["dt"][j], sh["ip"][j]), "servo")
             ev = sat("ev", j, _shift1(wc, sh["ev_w"][j]) - _shift1(west[j], sh["ev_west"][j]), "servo")
             iff = sat("iff", j, _from1(tau[j] / self.kt[j], sc["iff"][j])
@@ -729,7 +761,7 @@ class FixedCascade(_Recording):
                     + _shift1(iff, sh["i_iff"][j]), "servo")  # fmt: skip
             il = ilim[j]
             icmd[j] = _clip1(i, il)
-            if not _against1(i, il, ev, aw):
+            if not _against1(i, il, ev, aw) and abs(ev) > dbv[j]:
                 iv[j] = sat("iv", j, iv[j] + _shift1(ev * k["dt"][j], sh["iv"][j]), "servo")
             for name, v in (("qd_ref", qdr), ("e", e), ("de", de), ("df", df[j]), ("ip", ip[j]), ("w", w),
                             ("ev", ev), ("iff", iff), ("iv", iv[j]), ("i", i)):  # fmt: skip

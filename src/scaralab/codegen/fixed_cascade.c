@@ -36,7 +36,7 @@ static inline void sl_fixed_step(sl_axis ax[4], const pos_t q_meas[4], const rea
                       sl_fx_mul(a->ip, K_KPI[j], N_IP[j] + NK_KPI[j] - N_W[j]) + sl_fx_shift(a->df, N_DF[j] - N_W[j]) +
                       sl_fx_mul(qdr, K_VFF[j], N_QD_REF[j] + NK_VFF[j] - N_W[j]));
         wc = sl_fx_clamp(w, L_WMAX[j]);
-        if (!sl_fx_against(w, L_WMAX[j], e)) {
+        if (!sl_fx_against(w, L_WMAX[j], e) && sl_fx_abs(e) > DB_E[j]) {
             a->ip = sl_fx_sat((int64_t)a->ip + sl_fx_mul(e, K_DT[j], N_E[j] + NK_DT[j] - N_IP[j]));
         }
         ev = sl_fx_sat(sl_fx_shift(wc, N_W[j] - N_EV[j]) - sl_fx_shift(a->west, N_WEST[j] - N_EV[j]));
@@ -45,7 +45,7 @@ static inline void sl_fixed_step(sl_axis ax[4], const pos_t q_meas[4], const rea
         i = sl_fx_sat(sl_fx_mul(ev, K_KVP[j], N_EV[j] + NK_KVP[j] - N_I[j]) +
                       sl_fx_mul(a->iv, K_KVI[j], N_IV[j] + NK_KVI[j] - N_I[j]) + sl_fx_shift(iff, N_IFF[j] - N_I[j]));
         a->icmd = sl_fx_clamp(i, L_IMAX[j]);
-        if (!sl_fx_against(i, L_IMAX[j], ev)) {
+        if (!sl_fx_against(i, L_IMAX[j], ev) && sl_fx_abs(ev) > DB_EV[j]) {
             a->iv = sl_fx_sat((int64_t)a->iv + sl_fx_mul(ev, K_DT[j], N_EV[j] + NK_DT[j] - N_IV[j]));
         }
         a->tauff = tau[j];

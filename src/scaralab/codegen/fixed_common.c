@@ -74,6 +74,12 @@ static inline double sl_fx_to(int32_t v, int n)
     return ldexp((double)v, -n);
 }
 
+/* |x| (in int64: |INT32_MIN| does not fit int32), for the integrators' input dead bands DB_<SIGNAL> (-1: none) */
+static inline int64_t sl_fx_abs(int32_t x)
+{
+    return x < 0 ? -(int64_t)x : (int64_t)x;
+}
+
 /* with anti-windup: the output saturates and integrating err would drive it further in (saturated_against) */
 static inline int sl_fx_against(int32_t u, int32_t lim, int32_t err)
 {

@@ -36,7 +36,7 @@ static inline void sl_fixed_step(sl_axis ax[4], const pos_t q_meas[4], const rea
         const int32_t i = sl_fx_from(tau[j] / KT_D[j], N_I[j]);
         a->icmd = sl_fx_clamp(i, L_IMAX[j]);
         /* the integral (used from the next sample on) stops while the current saturates in its direction */
-        if (!sl_fx_against(i, L_IMAX[j], e[j])) {
+        if (!sl_fx_against(i, L_IMAX[j], e[j]) && sl_fx_abs(e[j]) > DB_E[j]) {
             a->ip = sl_fx_sat((int64_t)a->ip + sl_fx_mul(e[j], K_DT[j], N_E[j] + NK_DT[j] - N_IP[j]));
         }
         a->tauff = tau[j];

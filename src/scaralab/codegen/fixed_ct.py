@@ -180,7 +180,7 @@ class FixedComputedTorque(FixedCascade):
                 self._overflow("i", j, "servo")
             il = ilim[j]
             icmd[j] = _clip1(i, il)
-            if not _against1(i, il, e[j], aw):
+            if not _against1(i, il, e[j], aw) and abs(e[j]) > self.db["e"][j]:
                 ip[j] = sat("ip", j, ip[j] + _shift1(e[j] * k["dt"][j], sh["ip"][j]), "servo")
             r["ip"].append(ip[j])
             r["i"].append(i)

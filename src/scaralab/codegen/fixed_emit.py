@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from ..model import kernels
 from ..model.records import JOINT_NAMES
 from .constants import Precision, comment, constant_declarations, provenance, state_struct_tail
@@ -21,12 +23,18 @@ from .errors import ExportError
 from .fixed import Design
 from .names import fields
 
-__all__ = ["FIXED_C", "emit_fixed"]
+__all__ = ["FIXED_C", "DEADBAND_NOTE", "emit_fixed"]
 
 #: the C every fixed-point law shares (the operations, the sensing, the current loop); the law's servo step is its
 #: :class:`~scaralab.codegen.fixed.FixedLaw`'s ``c_file``
 FIXED_C = Path(__file__).with_name("fixed_common.c")
 DYNAMICS_C = Path(kernels.__file__).with_suffix(".c")
+
+
+DEADBAND_NOTE = (
+    "the integrators stop while their input is within one encoder count (DB_E, DB_EV): a remedy for standstill "
+    "hunting, not the law's arithmetic (the law integrates every error)"
+)
 
 
 def _arr(values, ctype: str = "int") -> str:
@@ -70,6 +78,15 @@ def _constant_lines(design: Design) -> list[str]:
         note = f" (beyond the format's range on the {', '.join(beyond)}: never reached on the run)" if beyond else ""
         out.append(f"/* {name}: {comment(meaning)} = {{{vals}}}, in the format of {sig}{note} */")
         out.append(f"static const int32_t L_{name.upper()}[4] = {_arr(design.limit[name])};")
+    out.append("\n/* ---- the integrators' input dead bands in their input signals' formats (-1: none) ---- */")
+    for name, v in design.deadband.items():
+        what = {
+            "e": "the position integral stops while |e| <= one encoder count",
+            "ev": "the speed integral stops while |ev| <= the velocity estimate's step for one count",
+        }[name]
+        note = what if np.any(v >= 0) else "none: the law's integrators"
+        out.append(f"/* DB_{name.upper()}: {note} */")
+        out.append(f"static const int32_t DB_{name.upper()}[4] = {_arr(v)};")
     kt = ", ".join(repr(float(v)) for v in design.kt)
     out.append("\n/* the nominal torque constant [N m/A or N/A] of the float part's tau / K_t */")
     out.append(f"static const double KT_D[4] = {{{kt}}};")
@@ -167,6 +184,8 @@ def emit_fixed(scenario, run, design: Design, *, prefix: str = "scaralab_servo",
     split = design.spec.split(design)
     if split is not None:
         lines.insert(-1, f" *   split           : {comment(split)}")
+    if design.has_deadband:
+        lines.insert(-1, f" *   dead band       : {comment(DEADBAND_NOTE)}")
     top = "\n".join(lines)
     header = _header(prefix, law, design, top, scenario.servo.servo_period, scenario.servo.current_loop_ratio)
     nominal = ""
