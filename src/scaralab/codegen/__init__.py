@@ -4,10 +4,10 @@
 a C harness and a Makefile (:mod:`.export`); :func:`run_sil` runs the compiled export as the controller in the
 simulator, back to back with the law's compiled step (:mod:`.sil`); :func:`advise_formats` proposes the Q
 formats of the fixed-point export (``precision="fixed"``) from a simulated run and checks them by emulating the
-integer arithmetic (:mod:`.advisor`, :mod:`.fixed`, :mod:`.fixed_emit`). The C of each law lives beside its module
-(``control/laws/<law>.c``, :meth:`~scaralab.control.laws.ControlLaw.c_source`), the shared blocks beside theirs
-(``control/blocks.c``, ``model/kernels.c``); this package generates the declarations around them
-(:mod:`.constants`, :mod:`.names`), assembles the files (:mod:`.emit`), compiles and loads them (:mod:`.build`).
+integer arithmetic (:mod:`.advisor`, :mod:`.fixed`, :mod:`.fixed_ct`, :mod:`.fixed_emit`). The C of each law lives
+beside its module (``control/laws/<law>.c``, :meth:`~scaralab.control.laws.ControlLaw.c_source`), the shared
+blocks beside theirs (``control/blocks.c``, ``model/kernels.c``); this package generates the declarations around
+them (:mod:`.constants`, :mod:`.names`), assembles the files (:mod:`.emit`), compiles and loads them (:mod:`.build`).
 Layer: after ``sim`` (the vectors and the back-to-back run simulate), beside ``io``.
 """
 

@@ -1,11 +1,13 @@
-"""The fixed-point C emitter: the header and source of a scenario's cascade in 32-bit fixed point on a
-:class:`~scaralab.codegen.fixed.Design` (the advisor's formats, :mod:`.advisor`).
+"""The fixed-point C emitter: the header and source of a scenario's law (the cascade, computed torque with the PID
+outer loop) in 32-bit fixed point on a :class:`~scaralab.codegen.fixed.Design` (the advisor's formats,
+:mod:`.advisor`).
 
 The interface is the double/float export's (``init``, ``step``, ``current_step`` on double inputs and outputs in SI
 units: the conversion to and from the Q formats is the first and last operation of each call, where a drive reads
 its encoder and writes its PWM) plus ``<prefix>_load``, which sets the state from a law's state in SI units (a
 settled start). The state is int32_t in each field's format; the model torque ``tauff`` is double (the float
-feedforward). The C of the cascade is ``codegen/fixed_cascade.c``; here the formats and constants are generated,
+part). The C is ``codegen/fixed_common.c`` (the operations, the sensing, the current loop) and the law's servo step
+(``codegen/fixed_cascade.c``, ``codegen/fixed_computed_torque.c``); here the formats and constants are generated,
 each with its meaning, unit, format and (from an advice) the observed peak.
 """
 
@@ -169,7 +171,7 @@ def _api(prefix: str, law, design: Design) -> str:
 
 def emit_fixed(scenario, run, design: Design, *, prefix: str = "scaralab_servo", digest: str, source=None,
                advice=None) -> CSources:  # fmt: skip
-    """The header and source of ``scenario``'s cascade in fixed point on ``design`` (``advice``: the advisor's
+    """The header and source of ``scenario``'s law in fixed point on ``design`` (``advice``: the advisor's
     result it came from, whose peaks the constants' comments quote)."""
     if not _IDENT.match(prefix):
         raise ExportError(

@@ -30,7 +30,8 @@ TOLERANCE = {Precision.DOUBLE: 1e-12, Precision.FLOAT32: 1e-4}
 
 class Recorder:
     """A controller (default the law's own, :class:`~scaralab.sim.outside.LawController`; the fixed-point export's
-    :class:`~scaralab.codegen.fixed.FixedCascade`) recording its inputs and outputs (see the module)."""
+    :class:`~scaralab.codegen.fixed.FixedCascade` or :class:`~scaralab.codegen.fixed_ct.FixedComputedTorque`)
+    recording its inputs and outputs (see the module)."""
 
     def __init__(self, inner=None):
         self.inner = LawController() if inner is None else inner

@@ -108,7 +108,7 @@ def run_sil(
     removed afterwards) and run it back to back in the simulator (see the module). ``accumulators``: the
     integrators' type (:func:`~scaralab.codegen.emit.emit`; double, as an export writes them).
 
-    ``precision="fixed"``: the fixed-point cascade on ``formats`` (a :class:`~scaralab.codegen.advisor.
+    ``precision="fixed"``: the fixed-point law on ``formats`` (a :class:`~scaralab.codegen.advisor.
     FormatAdvice` or its design; None: :func:`~scaralab.codegen.advisor.advise_formats` on the scenario), back to
     back with the law's compiled step in double: the differences are the fixed-point arithmetic's."""
     fixed = isinstance(precision, str) and precision == "fixed"
