@@ -8,7 +8,10 @@ the integer arithmetic, and the generated fixed-point C checked against both.
   closed loop with the C controller in the simulator equal to the closed loop with the emulation; the back-to-back
   run against the compiled double step within the advisor's bound in every command, no overflow, the tracking
   cost under one encoder count;
-- refusals: another law, a margin below 1 or too large for the resolution, formats that overflow on a longer run
+- every one of them for the three fixed-point laws (the cascade with and without the decoupling feedforward,
+  computed torque with the PID outer loop);
+- refusals: the disturbance observer and computed torque's state-space outer loop (naming the law and the block),
+  a margin below 1 or too large for the resolution, formats that overflow on a longer run or belong to another law
   (nothing written), a speed-loop gain schedule; the CLI.
 
 The tests that compile C skip, with the reason, where the machine has no C compiler (``make test`` also needs make).
@@ -34,18 +37,22 @@ from scaralab.codegen.fixed import (
     I32_MAX,
     I32_MIN,
     MAX_FRAC,
-    DoubleCascade,
     Pair,
+    _from1,
+    _shift1,
+    fixed_law,
     gain_format,
     shift,
     to_fixed,
 )
 from scaralab.control import LawCapabilityMissing, ServoConfig
-from scaralab.control.servo import AxisCascadeGains, CascadeGains
+from scaralab.control.servo import AxisCascadeGains, AxisOuterLoop, CascadeGains, OuterLoops
 from scaralab.model.records import JOINT_NAMES
 from scaralab.sim import Conditions
+from scaralab.sim.engine import PL_QUANT
 from scaralab.sim.outside import EnginePlant, LawController, simulate_with_plant
 from scaralab.sim.simulate import prepare_run
+from scaralab.trajectory.joint import TimeLaw, joint_move
 
 needs_cc = pytest.mark.skipif(
     shutil.which("cc") is None or shutil.which("make") is None,
@@ -61,11 +68,14 @@ def _scenario(law: str, duration: float = SHORT, **changes):
     return dataclasses.replace(sc, duration=duration, **changes)
 
 
+LAWS = ("independent", "decoupled_feedforward", "computed_torque")
+
+
 @pytest.fixture(scope="module")
 def advised():
-    """The advisor on 0.2 s of the shoulder move, for both laws (computed once for the module)."""
+    """The advisor on 0.2 s of the shoulder move, for every fixed-point law (computed once for the module)."""
     out = {}
-    for law in ("independent", "decoupled_feedforward"):
+    for law in LAWS:
         sc = _scenario(law)
         out[law] = (sc, advise_formats(sc))
     return out
@@ -89,14 +99,17 @@ def test_the_integer_operations_are_exact_integer_arithmetic():
                 want = x * (1 << m)
             want = max(-big, min(big, want))
             assert int(got[j]) == want, (x, k)
+            assert _shift1(x, k) == want, (x, k)  # the emulators' scalar twin
     x = rng.normal(0.0, 3.0, 1000) * 10.0 ** rng.integers(-12, 3, 1000)
     for n in (0, 17, 31, 45, 60):
         q = to_fixed(x, np.full(x.shape, n))
         exact = np.clip(np.floor(np.ldexp(x, n) + 0.5), I32_MIN, I32_MAX)
         assert np.array_equal(q, exact.astype(np.int64))
+        assert [_from1(v, 2.0**n) for v in x.tolist()] == q.tolist()
         inside = np.abs(np.ldexp(x, n)) < I32_MAX
         assert np.all(np.abs(np.ldexp(q[inside].astype(float), -n) - x[inside]) <= 2.0 ** -(n + 1))
     assert to_fixed(np.array([np.nan, 1e300, -1e300]), np.array([10, 10, 10])).tolist() == [0, I32_MAX, I32_MIN]
+    assert [_from1(v, 2.0**10) for v in (math.nan, 1e300, -1e300, math.inf)] == [0, I32_MAX, I32_MIN, I32_MAX]
 
 
 def test_a_constant_gets_the_finest_format_that_holds_it():
@@ -108,24 +121,30 @@ def test_a_constant_gets_the_finest_format_that_holds_it():
     assert gain_format(0.0) == (0, 31)
 
 
-@pytest.mark.parametrize("law", ["independent", "decoupled_feedforward"])
+@pytest.mark.parametrize("law", LAWS)
 def test_the_double_emulator_is_the_compiled_step(law):
     sc = _scenario(law, 0.2)
-    law_ctrl, twin = LawController(), DoubleCascade()
+    law_ctrl, twin = LawController(), fixed_law(law).double()
     res = simulate_with_plant(sc, EnginePlant(sc), controller=Pair(law_ctrl, twin))
     rec = twin.records()
     assert np.array_equal(rec["current"], res.current_cmd)  # delay 0: the active command is this sample's
     assert np.array_equal(rec["model_torque"], res.torque_ff)
     assert np.array_equal(rec["west"], res.qd_est)
     assert np.any(rec["current"] != 0.0)
+    # the emulator as the controller (the advisor's double run) is the law's closed loop, voltages included
+    alone = simulate_with_plant(sc, EnginePlant(sc), controller=fixed_law(law).double())
+    for name in ("q", "current_cmd", "voltage", "current"):
+        assert np.array_equal(getattr(alone, name), getattr(res, name)), name
 
 
-@pytest.mark.parametrize("law", ["independent", "decoupled_feedforward"])
+@pytest.mark.parametrize("law", LAWS)
 def test_the_advisor_formats_hold_the_margin_in_the_finest_word(advised, law):
     sc, advice = advised[law]
     assert advice.overflows == 0 and advice.margin == 2.0
     names = {s.name for s in advice.signals}
-    assert {"q", "e", "ip", "w", "ev", "iv", "i", "ierr", "ic", "u"} <= names and "qd_meas" not in names
+    loop = {"ed", "v", "acc"} if law == "computed_torque" else {"w", "ev", "iv", "iff"}
+    assert {"q", "e", "ip", "i", "ierr", "ic", "u"} | loop <= names and "qd_meas" not in names
+    assert names == set(fixed_law(law).signal_names) - {"qd_meas"}
     travel = [max(abs(lo), abs(hi)) for lo, hi in (getattr(sc.robot.limits, n).position for n in JOINT_NAMES)]
     for s in advice.signals:
         assert s.range >= s.sized >= s.margin * s.peak, s
@@ -151,7 +170,7 @@ def test_the_advisor_formats_hold_the_margin_in_the_finest_word(advised, law):
 
 
 @needs_cc
-@pytest.mark.parametrize("law", ["independent", "decoupled_feedforward"])
+@pytest.mark.parametrize("law", LAWS)
 def test_the_fixed_c_is_the_emulation_bit_for_bit_and_within_the_bound_of_the_double_step(advised, law, tmp_path):
     sc, advice = advised[law]
     done = export_c(sc, tmp_path / "c", "fixed", formats=advice, vector_duration=0.1)
@@ -163,7 +182,9 @@ def test_the_fixed_c_is_the_emulation_bit_for_bit_and_within_the_bound_of_the_do
             assert line.split(":")[-1].split() == ["0", "0", "0", "0"], line  # bit for bit
     header = (done.folder / "scaralab_servo.h").read_text()
     assert "fixed point" in header and "int32_t ip;" in header
-    assert ("split           : mixed design" in header) == (law == "decoupled_feedforward")
+    assert ("split           : mixed design" in header) == (law != "independent")
+    if law == "computed_torque":  # the float part named where a reader of the code looks
+        assert "the nominal inverse dynamics M(q) (accf + v) + c(q, west) + g and tau / K_t in double" in header
     manifest = json.loads((done.folder / "export.json").read_text())
     assert manifest["precision"] == "fixed" and manifest["formats_fraction_bits"]["e"] == advice.frac["e"].tolist()
     source = (done.folder / "scaralab_servo.c").read_text()
@@ -177,6 +198,57 @@ def test_the_fixed_c_is_the_emulation_bit_for_bit_and_within_the_bound_of_the_do
     emu = fx.records()
     for name in ("current", "model_torque", "voltage"):
         assert np.array_equal(sil.c[name], emu[name]), name  # the C controller's closed loop is the emulation's
+
+
+def test_the_standstill_report_is_the_emulations_rest_and_names_the_cause():
+    # computed torque after a 1° move in 50 ms, 0.25 s at rest: the shoulder hunts by encoder counts in fixed point
+    sc = _scenario("computed_torque", 0.3)
+    sc = dataclasses.replace(sc, trajectory=joint_move(sc.robot, [0.0, 0.0, 0.0, 0.1], [math.radians(1.0), 0.0, 0.0,
+                                                       0.1], law=TimeLaw.QUINTIC, duration=0.05))  # fmt: skip
+    advice = advise_formats(sc)
+    assert advice.rest_window == pytest.approx(0.25) and all(s.limit_cycle is not None for s in advice.signals)
+    for s in advice.signals:  # the cause: the fixed run's cycle against the double law's on the same measurements
+        arith = s.rest_ptp_fixed > 1.5 * s.rest_ptp_same_inputs + 4 * s.lsb
+        assert s.limit_cycle_cause == (None if not s.limit_cycle else ("arithmetic" if arith else "loop")), s
+    # the report against the records of an independent run of the emulation on the same formats
+    fx, obs = check_formats(sc, advice.design)
+    rf, ro = fx.records(), obs.records()
+    half = slice(200 + 500, 1200)  # the rest window: servo samples 200 to 1200; its second half
+    count = prepare_run(sc).plant[:, PL_QUANT]
+    for j, row in enumerate(advice.standstill):
+        assert row["axis"] == JOINT_NAMES[j]
+        if count[j] > 0:
+            assert row["position_ptp_counts"] == pytest.approx(np.ptp(rf["e"][half, j]) / count[j])
+        assert row["current_ptp_fixed"] == np.ptp(rf["current"][half, j])
+        assert row["current_ptp_same_inputs"] == np.ptp(ro["current"][half, j])
+        causes = {s.limit_cycle_cause for s in advice.signals if s.axis == row["axis"]} - {None}
+        assert row["cause"] == ("arithmetic" if "arithmetic" in causes else ("loop" if causes else "none"))
+    assert any(r["cause"] != "none" for r in advice.standstill)  # the shoulder hunts
+    assert "| shoulder |" in advice.standstill_text()
+
+
+@needs_cc
+def test_the_integrator_deadband_stops_the_integrals_within_a_count_in_the_emulation_and_the_c(tmp_path):
+    sc = _scenario("decoupled_feedforward", 0.3)
+    sc = dataclasses.replace(sc, trajectory=joint_move(sc.robot, [0.0, 0.0, 0.0, 0.1], [math.radians(1.0), 0.0, 0.0,
+                                                       0.1], law=TimeLaw.QUINTIC, duration=0.05))  # fmt: skip
+    advice = advise_formats(sc, integrator_deadband=True)
+    d = advice.design
+    run = prepare_run(sc)
+    count = run.plant[:, PL_QUANT]
+    assert d.has_deadband and d.deadband["e"].tolist() == to_fixed(count, d.frac["e"]).tolist()
+    assert d.deadband["ev"].tolist() == to_fixed(count * d.value["wb"], d.frac["ev"]).tolist()
+    fx, _ = check_formats(sc, d)
+    rec = fx.records()
+    for name, integral in (("e", "ip"), ("ev", "iv")):
+        held = np.abs(rec[name][1:]) <= d.deadband[name] * 2.0 ** -d.frac[name]  # within the band: no integration
+        step = np.diff(rec[integral], axis=0)
+        assert np.all(step[held] == 0.0) and held.any() and np.any(step[~held] != 0.0), name
+    done = export_c(sc, tmp_path / "c", "fixed", formats=advice, vector_duration=0.3)
+    res = subprocess.run(["make", "-C", str(done.folder), "test"], capture_output=True, text=True)
+    assert res.returncode == 0 and "PASS: 1200 servo samples" in res.stdout, res.stdout + res.stderr
+    assert "dead band       : the integrators stop" in (done.folder / "scaralab_servo.h").read_text()
+    assert json.loads((done.folder / "export.json").read_text())["integrator_deadband"]["e"] == d.deadband["e"].tolist()
 
 
 @needs_cc
@@ -212,11 +284,21 @@ def test_every_configuration_flag_the_fixed_c_reads(tmp_path):
 
 
 def test_refusals_name_the_law_or_the_signal_and_write_nothing(tmp_path):
-    ct = _scenario("computed_torque", 0.05)
-    with pytest.raises(LawCapabilityMissing, match="'computed_torque' provides no fixed-point C export"):
-        advise_formats(ct)
-    with pytest.raises(LawCapabilityMissing, match="'computed_torque'"):
-        export_c(ct, tmp_path / "ct", "fixed")
+    dob = _scenario("independent", 0.05, servo=ServoConfig(law="dob"))
+    with pytest.raises(LawCapabilityMissing, match="'dob' provides no fixed-point C export: its disturbance observer"):
+        advise_formats(dob)
+    with pytest.raises(LawCapabilityMissing, match="'dob'"):
+        export_c(dob, tmp_path / "dob", "fixed")
+    lead = AxisOuterLoop(a=((0.5,),), b=((1.0, 0.0),), c=(100.0,), d=(3600.0, 120.0), dt=2.5e-4, label="lead")
+    ss = _scenario("computed_torque", 0.05, servo=ServoConfig(law="computed_torque", outer=OuterLoops(elbow=lead)))
+    match = "'computed_torque' provides no fixed-point C export of a state-space outer loop: the outer loop of the "
+    match += "elbow"
+    with pytest.raises(LawCapabilityMissing, match=match + " is a state-space block of order 1 \\(lead\\)"):
+        advise_formats(ss)
+    with pytest.raises(LawCapabilityMissing, match=match):
+        run_sil(ss, "fixed")
+    with pytest.raises(LawCapabilityMissing, match=match):
+        export_c(ss, tmp_path / "ss", "fixed")
     sc = _scenario("independent", 0.05)
     with pytest.raises(ExportError, match="margin = 0.5: must be a number >= 1"):
         advise_formats(sc, margin=0.5)
@@ -234,6 +316,9 @@ def test_refusals_name_the_law_or_the_signal_and_write_nothing(tmp_path):
     with pytest.raises(FormatError, match=r"signal \w+ of the \w+ overflows its format Q") as err:
         export_c(longer, out, "fixed", formats=early)
     assert " of the " in err.value.signal
+    ct = _scenario("computed_torque", 0.05)
+    with pytest.raises(ExportError, match="a design of the cascade law's signals, but the scenario's law is exported"):
+        export_c(ct, tmp_path / "ct", "fixed", formats=early.design)
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == []
 
 
@@ -247,6 +332,10 @@ def test_the_cli_exports_fixed_point_with_the_advisors_table(tmp_path):
     assert res.exit_code == 0, res.output
     assert "law independent, fixed" in res.output and "| q | shoulder | rad |" in res.output
     assert "overflows: 0" in res.output
-    assert json.loads((out / "export.json").read_text())["precision"] == "fixed"
+    manifest = json.loads((out / "export.json").read_text())
+    assert manifest["precision"] == "fixed" and manifest["integrator_deadband"] is None
+    res = CliRunner().invoke(app, [*args, "--integrator-deadband"])
+    assert res.exit_code == 0, res.output
+    assert json.loads((out / "export.json").read_text())["integrator_deadband"]["e"][0] > 0
     bad = CliRunner().invoke(app, [*args[:4], str(tmp_path / "m"), "--precision", "fixed", "--margin", "0.5"])
     assert bad.exit_code != 0 and "margin = 0.5" in bad.output and not (tmp_path / "m").exists()

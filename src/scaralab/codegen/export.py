@@ -64,11 +64,13 @@ def export_c(
     existing ``out_dir`` is replaced only if it is empty or an earlier export (it holds ``export.json``), and a
     folder that cannot be written is refused naming it (:class:`ExportError`).
 
-    ``precision="fixed"``: the cascade (``independent``, ``decoupled_feedforward``) in 32-bit fixed point on the
+    ``precision="fixed"``: the cascade (``independent``, ``decoupled_feedforward``) or computed torque with the PID
+    outer loop (its inverse dynamics in double: docs/codegen.md) in 32-bit fixed point on the
     Q formats of ``formats`` (a :class:`~scaralab.codegen.advisor.FormatAdvice` or its ``design``; None: the
     advisor's on this scenario with ``margin``), checked over the scenario's whole run by the integer emulation:
-    a format that overflows on it is refused (:class:`FormatError`, naming the signal), as is another law
-    (:class:`~scaralab.control.laws.LawCapabilityMissing`). The test vectors are the emulation's, so ``make test``
+    a format that overflows on it is refused (:class:`FormatError`, naming the signal), as are another law, a
+    state-space outer loop (:class:`~scaralab.control.laws.LawCapabilityMissing`, naming the law and the block) and
+    formats of another law's design. The test vectors are the emulation's, so ``make test``
     checks the C against the NumPy integer arithmetic (docs/codegen.md, "Fixed point")."""
     if isinstance(precision, str) and precision == FIXED:
         return _export_fixed(scenario, Path(out_dir), prefix, vector_duration, source, formats, margin)
@@ -90,31 +92,35 @@ def export_c(
 
 
 def _export_fixed(scenario, out: Path, prefix, vector_duration, source, formats, margin) -> ExportedController:
-    from .advisor import FormatAdvice, advise_formats, check_formats
-    from .fixed import FixedCascade, check_law
-    from .fixed_emit import SPLIT, emit_fixed
+    from .advisor import FormatAdvice, advise_formats, check_design, check_formats
+    from .fixed import check_law
+    from .fixed_emit import emit_fixed
 
     if not (isinstance(vector_duration, (int, float)) and vector_duration > 0):
         raise ExportError(f"vector_duration = {vector_duration!r} s: must be a number > 0")
-    check_law(scenario)  # another law is refused first, by name
+    spec = check_law(scenario)  # another law is refused first, by name
     _check_target(out)
     run = prepare_run(scenario)
     digest = scenario_digest(scenario, run.nominal)
     advice = advise_formats(scenario, margin=margin) if formats is None else formats
     design = advice.design if isinstance(advice, FormatAdvice) else advice
+    check_design(spec, design)
     if not (isinstance(advice, FormatAdvice) and advice.digest == digest and advice.overflows == 0):
         check_formats(scenario, design)  # the formats over this scenario's whole run: an overflow is refused
     source = None if source is None else str(source)
     sources = emit_fixed(scenario, run, design, prefix=prefix, digest=digest, source=source,
                          advice=advice if isinstance(advice, FormatAdvice) else None)  # fmt: skip
-    vectors = record_vectors(scenario, vector_duration, FixedCascade(design))
+    vectors = record_vectors(scenario, vector_duration, spec.fixed(design))
     texts = _texts(sources, vectors)
     manifest = _manifest(scenario, sources, vectors, texts, source, digest, prefix, FIXED,
                          TOLERANCE[sources.precision])  # fmt: skip
     manifest.update({
-        "vectors_from": "the NumPy emulation of the fixed-point arithmetic (scaralab.codegen.fixed.FixedCascade)",
+        "vectors_from": "the NumPy emulation of the fixed-point arithmetic (scaralab.codegen."
+                        f"{spec.fixed.__module__.rsplit('.', 1)[-1]}.{spec.fixed.__name__})",
         "formats_fraction_bits": {name: [int(v) for v in fr] for name, fr in design.frac.items()},
-        "split": SPLIT if design.decouple else "everything in fixed point",
+        "split": spec.split(design) or "everything in fixed point",
+        "integrator_deadband": {name: [int(x) for x in v] for name, v in design.deadband.items()}
+        if design.has_deadband else None,
     })  # fmt: skip
     if isinstance(advice, FormatAdvice):
         manifest["formats_margin"] = advice.margin

@@ -108,20 +108,21 @@ def run_sil(
     removed afterwards) and run it back to back in the simulator (see the module). ``accumulators``: the
     integrators' type (:func:`~scaralab.codegen.emit.emit`; double, as an export writes them).
 
-    ``precision="fixed"``: the fixed-point cascade on ``formats`` (a :class:`~scaralab.codegen.advisor.
+    ``precision="fixed"``: the fixed-point law on ``formats`` (a :class:`~scaralab.codegen.advisor.
     FormatAdvice` or its design; None: :func:`~scaralab.codegen.advisor.advise_formats` on the scenario), back to
     back with the law's compiled step in double: the differences are the fixed-point arithmetic's."""
     fixed = isinstance(precision, str) and precision == "fixed"
     run = prepare_run(scenario)
     digest = scenario_digest(scenario, run.nominal)
     if fixed:
-        from .advisor import FormatAdvice, advise_formats
+        from .advisor import FormatAdvice, advise_formats, check_design
         from .fixed import check_law
         from .fixed_emit import emit_fixed
 
-        check_law(scenario)
+        spec = check_law(scenario)
         advice = advise_formats(scenario) if formats is None else formats
         design = advice.design if isinstance(advice, FormatAdvice) else advice
+        check_design(spec, design)
         sources = emit_fixed(scenario, run, design, prefix=prefix, digest=digest)
     else:
         precision = Precision.of(precision)
