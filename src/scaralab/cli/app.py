@@ -29,6 +29,7 @@ from .plan_cmd import plan
 from .reproduce_cmd import reproduce
 from .result_cmd import plot
 from .size_cmd import size_drives_command
+from .studio_cmd import studio
 from .sweep_cmd import sweep_app
 from .tune_cmd import tune
 
@@ -264,6 +265,7 @@ app.add_typer(export_app, name="export")
 app.add_typer(new_app, name="new")
 
 app.command("size-drives")(size_drives_command)
+app.command("studio")(studio)
 
 
 def main() -> None:

@@ -1,0 +1,180 @@
+"""The studio's requests and answers, apart from HTTP: :class:`Studio` holds the session, its workbench and the
+current tuning, and answers each request of the page (:meth:`Studio.handle`) with JSON, a file or an error naming
+what is wrong. One studio is one user's page on loopback: the current tuning is the state, changed only through
+:meth:`Studio.handle`, under a lock."""
+
+from __future__ import annotations
+
+import json
+import threading
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from ..errors import ScaralabError
+from ..tuning.spec import TuningSpec
+from .engine import Workbench
+from .model import Session, apply_inputs, default_session, initial_tuning, save_tuning, session_from_file
+from .views import bode_figure, fields_json, loops_json, move_json
+
+__all__ = ["Studio", "Answer", "STATIC_FILES"]
+
+#: The page's own files (package data beside this module) and their content types.
+STATIC_FILES = {
+    "index.html": "text/html; charset=utf-8",
+    "studio.js": "text/javascript; charset=utf-8",
+    "studio.css": "text/css; charset=utf-8",
+}
+
+Answer = tuple[int, str, bytes]
+
+
+def _json(status: int, data: Any) -> Answer:
+    return status, "application/json; charset=utf-8", json.dumps(data, allow_nan=False).encode("utf-8")
+
+
+def _plotly_js() -> bytes:
+    """Plotly.js as the ``plotly`` package bundles it (the page loads nothing from the network)."""
+    from plotly.offline import get_plotlyjs
+
+    return get_plotlyjs().encode("utf-8")
+
+
+class Studio:
+    """One studio: the session (None: the built-in paper scenario), the margins' spec and the working folder that
+    relative save and load paths start from."""
+
+    def __init__(self, session: Session | None = None, *, spec: TuningSpec | None = None, folder: Path | None = None):
+        self.folder = Path.cwd() if folder is None else Path(folder)
+        self.spec = spec
+        self._lock = threading.Lock()
+        self._plotly: bytes | None = None
+        self._open(default_session() if session is None else session)
+
+    def _open(self, session: Session) -> None:
+        tuning = initial_tuning(session)
+        self.session, self.workbench, self.tuning = session, Workbench(session, self.spec), tuning
+        self._moves: dict[str, dict] = {}
+
+    # ----------------------------------------------------------------------------------------- answers
+
+    def state(self) -> dict[str, Any]:
+        """The session, the law, its fields with their current values, and the spec the margins are judged by."""
+        spec = [
+            {
+                "name": name,
+                "min_gain_margin_db": s.min_gain_margin_db,
+                "min_phase_margin_deg": s.min_phase_margin_deg,
+                "min_delay_margin_ms": s.min_delay_margin_s * 1e3,
+                "max_peak_sensitivity": s.max_peak_sensitivity,
+            }
+            for name, s in zip(("shoulder", "elbow", "wrist", "z"), self.workbench.spec.as_tuple())
+        ]
+        src = self.session.source
+        return {
+            "name": self.session.name,
+            "source": None if src is None else str(src),
+            "law": self.tuning.servo.law,
+            "title": self.tuning.servo.control_law.title,
+            "fields": fields_json(self.tuning),
+            "spec": spec,
+        }
+
+    def analyze(self, values: dict[str, Any], changed: str | None = None) -> dict[str, Any]:
+        """Apply the page's field texts and answer the loops at the pose: margins, Bode figure, field errors. A
+        value that makes the closed loop unstable is applied (the page shows the unstable loop) and named at its
+        field (``changed``: the field the user edited last)."""
+        with self._lock:
+            applied = apply_inputs(self.session, self.tuning, values)
+            self.tuning = applied.tuning
+            tuning = self.tuning
+        view = self.workbench.loops(tuning)
+        errors = dict(applied.errors)
+        if not view.stable and changed and changed not in errors:
+            errors[changed] = (
+                f"with this value the closed loop is unstable (largest pole |z| = {view.spectral_radius:.4f} > 1): "
+                "its margins describe no stable loop"
+            )
+        return {
+            "errors": errors,
+            "fields": fields_json(tuning),
+            "loops": loops_json(view),
+            "bode": bode_figure(view),
+        }
+
+    def move(self) -> dict[str, Any]:
+        """The scenario's move simulated with the current tuning (kept per tuning: a redraw costs nothing)."""
+        tuning = self.tuning
+        key = self.workbench.scenario_text(tuning)
+        hit = self._moves.get(key)
+        if hit is None:
+            hit = move_json(self.workbench.move(tuning))
+            self._moves = {key: hit}  # the last one only
+        return hit
+
+    def save(self, path: str) -> dict[str, Any]:
+        """Write the current tuning as a scenario file (relative paths from the studio's folder)."""
+        target = Path(path).expanduser()
+        target = target if target.is_absolute() else self.folder / target
+        written = save_tuning(self.session, self.tuning, target)
+        return {"path": str(written)}
+
+    def load(self, path: str) -> dict[str, Any]:
+        """Open the scenario file ``path`` (the session and the tuning it starts with)."""
+        source = Path(path).expanduser()
+        source = source if source.is_absolute() else self.folder / source
+        session = session_from_file(source)
+        with self._lock:
+            self._open(session)
+        return self.state()
+
+    # ----------------------------------------------------------------------------------------- requests
+
+    def handle(self, method: str, path: str, body: bytes = b"") -> Answer:
+        """One request → (status, content type, body). A refused request is a 4xx JSON ``{"error": reason}``."""
+        route = path.split("?", 1)[0]
+        try:
+            if method == "GET":
+                if route in ("/", "/index.html"):
+                    return self._static("index.html")
+                if route.startswith("/static/"):
+                    name = route.removeprefix("/static/")
+                    if name == "plotly.min.js":
+                        if self._plotly is None:
+                            self._plotly = _plotly_js()
+                        return 200, "text/javascript; charset=utf-8", self._plotly
+                    if name in STATIC_FILES:
+                        return self._static(name)
+                if route == "/favicon.ico":
+                    return 204, "image/x-icon", b""
+                if route == "/api/state":
+                    return _json(200, self.state())
+                if route == "/api/scenario.toml":
+                    return 200, "application/toml; charset=utf-8", self.workbench.scenario_text(self.tuning).encode()
+                return _json(404, {"error": f"{route}: no such page"})
+            if method == "POST":
+                data = json.loads(body.decode("utf-8") or "{}") if body else {}
+                if not isinstance(data, dict):
+                    return _json(400, {"error": "the request must be a JSON object"})
+                if route == "/api/analyze":
+                    values = data.get("values", {})
+                    if not isinstance(values, dict):
+                        return _json(400, {"error": "values: must be an object of field key → text"})
+                    return _json(200, self.analyze(values, data.get("changed")))
+                if route == "/api/move":
+                    return _json(200, self.move())
+                if route in ("/api/save", "/api/load"):
+                    path_ = data.get("path")
+                    if not isinstance(path_, str) or not path_.strip():
+                        return _json(400, {"error": "path: a file name is needed"})
+                    return _json(200, (self.save if route == "/api/save" else self.load)(path_.strip()))
+                return _json(404, {"error": f"{route}: no such request"})
+            return _json(405, {"error": f"{method}: not allowed"})
+        except json.JSONDecodeError as exc:
+            return _json(400, {"error": f"the request is not JSON: {exc}"})
+        except (ScaralabError, OSError, ValueError) as exc:
+            return _json(422, {"error": str(exc)})
+
+    def _static(self, name: str) -> Answer:
+        text = resources.files(__package__).joinpath("static", name).read_bytes()
+        return 200, STATIC_FILES[name], text

@@ -1,0 +1,210 @@
+"""What the studio computes for a tuning: the loops at the pose, and the simulated move.
+
+The loops (:meth:`Workbench.loops`) are those of :func:`scaralab.analysis.loop_analysis` on the tuning's scenario
+at its pose — the same plant, the same law model, the same margins — computed faster for a page that redraws on
+every keystroke: the part of the loop that the law's gains do not change (the true plant at the pose lifted to the
+servo rate with its current loop, the computation delay and the velocity sensing) is the tuner's
+:class:`~scaralab.tuning.plants.LoopSet`, built once per pose, payload and current loop and kept; a gain change then
+costs only the law's own linear model and matrix algebra on the frequency grid. The margins are read by the loop
+analysis' own :func:`~scaralab.analysis.loops.stability_margins` (crossings refined on the model, not the grid) and
+the peak sensitivity by its refinement, so they equal ``loop_analysis(...)``'s to the root finder's tolerance
+(``tests/test_studio.py`` compares them on four laws, stable and unstable). Left out, as ``friction_check=False``
+leaves it out: the second evaluation with the friction's linearisation at rest (``friction_held``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..model.records import JOINT_NAMES
+from ..tuning.spec import TuningSpec
+from .model import Session, Tuning, scenario_data, scenario_of
+
+__all__ = ["AxisView", "LoopView", "MoveView", "Workbench", "PLANT_CACHE_SIZE"]
+
+#: Plant sides kept (one per pose × payload × current loop): a return to a recent pose costs no rebuild.
+PLANT_CACHE_SIZE = 32
+
+
+@dataclasses.dataclass(frozen=True)
+class AxisView:
+    """One axis' loop broken at its command, the other axes closed: margins and responses on the grid ``w``."""
+
+    name: str
+    gain_margin_db: float
+    phase_margin_deg: float
+    delay_margin_s: float
+    peak_sensitivity: float
+    crossover_hz: float
+    open_loop: np.ndarray
+    sensitivity: np.ndarray
+    complementary: np.ndarray
+    passes: Mapping[str, bool]
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopView:
+    """The loops of a tuning at its pose: ``stable`` (every closed-loop pole inside the unit circle, without the
+    Coulomb/Stribeck friction, as ``loop_analysis`` says it), its spectral radius, per axis an :class:`AxisView`,
+    and the frequencies ``w`` [rad/s]."""
+
+    q: np.ndarray
+    w: np.ndarray
+    stable: bool
+    spectral_radius: float
+    axes: tuple[AxisView, ...]
+    seconds: float
+
+
+@dataclasses.dataclass(frozen=True)
+class MoveView:
+    """The scenario's move simulated by the compiled loop: time [s], the tracking error q_ref − q (T, 4) [rad, m],
+    the figures ``scaralab simulate`` prints (``tracking_metrics``), the loop's wall time, and what stopped it
+    (None: it ran to the end)."""
+
+    t: np.ndarray
+    error: np.ndarray
+    max_error: tuple[float, ...]
+    rms_error: tuple[float, ...]
+    final_error: tuple[float, ...]
+    diverged: str | None
+    seconds: float
+
+
+def _plant_key(tuning: Tuning, conditions, q: np.ndarray) -> str:
+    """What the gain-independent part of the loop depends on: everything of the servo but the law's own gains (the
+    current-loop gains kept), the payload, the conditions and the pose."""
+    servo = tuning.servo.to_dict()
+    for key in ("law", "computed_torque", "outer", "params"):
+        servo.pop(key, None)
+    servo["cascade"] = {a: {k: v for k, v in t.items() if k in ("current_p", "current_i")}
+                        for a, t in servo.get("cascade", {}).items()}  # fmt: skip
+    parts = {"servo": servo, "payload": dataclasses.astuple(tuning)[3:], "conditions": conditions.to_dict(),
+             "q": [round(float(x), 12) for x in q]}  # fmt: skip
+    return json.dumps(parts, sort_keys=True, default=str)
+
+
+class Workbench:
+    """The studio's computations on one session, with the plant sides it has built (a bounded cache, guarded by a
+    lock: the server answers requests on several threads). ``spec``: the margins' pass/fail (default
+    :class:`~scaralab.tuning.spec.TuningSpec`'s: GM ≥ 8 dB, PM ≥ 45°, M_s ≤ 1.6)."""
+
+    def __init__(self, session: Session, spec: TuningSpec | None = None):
+        self.session = session
+        self.spec = spec if spec is not None else TuningSpec()
+        self._plants: OrderedDict[str, object] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def _loopset(self, tuning: Tuning, scenario, q: np.ndarray):
+        from ..analysis.loops import default_frequencies
+        from ..tuning.plants import LoopSet, Plant, scenario_parts
+
+        key = _plant_key(tuning, scenario.conditions, q)
+        with self._lock:
+            hit = self._plants.get(key)
+            if hit is not None:
+                self._plants.move_to_end(key)
+                return hit
+        servo, robot, nominal, cond = scenario_parts(scenario)
+        plant = Plant(q=q, robot=robot, elbow_deg=tuning.elbow_deg, wrist_deg=tuning.wrist_deg,
+                      payload_kg=tuning.payload_mass, inertia_error=0.0)  # fmt: skip
+        ls = LoopSet(servo, nominal, [plant], cond, cond.delay_samples, frequencies=default_frequencies(servo))
+        with self._lock:
+            self._plants[key] = ls
+            while len(self._plants) > PLANT_CACHE_SIZE:
+                self._plants.popitem(last=False)
+        return ls
+
+    def pose(self, tuning: Tuning, scenario=None) -> np.ndarray:
+        """The analysis pose q (4): shoulder and z of the move's start, elbow and wrist of the tuning."""
+        sc = scenario_of(self.session, tuning) if scenario is None else scenario
+        q0 = np.asarray(sc.trajectory.sample(np.array([0.0])).q[0], float)
+        return np.array([q0[0], math.radians(tuning.elbow_deg), math.radians(tuning.wrist_deg), q0[3]])
+
+    def loops(self, tuning: Tuning) -> LoopView:
+        """The loops of ``tuning`` at its pose (module docstring)."""
+        from ..analysis.loops import _freq, _peak, stability_margins
+
+        start = time.perf_counter()
+        scenario = scenario_of(self.session, tuning)
+        q = self.pose(tuning, scenario)
+        ls = self._loopset(tuning, scenario, q)
+        servo = scenario.servo
+        ts = servo.servo_period
+        w = ls.w
+        ag, bg, cg = ls._ss[0]
+        ak, bk, ck, dk, _, n, _ = ls._controllers(servo)[0]
+        sgn = np.r_[-np.ones(4), np.ones(4)]  # [e; w] from [q; w]: e = −q in the broken loop
+        dg = np.zeros((cg.shape[0], bg.shape[1]))
+        sc = sgn[:, None] * cg
+
+        def lmat(x):
+            g = _freq((ag, bg, sc, dg), x, ts)
+            k = _freq((ak, bk, ck, dk), x, ts)
+            return -(k @ g @ n)  # broken at the command: c = N u -> (q, w) -> (e, w) -> u; L = −K S G N
+
+        ainv_grid = np.linalg.inv(np.eye(4) + lmat(w))
+
+        def loop_j(j):
+            def f(x):
+                ainv = ainv_grid if x is w else np.linalg.inv(np.eye(4) + lmat(x))
+                return 1.0 / ainv[:, j, j] - 1.0  # [(I + L)⁻¹]_jj = 1/(1 + L_j): the other axes closed
+
+            return f
+
+        # the closed loop's poles, as LoopSet.evaluate forms them (plant side, law model, command matrix)
+        top = np.hstack([ag + bg @ n @ dk @ sc, bg @ n @ ck])
+        acl = np.vstack([top, np.hstack([bk @ sc, ak])]) if ak.size else top[:, : ag.shape[0]]
+        ev = np.linalg.eigvals(acl)
+        rho = float(np.max(np.abs(ev))) if ev.size else 0.0
+        axes = []
+        for j, name in enumerate(JOINT_NAMES):
+            fj = loop_j(j)
+            lj = fj(w)
+            sj = 1.0 / (1.0 + lj)
+            mar = stability_margins(fj, w)
+            ms = _peak(lambda x, fj=fj: 1.0 / (1.0 + fj(x)), w, np.abs(sj))
+            spec = self.spec.axis(j)
+            gm, pm, dm = mar.gain_margin_db, mar.phase_margin_deg, mar.delay_margin_s
+            passes = {
+                "gain_margin_db": bool(gm >= spec.min_gain_margin_db),
+                "phase_margin_deg": bool(pm >= spec.min_phase_margin_deg),
+                "delay_margin_ms": bool(dm >= spec.min_delay_margin_s),
+                "peak_sensitivity": bool(ms <= spec.max_peak_sensitivity),
+            }
+            axes.append(AxisView(name=name, gain_margin_db=gm, phase_margin_deg=pm, delay_margin_s=dm,
+                                 peak_sensitivity=ms, crossover_hz=mar.crossover_frequency / (2 * math.pi),
+                                 open_loop=lj, sensitivity=sj, complementary=lj * sj, passes=passes))  # fmt: skip
+        return LoopView(q=q, w=w, stable=rho < 1.0, spectral_radius=rho, axes=tuple(axes),
+                        seconds=time.perf_counter() - start)  # fmt: skip
+
+    def move(self, tuning: Tuning) -> MoveView:
+        """The scenario's move with ``tuning``, run by the compiled simulator (as ``scaralab simulate`` runs it)."""
+        from ..analysis import tracking_metrics
+        from ..sim import SimulationDiverged, simulate
+
+        start = time.perf_counter()
+        scenario = scenario_of(self.session, tuning)
+        diverged = None
+        try:
+            res = simulate(scenario)
+        except SimulationDiverged as exc:
+            res, diverged = exc.result, str(exc)
+        m = tracking_metrics(res)
+        return MoveView(t=res.t, error=res.error, max_error=m.max_error, rms_error=m.rms_error,
+                        final_error=m.final_error, diverged=diverged,
+                        seconds=time.perf_counter() - start)  # fmt: skip
+
+    def scenario_text(self, tuning: Tuning) -> str:
+        """The scenario file's text for ``tuning`` with absolute paths (what the page offers to download)."""
+        import tomli_w
+
+        return tomli_w.dumps(scenario_data(self.session, tuning))

@@ -1,0 +1,191 @@
+// scaralab studio: the page's wiring. Every number comes from the server (scaralab.studio.app.Studio); the plots are
+// drawn by Plotly.react from the figures the server builds. window.studio keeps the redraw timings (the benchmark
+// and the browser tests read them).
+"use strict";
+const studio = { timings: [], analyses: 0, moves: 0, seq: 0, moveSeq: 0, fields: [] };
+window.studio = studio;
+
+const COLS = [
+  ["gain_margin_db", "GM [dB]"], ["phase_margin_deg", "PM [deg]"], ["delay_margin_ms", "delay margin [ms]"],
+  ["peak_sensitivity", "M_s"], ["crossover_hz", "crossover [Hz]"],
+];
+const AXES = ["shoulder", "elbow", "wrist", "z"];
+
+async function api(path, body) {
+  const opts = body === undefined ? {} : { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) };
+  const r = await fetch(path, opts);
+  const data = await r.json();
+  if (!r.ok) throw new Error(data.error || r.statusText);
+  return data;
+}
+
+function idOf(key) { return key.replace(/\./g, "-"); }
+function text(v) { return v === null || v === undefined ? "" : String(v); }
+
+function input(f) {
+  const el = document.createElement("input");
+  el.type = "text"; el.id = "f-" + idOf(f.key); el.dataset.key = f.key; el.value = text(f.value);
+  el.title = f.key + (f.unit ? " [" + f.unit + "]" : "");
+  el.addEventListener("change", () => analyze(f.key));
+  const err = document.createElement("span");
+  err.className = "err"; err.id = "e-" + idOf(f.key);
+  const wrap = document.createElement("div");
+  wrap.append(el, err);
+  return wrap;
+}
+
+function buildForm(state) {
+  studio.fields = state.fields;
+  document.getElementById("scenario-name").textContent = "scenario: " + state.name + (state.source ? " (" + state.source + ")" : " (built in)");
+  document.getElementById("law").textContent = "law: " + state.law + " — " + state.title;
+  const pose = document.getElementById("pose"), form = document.getElementById("fields");
+  pose.replaceChildren(); form.replaceChildren();
+  const pt = document.createElement("table");
+  for (const f of state.fields.filter((f) => f.axis === null)) {
+    const tr = pt.insertRow();
+    tr.insertCell().outerHTML = "<th>" + f.label + " <span class=unit>[" + f.unit + "]</span></th>";
+    tr.insertCell().append(input(f));
+  }
+  pose.append(pt);
+  const table = document.createElement("table");
+  const head = table.createTHead().insertRow();
+  head.innerHTML = "<th>parameter</th>" + AXES.map((a) => "<th>" + a + "</th>").join("");
+  const rows = new Map();
+  for (const f of state.fields.filter((f) => f.axis !== null)) {
+    const group = f.key.split(".")[0], name = f.key.split(".")[2], rk = group + "." + name;
+    if (!rows.has(rk)) {
+      const tr = table.insertRow();
+      tr.insertCell().outerHTML = "<th>" + (group === "cascade" ? "" : group + " ") + f.label + "</th>";
+      rows.set(rk, { tr, cells: {} });
+      for (const a of AXES) rows.get(rk).cells[a] = tr.insertCell();
+    }
+    const row = rows.get(rk);
+    row.cells[f.axis].append(input(f));
+    if (f.axis === "shoulder" && f.unit) row.tr.cells[0].innerHTML += " <span class=unit>[" + f.unit + "]</span>";
+  }
+  form.append(table);
+  const spec = state.spec[0];
+  document.getElementById("spec").textContent = "pass: GM ≥ " + spec.min_gain_margin_db + " dB, PM ≥ " +
+    spec.min_phase_margin_deg + "°, delay margin ≥ " + spec.min_delay_margin_ms + " ms, M_s ≤ " + spec.max_peak_sensitivity;
+}
+
+function values() {
+  const out = {};
+  for (const el of document.querySelectorAll("input[data-key]")) out[el.dataset.key] = el.value;
+  return out;
+}
+
+function fmt(v, col) {
+  if (v === null) return "—";
+  if (v === "inf") return "∞";
+  const digits = col === "delay_margin_ms" || col === "peak_sensitivity" ? 3 : 2;
+  return Number(v).toFixed(digits);
+}
+
+function showErrors(errors, fields) {
+  const byKey = new Map(fields.map((f) => [f.key, f]));
+  for (const el of document.querySelectorAll("input[data-key]")) {
+    const key = el.dataset.key, msg = errors[key], err = document.getElementById("e-" + idOf(key));
+    err.textContent = msg || "";
+    el.classList.toggle("bad", !!msg);
+    if (!msg && byKey.has(key)) {
+      const v = byKey.get(key).value;
+      if (Number(el.value) !== v && !(v === null && el.value.trim() === "")) el.value = text(v);
+    }
+  }
+}
+
+function showLoops(loops) {
+  const banner = document.getElementById("stability");
+  const r = loops.spectral_radius.toFixed(4);
+  banner.className = "banner " + (loops.stable ? "stable" : "unstable");
+  banner.textContent = loops.stable
+    ? "stable: every closed-loop pole inside the unit circle (largest |z| = " + r + ")"
+    : "UNSTABLE: a closed-loop pole outside the unit circle (|z| = " + r + "); the loop has no margins";
+  const t = document.getElementById("margins");
+  t.replaceChildren();
+  t.createTHead().insertRow().innerHTML = "<th>axis</th>" + COLS.map((c) => "<th>" + c[1] + "</th>").join("");
+  for (const a of loops.axes) {
+    const tr = t.insertRow();
+    tr.insertCell().outerHTML = "<th>" + a.name + "</th>";
+    for (const [col] of COLS) {
+      const td = tr.insertCell();
+      td.dataset.axis = a.name; td.dataset.col = col;
+      if (!loops.stable) { td.textContent = "unstable"; td.className = "unstable"; continue; }
+      td.dataset.value = a[col] === null ? "nan" : String(a[col]);
+      td.textContent = fmt(a[col], col);
+      if (col in a.passes) td.className = a.passes[col] ? "pass" : "fail";
+    }
+  }
+}
+
+async function analyze(changed) {
+  const t0 = performance.now();
+  const seq = ++studio.seq;
+  let r;
+  try {
+    r = await api("/api/analyze", { values: values(), changed: changed || null });
+  } catch (e) {
+    document.getElementById("stability").textContent = "error: " + e.message;
+    return;
+  }
+  if (seq !== studio.seq) return; // a newer change is on its way
+  showErrors(r.errors, r.fields);
+  showLoops(r.loops);
+  await Plotly.react("bode", r.bode.data, r.bode.layout, { displaylogo: false, responsive: true });
+  await new Promise((done) => requestAnimationFrame(() => done()));
+  studio.timings.push({ changed: changed || null, ms: performance.now() - t0, server_ms: r.loops.seconds * 1000 });
+  studio.analyses += 1;
+  document.body.dataset.analyses = String(studio.analyses);
+  move();
+}
+
+async function move() {
+  const seq = ++studio.moveSeq;
+  const status = document.getElementById("move-status");
+  status.className = "status busy"; status.textContent = "simulating…";
+  let r;
+  try {
+    r = await api("/api/move", {});
+  } catch (e) {
+    status.className = "status"; status.textContent = "error: " + e.message;
+    return;
+  }
+  if (seq !== studio.moveSeq) return;
+  const t = document.getElementById("move-table");
+  t.replaceChildren();
+  t.createTHead().insertRow().innerHTML = "<th>axis</th><th>max |e|</th><th>rms e</th><th>final e</th>";
+  for (const a of r.axes) {
+    const tr = t.insertRow();
+    tr.insertCell().outerHTML = "<th>" + a.name + "</th>";
+    for (const k of ["max_error", "rms_error", "final_error"]) {
+      const td = tr.insertCell();
+      td.dataset.axis = a.name; td.dataset.col = k; td.dataset.value = String(a[k]);
+      td.textContent = Number(a[k]).toPrecision(4) + " " + a.unit;
+    }
+  }
+  await Plotly.react("move", r.figure.data, r.figure.layout, { displaylogo: false, responsive: true });
+  status.className = "status";
+  status.textContent = r.diverged ? "diverged: " + r.diverged : "simulated in " + (r.seconds * 1000).toFixed(0) + " ms";
+  studio.moves += 1;
+  document.body.dataset.moves = String(studio.moves);
+}
+
+async function fileRequest(path, kind) {
+  const status = document.getElementById("file-status");
+  try {
+    const r = await api("/api/" + kind, { path });
+    if (kind === "load") { buildForm(r); status.textContent = "loaded " + (r.source || path); await analyze(null); }
+    else status.textContent = "saved " + r.path;
+  } catch (e) {
+    status.textContent = kind + " failed: " + e.message;
+  }
+}
+
+document.getElementById("save").addEventListener("click", () => fileRequest(document.getElementById("save-path").value, "save"));
+document.getElementById("load").addEventListener("click", () => fileRequest(document.getElementById("load-path").value, "load"));
+
+(async () => {
+  buildForm(await api("/api/state"));
+  await analyze(null);
+})();
