@@ -316,18 +316,25 @@ def apply_inputs(session: Session, tuning: Tuning, values: Mapping[str, Any]) ->
                     )
                     continue
                 tuning = dataclasses.replace(tuning, **{key.split(".")[1]: value})
-            elif key == "payload.mass":
+                continue
+            if key == "payload.mass":
                 if value < 0:
                     errors[key] = f"payload mass = {value:g} kg: must be >= 0"
                     continue
                 per_kg = tuning.payload_inertia / tuning.payload_mass if tuning.payload_mass > 0 else None
                 inertia = value * (_DISC_INERTIA_PER_KG if per_kg is None else per_kg)
-                tuning = dataclasses.replace(tuning, payload_mass=value, payload_inertia=inertia)
+                new = dataclasses.replace(tuning, payload_mass=value, payload_inertia=inertia)
             else:
                 if value < 0:
                     errors[key] = f"payload offset = {value:g} m: must be >= 0"
                     continue
-                tuning = dataclasses.replace(tuning, payload_offset=value)
+                new = dataclasses.replace(tuning, payload_offset=value)
+            try:  # the robot's own limits on its payload (e.g. its rated payload)
+                scenario_of(session, new)
+            except ParameterError as exc:
+                errors[key] = "; ".join(m if p.endswith(key.split(".")[1]) else f"{p} {m}" for p, m in exc.problems)
+                continue
+            tuning = new
             continue
         table, axis, name = key.split(".")
         try:
