@@ -66,8 +66,16 @@ def _compare(view, ref):
 @pytest.mark.parametrize(
     "law, values",
     [
-        ("independent", {"pose.elbow_deg": "90", "pose.wrist_deg": "-45", "payload.mass": "1.0",
-                         "payload.offset": "0.15", "cascade.elbow.speed_p": "120"}),  # fmt: skip
+        (
+            "independent",
+            {
+                "pose.elbow_deg": "90",
+                "pose.wrist_deg": "-45",
+                "payload.mass": "1.0",
+                "payload.offset": "0.15",
+                "cascade.elbow.speed_p": "120",
+            },
+        ),  # fmt: skip
         ("computed_torque", {"pose.elbow_deg": "150", "computed_torque.shoulder.natural_frequency": "200"}),
         ("dob", {"pose.elbow_deg": "30", "dob.wrist.cutoff_hz": "60"}),
         ("independent", {"cascade.shoulder.speed_p": "900"}),  # unstable
@@ -85,8 +93,8 @@ def test_loops_equal_loop_analysis(law, values):
         assert not view.stable and view.spectral_radius > 1.0
     else:
         assert view.stable
-    # a second change at the same pose reuses the plant side and still equals the independent path
-    again = apply_inputs(session, applied.tuning, {f"cascade.wrist.current_p": "12"}).tuning
+    # a gain change at the same pose reuses the plant side; a current-loop change builds another
+    again = apply_inputs(session, applied.tuning, {"cascade.wrist.current_p": "12"}).tuning
     assert len(wb._plants) == 1
     wb.loops(again)
     assert len(wb._plants) == 2  # the current loop is part of the plant side: a new one
@@ -205,8 +213,11 @@ def test_requests_answer_and_refuse(tmp_path):
     out = json.loads(body)
     assert status == 200 and "not a number" in out["errors"]["cascade.elbow.speed_p"] and out["loops"]["stable"]
     status, _, body = studio.handle(
-        "POST", "/api/analyze", json.dumps({"values": {"cascade.shoulder.speed_p": "900"},
-                                            "changed": "cascade.shoulder.speed_p"}).encode()  # fmt: skip
+        "POST",
+        "/api/analyze",
+        json.dumps(
+            {"values": {"cascade.shoulder.speed_p": "900"}, "changed": "cascade.shoulder.speed_p"}
+        ).encode(),  # fmt: skip
     )
     out = json.loads(body)
     assert not out["loops"]["stable"] and "unstable" in out["errors"]["cascade.shoulder.speed_p"]
