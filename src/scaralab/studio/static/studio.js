@@ -2,7 +2,7 @@
 // drawn by Plotly.react from the figures the server builds. window.studio keeps the redraw timings (the benchmark
 // and the browser tests read them).
 "use strict";
-const studio = { timings: [], analyses: 0, moves: 0, seq: 0, moveSeq: 0, fields: [] };
+const studio = { timings: [], analyses: 0, moves: 0, seq: 0, moveSeq: 0, moveDone: 0, fields: [] };
 window.studio = studio;
 
 const COLS = [
@@ -168,6 +168,7 @@ async function move() {
   status.className = "status";
   status.textContent = r.diverged ? "diverged: " + r.diverged : "simulated in " + (r.seconds * 1000).toFixed(0) + " ms";
   studio.moves += 1;
+  studio.moveDone = seq;
   document.body.dataset.moves = String(studio.moves);
 }
 

@@ -1,0 +1,193 @@
+"""The studio's page in a real browser: headless Chromium (the system's package, driven by Playwright's Python client;
+``make test`` installs it where it is missing) with every request off this machine refused.
+
+The page is loaded with the network blocked twice over: Chromium resolves no host name but 127.0.0.1, and every
+request the page makes to any other address is aborted and recorded (the test fails on any). Then: a gain changed
+in a field redraws margins and Bode values equal to those of ``scaralab.loop_analysis`` for those gains; bad values
+are named beside their fields and the page keeps working; an unstable loop reads "unstable"; the tuning saved from
+the page runs in ``scaralab simulate`` to the figures the page shows. The screenshots in docs/images/ are taken here.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import shutil
+import tempfile
+from pathlib import Path
+from urllib.parse import urlparse
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from scaralab.analysis.loops import loop_analysis
+from scaralab.cli.app import app
+from scaralab.studio import Studio, scenario_of, start
+
+ROOT = Path(__file__).resolve().parent.parent
+IMAGES = ROOT / "docs" / "images"
+
+#: Chromium's switches for a headless run on a machine with no display, no network and no profile of its own.
+CHROMIUM_ARGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
+)
+
+
+def chromium_path() -> str:
+    """The system's Chromium: $SCARALAB_CHROMIUM, else chromium on the PATH or /usr/bin/chromium. Missing, the
+    tests fail (they are never skipped): ``make test`` installs it (apt-get install chromium)."""
+    for cand in (os.environ.get("SCARALAB_CHROMIUM"), shutil.which("chromium"), "/usr/bin/chromium"):
+        if cand and Path(cand).is_file():
+            return cand
+    pytest.fail("no Chromium: install the system's package (make test does: apt-get install -y chromium)")
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory):
+    from playwright.sync_api import sync_playwright
+
+    folder = tmp_path_factory.mktemp("studio")
+    studio = Studio(folder=folder)
+    server, _ = start(studio)
+    blocked: list[str] = []
+    profile = tempfile.mkdtemp(prefix="scaralab-chromium-")
+    with sync_playwright() as pw:
+        ctx = pw.chromium.launch_persistent_context(
+            profile,
+            executable_path=chromium_path(),
+            headless=True,
+            args=list(CHROMIUM_ARGS),
+            viewport={"width": 1400, "height": 1000},
+        )
+
+        def route(r):
+            if urlparse(r.request.url).hostname == "127.0.0.1":
+                r.continue_()
+            else:
+                blocked.append(r.request.url)
+                r.abort()
+
+        ctx.route("**/*", route)
+        pg = ctx.pages[0] if ctx.pages else ctx.new_page()
+        errors: list[str] = []
+        pg.on("pageerror", lambda e: errors.append(str(e)))
+        pg.goto(server.url)
+        pg.wait_for_function("Number(document.body.dataset.analyses) >= 1", timeout=30_000)
+        pg.studio, pg.folder, pg.blocked, pg.js_errors = studio, folder, blocked, errors
+        yield pg
+        ctx.close()
+    server.shutdown()
+    shutil.rmtree(profile, ignore_errors=True)
+
+
+def _set(pg, key: str, text: str) -> None:
+    """Type ``text`` into the field ``key`` and press Enter; wait for the redraw it starts."""
+    n = int(pg.evaluate("studio.analyses"))
+    sel = "#f-" + key.replace(".", "-")
+    pg.fill(sel, text)
+    pg.press(sel, "Enter")
+    pg.wait_for_function(f"studio.analyses > {n}", timeout=30_000)
+
+
+def _margins(pg) -> dict[tuple[str, str], str]:
+    js = "els => els.map(e => [e.dataset.axis, e.dataset.col, e.dataset.value || e.textContent])"
+    cells = pg.eval_on_selector_all("#margins td[data-col]", js)
+    return {(a, c): v for a, c, v in cells}
+
+
+def test_page_loads_with_the_network_blocked(page):
+    assert page.blocked == [] and page.js_errors == []
+    assert page.evaluate("typeof Plotly") == "object"  # the bundled library, from 127.0.0.1
+    assert page.inner_text("#stability").startswith("stable")
+    page.wait_for_function("Number(document.body.dataset.moves) >= 1", timeout=30_000)
+    IMAGES.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(IMAGES / "studio-page.png"), full_page=True)
+
+
+def test_a_gain_change_shows_the_margins_of_loop_analysis(page):
+    _set(page, "cascade.elbow.speed_p", "60")
+    _set(page, "pose.elbow_deg", "120")
+    studio = page.studio
+    sc = scenario_of(studio.session, studio.tuning)
+    assert sc.servo.cascade.elbow.speed_p == 60.0
+    view = studio.workbench.loops(studio.tuning)
+    ref = loop_analysis(sc, pose=view.q, friction_check=False)
+    shown = _margins(page)
+    for name, axis in ref.axes.items():
+        gm = float(shown[(name, "gain_margin_db")])
+        assert gm == pytest.approx(axis.margins.gain_margin_db, rel=1e-8)
+        assert float(shown[(name, "phase_margin_deg")]) == pytest.approx(axis.margins.phase_margin_deg, rel=1e-8)
+        assert float(shown[(name, "delay_margin_ms")]) == pytest.approx(axis.margins.delay_margin_s * 1e3, rel=1e-8)
+        assert float(shown[(name, "peak_sensitivity")]) == pytest.approx(axis.peak_sensitivity, rel=1e-8)
+    # the Bode plot's curves: |L| of the elbow (trace 3: L, S, T, ∠L per axis) in dB, to the plotted 1e-4 dB
+    y = np.array(page.evaluate("document.getElementById('bode').data[4].y"), float)
+    want = 20 * np.log10(np.abs(ref.axes["elbow"].open_loop))
+    np.testing.assert_allclose(y, want, atol=2e-4)
+    colour = page.eval_on_selector("#margins td[data-axis=elbow][data-col=gain_margin_db]", "e => e.className")
+    assert colour == ("pass" if ref.axes["elbow"].margins.gain_margin_db >= 8.0 else "fail")
+
+
+def test_bad_values_are_named_beside_their_fields(page):
+    before = _margins(page)
+    _set(page, "cascade.shoulder.speed_p", "abc")
+    assert "'abc' is not a number" in page.inner_text("#e-cascade-shoulder-speed_p")
+    _set(page, "cascade.wrist.position_p", "NaN")
+    assert "finite" in page.inner_text("#e-cascade-wrist-position_p")
+    _set(page, "pose.wrist_deg", "400")
+    assert "out of reach" in page.inner_text("#e-pose-wrist_deg")
+    assert _margins(page) == before  # nothing bad was applied
+    assert page.eval_on_selector("#f-pose-wrist_deg", "e => e.classList.contains('bad')")
+    _set(page, "cascade.elbow.speed_i", "-3")
+    assert ">= 0" in page.inner_text("#e-cascade-elbow-speed_i")
+    IMAGES.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(IMAGES / "studio-bad-input.png"), full_page=True)
+    # a gain that destabilises the loop: applied, the loop shown as unstable, named at the field
+    _set(page, "cascade.shoulder.speed_p", "900")
+    assert "unstable" in page.inner_text("#e-cascade-shoulder-speed_p")
+    assert page.inner_text("#stability").startswith("UNSTABLE")
+    assert set(_margins(page).values()) == {"unstable"}
+    page.screenshot(path=str(IMAGES / "studio-unstable.png"), full_page=True)
+    # the page keeps working: the fields put right, the loop is stable again and every error is gone
+    for key, text in (("cascade.shoulder.speed_p", "80"), ("cascade.wrist.position_p", "100"),
+                      ("pose.wrist_deg", "0"), ("cascade.elbow.speed_i", "800")):  # fmt: skip
+        _set(page, key, text)
+    assert page.inner_text("#stability").startswith("stable")
+    assert page.eval_on_selector_all(".err", "els => els.map(e => e.textContent).join('')") == ""
+    assert page.js_errors == [] and page.blocked == []
+
+
+def test_the_saved_scenario_runs_to_the_figures_on_the_page(page):
+    _set(page, "cascade.shoulder.speed_p", "95")
+    page.wait_for_function("studio.moveDone === studio.moveSeq", timeout=30_000)  # this tuning's move drawn
+    page.fill("#save-path", "from-the-page.toml")
+    page.click("#save")
+    page.wait_for_function("document.getElementById('file-status').textContent.startsWith('saved')")
+    path = page.folder / "from-the-page.toml"
+    assert path.is_file()
+    shown = page.eval_on_selector_all(
+        "#move-table td[data-col=max_error]", "els => els.map(e => [e.dataset.axis, Number(e.dataset.value)])"
+    )
+    res = CliRunner().invoke(app, ["simulate", str(path)])
+    assert res.exit_code == 0, res.output
+    for axis, value in shown[:3]:
+        row = re.search(rf"{axis}\s*│\s*([-0-9.e+]+) mrad", res.output)
+        assert row is not None, res.output
+        assert float(row.group(1)) == float(f"{value * 1e-3:.4g}")  # the page shows µrad, simulate mrad
+        assert math.isfinite(value) and value > 0
+    # and loaded back: the page's fields carry the saved gain
+    page.fill("#load-path", str(path))
+    n = int(page.evaluate("studio.analyses"))
+    page.click("#load")
+    page.wait_for_function(f"studio.analyses > {n}", timeout=30_000)
+    assert page.input_value("#f-cascade-shoulder-speed_p") == "95"
+    assert "from-the-page.toml" in page.inner_text("#scenario-name")
