@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench mutate clean
+.PHONY: demo test browser lint bench mutate clean
 
 # the install goes through uv (from PyPI, into the venv): 13 s on a fresh 2-core machine against pip's 74 s, the same
 # resolved versions; plain pip where uv cannot be installed or fails
@@ -20,9 +20,18 @@ demo: $(STAMP)
 # the suite's time is mostly numba compiling its loop variants, single-threaded: one pytest worker per core (whole
 # test files each, so a file's fixtures are built once) compiles on every core at once; the files in collection
 # order (--no-loadscope-reorder), which tests/conftest.py starts with the longest
-test: $(STAMP)
+test: $(STAMP) browser
 	$(VENV)/bin/ruff check src tests benchmarks examples tools
 	$(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
+
+# the studio's browser tests (tests/test_studio_browser.py) drive the system's Chromium through Playwright's Python
+# client (never a browser Playwright downloads): installed from the system's package manager where it is missing, as
+# on a clean CI machine (root, or sudo)
+CHROMIUM ?= $(shell command -v chromium 2>/dev/null || echo /usr/bin/chromium)
+browser:
+	@[ -x "$(CHROMIUM)" ] || { echo "installing chromium (apt-get) for the studio's browser tests"; \
+		SUDO=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+		$$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq chromium >/dev/null; }
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks examples tools

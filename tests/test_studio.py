@@ -234,3 +234,28 @@ def test_the_server_listens_on_loopback_only():
         server.server_close()
     with pytest.raises(ValueError, match="port"):
         StudioServer(Studio(), 70000)
+
+
+def test_workspace_map_equals_loop_analysis_at_its_plants():
+    """The heat map's worst margins (the tuner's grid measure over its plant set) against the exact loop analysis
+    of the same plant: the session's robot with the payload of the cell, the controller's model without it."""
+    from scaralab.model.records import replace
+    from scaralab.tuning.plants import _payload, scenario_parts
+    from scaralab.tuning.spec import PlantSet, TuningSpec
+
+    spec = TuningSpec(plants=PlantSet(elbow_deg=(0.0, 120.0), wrist_deg=(-90.0, 30.0), payloads_kg=(0.0, 1.0)))
+    session = default_session()
+    tuning = apply_inputs(session, initial_tuning(session), {"cascade.elbow.speed_p": "150"}).tuning
+    view = Workbench(session, spec).workspace(tuning)
+    assert view.gm_db.shape == (2, 2, 2) and view.stable.all()
+    servo, robot, nominal, cond = scenario_parts(scenario_of(session, tuning))
+    for k, m in enumerate(spec.plants.payloads_kg):
+        rob = replace(robot, payload=_payload(m, spec.plants.payload_offset).model_dump())
+        for i, e in enumerate(spec.plants.elbow_deg):
+            for j, wr in enumerate(spec.plants.wrist_deg):
+                q = [0.0, math.radians(e), math.radians(wr), 0.5 * sum(robot.limits.z.position)]
+                ref = loop_analysis(servo, rob, q, conditions=cond, nominal=nominal, friction_check=False)
+                axes = list(ref.axes.values())[:3]
+                assert view.gm_db[k, i, j] == pytest.approx(min(a.margins.gain_margin_db for a in axes), abs=0.05)
+                assert view.pm_deg[k, i, j] == pytest.approx(min(a.margins.phase_margin_deg for a in axes), abs=0.1)
+                assert view.ms[k, i, j] == pytest.approx(max(a.peak_sensitivity for a in axes), rel=0.01)

@@ -25,6 +25,8 @@ from typer.testing import CliRunner
 from scaralab.analysis.loops import loop_analysis
 from scaralab.cli.app import app
 from scaralab.studio import Studio, scenario_of, start
+from scaralab.studio.views import plot_indices
+from scaralab.tuning.spec import PlantSet, TuningSpec
 
 ROOT = Path(__file__).resolve().parent.parent
 IMAGES = ROOT / "docs" / "images"
@@ -57,7 +59,8 @@ def page(tmp_path_factory):
     from playwright.sync_api import sync_playwright
 
     folder = tmp_path_factory.mktemp("studio")
-    studio = Studio(folder=folder)
+    plants = PlantSet(elbow_deg=(0.0, 120.0), wrist_deg=(-90.0, 30.0), payloads_kg=(0.0, 1.0))  # a small map
+    studio = Studio(folder=folder, spec=TuningSpec(plants=plants))
     server, _ = start(studio)
     blocked: list[str] = []
     profile = tempfile.mkdtemp(prefix="scaralab-chromium-")
@@ -131,7 +134,10 @@ def test_a_gain_change_shows_the_margins_of_loop_analysis(page):
         assert float(shown[(name, "peak_sensitivity")]) == pytest.approx(axis.peak_sensitivity, rel=1e-8)
     # the Bode plot's curves: |L| of the elbow (trace 3: L, S, T, ∠L per axis) in dB, to the plotted 1e-4 dB
     y = np.array(page.evaluate("document.getElementById('bode').data[4].y"), float)
-    want = 20 * np.log10(np.abs(ref.axes["elbow"].open_loop))
+    x = np.array(page.evaluate("document.getElementById('bode').data[4].x"), float)
+    idx = plot_indices(ref.axes["elbow"].frequencies.size)
+    np.testing.assert_allclose(x, ref.axes["elbow"].frequencies[idx] / (2 * np.pi), atol=6e-7)  # 1e-6 Hz steps
+    want = 20 * np.log10(np.abs(ref.axes["elbow"].open_loop[idx]))
     np.testing.assert_allclose(y, want, atol=2e-4)
     colour = page.eval_on_selector("#margins td[data-axis=elbow][data-col=gain_margin_db]", "e => e.className")
     assert colour == ("pass" if ref.axes["elbow"].margins.gain_margin_db >= 8.0 else "fail")
@@ -191,3 +197,19 @@ def test_the_saved_scenario_runs_to_the_figures_on_the_page(page):
     page.wait_for_function(f"studio.analyses > {n}", timeout=30_000)
     assert page.input_value("#f-cascade-shoulder-speed_p") == "95"
     assert "from-the-page.toml" in page.inner_text("#scenario-name")
+
+
+def test_clicking_a_workspace_cell_sets_the_pose(page):
+    page.click("#workspace-show")
+    page.wait_for_function("studio.workspaceDone > 0 && studio.workspaceDone === studio.workspaceSeq", timeout=30_000)
+    cells = page.evaluate("studio.workspaceCells")
+    assert len(cells) == 8 and all(c["stable"] for c in cells)
+    # the second panel (payload 1 kg), the cell elbow 120°, wrist -90° (categories from the bottom left)
+    box = page.locator("#workspace .draglayer .x2y2 .nsewdrag").bounding_box()
+    n = int(page.evaluate("studio.analyses"))
+    page.mouse.click(box["x"] + 0.25 * box["width"], box["y"] + 0.25 * box["height"])
+    page.wait_for_function(f"studio.analyses > {n}", timeout=30_000)
+    assert page.input_value("#f-pose-elbow_deg") == "120" and page.input_value("#f-pose-wrist_deg") == "-90"
+    assert page.studio.tuning.elbow_deg == 120.0 and page.studio.tuning.wrist_deg == -90.0
+    page.wait_for_function("studio.workspaceDone === studio.workspaceSeq", timeout=30_000)
+    page.locator("#workspace").screenshot(path=str(IMAGES / "studio-workspace.png"))

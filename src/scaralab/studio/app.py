@@ -15,7 +15,7 @@ from ..errors import ScaralabError
 from ..tuning.spec import TuningSpec
 from .engine import Workbench
 from .model import Session, apply_inputs, default_session, initial_tuning, save_tuning, session_from_file
-from .views import bode_figure, fields_json, loops_json, move_json
+from .views import bode_figure, fields_json, loops_json, move_json, workspace_json
 
 __all__ = ["Studio", "Answer", "STATIC_FILES"]
 
@@ -112,6 +112,12 @@ class Studio:
             self._moves = {key: hit}  # the last one only
         return hit
 
+    def workspace(self) -> dict[str, Any]:
+        """The worst margins of the current gains over the spec's plant set (the heat map)."""
+        view = self.workbench.workspace(self.tuning)
+        gm = min(s.min_gain_margin_db for s in self.workbench.spec.as_tuple()[:3])
+        return workspace_json(view, min_gain_margin_db=gm)
+
     def save(self, path: str) -> dict[str, Any]:
         """Write the current tuning as a scenario file (relative paths from the studio's folder)."""
         target = Path(path).expanduser()
@@ -163,6 +169,8 @@ class Studio:
                     return _json(200, self.analyze(values, data.get("changed")))
                 if route == "/api/move":
                     return _json(200, self.move())
+                if route == "/api/workspace":
+                    return _json(200, self.workspace())
                 if route in ("/api/save", "/api/load"):
                     path_ = data.get("path")
                     if not isinstance(path_, str) or not path_.strip():

@@ -28,7 +28,7 @@ from ..model.records import JOINT_NAMES
 from ..tuning.spec import TuningSpec
 from .model import Session, Tuning, scenario_data, scenario_of
 
-__all__ = ["AxisView", "LoopView", "MoveView", "Workbench", "PLANT_CACHE_SIZE"]
+__all__ = ["AxisView", "LoopView", "MoveView", "WorkspaceView", "Workbench", "PLANT_CACHE_SIZE"]
 
 #: Plant sides kept (one per pose × payload × current loop): a return to a recent pose costs no rebuild.
 PLANT_CACHE_SIZE = 32
@@ -76,6 +76,22 @@ class MoveView:
     rms_error: tuple[float, ...]
     final_error: tuple[float, ...]
     diverged: str | None
+    seconds: float
+
+
+@dataclasses.dataclass(frozen=True)
+class WorkspaceView:
+    """The worst margins of the three rotary axes over the tuner's plant set (``TuningSpec.plants``), arrays
+    (n_payloads, n_elbow, n_wrist): ``gm_db``, ``pm_deg``, ``ms`` and ``stable``; the margins are read off the
+    frequency grid (the tuner's fast measure, :func:`scaralab.tuning.plants.grid_margins`)."""
+
+    elbow_deg: tuple[float, ...]
+    wrist_deg: tuple[float, ...]
+    payloads_kg: tuple[float, ...]
+    gm_db: np.ndarray
+    pm_deg: np.ndarray
+    ms: np.ndarray
+    stable: np.ndarray
     seconds: float
 
 
@@ -141,21 +157,38 @@ class Workbench:
         ts = servo.servo_period
         w = ls.w
         ag, bg, cg = ls._ss[0]
-        ak, bk, ck, dk, _, n, _ = ls._controllers(servo)[0]
+        ak, bk, ck, dk, kf, n, _ = ls._controllers(servo)[0]
         sgn = np.r_[-np.ones(4), np.ones(4)]  # [e; w] from [q; w]: e = −q in the broken loop
         dg = np.zeros((cg.shape[0], bg.shape[1]))
         sc = sgn[:, None] * cg
+        single: dict[float, np.ndarray] = {}  # the refinements ask for the same frequency more than once
 
         def lmat(x):
+            """L (len(x), 4, 4) broken at every command: c = N u → (q, w) → (e, w) → u; L = −K S G N."""
+            if x.size == 1 and float(x[0]) in single:
+                return single[float(x[0])]
             g = _freq((ag, bg, sc, dg), x, ts)
             k = _freq((ak, bk, ck, dk), x, ts)
-            return -(k @ g @ n)  # broken at the command: c = N u -> (q, w) -> (e, w) -> u; L = −K S G N
+            out = -(k @ g @ n)
+            if x.size == 1:
+                single[float(x[0])] = out
+            return out
 
-        ainv_grid = np.linalg.inv(np.eye(4) + lmat(w))
+        # on the grid from the responses the LoopSet keeps (the plant side's, the law model's): no new solve
+        lm_grid = -(kf @ (sgn[:, None] * ls._g[0]) @ n)
+        ainv_grid = np.linalg.inv(np.eye(4) + lm_grid)
+        inv_single: dict[float, np.ndarray] = {}
 
         def loop_j(j):
             def f(x):
-                ainv = ainv_grid if x is w else np.linalg.inv(np.eye(4) + lmat(x))
+                if x is w:
+                    ainv = ainv_grid
+                elif x.size == 1 and float(x[0]) in inv_single:
+                    ainv = inv_single[float(x[0])]
+                else:
+                    ainv = np.linalg.inv(np.eye(4) + lmat(x))
+                    if x.size == 1:
+                        inv_single[float(x[0])] = ainv
                 return 1.0 / ainv[:, j, j] - 1.0  # [(I + L)⁻¹]_jj = 1/(1 + L_j): the other axes closed
 
             return f
@@ -185,6 +218,36 @@ class Workbench:
                                  open_loop=lj, sensitivity=sj, complementary=lj * sj, passes=passes))  # fmt: skip
         return LoopView(q=q, w=w, stable=rho < 1.0, spectral_radius=rho, axes=tuple(axes),
                         seconds=time.perf_counter() - start)  # fmt: skip
+
+    def workspace(self, tuning: Tuning) -> WorkspaceView:
+        """The worst rotary-axis margins of ``tuning``'s gains over the spec's plant set, as ``scaralab tune`` sees
+        them: the session's robot carrying each payload of the set (the controller's model without it: the tuner's
+        rule), every elbow × wrist of the set. The plant sides are built once per current loop and kept."""
+        from ..tuning.plants import LoopSet, plant_set, scenario_parts
+
+        start = time.perf_counter()
+        bare = dataclasses.replace(tuning, payload_mass=0.0, payload_inertia=0.0)
+        scenario = scenario_of(self.session, bare)
+        servo, robot, nominal, cond = scenario_parts(scenario)
+        ps = self.spec.plants.model_copy(update={"inertia_errors": (0.0,)})  # the map is over pose and payload
+        key = "workspace:" + _plant_key(bare, cond, np.zeros(4))
+        with self._lock:
+            ls = self._plants.get(key)
+        if ls is None:
+            ls = LoopSet(servo, nominal, plant_set(robot, ps), cond, cond.delay_samples)
+            with self._lock:
+                self._plants[key] = ls
+        with np.errstate(invalid="ignore", divide="ignore"):  # grid_margins' np.where evaluates both branches
+            m = ls.evaluate(scenario.servo, axes=(0, 1, 2))
+        shape = (len(ps.payloads_kg), len(ps.elbow_deg), len(ps.wrist_deg))
+
+        def worst(a, fn):
+            return fn(a[:, :3], axis=1).reshape(shape)
+
+        return WorkspaceView(elbow_deg=tuple(ps.elbow_deg), wrist_deg=tuple(ps.wrist_deg),
+                             payloads_kg=tuple(ps.payloads_kg), gm_db=worst(m.gm_db, np.min),
+                             pm_deg=worst(m.pm_deg, np.min), ms=worst(m.ms, np.max),
+                             stable=m.stable.reshape(shape), seconds=time.perf_counter() - start)  # fmt: skip
 
     def move(self, tuning: Tuning) -> MoveView:
         """The scenario's move with ``tuning``, run by the compiled simulator (as ``scaralab simulate`` runs it)."""

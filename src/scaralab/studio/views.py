@@ -9,10 +9,19 @@ from typing import Any
 import numpy as np
 
 from ..model.records import JOINT_NAMES
-from .engine import LoopView, MoveView
+from .engine import LoopView, MoveView, WorkspaceView
 from .model import Tuning, fields_of
 
-__all__ = ["number", "fields_json", "loops_json", "bode_figure", "move_json", "move_figure", "COLOURS"]
+__all__ = [
+    "number",
+    "fields_json",
+    "loops_json",
+    "bode_figure",
+    "move_json",
+    "move_figure",
+    "workspace_json",
+    "COLOURS",
+]
 
 #: One colour per response (L, S, T) and per axis: the tab10 palette the report's figures use.
 COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728")
@@ -60,10 +69,22 @@ def _db(x: np.ndarray) -> list[float]:
     return np.round(20.0 * np.log10(np.maximum(np.abs(x), 1e-300)), 4).tolist()
 
 
+#: Every how many points of the analysis grid the Bode plot draws (the margins use every point): 350 of the 700
+#: log-spaced points, 1.5 % apart, halve what the page receives and draws.
+PLOT_STRIDE = 2
+
+
+def plot_indices(n: int) -> np.ndarray:
+    """The grid points the Bode plot draws: every :data:`PLOT_STRIDE`-th and the last."""
+    return np.unique(np.r_[np.arange(0, n, PLOT_STRIDE), n - 1])
+
+
 def bode_figure(view: LoopView) -> dict[str, Any]:
     """Bode of L (magnitude and phase), S and T (magnitude) per axis: four columns (shoulder, elbow, wrist, Z), the
-    magnitude [dB] above and the phase of L [deg] below, frequency [Hz] on a log axis."""
-    f = np.round(view.w / (2 * math.pi), 6).tolist()
+    magnitude [dB] above and the phase of L [deg] below, frequency [Hz] on a log axis (:func:`plot_indices` of the
+    grid)."""
+    idx = plot_indices(view.w.size)
+    f = np.round(view.w[idx] / (2 * math.pi), 6).tolist()
     data: list[dict[str, Any]] = []
     layout: dict[str, Any] = {
         "margin": {"l": 50, "r": 10, "t": 28, "b": 40},
@@ -93,10 +114,10 @@ def bode_figure(view: LoopView) -> dict[str, Any]:
                                       "y": 1.0, "yanchor": "bottom", "showarrow": False})  # fmt: skip
         for k, (label, resp) in enumerate((("L", axis.open_loop), ("S", axis.sensitivity),
                                             ("T", axis.complementary))):  # fmt: skip
-            data.append({"type": "scatter", "mode": "lines", "x": f, "y": _db(resp), "xaxis": xa, "yaxis": ya,
+            data.append({"type": "scatter", "mode": "lines", "x": f, "y": _db(resp[idx]), "xaxis": xa, "yaxis": ya,
                          "name": label, "legendgroup": label, "showlegend": j == 0,
                          "line": {"color": COLOURS[k], "width": 1.5}})  # fmt: skip
-        phase = np.degrees(np.unwrap(np.angle(axis.open_loop)))
+        phase = np.degrees(np.unwrap(np.angle(axis.open_loop)))[idx]
         phase = phase - 360.0 * np.ceil(phase[0] / 360.0)  # the low-frequency phase in (−360°, 0°]
         data.append({"type": "scatter", "mode": "lines", "x": f, "y": np.round(phase, 3).tolist(), "xaxis": xb,
                      "yaxis": yp, "name": "∠L", "legendgroup": "L", "showlegend": False,
@@ -130,3 +151,50 @@ def move_figure(view: MoveView, *, points: int = 1500) -> dict[str, Any]:
               "yaxis": {"title": {"text": "q_ref − q [µrad]"}}, "legend": {"orientation": "h"},
               "uirevision": "move"}  # fmt: skip
     return {"data": data, "layout": layout}
+
+
+def workspace_json(view: WorkspaceView, *, min_gain_margin_db: float = 8.0) -> dict[str, Any]:
+    """The heat map of the worst gain margin of the rotary axes [dB] over elbow × wrist, one panel per payload;
+    an unstable plant is no colour but an "unstable" cross. Each cell's hover carries GM, PM and M_s."""
+    n = len(view.payloads_kg)
+    gap = 0.06
+    width = (1.0 - (n - 1) * gap) / n
+    data: list[dict[str, Any]] = []
+    layout: dict[str, Any] = {"margin": {"l": 60, "r": 10, "t": 28, "b": 45}, "annotations": [],
+                              "uirevision": "workspace"}  # fmt: skip
+    cells = []
+    for k, m in enumerate(view.payloads_kg):
+        xa, ya = ("x", "y") if k == 0 else (f"x{k + 1}", f"y{k + 1}")
+        x0 = k * (width + gap)
+        xname, yname = ("xaxis", "yaxis") if k == 0 else (f"xaxis{k + 1}", f"yaxis{k + 1}")
+        layout[xname] = {"domain": [x0, x0 + width], "anchor": ya, "title": {"text": "wrist [deg]"},
+                         "type": "category"}  # fmt: skip
+        layout[yname] = {"anchor": xa, "type": "category", **({"title": {"text": "elbow [deg]"}} if k == 0 else {})}
+        layout["annotations"].append({"text": f"payload {m:g} kg", "xref": "paper", "yref": "paper",
+                                      "x": x0 + width / 2, "y": 1.0, "yanchor": "bottom",
+                                      "showarrow": False})  # fmt: skip
+        stable = view.stable[k]
+        z = np.where(stable, view.gm_db[k], np.nan)
+        text = [[(f"GM {view.gm_db[k, i, j]:.2f} dB, PM {view.pm_deg[k, i, j]:.1f}°, M_s {view.ms[k, i, j]:.2f}"
+                  if stable[i, j] else "unstable") for j in range(len(view.wrist_deg))]
+                for i in range(len(view.elbow_deg))]  # fmt: skip
+        data.append({"type": "heatmap", "x": [f"{w:g}" for w in view.wrist_deg],
+                     "y": [f"{e:g}" for e in view.elbow_deg],
+                     "z": [[number(v) for v in row] for row in z], "text": text, "hoverinfo": "text+x+y",
+                     "xaxis": xa, "yaxis": ya, "coloraxis": "coloraxis", "name": f"{m:g} kg",
+                     "customdata": [[m] * len(view.wrist_deg)] * len(view.elbow_deg)})  # fmt: skip
+        bad = np.argwhere(~stable)
+        if bad.size:
+            data.append({"type": "scatter", "mode": "markers", "x": [f"{view.wrist_deg[j]:g}" for _, j in bad],
+                         "y": [f"{view.elbow_deg[i]:g}" for i, _ in bad], "xaxis": xa, "yaxis": ya,
+                         "marker": {"symbol": "x", "size": 14, "color": "#b00"}, "name": "unstable",
+                         "showlegend": False, "hoverinfo": "skip"})  # fmt: skip
+        for i, e in enumerate(view.elbow_deg):
+            for j, w in enumerate(view.wrist_deg):
+                cells.append({"payload_kg": m, "elbow_deg": e, "wrist_deg": w, "stable": bool(stable[i, j]),
+                              "gain_margin_db": number(view.gm_db[k, i, j]),
+                              "phase_margin_deg": number(view.pm_deg[k, i, j]),
+                              "peak_sensitivity": number(view.ms[k, i, j])})  # fmt: skip
+    layout["coloraxis"] = {"colorscale": "RdYlGn", "cmin": 0.0, "cmax": 2.0 * min_gain_margin_db,
+                           "colorbar": {"title": {"text": "worst GM [dB]"}}}  # fmt: skip
+    return {"figure": {"data": data, "layout": layout}, "cells": cells, "seconds": view.seconds}

@@ -2,7 +2,10 @@
 // drawn by Plotly.react from the figures the server builds. window.studio keeps the redraw timings (the benchmark
 // and the browser tests read them).
 "use strict";
-const studio = { timings: [], analyses: 0, moves: 0, seq: 0, moveSeq: 0, moveDone: 0, fields: [] };
+const studio = {
+  timings: [], analyses: 0, moves: 0, seq: 0, moveSeq: 0, moveDone: 0, fields: [],
+  workspaceOn: false, workspaceSeq: 0, workspaceDone: 0,
+};
 window.studio = studio;
 
 const COLS = [
@@ -138,6 +141,37 @@ async function analyze(changed) {
   studio.analyses += 1;
   document.body.dataset.analyses = String(studio.analyses);
   move();
+  if (studio.workspaceOn) workspace();
+}
+
+async function workspace() {
+  const seq = ++studio.workspaceSeq;
+  const status = document.getElementById("workspace-status");
+  status.className = "status busy"; status.textContent = "computing…";
+  let r;
+  try {
+    r = await api("/api/workspace", {});
+  } catch (e) {
+    status.className = "status"; status.textContent = "error: " + e.message;
+    return;
+  }
+  if (seq !== studio.workspaceSeq) return;
+  const div = document.getElementById("workspace");
+  await Plotly.react(div, r.figure.data, r.figure.layout, { displaylogo: false, responsive: true });
+  if (!div.dataset.clicks) {
+    div.dataset.clicks = "1";
+    div.on("plotly_click", (ev) => {
+      const p = ev.points[0];
+      document.getElementById("f-pose-elbow_deg").value = p.y;
+      document.getElementById("f-pose-wrist_deg").value = p.x;
+      analyze("pose.elbow_deg");
+    });
+  }
+  studio.workspaceCells = r.cells;
+  const bad = r.cells.filter((c) => !c.stable).length;
+  status.className = "status";
+  status.textContent = r.cells.length + " plants" + (bad ? ", " + bad + " unstable" : "") + " in " + (r.seconds * 1000).toFixed(0) + " ms";
+  studio.workspaceDone = seq;
 }
 
 async function move() {
@@ -183,6 +217,7 @@ async function fileRequest(path, kind) {
   }
 }
 
+document.getElementById("workspace-show").addEventListener("click", () => { studio.workspaceOn = true; workspace(); });
 document.getElementById("save").addEventListener("click", () => fileRequest(document.getElementById("save-path").value, "save"));
 document.getElementById("load").addEventListener("click", () => fileRequest(document.getElementById("load-path").value, "load"));
 
