@@ -133,11 +133,17 @@ async function analyze(changed) {
     return;
   }
   if (seq !== studio.seq) return; // a newer change is on its way
+  const t1 = performance.now();
   showErrors(r.errors, r.fields);
   showLoops(r.loops);
+  const t2 = performance.now();
   await Plotly.react("bode", r.bode.data, r.bode.layout, { displaylogo: false, responsive: true });
   await new Promise((done) => requestAnimationFrame(() => done()));
-  studio.timings.push({ changed: changed || null, ms: performance.now() - t0, server_ms: r.loops.seconds * 1000 });
+  const t3 = performance.now();
+  studio.timings.push({
+    changed: changed || null, ms: t3 - t0, server_ms: r.loops.seconds * 1000, request_ms: t1 - t0,
+    table_ms: t2 - t1, plot_ms: t3 - t2,
+  });
   studio.analyses += 1;
   document.body.dataset.analyses = String(studio.analyses);
   move();
