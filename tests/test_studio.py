@@ -259,3 +259,29 @@ def test_workspace_map_equals_loop_analysis_at_its_plants():
                 assert view.gm_db[k, i, j] == pytest.approx(min(a.margins.gain_margin_db for a in axes), abs=0.05)
                 assert view.pm_deg[k, i, j] == pytest.approx(min(a.margins.phase_margin_deg for a in axes), abs=0.1)
                 assert view.ms[k, i, j] == pytest.approx(max(a.peak_sensitivity for a in axes), rel=0.01)
+
+
+def test_scope_signals_and_the_pinned_tuning(tmp_path):
+    """The scope's traces are the run's signals (decimated, in display units); a pinned tuning A stays as it was
+    while B changes; an unknown signal is refused by name."""
+    from scaralab import simulate
+
+    studio = Studio(folder=tmp_path)
+    first = studio.move(["current command", "following error q_ref − q"])
+    data = first["figure"]["data"]
+    assert len(data) == 6 and not first["pinned"]
+    res = simulate(scenario_of(studio.session, studio.tuning))
+    step = max(1, res.t.size // 1500)
+    np.testing.assert_allclose(data[1]["y"], np.round(res.current_cmd[::step, 1], 6), atol=1e-6)  # elbow current
+    np.testing.assert_allclose(data[3]["y"], np.round(res.error[::step, 0] * 1e6, 6), atol=1e-6)  # shoulder µrad
+    studio.pin()
+    studio.analyze({"cascade.shoulder.speed_p": "120"})
+    both = studio.move()
+    names = [t["name"] for t in both["figure"]["data"]]
+    assert names == ["shoulder (B)", "elbow (B)", "wrist (B)", "shoulder (A)", "elbow (A)", "wrist (A)"]
+    a, b = both["axes"][0], first["axes"][0]
+    assert a["a_max_error"] == b["max_error"] and a["max_error"] != b["max_error"]  # A kept, B changed
+    status, _, body = studio.handle("POST", "/api/move", json.dumps({"signals": ["no such"]}).encode())
+    assert status == 422 and "no such" in json.loads(body)["error"]
+    studio.unpin()
+    assert not studio.move()["pinned"]

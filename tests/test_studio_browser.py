@@ -213,3 +213,22 @@ def test_clicking_a_workspace_cell_sets_the_pose(page):
     assert page.studio.tuning.elbow_deg == 120.0 and page.studio.tuning.wrist_deg == -90.0
     page.wait_for_function("studio.workspaceDone === studio.workspaceSeq", timeout=30_000)
     page.locator("#workspace").screenshot(path=str(IMAGES / "studio-workspace.png"))
+
+
+def test_scope_overlays_a_pinned_tuning(page):
+    page.wait_for_function("studio.moveDone === studio.moveSeq", timeout=30_000)
+    before = page.eval_on_selector("#move-table td[data-axis=shoulder][data-col=max_error]", "e => e.dataset.value")
+    m = int(page.evaluate("studio.moves"))
+    page.click("#pin")
+    page.wait_for_function(f"studio.moves > {m}", timeout=30_000)
+    _set(page, "cascade.shoulder.speed_p", "120")
+    page.wait_for_function("studio.moveDone === studio.moveSeq", timeout=30_000)
+    a = page.eval_on_selector("#move-table td[data-axis=shoulder][data-col=a_max_error]", "e => e.dataset.value")
+    assert a == before
+    names = page.evaluate("document.getElementById('move').data.map(t => t.name)")
+    assert names == ["shoulder (B)", "elbow (B)", "wrist (B)", "shoulder (A)", "elbow (A)", "wrist (A)"]
+    m = int(page.evaluate("studio.moves"))
+    page.check("#signal-3")  # the current command on a second chart
+    page.wait_for_function(f"studio.moves > {m}", timeout=30_000)
+    assert len(page.evaluate("document.getElementById('move').data")) == 12
+    page.locator("#move").screenshot(path=str(IMAGES / "studio-scope.png"))

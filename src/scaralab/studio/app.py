@@ -13,7 +13,7 @@ from typing import Any
 
 from ..errors import ScaralabError
 from ..tuning.spec import TuningSpec
-from .engine import Workbench
+from .engine import MoveView, Workbench
 from .model import Session, apply_inputs, default_session, initial_tuning, save_tuning, session_from_file
 from .views import bode_figure, fields_json, loops_json, move_json, workspace_json
 
@@ -54,7 +54,8 @@ class Studio:
     def _open(self, session: Session) -> None:
         tuning = initial_tuning(session)
         self.session, self.workbench, self.tuning = session, Workbench(session, self.spec), tuning
-        self._moves: dict[str, dict] = {}
+        self._moves: dict[str, MoveView] = {}
+        self._pinned: tuple | None = None
 
     # ----------------------------------------------------------------------------------------- answers
 
@@ -102,15 +103,31 @@ class Studio:
             "bode": bode_figure(view),
         }
 
-    def move(self) -> dict[str, Any]:
-        """The scenario's move simulated with the current tuning (kept per tuning: a redraw costs nothing)."""
-        tuning = self.tuning
+    def _run(self, tuning) -> MoveView:
         key = self.workbench.scenario_text(tuning)
-        hit = self._moves.get(key)
+        with self._lock:
+            hit = self._moves.get(key)
         if hit is None:
-            hit = move_json(self.workbench.move(tuning))
-            self._moves = {key: hit}  # the last one only
+            hit = self.workbench.move(tuning)
+            with self._lock:
+                self._moves = {key: hit}  # the last run only (tuning A's is kept apart)
         return hit
+
+    def move(self, signals=None) -> dict[str, Any]:
+        """The scenario's move simulated with the current tuning (B), and tuning A's beside it where one is pinned;
+        ``signals``: the scope's (default the following error)."""
+        view = self._run(self.tuning)
+        return move_json(view, signals=signals, pinned=None if self._pinned is None else self._pinned[1])
+
+    def pin(self) -> dict[str, Any]:
+        """Keep the current tuning and its run as tuning A (the scope overlays it on every later run, B)."""
+        tuning = self.tuning
+        self._pinned = (tuning, self._run(tuning))
+        return {"pinned": True}
+
+    def unpin(self) -> dict[str, Any]:
+        self._pinned = None
+        return {"pinned": False}
 
     def workspace(self) -> dict[str, Any]:
         """The worst margins of the current gains over the spec's plant set (the heat map)."""
@@ -168,7 +185,16 @@ class Studio:
                         return _json(400, {"error": "values: must be an object of field key → text"})
                     return _json(200, self.analyze(values, data.get("changed")))
                 if route == "/api/move":
-                    return _json(200, self.move())
+                    signals = data.get("signals")
+                    if signals is not None and not (
+                        isinstance(signals, list) and all(isinstance(x, str) for x in signals)
+                    ):
+                        return _json(400, {"error": "signals: must be a list of signal names"})
+                    return _json(200, self.move(signals))
+                if route == "/api/pin":
+                    return _json(200, self.pin())
+                if route == "/api/unpin":
+                    return _json(200, self.unpin())
                 if route == "/api/workspace":
                     return _json(200, self.workspace())
                 if route in ("/api/save", "/api/load"):

@@ -28,7 +28,18 @@ from ..model.records import JOINT_NAMES
 from ..tuning.spec import TuningSpec
 from .model import Session, Tuning, scenario_data, scenario_of
 
-__all__ = ["AxisView", "LoopView", "MoveView", "WorkspaceView", "Workbench", "PLANT_CACHE_SIZE"]
+__all__ = ["AxisView", "LoopView", "MoveView", "WorkspaceView", "Workbench", "PLANT_CACHE_SIZE", "SCOPE_SIGNALS"]
+
+#: The scope's signals of a run: name → (SimulationResult attribute, None: the error q_ref − q; the rotary axes'
+#: display unit; its factor from SI; the chart's short title).
+SCOPE_SIGNALS: Mapping[str, tuple[str | None, str, float, str]] = {
+    "following error q_ref − q": (None, "µrad", 1e6, "q_ref − q"),
+    "measured error q_ref − q_meas": ("measured_error", "µrad", 1e6, "q_ref − q_meas"),
+    "velocity estimate": ("qd_est", "rad/s", 1.0, "q̂̇"),
+    "current command": ("current_cmd", "A", 1.0, "i_cmd"),
+    "torque command": ("torque_cmd", "N·m", 1.0, "τ_cmd"),
+    "winding voltage": ("voltage", "V", 1.0, "v"),
+}
 
 #: Plant sides kept (one per pose × payload × current loop): a return to a recent pose costs no rebuild.
 PLANT_CACHE_SIZE = 32
@@ -67,11 +78,13 @@ class LoopView:
 @dataclasses.dataclass(frozen=True)
 class MoveView:
     """The scenario's move simulated by the compiled loop: time [s], the tracking error q_ref − q (T, 4) [rad, m],
+    the scope's signals by name (:data:`SCOPE_SIGNALS`, each (T, 4) in SI units),
     the figures ``scaralab simulate`` prints (``tracking_metrics``), the loop's wall time, and what stopped it
     (None: it ran to the end)."""
 
     t: np.ndarray
     error: np.ndarray
+    signals: Mapping[str, np.ndarray]
     max_error: tuple[float, ...]
     rms_error: tuple[float, ...]
     final_error: tuple[float, ...]
@@ -262,7 +275,9 @@ class Workbench:
         except SimulationDiverged as exc:
             res, diverged = exc.result, str(exc)
         m = tracking_metrics(res)
-        return MoveView(t=res.t, error=res.error, max_error=m.max_error, rms_error=m.rms_error,
+        signals = {name: np.asarray(getattr(res, attr) if attr else res.error, float)
+                   for name, (attr, _, _, _) in SCOPE_SIGNALS.items()}  # fmt: skip
+        return MoveView(t=res.t, error=res.error, signals=signals, max_error=m.max_error, rms_error=m.rms_error,
                         final_error=m.final_error, diverged=diverged,
                         seconds=time.perf_counter() - start)  # fmt: skip
 

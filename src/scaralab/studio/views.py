@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..model.records import JOINT_NAMES
-from .engine import LoopView, MoveView, WorkspaceView
+from .engine import SCOPE_SIGNALS, LoopView, MoveView, WorkspaceView
 from .model import Tuning, fields_of
 
 __all__ = [
@@ -129,27 +129,62 @@ def _scale(axis: str) -> tuple[float, str]:
     return (1e6, "µm") if axis == "z" else (1e6, "µrad")
 
 
-def move_json(view: MoveView) -> dict[str, Any]:
-    """The simulated move's figures per axis (µrad, µm for Z) and its following-error figure."""
+def move_json(view: MoveView, *, signals=None, pinned: MoveView | None = None) -> dict[str, Any]:
+    """The simulated move's figures per axis (µrad, µm for Z; with ``pinned``, tuning A's beside them) and the scope
+    figure of ``signals`` (names of :data:`~scaralab.studio.engine.SCOPE_SIGNALS`; default the following error)."""
     rows = []
     for j, axis in enumerate(JOINT_NAMES):
         f, unit = _scale(axis)
-        rows.append({"name": axis, "unit": unit, "max_error": view.max_error[j] * f,
-                     "rms_error": view.rms_error[j] * f, "final_error": view.final_error[j] * f})  # fmt: skip
-    return {"axes": rows, "diverged": view.diverged, "seconds": view.seconds, "figure": move_figure(view)}
+        row = {"name": axis, "unit": unit, "max_error": view.max_error[j] * f, "rms_error": view.rms_error[j] * f,
+               "final_error": view.final_error[j] * f}  # fmt: skip
+        if pinned is not None:
+            row["a_max_error"] = pinned.max_error[j] * f
+        rows.append(row)
+    chosen = _signals(signals)
+    return {"axes": rows, "diverged": view.diverged, "seconds": view.seconds, "signals": list(SCOPE_SIGNALS),
+            "shown": chosen, "pinned": pinned is not None,
+            "figure": move_figure(view, signals=chosen, pinned=pinned)}  # fmt: skip
 
 
-def move_figure(view: MoveView, *, points: int = 1500) -> dict[str, Any]:
-    """The following error q_ref − q of the three rotary axes [µrad] over time, decimated to about ``points``."""
-    step = max(1, view.t.size // points)
-    t = np.round(view.t[::step], 6).tolist()
+def _signals(signals) -> list[str]:
+    if not signals:
+        return [next(iter(SCOPE_SIGNALS))]
+    bad = [s for s in signals if s not in SCOPE_SIGNALS]
+    if bad:
+        raise ValueError(f"signals: {bad[0]!r} is not a signal of a run (the signals: {', '.join(SCOPE_SIGNALS)})")
+    return list(dict.fromkeys(signals))
+
+
+def move_figure(view: MoveView, *, signals=None, pinned: MoveView | None = None, points: int = 1500) -> dict[str, Any]:
+    """The scope: each of ``signals`` of the three rotary axes over time, one chart above the other on a shared time
+    axis, decimated to about ``points``; with ``pinned``, tuning A's traces dashed beside the current tuning's (B)."""
+    chosen = _signals(signals)
+    n = len(chosen)
+    gap = 0.06
+    height = (1.0 - (n - 1) * gap) / n
     data = []
-    for j, axis in enumerate(JOINT_NAMES[:3]):
-        data.append({"type": "scatter", "mode": "lines", "x": t, "y": np.round(view.error[::step, j] * 1e6, 4).tolist(),
-                     "name": axis, "line": {"color": COLOURS[j], "width": 1.2}})  # fmt: skip
-    layout = {"margin": {"l": 60, "r": 10, "t": 10, "b": 40}, "xaxis": {"title": {"text": "t [s]"}},
-              "yaxis": {"title": {"text": "q_ref − q [µrad]"}}, "legend": {"orientation": "h"},
-              "uirevision": "move"}  # fmt: skip
+    layout: dict[str, Any] = {"margin": {"l": 70, "r": 10, "t": 30, "b": 40},
+                              "legend": {"orientation": "h", "x": 0, "y": 1.0, "yanchor": "bottom"},
+                              "uirevision": "move", "hovermode": "x"}  # fmt: skip
+    runs = [("B", view, "solid")] + ([("A", pinned, "dash")] if pinned is not None else [])
+    for r, name in enumerate(chosen):
+        _, unit, factor, short = SCOPE_SIGNALS[name]
+        xa, ya = ("x", "y") if r == 0 else (f"x{r + 1}", f"y{r + 1}")
+        top = 1.0 - r * (height + gap)
+        xname, yname = ("xaxis", "yaxis") if r == 0 else (f"xaxis{r + 1}", f"yaxis{r + 1}")
+        layout[xname] = {"anchor": ya, **({"matches": "x"} if r else {}),
+                         **({"title": {"text": "t [s]"}} if r == n - 1 else {})}  # fmt: skip
+        layout[yname] = {"domain": [top - height, top], "anchor": xa, "title": {"text": f"{short} [{unit}]"}}
+        for label, run, dash in runs:
+            step = max(1, run.t.size // points)
+            t = np.round(run.t[::step], 6).tolist()
+            sig = run.signals[name]
+            for j, axis in enumerate(JOINT_NAMES[:3]):
+                trace = f"{axis} ({label})" if pinned is not None else axis
+                data.append({"type": "scatter", "mode": "lines", "x": t,
+                             "y": np.round(sig[::step, j] * factor, 6).tolist(), "xaxis": xa, "yaxis": ya,
+                             "name": trace, "legendgroup": trace, "showlegend": r == 0,
+                             "line": {"color": COLOURS[j], "width": 1.2, "dash": dash}})  # fmt: skip
     return {"data": data, "layout": layout}
 
 

@@ -186,7 +186,7 @@ async function move() {
   status.className = "status busy"; status.textContent = "simulating…";
   let r;
   try {
-    r = await api("/api/move", {});
+    r = await api("/api/move", { signals: studio.signals || null });
   } catch (e) {
     status.className = "status"; status.textContent = "error: " + e.message;
     return;
@@ -194,22 +194,46 @@ async function move() {
   if (seq !== studio.moveSeq) return;
   const t = document.getElementById("move-table");
   t.replaceChildren();
-  t.createTHead().insertRow().innerHTML = "<th>axis</th><th>max |e|</th><th>rms e</th><th>final e</th>";
+  const cols = r.pinned ? ["max_error", "a_max_error", "rms_error", "final_error"] : ["max_error", "rms_error", "final_error"];
+  t.createTHead().insertRow().innerHTML = "<th>axis</th>" + (r.pinned ? "<th>max |e| (B)</th><th>max |e| (A)</th>" : "<th>max |e|</th>") +
+    "<th>rms e</th><th>final e</th>";
   for (const a of r.axes) {
     const tr = t.insertRow();
     tr.insertCell().outerHTML = "<th>" + a.name + "</th>";
-    for (const k of ["max_error", "rms_error", "final_error"]) {
+    for (const k of cols) {
       const td = tr.insertCell();
       td.dataset.axis = a.name; td.dataset.col = k; td.dataset.value = String(a[k]);
       td.textContent = Number(a[k]).toPrecision(4) + " " + a.unit;
     }
   }
+  showSignals(r.signals, r.shown);
   await Plotly.react("move", r.figure.data, r.figure.layout, { displaylogo: false, responsive: true });
   status.className = "status";
   status.textContent = r.diverged ? "diverged: " + r.diverged : "simulated in " + (r.seconds * 1000).toFixed(0) + " ms";
   studio.moves += 1;
   studio.moveDone = seq;
   document.body.dataset.moves = String(studio.moves);
+}
+
+function showSignals(all, shown) {
+  const box = document.getElementById("signals");
+  if (box.childElementCount) return;
+  all.forEach((name, k) => {
+    const label = document.createElement("label"), cb = document.createElement("input");
+    cb.type = "checkbox"; cb.id = "signal-" + k; cb.value = name; cb.checked = shown.includes(name);
+    cb.addEventListener("change", () => {
+      studio.signals = [...box.querySelectorAll("input:checked")].map((e) => e.value);
+      move();
+    });
+    label.append(cb, " " + name);
+    box.append(label);
+  });
+}
+
+async function pin(on) {
+  await api(on ? "/api/pin" : "/api/unpin", {});
+  document.getElementById("unpin").disabled = !on;
+  await move();
 }
 
 async function fileRequest(path, kind) {
@@ -224,6 +248,8 @@ async function fileRequest(path, kind) {
 }
 
 document.getElementById("workspace-show").addEventListener("click", () => { studio.workspaceOn = true; workspace(); });
+document.getElementById("pin").addEventListener("click", () => pin(true));
+document.getElementById("unpin").addEventListener("click", () => pin(false));
 document.getElementById("save").addEventListener("click", () => fileRequest(document.getElementById("save-path").value, "save"));
 document.getElementById("load").addEventListener("click", () => fileRequest(document.getElementById("load-path").value, "load"));
 
