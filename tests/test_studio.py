@@ -285,3 +285,39 @@ def test_scope_signals_and_the_pinned_tuning(tmp_path):
     assert status == 422 and "no such" in json.loads(body)["error"]
     studio.unpin()
     assert not studio.move()["pinned"]
+
+
+def test_wafer_view_against_the_planar_kinematics(tmp_path):
+    """The wafer centre's error equals the difference of the tool point written out by hand (three links, the
+    tool point R3 beyond the wrist axis on the blade line), its worst point and band are those of that error, and a
+    bad tolerance is refused by name."""
+    from scaralab import simulate
+    from scaralab.studio.views import wafer_json
+
+    studio = Studio(folder=tmp_path)
+    sc = scenario_of(studio.session, studio.tuning)
+    res = simulate(sc)
+    r = [link.length for link in sc.robot.links.as_tuple()]
+
+    def tool(q):
+        a1, a2, a3 = q[:, 0], q[:, 0] + q[:, 1], q[:, 0] + q[:, 1] + q[:, 2]
+        return np.stack([r[0] * np.cos(a1) + r[1] * np.cos(a2) + r[2] * np.cos(a3),
+                         r[0] * np.sin(a1) + r[1] * np.sin(a2) + r[2] * np.sin(a3)], axis=-1)  # fmt: skip
+
+    err = np.hypot(*(tool(res.q_ref) - tool(res.q)).T) * 1e6
+    view = studio._run(studio.tuning)
+    w = wafer_json(view, 5.0)
+    assert w["worst_um"] == pytest.approx(err.max(), rel=1e-9) and w["worst_t"] == res.t[np.argmax(err)]
+    assert w["reference_end_s"] == pytest.approx(1.5, abs=1e-3)  # the paper move's 1.5 s
+    after = res.t >= w["reference_end_s"]
+    if w["inside_from_s"] is not None:
+        assert np.all(err[res.t >= w["inside_from_s"]] <= 5.0)
+        assert w["inside_from_s"] == w["reference_end_s"] or err[res.t < w["inside_from_s"]][-1] > 5.0
+    else:
+        assert err[after][-1] > 5.0
+    assert studio.move(tolerance_um=5.0)["wafer"]["worst_um"] == w["worst_um"]
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="tolerance"):
+            wafer_json(view, bad)
+    status, _, body = studio.handle("POST", "/api/move", json.dumps({"tolerance_um": "abc"}).encode())
+    assert status == 422 and "tolerance_um" in json.loads(body)["error"]

@@ -232,3 +232,25 @@ def test_scope_overlays_a_pinned_tuning(page):
     page.wait_for_function(f"studio.moves > {m}", timeout=30_000)
     assert len(page.evaluate("document.getElementById('move').data")) == 12
     page.locator("#move").screenshot(path=str(IMAGES / "studio-scope.png"))
+
+
+def test_wafer_view_marks_the_worst_point_and_the_band(page):
+    page.wait_for_function("studio.moveDone === studio.moveSeq", timeout=30_000)
+    m = int(page.evaluate("studio.moveSeq"))
+    page.fill("#wafer-tol", "abc")
+    page.press("#wafer-tol", "Enter")
+    page.wait_for_function(f"studio.moveDone > {m}", timeout=30_000)
+    assert page.eval_on_selector("#wafer-tol", "e => e.classList.contains('bad')")
+    assert "tolerance_um" in page.inner_text("#move-status")
+    m = int(page.evaluate("studio.moveSeq"))
+    page.fill("#wafer-tol", "20")
+    page.press("#wafer-tol", "Enter")
+    page.wait_for_function(f"studio.moveDone > {m}", timeout=30_000)
+    status = page.inner_text("#wafer-status")
+    assert status.startswith("worst") and ("±20 µm" in status or "outside" in status)
+    names = page.evaluate("document.getElementById('wafer').data.map(t => t.name)")
+    assert "handoff tolerance 20 µm" in names and any(str(n).startswith("worst") for n in names)
+    view = page.studio._run(page.studio.tuning)
+    worst = float(np.max(np.hypot(view.wafer_error[:, 0], view.wafer_error[:, 1]))) * 1e6
+    assert float(page.eval_on_selector("#wafer-status", "e => e.dataset.worst")) == pytest.approx(worst, rel=1e-12)
+    page.locator("#wafer").screenshot(path=str(IMAGES / "studio-wafer.png"))

@@ -15,7 +15,7 @@ from ..errors import ScaralabError
 from ..tuning.spec import TuningSpec
 from .engine import MoveView, Workbench
 from .model import Session, apply_inputs, default_session, initial_tuning, save_tuning, session_from_file
-from .views import bode_figure, fields_json, loops_json, move_json, workspace_json
+from .views import HANDOFF_TOLERANCE_UM, bode_figure, fields_json, loops_json, move_json, workspace_json
 
 __all__ = ["Studio", "Answer", "STATIC_FILES"]
 
@@ -113,11 +113,12 @@ class Studio:
                 self._moves = {key: hit}  # the last run only (tuning A's is kept apart)
         return hit
 
-    def move(self, signals=None) -> dict[str, Any]:
+    def move(self, signals=None, tolerance_um: float = HANDOFF_TOLERANCE_UM) -> dict[str, Any]:
         """The scenario's move simulated with the current tuning (B), and tuning A's beside it where one is pinned;
-        ``signals``: the scope's (default the following error)."""
+        ``signals``: the scope's (default the following error); ``tolerance_um``: the wafer view's handoff band."""
         view = self._run(self.tuning)
-        return move_json(view, signals=signals, pinned=None if self._pinned is None else self._pinned[1])
+        pinned = None if self._pinned is None else self._pinned[1]
+        return move_json(view, signals=signals, pinned=pinned, tolerance_um=tolerance_um)
 
     def pin(self) -> dict[str, Any]:
         """Keep the current tuning and its run as tuning A (the scope overlays it on every later run, B)."""
@@ -190,7 +191,14 @@ class Studio:
                         isinstance(signals, list) and all(isinstance(x, str) for x in signals)
                     ):
                         return _json(400, {"error": "signals: must be a list of signal names"})
-                    return _json(200, self.move(signals))
+                    tol = data.get("tolerance_um", HANDOFF_TOLERANCE_UM)
+                    if isinstance(tol, bool) or not isinstance(tol, (int, float, str)):
+                        return _json(400, {"error": "tolerance_um: must be a number [µm]"})
+                    try:
+                        tol = float(tol)
+                    except ValueError:
+                        return _json(422, {"error": f"tolerance_um = {tol!r}: not a number [µm]"})
+                    return _json(200, self.move(signals, tol))
                 if route == "/api/pin":
                     return _json(200, self.pin())
                 if route == "/api/unpin":

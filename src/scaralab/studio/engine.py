@@ -78,13 +78,17 @@ class LoopView:
 @dataclasses.dataclass(frozen=True)
 class MoveView:
     """The scenario's move simulated by the compiled loop: time [s], the tracking error q_ref − q (T, 4) [rad, m],
-    the scope's signals by name (:data:`SCOPE_SIGNALS`, each (T, 4) in SI units),
+    the scope's signals by name (:data:`SCOPE_SIGNALS`, each (T, 4) in SI units), the wafer centre's reference path
+    (x, y) (T, 2) [m] and its error there, reference − actual (T, 2) [m] (the tool point: forward kinematics of
+    q_ref and of q),
     the figures ``scaralab simulate`` prints (``tracking_metrics``), the loop's wall time, and what stopped it
     (None: it ran to the end)."""
 
     t: np.ndarray
     error: np.ndarray
     signals: Mapping[str, np.ndarray]
+    wafer_path: np.ndarray
+    wafer_error: np.ndarray
     max_error: tuple[float, ...]
     rms_error: tuple[float, ...]
     final_error: tuple[float, ...]
@@ -265,6 +269,7 @@ class Workbench:
     def move(self, tuning: Tuning) -> MoveView:
         """The scenario's move with ``tuning``, run by the compiled simulator (as ``scaralab simulate`` runs it)."""
         from ..analysis import tracking_metrics
+        from ..model.kinematics import forward_kinematics
         from ..sim import SimulationDiverged, simulate
 
         start = time.perf_counter()
@@ -277,7 +282,10 @@ class Workbench:
         m = tracking_metrics(res)
         signals = {name: np.asarray(getattr(res, attr) if attr else res.error, float)
                    for name, (attr, _, _, _) in SCOPE_SIGNALS.items()}  # fmt: skip
-        return MoveView(t=res.t, error=res.error, signals=signals, max_error=m.max_error, rms_error=m.rms_error,
+        path = forward_kinematics(scenario.robot, res.q_ref[:, :3])[:, :2]
+        actual = forward_kinematics(scenario.robot, res.q[:, :3])[:, :2]
+        return MoveView(t=res.t, error=res.error, signals=signals, wafer_path=path, wafer_error=path - actual,
+                        max_error=m.max_error, rms_error=m.rms_error,
                         final_error=m.final_error, diverged=diverged,
                         seconds=time.perf_counter() - start)  # fmt: skip
 

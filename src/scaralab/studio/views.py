@@ -129,7 +129,71 @@ def _scale(axis: str) -> tuple[float, str]:
     return (1e6, "µm") if axis == "z" else (1e6, "µrad")
 
 
-def move_json(view: MoveView, *, signals=None, pinned: MoveView | None = None) -> dict[str, Any]:
+#: The handoff tolerance the wafer view starts with [µm]: a user setting (a station's placement tolerance; wafer
+#: handlers commonly state ±0.1 mm), changed on the page.
+HANDOFF_TOLERANCE_UM = 100.0
+
+
+def wafer_json(view: MoveView, tolerance_um: float = HANDOFF_TOLERANCE_UM, *, points: int = 1500) -> dict[str, Any]:
+    """The wafer centre's error in the plane: its reference path [mm] coloured by |error| [µm] with the worst point
+    marked, and |error| over time against the handoff tolerance band; the worst point and the time outside the band
+    at the end of the move (after the reference stops)."""
+    tol = float(tolerance_um)
+    if not (math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tolerance_um = {tolerance_um!r}: the handoff tolerance must be a finite number > 0 [µm]")
+    mag = np.hypot(view.wafer_error[:, 0], view.wafer_error[:, 1]) * 1e6
+    k = int(np.argmax(mag))
+    step = max(1, view.t.size // points)
+    path = view.wafer_path * 1e3
+    moving = np.flatnonzero(np.any(np.abs(np.diff(path, axis=0)) > 0, axis=1))
+    t_end = float(view.t[moving[-1] + 1]) if moving.size else float(view.t[0])
+    # from when on, after the reference stops, the error stays inside the band (None: still outside at the end)
+    outside = np.flatnonzero((view.t >= t_end) & (mag > tol))
+    if not outside.size:
+        settled = t_end
+    elif outside[-1] + 1 < view.t.size:
+        settled = float(view.t[outside[-1] + 1])
+    else:
+        settled = None
+    t = np.round(view.t[::step], 6).tolist()
+    data = [
+        {"type": "scatter", "mode": "markers", "x": np.round(path[::step, 0], 4).tolist(),
+         "y": np.round(path[::step, 1], 4).tolist(), "xaxis": "x", "yaxis": "y", "name": "reference path",
+         "marker": {"size": 4, "color": np.round(mag[::step], 3).tolist(), "colorscale": "Viridis",
+                    "colorbar": {"title": {"text": "|e| [µm]"}, "x": 0.45}}, "showlegend": False},
+        {"type": "scatter", "mode": "markers", "x": [round(float(path[k, 0]), 4)], "y": [round(float(path[k, 1]), 4)],
+         "xaxis": "x", "yaxis": "y", "name": f"worst {mag[k]:.1f} µm at {view.t[k]:.3f} s",
+         "marker": {"symbol": "star", "size": 14, "color": "#d62728"}},
+        {"type": "scatter", "mode": "lines", "x": t, "y": np.round(mag[::step], 3).tolist(), "xaxis": "x2",
+         "yaxis": "y2", "name": "|e| wafer centre", "line": {"color": COLOURS[0], "width": 1.2}},
+        {"type": "scatter", "mode": "lines", "x": [t[0], t[-1]], "y": [tol, tol], "xaxis": "x2", "yaxis": "y2",
+         "name": f"handoff tolerance {tol:g} µm", "line": {"color": "#2ca02c", "dash": "dash"}},
+        {"type": "scatter", "mode": "markers", "x": [round(float(view.t[k]), 6)], "y": [round(float(mag[k]), 3)],
+         "xaxis": "x2", "yaxis": "y2", "showlegend": False,
+         "marker": {"symbol": "star", "size": 12, "color": "#d62728"}},
+    ]  # fmt: skip
+    layout = {
+        "margin": {"l": 60, "r": 10, "t": 30, "b": 40}, "legend": {"orientation": "h", "x": 0.5, "y": 1.0,
+                                                                    "yanchor": "bottom"},
+        "xaxis": {"domain": [0.0, 0.4], "title": {"text": "x [mm]"}, "anchor": "y"},
+        "yaxis": {"title": {"text": "y [mm]"}, "scaleanchor": "x", "anchor": "x"},
+        "xaxis2": {"domain": [0.55, 1.0], "title": {"text": "t [s]"}, "anchor": "y2"},
+        "yaxis2": {"title": {"text": "|e| [µm]"}, "anchor": "x2", "rangemode": "tozero"},
+        "uirevision": "wafer",
+    }  # fmt: skip
+    return {
+        "figure": {"data": data, "layout": layout},
+        "worst_um": float(mag[k]),
+        "worst_t": float(view.t[k]),
+        "worst_xy_mm": [float(path[k, 0]), float(path[k, 1])],
+        "tolerance_um": tol,
+        "reference_end_s": t_end,
+        "inside_from_s": settled,
+    }
+
+
+def move_json(view: MoveView, *, signals=None, pinned: MoveView | None = None,
+              tolerance_um: float = HANDOFF_TOLERANCE_UM) -> dict[str, Any]:  # fmt: skip
     """The simulated move's figures per axis (µrad, µm for Z; with ``pinned``, tuning A's beside them) and the scope
     figure of ``signals`` (names of :data:`~scaralab.studio.engine.SCOPE_SIGNALS`; default the following error)."""
     rows = []
@@ -142,7 +206,7 @@ def move_json(view: MoveView, *, signals=None, pinned: MoveView | None = None) -
         rows.append(row)
     chosen = _signals(signals)
     return {"axes": rows, "diverged": view.diverged, "seconds": view.seconds, "signals": list(SCOPE_SIGNALS),
-            "shown": chosen, "pinned": pinned is not None,
+            "shown": chosen, "pinned": pinned is not None, "wafer": wafer_json(view, tolerance_um),
             "figure": move_figure(view, signals=chosen, pinned=pinned)}  # fmt: skip
 
 

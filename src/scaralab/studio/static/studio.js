@@ -186,12 +186,15 @@ async function move() {
   status.className = "status busy"; status.textContent = "simulating…";
   let r;
   try {
-    r = await api("/api/move", { signals: studio.signals || null });
+    r = await api("/api/move", { signals: studio.signals || null, tolerance_um: document.getElementById("wafer-tol").value });
   } catch (e) {
     status.className = "status"; status.textContent = "error: " + e.message;
+    if (e.message.startsWith("tolerance_um")) document.getElementById("wafer-tol").classList.add("bad");
+    studio.moveDone = seq;
     return;
   }
   if (seq !== studio.moveSeq) return;
+  document.getElementById("wafer-tol").classList.remove("bad");
   const t = document.getElementById("move-table");
   t.replaceChildren();
   const cols = r.pinned ? ["max_error", "a_max_error", "rms_error", "final_error"] : ["max_error", "rms_error", "final_error"];
@@ -207,6 +210,13 @@ async function move() {
     }
   }
   showSignals(r.signals, r.shown);
+  const w = r.wafer;
+  await Plotly.react("wafer", w.figure.data, w.figure.layout, { displaylogo: false, responsive: true });
+  const ws = document.getElementById("wafer-status");
+  ws.dataset.worst = String(w.worst_um);
+  ws.textContent = "worst " + w.worst_um.toFixed(1) + " µm at " + w.worst_t.toFixed(3) + " s; " +
+    (w.inside_from_s === null ? "still outside the band at the end" :
+      "inside ±" + w.tolerance_um + " µm from " + w.inside_from_s.toFixed(3) + " s (the reference stops at " + w.reference_end_s.toFixed(3) + " s)");
   await Plotly.react("move", r.figure.data, r.figure.layout, { displaylogo: false, responsive: true });
   status.className = "status";
   status.textContent = r.diverged ? "diverged: " + r.diverged : "simulated in " + (r.seconds * 1000).toFixed(0) + " ms";
@@ -248,6 +258,7 @@ async function fileRequest(path, kind) {
 }
 
 document.getElementById("workspace-show").addEventListener("click", () => { studio.workspaceOn = true; workspace(); });
+document.getElementById("wafer-tol").addEventListener("change", () => move());
 document.getElementById("pin").addEventListener("click", () => pin(true));
 document.getElementById("unpin").addEventListener("click", () => pin(false));
 document.getElementById("save").addEventListener("click", () => fileRequest(document.getElementById("save-path").value, "save"));
