@@ -321,3 +321,14 @@ def test_wafer_view_against_the_planar_kinematics(tmp_path):
             wafer_json(view, bad)
     status, _, body = studio.handle("POST", "/api/move", json.dumps({"tolerance_um": "abc"}).encode())
     assert status == 422 and "tolerance_um" in json.loads(body)["error"]
+
+
+def test_the_command_refuses_bad_input_before_serving(tmp_path):
+    res = CliRunner().invoke(app, ["studio", str(tmp_path / "missing.toml"), "--no-browser"])
+    assert res.exit_code == 2 and "missing.toml" in res.output
+    res = CliRunner().invoke(app, ["studio", "--port", "70000", "--no-browser"])
+    assert res.exit_code == 2 and "port" in res.output
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[robot]\npreset = "paper"\n[trajectory]\nkind = "nope"\n')
+    res = CliRunner().invoke(app, ["studio", str(bad), "--no-browser"])
+    assert res.exit_code == 2 and "trajectory" in res.output
