@@ -9,6 +9,7 @@ away from the move's start. The saved scenario file is checked by running it thr
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import re
@@ -332,3 +333,36 @@ def test_the_command_refuses_bad_input_before_serving(tmp_path):
     bad.write_text('name = "x"\n[robot]\npreset = "paper"\n[trajectory]\nkind = "nope"\n')
     res = CliRunner().invoke(app, ["studio", str(bad), "--no-browser"])
     assert res.exit_code == 2 and "trajectory" in res.output
+
+
+def test_the_tuner_from_the_studio_reports_progress_and_applies(tmp_path):
+    """The studio's tuner run is scaralab.tune's (the same gains), its progress goes through the plant sides (n of
+    n) and the search, and the tuned gains are applied on request."""
+    import time
+
+    from scaralab.tuning import tune
+    from scaralab.tuning.spec import PlantSet, TuningSpec
+
+    spec = TuningSpec(plants=PlantSet(elbow_deg=(0.0, 120.0), wrist_deg=(30.0,), payloads_kg=(1.0,)))
+    studio = Studio(folder=tmp_path, spec=spec)
+    assert studio.tune_status() == {"running": False, "stage": None}
+    with pytest.raises(ValueError, match="run the tuner first"):
+        studio.tune_apply()
+    before = studio.tuning
+    studio.tune_start()
+    seen = []
+    while (s := studio.tune_status())["running"]:
+        seen.append((s["stage"], s["done"], s["total"]))
+        time.sleep(0.02)
+    assert s["stage"] == "done" and s["error"] is None and s["plants"] == 2
+    direct = tune(scenario_of(studio.session, before), spec, certify_result=False)
+    assert studio._tune["result"] == direct.config
+    stages = [x[0] for x in seen]
+    assert "search" in stages or "plant sides" in stages  # polled while it ran
+    assert all(d <= t for st, d, t in seen if st == "plant sides")
+    after = Workbench(studio.session).loops(dataclasses.replace(before, servo=direct.config))
+    assert [a["gain_margin_db"] for a in s["after"]["axes"]] == [a.gain_margin_db for a in after.axes]
+    state = studio.tune_apply()
+    assert studio.tuning.servo == direct.config and studio.tuning.elbow_deg == before.elbow_deg
+    by = {f["key"]: f["value"] for f in state["fields"]}
+    assert by["cascade.elbow.speed_p"] == direct.config.cascade.elbow.speed_p

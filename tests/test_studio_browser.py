@@ -59,7 +59,7 @@ def page(tmp_path_factory):
     from playwright.sync_api import sync_playwright
 
     folder = tmp_path_factory.mktemp("studio")
-    plants = PlantSet(elbow_deg=(0.0, 120.0), wrist_deg=(-90.0, 30.0), payloads_kg=(0.0, 1.0))  # a small map
+    plants = PlantSet(elbow_deg=(0.0, 120.0), wrist_deg=(-90.0, 30.0), payloads_kg=(1.0,))  # a small map and tuning
     studio = Studio(folder=folder, spec=TuningSpec(plants=plants))
     server, _ = start(studio)
     blocked: list[str] = []
@@ -203,9 +203,9 @@ def test_clicking_a_workspace_cell_sets_the_pose(page):
     page.click("#workspace-show")
     page.wait_for_function("studio.workspaceDone > 0 && studio.workspaceDone === studio.workspaceSeq", timeout=30_000)
     cells = page.evaluate("studio.workspaceCells")
-    assert len(cells) == 8 and all(c["stable"] for c in cells)
-    # the second panel (payload 1 kg), the cell elbow 120°, wrist -90° (categories from the bottom left)
-    box = page.locator("#workspace .draglayer .x2y2 .nsewdrag").bounding_box()
+    assert len(cells) == 4 and all(c["stable"] for c in cells)
+    # the cell elbow 120°, wrist -90° (categories from the bottom left)
+    box = page.locator("#workspace .draglayer .xy .nsewdrag").bounding_box()
     n = int(page.evaluate("studio.analyses"))
     page.mouse.click(box["x"] + 0.25 * box["width"], box["y"] + 0.25 * box["height"])
     page.wait_for_function(f"studio.analyses > {n}", timeout=30_000)
@@ -254,3 +254,18 @@ def test_wafer_view_marks_the_worst_point_and_the_band(page):
     worst = float(np.max(np.hypot(view.wafer_error[:, 0], view.wafer_error[:, 1]))) * 1e6
     assert float(page.eval_on_selector("#wafer-status", "e => e.dataset.worst")) == pytest.approx(worst, rel=1e-12)
     page.locator("#wafer").screenshot(path=str(IMAGES / "studio-wafer.png"))
+
+
+def test_the_tuner_runs_from_the_page(page):
+    page.click("#tune")
+    page.wait_for_function("studio.tuned === 1", timeout=60_000)
+    assert any(t.startswith("tuning:") for t in page.evaluate("studio.tuneLog"))
+    assert page.inner_text("#tune-status").startswith("tuned in")
+    assert page.eval_on_selector_all("#tune-table tr:has(td)", "rows => rows.length") == 4
+    tuned = page.studio._tune["result"]
+    n = int(page.evaluate("studio.analyses"))
+    page.click("#tune-apply")
+    page.wait_for_function(f"studio.analyses > {n}", timeout=30_000)
+    assert float(page.input_value("#f-cascade-shoulder-speed_p")) == tuned.cascade.shoulder.speed_p
+    assert page.studio.tuning.servo == tuned
+    page.locator("#tune-table").screenshot(path=str(IMAGES / "studio-tuner.png"))

@@ -5,17 +5,22 @@ what is wrong. One studio is one user's page on loopback: the current tuning is 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import threading
+import time
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import ScaralabError
+from ..model.records import JOINT_NAMES
 from ..tuning.spec import TuningSpec
 from .engine import MoveView, Workbench
-from .model import Session, apply_inputs, default_session, initial_tuning, save_tuning, session_from_file
-from .views import HANDOFF_TOLERANCE_UM, bode_figure, fields_json, loops_json, move_json, workspace_json
+from .model import Session, apply_inputs, default_session, initial_tuning, save_tuning, scenario_of, session_from_file
+from .views import HANDOFF_TOLERANCE_UM, bode_figure, fields_json, loops_json, move_json, number, workspace_json
 
 __all__ = ["Studio", "Answer", "STATIC_FILES"]
 
@@ -56,6 +61,7 @@ class Studio:
         self.session, self.workbench, self.tuning = session, Workbench(session, self.spec), tuning
         self._moves: dict[str, MoveView] = {}
         self._pinned: tuple | None = None
+        self._tune: dict[str, Any] = {}
 
     # ----------------------------------------------------------------------------------------- answers
 
@@ -136,6 +142,86 @@ class Studio:
         gm = min(s.min_gain_margin_db for s in self.workbench.spec.as_tuple()[:3])
         return workspace_json(view, min_gain_margin_db=gm)
 
+    # ----------------------------------------------------------------------------------------- the tuner
+
+    def tune_start(self) -> dict[str, Any]:
+        """Start ``scaralab.tune`` of the current tuning's scenario to the spec on a background thread (one at a
+        time; without the certificate, which ``scaralab tune`` adds); its progress is :meth:`tune_status`'s."""
+        with self._lock:
+            if self._tune.get("running"):
+                return self.tune_status()
+            before = self.tuning
+            self._tune = {"running": True, "stage": "starting", "done": 0, "total": 0, "error": None,
+                          "started": time.perf_counter(), "before": before, "result": None}  # fmt: skip
+        threading.Thread(target=self._tune_run, args=(before,), name="scaralab-studio-tune", daemon=True).start()
+        return self.tune_status()
+
+    def _tune_run(self, before) -> None:
+        from ..tuning import tune
+
+        def progress(stage: str, done: int, total: int) -> None:
+            with self._lock:
+                self._tune.update(stage=stage, done=done, total=total)
+
+        try:
+            result = tune(scenario_of(self.session, before), self.workbench.spec, certify_result=False,
+                          progress=progress)  # fmt: skip
+            after = dataclasses.replace(before, servo=result.config)
+            summary = {
+                "before": loops_json(self.workbench.loops(before)),
+                "after": loops_json(self.workbench.loops(after)),
+                "binding": [
+                    {
+                        "axis": b.axis,
+                        "constraint": b.constraint,
+                        "value": number(b.value),
+                        "limit": number(b.limit),
+                        "plant": b.plant,
+                    }
+                    for b in result.binding
+                ],  # fmt: skip
+                "evaluations": result.evaluations,
+                "plants": len(result.plants),
+                "worst": [
+                    {
+                        "axis": name,
+                        "gain_margin_db": number(np.min(result.metrics.gm_db[:, j])),
+                        "phase_margin_deg": number(np.min(result.metrics.pm_deg[:, j])),
+                        "peak_sensitivity": number(np.max(result.metrics.ms[:, j])),
+                    }
+                    for j, name in enumerate(JOINT_NAMES)
+                ],  # fmt: skip
+            }
+            with self._lock:
+                self._tune.update(running=False, stage="done", result=result.config, summary=summary,
+                                  seconds=time.perf_counter() - self._tune["started"])  # fmt: skip
+        except Exception as exc:  # noqa: BLE001 - any failure of the run is reported to the page, named
+            with self._lock:
+                self._tune.update(running=False, stage="failed", error=f"{type(exc).__name__}: {exc}",
+                                  seconds=time.perf_counter() - self._tune["started"])  # fmt: skip
+
+    def tune_status(self) -> dict[str, Any]:
+        """The tuner's stage, its count (plants built, candidates evaluated), the time so far, and when done the
+        margins before and after at the pose, the worst over the plant set and the binding constraints."""
+        with self._lock:
+            job = dict(self._tune)
+        if not job:
+            return {"running": False, "stage": None}
+        out = {k: job.get(k) for k in ("running", "stage", "done", "total", "error")}
+        out["seconds"] = job.get("seconds", time.perf_counter() - job["started"])
+        if job.get("summary") is not None:
+            out.update(job["summary"])
+        return out
+
+    def tune_apply(self) -> dict[str, Any]:
+        """Put the tuned gains into the current tuning (the pose and payload as they are now)."""
+        with self._lock:
+            config = self._tune.get("result")
+            if config is None:
+                raise ValueError("no tuning to apply: run the tuner first")
+            self.tuning = dataclasses.replace(self.tuning, servo=config)
+        return self.state()
+
     def save(self, path: str) -> dict[str, Any]:
         """Write the current tuning as a scenario file (relative paths from the studio's folder)."""
         target = Path(path).expanduser()
@@ -199,6 +285,12 @@ class Studio:
                     except ValueError:
                         return _json(422, {"error": f"tolerance_um = {tol!r}: not a number [µm]"})
                     return _json(200, self.move(signals, tol))
+                if route == "/api/tune":
+                    return _json(200, self.tune_start())
+                if route == "/api/tune/status":
+                    return _json(200, self.tune_status())
+                if route == "/api/tune/apply":
+                    return _json(200, self.tune_apply())
                 if route == "/api/pin":
                     return _json(200, self.pin())
                 if route == "/api/unpin":

@@ -166,11 +166,12 @@ class LoopSet:
 
     ``config`` fixes what the part holds (the current loop gains, the sensing filters, the servo and current rates);
     ``conditions`` the sensing (ideal velocity or the filtered difference) and viscous friction; ``delay`` the
-    computation delay [servo samples]; ``nominal`` the controller's model.
+    computation delay [servo samples]; ``nominal`` the controller's model; ``progress(done, total)``, if given, is
+    called after each plant's part is built.
     """
 
     def __init__(self, config: ServoConfig, nominal: Robot, plants: list[Plant], conditions: Conditions, delay: int,
-                 frequencies: np.ndarray | None = None):  # fmt: skip
+                 frequencies: np.ndarray | None = None, *, progress=None):  # fmt: skip
         import control as ct  # imported here: python-control takes seconds to import
 
         self.config, self.nominal, self.plants, self.conditions, self.delay = config, nominal, plants, conditions, delay
@@ -179,7 +180,7 @@ class LoopSet:
         self.w = np.asarray(w, float)
         names = _loops._names
         ss, freq = [], []
-        for p in plants:
+        for k, p in enumerate(plants):
             parts = [_loops._plant(p.robot, p.q, config, conditions, nominal), _loops._delay_line(delay, self.ts),
                      _loops._sensing(config, conditions)[0]]  # fmt: skip
             side = ct.interconnect(parts, inplist=names("c"), outlist=names("q", "w"), check_unused=False, name="side")
@@ -188,6 +189,8 @@ class LoopSet:
                 raise ValueError("the plant side has a direct feedthrough: the closed-loop formula needs D = 0")
             ss.append((a, b, c))
             freq.append(_loops._freq((a, b, c, d), self.w, self.ts))  # (n_w, 8, 4)
+            if progress is not None:
+                progress(k + 1, len(plants))
         self._ss = ss
         self._g = np.stack(freq)  # (n_plants, n_w, 8, 4): c -> (q, w) on the grid
         self.kt = np.array([[dd.motor.torque_constant for dd in p.robot.drives.as_tuple()] for p in plants])

@@ -200,7 +200,7 @@ def _tightened(spec: TuningSpec) -> TuningSpec:
 
 def tune(scenario: Scenario, spec: TuningSpec | None = None, *, law: str | None = None, certify_result: bool = True,
          frequencies=None, workers: int | None = None, cache=None, schedule: bool = False,
-         outer_loops: str | None = None) -> TuningResult:  # fmt: skip
+         outer_loops: str | None = None, progress=None) -> TuningResult:  # fmt: skip
     """Tune ``scenario``'s controller (or the law ``law`` on its robot) to ``spec`` (default :class:`TuningSpec`)
     at every plant of the spec's set: the tuned :class:`ServoConfig` with the loops on every plant, the binding
     constraint per axis and (``certify_result``) the exact certificate. :class:`TuningInfeasible` names the binding
@@ -210,7 +210,10 @@ def tune(scenario: Scenario, spec: TuningSpec | None = None, *, law: str | None 
     depends on has changed (:mod:`scaralab.tuning.cache`); None: always computed. ``schedule``: a cascade law's speed
     loop with a gain schedule over the pose (speed gains ∝ M̂_jj(q), :func:`~scaralab.tuning.tuner.cascade_family`).
     ``outer_loops``: computed torque's outer loops to tune, ``"pid"`` or ``"hinf"`` (the tuner's H∞ family); None:
-    the scenario's (H∞ where all its state-space outer loops are H∞ designs, else its PID).
+    the scenario's (H∞ where all its state-space outer loops are H∞ designs, else its PID). ``progress(stage, done,
+    total)``, if given, is called as the work goes on: "plant sides" (done of total plants built), "search" (done
+    candidates evaluated, total 0: not known ahead), "certificate" (0 of 1, then 1 of 1), "cache" (1 of 1: read
+    back).
     """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: must be a Scenario, not {type(scenario).__name__}")
@@ -255,8 +258,10 @@ def tune(scenario: Scenario, spec: TuningSpec | None = None, *, law: str | None 
 
     def compute() -> TuningResult:
         seed_cfg = family.config(np.full(4, family.lo), family.shapes[0])
-        loops = LoopSet(seed_cfg, nominal, plants, cond_t, delay, frequencies)
-        found = search(loops, family, _tightened(spec))
+        report = progress if progress is not None else (lambda stage, done, total: None)
+        loops = LoopSet(seed_cfg, nominal, plants, cond_t, delay, frequencies,
+                        progress=lambda k, n: report("plant sides", k, n))  # fmt: skip
+        found = search(loops, family, _tightened(spec), progress=lambda n: report("search", n, 0))
         m = found.metrics  # the loops of found.config on every plant (the search's last evaluation)
         objective = {
             "kind": spec.objective,
@@ -268,7 +273,9 @@ def tune(scenario: Scenario, spec: TuningSpec | None = None, *, law: str | None 
         result = TuningResult(name, spec, found.config, family, params, plants, m, _binding(m, spec, plants), objective,
                               found.evaluations, time.perf_counter() - t0)  # fmt: skip
         if certify_result:
+            report("certificate", 0, 1)
             result = dataclasses.replace(result, certificate=certify(result, scenario, workers=workers))
+            report("certificate", 1, 1)
         return result
 
     if cache is None or cache is False:
@@ -281,6 +288,8 @@ def tune(scenario: Scenario, spec: TuningSpec | None = None, *, law: str | None 
     with _cache.entry_lock(folder, key):  # a second process tuning the same waits, then reads it
         entry = _cache.load_entry(folder, key)
         if entry is not None and (entry["certificate"] is not None or not certify_result):
+            if progress is not None:
+                progress("cache", 1, 1)
             return TuningResult(name, spec, entry["config"], family, entry["parameters"], plants, entry["metrics"],
                                 entry["binding"], entry["objective"], entry["evaluations"], entry["wall_s"],
                                 entry["certificate"] if certify_result else None, from_cache=True)  # fmt: skip

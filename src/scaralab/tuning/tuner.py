@@ -263,11 +263,13 @@ class SearchResult:
 
 
 class _Counter:
-    def __init__(self, loops: LoopSet, family: Family):
-        self.loops, self.family, self.n = loops, family, 0
+    def __init__(self, loops: LoopSet, family: Family, progress=None):
+        self.loops, self.family, self.n, self.progress = loops, family, 0, progress
 
     def __call__(self, scales, shapes) -> LoopMetrics:
         self.n += 1
+        if self.progress is not None:
+            self.progress(self.n)
         try:
             cfg = _mixed_config(self.family, scales, shapes)
         except ScaralabError:
@@ -336,9 +338,10 @@ def _raise(evaluate, family: Family, spec: TuningSpec, shapes, n_scan: int = 12,
     return cur, ok
 
 
-def search(loops: LoopSet, family: Family, spec: TuningSpec) -> SearchResult:
-    """The family's best gains on ``loops`` for ``spec`` (module docstring); :class:`TuningInfeasible` if none."""
-    evaluate = _Counter(loops, family)
+def search(loops: LoopSet, family: Family, spec: TuningSpec, *, progress=None) -> SearchResult:
+    """The family's best gains on ``loops`` for ``spec`` (module docstring); :class:`TuningInfeasible` if none.
+    ``progress(evaluations)``, if given, is called after each candidate's evaluation."""
+    evaluate = _Counter(loops, family, progress)
     per_shape = {}
     for shape in family.shapes:
         shapes = (shape,) * 4

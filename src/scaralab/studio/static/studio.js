@@ -246,6 +246,58 @@ async function pin(on) {
   await move();
 }
 
+function tuneText(r) {
+  const t = r.seconds.toFixed(1) + " s";
+  if (r.running) {
+    if (r.stage === "plant sides") return "tuning: plant sides " + r.done + "/" + r.total + " built, " + t;
+    if (r.stage === "search") return "tuning: " + r.done + " candidates evaluated, " + t;
+    return "tuning: " + r.stage + ", " + t;
+  }
+  if (r.error) return "tuner failed: " + r.error;
+  return "tuned in " + t + ": " + r.evaluations + " candidates on " + r.plants + " plants (not certified: scaralab tune certifies)";
+}
+
+function showTuned(r) {
+  const t = document.getElementById("tune-table");
+  t.replaceChildren();
+  t.createTHead().insertRow().innerHTML = "<th>axis</th><th>GM before → after [dB]</th><th>PM before → after [deg]</th>" +
+    "<th>M_s before → after</th><th>worst over the set: GM / PM / M_s</th><th>binding</th>";
+  r.after.axes.forEach((a, j) => {
+    const b = r.before.axes[j], w = r.worst[j], bind = r.binding[j], tr = t.insertRow();
+    tr.insertCell().outerHTML = "<th>" + a.name + "</th>";
+    tr.insertCell().textContent = fmt(b.gain_margin_db, "") + " → " + fmt(a.gain_margin_db, "");
+    tr.insertCell().textContent = fmt(b.phase_margin_deg, "") + " → " + fmt(a.phase_margin_deg, "");
+    tr.insertCell().textContent = fmt(b.peak_sensitivity, "peak_sensitivity") + " → " + fmt(a.peak_sensitivity, "peak_sensitivity");
+    tr.insertCell().textContent = fmt(w.gain_margin_db, "") + " / " + fmt(w.phase_margin_deg, "") + " / " + fmt(w.peak_sensitivity, "peak_sensitivity");
+    const c = tr.insertCell(); c.className = "hint"; c.textContent = bind.constraint + " at " + bind.plant;
+  });
+}
+
+async function tune() {
+  const status = document.getElementById("tune-status");
+  document.getElementById("tune").disabled = true;
+  let r = await api("/api/tune", {});
+  status.className = "status busy";
+  studio.tuneLog = [];
+  while (r.running) {
+    status.textContent = tuneText(r);
+    studio.tuneLog.push(status.textContent);
+    await new Promise((done) => setTimeout(done, 250));
+    r = await api("/api/tune/status", {});
+  }
+  status.className = "status";
+  status.textContent = tuneText(r);
+  document.getElementById("tune").disabled = false;
+  if (!r.error) { showTuned(r); document.getElementById("tune-apply").disabled = false; }
+  studio.tuned = (studio.tuned || 0) + 1;
+}
+
+async function tuneApply() {
+  buildForm(await api("/api/tune/apply", {}));
+  document.getElementById("tune-apply").disabled = true;
+  await analyze(null);
+}
+
 async function fileRequest(path, kind) {
   const status = document.getElementById("file-status");
   try {
@@ -259,6 +311,8 @@ async function fileRequest(path, kind) {
 
 document.getElementById("workspace-show").addEventListener("click", () => { studio.workspaceOn = true; workspace(); });
 document.getElementById("wafer-tol").addEventListener("change", () => move());
+document.getElementById("tune").addEventListener("click", () => tune());
+document.getElementById("tune-apply").addEventListener("click", () => tuneApply());
 document.getElementById("pin").addEventListener("click", () => pin(true));
 document.getElementById("unpin").addEventListener("click", () => pin(false));
 document.getElementById("save").addEventListener("click", () => fileRequest(document.getElementById("save-path").value, "save"));
