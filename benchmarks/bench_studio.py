@@ -77,13 +77,16 @@ def run() -> dict:
             for axis in AXES:
                 key = f"cascade.{axis}.speed_p"
                 change(key, "81")  # warm-up
-                page_s, server_s = [], []
+                page_s, parts = [], {"server": [], "request": [], "table": [], "plot": []}
                 for k in range(N_CHANGES):
                     t = change(key, "82" if k % 2 == 0 else "80")
                     page_s.append(t["ms"] / 1e3)
-                    server_s.append(t["server_ms"] / 1e3)
+                    for part, values in parts.items():
+                        values.append(t[f"{part}_ms"] / 1e3)
                 passed = statistics.median(page_s) < TARGET_S
-                results[axis] = {**_stats(page_s), "server": _stats(server_s), "pass": passed}
+                # server: the loop computation; request: from the change to the answer parsed (server included);
+                # table: the margins table; plot: Plotly's redraw of the Bode plot to the next frame
+                results[axis] = {**_stats(page_s), **{p: _stats(v) for p, v in parts.items()}, "pass": passed}
             ctx.close()
         ref = []
         sc = scenario_of(studio.session, studio.tuning)

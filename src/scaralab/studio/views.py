@@ -119,6 +119,12 @@ def bode_figure(view: LoopView) -> dict[str, Any]:
                          "line": {"color": COLOURS[k], "width": 1.5}})  # fmt: skip
         phase = np.degrees(np.unwrap(np.angle(axis.open_loop)))[idx]
         phase = phase - 360.0 * np.ceil(phase[0] / 360.0)  # the low-frequency phase in (−360°, 0°]
+        # a fixed range in steps of 90°: a small gain change leaves it as it is, and Plotly redraws no axis
+        layout[f"yaxis{2 * n}"]["range"] = [
+            90.0 * math.floor(np.min(phase) / 90.0),
+            90.0 * math.ceil(np.max(phase) / 90.0),
+        ]
+        layout[f"yaxis{2 * n}"]["dtick"] = 90
         data.append({"type": "scatter", "mode": "lines", "x": f, "y": np.round(phase, 3).tolist(), "xaxis": xb,
                      "yaxis": yp, "name": "∠L", "legendgroup": "L", "showlegend": False,
                      "line": {"color": COLOURS[0], "width": 1.5}})  # fmt: skip
