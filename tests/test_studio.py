@@ -366,3 +366,30 @@ def test_the_tuner_from_the_studio_reports_progress_and_applies(tmp_path):
     assert studio.tuning.servo == direct.config and studio.tuning.elbow_deg == before.elbow_deg
     by = {f["key"]: f["value"] for f in state["fields"]}
     assert by["cascade.elbow.speed_p"] == direct.config.cascade.elbow.speed_p
+
+
+def test_the_server_answers_its_own_page_only():
+    """A request for another host name (DNS rebinding) and a POST that is not JSON (another site's plain form) are
+    refused; the page's own requests are answered."""
+    import http.client
+
+    from scaralab.studio import start
+
+    server, _ = start(Studio())
+    port = server.server_address[1]
+    try:
+
+        def ask(method, path, body=None, headers=None):
+            con = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+            con.request(method, path, body=body, headers=headers or {})
+            r = con.getresponse()
+            r.read()
+            con.close()
+            return r.status
+
+        assert ask("GET", "/api/state") == 200
+        assert ask("GET", "/api/state", headers={"Host": "evil.example:80"}) == 421
+        assert ask("POST", "/api/save", b'{"path": "x.toml"}', {"Content-Type": "text/plain"}) == 415
+        assert ask("POST", "/api/save", b"{}", {"Content-Type": "application/json"}) == 400
+    finally:
+        server.shutdown()

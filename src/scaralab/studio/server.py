@@ -23,6 +23,16 @@ def _handler(studio: Studio):
 
         def _answer(self, method: str) -> None:
             body = b""
+            # another site's page in the same browser may send requests to 127.0.0.1: a Host that is not this
+            # server's (DNS rebinding) and a POST that is not JSON (a plain form, which needs no CORS preflight) are
+            # refused, so only the studio's own page can change or save the tuning
+            port = self.server.server_address[1]
+            if self.headers.get("Host", "") not in (f"{HOST}:{port}", f"localhost:{port}"):
+                self.send_error(421, "this server answers requests for its own address only")
+                return
+            if method == "POST" and not self.headers.get("Content-Type", "").startswith("application/json"):
+                self.send_error(415, "the studio's requests are JSON")
+                return
             if method == "POST":
                 n = int(self.headers.get("Content-Length") or 0)
                 if n > MAX_BODY:
