@@ -166,7 +166,7 @@ def wafer_json(view: MoveView, tolerance_um: float = HANDOFF_TOLERANCE_UM, *, po
         {"type": "scatter", "mode": "markers", "x": np.round(path[::step, 0], 4).tolist(),
          "y": np.round(path[::step, 1], 4).tolist(), "xaxis": "x", "yaxis": "y", "name": "reference path",
          "marker": {"size": 4, "color": np.round(mag[::step], 3).tolist(), "colorscale": "Viridis",
-                    "colorbar": {"title": {"text": "|e| [µm]"}, "x": 0.45}}, "showlegend": False},
+                    "colorbar": {"title": {"text": "|e| [µm]"}, "x": 0.42, "thickness": 14}}, "showlegend": False},
         {"type": "scatter", "mode": "markers", "x": [round(float(path[k, 0]), 4)], "y": [round(float(path[k, 1]), 4)],
          "xaxis": "x", "yaxis": "y", "name": f"worst {mag[k]:.1f} µm at {view.t[k]:.3f} s",
          "marker": {"symbol": "star", "size": 14, "color": "#d62728"}},
@@ -181,9 +181,9 @@ def wafer_json(view: MoveView, tolerance_um: float = HANDOFF_TOLERANCE_UM, *, po
     layout = {
         "margin": {"l": 60, "r": 10, "t": 30, "b": 40}, "legend": {"orientation": "h", "x": 0.5, "y": 1.0,
                                                                     "yanchor": "bottom"},
-        "xaxis": {"domain": [0.0, 0.4], "title": {"text": "x [mm]"}, "anchor": "y"},
+        "xaxis": {"domain": [0.0, 0.38], "title": {"text": "x [mm]"}, "anchor": "y"},
         "yaxis": {"title": {"text": "y [mm]"}, "scaleanchor": "x", "anchor": "x"},
-        "xaxis2": {"domain": [0.55, 1.0], "title": {"text": "t [s]"}, "anchor": "y2"},
+        "xaxis2": {"domain": [0.6, 1.0], "title": {"text": "t [s]"}, "anchor": "y2"},
         "yaxis2": {"title": {"text": "|e| [µm]"}, "anchor": "x2", "rangemode": "tozero"},
         "uirevision": "wafer",
     }  # fmt: skip

@@ -309,7 +309,11 @@ async function fileRequest(path, kind) {
   }
 }
 
-document.getElementById("workspace-show").addEventListener("click", () => { studio.workspaceOn = true; workspace(); });
+document.getElementById("workspace-show").addEventListener("click", () => {
+  studio.workspaceOn = true;
+  document.getElementById("workspace").hidden = false;
+  workspace();
+});
 document.getElementById("wafer-tol").addEventListener("change", () => move());
 document.getElementById("tune").addEventListener("click", () => tune());
 document.getElementById("tune-apply").addEventListener("click", () => tuneApply());
