@@ -5,7 +5,8 @@ The page is loaded with the network blocked twice over: Chromium resolves no hos
 request the page makes to any other address is aborted and recorded (the test fails on any). Then: a gain changed
 in a field redraws margins and Bode values equal to those of ``scaralab.loop_analysis`` for those gains; bad values
 are named beside their fields and the page keeps working; an unstable loop reads "unstable"; the tuning saved from
-the page runs in ``scaralab simulate`` to the figures the page shows. The screenshots in docs/images/ are taken here.
+the page runs in ``scaralab simulate`` to the figures the page shows. The screenshots in docs/images/ are taken here
+(with SCARALAB_DOCS_SCREENSHOTS set).
 """
 
 from __future__ import annotations
@@ -29,7 +30,14 @@ from scaralab.studio.views import plot_indices
 from scaralab.tuning.spec import PlantSet, TuningSpec
 
 ROOT = Path(__file__).resolve().parent.parent
-IMAGES = ROOT / "docs" / "images"
+# The screenshots of docs/studio.md are taken by these tests: into docs/images/ when SCARALAB_DOCS_SCREENSHOTS is
+# set (`SCARALAB_DOCS_SCREENSHOTS=1 .venv/bin/python -m pytest tests/test_studio_browser.py`), else into a folder of
+# the run's own, so that a test run leaves the tracked images as they are.
+IMAGES = (
+    ROOT / "docs" / "images"
+    if os.environ.get("SCARALAB_DOCS_SCREENSHOTS")
+    else Path(tempfile.mkdtemp(prefix="scaralab-studio-screenshots-"))
+)
 
 #: Chromium's switches for a headless run on a machine with no display, no network and no profile of its own.
 CHROMIUM_ARGS = (
