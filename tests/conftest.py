@@ -75,6 +75,7 @@ LONGEST_FIRST = (
     "test_tuning_hinf.py",
     "test_codegen.py",
     "test_codegen_fixed.py",
+    "test_studio_browser.py",
     "test_sweeps.py",
     "test_excitation.py",
     "contract/test_law_contract.py",
