@@ -10,7 +10,8 @@ and the rest of the toolkit: ``scaralab.trajectory`` (moves, stations, limits), 
 laws), ``scaralab.synthesis`` (gains from specs), ``scaralab.simulate`` with ``scaralab.load_scenario`` (the
 simulator), ``scaralab.analysis`` (metrics), ``scaralab.experiments`` (the paper's experiments),
 ``scaralab.report`` (the reproduction's report), ``scaralab.sweep`` with ``scaralab.sweeps`` (Monte-Carlo and
-grid sweeps), ``scaralab.tune`` with ``scaralab.tuning`` (gains tuned to a specification at every pose and payload)
+grid sweeps), ``scaralab.tune`` with ``scaralab.tuning`` (gains tuned to a specification at every pose and payload),
+``scaralab.throughput`` with ``scaralab.cycle`` (wafers per hour: the fastest transfer that settles in closed loop)
 and ``scaralab.viz`` (figures).
 """
 
@@ -48,7 +49,7 @@ __all__ = [
 
 # Subpackages loaded on first use (``scaralab.experiments`` …): they bring matplotlib and python-control, which a
 # plain ``import scaralab`` (and the CLI's start) need not pay for.
-_LAZY = ("experiments", "report", "synthesis", "sweeps", "tuning", "viz")
+_LAZY = ("cycle", "experiments", "report", "synthesis", "sweeps", "tuning", "viz")
 
 
 #: Functions of the lazy subpackages reachable as ``scaralab.<name>``.
@@ -58,6 +59,7 @@ _LAZY_FUNCTIONS = {
     "design_hinf": "synthesis",
     "sweep": "sweeps",
     "tune": "tuning",
+    "throughput": "cycle",
 }
 
 

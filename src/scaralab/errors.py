@@ -12,6 +12,9 @@ __all__ = [
     "ConfigFileError",
     "UnreachableError",
     "PoorlyExcitedError",
+    "ThroughputError",
+    "InfeasibleToleranceError",
+    "ScheduleError",
 ]
 
 
@@ -87,3 +90,23 @@ class UnreachableError(ScaralabError, ValueError):
             f"target unreachable{where}: wrist centre would be {self.distance:.6g} m from the shoulder axis, "
             f"{side}; reachable annulus is [{self.reach_min:.6g}, {self.reach_max:.6g}] m"
         )
+
+
+class ThroughputError(ScaralabError, ValueError):
+    """A throughput study (``scaralab.throughput``) could not find a move that meets its specification."""
+
+
+class InfeasibleToleranceError(ThroughputError):
+    """No duration of a move brings the wafer centre within the handoff tolerance: even the slowest move tried
+    holds a larger error (``floor`` [m], in the ``direction`` "plane" or "z"; ``axis`` the joint with the largest
+    following error there)."""
+
+    def __init__(self, message: str, *, move: str, direction: str, axis: str, floor: float, tolerance: float):
+        self.move, self.direction, self.axis = move, direction, axis
+        self.floor, self.tolerance = float(floor), float(tolerance)
+        super().__init__(message)
+
+
+class ScheduleError(ScaralabError, ValueError):
+    """A transfer schedule that cannot be carried out: a station it names is missing, no path joins two of its
+    stations, or the wafer's route runs in a cycle."""

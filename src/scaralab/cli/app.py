@@ -30,6 +30,7 @@ from .reproduce_cmd import reproduce
 from .result_cmd import plot
 from .size_cmd import size_drives_command
 from .sweep_cmd import sweep_app
+from .throughput_cmd import throughput_command
 from .tune_cmd import tune
 
 app = typer.Typer(
@@ -250,6 +251,7 @@ def simulate(
 
 
 app.command("plan")(plan)
+app.command("throughput")(throughput_command)
 app.command("excite")(excite)
 app.command("identify")(identify)
 app.command("reproduce")(reproduce)
