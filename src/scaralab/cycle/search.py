@@ -204,7 +204,7 @@ class MoveRunner:
 
     def judge(self, k: float, res, *, robot: Robot | None = None) -> Candidate:
         """The candidate of scale ``k`` from its run ``res`` (a result or a SimulationDiverged)."""
-        spec, robot = self.spec, self.true if robot is None else robot
+        spec, robot, k = self.spec, self.true if robot is None else robot, float(k)
         T = k * self.move.planned_duration
         if isinstance(res, SimulationDiverged):
             return Candidate(k, T, False, "diverged", math.nan, math.nan, math.inf, math.inf, math.nan, "")
