@@ -11,10 +11,11 @@ Cases:
   is timed in the same process beforehand as the machine's yardstick (``reference_run_s``); the load average is
   recorded (the machine is shared).
 * ``dense_scan`` — one move (``pick chamber_a / extend``, a 10 µm plane tolerance, so that the tolerance limits
-  it): the search's answer against a dense scan of 0.5 % log spacing over the search's whole range; the true
-  minimum is the fastest feasible scale of the scan. Target: the found scale within 1 % of it (and no feasible scale
-  of the scan faster than the found one by more than 1 %). The scan's monotonicity is recorded: how often the
-  feasibility changes along the scan, and how often the error held grows as the move slows down.
+  it): the search's answer against a dense scan of 0.5 % log spacing over 0.3 … 2.5; the true minimum is the
+  fastest scale of the scan from which it stays feasible over the next 1 % (near the boundary the settling error
+  jitters by a few per cent, so single scales just below it pass: the fastest feasible scale of the scan is
+  recorded too). Target: the found scale within 1 % of the true minimum. The scan's monotonicity is recorded: how
+  often the feasibility changes along the scan, and how often the error held grows as the move slows down.
 * ``controllers`` (left out with ``--no-compare``) — the four controllers of ``scaralab.cycle.CONTROLLERS`` on the
   same layout and conditions, with the friction-only grip (μ = 0.25) and with a vacuum grip (60 kPa on 300 mm² of
   pads): wafers per hour, the seconds per cycle each saves against the independent cascade.
@@ -88,11 +89,16 @@ def _dense(layout, sc):
     move = next(m for m in moves_of(plan.trajectory) if m.label == "pick chamber_a / extend")
     runner = MoveRunner(sc, spec, move)
     found, w_found, _ = _timed(lambda: find_move(runner))
-    n = int(np.ceil(np.log(spec.scale_max / spec.scale_min) / np.log(1.005))) + 1
-    scales = np.geomspace(spec.scale_min, spec.scale_max, n)
+    n = int(np.ceil(np.log(2.5 / 0.3) / np.log(1.005))) + 1
+    scales = np.geomspace(0.3, 2.5, n)
     scan, w_scan, _ = _timed(lambda: runner.run(scales))
     ok = np.array([c.feasible for c in scan])
-    k_true = float(scales[ok][0]) if ok.any() else float("nan")
+    k_any = float(scales[ok][0]) if ok.any() else float("nan")
+    # the fastest scale from which the scan stays feasible over the next 1 % of scale (a feasible region, not a
+    # single scale that the settling error's jitter lets through)
+    span = int(np.ceil(np.log(1.01) / np.log(1.005)))
+    steady = [i for i in range(len(scales) - span) if ok[i : i + span + 1].all()]
+    k_true = float(scales[steady[0]]) if steady else float("nan")
     k = found.found.scale
     err = np.array([c.plane_error for c in scan])
     tol_or_ok = np.array([c.reason in ("", "tolerance") for c in scan])
@@ -108,8 +114,10 @@ def _dense(layout, sc):
         "limit": found.limit,
         "scan_points": int(n),
         "scan_wall_s": w_scan,
-        "scan_fastest_feasible_scale": k_true,
+        "scan_fastest_feasible_scale": k_any,
+        "scan_fastest_steadily_feasible_scale": k_true,
         "found_over_scan_minus_1": rel,
+        "found_over_fastest_feasible_minus_1": k / k_any - 1.0,
         "feasibility_changes_along_scan": int(np.sum(ok[1:] != ok[:-1])),
         "held_error_increases_as_slower": grows,
         "held_error_points": int(tol_or_ok.sum()),
@@ -154,7 +162,9 @@ def run() -> dict:
     sc = load_scenario(SCENARIO)
     from scaralab.cycle import ThroughputSpec, throughput
 
-    throughput(layout, sc, ThroughputSpec(schedule="foup1 -> chamber_a", coarse=3, max_widen=0, rel_tol=0.4))
+    throughput(
+        layout, sc, ThroughputSpec(schedule="foup1 -> chamber_a", coarse=3, scale_max=2.0, max_widen=0, rel_tol=0.4)
+    )
     _, _, study = _study(layout, sc)
     study["over_reference_run"] = study["median_s"] / yard
     results = {"study": study, "dense_scan": _dense(layout, sc)}

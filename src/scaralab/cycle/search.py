@@ -14,9 +14,11 @@ controller, conditions, model mismatch and seed; the wafer in the true plant on 
   dwell.
 
 The search (:func:`find_move`): a coarse scan of ``spec.coarse`` scales, log-spaced over [``scale_min``,
-``scale_max``], all run in one batch (``simulate_many``: the compiled loop on every core); the fastest feasible
-scale and its faster neighbour bracket the optimum (the scan widens its range when the fastest scale already
-passes, up to ``max_widen`` times); each further round runs ``spec.refine`` scales spaced evenly inside the bracket
+``scale_max``] (default 0.3 … 1: faster than the plan, whose speed sets are open-loop limits), all run in one batch
+(``simulate_many``: the compiled loop on every core); the fastest feasible scale and its faster neighbour bracket
+the optimum. Where the scan holds no such pair it goes on, ``spec.widen`` scales at a time on the same spacing,
+slower (none passed) or faster (the fastest passed), up to ``max_widen`` times; each further round runs
+``spec.refine`` scales spaced evenly inside the bracket
 and keeps the fastest feasible one and the slowest infeasible one faster than it, until the bracket is narrower than
 ``spec.rel_tol`` of its upper end. Scanned from the fast side, the first feasible bracket is the optimum as long as
 the feasible set is an interval [k*, ∞) on the scan's resolution; where it is not (a slower move that rings longer,
@@ -37,7 +39,7 @@ import numpy as np
 from ..control.layout import G_IMAX
 from ..control.servo import ServoController
 from ..errors import InfeasibleToleranceError, ThroughputError
-from ..model.kinematics import forward_kinematics
+from ..model.kinematics import joint_positions
 from ..model.records import JOINT_NAMES, Robot
 from ..sim.batch import simulate_many
 from ..sim.sequence import first_in_position, hold_samples, segment_phase
@@ -166,7 +168,7 @@ class MoveRunner:
         self.hold_n = hold_samples(spec.dwell, rate)
         tr = move.trajectory
         self.q_end = np.asarray(tr.sample(tr.duration).q, float)
-        self.xy_end = forward_kinematics(robot, self.q_end[:3])[:2]
+        self.xy_end = _wafer_centre(robot, self.q_end)
         self.quanta = np.array([d.encoder.quantum(rotary=j < 3) for j, d in enumerate(robot.drives.as_tuple())])
         self.i_max = ServoController(scenario.servo, robot).arrays[1][:, G_IMAX].copy()
 
@@ -217,14 +219,14 @@ class MoveRunner:
         n_w = int(math.floor((T + spec.settle_window) * self.rate + 1e-9))
         slip_ratio = 0.0
         if self.move.carrying:  # the wafer centre's acceleration: second differences of the true tool point
-            xy_all = forward_kinematics(robot, q[:, :3])[:, :2]
+            xy_all = _wafer_centre(robot, q)
             a = np.linalg.norm(np.gradient(np.gradient(xy_all, dt, axis=0), dt, axis=0), axis=-1)
             az = np.gradient(np.asarray(res.qd)[:, 3], dt)
             lim = spec.wafer.max_acceleration(robot.gravity, az)
             slip_ratio = float(np.max(np.where(lim > 0, a / np.where(lim > 0, lim, 1.0), np.inf)))
             xy = xy_all[n_t:]
         else:
-            xy = forward_kinematics(robot, q[n_t:, :3])[:, :2]
+            xy = _wafer_centre(robot, q[n_t:])
         # the wafer centre against the move's end point, from the end of the move on
         e_plane = np.linalg.norm(xy - self.xy_end, axis=-1)
         e_z = np.abs(q[n_t:, 3] - self.q_end[3])
@@ -249,6 +251,12 @@ class MoveRunner:
         return Candidate(k, T, reason == "", reason, current_ratio, slip_ratio, held_p, held_z, in_pos, worst)
 
 
+def _wafer_centre(robot: Robot, q) -> np.ndarray:
+    """The tool point (the wafer centre) in the plane, (..., 2) [m]: ``joint_positions``' last point (NumPy, which
+    on long series is several times faster here than the compiled ``forward_kinematics``' parallel driver)."""
+    return joint_positions(robot, q)[..., 3, :]
+
+
 def _held(err: np.ndarray, width: int, last: int) -> float:
     """The smallest, over windows of ``width`` samples starting at 0..last, of the largest error in the window."""
     if err.size < width:
@@ -263,17 +271,20 @@ def search_steps(runner: MoveRunner):
     :class:`MoveResult` (module docstring). Raises :class:`InfeasibleToleranceError` when no scale up to the widened
     slow end meets the tolerance, :class:`ThroughputError` when another rule fails there."""
     spec = runner.spec
-    lo, hi = spec.scale_min, spec.scale_max
-    tried: list[Candidate] = list((yield list(np.geomspace(lo, hi, spec.coarse))))
+    grid = np.geomspace(spec.scale_min, spec.scale_max, spec.coarse)
+    ratio = grid[1] / grid[0]  # the scan's spacing, kept when it widens
+    lo, hi = float(grid[0]), float(grid[-1])
+    tried: list[Candidate] = list((yield list(grid)))
     rounds = 1
     for _ in range(spec.max_widen):
         if any(c.feasible for c in tried) and not _sorted(tried)[0].feasible:
             break
-        if not any(c.feasible for c in tried):  # even the slowest fails: slower still
-            ext = list(np.geomspace(hi, hi * spec.widen_factor, spec.coarse // 2 + 1)[1:])
+        steps = ratio ** np.arange(1, spec.widen + 1)
+        if not any(c.feasible for c in tried):  # even the slowest fails: slower still, on the same spacing
+            ext = list(hi * steps)
             hi = ext[-1]
         else:  # the fastest passes: faster still
-            ext = list(np.geomspace(lo / spec.widen_factor, lo, spec.coarse // 2 + 1)[:-1])
+            ext = list(lo / steps[::-1])
             lo = ext[0]
         tried += yield ext
         rounds += 1

@@ -25,7 +25,7 @@ class ThroughputSpec:
     slot : the FOUP slot served
     scale_min, scale_max : the first scan's range of the time scale (1 = the planned move); coarse : scales in it;
         refine : scales per refining round; rel_tol : the bracket's final width relative to the scale found;
-        max_widen, widen_factor : how often and by how much the scan's range widens when it holds no bracket
+        widen, max_widen : scales added (on the scan's spacing) each time the scan holds no bracket, and how often
     """
 
     plane_tolerance: float = 50e-6
@@ -36,12 +36,12 @@ class ThroughputSpec:
     schedule: str = ""
     slot: int = 1
     scale_min: float = 0.3
-    scale_max: float = 2.5
-    coarse: int = 8
+    scale_max: float = 1.0
+    coarse: int = 5
     refine: int = 7
     rel_tol: float = 5e-3
-    max_widen: int = 2
-    widen_factor: float = 4.0
+    widen: int = 3
+    max_widen: int = 4
 
     def __post_init__(self):
         problems = []
@@ -63,7 +63,7 @@ class ThroughputSpec:
         need("refine", lambda v: isinstance(v, int) and v >= 1, "must be a whole number >= 1")
         need("rel_tol", lambda v: pos(v) and v < 0.5, "must be a number in (0, 0.5)")
         need("max_widen", lambda v: isinstance(v, int) and v >= 0, "must be a whole number >= 0")
-        need("widen_factor", lambda v: pos(v) and v > 1, "must be a number > 1")
+        need("widen", lambda v: isinstance(v, int) and v >= 1, "must be a whole number >= 1")
         need("slot", lambda v: isinstance(v, int) and v >= 1, "must be a whole number >= 1")
         if not isinstance(self.wafer, WaferGrip):
             problems.append(("wafer", f"= {self.wafer!r}: must be a WaferGrip"))

@@ -348,7 +348,7 @@ def robustness(
     payload_range: tuple[float, float] = (0.8, 1.2),
     yield_: float = 0.999,
     seed: int = 0,
-    horizon: float = 0.2,
+    horizon: float = 0.1,
     workers: int | None = None,
 ) -> Robustness:
     """Re-run ``result``'s found moves (``scenario``: the controller they were found for) over model errors and
