@@ -217,6 +217,11 @@ def test_robustness_and_report(small_study, scenario, tmp_path):
     assert rob.cycle_times.shape == (3,) and np.all(rob.cycle_times > 0)
     assert 0.0 <= rob.miss_share <= 1.0 and rob.cycle_margin >= 0.0
     assert rob.cycle_margin == pytest.approx(max(0.0, rob.cycle_times.max() - small_study.cycle_time))
+    assert rob.slip_margin == pytest.approx(sum(m.slip_margin for m in rob.moves)) and rob.slip_margin >= 0.0
+    for m, found in zip(rob.moves, small_study.moves):
+        assert (m.slip_margin > 0) == (m.slip_ratio > 1.0)
+        if not found.move.carrying:
+            assert m.slip_ratio == 0.0
     paths = write_report(tmp_path / "out", small_study, robustness=rob, inputs={"stations": "fab.toml"})
     names = {p.relative_to(tmp_path / "out").as_posix() for p in paths}
     assert {"report.html", "report.md", "throughput.json", "moves.csv", "figures/timeline.png",
@@ -225,6 +230,17 @@ def test_robustness_and_report(small_study, scenario, tmp_path):
     assert doc["result"]["wafers_per_hour"] == pytest.approx(small_study.wafers_per_hour)
     assert len(doc["result"]["moves"]) == len(small_study.moves)
     assert "data:image/png;base64," in (tmp_path / "out" / "report.html").read_text()
+
+
+def test_current_and_slip_fractions_leave_a_margin(small_study, scenario):
+    lift = next(m for m in small_study.moves if m.move.phase == "lift" and m.limit == "slip")
+    k, ratio = lift.found.scale, lift.found.slip_ratio
+    assert 0.5 < ratio <= 1.0  # the found lift is slip-limited (on the coarse search of these tests)
+    spec = replace(small_study.spec, slip_fraction=0.5 * ratio)
+    again = MoveRunner(scenario, spec, lift.move).run([k])[0]
+    assert again.slip_ratio == pytest.approx(ratio) and not again.feasible and again.reason == "slip"
+    spec = replace(small_study.spec, current_fraction=0.5 * lift.found.current_ratio)
+    assert MoveRunner(scenario, spec, lift.move).run([k])[0].reason == "current"
 
 
 def test_a_tolerance_no_speed_meets_is_refused(scenario, layout):

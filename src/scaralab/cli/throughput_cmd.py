@@ -39,6 +39,10 @@ def throughput_command(
     mu: float = typer.Option(0.25, "--mu", help="Pad friction coefficient (slip limit)."),
     vacuum_kpa: float = typer.Option(0.0, "--vacuum-kpa", help="Vacuum under-pressure on the pads [kPa]."),
     pad_area_mm2: float = typer.Option(0.0, "--pad-area-mm2", help="Vacuum pad area [mm²]."),
+    current_fraction: float = typer.Option(
+        1.0, "--current-fraction", help="Share of the drive current limit a move may use (1: up to the limit)."
+    ),
+    slip_fraction: float = typer.Option(1.0, "--slip-fraction", help="Share of the slip limit a move may use."),
     compare: bool = typer.Option(
         False,
         "--compare/--no-compare",
@@ -81,6 +85,8 @@ def throughput_command(
             z_tolerance=z_um * 1e-6,
             dwell=dwell_ms * 1e-3,
             settle_window=window_ms * 1e-3,
+            current_fraction=current_fraction,
+            slip_fraction=slip_fraction,
             wafer=grip,
             schedule=schedule,
             slot=slot,

@@ -273,7 +273,10 @@ def _robustness_blocks(result: ThroughputResult, rob: Robustness) -> list:
             f"controller assumes. {rob.miss_share * 100:.1f} % of the transfers miss (at least one move out of "
             f"tolerance in its window, or over a limit; by rule: {by}). Margin to add to the cycle for a "
             f"{rob.yield_ * 100:g} % yield: {rob.cycle_margin * 1e3:.1f} ms ({q} of the sampled cycles, less the "
-            f"found cycle {result.cycle_time:.4f} s)."
+            f"found cycle {result.cycle_time:.4f} s). The margin is the waiting for position; a move over the slip "
+            f"limit needs a slower move instead: keeping every sampled wafer on its pads would slow the cycle by "
+            f"about {rob.slip_margin * 1e3:.1f} ms (the largest slip ratio per move, the acceleration falling as "
+            f"1/k²), and a search with ThroughputSpec.current_fraction / slip_fraction below 1 builds such margins in."
         )
     )
     b.append(pg.FigureRef("robustness", ""))
@@ -283,10 +286,13 @@ def _robustness_blocks(result: ThroughputResult, rob: Robustness) -> list:
             f"{m.miss_share * 100:.1f}",
             ", ".join(f"{k} {v * 100:.0f} %" for k, v in sorted(m.reasons.items())) or "—",
             f"{m.margin * 1e3:.1f}",
+            _f(m.slip_ratio, 3),
+            f"{m.slip_margin * 1e3:.1f}",
         )
         for m in rob.moves
     )
-    b.append(pg.Fold("Per move", (pg.Table(("move", "missed [%]", "by rule", "margin [ms]"), rows),)))
+    header = ("move", "missed [%]", "by rule", "margin [ms]", "largest slip ratio", "slip margin [ms]")
+    b.append(pg.Fold("Per move", (pg.Table(header, rows),)))
     return b
 
 

@@ -6,9 +6,11 @@ number spans the law's speed: scaling its velocity, acceleration and jerk limits
 same profile, ``k`` times longer. A candidate is **feasible** when, simulated in closed loop (the scenario's
 controller, conditions, model mismatch and seed; the wafer in the true plant on carrying moves):
 
-* no current command reaches its drive's limit (no ``current_limit`` event);
+* no current command reaches its drive's limit (no ``current_limit`` event), nor, with ``spec.current_fraction``
+  below 1, that share of it;
 * on carrying moves the wafer centre's horizontal acceleration (second differences of the true plant's tool point
-  at the servo samples) stays within the slip limit μ (g + z̈ + Δp·A/m), z̈ the difference of the true Z velocity;
+  at the servo samples) stays within the slip limit μ (g + z̈ + Δp·A/m) (times ``spec.slip_fraction``), z̈ the
+  difference of the true Z velocity;
 * the wafer centre (the tool point of the true joint angles) comes within the handoff tolerance of the move's end
   point, in the plane and in z, no later than the end of the move plus the settle window, and stays inside for the
   dwell.
@@ -240,9 +242,9 @@ class MoveRunner:
         held_z = _held(e_z, width, last)
         j_end = min(n_w, q.shape[0] - 1)
         worst = JOINT_NAMES[int(np.argmax(np.abs(q[j_end] - self.q_end) / self.quanta))]
-        if saturated:
+        if saturated or current_ratio > spec.current_fraction < 1.0:
             reason = "current"
-        elif slip_ratio > 1.0:
+        elif slip_ratio > spec.slip_fraction:
             reason = "slip"
         elif not entry_ok:
             reason = "tolerance"

@@ -21,6 +21,8 @@ class ThroughputSpec:
     dwell : how long it must stay inside [s]; settle_window : how long after the end of the move it may take to
         come inside [s]
     wafer : the wafer and its grip (mass, pad friction, vacuum): the payload of carrying moves and the slip limit
+    current_fraction, slip_fraction : the share of the drive's current limit and of the slip limit a move may use
+        (1: up to the limit; less leaves a margin for model error and payload, ``scaralab.cycle.robustness``)
     schedule : the transfers ``"A -> B -> C"`` (``scaralab.cycle.schedule``); "" : the layout's default route
     slot : the FOUP slot served
     scale_min, scale_max : the first scan's range of the time scale (1 = the planned move); coarse : scales in it;
@@ -33,6 +35,8 @@ class ThroughputSpec:
     dwell: float = 0.010
     settle_window: float = 0.050
     wafer: WaferGrip = field(default_factory=WaferGrip)
+    current_fraction: float = 1.0
+    slip_fraction: float = 1.0
     schedule: str = ""
     slot: int = 1
     scale_min: float = 0.3
@@ -57,6 +61,8 @@ class ThroughputSpec:
         need("z_tolerance", pos, "must be a finite length > 0 [m]")
         need("dwell", nonneg, "must be a finite time >= 0 [s]")
         need("settle_window", nonneg, "must be a finite time >= 0 [s]")
+        need("current_fraction", lambda v: pos(v) and v <= 1, "must be a number in (0, 1]")
+        need("slip_fraction", lambda v: pos(v) and v <= 1, "must be a number in (0, 1]")
         need("scale_min", pos, "must be a finite number > 0")
         need("scale_max", lambda v: pos(v) and v > self.scale_min, "must be finite and > scale_min")
         need("coarse", lambda v: isinstance(v, int) and v >= 3, "must be a whole number >= 3")

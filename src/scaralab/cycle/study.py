@@ -279,13 +279,17 @@ def compare_controllers(
 class MoveRobustness:
     """One found move over the samples: the share that misses (any rule) and by which rule (``reasons``: rule →
     share: "tolerance", "slip", "current", "diverged"), the in-position times [s] (NaN: not in position within the
-    run), the margin [s] to add to its time for the yield."""
+    run), the margin [s] to add to its time for the yield, and on carrying moves the slip ratio's largest value over
+    the samples with the time that slowing the move down would take to bring it to 1 (``slip_margin``: the move's
+    duration × (√ratio − 1), the reference acceleration falling as 1/k²; 0 when it stays within)."""
 
     label: str
     miss_share: float
     reasons: dict
     in_position: np.ndarray
     margin: float
+    slip_ratio: float = 0.0
+    slip_margin: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -315,6 +319,12 @@ class Robustness:
     def quantile_is_max(self) -> bool:
         return self.samples < self.needed_samples
 
+    @property
+    def slip_margin(self) -> float:
+        """Seconds per cycle that slowing the slip-limited moves down would take to keep every sampled wafer on its
+        pads (:class:`MoveRobustness`)."""
+        return float(sum(m.slip_margin for m in self.moves))
+
     def miss_by_reason(self) -> dict[str, float]:
         """Rule → share of the sampled transfers in which some move broke it."""
         return {r: float(v.mean()) for r, v in self._misses.items()}
@@ -332,8 +342,16 @@ class Robustness:
             "quantile_is_max": self.quantile_is_max,
             "wall_s": self.wall,
             "miss_by_reason": self.miss_by_reason(),
+            "slip_margin_s": self.slip_margin,
             "moves": [
-                {"label": m.label, "miss_share": m.miss_share, "miss_by_reason": m.reasons, "margin_s": m.margin}
+                {
+                    "label": m.label,
+                    "miss_share": m.miss_share,
+                    "miss_by_reason": m.reasons,
+                    "margin_s": m.margin,
+                    "slip_ratio": m.slip_ratio,
+                    "slip_margin_s": m.slip_margin,
+                }
                 for m in self.moves
             ],
         }
@@ -401,7 +419,11 @@ def robustness(
         for c in grid[i]:
             if not c.feasible:
                 reasons[c.reason] = reasons.get(c.reason, 0.0) + 1.0 / samples
-        rows.append(MoveRobustness(m.label, float(miss.mean()), reasons, ip, max(0.0, q - m.time)))
+        slip = float(max(c.slip_ratio for c in grid[i]))
+        slip_margin = m.duration * (math.sqrt(slip) - 1.0) if math.isfinite(slip) and slip > 1.0 else 0.0
+        if not math.isfinite(slip):
+            slip_margin = math.inf
+        rows.append(MoveRobustness(m.label, float(miss.mean()), reasons, ip, max(0.0, q - m.time), slip, slip_margin))
     misses: dict[str, np.ndarray] = {}
     for i in range(len(result.moves)):
         for s_, c in enumerate(grid[i]):
