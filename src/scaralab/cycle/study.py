@@ -212,7 +212,7 @@ def controller_servo(name: str, robot: Robot, base: ServoConfig) -> ServoConfig:
 @dataclass(frozen=True)
 class ControllerComparison:
     """Each controller's throughput on the same layout, schedule, conditions and spec; ``baseline`` the one the
-    savings are counted against (the independent cascade)."""
+    savings are counted against (the first controller compared: by default the independent cascade)."""
 
     results: dict[str, ThroughputResult]
     failures: dict[str, str] = field(default_factory=dict)
