@@ -259,10 +259,10 @@ def _comparison_blocks(comp: ControllerComparison) -> list:
 def _robustness_blocks(result: ThroughputResult, rob: Robustness) -> list:
     b: list = [pg.Heading("Robustness of the found moves", 2)]
     q = (
-        f"the largest of the {rob.samples} samples (a direct estimate of the {rob.yield_ * 100:g} % quantile needs "
-        f"at least {rob.needed_samples})"
+        f"the longest of the {rob.samples} sampled cycles, since a direct estimate of the {rob.yield_ * 100:g} % "
+        f"quantile needs at least {rob.needed_samples} samples"
         if rob.quantile_is_max
-        else f"the {rob.yield_ * 100:g} % quantile"
+        else f"the {rob.yield_ * 100:g} % quantile of the sampled cycles"
     )
     by = ", ".join(f"{k} {v * 100:.1f} %" for k, v in sorted(rob.miss_by_reason().items())) or "none"
     b.append(
@@ -272,8 +272,8 @@ def _robustness_blocks(result: ThroughputResult, rob: Robustness) -> list:
             f"wafer's mass × U({rob.payload_range[0]:g}, {rob.payload_range[1]:g}) against the nominal wafer the "
             f"controller assumes. {rob.miss_share * 100:.1f} % of the transfers miss (at least one move out of "
             f"tolerance in its window, or over a limit; by rule: {by}). Margin to add to the cycle for a "
-            f"{rob.yield_ * 100:g} % yield: {rob.cycle_margin * 1e3:.1f} ms ({q} of the sampled cycles, less the "
-            f"found cycle {result.cycle_time:.4f} s). The margin is the waiting for position; a move over the slip "
+            f"{rob.yield_ * 100:g} % yield: {rob.cycle_margin * 1e3:.1f} ms ({q}, less the found "
+            f"cycle {result.cycle_time:.4f} s). The margin is the waiting for position; a move over the slip "
             f"limit needs a slower move instead: keeping every sampled wafer on its pads would slow the cycle by "
             f"about {rob.slip_margin * 1e3:.1f} ms (the largest slip ratio per move, the acceleration falling as "
             f"1/k²), and a search with ThroughputSpec.current_fraction / slip_fraction below 1 builds such margins in."
