@@ -175,6 +175,42 @@ def test_in_double_the_closed_loop_with_the_c_controller_is_the_engines_run_bit_
         np.testing.assert_array_equal(getattr(sil.result, name), getattr(own, name), err_msg=f"{case}: {name}")
 
 
+@pytest.mark.parametrize("servo_case", ["simulated windings, 2 substeps", "ideal current loop, delay 1"])
+def test_the_period_in_one_c_call_equals_the_tick_by_tick_loop_bit_for_bit(servo_case, tmp_path):
+    """The SIL run's fast path (a whole servo period of C current steps and plant steps in one compiled call,
+    ``BackToBack.current_period``) against the outside-plant protocol tick by tick (a plant that overrides ``step``
+    takes it), in float32, where the C current loop is not the compiled one: every recorded signal and every
+    command of both controllers equal."""
+    from scaralab.codegen.sil import BackToBack
+    from scaralab.codegen.sil_plant import PERIOD_SOURCE_NAME, period_source
+    from scaralab.sim.outside import EnginePlant, simulate_with_plant
+
+    class TickByTick(EnginePlant):
+        def step(self, u, dt):
+            return super().step(u, dt)
+
+    ideal = servo_case.startswith("ideal")
+    traj = joint_move(ROBOT, [0.0, 0.5, -0.5, 0.1], [0.6, 1.2, -0.2, 0.12], law=TimeLaw.QUINTIC, duration=0.08)
+    scenario = Scenario(robot=ROBOT, trajectory=traj, duration=0.1, seed=3,
+                        servo=ServoConfig(law="decoupled_feedforward", ideal_current_loop=ideal),
+                        conditions=Conditions(substeps=1 if ideal else 2, delay_samples=1 if ideal else 0),
+                        mismatch=Mismatch(inertia=1.1, torque_constant=1.05))  # fmt: skip
+    sources = emit(scenario, prepare_run(scenario), Precision.FLOAT32, prefix="scaralab_servo", digest="0")
+    path = compile_library(sources, tmp_path, {PERIOD_SOURCE_NAME: period_source("scaralab_servo")})
+    runs = []
+    for plant in (EnginePlant, TickByTick):
+        ctrl = BackToBack(CLibrary(path, sources))
+        runs.append((simulate_with_plant(scenario, plant(scenario), controller=ctrl), ctrl))
+    (fast, c_fast), (slow, c_slow) = runs
+    assert c_fast._plant is not None and c_slow._plant is None  # the period call ran in the one, not the other
+    for name in ("q", "qd", "q_meas", "qd_est", "current_cmd", "current", "voltage", "torque_ff"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+    for name in COMMANDS:
+        np.testing.assert_array_equal(c_fast.c[name], c_slow.c[name], err_msg=f"C {name}")
+        np.testing.assert_array_equal(c_fast.law[name], c_slow.law[name], err_msg=f"compiled {name}")
+    assert np.any(c_fast.c["voltage"] != 0.0) != ideal  # the current loop ran (simulated windings only)
+
+
 @pytest.mark.parametrize("precision", list(Precision))
 def test_the_generated_constants_read_back_as_the_packed_gains(precision):
     scenario = _scenario(_hinf())

@@ -36,15 +36,20 @@ def find_compiler() -> str:
     return path
 
 
-def compile_library(sources: CSources, folder: str | os.PathLike) -> Path:
-    """Write ``sources`` into ``folder`` and compile them into a shared library there; its path. A compiler
+def compile_library(sources: CSources, folder: str | os.PathLike, extra: dict[str, str] | None = None) -> Path:
+    """Write ``sources`` into ``folder`` and compile them into a shared library there; its path. ``extra``: more C
+    files (name → text) compiled into the same library under the same flags (the SIL period loop). A compiler
     diagnostic is a refusal (:class:`CompileFailed`, with the diagnostic)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / sources.header_name).write_text(sources.header)
     (folder / sources.source_name).write_text(sources.source)
+    files = [str(folder / sources.source_name)]
+    for name, text in (extra or {}).items():
+        (folder / name).write_text(text)
+        files.append(str(folder / name))
     lib = folder / f"lib{sources.prefix}.so"
-    cmd = [find_compiler(), *C_FLAGS, "-shared", "-fPIC", "-o", str(lib), str(folder / sources.source_name), "-lm"]
+    cmd = [find_compiler(), *C_FLAGS, "-shared", "-fPIC", "-o", str(lib), *files, "-lm"]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
         raise CompileFailed(f"{' '.join(cmd)} failed (exit {done.returncode}):\n{done.stderr.strip()}")
@@ -115,6 +120,15 @@ class CLibrary:
             )
             self._load = getattr(self._lib, f"{p}_load")
             self._load.argtypes, self._load.restype = [ps, pd, ctypes.c_int], None
+
+    def function(self, name: str):
+        """The library's C function ``name`` (a ctypes function: set its argtypes before calling it)."""
+        return getattr(self._lib, name)
+
+    @property
+    def state_pointer(self):
+        """A ctypes pointer to the state struct (what the library's functions take as ``s``)."""
+        return self._pstate
 
     def _real(self, v: np.ndarray, signal: str) -> np.ndarray:
         return v if self.fixed is None else np.ldexp(v.astype(float), -self.fixed.frac[signal])

@@ -11,6 +11,7 @@ of both (:class:`SilRun`) gives the differences per command signal.
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import tempfile
 from dataclasses import dataclass
@@ -24,6 +25,7 @@ from ..sim.simulate import PreparedRun, prepare_run
 from .build import CLibrary, compile_library
 from .constants import Precision, scenario_digest
 from .emit import emit
+from .sil_plant import PERIOD_SOURCE_NAME, period_source, plant_tick
 
 __all__ = ["BackToBack", "SilRun", "run_sil", "COMMANDS"]
 
@@ -34,11 +36,26 @@ COMMANDS = ("current", "model_torque", "voltage")
 class BackToBack:
     """The C library as the loop's controller, the law's compiled step beside it on the same inputs (see the
     module). After the run, ``c`` and ``law`` hold each command signal: ``current`` and ``model_torque``
-    (n_servo, 4), ``voltage`` (n_servo · ratio, 4; zeros with an ideal current loop)."""
+    (n_servo, 4), ``voltage`` (n_servo · ratio, 4; zeros with an ideal current loop).
+
+    With a library that holds the SIL period loop (:func:`~scaralab.codegen.sil_plant.period_source`, as
+    :func:`run_sil` builds it), :meth:`current_period` runs a whole servo period of current-loop ticks and plant
+    steps in one C call (:func:`~scaralab.sim.outside.simulate_with_plant` uses it with scaralab's own plant);
+    :meth:`current` is the same tick by tick, for any plant."""
 
     def __init__(self, lib: CLibrary):
         self.lib = lib
         self.twin = LawController()
+        self._period = None
+        try:
+            fn = lib.function(f"{lib.sources.prefix}_sil_period")
+        except AttributeError:
+            return
+        dp, i64 = ctypes.POINTER(ctypes.c_double), ctypes.c_int64
+        fn.argtypes = [type(lib.state_pointer), ctypes.c_void_p, ctypes.c_int, ctypes.c_int, dp, dp, dp, dp, dp, i64,
+                       ctypes.c_double, i64, dp, dp]  # fmt: skip
+        fn.restype = None
+        self._period = fn
 
     def reset(self, run: PreparedRun) -> None:
         self.lib.load_state(run.state)
@@ -49,6 +66,7 @@ class BackToBack:
         self.c = {"current": np.zeros((n, 4)), "model_torque": np.zeros((n, 4)), "voltage": np.zeros((n * r, 4))}
         self.law = {k: np.zeros_like(v) for k, v in self.c.items()}
         self.tick = 0
+        self._plant = None
 
     def servo(self, n: int, q_meas: np.ndarray, qd_meas: np.ndarray) -> ServoOutput:
         rq, rqd, rqdd = self.ref
@@ -68,6 +86,40 @@ class BackToBack:
         self.law["voltage"][self.tick] = self.twin.current(i_cmd, i_meas)
         self.tick += 1
         return v
+
+    def current_period(self, plant: EnginePlant, i_act: np.ndarray, dist: np.ndarray, dt: float, ideal: bool):
+        """One servo period against scaralab's ``plant``: per tick the C current step on the measured current, then
+        the plant over the tick ``dt`` with ``i_act``, the voltage and the tick's row of ``dist`` (ratio, 4) held,
+        in one C call; the compiled step's current loop then on the same measured currents. The plant's state at
+        the end (12,), and the measured current and the voltage of the period's first tick (what the record
+        holds); None where the library has no period loop (then the caller goes tick by tick)."""
+        if self._period is None:
+            return None
+        r, k = self.ratio, self.tick
+        if self._plant is not plant:  # the plant's parameters as C arrays, once per run
+            self._plant = plant
+            self._pt = np.ascontiguousarray(plant.pt, dtype=float)
+            self._pl = np.ascontiguousarray(plant.pl, dtype=float)
+            self._i_rec, self._v_rec, self._xs = np.zeros((r, 4)), np.zeros((r, 4)), np.zeros(16)
+            dp = ctypes.POINTER(ctypes.c_double)
+            self._ptrs = {name: getattr(self, name).ctypes.data_as(dp) for name in ("_pt", "_pl", "_i_rec", "_v_rec",
+                                                                                   "_xs")}  # fmt: skip
+            self._fn = plant_tick().address
+        xs, p = self._xs, self._ptrs
+        xs[:12], xs[12:] = plant.x, plant.z
+        i_act = np.ascontiguousarray(i_act, dtype=float)
+        dist = np.ascontiguousarray(dist, dtype=float)
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._period(self.lib.state_pointer, self._fn, r, int(ideal), i_act.ctypes.data_as(dp),
+                     dist.ctypes.data_as(dp), p["_xs"], p["_pt"], p["_pl"], plant.model, dt / plant.substeps,
+                     plant.substeps, p["_i_rec"], p["_v_rec"])  # fmt: skip
+        plant.x, plant.z = tuple(xs[:12].tolist()), tuple(xs[12:].tolist())
+        self.c["voltage"][k : k + r] = self._v_rec
+        if not ideal:
+            for sub in range(r):
+                self.law["voltage"][k + sub] = self.twin.current(i_act, self._i_rec[sub])
+        self.tick = k + r
+        return xs[:12].copy(), self._i_rec[0].copy(), self._v_rec[0].copy()
 
 
 @dataclass(frozen=True)
@@ -129,6 +181,7 @@ def run_sil(
         sources = emit(scenario, run, precision, prefix=prefix, digest=digest, accumulators=accumulators)
     with tempfile.TemporaryDirectory(prefix="scaralab-sil-") as tmp:
         build = Path(tmp) if folder is None else Path(folder)
-        ctrl = BackToBack(CLibrary(compile_library(sources, build), sources))  # loaded: the file may go
+        extra = {PERIOD_SOURCE_NAME: period_source(prefix)}  # the SIL period loop beside the export
+        ctrl = BackToBack(CLibrary(compile_library(sources, build, extra), sources))  # loaded: the file may go
     result = simulate_with_plant(scenario, EnginePlant(scenario), controller=ctrl)
     return SilRun(result, ctrl.c, ctrl.law, precision, None if folder is None else Path(folder))

@@ -33,6 +33,15 @@ loop, :mod:`scaralab.codegen`): it gets the prepared run once, then the encoder 
 the current commands and measured currents at every current-loop tick, and returns the commands. The default,
 :class:`LawController`, is the scenario's own law (its compiled step and the drive's current loop), so that
 ``simulate_with_plant(s, EnginePlant(s))`` stays the engine's run bit for bit.
+
+Speed: scaralab's own plant (an :class:`EnginePlant` whose ``step`` is not overridden) is advanced by
+:meth:`EnginePlant.advance` directly (the engine's compiled ``plant_substeps``, without the per-tick
+:class:`PlantInput` / :class:`PlantState`); and a controller that offers ``current_period(plant, i_act, dist, dt,
+ideal)`` (the SIL controller of :mod:`scaralab.codegen.sil`: its C current step and the plant in one compiled call)
+runs a whole servo period's current-loop ticks and plant steps in one call, returning the plant state at the end and
+the first tick's measured current and voltage (None: tick by tick). Both give the per-tick protocol's result bit
+for bit (``tests/test_codegen.py``, ``test_the_period_in_one_c_call_equals_the_tick_by_tick_loop_bit_for_bit``;
+``tests/test_outside_plant.py``, whose plants that override ``step`` take the protocol).
 """
 
 from __future__ import annotations
@@ -121,15 +130,20 @@ class EnginePlant:
         self.x = tuple(float(v) for v in (*state.q, *state.qd, *state.current))
         self.z = (0.0, 0.0, 0.0, 0.0)  # LuGre bristle deflections (the engine's x[12:16]): unloaded at the start
 
+    def advance(self, current: np.ndarray, voltage: np.ndarray, disturbance: np.ndarray, dt: float) -> np.ndarray:
+        """:meth:`step` on the inputs themselves (the active current command, the voltage command, the disturbance,
+        each (4,)): the state (12,) = q, q̇, i at the end of the tick. The engine's compiled
+        :func:`~scaralab.sim.engine.plant_substeps` (the ``substeps`` RK4 steps, every plant model) in one call;
+        :func:`simulate_with_plant` calls it directly for an :class:`EnginePlant` (no :class:`PlantInput` and
+        :class:`PlantState` built per tick)."""
+        inputs = (*current.tolist(), *voltage.tolist(), *disturbance.tolist())
+        xs = engine.plant_substeps(self.model, self.pt, self.pl, self.x + self.z, inputs, dt / self.substeps,
+                                   self.substeps)  # fmt: skip
+        self.x, self.z = xs[:12], xs[12:]
+        return np.array(self.x)
+
     def step(self, u: PlantInput, dt: float) -> PlantState:
-        inputs = tuple(float(v) for v in (*u.current, *u.voltage, *u.disturbance))
-        if engine.is_lugre_model(self.model):  # the bristle states need the engine's LuGre step
-            xs = engine.plant_substeps(self.model, self.pt, self.pl, self.x + self.z, inputs, dt / self.substeps,
-                                       self.substeps)  # fmt: skip
-            self.x, self.z = xs[:12], xs[12:]
-        for _ in range(0 if engine.is_lugre_model(self.model) else self.substeps):
-            self.x = engine.rk4_step(self.model, self.pt, self.pl, self.x, inputs, dt / self.substeps)
-        x = np.array(self.x)
+        x = self.advance(*(np.asarray(a, dtype=float) for a in (u.current, u.voltage, u.disturbance)), dt)
         return PlantState(q=x[:4], qd=x[4:8], current=x[8:12])
 
 
@@ -217,39 +231,53 @@ def simulate_with_plant(
     x = run.x
     plant.reset(PlantState(q=x[:4].copy(), qd=x[4:8].copy(), current=x[8:12].copy()))
     q, qd, cur = x[:4].copy(), x[4:8].copy(), x[8:12].copy()
+    # scaralab's own plant is advanced by its compiled step directly (EnginePlant.advance); any other plant (a
+    # subclass that overrides step included) gets the PlantInput / PlantState protocol, checked on every tick
+    direct = type(plant).step is EnginePlant.step and isinstance(plant, EnginePlant)
+    fast_period = direct and callable(getattr(ctrl, "current_period", None))
+    has_quantum = quantum > 0.0
+    q_div = np.where(has_quantum, quantum, 1.0)
+    dist = run.dist
     wall = time.perf_counter()
     n_done = n_servo
     for n in range(n_servo):
-        for sub in range(ratio):
-            k = n * ratio + sub
-            if sub == 0:
-                qm = np.where(quantum > 0.0, np.floor(q / np.where(quantum > 0, quantum, 1.0)) * quantum, q)
-                out = ctrl.servo(n, qm, qd.copy())
-                if delay > 0:
-                    slot = n % delay
-                    i_act = line[slot].copy()
-                    line[slot] = out.current
-                else:
-                    i_act = np.array(out.current, dtype=float)
-                r = rec[n]
-                r[engine.CH_Q], r[engine.CH_QD], r[engine.CH_QM] = q, qd, qm
-                r[engine.CH_WEST], r[engine.CH_ICMD] = out.velocity_estimate, i_act
-                r[engine.CH_TAU], r[engine.CH_TAUFF] = i_act * gains[:, G_KT], out.model_torque
-                r[engine.CH_DIST] = run.dist[k]
-            i_meas = i_act.copy() if ideal else cur.copy()
+        k = n * ratio
+        qm = np.where(has_quantum, np.floor(q / q_div) * quantum, q)
+        out = ctrl.servo(n, qm, qd.copy())
+        if delay > 0:
+            slot = n % delay
+            i_act = line[slot].copy()
+            line[slot] = out.current
+        else:
+            i_act = np.array(out.current, dtype=float)
+        r = rec[n]
+        r[engine.CH_Q], r[engine.CH_QD], r[engine.CH_QM] = q, qd, qm
+        r[engine.CH_WEST], r[engine.CH_ICMD] = out.velocity_estimate, i_act
+        r[engine.CH_TAU], r[engine.CH_TAUFF] = i_act * gains[:, G_KT], out.model_torque
+        r[engine.CH_DIST] = dist[k]
+        period = ctrl.current_period(plant, i_act, dist[k : k + ratio], h, ideal) if fast_period else None
+        if period is not None:  # the whole servo period in one compiled call
+            xa, rec[n, engine.CH_I], rec[n, engine.CH_V] = period
+            q, qd, cur = xa[:4], xa[4:8], xa[8:12]
+        for sub in range(0 if period is not None else ratio):
+            i_meas = i_act if ideal else cur
             if not ideal:
                 v = np.asarray(ctrl.current(i_act, i_meas), dtype=float)
             if sub == 0:
                 rec[n, engine.CH_I], rec[n, engine.CH_V] = i_meas, v
-            u = PlantInput(
-                current=i_act.copy(),
-                torque=kt_true * i_act,
-                voltage=v.copy(),
-                disturbance=run.dist[k].copy(),
-                ideal_current_loop=ideal,
-            )
-            s = _checked_state(plant.step(u, h), k)
-            q, qd, cur = (np.array(a, dtype=float) for a in (s.q, s.qd, s.current))
+            if direct:
+                xa = plant.advance(i_act, v, dist[k + sub], h)
+                q, qd, cur = xa[:4], xa[4:8], xa[8:12]
+            else:
+                u = PlantInput(
+                    current=i_act.copy(),
+                    torque=kt_true * i_act,
+                    voltage=v.copy(),
+                    disturbance=dist[k + sub].copy(),
+                    ideal_current_loop=ideal,
+                )
+                s = _checked_state(plant.step(u, h), k + sub)
+                q, qd, cur = (np.array(a, dtype=float) for a in (s.q, s.qd, s.current))
         status = _divergence(q, qd, cur, ideal, run.runaway, fail, (n + 1) * ratio)
         if status:
             n_done = n + 1
@@ -261,6 +289,9 @@ def simulate_with_plant(
 def _divergence(q, qd, cur, ideal: bool, runaway: np.ndarray, fail: np.ndarray, tick: int) -> bool:
     """The engine's check after a servo period: a non-finite state (winding currents only with simulated
     windings; the engine's are zero otherwise), or a speed beyond its runaway limit. Fills ``fail``."""
+    if np.isfinite(q).all() and np.isfinite(qd).all() and (ideal or np.isfinite(cur).all()):
+        if (np.abs(qd) <= runaway).all():
+            return False
     x = np.concatenate([q, qd, np.zeros(4) if ideal else cur])
     bad = np.flatnonzero(~np.isfinite(x))
     if bad.size:
