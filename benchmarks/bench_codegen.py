@@ -3,9 +3,11 @@
 * ``export_sil_<precision>``: ``scaralab.export_c`` of the decoupled-feedforward cascade on the folded → extended
   paper move (the headline law; 0.25 s of test vectors), then ``scaralab.codegen.run_sil`` on the whole move (3 s:
   emit, compile with ``cc -std=c99 -Wall -Wextra -Werror -pedantic -O2``, and the back-to-back run in the
-  simulator's Python-level outside loop), wall seconds, in one process after a warm-up run (numba's cache loaded).
-  The issue's target: export + compile + back-to-back run of one 3 s move in three precisions ≤ 20 s on 2 cores;
-  recorded here for the two precisions that exist (``export_sil_total``).
+  simulator's Python-level outside loop over the servo ticks, each servo period's current-loop ticks and plant
+  steps in one compiled call: ``codegen/sil_plant.py``), wall seconds and CPU seconds (``total_cpu_s``, the
+  compiler included), in one process after a warm-up run (numba's cache loaded). The issue's target: export +
+  compile + back-to-back run of one 3 s move in three precisions ≤ 20 s on 2 cores (``export_sil_total`` for double
+  and float32, ``export_sil_total_three`` below with fixed point and its advisor).
 * ``step_<law>_<precision>`` (every law, and computed torque with H∞ outer loops of order 10): host time per call
   of ``<prefix>_step`` and ``<prefix>_current_step``, from a C loop (this file's ``_BENCH_C``, compiled with the
   export's flags) over the export's recorded inputs (0.25 s of the
