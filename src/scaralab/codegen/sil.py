@@ -101,23 +101,21 @@ class BackToBack:
             self._pt = np.ascontiguousarray(plant.pt, dtype=float)
             self._pl = np.ascontiguousarray(plant.pl, dtype=float)
             self._i_rec, self._v_rec, self._xs = np.zeros((r, 4)), np.zeros((r, 4)), np.zeros(16)
+            self._i_act, self._dist = np.zeros(4), np.zeros((r, 4))
             dp = ctypes.POINTER(ctypes.c_double)
-            self._ptrs = {name: getattr(self, name).ctypes.data_as(dp) for name in ("_pt", "_pl", "_i_rec", "_v_rec",
-                                                                                   "_xs")}  # fmt: skip
+            self._ptrs = [getattr(self, name).ctypes.data_as(dp) for name in ("_i_act", "_dist", "_xs", "_pt", "_pl")]
+            self._recs = [a.ctypes.data_as(dp) for a in (self._i_rec, self._v_rec)]
             self._fn = plant_tick().address
-        xs, p = self._xs, self._ptrs
+        xs = self._xs
         xs[:12], xs[12:] = plant.x, plant.z
-        i_act = np.ascontiguousarray(i_act, dtype=float)
-        dist = np.ascontiguousarray(dist, dtype=float)
-        dp = ctypes.POINTER(ctypes.c_double)
-        self._period(self.lib.state_pointer, self._fn, r, int(ideal), i_act.ctypes.data_as(dp),
-                     dist.ctypes.data_as(dp), p["_xs"], p["_pt"], p["_pl"], plant.model, dt / plant.substeps,
-                     plant.substeps, p["_i_rec"], p["_v_rec"])  # fmt: skip
+        self._i_act[:], self._dist[:] = i_act, dist
+        self._period(self.lib.state_pointer, self._fn, r, int(ideal), *self._ptrs, plant.model, dt / plant.substeps,
+                     plant.substeps, *self._recs)  # fmt: skip
         plant.x, plant.z = tuple(xs[:12].tolist()), tuple(xs[12:].tolist())
         self.c["voltage"][k : k + r] = self._v_rec
         if not ideal:
             for sub in range(r):
-                self.law["voltage"][k + sub] = self.twin.current(i_act, self._i_rec[sub])
+                self.law["voltage"][k + sub] = self.twin.current(self._i_act, self._i_rec[sub])
         self.tick = k + r
         return xs[:12].copy(), self._i_rec[0].copy(), self._v_rec[0].copy()
 

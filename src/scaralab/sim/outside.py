@@ -158,7 +158,8 @@ class ServoOutput:
 
 
 class OutsideController(Protocol):
-    """A controller :func:`simulate_with_plant` can run in the loop."""
+    """A controller :func:`simulate_with_plant` can run in the loop. It may also offer ``current_period`` (see the
+    module: a servo period of its current loop and scaralab's own plant in one call; the SIL controller does)."""
 
     def reset(self, run: PreparedRun) -> None:
         """Start from ``run.state`` (the law's initial state, :func:`~scaralab.sim.simulate.prepare_run`), with
