@@ -6,6 +6,8 @@ import re
 
 import numpy as np
 
+from scaralab.field_units import known_units, unit_of
+
 
 def max_rel_error(actual, expected) -> float:
     """Largest error of any component, relative to that component's largest magnitude over the batch.
@@ -33,18 +35,35 @@ _SOURCE = re.compile(r'\.py"|\.py:\d|site-packages|/src/scaralab|Traceback \(mos
 #: the same path twice in a row ("log.csv: log.csv: …")
 _DOUBLED = re.compile(r"(?<!\S)(\S+): \1:")
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?nan|[-+]?inf"
-#: a value message: "quantity = number unit"
-_VALUE = re.compile(rf"(\S+) = ({_NUMBER})(?![\w.])(\s+[^\s,;:)]+)?")
-UNITS = frozenset(
-    "s rad m rad/s m/s rad/s² m/s² A N N·m kg kg·m kg·m² Hz % ° mm V Ω H N·m/A N/A N·m·s/rad N·s/m".split()
+#: a value message: "quantity = number unit" (a unit may hold a parenthesised group: V/(A·s))
+_VALUE = re.compile(rf"(\S+) = ({_NUMBER})(?![\w.])(\s+(?:\([^\s()]*\)|[^\s,;:()])+)?")
+UNITS = (
+    frozenset("s rad m rad/s m/s rad/s² m/s² A N N·m kg kg·m kg·m² Hz % ° mm V Ω H N·m/A N/A N·m·s/rad N·s/m".split())
+    | known_units()
 )
+
+
+#: a rule that says the value is of the wrong kind: the key takes no number (a table, a flag, a choice, a path)
+_NOT_A_NUMBER = re.compile(
+    r"^[:\s]*(?:must be (?:a table|true or false|one of|a file path|a string|a list|a non-empty list|a Dask|"
+    r"\"|'|\d+ lists|steps)|must name|needs two values|is not one of|no such|unknown preset)"
+)
+
+
+def _unitless(quantity: str, rule: str) -> bool:
+    """The quantity (a dotted path, as a message names it) has no unit: the table of field units lists it as a count
+    or a ratio (unit ""), or it takes no number at all and the rule says so (``safety.z = 0: must be a table``)."""
+    unit = unit_of(quantity.strip("'\""))
+    return unit == "" or (unit is None and _NOT_A_NUMBER.match(rule) is not None)
 
 
 def assert_clean_message(text: str, *, units: bool = False) -> None:
     """Fail unless ``text`` (an error message, or a command's output) reads as written for a user: no NumPy or
     Python repr (``np.float64(``, ``array(``), no source-code path (``.py"``, ``site-packages``,
     ``/src/scaralab``, a traceback), no path doubled (``log.csv: log.csv:``). With ``units``, every value it
-    states as ``quantity = number`` is followed by its unit (one of :data:`UNITS`)."""
+    states as ``quantity = number`` is followed by its unit (one of :data:`UNITS`), unless the table of field units
+    (:data:`scaralab.field_units.FIELD_UNITS`) lists its quantity as a count or a ratio, or the message refuses the
+    number for a key that takes none (``safety.z = 0: must be a table``)."""
     for bad in _REPRS:
         assert bad not in text, f"a repr ({bad}) in: {text}"
     assert not _SOURCE.search(text), f"a source-code path in: {text}"
@@ -53,4 +72,5 @@ def assert_clean_message(text: str, *, units: bool = False) -> None:
     if units:
         for m in _VALUE.finditer(text):
             unit = (m.group(3) or "").strip()
-            assert unit in UNITS, f"{m.group(1)} = {m.group(2)} without its unit in: {text}"
+            ok = unit in UNITS or _unitless(m.group(1), text[m.end() :])
+            assert ok, f"{m.group(1)} = {m.group(2)} without its unit in: {text}"

@@ -69,7 +69,7 @@ def test_info_invalid_robot_file(tmp_path):
     bad.write_text(EXAMPLE.read_text().replace("mass = 5.51", "mass = -5.51"))
     result = runner.invoke(app, ["info", "-r", str(bad)])
     assert result.exit_code == 2
-    assert "links.elbow.mass = -5.51: must be > 0" in " ".join(result.output.split())
+    assert "links.elbow.mass = -5.51 kg: must be > 0" in " ".join(result.output.split())
 
 
 def test_derive_prints_equations_and_agrees(fast_derive):

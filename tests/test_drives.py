@@ -42,7 +42,7 @@ def _motor(**kw):
 def test_motor_validation_messages():
     with pytest.raises(scaralab.ParameterError, match=r"continuous_current = 12.0 A exceeds peak_current = 10.0 A"):
         _motor(continuous_current=12.0)
-    with pytest.raises(scaralab.ParameterError, match=r"inductance = 0.0: must be > 0"):
+    with pytest.raises(scaralab.ParameterError, match=r"inductance = 0.0 H: must be > 0"):
         _motor(inductance=0.0)
     with pytest.raises(scaralab.ParameterError, match=r"counts = -5.0: must be > 0"):
         scaralab.Encoder(counts=-5.0)
@@ -66,6 +66,6 @@ def test_link_without_inertia_about_its_joint_is_refused():
     data = scaralab.paper_robot(drives=False).model_dump()
     data["links"]["wrist"].update(com=0.0, inertia=0.0)
     with pytest.raises(
-        scaralab.ParameterError, match=r"links.wrist: inertia = 0 with com = 0 .* mass matrix is singular"
+        scaralab.ParameterError, match=r"links.wrist.inertia = 0.0 kg·m² with com = 0.0 m .* mass matrix is singular"
     ):
         scaralab.Robot(**data)

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from scaralab.cli.app import app
 from scaralab.errors import ConfigFileError, ParameterError
-from scaralab.io import load_scenario
+from scaralab.io import load_scenario, scenario_from_dict
 from scaralab.io.excitation_file import fourier_of, save_excitation
 from scaralab.model import inverse_dynamics, paper_robot
 from scaralab.model.regressor import N_BASE, base_parameters, base_regressor
@@ -247,7 +247,14 @@ def test_save_refuses_what_it_cannot_write_faithfully(small, tmp_path):
         save_excitation(d, tmp_path / "ex.toml")
 
 
-_SPEC = {"kind": "fourier", "base_hz": 2.0, "q0": [0.0, 0.0, 0.0, 0.1], "a": [[0.5, -0.5]] * 4, "b": [[0.2, -0.1]] * 4}
+#: within the paper robot's limits (the loader refuses a series beyond them: Z at most 0.5 m/s)
+_SPEC = {
+    "kind": "fourier",
+    "base_hz": 2.0,
+    "q0": [0.0, 0.0, 0.0, 0.1],
+    "a": [[0.5, -0.5]] * 3 + [[0.05, -0.05]],
+    "b": [[0.2, -0.1]] * 3 + [[0.02, -0.01]],
+}
 
 
 @pytest.mark.parametrize(
@@ -286,6 +293,30 @@ def test_scenario_file_dispatches_fourier_and_lists_it_as_a_kind(tmp_path):
     path.write_text(tomli_w.dumps(data))
     with pytest.raises(ConfigFileError, match='"fourier"'):
         load_scenario(path)
+
+
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        (
+            {"a": [[0.5, -0.5]] * 4, "b": [[0.2, -0.1]] * 4},
+            "z's velocity reaches 1.03156 m/s, beyond its limit 0.5 m/s",
+        ),
+        ({"base_hz": 40.0}, "shoulder's acceleration reaches"),
+        ({"base_hz": 1e300}, "beyond its limit 30 rad/s² (limits.shoulder.acceleration)"),  # no overflow warning
+    ],
+)
+def test_a_series_beyond_the_speed_or_acceleration_limits_is_refused(change, words):
+    import warnings
+
+    from helpers import assert_clean_message
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ParameterError) as err:
+            scenario_from_dict({"robot": {"preset": "paper"}, "trajectory": {**_SPEC, **change}})
+    assert words in str(err.value), str(err.value)
+    assert_clean_message(str(err.value), units=True)
 
 
 # ---- the command ---------------------------------------------------------------------------------------------

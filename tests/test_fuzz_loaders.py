@@ -15,7 +15,9 @@ from __future__ import annotations
 import copy
 import math
 import shutil
+import tempfile
 import tomllib
+import warnings
 from pathlib import Path
 
 import pytest
@@ -25,7 +27,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from scaralab.errors import ScaralabError
-from scaralab.io import load_robot, load_scenario
+from scaralab.io import load_design, load_robot, load_scenario
 from scaralab.io.drive_log import load_drive_log
 from scaralab.io.stations_file import load_stations
 from scaralab.sweeps import load_sweep
@@ -46,7 +48,53 @@ LOADERS = {
     "safety": load_scenario,
     "stations": load_stations,
     "sweep": load_sweep,
+    "excitation": load_scenario,
+    "design": load_design,
 }
+
+#: an excitation scenario (``[trajectory] kind = "fourier"``, docs/identification.md): two harmonics of 0.2 Hz, each
+#: axis at rest at the start and end (Σ a = 0, Σ k·b = 0)
+_EXCITATION = {
+    "name": "excitation",
+    "duration": 5.0,
+    "robot": {"preset": "paper"},
+    "trajectory": {
+        "kind": "fourier",
+        "base_hz": 0.2,
+        "periods": 1,
+        "q0": [0.0, 0.5, 0.0, 0.175],
+        "a": [[0.2, -0.2], [0.1, -0.1], [0.3, -0.3], [0.01, -0.01]],
+        "b": [[0.2, -0.1], [0.2, -0.1], [0.1, -0.05], [0.02, -0.01]],
+    },
+    "servo": {"law": "decoupled_feedforward"},
+}
+
+
+def _design_tree() -> dict:
+    """A design file's table: an H∞ outer loop of the elbow (about a second to design)."""
+    import scaralab
+    from scaralab.io import save_design
+    from scaralab.synthesis import design_hinf
+
+    d = design_hinf(scaralab.paper_robot(), "elbow", bandwidth_hz=10.0, pose=[0, 0, 0, 0.1], dt=2.5e-4, analyse=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        return tomllib.loads(save_design(d, Path(tmp) / "d.toml").read_text(encoding="utf-8"))
+
+
+_TREES: dict[str, dict] = {}
+
+
+def _tree(kind: str) -> dict:
+    """The valid table the mutations start from: a shipped example file's, or one made here (read once)."""
+    if kind not in _TREES:
+        if kind == "excitation":
+            _TREES[kind] = copy.deepcopy(_EXCITATION)
+        elif kind == "design":
+            _TREES[kind] = _design_tree()
+        else:
+            _TREES[kind] = tomllib.loads(FILES[kind].read_text(encoding="utf-8"))
+    return _TREES[kind]
+
 
 _values = st.one_of(
     st.text(max_size=8),
@@ -91,9 +139,9 @@ def _mutate(tree: dict, data) -> dict:
     return tree
 
 
-#: the loaders whose every value message carries its unit (the rule of issue 23; the others' dimensionless
-#: counts and type errors still read "= value" alone)
-WITH_UNITS = frozenset({"stations"})
+#: the loaders whose every value message carries its unit (the rule of issue 23): all of them; a count or a ratio
+#: (scaralab.field_units lists it as dimensionless) reads as a bare number
+WITH_UNITS = frozenset(LOADERS)
 
 
 def _load(kind: str, path: Path) -> None:
@@ -114,14 +162,49 @@ def _setup(tmp: Path, kind: str) -> Path:
 
 
 @settings(max_examples=300)
-@given(kind=st.sampled_from(sorted(FILES)), data=st.data())
+@given(kind=st.sampled_from(sorted(LOADERS)), data=st.data())
 def test_mutated_files_load_or_are_refused_cleanly(tmp_path_factory, kind, data):
     tmp = tmp_path_factory.mktemp("fuzz")
-    tree = tomllib.loads(FILES[kind].read_text(encoding="utf-8"))
+    tree = _tree(kind)
     mutated = _mutate(tree, data)
     path = _setup(tmp, kind)
     path.write_text(tomli_w.dumps(mutated), encoding="utf-8")
     _load(kind, path)
+
+
+def _numeric_keys(tree, prefix=()):
+    """Every (path, number) leaf of a table, state-space matrices (mixed units, no one rule) left out."""
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            if k not in ("controller", "weights") or prefix:
+                yield from _numeric_keys(v, prefix + (k,))
+    elif isinstance(tree, list):
+        for i, v in enumerate(tree):
+            yield from _numeric_keys(v, prefix + (i,))
+    elif isinstance(tree, (int, float)) and not isinstance(tree, bool):
+        yield prefix
+
+
+@pytest.mark.parametrize("kind", sorted(LOADERS))
+def test_every_numeric_key_set_to_a_bad_number_loads_or_is_refused_with_its_unit(tmp_path, kind):
+    # deterministic, every key (the random fuzzer above reaches each only now and then), each set to one of a
+    # negative number, NaN and a huge number in turn (the three over the keys of each file)
+    tree = _tree(kind)
+    n = 0
+    for n, path in enumerate(_numeric_keys(tree)):
+        mutated = copy.deepcopy(tree)
+        parent = mutated
+        for key in path[:-1]:
+            parent = parent[key]
+        parent[path[-1]] = (-1.0, math.nan, 1e300)[n % 3]
+        folder = tmp_path / str(n)
+        folder.mkdir()
+        file = _setup(folder, kind)
+        file.write_text(tomli_w.dumps(mutated), encoding="utf-8")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # no NumPy warning reaches a user either
+            _load(kind, file)
+    assert n >= 3, n
 
 
 def test_a_huge_wafer_is_refused_not_overflowed(tmp_path):
@@ -135,7 +218,7 @@ def test_a_huge_wafer_is_refused_not_overflowed(tmp_path):
 
 
 @settings(max_examples=150)
-@given(kind=st.sampled_from(sorted(FILES)), raw=st.one_of(st.binary(max_size=200), st.text(max_size=200)))
+@given(kind=st.sampled_from(sorted(LOADERS)), raw=st.one_of(st.binary(max_size=200), st.text(max_size=200)))
 def test_random_content_is_refused_cleanly(tmp_path_factory, kind, raw):
     tmp = tmp_path_factory.mktemp("fuzz")
     path = _setup(tmp, kind)

@@ -64,7 +64,8 @@ def test_move_time_of_the_wrong_type_or_sign_names_its_key(tmp_path, value, show
     path = _scenario(tmp_path, "move_time = 1.5", f"move_time = {value}")
     with pytest.raises(ConfigFileError) as err:
         load_scenario(path)
-    assert str(err.value) == f"{path}: trajectory.move_time = {shown}: must be a finite number of seconds > 0"
+    unit = " s" if shown[0] in "-0123456789" else ""  # a number's unit (scaralab.field_units), not a string's
+    assert str(err.value) == f"{path}: trajectory.move_time = {shown}{unit}: must be a finite number of seconds > 0"
     _fails_cleanly(["simulate", str(path)], "trajectory.move_time")
 
 
@@ -150,8 +151,8 @@ def test_several_problems_are_reported_one_per_line(tmp_path):
         load_robot(path)
     lines = str(err.value).splitlines()
     assert lines[0].endswith("2 problems:")
-    assert lines[1].strip() == "links.shoulder.mass = -6.32: must be > 0"
-    assert lines[2].strip().startswith("links.elbow: com = -0.09 m lies outside the link")
+    assert lines[1].strip() == "links.shoulder.mass = -6.32 kg: must be > 0"
+    assert lines[2].strip().startswith("links.elbow.com = -0.09 m lies outside the link")
 
 
 @pytest.mark.parametrize(
@@ -306,3 +307,71 @@ def test_a_run_too_long_to_record_is_refused_with_its_size():
     sc = load_scenario(Path(__file__).resolve().parents[1] / "examples/scenarios/shoulder_180_independent.toml")
     with pytest.raises(ValueError, match=r"GiB of records: at most 8 GiB"):
         simulate(dataclasses.replace(sc, duration=1e7))
+
+
+# ---- round three (issue 23): a new user's bad values, each refused naming the file's own key, value and unit -----
+_JOINT = {"kind": "joint", "start": [0.0, 0.5, 0.0, 0.1], "end": [1.0, 0.5, 0.0, 0.1]}
+_RADIAL = {"kind": "radial", "angle_deg": 90.0, "r_start": 0.3, "r_end": 0.7, "z": 0.1}
+
+
+@pytest.mark.parametrize(
+    "changes, text",
+    [
+        # the planners' argument names (r_start, q_end, duration) said as the [trajectory] keys
+        ({"trajectory": {**_RADIAL, "r_start": -1.0}}, "trajectory.r_start = -1.0 m: must be > 0"),
+        ({"trajectory": {**_RADIAL, "z": 2.5}}, "trajectory.z = 2.5 m lies outside the Z axis's position limits"),
+        ({"trajectory": {**_JOINT, "end": [1.0, 0.5, 0.0, 2.5]}}, "trajectory.end.3 = 2.5 m lies outside its position"),
+        ({"trajectory": {**_JOINT, "start": [9.0, 0.5, 0.0, 0.1]}}, "trajectory.start.0 = 9 rad lies outside"),
+        ({"trajectory": {**_JOINT, "move_time": 1e300}}, "trajectory.move_time = 1e+300 s: must be <= 86400 s"),
+        # a payload's own keys under payload. (not "offset = -1.0 m")
+        ({"payload": {"offset": -1.0}}, "payload.offset = -1.0 m: must be >= 0"),
+        # a whole number said so, not pydantic's wording
+        ({"servo": {"current_loop_ratio": 2.5}}, "servo.current_loop_ratio = 2.5: must be a whole number"),
+        ({"conditions": {"delay_samples": 1e300}}, "conditions.delay_samples = 1e+300: must be a whole number (this"),
+        ({"duration": 1e300}, "duration = 1e+300 s: must be <= 86400 s (a day)"),
+        # a record's own rule by the dotted path of the key it refuses, the unit from the table
+        ({"servo": {"servo_rate_hz": 2.5}}, "servo.velocity_filter_hz = 1500.0 Hz must be below the servo Nyquist"),
+        (
+            {"servo": {"law": "computed_torque", "computed_torque": {"z": {"integral": 1e9}}}},
+            "servo.computed_torque.z.integral = 1000000000.0 1/s³ must be < Kp·Kd = 432000.0 1/s³",
+        ),
+    ],
+)
+def test_bad_scenario_values_name_the_files_key_the_value_and_its_unit(changes, text):
+    from helpers import assert_clean_message
+
+    from scaralab.io import scenario_from_dict
+
+    with pytest.raises(ParameterError) as err:
+        scenario_from_dict({"robot": {"preset": "paper"}, "trajectory": _JOINT, **changes})
+    assert text in str(err.value), str(err.value)
+    assert_clean_message(str(err.value), units=True)
+
+
+def test_an_empty_design_matrix_is_refused_not_a_reshape_error(tmp_path):
+    import tomllib
+
+    import tomli_w
+    from test_fuzz_loaders import _tree
+
+    from scaralab.io import load_design
+
+    tree = _tree("design")
+    tree["weights"]["W_S"]["D"] = []
+    path = tmp_path / "d.toml"
+    path.write_text(tomli_w.dumps(tree), encoding="utf-8")
+    with pytest.raises(ConfigFileError, match=r"weights\.W_S\.D is empty: must be 1×1"):
+        load_design(path)
+    tree = tomllib.loads(path.read_text(encoding="utf-8"))
+    tree["spec"]["complementary"] = 0
+    path.write_text(tomli_w.dumps(tree), encoding="utf-8")
+    with pytest.raises(ConfigFileError, match=r"spec\.complementary = 0: must be true or false"):
+        load_design(path)
+
+
+def test_an_excitation_longer_than_a_day_is_refused_before_it_is_sampled():
+    from scaralab.io import scenario_from_dict
+
+    spec = {"kind": "fourier", "base_hz": 1e-9, "q0": [0, 0, 0, 0.1], "a": [[0.1, -0.1]] * 4, "b": [[0.02, -0.01]] * 4}
+    with pytest.raises(ParameterError, match=r"trajectory\.base_hz = 1e-09 Hz with periods = 1: the excitation would"):
+        scenario_from_dict({"robot": {"preset": "paper"}, "trajectory": spec})

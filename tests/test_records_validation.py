@@ -31,13 +31,14 @@ def test_the_base_is_valid():
 @pytest.mark.parametrize("value", [0.0, -1.0])
 def test_non_positive_mass_and_length(field, value):
     err = _errors(lambda d: d["links"]["elbow"].update({field: value}))
-    assert str(err) == f"links.elbow.{field} = {value!r}: must be > 0"
+    unit = {"mass": "kg", "length": "m"}[field]  # the unit from scaralab.field_units
+    assert str(err) == f"links.elbow.{field} = {value!r} {unit}: must be > 0"
     assert err.problems == [(f"links.elbow.{field}", f"= {value!r}: must be > 0")]
 
 
 def test_negative_inertia():
     err = _errors(lambda d: d["links"]["wrist"].update(inertia=-0.011))
-    assert str(err) == "links.wrist.inertia = -0.011: must be >= 0"
+    assert str(err) == "links.wrist.inertia = -0.011 kg·m²: must be >= 0"
 
 
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
@@ -50,15 +51,15 @@ def test_nan_and_inf_rejected(value, where):
         t[where[-1]] = value
 
     err = _errors(edit)
-    assert str(err) == f"{'.'.join(where)} = {value!r}: must be a finite number (not NaN or Inf)"
+    unit = {"mass": "kg", "velocity": "m/s", "gravity": "m/s²"}[where[-1]]
+    assert str(err) == f"{'.'.join(where)} = {value!r} {unit}: must be a finite number (not NaN or Inf)"
 
 
 @pytest.mark.parametrize("com", [0.2501, -0.001])
 def test_centroid_outside_the_link(com):
     err = _errors(lambda d: d["links"]["elbow"].update(com=com))
     msg = str(err)
-    assert msg.startswith("links.elbow: ")
-    assert f"com = {com!r} m lies outside the link" in msg
+    assert msg.startswith(f"links.elbow.com = {com!r} m lies outside the link")  # the dotted path, not the table
     assert "0 <= com <= length = 0.25 m" in msg
 
 
@@ -70,14 +71,16 @@ def test_centroid_at_either_end_is_allowed():
 @pytest.mark.parametrize("position", [[1.0, -1.0], [0.5, 0.5]])
 def test_joint_position_limits_out_of_order(position):
     err = _errors(lambda d: d["limits"]["elbow"].update(position=position))
-    assert str(err) == f"limits.elbow: position = [{position[0]!r}, {position[1]!r}]: lower limit must be < upper limit"
+    assert (
+        str(err) == f"limits.elbow.position = [{position[0]!r}, {position[1]!r}] rad: lower limit must be < upper limit"
+    )
 
 
 @pytest.mark.parametrize("position", [[-0.01, 0.3], [0.0, 0.36]])
 def test_z_limits_outside_the_stroke(position):
     err = _errors(lambda d: d["limits"]["z"].update(position=position))
     assert str(err) == (
-        f"limits.z.position = [{position[0]!r}, {position[1]!r}] m must lie within the stroke [0, 0.35] m"
+        f"limits.z.position = [{position[0]!r}, {position[1]!r}] m: must lie within the stroke [0, 0.35] m"
     )
 
 
@@ -112,7 +115,8 @@ def test_payload_above_rated():
 @pytest.mark.parametrize("field", ["mass", "offset", "inertia"])
 def test_negative_payload_values(field):
     err = _errors(lambda d: d["payload"].update({field: -0.1}))
-    assert str(err) == f"payload.{field} = -0.1: must be >= 0"
+    unit = {"mass": "kg", "offset": "m", "inertia": "kg·m²"}[field]
+    assert str(err) == f"payload.{field} = -0.1 {unit}: must be >= 0"
 
 
 def test_z_moving_mass_below_arm_mass():
@@ -145,13 +149,13 @@ def test_wrong_type_names_the_value():
 
 
 def test_other_scalar_rules():
-    assert str(_errors(lambda d: d.update(gravity=-9.8))) == "gravity = -9.8: must be >= 0"
-    assert str(_errors(lambda d: d.update(rated_payload=0.0))) == "rated_payload = 0.0: must be > 0"
+    assert str(_errors(lambda d: d.update(gravity=-9.8))) == "gravity = -9.8 m/s²: must be >= 0"
+    assert str(_errors(lambda d: d.update(rated_payload=0.0))) == "rated_payload = 0.0 kg: must be > 0"
     assert (
         str(_errors(lambda d: d["limits"]["shoulder"].update(effort=0.0)))
-        == "limits.shoulder.effort = 0.0: must be > 0"
+        == "limits.shoulder.effort = 0.0 N·m: must be > 0"
     )
-    assert str(_errors(lambda d: d["z_axis"].update(stroke=-0.35))) == "z_axis.stroke = -0.35: must be > 0"
+    assert str(_errors(lambda d: d["z_axis"].update(stroke=-0.35))) == "z_axis.stroke = -0.35 m: must be > 0"
     assert "must not start or end with white space" in str(_errors(lambda d: d.update(name="paper ")))
 
 
@@ -208,7 +212,7 @@ def test_wafer_of_other_diameter_and_explicit_mass():
     w = Payload.wafer(0.150, offset=0.1)
     assert w.mass == pytest.approx(2329.0 * 775e-6 * math.pi * 0.075**2, rel=1e-15)
     assert Payload.wafer(0.300, offset=0.1, mass=0.13).inertia == pytest.approx(0.5 * 0.13 * 0.15**2)
-    with pytest.raises(ParameterError, match=r"payload.diameter = nan: must be a finite number > 0"):
+    with pytest.raises(ParameterError, match=r"payload.diameter = nan m: must be a finite number > 0 m"):
         Payload.wafer(math.nan, offset=0.1)
     with pytest.raises(ParameterError, match=r"payload.diameter = -0.3"):
         Payload.wafer(-0.3, offset=0.1)

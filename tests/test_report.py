@@ -309,4 +309,4 @@ def test_reproduce_runs_on_a_robot_file():
 def test_reproduce_rejects_a_bad_settling_window(tmp_path):
     result = runner.invoke(app, ["reproduce", "--quick", "--settle-counts", "-1", "--out", str(tmp_path / "o")])
     assert result.exit_code == 2
-    assert "settle_counts = -1.0: must be > 0" in result.output
+    assert "settle_counts = -1.0 counts: must be > 0" in result.output

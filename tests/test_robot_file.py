@@ -78,7 +78,7 @@ def test_invalid_value_in_yaml_names_the_field(tmp_path):
     text = (EXAMPLES / "paper.yaml").read_text()
     assert "stroke: 0.35" in text
     path = _write(tmp_path, "bad.yaml", text.replace("stroke: 0.35", "stroke: -0.35"))
-    with pytest.raises(ConfigFileError, match=r"bad.yaml: z_axis.stroke = -0.35: must be > 0"):
+    with pytest.raises(ConfigFileError, match=r"bad.yaml: z_axis.stroke = -0.35 m: must be > 0"):
         load_robot(path)
 
 

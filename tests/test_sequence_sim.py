@@ -354,7 +354,7 @@ def test_a_diverged_sequence_carries_its_partial_result(pick):
 def test_what_a_sequence_cannot_continue_exactly_is_refused(pick):
     with pytest.raises(ParameterError, match=r"conditions.delay_samples = 2: .* at most 1 servo sample"):
         _seq(pick, conditions=Conditions(delay_samples=2))
-    with pytest.raises(ParameterError, match="duration = 2.0: a transfer sequence lasts its plan"):
+    with pytest.raises(ParameterError, match="duration = 2.0 s: a transfer sequence lasts its plan"):
         _seq(pick, duration=2.0)
     with pytest.raises(ParameterError, match="segment by segment"):  # the uncut paths refuse a sequence
         prepare_run(_seq(pick))
@@ -395,7 +395,7 @@ def test_the_example_scenario_loads_as_a_sequence():
     [
         ("bogus = 1\n", None, r"trajectory.bogus: is not a known key \(known: in_position, kind, mu"),
         ("nominal_knows_payload = false\n", None, r"nominal_knows_payload: .*\[mismatch\] payload_known"),
-        ("wafer = -1\n", None, r"trajectory.wafer = -1.0: must be a diameter in mm >= 0"),
+        ("wafer = -1\n", None, r"trajectory.wafer = -1.0 mm: must be a diameter in mm >= 0"),
         ("mu = 0\n", None, r"trajectory.mu = 0.0: must be a friction coefficient > 0"),
         ("stretch = 1\n", None, r"trajectory.stretch = 1: must be true or false"),
         ('[trajectory.in_position]\nafter = ["lunch"]\n', None, r"trajectory.in_position.after .*'lunch' is not a"),

@@ -6,6 +6,8 @@ traceback from deep inside NumPy or numba to learn what was wrong.
 
 from __future__ import annotations
 
+from .field_units import with_units
+
 __all__ = [
     "ScaralabError",
     "ParameterError",
@@ -36,7 +38,9 @@ class ParameterError(ScaralabError, ValueError):
 
 
 def _line(path: str, msg: str) -> str:
-    """``links.elbow.mass = -1.0: must be > 0`` (value messages) or ``z_axis: is required but missing``."""
+    """``links.elbow.mass = -1.0 kg: must be > 0`` (value messages, each value with its unit from
+    :data:`scaralab.field_units.FIELD_UNITS`) or ``z_axis: is required but missing``."""
+    msg = with_units(path, msg)
     if not path:
         return msg
     return f"{path} {msg}" if msg.startswith("= ") else f"{path}: {msg}"
@@ -47,7 +51,7 @@ class ConfigFileError(ScaralabError, ValueError):
 
     def __init__(self, path: str, message: str):
         self.path = str(path)
-        super().__init__(f"{self.path}: {message}")
+        super().__init__(f"{self.path}: {with_units('', message)}")
 
 
 class PoorlyExcitedError(ParameterError):

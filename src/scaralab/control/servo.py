@@ -43,6 +43,7 @@ from types import MappingProxyType
 import numpy as np
 from pydantic import Field, SerializeAsAny, model_validator
 
+from ..errors import ParameterError
 from ..model.dynamics import gravity
 from ..model.records import Record, Robot
 from .blocks import current_step, low_pass_alpha
@@ -202,11 +203,11 @@ class AxisPD(Record):
 
     @model_validator(mode="after")
     def _integral_stable(self):
-        if self.integral >= self.kp * self.kd:
-            raise ValueError(
-                f"integral = {self.integral!r} 1/s³ must be < Kp·Kd = {self.kp * self.kd!r} 1/s³ "
-                "(Routh–Hurwitz limit of the error dynamics s³ + Kd s² + Kp s + Ki)"
-            )
+        if self.integral >= self.kp * self.kd:  # the dotted path <…>.integral = … (a ParameterError)
+            raise ParameterError(
+                [("integral", f"= {self.integral!r} must be < Kp·Kd = {self.kp * self.kd!r} (Routh–Hurwitz limit of "
+                  "the error dynamics s³ + Kd s² + Kp s + Ki)")]
+            )  # fmt: skip
         return self
 
     @classmethod
@@ -368,10 +369,10 @@ class ServoConfig(Record):
     def _outer_at_the_servo_rate(self):
         for name, loop in zip(("shoulder", "elbow", "wrist", "z"), self.outer.as_tuple()):
             if loop is not None and abs(loop.dt - self.servo_period) > 1e-12 * self.servo_period:
-                raise ValueError(
-                    f"outer.{name}.dt = {loop.dt!r} s must equal the servo period {self.servo_period!r} s "
-                    f"(the block was discretised for another rate)"
-                )
+                raise ParameterError(
+                    [(f"outer.{name}.dt", f"= {loop.dt!r} must equal the servo period {self.servo_period!r} s "
+                      "(the block was discretised for another rate)")]
+                )  # fmt: skip
         return self
 
     @model_validator(mode="after")
@@ -379,9 +380,10 @@ class ServoConfig(Record):
         for name in ("velocity_filter_hz", "acceleration_filter_hz"):
             fc = getattr(self, name)
             if fc is not None and fc >= self.servo_rate_hz / 2:
-                raise ValueError(
-                    f"{name} = {fc!r} Hz must be below the servo Nyquist rate {self.servo_rate_hz / 2!r} Hz"
-                )
+                raise ParameterError(
+                    [(name, f"= {fc!r} must be below the servo Nyquist rate {self.servo_rate_hz / 2!r} Hz "
+                      f"(half of servo_rate_hz = {self.servo_rate_hz!r})")]
+                )  # fmt: skip
         return self
 
     @property

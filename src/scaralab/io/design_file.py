@@ -116,7 +116,8 @@ def _get(path: Path, table: dict, key: str, kind, where: str = ""):
     if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
         raise ConfigFileError(str(path), f"{full} = {value!r}: must be an integer")
     if kind is not int and not isinstance(value, kind):
-        raise ConfigFileError(str(path), f"{full} = {value!r}: must be a {kind.__name__}")
+        what = {bool: "true or false", str: "a string", dict: "a table", list: "a list"}.get(kind, kind.__name__)
+        raise ConfigFileError(str(path), f"{full} = {value!r}: must be {what}")
     return value
 
 
@@ -128,8 +129,11 @@ def _read_matrix(path: Path, table: dict, key: str, shape: tuple[int | None, int
         a = np.array(rows, dtype=float)
     except (TypeError, ValueError):
         raise ConfigFileError(str(path), f"{where}{key}: must be a list of equal-length lists of numbers") from None
-    if a.size == 0:
-        a = a.reshape(shape[0] or 0, shape[1] or 0)
+    if a.size == 0:  # an empty matrix fits only a shape with no entries (an order-0 block)
+        want = (shape[0] or 0, shape[1] or 0)
+        if want[0] * want[1]:
+            raise ConfigFileError(str(path), f"{where}{key} is empty: must be {want[0]}×{want[1]}")
+        a = a.reshape(want)
     if a.ndim != 2:
         raise ConfigFileError(str(path), f"{where}{key}: must be a matrix (list of rows), got {a.ndim} axes")
     for ax, want in enumerate(shape):

@@ -22,14 +22,17 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomli_w
 
 from .._files import atomic_write_text
 from ..control.laws import LAWS
 from ..errors import ParameterError
+from ..field_units import unit_of
 from ..model.presets import paper_robot
 from ..model.records import JOINT_NAMES, Robot
 from ..trajectory.fourier import FourierTrajectory
+from ..trajectory.joint import MAX_MOVE_TIME
 
 __all__ = ["fourier_of", "fourier_table", "save_excitation", "FOURIER_KEYS"]
 
@@ -74,6 +77,11 @@ def fourier_of(spec: dict[str, Any], robot: Robot) -> FourierTrajectory:
     periods = spec.get("periods", 1)
     if isinstance(periods, bool) or not isinstance(periods, int) or periods < 1:
         raise ParameterError([("trajectory.periods", f"= {periods!r}: must be an integer >= 1")])
+    if periods / base_hz > MAX_MOVE_TIME:  # as a move: beyond a day the dense sampling alone would not fit memory
+        raise ParameterError(
+            [("trajectory.base_hz", f"= {base_hz!r} with periods = {periods}: the excitation would last "
+              f"{periods / base_hz:.6g} s, must be <= {MAX_MOVE_TIME:g} s (a day)")]
+        )  # fmt: skip
     q0 = spec["q0"]
     if not isinstance(q0, list) or len(q0) != 4:
         raise ParameterError([("trajectory.q0", f"= {q0!r}: must be a list of 4 numbers (θS, θE, θW, z) [rad, m]")])
@@ -93,11 +101,12 @@ def fourier_of(spec: dict[str, Any], robot: Robot) -> FourierTrajectory:
         traj = FourierTrajectory(q0, a, b, base_hz=base_hz, periods=periods)
     except ParameterError as exc:
         raise ParameterError([(f"trajectory.{p}" if p else "trajectory", m) for p, m in exc.problems]) from None
-    ext = traj.with_periods(1).extrema()
+    with np.errstate(all="ignore"):  # an absurd base_hz overflows the jerk: refused below, not warned about
+        ext = traj.with_periods(1).extrema()
     for j, (name, lim) in enumerate(zip(JOINT_NAMES, robot.limits.as_tuple())):
         lo, hi = lim.position
+        unit = unit_of(f"limits.{name}.position")
         if ext.q_min[j] < lo - 1e-12 or ext.q_max[j] > hi + 1e-12:
-            unit = "m" if j == 3 else "rad"
             raise ParameterError(
                 [
                     (
@@ -107,6 +116,15 @@ def fourier_of(spec: dict[str, Any], robot: Robot) -> FourierTrajectory:
                     )
                 ]
             )
+        # the speed and the acceleration against the joint's limits (not finite: base_hz beyond any use)
+        for what, peak, limit in (("velocity", ext.qd_max[j], lim.velocity), ("acceleration", ext.qdd_max[j],
+                                                                            lim.acceleration)):  # fmt: skip
+            if not peak <= limit * (1 + 1e-9):
+                u = unit_of(f"limits.{name}.{what}")
+                raise ParameterError(
+                    [("trajectory", f"{name}'s {what} reaches {peak:.6g} {u}, beyond its limit {limit:g} {u} "
+                      f"(limits.{name}.{what}): lower the amplitudes a, b or base_hz")]
+                )  # fmt: skip
     return traj
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,7 @@ from ..sim.safety import Safety, check_safety
 from ..sim.sequence import InPosition, SequenceScenario
 from ..sim.simulate import Scenario
 from ..trajectory import PlanningError, TimeLaw, WaferGrip, joint_move, plan_transfer, radial_move
+from ..trajectory.joint import MAX_MOVE_TIME
 from .robot_file import load_robot, read_table, require_drives
 from .stations_file import load_stations
 
@@ -155,7 +157,37 @@ def _move_time(spec: dict) -> float | None:
     return None if v is None else _finite(v, "trajectory.move_time", seconds=True)
 
 
+#: the planners' names of their arguments → the keys of a scenario's [trajectory] table
+_PLANNER_KEYS = {
+    "r_start": "trajectory.r_start",
+    "r_end": "trajectory.r_end",
+    "z": "trajectory.z",
+    "q_start": "trajectory.start",
+    "q_end": "trajectory.end",
+    "duration": "trajectory.move_time",
+}
+_PLANNER_NAME = re.compile(r"^(?:radial move: )?(\w+)(?=[ :])")
+_PLANNER_ELEMENT = re.compile(r"^(q_start|q_end): (shoulder|elbow|wrist|z)(?= = )")
+
+
 def _trajectory(spec: dict, robot: Robot):
+    """The planned trajectory of a ``[trajectory]`` table; a planner's refusal names the table's key
+    (``trajectory.r_start = -1.0 m: must be > 0``, not the planner's argument ``r_start``)."""
+    try:
+        return _plan(spec, robot)
+    except PlanningError as exc:
+        text = str(exc)
+        element = _PLANNER_ELEMENT.match(text)  # "q_end: z = 2.5 m lies outside …" → "trajectory.end.3 = 2.5 m …"
+        if element:
+            key, axis = element.groups()
+            text = f"{_PLANNER_KEYS[key]}.{JOINT_NAMES.index(axis)}{text[element.end() :]}"
+        m = _PLANNER_NAME.match(text)
+        if m and m.group(1) in _PLANNER_KEYS:
+            text = _PLANNER_KEYS[m.group(1)] + text[m.end() :]
+        raise ParameterError([("", text)]) from None
+
+
+def _plan(spec: dict, robot: Robot):
     kind = spec.get("kind", "joint")
     if kind == "radial":
         _check_keys(spec, {"kind", "angle_deg", "r_start", "r_end", "z", "law", "move_time"}, "trajectory")
@@ -502,12 +534,14 @@ def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -
             raise ParameterError([(key, "is required but missing")])
     robot = _robot(data["robot"], base)
     if "payload" in data:
-        robot = robot.with_payload(_payload(data["payload"]))
+        robot = robot.with_payload(payload_of(data["payload"]))  # its refusals name payload.<key>
     seq = _sequence(data, robot, base) if data["trajectory"].get("kind") == "sequence" else None
     traj = _trajectory(data["trajectory"], robot) if seq is None else seq["plan"].trajectory
     duration = data.get("duration")
     if duration is not None:
         duration = _finite(duration, "duration", seconds=True)
+        if duration > MAX_MOVE_TIME:  # a run beyond a day: as the planners refuse a move beyond it
+            raise ParameterError([("duration", f"= {duration!r}: must be <= {MAX_MOVE_TIME:g} s (a day)")])
     conditions = _section(Conditions, data.get("conditions", {}), "conditions")
     start = np.asarray(traj.sample(np.array([0.0])).q[0], float)
     seed = data.get("seed", 0)

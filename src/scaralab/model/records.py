@@ -89,6 +89,15 @@ def _plain(msg: str) -> str:
         "Input should be a finite number": "must be a finite number (not NaN or Inf)",
         "Input should be a valid number": "must be a number",
         "Input should be '": "must be '",  # an enumerated mode (friction.model): "must be 'smoothed' or 'lugre'"
+        "Input should be a valid integer, got a number with a fractional part": "must be a whole number",
+        "Unable to parse input string as an integer, exceeded maximum size": "must be a whole number (this one is "
+        "too large to be one)",
+        "Input should be a valid integer": "must be a whole number",
+        "Input should be a valid string": "must be a string",
+        "Input should be a valid boolean": "must be true or false",
+        "Input should be a valid dictionary": "must be a table",
+        "Input should be a valid list": "must be a list",
+        "Input should be a valid tuple": "must be a list",
     }
     for old, new in replacements.items():
         if msg.startswith(old):
@@ -202,9 +211,9 @@ class Link(Record):
 
     @model_validator(mode="after")
     def _centroid_on_link(self):
-        if not (0.0 <= self.com <= self.length):
-            raise ValueError(
-                f"com = {self.com!r} m lies outside the link: must satisfy 0 <= com <= length = {self.length!r} m"
+        if not (0.0 <= self.com <= self.length):  # the dotted path: links.<name>.com = … (a ParameterError)
+            raise ParameterError(
+                [("com", f"= {self.com!r} lies outside the link: must satisfy 0 <= com <= length = {self.length!r}")]
             )
         return self
 
@@ -245,7 +254,7 @@ class Payload(Record):
         density of silicon 2329 kg/m³); other diameters scale with the area at 775 µm thickness.
         """
         if not (math.isfinite(diameter) and diameter > 0):
-            raise ParameterError([("payload.diameter", f"= {diameter!r}: must be a finite number > 0")])
+            raise ParameterError([("payload.diameter", f"= {diameter!r}: must be a finite number > 0 m")])
         if mass is None:
             if abs(diameter - 0.300) < 1e-9:
                 mass = 0.128
@@ -284,7 +293,7 @@ class JointLimit(Record):
     def _ordered(self):
         lo, hi = self.position
         if not lo < hi:
-            raise ValueError(f"position = [{lo!r}, {hi!r}]: lower limit must be < upper limit")
+            raise ParameterError([("position", f"= [{lo!r}, {hi!r}]: lower limit must be < upper limit")])
         return self
 
 
@@ -323,8 +332,8 @@ class Motor(Record):
     @model_validator(mode="after")
     def _currents(self):
         if self.continuous_current > self.peak_current:
-            raise ValueError(
-                f"continuous_current = {self.continuous_current!r} A exceeds peak_current = {self.peak_current!r} A"
+            raise ParameterError(
+                [("continuous_current", f"= {self.continuous_current!r} exceeds peak_current = {self.peak_current!r}")]
             )
         return self
 
@@ -392,18 +401,26 @@ class Friction(Record):
         if self.model is not FrictionModel.LUGRE:
             return self
         if self.bristle_stiffness is None:
-            raise ValueError('model = "lugre" needs bristle_stiffness (σ0 > 0) [N·m/rad; N/m on z]')
+            raise ParameterError([("bristle_stiffness", 'is required by model = "lugre" (σ0 > 0) [N·m/rad; N/m on z]')])
         if self.bristle_damping is None:
-            raise ValueError('model = "lugre" needs bristle_damping (σ1 >= 0) [N·m·s/rad; N·s/m on z]')
+            raise ParameterError(
+                [("bristle_damping", 'is required by model = "lugre" (σ1 >= 0) [N·m·s/rad; N·s/m on z]')]
+            )
         if self.coulomb <= 0.0:
-            raise ValueError(f'coulomb = {self.coulomb!r}: model = "lugre" needs a Coulomb level > 0 (the bristles '
-                             "slip at it)")  # fmt: skip
+            raise ParameterError(
+                [
+                    (
+                        "coulomb",
+                        f'= {self.coulomb!r}: model = "lugre" needs a Coulomb level > 0 (the bristles slip at it)',
+                    )
+                ]
+            )
         limit = 4.0 * self.coulomb * math.sqrt(2.0 * math.e) / self.stribeck_velocity
         if self.bristle_damping > limit:
-            raise ValueError(
-                f"bristle_damping = {self.bristle_damping!r} exceeds 4·coulomb·√(2e)/stribeck_velocity = {limit:.6g}: "
-                "above it the LuGre element creates energy at some speed"
-            )
+            raise ParameterError(
+                [("bristle_damping", f"= {self.bristle_damping!r} exceeds 4·coulomb·√(2e)/stribeck_velocity = "
+                  f"{limit:.6g}: above it the LuGre element creates energy at some speed")]
+            )  # fmt: skip
         return self
 
     def rest_linearisation(self) -> tuple[float, float]:
@@ -460,51 +477,52 @@ class Robot(Record):
 
     @model_validator(mode="after")
     def _consistent(self):
+        # (path, message) pairs: each message reads <path> = <value> <unit> (units from scaralab.field_units)
         problems = []
         wrist = self.links.wrist
         p = self.payload
         if p.offset > wrist.length:
             problems.append(
-                f"payload.offset = {p.offset!r} m puts the payload centroid beyond the blade: "
-                f"must be <= links.wrist.length = {wrist.length!r} m"
-            )
+                ("payload.offset", f"= {p.offset!r} puts the payload centroid beyond the blade: must be <= "
+                 f"links.wrist.length = {wrist.length!r}")
+            )  # fmt: skip
         if self.rated_payload is not None and p.mass > self.rated_payload:
-            problems.append(f"payload.mass = {p.mass!r} kg exceeds rated_payload = {self.rated_payload!r} kg")
+            problems.append(("payload.mass", f"= {p.mass!r} exceeds rated_payload = {self.rated_payload!r}"))
         for name, link in zip(ROTARY_NAMES, self.links.as_tuple()):
             if link.inertia_about_joint <= 0.0:
                 problems.append(
-                    f"links.{name}: inertia = 0 with com = 0 gives the link no inertia about its joint, so the mass "
-                    "matrix is singular: give it an inertia or a centroid offset > 0"
-                )
+                    (f"links.{name}.inertia", f"= {link.inertia!r} with com = {link.com!r} gives the link no inertia "
+                     "about its joint, so the mass matrix is singular: give it an inertia or a centroid offset > 0")
+                )  # fmt: skip
         arm = sum(link.mass for link in self.links.as_tuple())
         if self.z_axis.moving_mass < arm:
             problems.append(
-                f"z_axis.moving_mass = {self.z_axis.moving_mass!r} kg is less than the arm it lifts "
-                f"(links' masses sum to {arm!r} kg): it must include carriage and arm"
-            )
+                ("z_axis.moving_mass", f"= {self.z_axis.moving_mass!r} is less than the arm it lifts (the links' "
+                 f"masses sum to {arm!r} kg): it must include carriage and arm")
+            )  # fmt: skip
         zlo, zhi = self.limits.z.position
         if zlo < 0.0 or zhi > self.z_axis.stroke:
             problems.append(
-                f"limits.z.position = [{zlo!r}, {zhi!r}] m must lie within the stroke [0, {self.z_axis.stroke!r}] m"
+                ("limits.z.position", f"= [{zlo!r}, {zhi!r}]: must lie within the stroke [0, {self.z_axis.stroke!r}] m")
             )
         for name in ROTARY_NAMES:
             lo, hi = getattr(self.limits, name).position
             if hi - lo > 4 * math.pi:
                 problems.append(
-                    f"limits.{name}.position = [{lo!r}, {hi!r}] rad spans more than two turns; "
-                    "are the limits in degrees? (SI radians expected)"
-                )
+                    (f"limits.{name}.position", f"= [{lo!r}, {hi!r}] spans more than two turns; are the limits in "
+                     "degrees? (SI radians expected)")
+                )  # fmt: skip
         if self.drives is not None:
             for name, lim, drive in zip(JOINT_NAMES, self.limits.as_tuple(), self.drives.as_tuple()):
                 peak = drive.motor.peak_torque
                 if peak < lim.effort * (1 - 1e-9):
                     unit = "N" if name == "z" else "N·m"
                     problems.append(
-                        f"limits.{name}.effort = {lim.effort!r} {unit} exceeds what drives.{name}.motor can give "
-                        f"(torque_constant × peak_current = {peak!r} {unit})"
-                    )
+                        (f"limits.{name}.effort", f"= {lim.effort!r} exceeds what drives.{name}.motor can give "
+                         f"(torque_constant × peak_current = {peak!r} {unit})")
+                    )  # fmt: skip
         if problems:
-            raise ValueError("; ".join(problems))
+            raise ParameterError(problems)
         return self
 
     # ---- derived quantities -------------------------------------------------------------------------------

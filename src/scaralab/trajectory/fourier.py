@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from ..errors import ParameterError
+from ..field_units import unit_of
 from .base import NDOF, Segment, Trajectory
 
 __all__ = ["FourierTrajectory", "rest_basis", "REST_TOLERANCE"]
@@ -116,8 +117,8 @@ class FourierTrajectory(Trajectory):
                     [
                         (
                             f"a.{j}",
-                            f"({axes[j]}): Σ a_k = {sa:.6g} must be 0 (|Σ a_k| <= {REST_TOLERANCE:g}·Σ|a_k|) for the "
-                            "excitation to start at rest (q̇(0) = Σ a_k)",
+                            f"Σ a_k = {sa:.6g} {unit_of(f'trajectory.a.{j}.0')} on {axes[j]} must be 0 (|Σ a_k| <= "
+                            f"{REST_TOLERANCE:g}·Σ|a_k|) for the excitation to start at rest (q̇(0) = Σ a_k)",
                         )
                     ]
                 )
@@ -127,8 +128,8 @@ class FourierTrajectory(Trajectory):
                     [
                         (
                             f"b.{j}",
-                            f"({axes[j]}): Σ k·b_k = {sb:.6g} must be 0 (|Σ k·b_k| <= {REST_TOLERANCE:g}·Σ k·|b_k|) "
-                            "for the excitation to start at rest (q̈(0) = ω·Σ k·b_k)",
+                            f"Σ k·b_k = {sb:.6g} {unit_of(f'trajectory.b.{j}.0')} on {axes[j]} must be 0 (|Σ k·b_k| "
+                            f"<= {REST_TOLERANCE:g}·Σ k·|b_k|) for the excitation to start at rest (q̈(0) = ω·Σ k·b_k)",
                         )
                     ]
                 )
