@@ -417,14 +417,18 @@ def _scenario(safety):
 
 
 def test_the_scenario_file_reads_safety_with_robot_limits():
-    sc = _scenario(
+    sc = scenario_from_dict(
         {
-            "stop_all": False,
-            "sto_time": 0.5,
-            "sto_axes": ["z"],
-            "shoulder": {"position_limits": "robot", "velocity_limit": "robot", "following_error": 0.01},
-            "z": {"brake": True, "brake_torque": 400.0, "fault_reaction": "coast"},
-        }
+            **BASE,
+            "duration": 1.0,
+            "safety": {
+                "stop_all": False,
+                "sto_time": 0.5,
+                "sto_axes": ["z"],
+                "shoulder": {"position_limits": "robot", "velocity_limit": "robot", "following_error": 0.01},
+                "z": {"brake": True, "brake_torque": 400.0, "fault_reaction": "coast"},
+            },
+        }  # fmt: skip
     )
     s = sc.safety
     assert s.shoulder.position_limits == R.limits.shoulder.position
@@ -453,7 +457,7 @@ def test_the_scenario_file_reads_safety_with_robot_limits():
         ),
         ({"z": {"position_limits": [0.01, 0.4]}}, "safety.z.position_limits = [0.01, 0.4] m", "[0.0, 0.35] m"),
         ({"z": {"i2t": True, "derate_current": 6.5}}, "safety.z.derate_current = 6.5 A", "peak current 6.0 A"),
-        ({"z": {"i2t": True, "i2t_trip": 4.01}}, "safety.z.i2t_trip = 4.01", "(6.0 A / 3.0 A)² = 4"),
+        ({"z": {"i2t": True, "i2t_trip": 4.01}}, "safety.z.i2t_trip = 4.01", "above 4, the largest thermal load"),
         ({"z": {"fault_reaction": "explode"}}, "safety.z.fault_reaction", "quick_stop"),
         ({"sto_axes": ["knee"]}, "safety.sto_axes", "distinct axes"),
         ({"sto_time": -1.0}, "safety.sto_time", ">= 0"),
@@ -640,3 +644,77 @@ def test_the_documented_freewheeling_times_of_the_paper_robot():
         assert m.inductance / m.resistance == pytest.approx(2e-3)
     z = R.drives.z.motor
     assert z.inductance * z.peak_current / z.bus_voltage == pytest.approx(0.1125e-3)
+
+
+# ---- what can never act within the run, or beyond the drive (issue 23) ---------------------------------------------
+@pytest.mark.parametrize(
+    "safety, extra, text",
+    [
+        # the run lasts the move (BASE's quintic: its planned duration) or the scenario's duration
+        ({"sto_time": 60.0}, {}, "safety.sto_time = 60.0 s: at or after the run's end at "),
+        (
+            {"quick_stop_time": 2.5},
+            {"duration": 2.0},
+            "safety.quick_stop_time = 2.5 s: at or after the run's end at 2 s",
+        ),
+        (
+            {"quick_stop_time": 2.0},
+            {"duration": 2.0},
+            "safety.quick_stop_time = 2.0 s: at or after the run's end at 2 s",
+        ),
+        (
+            {"elbow": {"following_error": 0.01, "following_error_time": 3.0}},
+            {"duration": 2.0},
+            "safety.elbow.following_error_time = 3.0 s: at least the whole run (2 s)",
+        ),
+        ({"z": {"brake": True, "brake_delay": 5.0}}, {"duration": 2.0}, "safety.z.brake_delay = 5.0 s: at least"),
+        # beyond the drive: the paper robot's no-load speeds V_bus/K_e are 106.667 rad/s (shoulder), 3.2 m/s (z)
+        (
+            {"shoulder": {"velocity_limit": 107.0}},
+            {"conditions": {"runaway_factor": 30.0}},
+            "safety.shoulder.velocity_limit = 107.0 rad/s: above the drive's no-load speed V_bus/K_e = 106.667 rad/s",
+        ),
+        ({"z": {"velocity_limit": 3.3}}, {}, "safety.z.velocity_limit = 3.3 m/s: above the drive's no-load speed"),
+        # beyond the runaway speed (20 × the joint's velocity limit by default): the run diverges first
+        (
+            {"elbow": {"velocity_limit": 160.0}},
+            {},
+            "safety.elbow.velocity_limit = 160.0 rad/s: at or above the runaway speed 160 rad/s",
+        ),
+        (
+            {"elbow": {"velocity_limit": 20.0}},
+            {"conditions": {"runaway_factor": 2.0}},
+            "(conditions.runaway_factor 2 × limits.elbow.velocity 8 rad/s)",
+        ),
+    ],
+)
+def test_safety_values_that_could_never_act_in_the_run_are_refused(safety, extra, text):
+    from helpers import assert_clean_message
+
+    with pytest.raises(ParameterError) as err:
+        scenario_from_dict({**BASE, **extra, "safety": safety})
+    assert text in str(err.value), str(err.value)
+    assert_clean_message(str(err.value), units=True)
+
+
+def test_safety_values_just_inside_the_run_and_the_drive_are_accepted():
+    sc = scenario_from_dict(
+        {
+            **BASE,
+            "duration": 2.0,
+            "safety": {
+                "quick_stop_time": 1.999,
+                "sto_time": 1.5,
+                "z": {
+                    "velocity_limit": 3.2,
+                    "brake": True,
+                    "brake_delay": 1.9,
+                    "following_error": 0.01,
+                    "following_error_time": 1.9,
+                },
+            },
+        }  # fmt: skip
+    )
+    assert sc.safety.z.velocity_limit == 3.2  # exactly the no-load speed: reachable only in the limit, accepted
+    with pytest.raises(ParameterError, match=r"safety\.sto_time = 3\.0 s"):  # the Python API is held alike
+        Scenario(robot=R, trajectory=_shoulder_move(), duration=2.0, safety=Safety(sto_time=3.0))

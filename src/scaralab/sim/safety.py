@@ -143,18 +143,34 @@ class Safety(Record):
         return (self.shoulder, self.elbow, self.wrist, self.z)
 
 
-def safety_problems(safety: Safety, robot: Robot) -> list[tuple[str, str]]:
+def safety_problems(
+    safety: Safety, robot: Robot, *, run_end: float | None = None, runaway_factor: float | None = None
+) -> list[tuple[str, str]]:
     """What in ``safety`` contradicts ``robot`` or can never act, as ``(path, message)`` pairs (empty: nothing):
     soft position limits outside the joint's hard limits (``limits.<axis>.position``), a fold-back current above
     the motor's peak current, an i²t trip level above (I_peak / I_cont)², the largest thermal load the current
-    limit lets the winding reach (it approaches it only as t → ∞). The motor checks need the robot's drives and
-    are skipped without them (a run refuses such a robot anyway)."""
+    limit lets the winding reach (it approaches it only as t → ∞), a velocity limit above the motor's no-load
+    speed V_bus/K_e (the fastest the drive can turn the axis). The motor checks need the robot's drives and are
+    skipped without them (a run refuses such a robot anyway).
+
+    Of a run that ends at ``run_end`` [s]: an STO or quick-stop request, a following-error time-out or a brake
+    delay at or after the end (it would never act); with the run's ``runaway_factor``
+    (:class:`~scaralab.sim.conditions.Conditions`), a velocity limit at or above the runaway speed, runaway_factor ×
+    the joint's velocity limit, at which the run stops as diverged before the limit could act."""
     problems = []
+    if run_end is not None:
+        for key in ("sto_time", "quick_stop_time"):
+            t = getattr(safety, key)
+            if t is not None and t >= run_end:
+                problems.append(
+                    (f"safety.{key}", f"= {t!r}: at or after the run's end at {run_end:.6g} s: the request would "
+                     "never act (make it earlier, or the duration longer)")
+                )  # fmt: skip
     drives = robot.drives.as_tuple() if robot.drives is not None else (None,) * 4
     for j, (name, cfg, lim, drive) in enumerate(zip(JOINT_NAMES, safety.as_tuple(), robot.limits.as_tuple(), drives)):
         if cfg is None:
             continue
-        pos, _, _ = _unit(j)
+        pos, vel, _ = _unit(j)
         where = f"safety.{name}"
         if cfg.position_limits is not None:
             lo, hi = cfg.position_limits
@@ -167,9 +183,34 @@ def safety_problems(safety: Safety, robot: Robot) -> list[tuple[str, str]]:
                         f"(limits.{name}.position): soft limits must lie inside them (docs/safety.md)",
                     )
                 )
+        if run_end is not None:
+            times = [("following_error_time", cfg.following_error_time if cfg.following_error is not None else None),
+                     ("brake_delay", cfg.brake_delay if cfg.brake else None)]  # fmt: skip
+            for key, t in times:
+                if t is not None and t >= run_end:
+                    problems.append(
+                        (f"{where}.{key}", f"= {t!r}: at least the whole run ({run_end:.6g} s): it would never act")
+                    )
+        if cfg.velocity_limit is not None and runaway_factor is not None:
+            runaway = runaway_factor * lim.velocity
+            if cfg.velocity_limit >= runaway:
+                problems.append(
+                    (f"{where}.velocity_limit", f"= {cfg.velocity_limit!r}: at or above the runaway speed "
+                     f"{runaway:.6g} {vel} (conditions.runaway_factor {runaway_factor:g} × limits.{name}.velocity "
+                     f"{lim.velocity:g} {vel}), at which the run stops as diverged: the limit could never act")
+                )  # fmt: skip
         if drive is None:
             continue
         motor = drive.motor
+        if cfg.velocity_limit is not None and motor.back_emf > 0:
+            no_load = motor.bus_voltage / motor.back_emf
+            if cfg.velocity_limit > no_load:
+                kt = "V·s/m" if j == 3 else "V·s/rad"
+                problems.append(
+                    (f"{where}.velocity_limit", f"= {cfg.velocity_limit!r}: above the drive's no-load speed "
+                     f"V_bus/K_e = {no_load:.6g} {vel} (drives.{name}.motor: bus_voltage {motor.bus_voltage:g} V, "
+                     f"back_emf {motor.back_emf:g} {kt}), the fastest it can move the axis: the limit could never act")
+                )  # fmt: skip
         ip, ic = motor.peak_current, motor.continuous_current
         if cfg.derate_current is not None and cfg.derate_current > ip:
             problems.append(
@@ -184,16 +225,19 @@ def safety_problems(safety: Safety, robot: Robot) -> list[tuple[str, str]]:
             problems.append(
                 (
                     f"{where}.i2t_trip",
-                    f"= {cfg.i2t_trip!r}: above (I_peak / I_cont)² = ({ip!r} A / {ic!r} A)² = {top:.6g}, the largest "
-                    "thermal load the current limit allows: the axis could never trip",
+                    f"= {cfg.i2t_trip!r}: above {top:.6g}, the largest thermal load the current limit allows "
+                    f"((I_peak / I_cont)² with peak_current {ip!r} A and continuous_current {ic!r} A of "
+                    f"drives.{name}.motor): the axis could never trip",
                 )
             )
     return problems
 
 
-def check_safety(safety: Safety, robot: Robot) -> None:
+def check_safety(
+    safety: Safety, robot: Robot, *, run_end: float | None = None, runaway_factor: float | None = None
+) -> None:
     """Raise :class:`~scaralab.errors.ParameterError` naming every problem of :func:`safety_problems`."""
-    problems = safety_problems(safety, robot)
+    problems = safety_problems(safety, robot, run_end=run_end, runaway_factor=runaway_factor)
     if problems:
         raise ParameterError(problems)
 

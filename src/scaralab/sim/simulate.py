@@ -82,8 +82,10 @@ class Scenario:
     safety: Safety | None = None
 
     def __post_init__(self):
-        if self.safety is not None:  # the table against the robot's joint limits and motors (safety_problems)
-            check_safety(self.safety, self.robot)
+        if self.safety is not None:  # against the robot's joint limits and motors, the run's end and runaway speed
+            check_safety(
+                self.safety, self.robot, run_end=self.run_duration(), runaway_factor=self.conditions.runaway_factor
+            )
 
     def run_duration(self) -> float:
         return float(self.trajectory.duration if self.duration is None else self.duration)
