@@ -329,3 +329,49 @@ def test_the_message_rules_catch_what_they_are_for():
     assert_clean_message("log.csv: current_elbow = nan A at t = 12.345 s (sample 5): must be finite", units=True)
     assert_clean_message("log.csv: d(q_z)/dt = 175 m/s at t = 1 s: beyond the speed limit 0.5 m/s", units=True)
     assert issubclass(PoorlyExcitedError, ParameterError) and issubclass(PoorlyExcitedError, ScaralabError)
+
+
+# ---- short logs of a real excitation: the conditioning criterion ----------------------------------------------------
+@pytest.fixture(scope="module")
+def paper_excitation_head():
+    """The first 3 s of the paper robot's excitation (tests/data/paper_excitation.toml, written by ``scaralab excite
+    paper --periods 3``: 5 harmonics of 0.1 Hz) run in closed loop with realistic sensors and a 20 % wrong model,
+    logged with 0.05 A of current noise (as docs/identification.md measured it), and that nominal robot."""
+    import dataclasses
+    from pathlib import Path
+
+    from test_identification import wrong_model
+
+    from scaralab.identification import log_from_result
+    from scaralab.io import load_scenario
+
+    sc = load_scenario(Path(__file__).parent / "data" / "paper_excitation.toml")
+    wrong = wrong_model(sc.robot, 0.2)
+    res = scaralab.simulate(dataclasses.replace(sc, nominal=wrong, duration=3.0))
+    return sc.robot, wrong, log_from_result(res, wrong, current_noise=0.05, rng=np.random.default_rng(0))
+
+
+def _first(log, seconds):
+    n = int(round(seconds / log.dt))
+    return DriveLog(log.t[:n], log.q[:n], log.tau[:n], name=f"first {seconds} s")
+
+
+def test_the_first_2_s_of_an_excitation_are_refused_by_their_conditioning_and_3_s_accepted(paper_excitation_head):
+    from scaralab.identification.estimate import POORLY_CONDITIONED
+
+    true, wrong, log = paper_excitation_head
+    truth = base_parameters(true)
+    two = _first(log, 2.0)
+    # every relative std passes (measured 0.36 at most, fv_z): the old criterion alone accepted this log
+    allowed = identify(two, wrong, allow_poorly_excited=True)
+    assert np.max(allowed.relative_std) < POORLY_EXCITED and allowed.condition > POORLY_CONDITIONED  # measured 24.2
+    assert np.max(np.abs(allowed.beta - truth)[:7] / np.abs(truth[:7])) > 0.1  # and it is 23 % off (m_z)
+    # written only when asked for, with the refusal's reason as its warning (the refusal itself, the same text, is
+    # the 0.8 s log's test above: each identify of these logs takes seconds, its constrained estimate)
+    assert len(allowed.warnings) == 1
+    text = allowed.warnings[0]
+    assert_clean_message(text, units=True)
+    assert "condition number 24.18" in text and f"exceeds {POORLY_CONDITIONED:g}" in text and "period" in text
+    three = identify(_first(log, 3.0), wrong)  # 3 s: conditioned (6.07) and right (0.5 % at most)
+    assert three.condition < POORLY_CONDITIONED and three.warnings == ()
+    assert np.max(np.abs(three.beta - truth)[:7] / np.abs(truth[:7])) < 0.02

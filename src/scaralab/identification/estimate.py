@@ -42,12 +42,20 @@ __all__ = [
     "POORLY_EXCITED",
     "NEGLIGIBLE_EFFECT",
     "BOUND_TOLERANCE",
+    "POORLY_CONDITIONED",
 ]
 
 #: the largest relative standard deviation of a parameter that :func:`identify` accepts without
 #: ``allow_poorly_excited``: above it the 2σ interval holds zero (docs/identification.md, "Poorly excited logs":
 #: well-excited logs measured at most 0.29, the first second of an excitation without its period 0.93 to 6)
 POORLY_EXCITED = 0.5
+#: the largest condition number σ_max/σ_min of the stacked regressor (each column scaled to unit norm) that
+#: :func:`identify` accepts without ``allow_poorly_excited``: above it some parameters are nearly collinear in the
+#: log, and the errors its standard deviations do not hold (noise in the differentiated positions, model error)
+#: grow with it (docs/identification.md, "Poorly excited logs": well-excited logs measured 4.4 to 6.9, the first 2 s
+#: of the paper robot's excitation without its period 24, its rigid-body parameters 23 % off at a relative std of
+#: 0.36; its first 3 s 6.1, 0.5 % off)
+POORLY_CONDITIONED = 15.0
 #: a parameter's relative standard deviation is measured against max(|value|, the value whose term reaches this
 #: fraction of its axis's peak torque): a term below 1 % of the torque is known well enough when known to itself
 NEGLIGIBLE_EFFECT = 0.01
@@ -99,6 +107,7 @@ class Identification:
     log_name: str = "log"
     scale: np.ndarray | None = field(default=None, repr=False)
     warnings: tuple[str, ...] = ()
+    condition: float = math.nan
 
     @property
     def relative_std(self) -> np.ndarray:
@@ -251,7 +260,8 @@ def identify(
     # not known to 7 %, it is not known at all
     std = np.sqrt(np.diag(cov))
     scale = np.maximum(np.abs(beta), _negligible(y, tau, s))
-    warnings = _excitation_warnings(log.name, std / scale, allow_poorly_excited)
+    condition, collinear = _conditioning(y)
+    warnings = _excitation_warnings(log.name, std / scale, allow_poorly_excited, condition, collinear)
     robot = identified_robot(nominal, beta, unseparable=u)
     pred = (y @ beta).reshape(4, s).T
     measured = tau.reshape(4, s).T
@@ -270,6 +280,7 @@ def identify(
         samples=s,
         log_name=log.name,
         scale=scale,
+        condition=condition,
         warnings=warnings,
     )
 
@@ -295,18 +306,41 @@ def _negligible(y: np.ndarray, tau: np.ndarray, s: int) -> np.ndarray:
     return np.where(np.isfinite(out), out, 0.0)
 
 
-def _excitation_warnings(name: str, rel: np.ndarray, allow: bool) -> tuple[str, ...]:
+def _conditioning(y: np.ndarray) -> tuple[float, tuple[int, ...]]:
+    """The condition number of ``y`` with its columns at unit norm, and the parameters of its weakest direction
+    (the right singular vector of the smallest singular value: each with a weight of at least 0.3, largest first)."""
+    yn = y / np.linalg.norm(y, axis=0)
+    _, sv, vt = np.linalg.svd(yn, full_matrices=False)
+    weak = np.abs(vt[-1])
+    order = [int(k) for k in np.argsort(-weak) if weak[k] >= 0.3]
+    return float(sv[0] / sv[-1]), tuple(order)
+
+
+def _excitation_warnings(
+    name: str, rel: np.ndarray, allow: bool, condition: float = 1.0, collinear: tuple[int, ...] = ()
+) -> tuple[str, ...]:
     poor = [k for k in range(N_BASE) if not rel[k] <= POORLY_EXCITED]
-    if not poor:
+    conditioned = not condition <= POORLY_CONDITIONED
+    if not poor and not conditioned:
         return ()
-    listing = ", ".join(f"{BASE_PARAMETERS[k].name} {num(rel[k])}" for k in poor)
+    causes = []
+    if poor:
+        listing = ", ".join(f"{BASE_PARAMETERS[k].name} {num(rel[k])}" for k in poor)
+        causes.append(f"determines {listing} poorly (relative standard deviation above {num(POORLY_EXCITED)})")
+    if conditioned:
+        together = ", ".join(BASE_PARAMETERS[k].name for k in collinear)
+        causes.append(
+            f"its regressor's condition number {num(condition)} (columns at unit norm) exceeds "
+            f"{num(POORLY_CONDITIONED)}: {together} move nearly together in this log, and errors its standard "
+            "deviations do not hold (noise in the differentiated positions) grow with it"
+        )
     text = (
-        f"determines {listing} poorly (relative standard deviation above {num(POORLY_EXCITED)}): a log too short "
-        "for its excitation, or a periodic excitation identified without its period (or with another); log whole "
-        "periods of an excitation (scaralab excite) and give the period"
+        f"{'; '.join(causes)}: a log too short for its excitation, or a periodic excitation identified without its "
+        "period (or with another); log whole periods of an excitation (scaralab excite) and give the period"
     )
     if not allow:
-        relative = {BASE_PARAMETERS[k].name: float(rel[k]) for k in poor}
+        named = poor or list(collinear)  # the poorly determined parameters; else those that move together
+        relative = {BASE_PARAMETERS[k].name: float(rel[k]) for k in named}
         refusal = (
             f"{text}; allow_poorly_excited=True (scaralab identify --allow-poorly-excited) writes the robot anyway"
         )

@@ -26,6 +26,7 @@ import os
 from typing import Any
 
 from ..errors import ConfigFileError
+from ..field_units import unit_of
 from ..trajectory.laws import TimeLaw
 from ..trajectory.stations import Station, StationKind, StationMap, TransferOptions
 from .robot_file import read_table
@@ -38,8 +39,10 @@ _OTHER = _COMMON | {"height"}
 _TRANSFER = {"lift", "retract_radius", "dwell", "law"}
 
 
-def _number(path, value, unit: str, *, positive=False, nonneg=False):
-    """``value`` as a float in ``unit``; refused naming the key, the value with its unit and the rule."""
+def _number(path, value, *, positive=False, nonneg=False):
+    """``value`` as a float in the key's unit (``scaralab.field_units``); refused naming the key, the value with its
+    unit and the rule."""
+    unit = unit_of(path)
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ValueError(f"{path} = {value!r}: must be a finite number (in {unit})")
     if positive and value <= 0:
@@ -85,14 +88,14 @@ def stations_from_dict(data: dict[str, Any]) -> tuple[StationMap, TransferOption
             slots = t["slots"]
             if isinstance(slots, bool) or not isinstance(slots, int) or slots < 1:
                 raise ValueError(f"{path}.slots: {slots!r} is not a whole number of slots >= 1")
-            height = _number(f"{path}.slot1_height", t["slot1_height"], "m")
-            pitch = _number(f"{path}.slot_pitch", t["slot_pitch"], "m", positive=True)
+            height = _number(f"{path}.slot1_height", t["slot1_height"])
+            pitch = _number(f"{path}.slot_pitch", t["slot_pitch"], positive=True)
         else:
             _unknown(path, t, _OTHER)
             _require(path, t, ("angle_deg", "radius", "height"))
-            height, pitch, slots = _number(f"{path}.height", t["height"], "m"), 0.0, 1
-        angle = math.radians(_number(f"{path}.angle_deg", t["angle_deg"], "°"))
-        radius = _number(f"{path}.radius", t["radius"], "m", positive=True)
+            height, pitch, slots = _number(f"{path}.height", t["height"]), 0.0, 1
+        angle = math.radians(_number(f"{path}.angle_deg", t["angle_deg"]))
+        radius = _number(f"{path}.radius", t["radius"], positive=True)
         try:
             stations.append(Station(str(name), kind, angle, radius, height, slots, pitch))
         except ValueError as exc:
@@ -103,11 +106,11 @@ def stations_from_dict(data: dict[str, Any]) -> tuple[StationMap, TransferOption
         raise ValueError("transfer: must be a table")
     _unknown("transfer", tr, _TRANSFER)
     if "lift" in tr:
-        opts["lift"] = _number("transfer.lift", tr["lift"], "m", positive=True)
+        opts["lift"] = _number("transfer.lift", tr["lift"], positive=True)
     if "retract_radius" in tr:
-        opts["retract_radius"] = _number("transfer.retract_radius", tr["retract_radius"], "m", positive=True)
+        opts["retract_radius"] = _number("transfer.retract_radius", tr["retract_radius"], positive=True)
     if "dwell" in tr:
-        opts["dwell"] = _number("transfer.dwell", tr["dwell"], "s", nonneg=True)
+        opts["dwell"] = _number("transfer.dwell", tr["dwell"], nonneg=True)
     if "law" in tr:
         laws = {m.value: m for m in TimeLaw}
         if not isinstance(tr["law"], str) or tr["law"] not in laws:
