@@ -329,6 +329,11 @@ _RADIAL = {"kind": "radial", "angle_deg": 90.0, "r_start": 0.3, "r_end": 0.7, "z
         ({"servo": {"current_loop_ratio": 2.5}}, "servo.current_loop_ratio = 2.5: must be a whole number"),
         ({"conditions": {"delay_samples": 1e300}}, "conditions.delay_samples = 1e+300: must be a whole number (this"),
         ({"duration": 1e300}, "duration = 1e+300 s: must be <= 86400 s (a day)"),
+        # an outer loop's design argument by its key's dotted path
+        (
+            {"servo": {"law": "computed_torque", "outer": {"elbow": {"kind": "hinf", "bandwidth_hz": -3.0}}}},
+            "servo.outer.elbow.bandwidth_hz = -3.0 Hz: must be a finite number > 0",
+        ),
         # a record's own rule by the dotted path of the key it refuses, the unit from the table
         ({"servo": {"servo_rate_hz": 2.5}}, "servo.velocity_filter_hz = 1500.0 Hz must be below the servo Nyquist"),
         (
@@ -349,23 +354,28 @@ def test_bad_scenario_values_name_the_files_key_the_value_and_its_unit(changes, 
 
 
 def test_an_empty_design_matrix_is_refused_not_a_reshape_error(tmp_path):
-    import tomllib
+    import copy
 
     import tomli_w
     from test_fuzz_loaders import _tree
 
     from scaralab.io import load_design
 
-    tree = _tree("design")
+    tree = copy.deepcopy(_tree("design"))  # the shared valid table stays as it is
     tree["weights"]["W_S"]["D"] = []
     path = tmp_path / "d.toml"
     path.write_text(tomli_w.dumps(tree), encoding="utf-8")
     with pytest.raises(ConfigFileError, match=r"weights\.W_S\.D is empty: must be 1×1"):
         load_design(path)
-    tree = tomllib.loads(path.read_text(encoding="utf-8"))
+    tree = copy.deepcopy(_tree("design"))
     tree["spec"]["complementary"] = 0
     path.write_text(tomli_w.dumps(tree), encoding="utf-8")
     with pytest.raises(ConfigFileError, match=r"spec\.complementary = 0: must be true or false"):
+        load_design(path)
+    tree = copy.deepcopy(_tree("design"))
+    tree["spec"]["shift"] = -1.0
+    path.write_text(tomli_w.dumps(tree), encoding="utf-8")
+    with pytest.raises(ConfigFileError, match=r"spec\.shift = -1\.0 rad/s: must be a finite number ≥ 0"):
         load_design(path)
 
 

@@ -155,15 +155,15 @@ def test_overrides_are_applied():
 @pytest.mark.parametrize(
     "option, value, needle",
     [
-        ("bus_voltage", 0.0, "size_drives.bus_voltage = 0.0: must be > 0 V"),
-        ("bus_voltage", float("nan"), "size_drives.bus_voltage = nan: must be a finite number"),
+        ("bus_voltage", 0.0, "size_drives.bus_voltage = 0.0 V: must be > 0 V"),
+        ("bus_voltage", float("nan"), "size_drives.bus_voltage = nan V: must be a finite number"),
         ("margin", 0.9, "size_drives.margin = 0.9: must be >= 1"),
         ("margin", True, "size_drives.margin = True: must be a finite number"),
         ("continuous_fraction", 1.5, "size_drives.continuous_fraction = 1.5: must satisfy 0 < continuous_fraction"),
         ("continuous_fraction", 0.0, "size_drives.continuous_fraction = 0.0"),
-        ("counts", -1.0, "size_drives.counts = -1.0: must be > 0 counts/rev"),
+        ("counts", -1.0, "size_drives.counts = -1.0 counts/rev: must be > 0 counts/rev"),
         ("z_counts", "1e7", "size_drives.z_counts = '1e7': must be a finite number"),
-        ("speed_crossover", -5.0, "size_drives.speed_crossover = -5.0: must be > 0 rad/s"),
+        ("speed_crossover", -5.0, "size_drives.speed_crossover = -5.0 rad/s: must be > 0 rad/s"),
         ("voltage_headroom", 1.0, "size_drives.voltage_headroom = 1.0"),
         ("resistive_share", 0.9, "size_drives.resistive_share = 0.9: with voltage_headroom = 0.2"),
         ("rotor_fraction", -0.1, "size_drives.rotor_fraction = -0.1: must be >= 0"),
@@ -197,7 +197,7 @@ def test_limits_no_drive_can_meet_are_named():
 def test_drive_checks_need_drives():
     with pytest.raises(ValueError, match=r"has no drives: size them first \(scaralab.size_drives\(robot\)\)"):
         drive_checks(BARE)
-    with pytest.raises(ParameterError, match="drive_checks.speed_gain = 0.0: must be > 0"):
+    with pytest.raises(ParameterError, match="drive_checks.speed_gain = 0.0 A·s/rad: must be > 0"):
         drive_checks(PAPER, speed_gain=0.0)
 
 

@@ -213,8 +213,10 @@ def load_design(path: str | os.PathLike):
             spec["delay"], spec["current_lag"], shift=spec["shift"], pade_order=spec["pade_order"]
         )
         p = hinf.augmented_plant(g_shift, weights["W_S"], weights["W_KS"], weights.get("W_T"))
-    except ValueError as exc:
-        raise ConfigFileError(str(path), f"spec: {exc}") from None
+    except ValueError as exc:  # "shift = -1.0 rad/s: …" → spec.shift = …, the dotted path of the key
+        text = str(exc)
+        key = text.split(" = ", 1)[0]
+        raise ConfigFileError(str(path), f"spec.{text}" if key in spec_t else f"spec: {text}") from None
     from types import MappingProxyType
 
     return hinf.HinfDesign(

@@ -411,7 +411,11 @@ def _outer(axis: str, t: dict, *, nominal: Robot, base: Path, dt: float, start, 
     except ParameterError as exc:
         raise ParameterError([(p if p.startswith(where) else f"{where}.{p}", m) for p, m in exc.problems]) from None
     except (OuterLoopError, ValueError, TypeError) as exc:
-        raise ParameterError([(where, str(exc))]) from None
+        text = str(exc)
+        key = re.match(r"^(\w+) (?== )", text)  # "bandwidth_hz = -3.0 Hz: …" → servo.outer.<axis>.bandwidth_hz = …
+        if key and key.group(1) in _OUTER_KEYS[kind]:
+            raise ParameterError([(f"{where}.{key.group(1)}", text[key.end() :])]) from None
+        raise ParameterError([(where, text)]) from None
 
 
 def servo_table(config: ServoConfig) -> dict[str, Any]:
