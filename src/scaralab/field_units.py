@@ -320,6 +320,11 @@ def _unit_near(path: str, name: str) -> str | None:
     return None
 
 
+#: units a message may write by hand that no field has (a value shown in a derived unit is left as it is)
+_OTHER_UNITS = frozenset("% µm ms mrad deg kHz mA mN·m GiB samples".split())
+
+
+@lru_cache(maxsize=1)
 def known_units() -> frozenset[str]:
     """Every unit :data:`FIELD_UNITS` names."""
     out = set()
@@ -341,7 +346,7 @@ def with_units(path: str, message: str) -> str:
     """``message`` (about the value at ``path``, "" for a whole file) with the unit written after each value it
     states as ``= value`` (``= -1: must be > 0`` → ``= -1 kg: must be > 0``; ``com = 0.3 lies …`` →
     ``com = 0.3 m lies …``) where :data:`FIELD_UNITS` knows it and no unit follows already."""
-    units = known_units()
+    units = known_units() | _OTHER_UNITS
     out: list[str] = []
     pos = 0
     last: str | None = None
