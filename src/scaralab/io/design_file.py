@@ -116,7 +116,8 @@ def _get(path: Path, table: dict, key: str, kind, where: str = ""):
     if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
         raise ConfigFileError(str(path), f"{full} = {value!r}: must be an integer")
     if kind is not int and not isinstance(value, kind):
-        raise ConfigFileError(str(path), f"{full} = {value!r}: must be a {kind.__name__}")
+        what = {bool: "true or false", str: "a string", dict: "a table", list: "a list"}.get(kind, kind.__name__)
+        raise ConfigFileError(str(path), f"{full} = {value!r}: must be {what}")
     return value
 
 
@@ -128,8 +129,11 @@ def _read_matrix(path: Path, table: dict, key: str, shape: tuple[int | None, int
         a = np.array(rows, dtype=float)
     except (TypeError, ValueError):
         raise ConfigFileError(str(path), f"{where}{key}: must be a list of equal-length lists of numbers") from None
-    if a.size == 0:
-        a = a.reshape(shape[0] or 0, shape[1] or 0)
+    if a.size == 0:  # an empty matrix fits only a shape with no entries (an order-0 block)
+        want = (shape[0] or 0, shape[1] or 0)
+        if want[0] * want[1]:
+            raise ConfigFileError(str(path), f"{where}{key} is empty: must be {want[0]}×{want[1]}")
+        a = a.reshape(want)
     if a.ndim != 2:
         raise ConfigFileError(str(path), f"{where}{key}: must be a matrix (list of rows), got {a.ndim} axes")
     for ax, want in enumerate(shape):
@@ -209,8 +213,10 @@ def load_design(path: str | os.PathLike):
             spec["delay"], spec["current_lag"], shift=spec["shift"], pade_order=spec["pade_order"]
         )
         p = hinf.augmented_plant(g_shift, weights["W_S"], weights["W_KS"], weights.get("W_T"))
-    except ValueError as exc:
-        raise ConfigFileError(str(path), f"spec: {exc}") from None
+    except ValueError as exc:  # "shift = -1.0 rad/s: …" → spec.shift = …, the dotted path of the key
+        text = str(exc)
+        key = text.split(" = ", 1)[0]
+        raise ConfigFileError(str(path), f"spec.{text}" if key in spec_t else f"spec: {text}") from None
     from types import MappingProxyType
 
     return hinf.HinfDesign(
