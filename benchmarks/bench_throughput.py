@@ -129,7 +129,7 @@ def _dense(layout, sc):
     }  # fmt: skip
 
 
-def _controllers(layout, sc):
+def _controllers(layout, sc, gains: str = "table2"):
     from scaralab.cycle import CONTROLLERS, ThroughputSpec, compare_controllers, controller_servo
     from scaralab.sim import Scenario
     from scaralab.sim.batch import warm_up
@@ -141,7 +141,9 @@ def _controllers(layout, sc):
     out = {}
     for grip_name, grip in (("friction", WaferGrip()),
                             ("vacuum_60kPa_300mm2", WaferGrip(vacuum_pressure=60e3, pad_area=300e-6))):  # fmt: skip
-        comp, wall, cpu = _timed(lambda: compare_controllers(layout, sc, ThroughputSpec(wafer=grip)))
+        comp, wall, cpu = _timed(
+            lambda: compare_controllers(layout, sc, ThroughputSpec(wafer=grip), gains=gains, cache=True)
+        )
         d = comp.as_dict()
         d.update({"median_s": wall, "min_s": wall, "max_s": wall, "cpu_s": cpu,
                   "time_by_limit_s": {n: _by_limit(r) for n, r in comp.results.items()}})  # fmt: skip
@@ -170,6 +172,8 @@ def run() -> dict:
     results = {"study": study, "dense_scan": _dense(layout, sc)}
     if "--no-compare" not in sys.argv:
         results.update({f"controllers_{k}": v for k, v in _controllers(layout, sc).items()})
+    if "--tuned" in sys.argv:  # each controller tuned to the default spec first (minutes, then the tuning cache)
+        results.update({f"controllers_tuned_{k}": v for k, v in _controllers(layout, sc, "tuned").items()})
     return {
         "benchmark": "throughput",
         "target": f"full study of fab.toml with one controller <= {STUDY_TARGET_S} s on 2 cores; the found move "

@@ -303,3 +303,44 @@ def test_cli_refuses_a_bad_schedule_and_writes_nothing(tmp_path):
     assert not any(out.rglob("*")) if out.exists() else True
     unused = replace(ThroughputSpec(), schedule="")  # the spec's default schedule is the layout's
     assert unused.schedule == ""
+
+
+def test_controllers_compared_at_equal_robustness_share_the_tuned_gains(scenario, layout, tmp_path):
+    """``gains="tuned"``: every controller tuned to one spec (the reproduction's tunings, its fairness rule: the two
+    cascades share the tuned feedback gains), each certified, then the same cycle searched for each; the report
+    states the gains and the margins."""
+    from scaralab.cycle import compare_controllers
+    from scaralab.cycle.study import controller_servo, tuned_controllers
+    from scaralab.tuning import tune
+    from scaralab.tuning.spec import PlantSet, TuningSpec
+
+    tspec = TuningSpec(plants=PlantSet(elbow_deg=(0.0, 150.0), wrist_deg=(0.0,), payloads_kg=(0.0,)),
+                       delay_samples=scenario.conditions.delay_samples)  # fmt: skip
+    pair = ("independent", "decoupled_feedforward")
+    cache = tmp_path / "tunings"
+    servos, tuned = tuned_controllers(scenario, tspec, cache=cache, controllers=pair)
+    direct = tune(scenario, tspec, law="independent", cache=cache)  # the same tuning, read back
+    assert direct.from_cache and tuned["cascade"].config.cascade == direct.config.cascade
+    ind, dec = servos["independent"].cascade, servos["decoupled_feedforward"].cascade
+    assert ind == dec  # the pair differs only in the decoupling
+    assert servos["independent"].law == "independent" and servos["decoupled_feedforward"].law == pair[1]
+    assert ind.shoulder.speed_p == direct.config.cascade.shoulder.speed_p  # tuned, not Table 2
+    assert ind.shoulder != controller_servo("independent", scenario.robot, scenario.servo).cascade.shoulder
+    assert ind.shoulder.velocity_feedforward == 1.0
+    spec = ThroughputSpec(schedule="foup1 -> chamber_a", **QUICK)
+    comp = compare_controllers(layout, scenario, spec, controllers=pair, gains="tuned", tuning_spec=tspec,
+                               cache=cache)  # fmt: skip
+    assert comp.gains == "tuned" and set(comp.results) == set(pair) and not comp.failures
+    for name in pair:
+        for a in ("shoulder", "elbow", "wrist"):
+            m = comp.margins[name][a]
+            assert m["passed"] and m["gm_db"] >= tspec.axis(0).min_gain_margin_db - 1e-9
+    assert comp.saved_per_cycle(pair[1]) == pytest.approx(
+        comp.results[pair[0]].cycle_time - comp.results[pair[1]].cycle_time
+    )
+    paths = write_report(tmp_path / "out", comp.results[pair[0]], comparison=comp, inputs={"stations": "fab.toml"})
+    md = next(p for p in paths if p.name == "report.md").read_text()
+    assert "tuned by scaralab.tune to the same specification" in md and "GM [dB] / PM [deg] / M_s" in md
+    assert json.loads((tmp_path / "out" / "throughput.json").read_text())["comparison"]["gains"] == "tuned"
+    with pytest.raises(ValueError, match="gains = 'best': must be 'table2' or 'tuned'"):
+        compare_controllers(layout, scenario, spec, controllers=pair, gains="best")

@@ -49,6 +49,12 @@ def throughput_command(
         help="Also compare the independent cascade, the "
         "decoupled cascade, computed torque and the disturbance observer.",
     ),
+    gains: str = typer.Option(
+        "tuned",
+        "--gains",
+        help="With --compare: 'tuned' (each controller tuned by scaralab tune to one spec at every pose and payload, "
+        "certified; the tunings cached) or 'table2' (the paper's Table 2 gains, margins a fraction of a dB).",
+    ),
     samples: int = typer.Option(
         0, "--robustness", help="Re-run the found moves over this many draws of model error and payload (0: none)."
     ),
@@ -101,7 +107,9 @@ def throughput_command(
         )
         comp = None
         if compare:
-            comp = compare_controllers(layout, sc, spec, workers=workers)
+            if gains not in ("tuned", "table2"):
+                raise ScaralabError(f"--gains {gains!r}: must be 'tuned' or 'table2'")
+            comp = compare_controllers(layout, sc, spec, workers=workers, gains=gains, cache=True)
             for name, r in comp.results.items():
                 saved = comp.saved_per_cycle(name) if comp.baseline in comp.results else float("nan")
                 con.print(

@@ -222,12 +222,23 @@ def report_blocks(
 
 def _comparison_blocks(comp: ControllerComparison) -> list:
     b: list = [pg.Heading("Controllers compared in cycle time", 2)]
+    if comp.gains == "tuned":
+        gains = (
+            "each controller tuned by scaralab.tune to the same specification at every plant of its set and "
+            "certified (the reproduction's comparison at equal robustness: the two cascades share the tuned "
+            "feedback gains, every cascade has the velocity feedforward)"
+        )
+    else:
+        gains = (
+            "Table 2's cascade (series reading) with velocity feedforward for both cascades and the disturbance "
+            "observer's cascade, computed torque matched to it in bandwidth (the reproduction's controllers at "
+            "Table 2's gains, whose margins are a fraction of a dB: `--gains tuned` compares them at equal "
+            "robustness)"
+        )
     b.append(
         pg.Para(
-            "Each controller on the same layout, schedule, conditions and specification: Table 2's cascade (series "
-            "reading) with velocity feedforward for both cascades and the disturbance observer's cascade, computed "
-            "torque matched to it in bandwidth (the reproduction's controllers). Savings against "
-            f"{comp.baseline}."
+            f"Each controller on the same layout, schedule, conditions and specification; gains: {gains}. Savings "
+            f"against {comp.baseline}."
         )
     )
     rows = []
@@ -239,6 +250,20 @@ def _comparison_blocks(comp: ControllerComparison) -> list:
     b.append(
         pg.Table(("controller", "cycle [s]", "wafers per hour", "saved per cycle [s]", "runs / failure"), tuple(rows))
     )
+    if comp.margins:
+        axes = ("shoulder", "elbow", "wrist")
+        mrows = tuple(
+            (n, *(f"{m[a]['gm_db']:.3g} / {m[a]['pm_deg']:.3g} / {m[a]['ms']:.3g}" for a in axes),
+             "passed" if all(m[a]["passed"] for a in axes) else "FAILED")
+            for n, m in comp.margins.items()
+        )  # fmt: skip
+        b.append(
+            pg.Table(
+                ("controller", *(f"{a}: GM [dB] / PM [deg] / M_s" for a in axes), "certificate"),
+                mrows,
+                "The tuned loops' worst certified margins over the tuning's plants and the poses between them.",
+            )
+        )
     b.append(pg.FigureRef("controllers", ""))
     if comp.baseline in comp.results and len(comp.results) > 1:
         names = [n for n in comp.results if n != comp.baseline]

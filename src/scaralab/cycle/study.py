@@ -209,14 +209,35 @@ def controller_servo(name: str, robot: Robot, base: ServoConfig) -> ServoConfig:
     return base.model_copy(update=update)
 
 
+def tuned_controllers(scenario: Scenario, spec=None, *, cache=None, workers: int | None = None,
+                      controllers=CONTROLLERS) -> tuple[dict[str, ServoConfig], dict]:  # fmt: skip
+    """Each controller tuned by :func:`scaralab.tune` to the same specification ``spec`` (a
+    :class:`~scaralab.tuning.TuningSpec`; default: the default spec with the scenario's computation delay) from
+    ``scenario`` (its robot, servo rates, current loop and conditions): the tunings of the reproduction's comparison
+    at equal robustness (:func:`scaralab.experiments.equal_robustness.tune_controllers`, the same fairness rule:
+    the two cascades share the tuned feedback gains, every cascade has the velocity feedforward). Returns
+    (controller → servo, tuning name → :class:`~scaralab.tuning.TuningResult`). ``cache``: the tuning cache."""
+    from ..experiments.equal_robustness import tune_controllers, tuned_servos
+    from ..tuning import TuningSpec
+
+    spec = TuningSpec(delay_samples=scenario.conditions.delay_samples) if spec is None else spec
+    tuned = tune_controllers(scenario, spec, workers=workers, cache=cache, controllers=controllers)
+    servos = tuned_servos(tuned)
+    return {name: servos[name] for name in controllers}, tuned
+
+
 @dataclass(frozen=True)
 class ControllerComparison:
     """Each controller's throughput on the same layout, schedule, conditions and spec; ``baseline`` the one the
-    savings are counted against (the first controller compared: by default the independent cascade)."""
+    savings are counted against (the first controller compared: by default the independent cascade); ``gains``:
+    "table2" (the reproduction's Table 2 gains, :func:`controller_servo`) or "tuned" (each tuned to one spec,
+    :func:`tuned_controllers`; ``margins``: each controller's worst certified GM [dB] / PM [deg] / M_s per axis)."""
 
     results: dict[str, ThroughputResult]
     failures: dict[str, str] = field(default_factory=dict)
     baseline: str = "independent"
+    gains: str = "table2"
+    margins: dict = field(default_factory=dict)
 
     def saved_per_cycle(self, name: str) -> float:
         """Seconds per cycle ``name`` saves against the baseline."""
@@ -227,7 +248,9 @@ class ControllerComparison:
         return [b.time - m.time for b, m in zip(base, self.results[name].moves)]
 
     def as_dict(self) -> dict:
-        out = {"baseline": self.baseline, "controllers": {}, "failures": dict(self.failures)}
+        out = {"baseline": self.baseline, "gains": self.gains, "controllers": {}, "failures": dict(self.failures)}
+        if self.margins:
+            out["margins"] = self.margins
         for name, r in self.results.items():
             entry = {
                 "wafers_per_hour": r.wafers_per_hour,
@@ -249,16 +272,32 @@ def compare_controllers(
     *,
     controllers=CONTROLLERS,
     workers: int | None = None,
+    gains: str = "tuned",
+    tuning_spec=None,
+    cache=None,
 ) -> ControllerComparison:
-    """:func:`throughput` of each controller (:func:`controller_servo`) on ``scenario``'s robot and conditions. A
-    controller whose study fails (e.g. a tolerance it cannot meet) is kept in ``failures`` with the message."""
+    """:func:`throughput` of each controller on ``scenario``'s robot and conditions, with ``gains`` "table2"
+    (:func:`controller_servo`) or "tuned" (:func:`tuned_controllers` to ``tuning_spec``, tunings kept in ``cache``).
+    A controller whose study fails (e.g. a tolerance it cannot meet) is kept in ``failures`` with the message."""
+    if gains not in ("table2", "tuned"):
+        raise ValueError(f"gains = {gains!r}: must be 'table2' or 'tuned'")
+    margins = {}
+    if gains == "tuned":
+        servos, tuned = tuned_controllers(scenario, tuning_spec, cache=cache, workers=workers, controllers=controllers)
+        source = {"independent": "cascade", "decoupled_feedforward": "cascade"}
+        for name in controllers:
+            cert = tuned[source.get(name, name)].certificate
+            margins[name] = {a: {"gm_db": cert.min_gain_margin_db[a], "pm_deg": cert.min_phase_margin_deg[a],
+                                 "ms": cert.max_peak_sensitivity[a], "passed": cert.passed}
+                             for a in JOINT_NAMES}  # fmt: skip
+    else:
+        servos = {name: controller_servo(name, scenario.robot, scenario.servo) for name in controllers}
     results, failures = {}, {}
     for name in controllers:
-        servo = controller_servo(name, scenario.robot, scenario.servo)
         sc = Scenario(
             robot=scenario.robot,
             trajectory=scenario.trajectory,
-            servo=servo,
+            servo=servos[name],
             conditions=scenario.conditions,
             mismatch=scenario.mismatch,
             seed=scenario.seed,
@@ -269,7 +308,7 @@ def compare_controllers(
             results[name] = throughput(stations, sc, spec, controller=name, workers=workers)
         except ScaralabError as exc:
             failures[name] = str(exc)
-    return ControllerComparison(results, failures, baseline=controllers[0])
+    return ControllerComparison(results, failures, baseline=controllers[0], gains=gains, margins=margins)
 
 
 # --- robustness -------------------------------------------------------------------------------------------------

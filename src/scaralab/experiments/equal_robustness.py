@@ -37,14 +37,14 @@ from ..analysis.metrics import run_metrics
 from ..control.servo import AxisCascadeGains, CascadeGains, ServoConfig, Table2Reading
 from ..model.records import JOINT_NAMES, Robot
 from ..sim.batch import simulate_many
-from ..sim.simulate import SimulationDiverged
+from ..sim.simulate import Scenario, SimulationDiverged
 from ..tuning import LoopSet, TuningResult, TuningSpec, plant_set, tune
 from ..tuning.plants import scenario_parts
 from ..tuning.tuner import conditions_for
 from ..viz.formatting import ratio_for_json
 from .paper import ReproductionSpec, _scenario, paper_moves, realistic_conditions
 
-__all__ = ["EqualRobustness", "equal_robustness", "CONTROLLERS", "table2_servo"]
+__all__ = ["EqualRobustness", "equal_robustness", "CONTROLLERS", "table2_servo", "tune_controllers", "tuned_servos"]
 
 #: the controllers compared at equal robustness → the tuning they take their gains from
 CONTROLLERS = {"independent": "cascade", "decoupled_feedforward": "cascade", "computed_torque": "computed_torque",
@@ -208,6 +208,45 @@ def _set_margins(scenario, spec: TuningSpec) -> dict[str, dict[str, float]]:
     return out
 
 
+def tune_controllers(seed: Scenario, spec: TuningSpec, *, progress: Callable[[str], None] | None = None,
+                     workers: int | None = None, cache=None, controllers=None) -> dict[str, TuningResult]:  # fmt: skip
+    """The tunings of :data:`TUNINGS` that ``controllers`` (names of :data:`CONTROLLERS`; None: all) take their
+    gains from (name → :class:`~scaralab.tuning.TuningResult`), each by :func:`scaralab.tune` from the scenario
+    ``seed`` (its robot, servo rates and conditions) to ``spec``; ``progress(label)`` before each. The one place the
+    comparison's tunings are made: the reproduction's comparison at equal robustness and the throughput study's
+    (``scaralab.cycle``) both call it."""
+    say = progress or (lambda label: None)
+    wanted = set(TUNINGS) if controllers is None else {CONTROLLERS[c] for c in controllers}
+    tuned = {}
+    for name, (law, schedule, outer) in TUNINGS.items():
+        if name not in wanted:
+            continue
+        say(f"tuning {name} to the spec ({len(plant_set(seed.robot, spec.plants))} plants) and certifying it")
+        tuned[name] = tune(seed, spec, law=law, workers=workers, cache=cache, schedule=schedule, outer_loops=outer)
+    return tuned
+
+
+def tuned_servos(tuned: dict[str, TuningResult]) -> dict[str, ServoConfig]:
+    """The controllers of the comparison (:data:`CONTROLLERS`) whose tunings ``tuned`` holds, from
+    :func:`tune_controllers`' tunings, under the
+    fairness rule: the independent and the decoupled cascade share the tuned cascade's feedback gains, and every
+    cascade (the observer's included) gets the velocity feedforward."""
+    out = {}
+    if "cascade" in tuned:
+        casc = _with_velocity_feedforward(tuned["cascade"].config).cascade
+        for law in ("independent", "decoupled_feedforward"):
+            out[law] = tuned["cascade"].config.model_copy(update={"law": law, "cascade": casc})
+    if "computed_torque" in tuned:
+        out["computed_torque"] = tuned["computed_torque"].config
+    if "computed_torque_hinf" in tuned:
+        out["computed_torque_hinf"] = tuned["computed_torque_hinf"].config
+    if "dob" in tuned:
+        out["dob"] = _with_velocity_feedforward(tuned["dob"].config)
+    if "cascade_scheduled" in tuned:
+        out["independent_scheduled"] = _with_velocity_feedforward(tuned["cascade_scheduled"].config)
+    return out
+
+
 def equal_robustness(robot: Robot, spec: TuningSpec | None = None, *, reproduction: ReproductionSpec | None = None,
                      progress: Callable[[str], None] | None = None,
                      workers: int | None = None, cache=None,
@@ -225,25 +264,10 @@ def equal_robustness(robot: Robot, spec: TuningSpec | None = None, *, reproducti
     moves, spec, seed_sc = _setting(robot, rep, spec)
     say = progress or (lambda label: None)
     cond = seed_sc.conditions
-    tuned = {}
-    for name, (law, schedule, outer) in TUNINGS.items():
-        say(f"tuning {name} to the spec ({len(plant_set(robot, spec.plants))} plants) and certifying it")
-        tuned[name] = tune(seed_sc, spec, law=law, workers=workers, cache=cache, schedule=schedule,
-                           outer_loops=outer)  # fmt: skip
-        if name in tuned_here:
-            tuned[name] = dataclasses.replace(tuned[name], from_cache=False)
-    casc = _with_velocity_feedforward(tuned["cascade"].config).cascade
-    servos = {
-        "independent": tuned["cascade"].config.model_copy(update={"law": "independent", "cascade": casc}),
-        "decoupled_feedforward": tuned["cascade"].config.model_copy(
-            update={"law": "decoupled_feedforward", "cascade": casc}
-        ),
-        "computed_torque": tuned["computed_torque"].config,
-        "computed_torque_hinf": tuned["computed_torque_hinf"].config,
-        "dob": _with_velocity_feedforward(tuned["dob"].config),
-        "independent_scheduled": _with_velocity_feedforward(tuned["cascade_scheduled"].config),
-        "table2": table2_servo(rep),
-    }
+    tuned = tune_controllers(seed_sc, spec, progress=say, workers=workers, cache=cache)
+    for name in tuned_here & tuned.keys():
+        tuned[name] = dataclasses.replace(tuned[name], from_cache=False)
+    servos = {**tuned_servos(tuned), "table2": table2_servo(rep)}
     say("Table 2's margins over the same plants")
     t2_margins = _set_margins(dataclasses.replace(seed_sc, servo=servos["table2"]), spec)
     scenarios, keys = [], []
