@@ -20,7 +20,17 @@ from ..model.records import JOINT_NAMES
 from ..tuning.spec import TuningSpec
 from .engine import MoveView, Workbench
 from .model import Session, apply_inputs, default_session, initial_tuning, save_tuning, scenario_of, session_from_file
-from .views import HANDOFF_TOLERANCE_UM, bode_figure, fields_json, loops_json, move_json, number, workspace_json
+from .views import (
+    HANDOFF_TOLERANCE_UM,
+    bode_figure,
+    cursor_readout,
+    disturbance_json,
+    fields_json,
+    loops_json,
+    move_json,
+    number,
+    workspace_json,
+)
 
 __all__ = ["Studio", "Answer", "STATIC_FILES"]
 
@@ -60,6 +70,8 @@ class Studio:
         tuning = initial_tuning(session)
         self.session, self.workbench, self.tuning = session, Workbench(session, self.spec), tuning
         self._moves: dict[str, MoveView] = {}
+        self._envelopes: dict[str, Any] = {}
+        self._disturbances: dict[str, Any] = {}
         self._pinned: tuple | None = None
         self._tune: dict[str, Any] = {}
 
@@ -119,12 +131,38 @@ class Studio:
                 self._moves = {key: hit}  # the last run only (tuning A's is kept apart)
         return hit
 
-    def move(self, signals=None, tolerance_um: float = HANDOFF_TOLERANCE_UM) -> dict[str, Any]:
+    def _last(self, store: dict, tuning, compute):
+        """``compute(tuning)``, kept for the last tuning asked (its scenario file's text the key)."""
+        key = self.workbench.scenario_text(tuning)
+        with self._lock:
+            hit = store.get(key)
+        if hit is None:
+            hit = compute(tuning)
+            with self._lock:
+                store.clear()
+                store[key] = hit
+        return hit
+
+    def move(self, signals=None, tolerance_um: float = HANDOFF_TOLERANCE_UM, *, envelope: bool = False,
+             trigger: dict[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
         """The scenario's move simulated with the current tuning (B), and tuning A's beside it where one is pinned;
-        ``signals``: the scope's (default the following error); ``tolerance_um``: the wafer view's handoff band."""
-        view = self._run(self.tuning)
+        ``signals``: the scope's (default the following error); ``tolerance_um``: the wafer view's handoff band;
+        ``envelope``: with the Monte-Carlo band (:meth:`Workbench.envelope`); ``trigger``: the pre-trigger's window
+        (:func:`scaralab.studio.views.trigger_window`'s signal, axis, threshold, pre_s, post_s)."""
+        tuning = self.tuning
+        view = self._run(tuning)
         pinned = None if self._pinned is None else self._pinned[1]
-        return move_json(view, signals=signals, pinned=pinned, tolerance_um=tolerance_um)
+        env = self._last(self._envelopes, tuning, self.workbench.envelope) if envelope else None
+        return move_json(view, signals=signals, pinned=pinned, tolerance_um=tolerance_um, envelope=env,
+                         trigger=trigger)  # fmt: skip
+
+    def cursors(self, signal: str, t1, t2) -> dict[str, Any]:
+        """The scope's cursor readout (:func:`scaralab.studio.views.cursor_readout`) on the current tuning's run."""
+        return cursor_readout(self._run(self.tuning), signal, t1, t2)
+
+    def disturbance(self) -> dict[str, Any]:
+        """The disturbance steps and the axis-to-axis coupling of the current tuning (:meth:`Workbench.disturbance`)."""
+        return disturbance_json(self._last(self._disturbances, self.tuning, self.workbench.disturbance))
 
     def pin(self) -> dict[str, Any]:
         """Keep the current tuning and its run as tuning A (the scope overlays it on every later run, B)."""
@@ -284,7 +322,16 @@ class Studio:
                         tol = float(tol)
                     except ValueError:
                         return _json(422, {"error": f"tolerance_um = {tol!r}: not a number [µm]"})
-                    return _json(200, self.move(signals, tol))
+                    trigger = data.get("trigger")
+                    if trigger is not None:
+                        keys = {"signal", "axis", "threshold", "pre_s", "post_s"}
+                        if not (isinstance(trigger, dict) and set(trigger) == keys):
+                            return _json(400, {"error": f"trigger: must be an object of {', '.join(sorted(keys))}"})
+                    return _json(200, self.move(signals, tol, envelope=bool(data.get("envelope")), trigger=trigger))
+                if route == "/api/cursors":
+                    return _json(200, self.cursors(data.get("signal"), data.get("t1"), data.get("t2")))
+                if route == "/api/disturbance":
+                    return _json(200, self.disturbance())
                 if route == "/api/tune":
                     return _json(200, self.tune_start())
                 if route == "/api/tune/status":

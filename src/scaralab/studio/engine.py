@@ -28,7 +28,21 @@ from ..model.records import JOINT_NAMES
 from ..tuning.spec import TuningSpec
 from .model import Session, Tuning, scenario_data, scenario_of
 
-__all__ = ["AxisView", "LoopView", "MoveView", "WorkspaceView", "Workbench", "PLANT_CACHE_SIZE", "SCOPE_SIGNALS"]
+__all__ = [
+    "AxisView",
+    "LoopView",
+    "MoveView",
+    "WorkspaceView",
+    "EnvelopeView",
+    "DisturbanceView",
+    "Workbench",
+    "PLANT_CACHE_SIZE",
+    "SCOPE_SIGNALS",
+    "ENVELOPE_DRAWS",
+    "ENVELOPE_SPREAD",
+    "DISTURBANCE_FRACTION",
+    "DISTURBANCE_DURATION_S",
+]
 
 #: The scope's signals of a run: name → (SimulationResult attribute, None: the error q_ref − q; the rotary axes'
 #: display unit; its factor from SI; the chart's short title).
@@ -40,6 +54,18 @@ SCOPE_SIGNALS: Mapping[str, tuple[str | None, str, float, str]] = {
     "torque command": ("torque_cmd", "N·m", 1.0, "τ_cmd"),
     "winding voltage": ("voltage", "V", 1.0, "v"),
 }
+
+#: The Monte-Carlo envelope's draws (runs, seeds 1…N) and the spread of its model error: every link mass, inertia
+#: and centroid of the controller's model scaled by U(1 ± spread) (``Mismatch.random_spread``), and the true payload
+#: mass drawn U(0, the spec's largest payload): the recipe of :func:`scaralab.tuning.montecarlo.monte_carlo_check`.
+ENVELOPE_DRAWS = 8
+ENVELOPE_SPREAD = 0.1
+
+#: The disturbance step on each rotary axis: this fraction of the axis' peak torque (K_t × peak current), above the
+#: Coulomb friction's level on every axis of the paper's robot; the run's length after the step.
+DISTURBANCE_FRACTION = 0.1
+DISTURBANCE_DURATION_S = 0.3
+DISTURBANCE_STEP_TIME_S = 0.01
 
 #: Plant sides kept (one per pose × payload × current loop): a return to a recent pose costs no rebuild.
 PLANT_CACHE_SIZE = 32
@@ -93,6 +119,38 @@ class MoveView:
     rms_error: tuple[float, ...]
     final_error: tuple[float, ...]
     diverged: str | None
+    seconds: float
+    events: tuple[Mapping[str, object], ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvelopeView:
+    """The move under model error (:data:`ENVELOPE_DRAWS` draws): time [s] and per scope signal the quantiles
+    p5, p50, p95 over the finished runs (3, T, 4) in SI units; the payload mass of each draw [kg], the draws that
+    diverged (left out of the quantiles) and the wall time."""
+
+    t: np.ndarray
+    quantiles: Mapping[str, np.ndarray]
+    payloads_kg: tuple[float, ...]
+    spread: float
+    diverged: int
+    seconds: float
+
+
+@dataclasses.dataclass(frozen=True)
+class DisturbanceView:
+    """Per rotary axis j a run of the compiled simulator holding the analysis pose with a torque step of
+    ``step[j]`` [N·m] on axis j at ``step_time`` [s]: ``response[j]`` (T, 4) the deviation of every axis from the
+    pose [rad, m] (its own axis: the disturbance rejection; the others: the coupling in time). And the frequency
+    coupling of the closed loop from ``loop_analysis``: ``coupling`` (n, 4, 4), [k, i, j] = |q_j / q_ref,i| on the
+    frequencies ``w`` [rad/s]."""
+
+    t: np.ndarray
+    step: tuple[float, ...]
+    step_time: float
+    response: np.ndarray
+    w: np.ndarray
+    coupling: np.ndarray
     seconds: float
 
 
@@ -284,10 +342,94 @@ class Workbench:
                    for name, (attr, _, _, _) in SCOPE_SIGNALS.items()}  # fmt: skip
         path = forward_kinematics(scenario.robot, res.q_ref[:, :3])[:, :2]
         actual = forward_kinematics(scenario.robot, res.q[:, :3])[:, :2]
+        events = tuple({"kind": e.kind, "time": float(e.time), "axis": e.axis, "value": float(e.value),
+                        "detail": e.detail} for e in res.events)  # fmt: skip
         return MoveView(t=res.t, error=res.error, signals=signals, wafer_path=path, wafer_error=path - actual,
                         max_error=m.max_error, rms_error=m.rms_error,
                         final_error=m.final_error, diverged=diverged,
-                        seconds=time.perf_counter() - start)  # fmt: skip
+                        seconds=time.perf_counter() - start, events=events)  # fmt: skip
+
+    def envelope_scenarios(self, tuning: Tuning, draws: int = ENVELOPE_DRAWS, spread: float = ENVELOPE_SPREAD):
+        """The scenarios of :meth:`envelope`: ``tuning``'s, draw k (seed k + 1) with the controller's model error of
+        ``spread`` and a true payload mass drawn U(0, the spec's largest payload) from the same seed."""
+        if not (isinstance(draws, int) and draws >= 2):
+            raise ValueError(f"draws = {draws!r}: the envelope needs an integer number of runs >= 2")
+        if not (math.isfinite(spread) and 0.0 <= spread < 1.0):
+            raise ValueError(f"spread = {spread!r}: the model error's spread must be in [0, 1)")
+        top = max(self.spec.plants.payloads_kg)
+        out = []
+        for k in range(draws):
+            seed = k + 1
+            mass = float(np.random.default_rng(seed).uniform(0.0, top))
+            sc = scenario_of(self.session, dataclasses.replace(tuning, payload_mass=mass, payload_inertia=0.0))
+            mis = sc.mismatch.model_copy(update={"random_spread": float(spread)})
+            out.append((mass, dataclasses.replace(sc, mismatch=mis, seed=seed)))
+        return out
+
+    def envelope(self, tuning: Tuning, draws: int = ENVELOPE_DRAWS, spread: float = ENVELOPE_SPREAD) -> EnvelopeView:
+        """The scenario's move under model error: :meth:`envelope_scenarios` run by the batch runner
+        (:func:`scaralab.sim.simulate_many`, the same compiled loop as the move), p5/p50/p95 of every scope signal
+        per sample over the runs that finished."""
+        from ..sim import SimulationDiverged
+        from ..sim.batch import simulate_many
+
+        start = time.perf_counter()
+        pairs = self.envelope_scenarios(tuning, draws, spread)
+        runs = simulate_many([sc for _, sc in pairs])
+        done = [r for r in runs if not isinstance(r, SimulationDiverged)]
+        if not done:
+            raise ValueError(f"every one of the {draws} model-error runs diverged: no envelope")
+        t = done[0].t
+        quantiles = {}
+        for name, (attr, _, _, _) in SCOPE_SIGNALS.items():
+            stack = np.stack([np.asarray(getattr(r, attr) if attr else r.error, float) for r in done])
+            quantiles[name] = np.percentile(stack, [5.0, 50.0, 95.0], axis=0)
+        return EnvelopeView(t=t, quantiles=quantiles, payloads_kg=tuple(m for m, _ in pairs), spread=float(spread),
+                            diverged=len(runs) - len(done), seconds=time.perf_counter() - start)  # fmt: skip
+
+    def disturbance_scenarios(self, tuning: Tuning, conditions=None):
+        """The runs of :meth:`disturbance`: per rotary axis j, ``tuning``'s scenario holding the analysis pose for
+        :data:`DISTURBANCE_DURATION_S` with a step of :data:`DISTURBANCE_FRACTION` of axis j's peak torque at
+        :data:`DISTURBANCE_STEP_TIME_S` (``conditions``: instead of the scenario's, e.g. without friction)."""
+        from ..sim.conditions import AxisDisturbance, Disturbances
+        from ..trajectory.base import Hold
+
+        sc = scenario_of(self.session, tuning)
+        q = self.pose(tuning, sc)
+        cond = sc.conditions if conditions is None else conditions
+        duration = DISTURBANCE_STEP_TIME_S + DISTURBANCE_DURATION_S
+        steps, out = [], []
+        for j, drive in enumerate(sc.robot.drives.as_tuple()[:3]):
+            step = DISTURBANCE_FRACTION * drive.motor.torque_constant * drive.motor.peak_current
+            axes = [AxisDisturbance()] * 4
+            axes[j] = AxisDisturbance(step=step, step_time=DISTURBANCE_STEP_TIME_S)
+            c = cond.model_copy(update={"initial_offset": (0.0, 0.0, 0.0, 0.0), "settled_start": True,
+                                        "disturbance": Disturbances(**dict(zip(JOINT_NAMES, axes)))})  # fmt: skip
+            steps.append(step)
+            out.append(dataclasses.replace(sc, trajectory=Hold(q, duration), duration=duration, conditions=c,
+                                           safety=None))  # fmt: skip
+        return tuple(steps), out
+
+    def disturbance(self, tuning: Tuning) -> DisturbanceView:
+        """The disturbance step per rotary axis (:meth:`disturbance_scenarios`, run by the batch runner) and the
+        axis-to-axis coupling of ``loop_analysis`` at the pose (``friction_check=False``, as the margins)."""
+        from ..analysis.loops import loop_analysis
+        from ..sim import SimulationDiverged
+        from ..sim.batch import simulate_many
+
+        start = time.perf_counter()
+        steps, scenarios = self.disturbance_scenarios(tuning)
+        runs = simulate_many(scenarios)
+        n = min(r.result.t.size if isinstance(r, SimulationDiverged) else r.t.size for r in runs)
+        first = runs[0].result if isinstance(runs[0], SimulationDiverged) else runs[0]
+        resp = np.full((3, n, 4), np.nan)
+        for j, r in enumerate(runs):
+            res = r.result if isinstance(r, SimulationDiverged) else r
+            resp[j] = res.q[:n] - res.q_ref[:n]
+        la = loop_analysis(scenario_of(self.session, tuning), pose=self.pose(tuning), friction_check=False)
+        return DisturbanceView(t=first.t[:n], step=steps, step_time=DISTURBANCE_STEP_TIME_S, response=resp,
+                               w=la.mimo.frequencies, coupling=la.mimo.coupling,
+                               seconds=time.perf_counter() - start)  # fmt: skip
 
     def scenario_text(self, tuning: Tuning) -> str:
         """The scenario file's text for ``tuning`` with absolute paths (what the page offers to download)."""

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..model.records import JOINT_NAMES
-from .engine import SCOPE_SIGNALS, LoopView, MoveView, WorkspaceView
+from .engine import SCOPE_SIGNALS, DisturbanceView, EnvelopeView, LoopView, MoveView, WorkspaceView
 from .model import Tuning, fields_of
 
 __all__ = [
@@ -20,6 +20,9 @@ __all__ = [
     "move_json",
     "move_figure",
     "workspace_json",
+    "cursor_readout",
+    "trigger_window",
+    "disturbance_json",
     "COLOURS",
 ]
 
@@ -69,14 +72,17 @@ def _db(x: np.ndarray) -> list[float]:
     return np.round(20.0 * np.log10(np.maximum(np.abs(x), 1e-300)), 4).tolist()
 
 
-#: Every how many points of the analysis grid the Bode plot draws (the margins use every point): 350 of the 700
-#: log-spaced points, 1.5 % apart, halve what the page receives and draws.
-PLOT_STRIDE = 2
+#: How many points of the analysis grid the Bode plot draws (the margins use every point): 200 of the 700
+#: log-spaced points, evenly spaced in index and so log-spaced too (5.3 % apart in frequency instead of 1.5 %), a
+#: third of what the page receives and draws (benchmarks/bench_studio.py measures the redraw). The numbers in the
+#: margins table come from the full grid, refined on the model; a sharp peak may be drawn a little below its top.
+PLOT_POINTS = 200
 
 
 def plot_indices(n: int) -> np.ndarray:
-    """The grid points the Bode plot draws: every :data:`PLOT_STRIDE`-th and the last."""
-    return np.unique(np.r_[np.arange(0, n, PLOT_STRIDE), n - 1])
+    """The grid points the Bode plot draws: :data:`PLOT_POINTS` evenly spaced indices (the first and the last
+    included), every point where the grid has fewer."""
+    return np.unique(np.round(np.linspace(0, n - 1, min(n, PLOT_POINTS))).astype(int))
 
 
 def bode_figure(view: LoopView) -> dict[str, Any]:
@@ -199,9 +205,11 @@ def wafer_json(view: MoveView, tolerance_um: float = HANDOFF_TOLERANCE_UM, *, po
 
 
 def move_json(view: MoveView, *, signals=None, pinned: MoveView | None = None,
-              tolerance_um: float = HANDOFF_TOLERANCE_UM) -> dict[str, Any]:  # fmt: skip
+              tolerance_um: float = HANDOFF_TOLERANCE_UM, envelope: EnvelopeView | None = None,
+              trigger: dict[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
     """The simulated move's figures per axis (µrad, µm for Z; with ``pinned``, tuning A's beside them) and the scope
-    figure of ``signals`` (names of :data:`~scaralab.studio.engine.SCOPE_SIGNALS`; default the following error)."""
+    figure of ``signals`` (names of :data:`~scaralab.studio.engine.SCOPE_SIGNALS`; default the following error),
+    with the run's events, ``envelope``'s bands and ``trigger``'s window (:func:`trigger_window`'s arguments)."""
     rows = []
     for j, axis in enumerate(JOINT_NAMES):
         f, unit = _scale(axis)
@@ -211,9 +219,17 @@ def move_json(view: MoveView, *, signals=None, pinned: MoveView | None = None,
             row["a_max_error"] = pinned.max_error[j] * f
         rows.append(row)
     chosen = _signals(signals)
+    window = None if trigger is None else trigger_window(view, **trigger)
+    env = None
+    if envelope is not None:
+        env = {"draws": len(envelope.payloads_kg), "diverged": envelope.diverged, "spread": envelope.spread,
+               "payloads_kg": list(envelope.payloads_kg), "seconds": envelope.seconds}  # fmt: skip
+    units = {k: v[1] for k, v in SCOPE_SIGNALS.items()}
     return {"axes": rows, "diverged": view.diverged, "seconds": view.seconds, "signals": list(SCOPE_SIGNALS),
-            "shown": chosen, "pinned": pinned is not None, "wafer": wafer_json(view, tolerance_um),
-            "figure": move_figure(view, signals=chosen, pinned=pinned)}  # fmt: skip
+            "units": units, "shown": chosen, "pinned": pinned is not None, "wafer": wafer_json(view, tolerance_um),
+            "events": [dict(e) for e in view.events], "trigger": window, "envelope": env,
+            "figure": move_figure(view, signals=chosen, pinned=pinned, envelope=envelope,
+                                  window=window)}  # fmt: skip
 
 
 def _signals(signals) -> list[str]:
@@ -225,9 +241,13 @@ def _signals(signals) -> list[str]:
     return list(dict.fromkeys(signals))
 
 
-def move_figure(view: MoveView, *, signals=None, pinned: MoveView | None = None, points: int = 1500) -> dict[str, Any]:
+def move_figure(view: MoveView, *, signals=None, pinned: MoveView | None = None, points: int = 1500,
+                envelope: EnvelopeView | None = None, window: dict | None = None) -> dict[str, Any]:  # fmt: skip
     """The scope: each of ``signals`` of the three rotary axes over time, one chart above the other on a shared time
-    axis, decimated to about ``points``; with ``pinned``, tuning A's traces dashed beside the current tuning's (B)."""
+    axis, decimated to about ``points``; with ``pinned``, tuning A's traces dashed beside the current tuning's (B);
+    with ``envelope``, its p5–p95 band shaded and its p50 dotted per axis; the run's events as vertical lines on
+    every chart; with ``window`` (:func:`trigger_window`), the time axis shows its window and the crossing is
+    marked."""
     chosen = _signals(signals)
     n = len(chosen)
     gap = 0.06
@@ -255,7 +275,176 @@ def move_figure(view: MoveView, *, signals=None, pinned: MoveView | None = None,
                              "y": np.round(sig[::step, j] * factor, 6).tolist(), "xaxis": xa, "yaxis": ya,
                              "name": trace, "legendgroup": trace, "showlegend": r == 0,
                              "line": {"color": COLOURS[j], "width": 1.2, "dash": dash}})  # fmt: skip
+        if envelope is not None:
+            data.extend(_band(envelope, name, factor, xa, ya, first=r == 0, points=points))
+    shapes, notes = [], []
+    for e in view.events:  # a vertical line through every chart at each event, its kind and axis at the top
+        shapes.append({"type": "line", "xref": "x", "yref": "paper", "x0": e["time"], "x1": e["time"], "y0": 0,
+                       "y1": 1, "line": {"color": "#b00", "width": 1, "dash": "dot"}})  # fmt: skip
+        notes.append({"x": e["time"], "xref": "x", "y": 1.0, "yref": "paper", "yanchor": "bottom",
+                      "text": f"{e['kind']} ({e['axis']})", "showarrow": False,
+                      "font": {"color": "#b00", "size": 10}, "hovertext": e.get("detail", "")})  # fmt: skip
+    if window is not None and window.get("crossing_s") is not None:
+        layout["xaxis"]["range"] = [window["start_s"], window["end_s"]]
+        shapes.append({"type": "line", "xref": "x", "yref": "paper", "x0": window["crossing_s"],
+                       "x1": window["crossing_s"], "y0": 0, "y1": 1,
+                       "line": {"color": "#555", "width": 1}})  # fmt: skip
+    layout["shapes"], layout["annotations"] = shapes, notes
     return {"data": data, "layout": layout}
+
+
+def _band(envelope: EnvelopeView, name: str, factor: float, xa: str, ya: str, *, first: bool, points: int):
+    """Per rotary axis the envelope's p95 (an invisible edge), p5 filled up to it, and p50 dotted."""
+    step = max(1, envelope.t.size // points)
+    t = np.round(envelope.t[::step], 6).tolist()
+    q = envelope.quantiles[name][:, ::step] * factor
+    out = []
+    for j, axis in enumerate(JOINT_NAMES[:3]):
+        colour = COLOURS[j]
+        fill = "rgba({},{},{},0.18)".format(*(int(colour[k : k + 2], 16) for k in (1, 3, 5)))
+        group = f"{axis} p5–p95"
+        out.append({"type": "scatter", "mode": "lines", "x": t, "y": np.round(q[2, :, j], 6).tolist(), "xaxis": xa,
+                    "yaxis": ya, "name": f"{axis} p95", "legendgroup": group, "showlegend": False,
+                    "line": {"width": 0}, "hoverinfo": "skip"})  # fmt: skip
+        out.append({"type": "scatter", "mode": "lines", "x": t, "y": np.round(q[0, :, j], 6).tolist(), "xaxis": xa,
+                    "yaxis": ya, "name": group, "legendgroup": group, "showlegend": first, "fill": "tonexty",
+                    "fillcolor": fill, "line": {"width": 0}, "hoverinfo": "skip"})  # fmt: skip
+        out.append({"type": "scatter", "mode": "lines", "x": t, "y": np.round(q[1, :, j], 6).tolist(), "xaxis": xa,
+                    "yaxis": ya, "name": f"{axis} p50", "legendgroup": group, "showlegend": False,
+                    "line": {"color": colour, "width": 1, "dash": "dot"}})  # fmt: skip
+    return out
+
+
+def _signal_axis(view: MoveView, signal: str, axis) -> tuple[np.ndarray, float, str, int]:
+    if signal not in SCOPE_SIGNALS:
+        raise ValueError(f"signal: {signal!r} is not a signal of a run (the signals: {', '.join(SCOPE_SIGNALS)})")
+    names = JOINT_NAMES[:3]
+    if axis not in names:
+        raise ValueError(f"axis: {axis!r} is not a rotary axis (one of {', '.join(names)})")
+    j = names.index(axis)
+    _, unit, factor, _ = SCOPE_SIGNALS[signal]
+    return view.signals[signal][:, j] * factor, factor, unit, j
+
+
+def _finite(name: str, value, unit: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r}: not a number [{unit}]") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{name} = {value!r}: must be a finite number [{unit}]")
+    return x
+
+
+def cursor_readout(view: MoveView, signal: str, t1, t2) -> dict[str, Any]:
+    """The scope's two cursors on ``signal``: at times ``t1`` and ``t2`` [s] (each within the run), each rotary axis'
+    value there (linear between the samples, in the scope's unit), Δt = t2 − t1 and Δy = y(t2) − y(t1)."""
+    a = _finite("t1", t1, "s")
+    b = _finite("t2", t2, "s")
+    lo, hi = float(view.t[0]), float(view.t[-1])
+    for name, x in (("t1", a), ("t2", b)):
+        if not lo <= x <= hi:
+            raise ValueError(f"{name} = {x:g} s is outside the run [{lo:g}, {hi:g}] s")
+    if signal not in SCOPE_SIGNALS:
+        raise ValueError(f"signal: {signal!r} is not a signal of a run (the signals: {', '.join(SCOPE_SIGNALS)})")
+    _, unit, factor, _ = SCOPE_SIGNALS[signal]
+    axes = []
+    for j, axis in enumerate(JOINT_NAMES[:3]):
+        y = view.signals[signal][:, j] * factor
+        y1, y2 = float(np.interp(a, view.t, y)), float(np.interp(b, view.t, y))
+        axes.append({"name": axis, "y1": y1, "y2": y2, "dy": y2 - y1})
+    return {"signal": signal, "unit": unit, "t1": a, "t2": b, "dt": b - a, "axes": axes}
+
+
+def trigger_window(view: MoveView, signal: str, axis: str, threshold, pre_s, post_s) -> dict[str, Any]:
+    """The pre-trigger: the first time ``signal`` of ``axis`` crosses ``threshold`` (in the scope's unit; either
+    way, the crossing between two samples interpolated linearly, a sample equal to it counted; a run that starts at
+    or beyond it crosses at its first sample), and the window from ``pre_s`` before it to ``post_s`` after it (each
+    ≥ 0 [s]; clipped to the run). ``crossing_s`` None: the signal never reaches the threshold."""
+    y, _, unit, _ = _signal_axis(view, signal, axis)
+    thr = _finite("threshold", threshold, unit)
+    pre, post = _finite("pre_s", pre_s, "s"), _finite("post_s", post_s, "s")
+    for name, x in (("pre_s", pre), ("post_s", post)):
+        if x < 0:
+            raise ValueError(f"{name} = {x:g} s: the window's extent must be >= 0")
+    t = view.t
+    d = y - thr
+    crossing = None
+    if d[0] == 0.0:
+        crossing = float(t[0])
+    else:
+        hit = np.flatnonzero((d[1:] == 0.0) | (np.sign(d[1:]) != np.sign(d[:-1])))
+        if hit.size:
+            k = int(hit[0]) + 1
+            frac = 0.0 if d[k] == 0.0 else d[k - 1] / (d[k - 1] - d[k])
+            crossing = float(t[k]) if d[k] == 0.0 else float(t[k - 1] + (t[k] - t[k - 1]) * frac)
+    out = {"signal": signal, "axis": axis, "threshold": thr, "unit": unit, "pre_s": pre, "post_s": post,
+           "crossing_s": crossing, "start_s": None, "end_s": None}  # fmt: skip
+    if crossing is not None:
+        out["start_s"] = max(float(t[0]), crossing - pre)
+        out["end_s"] = min(float(t[-1]), crossing + post)
+    return out
+
+
+def disturbance_json(view: DisturbanceView) -> dict[str, Any]:
+    """The disturbance steps (one chart per rotary axis stepped: every rotary axis' deviation [µrad] against time
+    [ms]) and the coupling (|q_j / q_ref,i| [dB] of the off-diagonal rotary pairs i → j against frequency [Hz]),
+    with the peaks: per stepped axis its own peak deviation and the largest on another axis, per pair the peak
+    coupling and its frequency."""
+    names = JOINT_NAMES[:3]
+    step = max(1, view.t.size // 600)
+    tm = np.round((view.t[::step] - view.step_time) * 1e3, 4).tolist()
+    data: list[dict[str, Any]] = []
+    gap = 0.05
+    width = (1.0 - 3 * gap) / 4
+    layout: dict[str, Any] = {"margin": {"l": 60, "r": 10, "t": 28, "b": 40}, "annotations": [],
+                              "legend": {"orientation": "h", "x": 0, "y": -0.18},
+                              "uirevision": "disturbance"}  # fmt: skip
+    steps = []
+    for j, stepped in enumerate(names):
+        n = j + 1
+        xa, ya = ("x", "y") if j == 0 else (f"x{n}", f"y{n}")
+        x0 = j * (width + gap)
+        layout["xaxis" if j == 0 else f"xaxis{n}"] = {"domain": [x0, x0 + width], "anchor": ya,
+                                                      "title": {"text": "ms after the step"}}  # fmt: skip
+        layout["yaxis" if j == 0 else f"yaxis{n}"] = {"anchor": xa, **({"title": {"text": "q − q₀ [µrad]"}}
+                                                                       if j == 0 else {})}  # fmt: skip
+        layout["annotations"].append({"text": f"{view.step[j]:.3g} N·m step on the {stepped}", "xref": "paper",
+                                      "yref": "paper", "x": x0 + width / 2, "y": 1.0, "yanchor": "bottom",
+                                      "showarrow": False})  # fmt: skip
+        resp = view.response[j] * 1e6
+        for i, axis in enumerate(names):
+            data.append({"type": "scatter", "mode": "lines", "x": tm, "y": np.round(resp[::step, i], 4).tolist(),
+                         "xaxis": xa, "yaxis": ya, "name": axis, "legendgroup": axis, "showlegend": j == 0,
+                         "line": {"color": COLOURS[i], "width": 1.3}})  # fmt: skip
+        own = float(np.nanmax(np.abs(resp[:, j])))
+        others = [i for i in range(3) if i != j]
+        cross = max(others, key=lambda i: np.nanmax(np.abs(resp[:, i])))
+        steps.append({"axis": stepped, "step_nm": float(view.step[j]), "peak_urad": own,
+                      "peak_urad_per_nm": own / view.step[j], "coupled_axis": names[cross],
+                      "coupled_peak_urad": float(np.nanmax(np.abs(resp[:, cross])))})  # fmt: skip
+    xc, yc = "x4", "y4"
+    x0 = 3 * (width + gap)
+    layout["xaxis4"] = {"domain": [x0, 1.0], "anchor": yc, "type": "log", "title": {"text": "Hz"}}
+    layout["yaxis4"] = {"anchor": xc, "title": {"text": "|q_j / q_ref,i| [dB]"}, "side": "right"}
+    layout["annotations"].append({"text": "coupling i → j", "xref": "paper", "yref": "paper", "x": x0 + width / 2,
+                                  "y": 1.0, "yanchor": "bottom", "showarrow": False})  # fmt: skip
+    idx = plot_indices(view.w.size)
+    f = np.round(view.w[idx] / (2 * math.pi), 6).tolist()
+    pairs = []
+    dash = ("solid", "dash", "dot")
+    for i, a in enumerate(names):
+        for j, b in enumerate(names):
+            if i == j:
+                continue
+            c = view.coupling[:, i, j]
+            k = int(np.argmax(c))
+            pairs.append({"from": a, "to": b, "peak_db": float(20 * np.log10(max(c[k], 1e-300))),
+                          "peak_hz": float(view.w[k] / (2 * math.pi))})  # fmt: skip
+            data.append({"type": "scatter", "mode": "lines", "x": f, "y": _db(c[idx]), "xaxis": xc, "yaxis": yc,
+                         "name": f"{a} → {b}",
+                         "line": {"color": COLOURS[j], "width": 1.2, "dash": dash[i]}})  # fmt: skip
+    return {"figure": {"data": data, "layout": layout}, "steps": steps, "coupling": pairs, "seconds": view.seconds}
 
 
 def workspace_json(view: WorkspaceView, *, min_gain_margin_db: float = 8.0) -> dict[str, Any]:

@@ -5,6 +5,8 @@
 const studio = {
   timings: [], analyses: 0, moves: 0, seq: 0, moveSeq: 0, moveDone: 0, fields: [],
   workspaceOn: false, workspaceSeq: 0, workspaceDone: 0,
+  distOn: false, distSeq: 0, distDone: 0, envelope: false, trigger: null, cursors: [null, null], clickNext: 0,
+  moveShapes: [], cursorReads: 0,
 };
 window.studio = studio;
 
@@ -148,6 +150,92 @@ async function analyze(changed) {
   document.body.dataset.analyses = String(studio.analyses);
   move();
   if (studio.workspaceOn) workspace();
+  if (studio.distOn) disturbance();
+}
+
+async function disturbance() {
+  const seq = ++studio.distSeq;
+  const status = document.getElementById("dist-status");
+  status.className = "status busy"; status.textContent = "simulating the steps…";
+  let r;
+  try {
+    r = await api("/api/disturbance", {});
+  } catch (e) {
+    status.className = "status"; status.textContent = "error: " + e.message;
+    studio.distDone = seq;
+    return;
+  }
+  if (seq !== studio.distSeq) return;
+  const t = document.getElementById("dist-table");
+  t.replaceChildren();
+  t.createTHead().insertRow().innerHTML = "<th>step on</th><th>step [N·m]</th><th>peak deviation [µrad]</th>" +
+    "<th>[µrad/(N·m)]</th><th>largest on another axis [µrad]</th><th>peak coupling to the others</th>";
+  for (const s of r.steps) {
+    const tr = t.insertRow();
+    tr.insertCell().outerHTML = "<th>" + s.axis + "</th>";
+    tr.insertCell().textContent = s.step_nm.toPrecision(3);
+    const td = tr.insertCell(); td.dataset.axis = s.axis; td.dataset.col = "peak_urad"; td.dataset.value = String(s.peak_urad);
+    td.textContent = s.peak_urad.toPrecision(4);
+    tr.insertCell().textContent = s.peak_urad_per_nm.toPrecision(4);
+    tr.insertCell().textContent = s.coupled_peak_urad.toPrecision(3) + " (" + s.coupled_axis + ")";
+    tr.insertCell().textContent = r.coupling.filter((c) => c.from === s.axis)
+      .map((c) => "→ " + c.to + " " + c.peak_db.toFixed(1) + " dB at " + c.peak_hz.toPrecision(3) + " Hz").join("; ");
+  }
+  await Plotly.react("disturbance", r.figure.data, r.figure.layout, { displaylogo: false, responsive: true });
+  status.className = "status";
+  status.textContent = "in " + (r.seconds * 1000).toFixed(0) + " ms";
+  studio.distDone = seq;
+}
+
+function cursorShapes() {
+  return studio.cursors.flatMap((x, k) => x === null ? [] : [{
+    type: "line", xref: "x", yref: "paper", x0: x, x1: x, y0: 0, y1: 1,
+    line: { color: "#000", width: 1.2, dash: k ? "dashdot" : "solid" },
+  }]);
+}
+
+async function drawCursors() {
+  const div = document.getElementById("move"), out = document.getElementById("cursor-readout");
+  if (!div.data) return;
+  await Plotly.relayout(div, { shapes: [...studio.moveShapes, ...cursorShapes()] });
+  const [t1, t2] = studio.cursors;
+  if (t1 === null || t2 === null) { out.replaceChildren(); return; }
+  let r;
+  try {
+    r = await api("/api/cursors", { signal: document.getElementById("cur-signal").value, t1, t2 });
+  } catch (e) {
+    out.replaceChildren();
+    out.createTHead().insertRow().innerHTML = "<th class=err></th>";
+    out.rows[0].cells[0].textContent = e.message;
+    studio.cursorReads += 1;
+    return;
+  }
+  out.replaceChildren();
+  out.createTHead().insertRow().innerHTML = "<th>Δt = " + (r.dt * 1000).toFixed(3) + " ms</th><th>y(t₁)</th><th>y(t₂)</th><th>Δy</th>";
+  for (const a of r.axes) {
+    const tr = out.insertRow();
+    tr.insertCell().outerHTML = "<th>" + a.name + " [" + r.unit + "]</th>";
+    for (const k of ["y1", "y2", "dy"]) {
+      const td = tr.insertCell(); td.dataset.axis = a.name; td.dataset.col = k; td.dataset.value = String(a[k]);
+      td.textContent = Number(a[k]).toPrecision(5);
+    }
+  }
+  out.dataset.dt = String(r.dt);
+  studio.cursorReads += 1;
+}
+
+function setCursors() {
+  const v = (id) => { const s = document.getElementById(id).value.trim(); return s === "" ? null : Number(s); };
+  studio.cursors = [v("cur1"), v("cur2")];
+  drawCursors();
+}
+
+function triggerOf() {
+  const num = (id) => document.getElementById(id).value;
+  return {
+    signal: document.getElementById("trig-signal").value, axis: document.getElementById("trig-axis").value,
+    threshold: num("trig-thr"), pre_s: Number(num("trig-pre")) / 1000, post_s: Number(num("trig-post")) / 1000,
+  };
 }
 
 async function workspace() {
@@ -186,10 +274,16 @@ async function move() {
   status.className = "status busy"; status.textContent = "simulating…";
   let r;
   try {
-    r = await api("/api/move", { signals: studio.signals || null, tolerance_um: document.getElementById("wafer-tol").value });
+    r = await api("/api/move", {
+      signals: studio.signals || null, tolerance_um: document.getElementById("wafer-tol").value,
+      envelope: studio.envelope, trigger: studio.trigger,
+    });
   } catch (e) {
     status.className = "status"; status.textContent = "error: " + e.message;
     if (e.message.startsWith("tolerance_um")) document.getElementById("wafer-tol").classList.add("bad");
+    if (/^(threshold|pre_s|post_s|signal|axis)/.test(e.message)) {
+      document.getElementById("trig-status").textContent = e.message; studio.trigger = null;
+    }
     studio.moveDone = seq;
     return;
   }
@@ -210,6 +304,8 @@ async function move() {
     }
   }
   showSignals(r.signals, r.shown);
+  studio.units = r.units;
+  document.getElementById("trig-unit").textContent = r.units[document.getElementById("trig-signal").value] || "";
   const w = r.wafer;
   await Plotly.react("wafer", w.figure.data, w.figure.layout, { displaylogo: false, responsive: true });
   const ws = document.getElementById("wafer-status");
@@ -218,6 +314,32 @@ async function move() {
     (w.inside_from_s === null ? "still outside the band at the end" :
       "inside ±" + w.tolerance_um + " µm from " + w.inside_from_s.toFixed(3) + " s (the reference stops at " + w.reference_end_s.toFixed(3) + " s)");
   await Plotly.react("move", r.figure.data, r.figure.layout, { displaylogo: false, responsive: true });
+  studio.moveShapes = r.figure.layout.shapes || [];
+  const scope = document.getElementById("move");
+  if (!scope.dataset.clicks) {
+    scope.dataset.clicks = "1";
+    scope.on("plotly_click", (ev) => {
+      const id = studio.clickNext ? "cur2" : "cur1";
+      document.getElementById(id).value = Number(ev.points[0].x).toFixed(4);
+      studio.clickNext ^= 1;
+      setCursors();
+    });
+  }
+  document.getElementById("events").textContent = r.events.length
+    ? "events: " + r.events.map((e) => e.kind + " (" + e.axis + ") at " + e.time.toFixed(4) + " s").join("; ")
+    : "no events in the run";
+  const es = document.getElementById("envelope-status");
+  es.textContent = r.envelope ? r.envelope.draws + " runs (payload " + Math.min(...r.envelope.payloads_kg).toFixed(2) + "–" +
+    Math.max(...r.envelope.payloads_kg).toFixed(2) + " kg), " + r.envelope.diverged + " diverged, " +
+    (r.envelope.seconds * 1000).toFixed(0) + " ms" : "";
+  const ts = document.getElementById("trig-status");
+  if (r.trigger) {
+    const w = r.trigger;
+    ts.dataset.crossing = w.crossing_s === null ? "" : String(w.crossing_s);
+    ts.textContent = w.crossing_s === null ? "no crossing of " + w.threshold + " " + w.unit + ": free run"
+      : "crossed at " + w.crossing_s.toFixed(4) + " s; window " + w.start_s.toFixed(4) + "–" + w.end_s.toFixed(4) + " s";
+  } else if (!ts.textContent.match(/^(threshold|pre_s|post_s)/)) { ts.textContent = ""; ts.dataset.crossing = ""; }
+  await drawCursors();
   status.className = "status";
   status.textContent = r.diverged ? "diverged: " + r.diverged : "simulated in " + (r.seconds * 1000).toFixed(0) + " ms";
   studio.moves += 1;
@@ -237,6 +359,10 @@ function showSignals(all, shown) {
     });
     label.append(cb, " " + name);
     box.append(label);
+    for (const id of ["trig-signal", "cur-signal"]) {
+      const o = document.createElement("option"); o.value = name; o.textContent = name;
+      document.getElementById(id).append(o);
+    }
   });
 }
 
@@ -315,6 +441,23 @@ document.getElementById("workspace-show").addEventListener("click", () => {
   workspace();
 });
 document.getElementById("wafer-tol").addEventListener("change", () => move());
+document.getElementById("dist-show").addEventListener("click", () => {
+  studio.distOn = true;
+  document.getElementById("disturbance").hidden = false;
+  disturbance();
+});
+document.getElementById("envelope").addEventListener("change", (ev) => { studio.envelope = ev.target.checked; move(); });
+document.getElementById("trig-on").addEventListener("click", () => {
+  document.getElementById("trig-status").textContent = ""; studio.trigger = triggerOf(); move();
+});
+document.getElementById("trig-off").addEventListener("click", () => {
+  document.getElementById("trig-status").textContent = ""; studio.trigger = null; move();
+});
+for (const id of ["cur1", "cur2"]) document.getElementById(id).addEventListener("change", () => setCursors());
+document.getElementById("cur-signal").addEventListener("change", () => drawCursors());
+document.getElementById("trig-signal").addEventListener("change", (ev) => {
+  document.getElementById("trig-unit").textContent = (studio.units || {})[ev.target.value] || "";
+});
 document.getElementById("tune").addEventListener("click", () => tune());
 document.getElementById("tune-apply").addEventListener("click", () => tuneApply());
 document.getElementById("pin").addEventListener("click", () => pin(true));
