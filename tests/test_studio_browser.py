@@ -68,7 +68,7 @@ def page(tmp_path_factory):
 
     folder = tmp_path_factory.mktemp("studio")
     plants = PlantSet(elbow_deg=(0.0, 120.0), wrist_deg=(-90.0, 30.0), payloads_kg=(1.0,))  # a small map and tuning
-    studio = Studio(folder=folder, spec=TuningSpec(plants=plants))
+    studio = Studio(folder=folder, spec=TuningSpec(plants=plants), envelope_draws=4)  # a short Monte-Carlo band
     server, _ = start(studio)
     blocked: list[str] = []
     profile = tempfile.mkdtemp(prefix="scaralab-chromium-")
@@ -262,6 +262,67 @@ def test_wafer_view_marks_the_worst_point_and_the_band(page):
     worst = float(np.max(np.hypot(view.wafer_error[:, 0], view.wafer_error[:, 1]))) * 1e6
     assert float(page.eval_on_selector("#wafer-status", "e => e.dataset.worst")) == pytest.approx(worst, rel=1e-12)
     page.locator("#wafer").screenshot(path=str(IMAGES / "studio-wafer.png"))
+
+
+def test_scope_tools_envelope_and_disturbance(page):
+    """The scope's events, cursors, pre-trigger and Monte-Carlo band, and the disturbance steps, on the page: each
+    reading equal to the studio's own for the run it shows."""
+    from scaralab.studio.views import cursor_readout, trigger_window
+
+    _set(page, "cascade.shoulder.speed_p", "400")  # the shoulder's current command reaches its limit
+    page.wait_for_function("studio.moveDone === studio.moveSeq", timeout=30_000)
+    view = page.studio._run(page.studio.tuning)
+    assert [e["kind"] for e in view.events if e["axis"] == "shoulder"] == ["current_limit"]
+    assert "current_limit (shoulder)" in page.inner_text("#events")
+    shapes = page.evaluate("document.getElementById('move').layout.shapes.map(s => s.x0)")
+    assert view.events[0]["time"] in shapes
+    # two cursors: Δt and Δy per axis as the studio reads them
+    n = int(page.evaluate("studio.cursorReads"))
+    page.fill("#cur1", "0.2")
+    page.press("#cur1", "Enter")
+    page.fill("#cur2", "0.8")
+    page.press("#cur2", "Enter")
+    page.wait_for_function(f"studio.cursorReads > {n} && document.getElementById('cursor-readout').dataset.dt")
+    page.wait_for_function("document.querySelectorAll('#cursor-readout td[data-col=dy]').length === 3")
+    want = cursor_readout(view, page.input_value("#cur-signal"), 0.2, 0.8)
+    assert float(page.eval_on_selector("#cursor-readout", "e => e.dataset.dt")) == pytest.approx(0.6)
+    dy = page.eval_on_selector_all("#cursor-readout td[data-col=dy]", "els => els.map(e => Number(e.dataset.value))")
+    assert dy == pytest.approx([a["dy"] for a in want["axes"]], rel=1e-12)
+    # the pre-trigger: the window around the first crossing of 50 µrad by the shoulder's following error
+    m = int(page.evaluate("studio.moveSeq"))
+    page.click("#trig-on")
+    page.wait_for_function(f"studio.moveSeq > {m} && studio.moveDone === studio.moveSeq", timeout=30_000)
+    w = trigger_window(view, page.input_value("#trig-signal"), "shoulder", 50.0, 0.05, 0.2)
+    assert w["crossing_s"] is not None
+    assert float(page.eval_on_selector("#trig-status", "e => e.dataset.crossing")) == pytest.approx(w["crossing_s"])
+    rng = page.evaluate("document.getElementById('move').layout.xaxis.range")
+    assert rng == pytest.approx([w["start_s"], w["end_s"]])
+    m = int(page.evaluate("studio.moveSeq"))
+    page.click("#trig-off")
+    page.wait_for_function(f"studio.moveSeq > {m} && studio.moveDone === studio.moveSeq", timeout=30_000)
+    # the Monte-Carlo band
+    m = int(page.evaluate("studio.moveSeq"))
+    page.check("#envelope")
+    page.wait_for_function(f"studio.moveSeq > {m} && studio.moveDone === studio.moveSeq", timeout=60_000)
+    assert page.inner_text("#envelope-status").startswith("4 runs")
+    fills = page.evaluate("document.getElementById('move').data.filter(t => t.fill === 'tonexty').length")
+    assert fills == 3 * len(page.evaluate("studio.signals"))
+    page.locator("#move").screenshot(path=str(IMAGES / "studio-scope-tools.png"))
+    m = int(page.evaluate("studio.moveSeq"))
+    page.uncheck("#envelope")
+    page.wait_for_function(f"studio.moveSeq > {m} && studio.moveDone === studio.moveSeq", timeout=30_000)
+    _set(page, "cascade.shoulder.speed_p", "120")  # back to the scope test's gain for the tuner's test
+    page.wait_for_function("studio.moveDone === studio.moveSeq", timeout=60_000)
+    # the disturbance steps and the coupling
+    page.click("#dist-show")
+    page.wait_for_function("studio.distDone > 0 && studio.distDone === studio.distSeq", timeout=60_000)
+    js = "els => els.map(e => Number(e.dataset.value))"
+    shown = page.eval_on_selector_all("#dist-table td[data-col=peak_urad]", js)
+    dist = page.studio._last(page.studio._disturbances, page.studio.tuning, None)
+    assert shown == pytest.approx([float(np.max(np.abs(dist.response[j][:, j]))) * 1e6 for j in range(3)], rel=1e-12)
+    assert len(page.evaluate("document.getElementById('disturbance').data")) == 9 + 6
+    page.locator("#disturbance").screenshot(path=str(IMAGES / "studio-disturbance.png"))
+    assert page.js_errors == [] and page.blocked == []
 
 
 def test_the_tuner_runs_from_the_page(page):

@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import ScaralabError
 from ..model.records import JOINT_NAMES
 from ..tuning.spec import TuningSpec
-from .engine import MoveView, Workbench
+from .engine import ENVELOPE_DRAWS, MoveView, Workbench
 from .model import Session, apply_inputs, default_session, initial_tuning, save_tuning, scenario_of, session_from_file
 from .views import (
     HANDOFF_TOLERANCE_UM,
@@ -56,11 +56,13 @@ def _plotly_js() -> bytes:
 
 
 class Studio:
-    """One studio: the session (None: the built-in paper scenario), the margins' spec and the working folder that
-    relative save and load paths start from."""
+    """One studio: the session (None: the built-in paper scenario), the margins' spec, the working folder that
+    relative save and load paths start from, and the Monte-Carlo envelope's number of runs."""
 
-    def __init__(self, session: Session | None = None, *, spec: TuningSpec | None = None, folder: Path | None = None):
+    def __init__(self, session: Session | None = None, *, spec: TuningSpec | None = None, folder: Path | None = None,
+                 envelope_draws: int = ENVELOPE_DRAWS):  # fmt: skip
         self.folder = Path.cwd() if folder is None else Path(folder)
+        self.envelope_draws = envelope_draws
         self.spec = spec
         self._lock = threading.Lock()
         self._plotly: bytes | None = None
@@ -152,7 +154,9 @@ class Studio:
         tuning = self.tuning
         view = self._run(tuning)
         pinned = None if self._pinned is None else self._pinned[1]
-        env = self._last(self._envelopes, tuning, self.workbench.envelope) if envelope else None
+        env = None
+        if envelope:
+            env = self._last(self._envelopes, tuning, lambda t: self.workbench.envelope(t, self.envelope_draws))
         return move_json(view, signals=signals, pinned=pinned, tolerance_um=tolerance_um, envelope=env,
                          trigger=trigger)  # fmt: skip
 

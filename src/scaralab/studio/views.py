@@ -286,6 +286,8 @@ def move_figure(view: MoveView, *, signals=None, pinned: MoveView | None = None,
                       "font": {"color": "#b00", "size": 10}, "hovertext": e.get("detail", "")})  # fmt: skip
     if window is not None and window.get("crossing_s") is not None:
         layout["xaxis"]["range"] = [window["start_s"], window["end_s"]]
+        layout["xaxis"]["autorange"] = False
+        layout["uirevision"] = f"move {window['start_s']} {window['end_s']}"  # a new window: Plotly takes its range
         shapes.append({"type": "line", "xref": "x", "yref": "paper", "x0": window["crossing_s"],
                        "x1": window["crossing_s"], "y0": 0, "y1": 1,
                        "line": {"color": "#555", "width": 1}})  # fmt: skip
