@@ -101,19 +101,20 @@ def bode_figure(view: LoopView) -> dict[str, Any]:
     }
     gap = 0.035
     width = (1.0 - 3 * gap) / 4
+    xrange = [math.log10(f[0]), math.log10(f[-1])]  # the grid's span, fixed: Plotly computes no autorange for it
     for j, axis in enumerate(view.axes):
         n = j + 1
         x0 = j * (width + gap)
         xa, ya, yp = f"x{2 * n - 1}", f"y{2 * n - 1}", f"y{2 * n}"
         xb = f"x{2 * n}"
         layout[f"xaxis{2 * n - 1}"] = {"type": "log", "domain": [x0, x0 + width], "anchor": ya,
-                                       "showticklabels": False}  # fmt: skip
+                                       "showticklabels": False, "range": xrange}  # fmt: skip
         if n > 1:  # every frequency axis zooms with the first
             layout[f"xaxis{2 * n - 1}"]["matches"] = "x"
         layout[f"yaxis{2 * n - 1}"] = {"domain": [0.45, 1.0], "anchor": xa, "range": [-60, 40],
                                        **({"title": {"text": "dB"}} if j == 0 else {})}  # fmt: skip
         layout[f"xaxis{2 * n}"] = {"type": "log", "domain": [x0, x0 + width], "anchor": yp, "matches": "x",
-                                   "title": {"text": "Hz"}}  # fmt: skip
+                                   "title": {"text": "Hz"}, "range": xrange}  # fmt: skip
         layout[f"yaxis{2 * n}"] = {"domain": [0.0, 0.4], "anchor": xb,
                                    **({"title": {"text": "∠L [deg]"}} if j == 0 else {})}  # fmt: skip
         layout["annotations"].append({"text": axis.name, "xref": "paper", "yref": "paper", "x": x0 + width / 2,
