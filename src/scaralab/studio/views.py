@@ -282,7 +282,7 @@ def move_figure(view: MoveView, *, signals=None, pinned: MoveView | None = None,
     for e in view.events:  # a vertical line through every chart at each event, its kind and axis at the top
         shapes.append({"type": "line", "xref": "x", "yref": "paper", "x0": e["time"], "x1": e["time"], "y0": 0,
                        "y1": 1, "line": {"color": "#b00", "width": 1, "dash": "dot"}})  # fmt: skip
-        notes.append({"x": e["time"], "xref": "x", "y": 1.0, "yref": "paper", "yanchor": "bottom",
+        notes.append({"x": e["time"], "xref": "x", "y": 1.0, "yref": "paper", "yanchor": "top", "xanchor": "left",
                       "text": f"{e['kind']} ({e['axis']})", "showarrow": False,
                       "font": {"color": "#b00", "size": 10}, "hovertext": e.get("detail", "")})  # fmt: skip
     if window is not None and window.get("crossing_s") is not None:
@@ -398,10 +398,10 @@ def disturbance_json(view: DisturbanceView) -> dict[str, Any]:
     step = max(1, view.t.size // 600)
     tm = np.round((view.t[::step] - view.step_time) * 1e3, 4).tolist()
     data: list[dict[str, Any]] = []
-    gap = 0.05
+    gap = 0.07
     width = (1.0 - 3 * gap) / 4
     layout: dict[str, Any] = {"margin": {"l": 60, "r": 10, "t": 28, "b": 40}, "annotations": [],
-                              "legend": {"orientation": "h", "x": 0, "y": -0.18},
+                              "legend": {"orientation": "h", "x": 0, "y": -0.3, "yanchor": "top"},
                               "uirevision": "disturbance"}  # fmt: skip
     steps = []
     for j, stepped in enumerate(names):
@@ -412,7 +412,7 @@ def disturbance_json(view: DisturbanceView) -> dict[str, Any]:
                                                       "title": {"text": "ms after the step"}}  # fmt: skip
         layout["yaxis" if j == 0 else f"yaxis{n}"] = {"anchor": xa, **({"title": {"text": "q − q₀ [µrad]"}}
                                                                        if j == 0 else {})}  # fmt: skip
-        layout["annotations"].append({"text": f"{view.step[j]:.3g} N·m step on the {stepped}", "xref": "paper",
+        layout["annotations"].append({"text": f"{stepped}: {view.step[j]:.3g} N·m step", "xref": "paper",
                                       "yref": "paper", "x": x0 + width / 2, "y": 1.0, "yanchor": "bottom",
                                       "showarrow": False})  # fmt: skip
         resp = view.response[j] * 1e6
@@ -429,7 +429,7 @@ def disturbance_json(view: DisturbanceView) -> dict[str, Any]:
     xc, yc = "x4", "y4"
     x0 = 3 * (width + gap)
     layout["xaxis4"] = {"domain": [x0, 1.0], "anchor": yc, "type": "log", "title": {"text": "Hz"}}
-    layout["yaxis4"] = {"anchor": xc, "title": {"text": "|q_j / q_ref,i| [dB]"}, "side": "right"}
+    layout["yaxis4"] = {"anchor": xc, "title": {"text": "coupling [dB]"}}
     layout["annotations"].append({"text": "coupling i → j", "xref": "paper", "yref": "paper", "x": x0 + width / 2,
                                   "y": 1.0, "yanchor": "bottom", "showarrow": False})  # fmt: skip
     idx = plot_indices(view.w.size)
