@@ -140,6 +140,8 @@ def test_the_envelope_is_the_quantiles_of_its_draws():
     assert len(fills) == 6 and len(fig["data"]) == 2 * (3 + 9)
     with pytest.raises(ValueError, match="draws = 1"):
         wb.envelope(tuning, draws=1)
+    with pytest.raises(ValueError, match="draws = 1"):
+        wb.envelope_scenarios(tuning, draws=1)
     with pytest.raises(ValueError, match="spread = 1.0"):
         wb.envelope_scenarios(tuning, spread=1.0)
 
@@ -192,7 +194,7 @@ def test_disturbance_steps_follow_the_linear_closed_loop():
     view = wb.disturbance(tuning)
     out = disturbance_json(view)
     la = loop_analysis(sc, pose=q, friction_check=False)
-    assert [s["axis"] for s in out["steps"]] == list(JOINT_NAMES[:3])
+    assert [s["axis"] for s in out["steps"]] == list(JOINT_NAMES[:3]) and out["diverged"] == []
     for s, resp in zip(out["steps"], view.response, strict=True):
         k = JOINT_NAMES.index(s["axis"])
         assert s["peak_urad"] == pytest.approx(np.max(np.abs(resp[:, k])) * 1e6)
@@ -202,3 +204,18 @@ def test_disturbance_steps_follow_the_linear_closed_loop():
         i, k = JOINT_NAMES.index(pair["from"]), JOINT_NAMES.index(pair["to"])
         assert i != k
         assert pair["peak_db"] == pytest.approx(20 * np.log10(la.mimo.coupling[:, i, k].max()), rel=1e-9)
+
+
+def test_a_failed_envelope_leaves_the_move_shown(tmp_path, monkeypatch):
+    """Where every draw of the envelope diverges (its ValueError), the move is answered as without it, with the
+    reason beside the envelope's box."""
+    studio = Studio(folder=tmp_path)
+    plain = studio.move()
+
+    def diverged(*args, **kwargs):
+        raise ValueError("every one of the 8 model-error runs diverged: no envelope")
+
+    monkeypatch.setattr(studio.workbench, "envelope", diverged)
+    out = studio.move(envelope=True)
+    assert out["envelope"] is None and "diverged" in out["envelope_error"]
+    assert out["figure"] == plain["figure"] and plain["envelope_error"] is None

@@ -154,11 +154,16 @@ class Studio:
         tuning = self.tuning
         view = self._run(tuning)
         pinned = None if self._pinned is None else self._pinned[1]
-        env = None
+        env, env_error = None, None
         if envelope:
-            env = self._last(self._envelopes, tuning, lambda t: self.workbench.envelope(t, self.envelope_draws))
-        return move_json(view, signals=signals, pinned=pinned, tolerance_um=tolerance_um, envelope=env,
-                         trigger=trigger)  # fmt: skip
+            try:
+                env = self._last(self._envelopes, tuning, lambda t: self.workbench.envelope(t, self.envelope_draws))
+            except ValueError as exc:  # every draw diverged: the move is still shown, the reason beside the box
+                env_error = str(exc)
+        out = move_json(view, signals=signals, pinned=pinned, tolerance_um=tolerance_um, envelope=env,
+                        trigger=trigger)  # fmt: skip
+        out["envelope_error"] = env_error
+        return out
 
     def cursors(self, signal: str, t1, t2) -> dict[str, Any]:
         """The scope's cursor readout (:func:`scaralab.studio.views.cursor_readout`) on the current tuning's run."""

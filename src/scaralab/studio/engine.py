@@ -143,7 +143,8 @@ class DisturbanceView:
     ``step[j]`` [N·m] on axis j at ``step_time`` [s]: ``response[j]`` (T, 4) the deviation of every axis from the
     pose [rad, m] (its own axis: the disturbance rejection; the others: the coupling in time). And the frequency
     coupling of the closed loop from ``loop_analysis``: ``coupling`` (n, 4, 4), [k, i, j] = |q_j / q_ref,i| on the
-    frequencies ``w`` [rad/s]."""
+    frequencies ``w`` [rad/s]; ``diverged[j]``: axis j's run stopped as diverged (its response up to then, the
+    others cut to its length)."""
 
     t: np.ndarray
     step: tuple[float, ...]
@@ -152,6 +153,7 @@ class DisturbanceView:
     w: np.ndarray
     coupling: np.ndarray
     seconds: float
+    diverged: tuple[bool, ...] = (False, False, False)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -428,8 +430,8 @@ class Workbench:
             resp[j] = res.q[:n] - res.q_ref[:n]
         la = loop_analysis(scenario_of(self.session, tuning), pose=self.pose(tuning), friction_check=False)
         return DisturbanceView(t=first.t[:n], step=steps, step_time=DISTURBANCE_STEP_TIME_S, response=resp,
-                               w=la.mimo.frequencies, coupling=la.mimo.coupling,
-                               seconds=time.perf_counter() - start)  # fmt: skip
+                               w=la.mimo.frequencies, coupling=la.mimo.coupling, seconds=time.perf_counter() - start,
+                               diverged=tuple(isinstance(r, SimulationDiverged) for r in runs))  # fmt: skip
 
     def scenario_text(self, tuning: Tuning) -> str:
         """The scenario file's text for ``tuning`` with absolute paths (what the page offers to download)."""

@@ -447,7 +447,9 @@ def disturbance_json(view: DisturbanceView) -> dict[str, Any]:
             data.append({"type": "scatter", "mode": "lines", "x": f, "y": _db(c[idx]), "xaxis": xc, "yaxis": yc,
                          "name": f"{a} → {b}",
                          "line": {"color": COLOURS[j], "width": 1.2, "dash": dash[i]}})  # fmt: skip
-    return {"figure": {"data": data, "layout": layout}, "steps": steps, "coupling": pairs, "seconds": view.seconds}
+    diverged = [a for a, d in zip(names, view.diverged, strict=True) if d]
+    return {"figure": {"data": data, "layout": layout}, "steps": steps, "coupling": pairs, "diverged": diverged,
+            "seconds": view.seconds}  # fmt: skip
 
 
 def workspace_json(view: WorkspaceView, *, min_gain_margin_db: float = 8.0) -> dict[str, Any]:

@@ -183,7 +183,8 @@ async function disturbance() {
   }
   await Plotly.react("disturbance", r.figure.data, r.figure.layout, { displaylogo: false, responsive: true });
   status.className = "status";
-  status.textContent = "in " + (r.seconds * 1000).toFixed(0) + " ms";
+  status.textContent = "in " + (r.seconds * 1000).toFixed(0) + " ms" +
+    (r.diverged.length ? "; diverged: the step on " + r.diverged.join(", ") : "");
   studio.distDone = seq;
 }
 
@@ -331,7 +332,7 @@ async function move() {
   const es = document.getElementById("envelope-status");
   es.textContent = r.envelope ? r.envelope.draws + " runs (payload " + Math.min(...r.envelope.payloads_kg).toFixed(2) + "–" +
     Math.max(...r.envelope.payloads_kg).toFixed(2) + " kg), " + r.envelope.diverged + " diverged, " +
-    (r.envelope.seconds * 1000).toFixed(0) + " ms" : "";
+    (r.envelope.seconds * 1000).toFixed(0) + " ms" : (r.envelope_error || "");
   const ts = document.getElementById("trig-status");
   if (r.trigger) {
     const w = r.trigger;
