@@ -8,7 +8,7 @@ A signal in format Q(m).n (``m = 31 − n`` integer bits besides the sign) is th
 is ±2^m, its resolution (LSB) 2⁻ⁿ; ``n`` may exceed 31 (a small signal, such as an integral of the position error,
 in a word of fine resolution). Every signal and gain of an axis has its own ``n``. The operations, the same here
 (on NumPy arrays: :func:`shift`, :func:`to_fixed`; on the emulators' Python ints: ``_shift1``, ``_from1``, checked
-against them and against exact integer arithmetic) and in ``codegen/fixed_common.c``:
+against them and against exact integer arithmetic) and in ``codegen/fixed_ops.c``:
 
 - a product ``k · x`` to format ``n_t``: the int64 product shifted right by ``n_k + n_x − n_t`` with rounding half
   up (add 2^(s−1), arithmetic shift), or left by the difference with saturation (:func:`shift`);

@@ -6,9 +6,9 @@ The interface is the double/float export's (``init``, ``step``, ``current_step``
 units: the conversion to and from the Q formats is the first and last operation of each call, where a drive reads
 its encoder and writes its PWM) plus ``<prefix>_load``, which sets the state from a law's state in SI units (a
 settled start). The state is int32_t in each field's format; the model torque ``tauff`` is double (the float
-part). The C is ``codegen/fixed_common.c`` (the operations, the sensing, the current loop) and the law's servo step
-(``codegen/fixed_cascade.c``, ``codegen/fixed_computed_torque.c``); here the formats and constants are generated,
-each with its meaning, unit, format and (from an advice) the observed peak.
+part). The C is ``codegen/fixed_ops.c`` (the operations), ``codegen/fixed_common.c`` (the sensing, the current
+loop) and the law's servo step (``codegen/fixed_cascade.c``, ``codegen/fixed_computed_torque.c``); here the formats
+and constants are generated, each with its meaning, unit, format and (from an advice) the observed peak.
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ __all__ = ["FIXED_C", "DEADBAND_NOTE", "emit_fixed"]
 #: the C every fixed-point law shares (the operations, the sensing, the current loop); the law's servo step is its
 #: :class:`~scaralab.codegen.fixed.FixedLaw`'s ``c_file``
 FIXED_C = Path(__file__).with_name("fixed_common.c")
+#: the integer operations every fixed-point source starts with
+FIXED_OPS_C = Path(__file__).with_name("fixed_ops.c")
 DYNAMICS_C = Path(kernels.__file__).with_suffix(".c")
 
 
@@ -218,6 +220,8 @@ def emit_fixed(scenario, run, design: Design, *, prefix: str = "scaralab_servo",
         *_constant_lines(design),
         nominal,
         "",
+        f"/* ---- {FIXED_OPS_C.name} ---- */",
+        FIXED_OPS_C.read_text(),
         f"/* ---- {FIXED_C.name} ---- */",
         FIXED_C.read_text(),
         f"/* ---- {design.spec.c_file.name} ---- */",
