@@ -10,7 +10,10 @@ the integer arithmetic, and the generated fixed-point C checked against both.
   cost under one encoder count;
 - every one of them for the three fixed-point laws (the cascade with and without the decoupling feedforward,
   computed torque with the PID outer loop);
-- refusals: the disturbance observer and computed torque's state-space outer loop (naming the law and the block),
+- computed torque with the paper robot's H∞ outer loops (order 10, state-space blocks in fixed point): the double
+  emulator is the compiled step, the C the emulation bit for bit, the SIL within the advisor's bound, no overflow;
+- refusals: the disturbance observer and a state-space outer loop whose quantised pole leaves the unit circle
+  (naming the law, the axis and the block),
   a margin below 1 or too large for the resolution, formats that overflow on a longer run or belong to another law
   (nothing written), a speed-loop gain schedule; the CLI.
 
@@ -46,6 +49,7 @@ from scaralab.codegen.fixed import (
     to_fixed,
 )
 from scaralab.control import LawCapabilityMissing, ServoConfig
+from scaralab.control.laws.computed_torque import OUTER_MAX_ORDER
 from scaralab.control.servo import AxisCascadeGains, AxisOuterLoop, CascadeGains, OuterLoops
 from scaralab.model.records import JOINT_NAMES
 from scaralab.sim import Conditions
@@ -144,7 +148,8 @@ def test_the_advisor_formats_hold_the_margin_in_the_finest_word(advised, law):
     names = {s.name for s in advice.signals}
     loop = {"ed", "v", "acc"} if law == "computed_torque" else {"w", "ev", "iv", "iff"}
     assert {"q", "e", "ip", "i", "ierr", "ic", "u"} | loop <= names and "qd_meas" not in names
-    assert names == set(fixed_law(law).signal_names) - {"qd_meas"}
+    states = {f"x{i}" for i in range(OUTER_MAX_ORDER)} if law == "computed_torque" else set()  # no block: no states
+    assert names == set(fixed_law(law).signal_names) - {"qd_meas"} - states
     travel = [max(abs(lo), abs(hi)) for lo, hi in (getattr(sc.robot.limits, n).position for n in JOINT_NAMES)]
     for s in advice.signals:
         assert s.range >= s.sized >= s.margin * s.peak, s
@@ -289,15 +294,16 @@ def test_refusals_name_the_law_or_the_signal_and_write_nothing(tmp_path):
         advise_formats(dob)
     with pytest.raises(LawCapabilityMissing, match="'dob'"):
         export_c(dob, tmp_path / "dob", "fixed")
-    lead = AxisOuterLoop(a=((0.5,),), b=((1.0, 0.0),), c=(100.0,), d=(3600.0, 120.0), dt=2.5e-4, label="lead")
-    ss = _scenario("computed_torque", 0.05, servo=ServoConfig(law="computed_torque", outer=OuterLoops(elbow=lead)))
-    match = "'computed_torque' provides no fixed-point C export of a state-space outer loop: the outer loop of the "
-    match += "elbow"
-    with pytest.raises(LawCapabilityMissing, match=match + " is a state-space block of order 1 \\(lead\\)"):
+    # a state-space outer loop whose pole 1e-10 inside the unit circle the rounding of A puts onto it
+    lag = AxisOuterLoop(a=((1.0 - 1e-10,),), b=((1.0, 0.0),), c=(1e-3,), d=(3600.0, 120.0), dt=2.5e-4, label="lag")
+    ss = _scenario("computed_torque", 0.05, servo=ServoConfig(law="computed_torque", outer=OuterLoops(elbow=lag)))
+    match = "computed_torque outer loop of the elbow \\(lag\\): the quantised A moves the block's poles by up to .*"
+    match += "spectral radius 1, .* inside the unit circle"
+    with pytest.raises(ExportError, match=match):
         advise_formats(ss)
-    with pytest.raises(LawCapabilityMissing, match=match):
+    with pytest.raises(ExportError, match=match):
         run_sil(ss, "fixed")
-    with pytest.raises(LawCapabilityMissing, match=match):
+    with pytest.raises(ExportError, match=match):
         export_c(ss, tmp_path / "ss", "fixed")
     sc = _scenario("independent", 0.05)
     with pytest.raises(ExportError, match="margin = 0.5: must be a number >= 1"):

@@ -10,11 +10,15 @@ H∞ outer loop in 32-bit fixed point.
 - the quantised block against the design in double: the output within 1e-6 of its peak on the H∞ blocks;
 - the pole check: the three H∞ blocks pass (their quantised poles inside the unit circle, within a tenth of the
   design's distance to it), a pole that the rounding puts on the unit circle and a bound the H∞ block misses are
-  refused naming the law, the axis and the block; an order beyond OUTER_MAX_ORDER is refused.
+  refused naming the law, the axis and the block; an order beyond OUTER_MAX_ORDER is refused;
+- computed torque with the three H∞ outer loops on 0.08 s of the paper's shoulder move: the double emulator is the
+  compiled step, the advisor's formats, no overflow, the exported C the emulation bit for bit (make test, SIL),
+  within the advisor's bound, the tracking cost under a tenth of an encoder count.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 from fractions import Fraction
@@ -23,18 +27,23 @@ import numpy as np
 import pytest
 
 import scaralab
-from scaralab.codegen import ExportError
+from scaralab.codegen import ExportError, advise_formats, check_formats, export_c, run_sil
 from scaralab.codegen.advisor import propose_format
 from scaralab.codegen.build import C_FLAGS
-from scaralab.codegen.fixed import BIG, to_fixed
+from scaralab.codegen.fixed import BIG, Pair, fixed_law, to_fixed
 from scaralab.codegen.fixed_ss import CHUNK, FixedBlock, block_peaks, dot
 from scaralab.control import ServoConfig
 from scaralab.control.laws.computed_torque import OUTER_MAX_ORDER
+from scaralab.control.servo import OuterLoops
+from scaralab.model.records import replace
+from scaralab.sim.outside import EnginePlant, LawController, simulate_with_plant
 
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc): the C block's checks need it")
 
 FIXED_OPS_C = "src/scaralab/codegen/fixed_ops.c"
 BLOCK_C = "src/scaralab/codegen/fixed_statespace.c"
+#: the closed-loop test's share of the paper's shoulder move [s]
+SHORT = 0.08
 
 DRIVER = r"""
 #include <inttypes.h>
@@ -145,19 +154,22 @@ def _run_py(blk, x0, e, ed):
 
 
 @pytest.fixture(scope="module")
-def hinf_blocks():
-    """The paper robot's H∞ outer loops (20 Hz, Tustin at the servo period: order 10), per rotary axis (A, B, C, D)."""
+def hinf_loops():
+    """The paper robot's H∞ outer loops (20 Hz, Tustin at the servo period: order 10), per rotary axis."""
     from scaralab.synthesis import design_hinf, outer_loop
 
     robot, dt = scaralab.paper_robot(), ServoConfig().servo_period
-    out = {}
-    for axis in ("shoulder", "elbow", "wrist"):
-        loop = outer_loop(design_hinf(robot, axis, bandwidth_hz=20.0, analyse=False).controller, dt, label="hinf")
-        out[axis] = loop.matrices()
-    return out
+    return {axis: outer_loop(design_hinf(robot, axis, bandwidth_hz=20.0, analyse=False).controller, dt, label="hinf")
+            for axis in ("shoulder", "elbow", "wrist")}  # fmt: skip
 
 
-def _error_input(seed: int, ticks: int = 1200, dt: float = 2.5e-4):
+@pytest.fixture(scope="module")
+def hinf_blocks(hinf_loops):
+    """The H∞ outer loops' (A, B, C, D) per rotary axis."""
+    return {axis: loop.matrices() for axis, loop in hinf_loops.items()}
+
+
+def _error_input(seed: int, ticks: int = 800, dt: float = 2.5e-4):
     """A tracking-error-like input: tens of µrad at a few hertz plus µrad noise (seeded), and ė = its difference."""
     rng = np.random.default_rng(seed)
     t = np.arange(ticks) * dt
@@ -269,3 +281,52 @@ def test_pole_check_passes_the_hinf_blocks_and_refuses_poles_the_rounding_moves(
     with pytest.raises(ExportError, match=match):
         FixedBlock.quantise(np.eye(n) * 0.5, np.ones((n, 2)), np.ones(n), [0.0, 0.0], nx=[31] * n, n_in=[31, 31],
                             nv=31, where="computed_torque outer loop of the wrist")  # fmt: skip
+
+
+@needs_cc
+def test_computed_torque_with_the_hinf_outer_loops_in_fixed_point(hinf_loops, tmp_path):
+    """0.08 s of the paper's shoulder move (the acceleration towards the peak speed) with the H∞ outer loops on the
+    rotary axes: the double emulator is the compiled step, the advisor's formats hold the blocks' states with the
+    margin, no overflow, the C is the emulation bit for bit (make test) and in the loop (SIL), within the advisor's
+    bound of the double step, and the tracking costs under a tenth of an encoder count."""
+    sc = scaralab.load_scenario("examples/scenarios/shoulder_180_computed_torque.toml")
+    sc = dataclasses.replace(sc, duration=SHORT, servo=replace(sc.servo, outer=OuterLoops(**hinf_loops)))
+    law_ctrl, twin = LawController(), fixed_law("computed_torque").double()
+    res = simulate_with_plant(sc, EnginePlant(sc), controller=Pair(law_ctrl, twin))
+    rec = twin.records()
+    assert np.array_equal(rec["current"], res.current_cmd) and np.array_equal(rec["model_torque"], res.torque_ff)
+    assert np.all(np.abs(rec["x9"][:, :3]).max(axis=0) > 0)  # the blocks run on the rotary axes
+
+    advice = advise_formats(sc)
+    assert advice.overflows == 0
+    blocks = advice.design.blocks
+    assert [b.order if b is not None else 0 for b in blocks] == [10, 10, 10, 0]
+    for j, b in enumerate(blocks[:3]):
+        p = b.poles()
+        assert p.ok and p.radius < 1.0
+        for i in range(b.order):  # each state in the format the advisor sized for margin x its peak
+            s = advice.signal(f"x{i}", j)
+            assert b.nx[i] == s.frac and s.range >= s.margin * s.peak
+    assert "x0" in {s.name for s in advice.signals} and "x10" not in {s.name for s in advice.signals}
+
+    done = export_c(sc, tmp_path / "c", "fixed", formats=advice, vector_duration=0.05)
+    run = subprocess.run(["make", "-C", str(done.folder), "test"], capture_output=True, text=True)
+    assert run.returncode == 0 and "PASS: 200 servo samples" in run.stdout, run.stdout + run.stderr
+    for line in run.stdout.splitlines():
+        if "max |diff|/peak per axis:" in line:
+            assert line.split(":")[-1].split() == ["0", "0", "0", "0"], line  # bit for bit
+    source = (done.folder / "scaralab_servo.c").read_text()
+    assert "static const int SS_N[4] = {10, 10, 10, 0};" in source and "sl_fx_ss_advance" in source
+
+    sil = run_sil(sc, "fixed", formats=advice)
+    diff = sil.difference_to_peak()
+    for name, bound in advice.command_bound.items():
+        assert diff[name] <= bound * (1 + 1e-9), (name, diff[name], bound)
+    assert advice.command_bound["current"] < 1e-3
+    fx, _ = check_formats(sc, advice.design)
+    emu = fx.records()
+    for name in ("current", "model_torque", "voltage"):
+        assert np.array_equal(sil.c[name], emu[name]), name  # the C controller's closed loop is the emulation's
+    assert not any(v.any() for v in fx.overflows.values())
+    cost = advice.tracking_cost_counts[:3]
+    assert np.all(np.abs(cost) < 0.1), cost

@@ -1,6 +1,6 @@
 """The fixed-point format advisor: Q formats for every internal signal of a fixed-point law (the cascade, computed
-torque with the PID outer loop: :data:`~scaralab.codegen.fixed.FIXED_LAWS`) from a simulated run, checked
-by emulating the integer arithmetic of the fixed-point C in the closed loop (docs/codegen.md, "Fixed point").
+torque with the PID or a state-space outer loop: :data:`~scaralab.codegen.fixed.FIXED_LAWS`) from a simulated run,
+checked by emulating the integer arithmetic of the fixed-point C in the closed loop (docs/codegen.md, "Fixed point").
 
 :func:`advise_formats` runs the scenario twice on scaralab's plant (:func:`scaralab.sim.outside.
 simulate_with_plant`):

@@ -185,6 +185,9 @@ class CLibrary:
                 sig = self.fixed.spec.field_format.get(f.name)
                 if sig is not None:
                     out[:, f.slots[0]] = np.ldexp(out[:, f.slots[0]], -self.fixed.frac[sig])
+                elif f.array and f.name == "x" and self.fixed.spec.block_states:  # state i in the format of x<i>
+                    for k, slot in enumerate(f.slots):
+                        out[:, slot] = np.ldexp(out[:, slot], -self.fixed.frac[f"x{k}"])
         return out
 
     def step(self, q_meas, qd_meas, q_ref, qd_ref, qdd_ref) -> np.ndarray:

@@ -65,12 +65,13 @@ def export_c(
     folder that cannot be written is refused naming it (:class:`ExportError`).
 
     ``precision="fixed"``: the cascade (``independent``, ``decoupled_feedforward``) or computed torque with the PID
-    outer loop (its inverse dynamics in double: docs/codegen.md) in 32-bit fixed point on the
+    or a state-space outer loop (its inverse dynamics in double: docs/codegen.md) in 32-bit fixed point on the
     Q formats of ``formats`` (a :class:`~scaralab.codegen.advisor.FormatAdvice` or its ``design``; None: the
     advisor's on this scenario with ``margin``), checked over the scenario's whole run by the integer emulation:
-    a format that overflows on it is refused (:class:`FormatError`, naming the signal), as are another law, a
-    state-space outer loop (:class:`~scaralab.control.laws.LawCapabilityMissing`, naming the law and the block) and
-    formats of another law's design. The test vectors are the emulation's, so ``make test``
+    a format that overflows on it is refused (:class:`FormatError`, naming the signal), as are another law
+    (:class:`~scaralab.control.laws.LawCapabilityMissing`, naming it), a state-space outer loop whose quantised
+    poles fail the check (:class:`ExportError`, naming the law, the axis and the block) and formats of another
+    law's design. The test vectors are the emulation's, so ``make test``
     checks the C against the NumPy integer arithmetic (docs/codegen.md, "Fixed point")."""
     if isinstance(precision, str) and precision == FIXED:
         return _export_fixed(scenario, Path(out_dir), prefix, vector_duration, source, formats, margin)

@@ -87,7 +87,7 @@ BIG = 2**60
 #: the finest format offered: Q(−29).60
 MAX_FRAC = 60
 
-#: the laws with a fixed-point export (computed torque with its PID outer loop: :mod:`.fixed_ct`)
+#: the laws with a fixed-point export (computed torque with its PID or state-space outer loop: :mod:`.fixed_ct`)
 FIXED_LAWS = ("independent", "decoupled_feedforward", "computed_torque")
 
 #: the signals of one axis: name, unit (rotary axes; the Z axis' in m), what it is, and whether its resolution is
@@ -169,6 +169,10 @@ class FixedLaw:
     double: Callable
     fixed: Callable
     count_floor: Callable
+    #: the law's state-space blocks of a prepared run on a design's formats (per axis a
+    #: :class:`~scaralab.codegen.fixed_ss.FixedBlock` or None), and the signals that are their states (``x0``, …)
+    blocks: Callable | None = None
+    block_states: tuple = ()
 
     @property
     def signal_names(self) -> tuple[str, ...]:
@@ -192,9 +196,10 @@ def fixed_law(name: str) -> FixedLaw:
 
 def check_law(scenario) -> FixedLaw:
     """Refuse a law without a fixed-point export (:class:`LawCapabilityMissing`, naming it; the disturbance
-    observer among them, naming its Q-filter), a speed loop with a gain schedule (its scale M̂_jj(q)/J_s is not part
-    of the fixed-point cascade) and computed torque with a state-space outer loop (naming the axis and the block:
-    :func:`~scaralab.codegen.fixed_ct.check_outer_loops`). The law's :class:`FixedLaw`."""
+    observer among them, naming its Q-filter) and a speed loop with a gain schedule (its scale M̂_jj(q)/J_s is not
+    part of the fixed-point cascade); computed torque's state-space outer loops are checked when a design's formats
+    are known (the order and the quantised poles: :func:`~scaralab.codegen.fixed_ct.check_outer_loops`,
+    :class:`~scaralab.codegen.fixed_ss.FixedBlock`). The law's :class:`FixedLaw`."""
     law = scenario.servo.control_law
     if law.name not in FIXED_LAWS:
         what = f"the fixed-point export covers {', '.join(FIXED_LAWS)}"
@@ -363,6 +368,9 @@ class Design:
     #: the integrators' input dead bands (:func:`deadbands`), per integrator input signal its threshold per axis in
     #: the signal's format (−1: none; the default, the law's own integrators)
     deadband: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    #: the law's state-space blocks per axis (:class:`~scaralab.codegen.fixed_ss.FixedBlock`, None: none), their
+    #: poles checked (computed torque's state-space outer loop; empty for the other laws)
+    blocks: tuple = ()
 
     @property
     def has_deadband(self) -> bool:
@@ -387,20 +395,28 @@ class Design:
         decouple = spec is not CASCADE_FIXED or bool(g[0, G_DEC] != 0.0)
         value = {n: np.asarray(v, float) for n, v in values.items()}
         db = deadbands(spec, frac, value, run.plant[:, PL_QUANT], integrator_deadband)
+        blocks = tuple(spec.blocks(run, frac)) if spec.blocks is not None else ()
         return cls(
             frac, k, nk, value, limit, limit_value,
             np.asarray(g[:, G_KT], float), bool(cfg[C_VEL_MEASURED] != 0.0), bool(cfg[C_IDEAL_CURRENT] != 0.0),
-            bool(cfg[C_ANTI_WINDUP] != 0.0), decouple, spec, db,
+            bool(cfg[C_ANTI_WINDUP] != 0.0), decouple, spec, db, blocks,
         )  # fmt: skip
+
+    @property
+    def block_order(self) -> int:
+        """The highest order of the design's state-space blocks (0: none)."""
+        return max((b.order for b in self.blocks if b is not None), default=0)
 
     def signals(self) -> tuple[str, ...]:
         """The signals this design computes (no measured velocity without a sensor, no encoder difference with
-        one, no current-loop signals with an ideal current loop)."""
+        one, no current-loop signals with an ideal current loop, no block states beyond the blocks' highest order)."""
         out = []
         for name in self.spec.signal_names:
             if name == "qd_meas" and not self.measured or name == "dq" and self.measured:
                 continue
             if name in _CURRENT_LOOP and self.ideal_current:
+                continue
+            if name in self.spec.block_states and self.spec.block_states.index(name) >= self.block_order:
                 continue
             out.append(name)
         return tuple(out)

@@ -32,6 +32,8 @@ __all__ = ["FIXED_C", "DEADBAND_NOTE", "emit_fixed"]
 FIXED_C = Path(__file__).with_name("fixed_common.c")
 #: the integer operations every fixed-point source starts with
 FIXED_OPS_C = Path(__file__).with_name("fixed_ops.c")
+#: the state-space block (computed torque's state-space outer loop)
+FIXED_SS_C = Path(__file__).with_name("fixed_statespace.c")
 DYNAMICS_C = Path(kernels.__file__).with_suffix(".c")
 
 
@@ -97,6 +99,43 @@ def _constant_lines(design: Design) -> list[str]:
     return out
 
 
+def _block_lines(design: Design) -> list[str]:
+    """The state-space outer loops' tables per axis (order 0: the PID): [A B] row-major, n rows of n + 2, and
+    [C D], each coefficient as int32 with the shift of its term to the row's result format."""
+    m = len(design.spec.block_states)
+    size_a, size_c = m * (m + 2), m + 2
+    blocks = design.blocks or (None,) * 4
+    tabs = {"SS_KA": [], "SS_SA": [], "SS_KC": [], "SS_SC": []}
+    notes = []
+    for j, b in enumerate(blocks):
+        for name, arr, size in (
+            ("SS_KA", b.ka if b else None, size_a),
+            ("SS_SA", b.sa if b else None, size_a),
+            ("SS_KC", b.kc if b else None, size_c),
+            ("SS_SC", b.sc if b else None, size_c),
+        ):
+            vals = [] if arr is None else np.asarray(arr).ravel().tolist()
+            tabs[name].append(_arr(vals + [0] * (size - len(vals))))
+        if b is not None:
+            p = b.poles()
+            notes.append(
+                f"/* {JOINT_NAMES[j]}: order {b.order}; quantised poles within {p.distance:.3g} of the "
+                f"design's (bound {p.bound:.3g}), spectral radius {p.radius:.12g} */"
+            )
+    out = [
+        "",
+        "/* ---- the state-space outer loops (order SS_N[j], 0: the PID): [A B] row-major, n rows of n + 2 "
+        "coefficients (int32_t, each in the finest format that holds it) with the shift of each term to the row's "
+        "state format (SS_KA, SS_SA), and [C D] to v's (SS_KC, SS_SC) ---- */",
+        *notes,
+        f"static const int SS_N[4] = {_arr([b.order if b else 0 for b in blocks])};",
+    ]
+    for name, size in (("SS_KA", size_a), ("SS_SA", size_a), ("SS_KC", size_c), ("SS_SC", size_c)):
+        ctype = "int32_t" if name.startswith("SS_K") else "int"
+        out.append(f"static const {ctype} {name}[4][{size}] = {{{', '.join(tabs[name])}}};")
+    return out  # fmt: skip
+
+
 def _types(prefix: str, layout, design: Design) -> str:
     lines = [
         "#include <stdint.h>",
@@ -115,7 +154,9 @@ def _types(prefix: str, layout, design: Design) -> str:
             lines.append(f"    double tauff; /* {comment(f.meaning)} */")
         elif f.name == "init":
             lines.append(f"    int32_t init; /* {comment(f.meaning)} */")
-        elif f.name not in design.spec.field_format:  # the state-space outer loop's states: refused in fixed point
+        elif f.name == "x" and design.spec.block_states:
+            lines.append(f"    int32_t x[{f.count}]; /* {comment(f.meaning)}: x[i] in the format of x<i> (N_X<i>) */")
+        elif f.name not in design.spec.field_format:  # the state-space outer loop's states without a block
             lines.append(f"    int32_t {f.name}[{f.count}]; /* {comment(f.meaning)}: unused (zero) in fixed point */")
         else:
             sig = design.spec.field_format[f.name]
@@ -143,6 +184,7 @@ def _header(prefix, law, design, top, servo_period, ratio) -> str:
 def _api(prefix: str, law, design: Design) -> str:
     init, step, current = _signatures(prefix)
     flds = fields(law.layout.state)
+    law_blocks = bool(design.spec.block_states)
     zero, load = [], []
     for f in flds:
         if f.array:
@@ -151,6 +193,10 @@ def _api(prefix: str, law, design: Design) -> str:
             zero.append(f"        s->axis[j].{f.name} = 0;")
     for f in flds:
         src = f"v[j * n_state + {f.slots[0]}]"
+        if f.array and f.name == "x" and law_blocks:
+            load.extend(f"        s->axis[j].x[{k}] = sl_fx_from(v[j * n_state + {slot}], N_X{k}[j]);"
+                        for k, slot in enumerate(f.slots))  # fmt: skip
+            continue
         if f.array:
             continue  # unused in fixed point: zero from init
         if f.name == "tauff":
@@ -218,12 +264,14 @@ def emit_fixed(scenario, run, design: Design, *, prefix: str = "scaralab_servo",
         "",
         *_signal_lines(design, advice),
         *_constant_lines(design),
+        *(_block_lines(design) if design.spec.block_states else []),
         nominal,
         "",
         f"/* ---- {FIXED_OPS_C.name} ---- */",
         FIXED_OPS_C.read_text(),
         f"/* ---- {FIXED_C.name} ---- */",
         FIXED_C.read_text(),
+        *((f"/* ---- {FIXED_SS_C.name} ---- */", FIXED_SS_C.read_text()) if design.spec.block_states else ()),
         f"/* ---- {design.spec.c_file.name} ---- */",
         design.spec.c_file.read_text(),
         _api(prefix, law, design),
