@@ -46,12 +46,16 @@ POLE_SHARE = 0.1
 def dot(z, k, s) -> int:
     """Σ z_i k_i, term i shifted by s_i fraction bits (``sl_fx_mul``), summed in chunks of :data:`CHUNK` values of
     at most 2⁶⁰ with the running sum clipped to ±2⁶⁰ between chunks (``sl_fx_dot``); Python ints."""
-    acc, held = 0, 0
+    acc, held, big = 0, 0, BIG
     for zi, ki, si in zip(z, k, s):
         if held == CHUNK:
-            acc = BIG if acc > BIG else (-BIG if acc < -BIG else acc)
+            acc = big if acc > big else (-big if acc < -big else acc)
             held = 1
-        acc += _shift1(zi * ki, si)
+        if 0 < si <= 62:  # _shift1 inlined for the common case (a right shift): the emulator's inner loop
+            t = (zi * ki + (1 << (si - 1))) >> si
+            acc += big if t > big else (-big if t < -big else t)
+        else:
+            acc += _shift1(zi * ki, si)
         held += 1
     return acc
 
