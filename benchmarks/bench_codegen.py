@@ -33,8 +33,10 @@
   ``export_sil_total_three``: the issue's target in three precisions, double + float32 + the advisor + fixed
   (also in CPU seconds, ``cpu_s``: what the wall would be on idle cores); ``fixed_decoupled_feedforward_deadband``:
   the same with the integrators' input dead bands, for the standstill (``standstill`` in every ``fixed_*`` entry:
-  ``FormatAdvice.standstill``). ``python benchmarks/bench_codegen.py --fixed`` (or ``--standstill``, ``--total``)
-  runs these entries alone and merges them into the results file, with the machine and its load average.
+  ``FormatAdvice.standstill``); ``fixed_computed_torque_hinf``, ``step_computed_torque_hinf_fixed``: the same for
+  computed torque with the H∞ outer loops (order 10 on the rotary axes, state-space blocks in fixed point).
+  ``python benchmarks/bench_codegen.py --fixed`` (or ``--standstill``, ``--total``, ``--hinf-fixed``) runs these
+  entries alone and merges them into the results file, with the machine and its load average.
 """
 
 from __future__ import annotations
@@ -209,7 +211,7 @@ def _fidelity(servo, move) -> dict:
     }  # fmt: skip
 
 
-def _fixed(law: str, integrator_deadband: bool = False) -> tuple[dict, object]:
+def _fixed(law, integrator_deadband: bool = False) -> tuple[dict, object]:
     import numpy as np
 
     _, shoulder = paper_moves(scaralab.paper_robot())
@@ -276,8 +278,18 @@ def run_fixed(earlier: dict | None = None) -> dict:
     for law in FIXED_LAWS:
         results[f"fixed_{law}"], advice = _fixed(law)
         results[f"step_{law}_fixed"] = _step_cost(law, "fixed", formats=advice)
+    results.update(run_hinf_fixed())
     results.update(run_total_three(earlier))
     return results
+
+
+def run_hinf_fixed() -> dict:
+    """``fixed_computed_torque_hinf`` and ``step_computed_torque_hinf_fixed``: computed torque with the H∞ outer
+    loops (:func:`_hinf`) in fixed point, as the ``fixed_<law>`` and ``step_<law>_fixed`` entries."""
+    servo = _hinf()
+    res, advice = _fixed(servo)
+    return {"fixed_computed_torque_hinf": res,
+            "step_computed_torque_hinf_fixed": _step_cost(servo, "fixed", formats=advice)}  # fmt: skip
 
 
 def run_total_three(earlier: dict | None = None) -> dict:
@@ -341,10 +353,11 @@ def update_fixed(what: str = "--fixed") -> dict:
     path = Path(__file__).parent / "results" / "codegen.json"
     data = json.loads(path.read_text())
     load = os.getloadavg()
-    run_part = {"--standstill": run_standstill, "--total": run_total_three}.get(what)
+    run_part = {"--standstill": run_standstill, "--total": run_total_three, "--hinf-fixed": run_hinf_fixed}.get(what)
     fixed = run_part() if run_part else {**run_fixed(), **run_standstill()}
     data["results"].update(fixed)
-    key = {"--standstill": "machine_standstill", "--total": "machine_total"}.get(what, "machine_fixed")
+    key = {"--standstill": "machine_standstill", "--total": "machine_total",
+           "--hinf-fixed": "machine_hinf_fixed"}.get(what, "machine_fixed")  # fmt: skip
     data[key] = {**machine_info(), "load_average_before": load, "load_average_after": os.getloadavg()}
     data["pass"] = all(r.get("pass", True) for r in data["results"].values())
     path.write_text(json.dumps(data, indent=2) + "\n")
@@ -354,6 +367,6 @@ def update_fixed(what: str = "--fixed") -> dict:
 if __name__ == "__main__":
     import sys
 
-    for flag in ("--fixed", "--standstill", "--total"):
+    for flag in ("--fixed", "--standstill", "--total", "--hinf-fixed"):
         if flag in sys.argv[1:]:
             update_fixed(flag)
