@@ -5,7 +5,7 @@ Cases:
 
 * ``study`` — the full throughput study of ``examples/stations/fab.toml`` with one controller
   (``examples/throughput/scenario.toml``: the decoupled cascade under realistic conditions): ``scaralab.throughput``
-  of the layout's default schedule (FOUP → aligner → chamber → load lock → FOUP, 28 moves), the robustness re-run
+  of the layout's default schedule (FOUP → aligner → load lock → chamber → FOUP, 28 moves), the robustness re-run
   (16 draws of model error and payload) and the report written; wall and CPU seconds, the number of runs. Target:
   ≤ 60 s on 2 cores. A 3 s cascade run with simulated current loops (``benchmarks/scenarios/cascade_full.toml``)
   is timed in the same process beforehand as the machine's yardstick (``reference_run_s``); the load average is

@@ -261,7 +261,7 @@ def test_schedules(layout):
     assert s.route == ("foup1", "aligner", "chamber_a", "foup1") and s.closed
     assert s.sequence(stations) == ("pick foup1:5, place aligner, pick aligner, place chamber_a, pick chamber_a, "
                                     "place foup1:5")  # fmt: skip
-    assert default_schedule(stations) == "foup1 -> aligner -> chamber_a -> loadlock -> foup1"
+    assert default_schedule(stations) == "foup1 -> aligner -> loadlock -> chamber_a -> foup1"
     bad = {
         "foup1 -> aligner -> chamber_a -> aligner": "runs in a cycle that never returns to its start foup1: "
         "aligner -> chamber_a -> aligner",

@@ -218,3 +218,64 @@ def test_cli_plan_errors(tmp_path):
     assert res.exit_code == 2 and "station a" in res.output
     res = CliRunner().invoke(app, ["plan", str(FAB), "-s", "pick foup1:5, place chamber_a", "--no-stretch"])
     assert res.exit_code == 1 and "slip" in res.output
+
+
+def _with_shoulder_limits(lo, hi):
+    lim = ROBOT.limits
+    return ROBOT.model_copy(
+        update={"limits": lim.model_copy(update={"shoulder": lim.shoulder.model_copy(update={"position": (lo, hi)})})}
+    )
+
+
+def test_front_pose_branch_keeps_the_radial_path_inside_the_limits(fab):
+    """The issue's route FOUP → aligner → load lock → chamber → FOUP: from the aligner (θS ≈ 2.09 out there) the
+    load lock's front pose nearest in θS is 3.212 rad, inside [−3.3, 3.3], but its extend would end at
+    θS = 3.917; the branch one turn lower (−3.071 → −2.366) is the one whose whole radial path fits."""
+    smap, opts = fab
+    seq = "pick foup1, place aligner, pick aligner, place loadlock, pick loadlock, place chamber_a, "
+    seq += "pick chamber_a, place foup1"
+    plan = plan_transfer(ROBOT, smap, seq, options=opts)
+    s = plan.trajectory.sample_grid(1e-3)
+    for i, lim in enumerate(ROBOT.limits.as_tuple()):
+        lo, hi = lim.position
+        assert lo <= s.q[:, i].min() and s.q[:, i].max() <= hi
+    seg = {g.label: g for g in plan.segments}
+    q_front = plan.trajectory.sample(seg["place loadlock / approach"].t_end).q
+    assert q_front[0] == pytest.approx(-3.0711, abs=1e-3)
+    q_at = plan.trajectory.sample(seg["place loadlock / extend"].t_end).q
+    assert q_at[0] == pytest.approx(-2.3662, abs=1e-3)
+    # the wafer centre is at the load lock there (the shift by a whole turn is the same pose)
+    x = forward_kinematics(ROBOT, q_at)
+    ll = smap["loadlock"]
+    assert x[:2] == pytest.approx([ll.radius * math.cos(ll.angle), ll.radius * math.sin(ll.angle)], abs=1e-12)
+
+
+def test_front_pose_branch_nearest_the_previous_pose_among_those_that_fit():
+    """Shoulder limits [−2π, 2π] let both branches of a station at 0° fit; the one nearer the previous pose is
+    taken (the shorter approach), from either side."""
+    robot = _with_shoulder_limits(-2 * math.pi, 2 * math.pi)
+    smap = StationMap(
+        (
+            Station("a", StationKind.CHAMBER, 0.0, 0.6, 0.1),
+            Station("b", StationKind.CHAMBER, math.radians(170), 0.6, 0.1),
+        )
+    )
+    for start_shoulder, expect in ((2.0, -1.5 + 2 * math.pi), (-2.0, -1.5)):
+        start = np.array([start_shoulder, 3.0, -1.5, 0.1])
+        plan = plan_transfer(robot, smap, "pick a", start=start, wafer=None)
+        q_front = plan.trajectory.sample(plan.segments[0].t_end).q
+        assert q_front[0] == pytest.approx(expect, abs=2e-3)
+
+
+def test_station_whose_radial_path_fits_no_shoulder_branch_is_refused():
+    robot = _with_shoulder_limits(-1.6, 1.0)
+    smap = StationMap(
+        (Station("ok", StationKind.CHAMBER, 0.0, 0.66, 0.12), Station("behind", StationKind.ALIGNER, math.pi, 0.5, 0.1))
+    )
+    plan_transfer(robot, smap, "pick ok", wafer=None)  # θS −1.5 … −0.61 fits
+    with pytest.raises(
+        UnreachableStationError, match=r"station behind \(aligner\) at 180°.*shoulder over 1.6416..2.0944"
+    ):
+        plan_transfer(robot, smap, "pick ok, place behind", wafer=None)
+    with pytest.raises(UnreachableStationError, match=r"station behind.*shoulder's position limits \[-1\.6, 1\]"):
+        smap.check_reachable(robot)

@@ -28,7 +28,7 @@ def throughput_command(
     schedule: str = typer.Option(
         "",
         "--schedule",
-        help="Transfers 'A -> B -> C' (default: the layout's FOUP -> aligner -> chamber -> load lock -> FOUP).",
+        help="Transfers 'A -> B -> C' (default: the layout's FOUP -> aligner -> load lock -> chamber -> FOUP).",
     ),
     slot: int = typer.Option(1, "--slot", help="FOUP slot served."),
     plane_um: float = typer.Option(50.0, "--plane-um", help="Handoff tolerance of the wafer centre in the plane [µm]."),

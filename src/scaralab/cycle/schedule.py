@@ -120,9 +120,9 @@ def schedule_of(transfers, stations: StationMap, *, slot: int = 1) -> Schedule:
 
 
 def default_schedule(stations: StationMap) -> str:
-    """FOUP → aligner → chamber → load lock → back to the FOUP, each the layout's first of its kind (those it has):
-    the wafer aligned, processed and handed out through the load lock; a ScheduleError if it has no FOUP or
-    nothing else."""
+    """FOUP → aligner → load lock → chamber → back to the FOUP (the issue's route), each the layout's first of its
+    kind (those it has): the wafer aligned, handed into the vacuum side through the load lock and processed in the
+    chamber; a ScheduleError if it has no FOUP or nothing else."""
     first = {}
     for s in stations.stations:
         first.setdefault(s.kind, s.name)
@@ -130,7 +130,7 @@ def default_schedule(stations: StationMap) -> str:
         raise ScheduleError("the layout has no FOUP: give the schedule's transfers ('FROM -> TO')")
     order = [
         first[k]
-        for k in (StationKind.FOUP, StationKind.ALIGNER, StationKind.CHAMBER, StationKind.LOAD_LOCK)
+        for k in (StationKind.FOUP, StationKind.ALIGNER, StationKind.LOAD_LOCK, StationKind.CHAMBER)
         if k in first
     ]
     if len(order) < 2:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.kinematics import Elbow, tool_reach
+from ..model.kinematics import Elbow, inverse_kinematics, tool_reach
 from ..model.records import Robot
 from .base import Concatenation, Hold, Segment, Trajectory
 from .cartesian import DEFAULT_FOLD_MARGIN, check_radial_path, folded_radius, radial_move, radial_pose
@@ -209,6 +209,10 @@ def _check_station(robot: Robot, s: Station, options: TransferOptions) -> None:
         raise UnreachableStationError(
             f"station {s.name} ({s.kind.value}) at radius {s.radius:.6g} m (reach {reach.r_max:.6g} m): {exc}"
         ) from None
+    path = _radial_path_angles(robot, s, r_in, options.elbow)
+    for axis, fits in _turn_shifts(robot, path).items():
+        if not fits:
+            raise _no_branch_error(robot, s, path, axis, "")
     zlo, zhi = robot.limits.z.position
     heights = (s.slot_height(1) - options.lift / 2, s.slot_height(s.slots) + options.lift / 2)
     if heights[0] < zlo or heights[1] > zhi:
@@ -244,21 +248,56 @@ def _speeds(robot, options):
     return un, lo
 
 
-def _branch_within_limits(robot: Robot, q, ref, *, what: str) -> np.ndarray:
-    """``q`` with θS and θW shifted by whole turns into their position limits, nearest to ``ref``."""
-    q = np.array(q, dtype=float)
+_PATH_SAMPLES = 65  # radii at which a station's radial path is checked against the position limits
+
+
+def _radial_path_angles(robot: Robot, s: Station, r_in: float, elbow: Elbow) -> np.ndarray:
+    """(θS, θE, θW) along the radial path from the retracted pose in front of ``s`` out to the station, continuous
+    from the front pose as :class:`~scaralab.trajectory.cartesian.RadialMove` unwraps it (the front pose's θS and
+    θW wrapped into (−π, π]; z plays no part)."""
+    q_front = radial_pose(robot, s.angle, r_in, 0.0, elbow=elbow)
+    r = np.linspace(r_in, s.radius, _PATH_SAMPLES)
+    pose = np.stack([r * math.cos(s.angle), r * math.sin(s.angle), np.full_like(r, s.angle)], -1)
+    return inverse_kinematics(robot, pose, elbow=elbow, near=q_front[:3])
+
+
+def _turn_shifts(robot: Robot, path: np.ndarray) -> dict[int, list[float]]:
+    """Per axis (θS: 0, θW: 2), the whole-turn shifts 2πk that put the whole ``path`` inside its position limits."""
     lims = robot.limits.as_tuple()
+    out: dict[int, list[float]] = {}
     for i in (0, 2):
         lo, hi = lims[i].position
-        cands = [q[i] + 2 * math.pi * k for k in range(-3, 4)]
-        ok = [c for c in cands if lo <= c <= hi]
-        if not ok:
-            raise PlanningError(
-                f"{what} needs {('shoulder', 'elbow', 'wrist')[i]} = {math.remainder(q[i], 2 * math.pi):.4g} "
-                f"rad (mod 2π), outside its position limits [{lo:g}, {hi:g}]"
-            )
+        a, b = float(path[:, i].min()), float(path[:, i].max())
+        out[i] = [2 * math.pi * k for k in range(-3, 4) if lo <= a + 2 * math.pi * k and b + 2 * math.pi * k <= hi]
+    return out
+
+
+def _no_branch_error(robot: Robot, s: Station, path: np.ndarray, axis: int, what: str) -> UnreachableStationError:
+    lo, hi = robot.limits.as_tuple()[axis].position
+    a, b = float(path[:, axis].min()), float(path[:, axis].max())
+    name = ("shoulder", "elbow", "wrist")[axis]
+    return UnreachableStationError(
+        f"{what}station {s.name} ({s.kind.value}) at {math.degrees(s.angle):.6g}°: its radial path needs the {name} "
+        f"over {a:.5g}..{b:.5g} rad (a span of {b - a:.4g} rad), and no whole-turn shift of it fits inside the "
+        f"{name}'s position limits [{lo:g}, {hi:g}] rad"
+    )
+
+
+def _front_pose_within_limits(
+    robot: Robot, s: Station, r_in: float, z: float, ref, *, elbow: Elbow, what: str
+) -> np.ndarray:
+    """The retracted pose in front of ``s`` at height ``z``, with θS and θW shifted by whole turns so that the whole
+    radial path out to the station (and back) lies inside their position limits; among those shifts the one nearest
+    to ``ref`` (the previous pose: the shortest approach move), or, with no ``ref``, nearest to the front pose
+    wrapped into (−π, π]. :class:`UnreachableStationError` naming the station where no shift fits."""
+    path = _radial_path_angles(robot, s, r_in, elbow)
+    q = radial_pose(robot, s.angle, r_in, z, elbow=elbow)
+    shifts = _turn_shifts(robot, path)
+    for i in (0, 2):
+        if not shifts[i]:
+            raise _no_branch_error(robot, s, path, i, what)
         target = q[i] if ref is None else ref[i]
-        q[i] = min(ok, key=lambda c: abs(c - target))
+        q[i] = q[i] + min(shifts[i], key=lambda d: abs(q[i] + d - target))
     return q
 
 
@@ -308,12 +347,7 @@ def plan_transfer(
         else:
             raise PlanningError(f"{lab}: unknown action {step.action!r}")
         speed_in = lo if carrying else un
-        q_front = _branch_within_limits(
-            robot,
-            radial_pose(robot, st.angle, r_in, z_in, elbow=options.elbow),
-            q,
-            what=f"{lab}: the retracted pose in front of station {st.name}",
-        )
+        q_front = _front_pose_within_limits(robot, st, r_in, z_in, q, elbow=options.elbow, what=f"{lab}: ")
         if q is None:
             q = q_front.copy()
         pieces.append(
