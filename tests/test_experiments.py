@@ -24,6 +24,7 @@ from scaralab.experiments.paper import (
     reproduce,
 )
 from scaralab.experiments.studies import CONDITION_NAMES, ROBUST_DISTURBANCES
+from scaralab.experiments.studies.cycle_time import GRID as CYCLE_GRID
 from scaralab.model.records import JOINT_NAMES, replace
 from scaralab.report.document import metrics_document
 from scaralab.report.reproduction import report_blocks
@@ -475,7 +476,7 @@ def test_the_studies_run_exactly_their_jobs(rep):
     """The reproduction ran the default studies, in report order, and nothing else: its runs are the main runs and
     the studies' jobs, each study's job count that of its spec."""
     spec = rep.spec
-    assert rep.study_names == ("model_error", "filter", "conditions", "robust", "units")
+    assert rep.study_names == ("model_error", "filter", "conditions", "robust", "cycle_time", "units")
     per_move = {
         "model_error": len(spec.sensitivity_spreads) * spec.sensitivity_seeds * 2,
         "filter": len(spec.filter_cutoffs_hz) + 1,  # the decoupled runs, and the ideal one without the filter
@@ -484,7 +485,8 @@ def test_the_studies_run_exactly_their_jobs(rep):
         "units": len(spec.readings) * len(Feedforward) * 2,
     }
     n_equal = sum(len(p) + 1 for p in rep.equal_robustness.peaks.values())
-    assert rep.runs_simulated == len(rep.runs) + 2 * sum(per_move.values()) + n_equal
+    n_cycle = 2 * len(CONTROLLERS) * len(CYCLE_GRID)  # the cycle-time study: extend and retract, not the moves
+    assert rep.runs_simulated == len(rep.runs) + 2 * sum(per_move.values()) + n_cycle + n_equal
     for name in per_move:
         assert set(rep.study(name).points) == set(EXPERIMENTS)
     with pytest.raises(KeyError, match="no study 'nope'.*model_error, filter"):

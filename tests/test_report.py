@@ -187,7 +187,7 @@ def test_metrics_json_layout_and_fair_ratios(out):
     folder, _ = out
     doc = json.loads((folder / "metrics.json").read_text())
     assert {"experiments", "attribution", "conditions", "versions", "studies"} <= set(doc)
-    assert list(doc["studies"]) == ["model_error", "filter", "conditions", "robust", "units"]
+    assert list(doc["studies"]) == ["model_error", "filter", "conditions", "robust", "cycle_time", "units"]
     # the prismatic axis' metrics are named in its units (m, N), a rotary axis' in rad and N·m
     z = doc["experiments"]["shoulder_0_180"]["controllers"]["independent"]["axes"]["z"]
     assert {"peak_error_m", "end_error_m", "peak_force_n", "rms_force_n"} <= set(z) and "peak_error_rad" not in z

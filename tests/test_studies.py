@@ -118,8 +118,8 @@ def test_a_study_from_outside_the_package_runs_and_is_reported(toy_rep, tmp_path
 
 def test_the_default_studies_are_the_shipped_ones_in_report_order():
     names = [s.name for s in default_studies()]
-    assert names == ["model_error", "filter", "conditions", "robust", "units"]
-    assert [s.placement for s in default_studies()] == ["body"] * 4 + ["appendix"]
+    assert names == ["model_error", "filter", "conditions", "robust", "cycle_time", "units"]
+    assert [s.placement for s in default_studies()] == ["body"] * 5 + ["appendix"]
 
 
 class _Keyless(OtherDraw):
@@ -157,3 +157,64 @@ def test_a_failed_run_makes_a_nan_comparison_that_keeps_its_message(toy_rep):
     assert entry["failure"] == c.failure and all(v is None for v in entry["ratio"].values())
     ok = Comparison.of(m, m)
     assert np.allclose(ok.ratio[:3], 1.0)
+
+
+# --- the cycle-time study ---------------------------------------------------------------------------------------
+
+
+def _in_position(robot, sc, res, plane, z, dwell, window):
+    """An independent reading of the handoff rule: the tool point of the true joint angles (forward_kinematics)
+    against the trajectory's end point, inside both tolerances for ``dwell`` from an entry no later than the end of
+    the move + ``window``; and no current_limit event."""
+    if any(ev.kind == "current_limit" for ev in res.events):
+        return False
+    T = sc.trajectory.duration
+    end = scaralab.forward_kinematics(robot, np.asarray(sc.trajectory.sample(T).q))
+    x = scaralab.forward_kinematics(robot, np.asarray(res.q))
+    t = np.asarray(res.t)
+    inside = (np.hypot(x[:, 0] - end[0], x[:, 1] - end[1]) <= plane) & (np.abs(x[:, 3] - end[3]) <= z)
+    rate = sc.servo.servo_rate_hz
+    n_hold = int(round(dwell * rate))
+    for i in np.flatnonzero(inside & (t >= T - 0.5 / rate) & (t <= T + window + 0.5 / rate)):
+        if i + n_hold < len(inside) and inside[i : i + n_hold + 1].all():
+            return True
+    return False
+
+
+def test_cycle_time_study_picks_the_fastest_grid_scale_that_settles():
+    """The study's pick per controller and move, rerun by scaralab.simulate and judged here independently, meets
+    the handoff tolerance; the next faster grid scale does not. Two controllers (the pair the paper compares)."""
+    from scaralab.control.servo import OuterLoops, Table2Reading
+    from scaralab.experiments.paper import Setup, _ct_gains, paper_moves
+    from scaralab.experiments.studies.cycle_time import GRID, CycleTimeStudy
+    from scaralab.experiments.studies.cycle_time import SPEC as SPEC_TP
+    from scaralab.sim.batch import simulate_many
+
+    ct, _ = _ct_gains(ROBOT, Table2Reading.SERIES, np.zeros(4))
+    setup = Setup(ROBOT, SPEC, paper_moves(ROBOT, settle_time=SPEC.settle_time), ct, OuterLoops())
+    study = CycleTimeStudy(("independent", "decoupled_feedforward"))
+    jobs = study.jobs(setup)
+    assert len(jobs) == 2 * 2 * len(GRID) and len(GRID) == 8
+    runs = simulate_many([j.scenario for j in jobs])
+    outcomes = {j.key: study.measure(j, r) for j, r in zip(jobs, runs)}
+    rep = type("Rep", (), {"robot": ROBOT})()
+    res = study.result(rep, outcomes)
+    by_key = {j.key: j.scenario for j in jobs}
+    tol = (SPEC_TP.plane_tolerance, SPEC_TP.z_tolerance, SPEC_TP.dwell, SPEC_TP.settle_window)
+    assert SPEC_TP == SPEC_TP.__class__()  # the throughput's default handoff rules
+    for move in ("extend", "retract"):
+        for ctrl in study.controllers:
+            pick = res.pick(move, ctrl)
+            assert pick is not None and pick.scale > GRID[0], (move, ctrl)  # inside the grid: a faster one fails
+            sc = by_key[(move, ctrl, pick.scale)]
+            assert sc.trajectory.duration == pytest.approx(pick.scale * res.planned[move])
+            assert _in_position(ROBOT, sc, scaralab.simulate(sc), *tol), (move, ctrl, pick.scale)
+            faster = GRID[GRID.index(pick.scale) - 1]
+            sc = by_key[(move, ctrl, faster)]
+            assert not _in_position(ROBOT, sc, scaralab.simulate(sc), *tol), (move, ctrl, faster)
+            assert res.faster_reason(move, ctrl) in ("current", "tolerance")
+    # the decoupled cascade is the faster of the pair on these moves (measured: about half the time)
+    assert res.time("decoupled_feedforward") < res.time("independent")
+    doc = json.loads(json.dumps(study.document(res)))
+    assert doc["grid"] == pytest.approx(list(GRID))
+    assert doc["controllers"]["independent"]["extend_plus_retract_s"] == pytest.approx(res.time("independent"))

@@ -681,7 +681,11 @@ def reproduce(
             runs.append(Run(job.experiment, job.conditions, job.feedforward, job.controller, sc, res, metrics(res)))
             continue
         k, job = study_jobs[i - len(main_jobs)]
-        outcomes[k][job.key] = str(res) if isinstance(res, SimulationDiverged) else metrics(res)
+        if isinstance(res, SimulationDiverged):
+            outcomes[k][job.key] = str(res)
+            continue
+        own = studies[k].measure(job, res)
+        outcomes[k][job.key] = metrics(res) if own is None else own
     if progress is not None:
         progress(len(scenarios), len(scenarios), "done")
     loops, sweeps_of_poses = _loop_analyses(robot, spec, moves, hinf)

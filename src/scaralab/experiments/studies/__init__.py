@@ -7,6 +7,7 @@ module with a :class:`Study` subclass and an entry in that list — or an object
 
 from .base import Comparison, Spread, Study, StudyJob, comparison_entry
 from .conditions import CONDITION_NAMES, ConditionsResult, ConditionsStudy
+from .cycle_time import CycleTimeResult, CycleTimeStudy
 from .filter import FilterResult, FilterStudy
 from .model_error import ModelErrorResult, ModelErrorStudy
 from .robustness import ROBUST_DISTURBANCES, RobustnessResult, RobustnessStudy
@@ -18,6 +19,8 @@ __all__ = [
     "Comparison",
     "ConditionsResult",
     "ConditionsStudy",
+    "CycleTimeResult",
+    "CycleTimeStudy",
     "FilterResult",
     "FilterStudy",
     "ModelErrorResult",
@@ -36,5 +39,5 @@ __all__ = [
 
 def default_studies() -> tuple[Study, ...]:
     """The shipped studies, in report order: model error, the feedforward filter, one condition at a time, the
-    robustness of the H∞ outer loop, and (in the appendix) the units of Table 2."""
-    return (ModelErrorStudy(), FilterStudy(), ConditionsStudy(), RobustnessStudy(), UnitsStudy())
+    robustness of the H∞ outer loop, the controllers in cycle time, and (in the appendix) the units of Table 2."""
+    return (ModelErrorStudy(), FilterStudy(), ConditionsStudy(), RobustnessStudy(), CycleTimeStudy(), UnitsStudy())

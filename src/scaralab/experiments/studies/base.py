@@ -4,8 +4,9 @@ A study is one object (a :class:`Study`) that says
 
 * which runs it needs (:meth:`Study.jobs`: scenarios planned against the reproduction's :class:`Setup`, each under a
   key of the study's own);
-* what it measured (:meth:`Study.result`: a typed result record built once from the runs' metrics, with the main
-  runs of the reproduction at hand for a baseline);
+* what it measured (:meth:`Study.result`: a typed result record built once from the runs' metrics — or from what
+  :meth:`Study.measure` takes from each run, for a study with a rule of its own — with the main runs of the
+  reproduction at hand for a baseline);
 * how it is shown (:meth:`Study.figures`, :meth:`Study.blocks`, :meth:`Study.findings`) and written
   (:meth:`Study.document`: its entry in ``metrics.json`` → ``studies``).
 
@@ -36,6 +37,7 @@ from ...sim.simulate import Scenario
 from ...viz.formatting import ratio_for_json
 
 if TYPE_CHECKING:  # the types only: the reproduction imports the studies, not the other way round at import time
+    from ...sim.result import SimulationResult
     from ...viz.page import Block
     from ..paper import Reproduction, Setup
 
@@ -146,10 +148,18 @@ class Study(ABC):
     def jobs(self, setup: "Setup") -> list[StudyJob]:
         """The runs it needs, planned against the reproduction's setup (``setup.scenario``, ``setup.servo``)."""
 
+    def measure(self, job: StudyJob, result: "SimulationResult") -> Any:
+        """What :meth:`result` is given for the run of ``job`` that completed: None (the default) stands for the
+        reproduction's servo metrics of the run (a :class:`RunMetrics`); a study that judges its runs by a rule of
+        its own (the handoff tolerance at the wafer, say) returns its own record. Called once per run, as the
+        batch returns it; a run that diverged gives the message of its divergence instead."""
+        return None
+
     @abstractmethod
-    def result(self, rep: "Reproduction", outcomes: Mapping[Hashable, RunMetrics | str]) -> Any:
-        """Its typed result, built once from ``outcomes`` (job key → the run's metrics, or the message of its
-        divergence) and the main runs of ``rep`` (``rep.run``; ``rep`` has no study results yet)."""
+    def result(self, rep: "Reproduction", outcomes: Mapping[Hashable, Any]) -> Any:
+        """Its typed result, built once from ``outcomes`` (job key → the run's metrics, or what :meth:`measure`
+        returned for it, or the message of its divergence) and the main runs of ``rep`` (``rep.run``; ``rep`` has
+        no study results yet)."""
 
     def figures(self, rep: "Reproduction", result: Any) -> dict[str, tuple[object, str]]:
         """name → (matplotlib Figure, caption); the report draws them and places each where a block names it."""
