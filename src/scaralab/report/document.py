@@ -11,7 +11,8 @@
      "attribution": {NAME: {"baseline": ..., "velocity_feedforward_alone": {AXIS}, "decoupling_alone": {AXIS},
                             "both": {AXIS}, "decoupling_given_velocity_feedforward": {AXIS}}},
      "studies": {STUDY: its document (scaralab.experiments.studies: model_error, filter, conditions, robust,
-                 units; each with its "measure" and "points": {NAME: [...]})},
+                 units, each with its "measure" and "points": {NAME: [...]}; cycle_time with its "measure",
+                 "grid" and "controllers": {CONTROLLER: {MOVE: {...}, "extend_plus_retract_s": ...}})},
      "paper": {...}, "conditions": {...}, "spec": {...}, "versions": {...}, "wall_time_s": ...}
 
 ``controllers`` and ``ratios`` at the top of an experiment are those of the default (realistic) conditions under the
