@@ -8,7 +8,7 @@ the paper robot, ``examples/stations/fab.toml``'s chamber — the retracted pose
 ``scaralab plan`` plans it (S-curve, the robot's speed limits) and played at a fixed grid of time scales
 (:data:`GRID`: k × the planned duration, k = 2^(n/3) for n = −4 … 3), every controller of the reproduction (the
 cascades with velocity feedforward) under the reproduction's realistic conditions, model error and seed: 80 runs
-of 0.2–1.3 s. Each run is judged by the throughput's rules (:meth:`scaralab.cycle.search.MoveRunner.judge`, the
+of 0.2–1.3 s. Each run is judged by the throughput's rules (:meth:`scaralab.analysis.handoff.MoveRunner.judge`, the
 default :class:`ThroughputSpec`: the wafer centre within 50 µm in the plane and 20 µm in z of the end point no
 later than 50 ms after the end of the move, held for 10 ms; no current command at its drive's limit).
 
@@ -23,8 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from ...cycle.search import Candidate, Move, MoveRunner, moves_of
-from ...cycle.spec import ThroughputSpec
+from ...analysis.handoff import Candidate, Move, MoveRunner, ThroughputSpec, moves_of
 from ...model.kinematics import tool_reach
 from ...model.records import Robot
 from ...sim.simulate import Scenario
