@@ -27,19 +27,6 @@ AXES = ("shoulder", "elbow", "wrist")
 N_CHANGES = 20
 TARGET_S = 0.100
 
-#: as tests/test_studio_browser.py starts Chromium: headless, no sandbox, no network but 127.0.0.1, a fresh profile
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
-]
-
 
 def _stats(values: list[float]) -> dict:
     return {"median_s": statistics.median(values), "min_s": min(values), "max_s": max(values), "n": len(values)}
@@ -50,6 +37,7 @@ def run() -> dict:
 
     from scaralab.analysis.loops import loop_analysis
     from scaralab.studio import Studio, scenario_of, start
+    from scaralab.studio.headless import CHROMIUM_ARGS
 
     studio = Studio(folder=Path(tempfile.mkdtemp()))
     server, _ = start(studio)
@@ -59,7 +47,7 @@ def run() -> dict:
     try:
         with sync_playwright() as pw:
             ctx = pw.chromium.launch_persistent_context(
-                profile, executable_path=chromium, headless=True, args=CHROMIUM_ARGS,
+                profile, executable_path=chromium, headless=True, args=list(CHROMIUM_ARGS),
                 viewport={"width": 1400, "height": 1000},
             )  # fmt: skip
             pg = ctx.pages[0] if ctx.pages else ctx.new_page()

@@ -26,6 +26,7 @@ from typer.testing import CliRunner
 from scaralab.analysis.loops import loop_analysis
 from scaralab.cli.app import app
 from scaralab.studio import Studio, scenario_of, start
+from scaralab.studio.headless import CHROMIUM_ARGS
 from scaralab.studio.views import plot_indices
 from scaralab.tuning.spec import PlantSet, TuningSpec
 
@@ -37,19 +38,6 @@ IMAGES = (
     ROOT / "docs" / "images"
     if os.environ.get("SCARALAB_DOCS_SCREENSHOTS")
     else Path(tempfile.mkdtemp(prefix="scaralab-studio-screenshots-"))
-)
-
-#: Chromium's switches for a headless run on a machine with no display, no network and no profile of its own.
-CHROMIUM_ARGS = (
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
 )
 
 
