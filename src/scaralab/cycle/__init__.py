@@ -21,6 +21,7 @@ from .study import (
     controller_servo,
     robustness,
     throughput,
+    tuned_controllers,
 )
 
 __all__ = [
@@ -40,6 +41,7 @@ __all__ = [
     "throughput",
     "CONTROLLERS",
     "controller_servo",
+    "tuned_controllers",
     "ControllerComparison",
     "compare_controllers",
     "Robustness",

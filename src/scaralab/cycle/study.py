@@ -26,6 +26,7 @@ __all__ = [
     "throughput",
     "CONTROLLERS",
     "controller_servo",
+    "tuned_controllers",
     "ControllerComparison",
     "compare_controllers",
     "Robustness",
