@@ -188,9 +188,11 @@ class CycleTimeStudy(Study):
                 "time scales under the realistic conditions, the model error and the seed of the main runs, each "
                 "run judged by the throughput's rules: the wafer centre within 50 µm in the plane and 20 µm in z "
                 "of the end point no later than 50 ms after the move, held for 10 ms, and no current command at "
-                "its drive's limit. This is one move pair on a coarse grid, not a cycle: `scaralab throughput "
-                "STATIONS --scenario SCENARIO --compare` searches every move of a transfer cycle to 0.5 % and "
-                "gives wafers per hour (`docs/throughput.md`)."
+                "its drive's limit. The gains are the headline's (Table 2's cascade, computed torque matched to it "
+                "in bandwidth), whose margins Loop analysis gives (a fraction of a dB on the paper robot). This is "
+                "one move pair on a coarse grid, not a cycle: `scaralab throughput STATIONS --scenario SCENARIO "
+                "--compare` searches every move of a transfer cycle to 0.5 % and gives wafers per hour, with every "
+                "controller tuned to one spec and certified (`docs/throughput.md`)."
             ),
             self.table(rep, result),
         ]
