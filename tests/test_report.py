@@ -312,6 +312,22 @@ def test_page_renderers_escape_text():
     assert "h\\|1" in md and "v\\|1" in md
 
 
+def test_code_spans_are_drawn_as_code_in_the_html_and_kept_in_the_markdown():
+    """Text that the Markdown output shows as `code` (the command names in the studies' paragraphs) is <code> in the
+    HTML page, never a raw backtick; an unpaired backtick, a figure's alt text and a Details block stay verbatim."""
+    blocks = [page.Para("run `scaralab plan` then `a < b`; one ` alone"), page.Bullets(("see `docs/x.md`",)),
+              page.Table(("h",), (("`--gains tuned`",),), "caption with `code`"),
+              page.Details("raw", "keep `this`")]  # fmt: skip
+    html_text = page.to_html(blocks, {}, title="t")
+    assert "<p>run <code>scaralab plan</code> then <code>a &lt; b</code>; one ` alone</p>" in html_text
+    assert "<li>see <code>docs/x.md</code></li>" in html_text and "<td><code>--gains tuned</code></td>" in html_text
+    assert "<caption>caption with <code>code</code></caption>" in html_text
+    assert "<pre>keep `this`</pre>" in html_text
+    fig = page.to_html([page.FigureRef("f", "a `b`")], {"f": b"png"}, title="t")
+    assert 'alt="a `b`"' in fig and "<figcaption>a <code>b</code></figcaption>" in fig
+    assert "run `scaralab plan` then" in page.to_markdown(blocks)
+
+
 def test_reproduce_runs_on_a_robot_file():
     robot = scaralab.load_robot(Path(__file__).resolve().parents[1] / "examples" / "robots" / "paper.toml")
     spec = scaralab.experiments.ReproductionSpec.quick(

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import base64
 import html
+import re
 from dataclasses import dataclass
 from typing import Mapping, Sequence, Union
 
@@ -134,6 +135,7 @@ figcaption { font-style: italic; color: #444; font-size: 13px; margin-top: .3em;
 details { margin: .4em 0; } summary { cursor: pointer; color: #1f5f9f; }
 details.fold { border-left: 3px solid #dde6ef; padding-left: .8em; }
 pre { background: #f7f7f7; padding: .8em; overflow-x: auto; font-size: 12px; }
+code { background: #f3f3f3; padding: 0 .2em; font-size: .92em; }
 """
 
 
@@ -151,8 +153,17 @@ def to_html(blocks: Sequence[Block], images: Mapping[str, bytes], *, title: str)
     return "\n".join(out) + "\n"
 
 
+_CODE = re.compile(r"`([^`]+)`")
+
+
+def _inline(text: str) -> str:
+    """``text`` escaped for HTML, with each `code span` (a pair of backticks, as in the Markdown output) drawn as
+    <code>; an unpaired backtick stays as it is."""
+    return _CODE.sub(lambda m: f"<code>{m.group(1)}</code>", html.escape(text))
+
+
 def _html_blocks(blocks: Sequence[Block], images: Mapping[str, bytes]) -> list[str]:
-    esc = html.escape
+    esc = _inline
     out: list[str] = []
     for b in blocks:
         if isinstance(b, Heading):
@@ -169,11 +180,11 @@ def _html_blocks(blocks: Sequence[Block], images: Mapping[str, bytes]) -> list[s
         elif isinstance(b, FigureRef):
             data = base64.b64encode(images[b.name]).decode("ascii")
             out.append(
-                f'<figure><img alt="{esc(b.caption)}" src="data:image/png;base64,{data}">'
+                f'<figure><img alt="{html.escape(b.caption)}" src="data:image/png;base64,{data}">'
                 f"<figcaption>{esc(b.caption)}</figcaption></figure>"
             )
         elif isinstance(b, Details):
-            out.append(f"<details><summary>{esc(b.summary)}</summary><pre>{esc(b.text)}</pre></details>")
+            out.append(f"<details><summary>{esc(b.summary)}</summary><pre>{html.escape(b.text)}</pre></details>")
         elif isinstance(b, Fold):
             out.append(f'<details class="fold"><summary>{esc(b.summary)}</summary>')
             out.extend(_html_blocks(b.blocks, images))
