@@ -26,21 +26,53 @@ HERE = Path(__file__).resolve().parent
 AXES = ("shoulder", "elbow", "wrist")
 N_CHANGES = 20
 TARGET_S = 0.100
+IDLE_MS = 300
+POLL_MS = 50
 
 
 def _stats(values: list[float]) -> dict:
     return {"median_s": statistics.median(values), "min_s": min(values), "max_s": max(values), "n": len(values)}
 
 
+class _Server:
+    """``scaralab studio --no-browser`` in a process of its own, as a user starts it (the benchmark's browser driver
+    shares no interpreter with it); ``url`` once it listens."""
+
+    def __init__(self):
+        import socket
+        import subprocess
+
+        with socket.socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            port = sock.getsockname()[1]
+        env = {**os.environ, "PYTHONPATH": str(HERE.parent / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")}
+        self.proc = subprocess.Popen([sys.executable, "-m", "scaralab", "studio", "--no-browser", "--port", str(port)],
+                                     env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+        self.url = f"http://127.0.0.1:{port}/"
+        deadline = time.monotonic() + 120.0
+        while True:
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=1.0):
+                    return
+            except OSError:
+                if self.proc.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError("scaralab studio did not start: " + self.proc.stderr.read().decode()[-2000:])
+                time.sleep(0.2)
+
+    def shutdown(self):
+        self.proc.terminate()
+        self.proc.wait(timeout=30)
+
+
 def run() -> dict:
     from playwright.sync_api import sync_playwright
 
     from scaralab.analysis.loops import loop_analysis
-    from scaralab.studio import Studio, scenario_of, start
+    from scaralab.studio import Studio, scenario_of
     from scaralab.studio.headless import CHROMIUM_ARGS
 
-    studio = Studio(folder=Path(tempfile.mkdtemp()))
-    server, _ = start(studio)
+    studio = Studio(folder=Path(tempfile.mkdtemp()))  # the reference's tuning (the page's server runs apart)
+    server = _Server()
     profile = tempfile.mkdtemp(prefix="scaralab-chromium-")
     chromium = shutil.which("chromium") or "/usr/bin/chromium"
     results: dict = {}
@@ -55,17 +87,20 @@ def run() -> dict:
             pg.wait_for_function("studio.analyses >= 1 && studio.moveDone === studio.moveSeq", timeout=300_000)
 
             def change(key: str, text: str) -> dict:
+                pg.wait_for_timeout(IDLE_MS)
                 n = int(pg.evaluate("studio.analyses"))
                 sel = "#f-" + key.replace(".", "-")
                 pg.fill(sel, text)
                 pg.press(sel, "Enter")
-                pg.wait_for_function(f"studio.analyses > {n} && studio.moveDone === studio.moveSeq", timeout=60_000)
+                pg.wait_for_function(
+                    f"studio.analyses > {n} && studio.moveDone === studio.moveSeq", timeout=60_000, polling=POLL_MS
+                )
                 return pg.evaluate("studio.timings[studio.timings.length - 1]")
 
             for axis in AXES:
                 key = f"cascade.{axis}.speed_p"
                 change(key, "81")  # warm-up
-                page_s, parts = [], {"server": [], "request": [], "table": [], "plot": []}
+                page_s, parts = [], {"server": [], "answer": [], "request": [], "table": [], "plot": []}
                 for k in range(N_CHANGES):
                     t = change(key, "82" if k % 2 == 0 else "80")
                     page_s.append(t["ms"] / 1e3)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -243,3 +244,114 @@ def test_cli_analyze_writes_plots_and_prints_margins(tmp_path):
     assert bad.exit_code == 2 and "error:" in bad.output
     missing = CliRunner().invoke(app, ["analyze", str(tmp_path / "none.toml")])
     assert missing.exit_code == 2 and "error:" in missing.output
+
+
+# ------------------------------------------------------------------ the vectorised refinement against Brent's method
+
+
+def _brent_margins(loop, w):
+    """The crossings refined by scipy's Brent method one frequency at a time (the refinement this module used
+    before the vectorised one): (gain crossings, phase crossings with Re L < 0)."""
+    from scipy.optimize import brentq
+
+    def one(x):
+        return complex(np.asarray(loop(np.array([x])))[0])
+
+    lw = loop(w)
+    out = []
+    for fun, vals in ((lambda x: abs(one(x)) - 1.0, np.abs(lw) - 1.0), (lambda x: one(x).imag, lw.imag)):
+        ks = np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)
+        out.append([brentq(fun, w[k], w[k + 1], xtol=1e-14 * w[k + 1], rtol=1e-15) for k in ks])
+    return out[0], [x for x in out[1] if one(x).real < 0]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_vectorised_crossings_equal_brents_method(seed):
+    """Random loops (an integrator, a lag, a lightly damped mode and a delay): every crossing the vectorised
+    refinement finds equals Brent's to 1e-11 relative, and the margins follow from them."""
+    rng = np.random.default_rng(seed)
+    k, a, wn = rng.uniform(20, 200), rng.uniform(5, 80), rng.uniform(100, 900)
+    zeta, delay = rng.uniform(0.02, 0.4), rng.uniform(2e-4, 2e-3)
+
+    def loop(w):
+        s = 1j * np.asarray(w, float)
+        return k * (s + a) / (s * s) * wn**2 / (s * s + 2 * zeta * wn * s + wn**2) * np.exp(-s * delay)
+
+    w = np.logspace(0, 4, 700)
+    m = stability_margins(loop, w)
+    gc, pc = _brent_margins(loop, w)
+    assert len(m.crossovers) == len(gc) and len(m.phase_crossovers) == len(pc)
+    np.testing.assert_allclose(m.crossovers, gc, rtol=1e-11)
+    np.testing.assert_allclose(m.phase_crossovers, pc, rtol=1e-11)
+    pm = min(float(np.angle(-loop(np.array([x]))[0], deg=True)) for x in gc)
+    assert m.phase_margin_deg == pytest.approx(pm, rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("zeta", [0.05, 0.2, 0.5])
+def test_refined_peak_equals_the_closed_form_resonance(zeta):
+    """max |1/(1 − (ω/ωn)² + 2jζω/ωn)| = 1/(2ζ√(1 − ζ²)), at ω = ωn√(1 − 2ζ²), from a coarse grid."""
+    from scaralab.analysis.loops import _peak
+
+    wn = 300.0
+
+    def fun(w):
+        r = np.asarray(w, float) / wn
+        return 1.0 / (1.0 - r * r + 2j * zeta * r)
+
+    w = np.logspace(1, 4, 120)
+    peak = _peak(fun, w, np.abs(fun(w)))
+    assert peak == pytest.approx(1.0 / (2 * zeta * math.sqrt(1 - zeta**2)), rel=1e-12)
+
+
+def test_margins_and_peaks_of_many_loops_equal_each_loop_alone():
+    """stability_margins_many and _peaks (the studio's four axes in one refinement) give each loop's margins and
+    peak exactly as the one-loop functions do."""
+    from scaralab.analysis.loops import _peak, _peaks, stability_margins_many
+
+    rng = np.random.default_rng(7)
+    params = [(rng.uniform(20, 200), rng.uniform(5, 80), rng.uniform(100, 900), rng.uniform(0.02, 0.4),
+               rng.uniform(2e-4, 2e-3)) for _ in range(4)]  # fmt: skip
+
+    def one(j, w):
+        k, a, wn, zeta, delay = params[j]
+        s = 1j * np.asarray(w, float)
+        return k * (s + a) / (s * s) * wn**2 / (s * s + 2 * zeta * wn * s + wn**2) * np.exp(-s * delay)
+
+    def many(x, i):
+        return np.array([one(int(j), np.array([xx]))[0] for xx, j in zip(x, i)], complex)
+
+    w = np.logspace(0, 4, 700)
+    grid = np.stack([one(j, w) for j in range(4)])
+    together = stability_margins_many(many, w, grid)
+    sens = np.abs(1.0 / (1.0 + grid))
+    peaks = _peaks(lambda x, i: 1.0 / (1.0 + many(x, i)), w, sens)
+    for j in range(4):
+        alone = stability_margins(lambda x, j=j: one(j, x), w)
+        for f in dataclasses.fields(alone):
+            mine, theirs = getattr(together[j], f.name), getattr(alone, f.name)
+            assert mine == theirs or (math.isnan(mine) and math.isnan(theirs)), (j, f.name)
+        assert peaks[j] == _peak(lambda x, j=j: 1.0 / (1.0 + one(j, x)), w, sens[j])
+
+
+def test_block_diagonal_frequency_response_equals_the_dense_solve():
+    """A block-diagonal A (shuffled) is solved block by block on a large grid: equal to the dense solve."""
+    from scaralab.control.laws.base import BLOCK_SOLVE_POINTS, _state_blocks, frequency_response
+
+    rng = np.random.default_rng(3)
+    blocks = [rng.normal(size=(m, m)) * 0.3 for m in (3, 4, 1, 4)]
+    n = sum(b.shape[0] for b in blocks)
+    a = np.zeros((n, n))
+    k = 0
+    for blk in blocks:
+        a[k : k + blk.shape[0], k : k + blk.shape[0]] = blk
+        k += blk.shape[0]
+    perm = rng.permutation(n)
+    a = a[np.ix_(perm, perm)]
+    b, c, d = rng.normal(size=(n, 5)), rng.normal(size=(3, n)), rng.normal(size=(3, 5))
+    assert sorted(g.size for g in _state_blocks(a)) == [1, 3, 4, 4]
+    z = np.exp(1j * np.linspace(0.01, 3.1, 2 * BLOCK_SOLVE_POINTS))
+    dense = (
+        c[None] @ np.linalg.solve(z[:, None, None] * np.eye(n) - a, np.broadcast_to(b.astype(complex), (z.size, n, 5)))
+        + d
+    )
+    np.testing.assert_allclose(frequency_response(a, b, c, d, z), dense, rtol=1e-11, atol=1e-12)

@@ -139,6 +139,35 @@ def test_a_gain_change_shows_the_margins_of_loop_analysis(page):
     assert colour == ("pass" if ref.axes["elbow"].margins.gain_margin_db >= 8.0 else "fail")
 
 
+def test_a_slider_sets_its_gain_and_redraws_the_loops(page):
+    """Dragging a gain's slider writes anchor · 10^p into its field and redraws the margins as it goes; letting go
+    applies the value (the move follows) and re-anchors the slider. The margins shown are loop_analysis' for it."""
+    key = "cascade.wrist.speed_p"
+    sid, fid = "#s-" + key.replace(".", "-"), "#f-" + key.replace(".", "-")
+    anchor = float(page.eval_on_selector(sid, "e => e.dataset.anchor"))
+    assert anchor == float(page.input_value(fid)) > 0
+    n = int(page.evaluate("studio.analyses"))
+    for p in ("0.1", "0.2", "0.3"):  # a drag: input events only
+        page.eval_on_selector(sid, f"e => {{ e.value = '{p}'; e.dispatchEvent(new Event('input')); }}")
+    page.wait_for_function(f"studio.analyses > {n}", timeout=30_000)
+    moves = int(page.evaluate("studio.moves"))
+    page.eval_on_selector(sid, "e => e.dispatchEvent(new Event('change'))")  # let go at 0.3
+    want = float(f"{anchor * 10**0.3:.4g}")
+    page.wait_for_function(f"document.querySelector('{sid}').dataset.anchor == '{want}'", timeout=30_000)
+    assert float(page.input_value(fid)) == want
+    assert page.eval_on_selector(sid, "e => e.value") == "0"  # re-anchored at the applied value
+    studio = page.studio
+    sc = scenario_of(studio.session, studio.tuning)
+    assert sc.servo.cascade.wrist.speed_p == want
+    ref = loop_analysis(sc, pose=studio.workbench.pose(studio.tuning), friction_check=False)
+    shown = _margins(page)
+    for name, axis in ref.axes.items():
+        assert float(shown[(name, "gain_margin_db")]) == pytest.approx(axis.margins.gain_margin_db, rel=1e-8)
+    page.wait_for_function(f"studio.moves > {moves}", timeout=60_000)  # the move follows the release
+    _set(page, key, str(anchor))  # back to where it was, for the tests after
+    assert float(page.eval_on_selector(sid, "e => e.dataset.anchor")) == anchor
+
+
 def test_bad_values_are_named_beside_their_fields(page):
     before = _margins(page)
     _set(page, "cascade.shoulder.speed_p", "abc")

@@ -44,7 +44,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
-from scipy.optimize import brentq, minimize_scalar
 
 from ..control.laws.base import frequency_response
 from ..control.servo import ServoConfig, low_pass_alpha
@@ -131,40 +130,171 @@ class Margins:
         return 20.0 * math.log10(self.gain_margin) if self.gain_margin > 0 else float("nan")
 
 
-def _roots(fun: Callable[[float], float], w: np.ndarray, values: np.ndarray) -> list[float]:
-    """Zeros of ``fun`` bracketed by sign changes of ``values`` on the grid ``w`` (refined by Brent's method)."""
-    out = []
-    for k in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
-        try:
-            out.append(float(brentq(fun, w[k], w[k + 1], xtol=1e-12 * w[k + 1], rtol=1e-13)))
-        except ValueError:  # pragma: no cover - a sign change the refinement cannot bracket
-            out.append(float(0.5 * (w[k] + w[k + 1])))
-    for k in np.flatnonzero(values == 0.0):
-        out.append(float(w[k]))
-    return sorted(out)
+#: The refinement of the crossings and the peaks evaluates the loop as few times as it can, every crossing of a
+#: loop at once: the cost of the studio's loop analysis is the number of frequencies evaluated, not the number of
+#: calls (benchmarks/bench_studio.py). A crossing starts from the cubic through the four grid points around its
+#: bracket (no evaluation; its error is of the order of the grid step to the fourth, ~10⁻⁸ relative on a 700-point
+#: grid), then takes Newton steps with the cubic's slope and secant steps after, kept inside the bracket (a
+#: bisection where a step leaves it), until the step is below :data:`ROOT_RTOL` of the frequency: two or three
+#: evaluations per crossing where Brent's method took about nine. tests/test_loops.py holds the crossings equal to
+#: Brent's to 1e-11 relative on random loops, and the margins of an integrator with delay to its closed form.
+ROOT_RTOL = 1e-12
+ROOT_ITERATIONS = 40
+
+
+def _cubic_start(w: np.ndarray, values: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each bracket [w_k, w_k+1] of a sign change of its row of ``values`` (m, len(w)): the root of the cubic
+    through the four grid points around it (two or three at a short grid), found by Newton's method on the
+    polynomial and kept in the bracket, and the cubic's slope there."""
+    n = w.size
+    rows = np.arange(k.size)
+    i0 = np.clip(k - 1, 0, max(n - 4, 0))
+    idx = np.minimum(i0[:, None] + np.arange(min(4, n)), n - 1)
+    lo, hi = w[k], w[k + 1]
+    flo, fhi = values[rows, k], values[rows, k + 1]
+    x = lo - flo * (hi - lo) / (fhi - flo)  # the secant of the bracket
+    slope = (fhi - flo) / (hi - lo)
+    if idx.shape[1] < 4:
+        return x, slope
+    # the cubic in t = (x − lo)/(hi − lo) through the four points (a batched Vandermonde solve), Newton on it
+    h = hi - lo
+    t = (w[idx] - lo[:, None]) / h[:, None]
+    coef = np.linalg.solve(t[:, :, None] ** np.arange(4), values[rows[:, None], idx][:, :, None])[:, :, 0]
+    tt = (x - lo) / h
+    for _ in range(5):
+        p = ((coef[:, 3] * tt + coef[:, 2]) * tt + coef[:, 1]) * tt + coef[:, 0]
+        dp = (3.0 * coef[:, 3] * tt + 2.0 * coef[:, 2]) * tt + coef[:, 1]
+        ok = dp != 0.0
+        tt = np.clip(tt - np.where(ok, p / np.where(ok, dp, 1.0), 0.0), 0.0, 1.0)
+    dp = (3.0 * coef[:, 3] * tt + 2.0 * coef[:, 2]) * tt + coef[:, 1]
+    good = np.isfinite(tt) & np.isfinite(dp) & (dp != 0.0)
+    return np.where(good, lo + tt * h, x), np.where(good, dp / h, slope)
+
+
+def _refine_roots(fun: Callable[[np.ndarray, np.ndarray], np.ndarray], w: np.ndarray, values: np.ndarray,
+                  k: np.ndarray) -> np.ndarray:  # fmt: skip
+    """Zeros of real functions in the grid brackets [w_k, w_k+1], all refined together (:data:`ROOT_RTOL`; the
+    module constants above): root i is a sign change of row i of ``values`` (m, len(w)), the function's values on
+    the grid; ``fun(x, i)`` evaluates the functions of roots ``i`` at the frequencies ``x`` (both arrays, the same
+    length)."""
+    k = np.asarray(k, int)
+    if not k.size:
+        return np.zeros(0)
+    values = np.asarray(values, float)
+    rows = np.arange(k.size)
+    lo, hi = w[k].copy(), w[k + 1].copy()
+    flo, fhi = values[rows, k].copy(), values[rows, k + 1].copy()
+    x, slope = _cubic_start(w, values, k)
+    prev_x = np.full_like(x, np.nan)
+    prev_f = np.full_like(x, np.nan)
+    active = np.ones(x.size, bool)
+    for _ in range(ROOT_ITERATIONS):
+        ia = np.flatnonzero(active)
+        if not ia.size:
+            break
+        fx = np.asarray(fun(x[ia], ia), float)
+        xa = x[ia]
+        root = fx == 0.0
+        left = np.sign(fx) == np.sign(flo[ia])  # the root lies to the right of x
+        lo[ia] = np.where(left, xa, lo[ia])
+        flo[ia] = np.where(left, fx, flo[ia])
+        hi[ia] = np.where(left, hi[ia], xa)
+        fhi[ia] = np.where(left, fhi[ia], fx)
+        px, pf = prev_x[ia], prev_f[ia]
+        sec = np.isfinite(px) & (pf != fx) & (px != xa)
+        s_new = np.where(sec, (fx - pf) / np.where(sec, xa - px, 1.0), slope[ia])
+        s_new = np.where(s_new != 0.0, s_new, (fhi[ia] - flo[ia]) / (hi[ia] - lo[ia]))
+        nxt = xa - fx / s_new
+        outside = ~((nxt > lo[ia]) & (nxt < hi[ia]))
+        nxt = np.where(outside, 0.5 * (lo[ia] + hi[ia]), nxt)
+        done = root | (np.abs(nxt - xa) <= ROOT_RTOL * np.abs(xa)) | (hi[ia] - lo[ia] <= ROOT_RTOL * np.abs(xa))
+        prev_x[ia], prev_f[ia], slope[ia] = xa, fx, s_new
+        x[ia] = np.where(root, xa, nxt)
+        active[ia] = ~done
+    return x
+
+
+def _brackets(values: np.ndarray) -> np.ndarray:
+    """Indices k where ``values`` changes sign between grid points k and k + 1."""
+    return np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)
 
 
 def stability_margins(loop: Callable[[np.ndarray], np.ndarray], frequencies) -> Margins:
     """Gain, phase and delay margins of the loop ``loop(ω) -> L(jω)`` (vectorised, ω in rad/s).
 
-    The crossings are bracketed on ``frequencies`` and refined on ``loop`` itself (Brent's method), so the margins
-    are exact to the root finder's tolerance wherever the grid separates the crossings.
+    The crossings are bracketed on ``frequencies`` and refined on ``loop`` itself (:func:`_refine_roots`: the gain
+    and the phase crossings together), so the margins are exact to ~1e-12 relative wherever the grid separates the
+    crossings.
     """
     w = np.asarray(frequencies, float)
+    _check_grid(w)
+    lw = np.asarray(loop(w), complex)
+    return stability_margins_many(lambda x, i: loop(x), w, lw[None, :])[0]
+
+
+def _check_grid(w: np.ndarray) -> None:
     if w.ndim != 1 or w.size < 2 or np.any(np.diff(w) <= 0) or np.any(w <= 0):
         raise ValueError("frequencies: must be increasing, positive, at least 2 values [rad/s]")
 
-    def one(x: float) -> complex:
-        return complex(np.asarray(loop(np.array([x])))[0])
 
-    lw = np.asarray(loop(w), complex)
+def stability_margins_many(loops: Callable[[np.ndarray, np.ndarray], np.ndarray], frequencies,
+                           on_grid: np.ndarray) -> list[Margins]:  # fmt: skip
+    """:func:`stability_margins` of m loops at once: ``on_grid`` (m, len(frequencies)) their values on the grid,
+    ``loops(x, i)`` loop i[k] at frequency x[k] (arrays of one length). Every loop's crossings are refined together,
+    one call of ``loops`` per step for all of them: the studio's four axes come from one evaluation of the 4×4
+    loop matrix (:meth:`scaralab.studio.engine.Workbench.loops`)."""
+    w = np.asarray(frequencies, float)
+    _check_grid(w)
+    lw = np.asarray(on_grid, complex)
+    m = lw.shape[0]
+    owner, kind, brackets = [], [], []
+    for j in range(m):
+        for is_gain, vals in ((True, np.abs(lw[j]) - 1.0), (False, lw[j].imag)):
+            k = _brackets(vals)
+            owner += [j] * k.size
+            kind += [is_gain] * k.size
+            brackets += [(int(x), vals) for x in k]
+    owner_a = np.asarray(owner, int)
+    gain_a = np.asarray(kind, bool)
+
+    def fun(x: np.ndarray, i: np.ndarray) -> np.ndarray:  # |L| − 1 for a gain crossing, Im L for a phase crossing
+        val = np.asarray(loops(x, owner_a[i]), complex)
+        return np.where(gain_a[i], np.abs(val) - 1.0, val.imag)
+
+    if brackets:
+        grid = np.vstack([v for _, v in brackets])
+        roots = _refine_roots(fun, w, grid, np.array([k for k, _ in brackets], int))
+    else:
+        roots = np.zeros(0)
+    per = []
+    for j in range(m):
+        mag = np.abs(lw[j])
+        gc = sorted([float(x) for x, o, g in zip(roots, owner, kind) if o == j and g]
+                    + [float(w[i]) for i in np.flatnonzero(mag == 1.0)])  # fmt: skip
+        pc = sorted([float(x) for x, o, g in zip(roots, owner, kind) if o == j and not g]
+                    + [float(w[i]) for i in np.flatnonzero(lw[j].imag == 0.0)])  # fmt: skip
+        per.append((gc, pc))
+    # the loops at their crossings: one more call for all
+    xs = np.array([x for gc, pc in per for x in gc + pc], float)
+    ids = np.array([j for j, (gc, pc) in enumerate(per) for _ in gc + pc], int)
+    at = np.asarray(loops(xs, ids), complex) if xs.size else np.zeros(0, complex)
+    out, pos = [], 0
+    for gc, pc in per:
+        l_gc = at[pos : pos + len(gc)]
+        l_pc = at[pos + len(gc) : pos + len(gc) + len(pc)]
+        pos += len(gc) + len(pc)
+        out.append(_margins(gc, l_gc, pc, l_pc))
+    return out
+
+
+def _margins(gc: list[float], l_gc: np.ndarray, pc_all: list[float], l_pc: np.ndarray) -> Margins:
+    """The margins from a loop's gain crossings ``gc`` and phase crossings ``pc_all`` and its values there."""
     notes = []
-    mag = np.abs(lw)
-    gc = _roots(lambda x: abs(one(x)) - 1.0, w, mag - 1.0)
-    pcs = [x for x in _roots(lambda x: one(x).imag, w, lw.imag) if one(x).real < 0]
+    pcs = [x for x, lx in zip(pc_all, l_pc) if lx.real < 0]
+    l_pcs = [lx for lx in l_pc if lx.real < 0]
     pm, dm, wc = float("nan"), float("nan"), float("nan")
     if gc:
-        pms = [float(np.angle(-one(x), deg=True)) for x in gc]
+        pms = [float(np.angle(-lx, deg=True)) for lx in l_gc]
         k = int(np.argmin(pms))
         pm, wc = pms[k], gc[k]
         dms = [max(p, 0.0) * math.pi / 180.0 / x for p, x in zip(pms, gc)]
@@ -174,8 +304,8 @@ def stability_margins(loop: Callable[[np.ndarray], np.ndarray], frequencies) -> 
     else:
         notes.append("|L| never crosses 1 on the grid: phase and delay margins undefined (NaN)")
     gm, lgm, wpc = float("inf"), float("nan"), float("nan")
-    upper = [(1.0 / abs(one(x)), x) for x in pcs if abs(one(x)) < 1.0]
-    lower = [(1.0 / abs(one(x)), x) for x in pcs if abs(one(x)) > 1.0]
+    upper = [(1.0 / abs(lx), x) for x, lx in zip(pcs, l_pcs) if abs(lx) < 1.0]
+    lower = [(1.0 / abs(lx), x) for x, lx in zip(pcs, l_pcs) if abs(lx) > 1.0]
     if upper:
         gm, wpc = min(upper)
     else:
@@ -196,16 +326,109 @@ def stability_margins(loop: Callable[[np.ndarray], np.ndarray], frequencies) -> 
     )
 
 
+#: A peak is refined by successive parabolic interpolation through the best three points so far, from the grid's
+#: best point and its neighbours (a golden-section step where the parabola's vertex leaves the bracket), until the
+#: step is below PEAK_XTOL of the frequency, or a small step changes the value by less than PEAK_FTOL. The parabola
+#: is fitted to 1/|f|² against ω², where a second-order resonance is exactly a parabola (1/|f|² = (1 − r²)² +
+#: 4ζ²r², r = ω/ωn): a lightly damped peak converges in two to five evaluations, where the parabola in |f| against
+#: ω took six to ten and scipy's bounded Brent search about twelve. tests/test_loops.py checks the peaks against a
+#: resonance's closed form to 1e-12.
+PEAK_XTOL = 1e-8
+PEAK_FTOL = 1e-13
+PEAK_ITERATIONS = 60
+_GOLDEN = 0.5 * (3.0 - math.sqrt(5.0))
+
+
+class _PeakSearch:
+    """The refinement of one peak (above): :meth:`propose` the next frequency² u to evaluate (None: done),
+    :meth:`update` with 1/|f|² there."""
+
+    def __init__(self, u: np.ndarray, g: np.ndarray, k: int):
+        self.done = False
+        self.a, self.b, self.c = u[k - 1], u[k], u[k + 1]
+        self.fa, self.fb, self.fc = g[k - 1], g[k], g[k + 1]
+        self.pts = [(self.fa, self.a), (self.fb, self.b), (self.fc, self.c)]
+        self.n = 0
+
+    def propose(self) -> float:
+        (f1, x1), (f2, x2), (f3, x3) = sorted(self.pts)[:3]  # the parabola through the best three
+        p = (x1 - x2) ** 2 * (f1 - f3) - (x1 - x3) ** 2 * (f1 - f2)
+        q = (x1 - x2) * (f1 - f3) - (x1 - x3) * (f1 - f2)
+        v = x1 - 0.5 * p / q if q != 0.0 else math.nan
+        a, b, c = self.a, self.b, self.c
+        if not (a < v < c) or v == b:  # outside the bracket (a, c) around the best point b: a golden-section step
+            v = b + _GOLDEN * (c - b) if c - b > b - a else b - _GOLDEN * (b - a)
+        return v
+
+    def update(self, v: float, fv: float) -> None:
+        self.pts.append((fv, v))
+        self.n += 1
+        b, fb = self.b, self.fb
+        step = abs(v - b)
+        # converged in value: the step is small and changed the best value by less than PEAK_FTOL (the value of a
+        # smooth peak is quadratic in the step; rounding makes 1/|f|² flat to ~1e-16 at the top)
+        settled = step <= 1e-4 * b and abs(fv - fb) <= PEAK_FTOL * fb
+        if fv < fb:
+            if v < b:
+                self.c, self.fc = b, fb
+            else:
+                self.a, self.fa = b, fb
+            self.b, self.fb = v, fv
+        elif v < b:
+            self.a, self.fa = v, fv
+        else:
+            self.c, self.fc = v, fv
+        # u = ω²: relative steps double
+        self.done = (settled or step <= 2.0 * PEAK_XTOL * b or self.c - self.a <= 2.0 * PEAK_XTOL * self.b
+                     or self.n >= PEAK_ITERATIONS)  # fmt: skip
+
+
 def _peak(fun: Callable[[np.ndarray], np.ndarray], w: np.ndarray, values: np.ndarray) -> float:
-    """max |fun| near the grid maximum of ``values`` (refined between the neighbouring grid points)."""
-    k = int(np.argmax(values))
-    lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
-    best = float(values[k])
-    if hi > lo:
-        r = minimize_scalar(
-            lambda x: -abs(complex(fun(np.array([x]))[0])), bounds=(lo, hi), method="bounded", options={"xatol": 1e-9}
-        )
-        best = max(best, float(-r.fun))
+    """max |fun| near the grid maximum of ``values``, refined between the neighbouring grid points (above)."""
+    return _peaks(lambda x, i: fun(x), w, np.asarray(values, float)[None, :])[0]
+
+
+def _peaks(fun: Callable[[np.ndarray, np.ndarray], np.ndarray], w: np.ndarray, values: np.ndarray) -> list[float]:
+    """:func:`_peak` of m functions at once: ``values`` (m, len(w)) their magnitudes on the grid, ``fun(x, i)``
+    function i[k] at x[k]; one call of ``fun`` per step for all of them."""
+    w = np.asarray(w, float)
+    values = np.asarray(values, float)
+    best = [float(np.max(v)) for v in values]
+    if w.size < 2:
+        return best
+    u = w**2
+    searches: dict[int, _PeakSearch] = {}
+    ends = []
+    for j, v in enumerate(values):
+        k = int(np.argmax(v))
+        if not best[j] > 0.0:
+            continue
+        if 0 < k < w.size - 1:
+            searches[j] = _PeakSearch(u, 1.0 / np.maximum(v, 1e-300) ** 2, k)
+        else:
+            ends.append((j, k))
+    if ends:  # the grid's best point at its end: a bracket is made with the midpoint
+        mids = [(0.5 * (w[k] + w[1 if k == 0 else w.size - 2])) for j, k in ends]
+        vm = np.abs(np.asarray(fun(np.array(mids), np.array([j for j, _ in ends]))))
+        for (j, k), mid, fm in zip(ends, mids, vm):
+            best[j] = max(best[j], float(fm))
+            if fm <= values[j][k]:
+                continue
+            kk = 1 if k == 0 else w.size - 2
+            uu = np.array(sorted((u[k], mid**2, u[kk])))
+            gg = np.array([1.0 / values[j][k] ** 2, 1.0 / fm**2, 1.0 / values[j][kk] ** 2])
+            if uu[0] != u[k]:
+                gg = gg[::-1]
+            searches[j] = _PeakSearch(uu, gg, 1)
+    while True:
+        active = [j for j, sr in searches.items() if not sr.done]
+        if not active:
+            break
+        vs = [searches[j].propose() for j in active]
+        mags = np.abs(np.asarray(fun(np.sqrt(np.array(vs)), np.array(active, int))))
+        for j, v, fv in zip(active, vs, mags):
+            best[j] = max(best[j], float(fv))
+            searches[j].update(v, 1.0 / (float(fv) ** 2) if fv > 0.0 else math.inf)
     return best
 
 
@@ -218,7 +441,8 @@ def _bandwidth(fun: Callable[[np.ndarray], np.ndarray], dc: float, w: np.ndarray
     k = int(below[0])
     if k == 0:
         return float(w[0])
-    return float(brentq(lambda x: abs(complex(fun(np.array([x]))[0])) - level, w[k - 1], w[k], xtol=1e-12 * w[k]))
+    x = _refine_roots(lambda x, i: np.abs(np.asarray(fun(x))) - level, w, (values - level)[None, :], np.array([k - 1]))
+    return float(x[0])
 
 
 # ------------------------------------------------------------------------------------------------ the model

@@ -526,8 +526,11 @@ def _section(cls, spec: dict, name: str):
         raise ParameterError([(f"{name}.{p}" if p else name, m) for p, m in exc.problems]) from None
 
 
-def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -> Scenario:
-    """Build a :class:`~scaralab.sim.Scenario` from a plain dict (as read from a scenario file)."""
+def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".", robot: Robot | None = None) -> Scenario:
+    """Build a :class:`~scaralab.sim.Scenario` from a plain dict (as read from a scenario file).
+
+    ``robot``: the robot that ``data``'s ``[robot]`` and ``[payload]`` tables make, already built by a caller that
+    builds many scenarios of one robot (the studio, on every gain change); None: built from the tables."""
     base = Path(base)
     _check_keys(data, _TOP_KEYS, "")
     for key in ("robot", "payload", "trajectory", "servo", "conditions", "mismatch", "safety"):
@@ -536,9 +539,10 @@ def scenario_from_dict(data: dict[str, Any], *, base: str | os.PathLike = ".") -
     for key in ("robot", "trajectory"):
         if key not in data:
             raise ParameterError([(key, "is required but missing")])
-    robot = _robot(data["robot"], base)
-    if "payload" in data:
-        robot = robot.with_payload(payload_of(data["payload"]))  # its refusals name payload.<key>
+    if robot is None:
+        robot = _robot(data["robot"], base)
+        if "payload" in data:
+            robot = robot.with_payload(payload_of(data["payload"]))  # its refusals name payload.<key>
     seq = _sequence(data, robot, base) if data["trajectory"].get("kind") == "sequence" else None
     traj = _trajectory(data["trajectory"], robot) if seq is None else seq["plan"].trajectory
     duration = data.get("duration")

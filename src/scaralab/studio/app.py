@@ -105,6 +105,7 @@ class Studio:
         """Apply the page's field texts and answer the loops at the pose: margins, Bode figure, field errors. A
         value that makes the closed loop unstable is applied (the page shows the unstable loop) and named at its
         field (``changed``: the field the user edited last)."""
+        start = time.perf_counter()
         with self._lock:
             applied = apply_inputs(self.session, self.tuning, values)
             self.tuning = applied.tuning
@@ -116,12 +117,14 @@ class Studio:
                 f"with this value the closed loop is unstable (largest pole |z| = {view.spectral_radius:.4f} > 1): "
                 "its margins describe no stable loop"
             )
-        return {
+        out = {
             "errors": errors,
             "fields": fields_json(tuning),
             "loops": loops_json(view),
             "bode": bode_figure(view),
         }
+        out["seconds"] = time.perf_counter() - start  # the whole answer but its JSON (the benchmark's breakdown)
+        return out
 
     def _run(self, tuning) -> MoveView:
         key = self.workbench.scenario_text(tuning)

@@ -194,6 +194,7 @@ class Workbench:
         self.session = session
         self.spec = spec if spec is not None else TuningSpec()
         self._plants: OrderedDict[str, object] = OrderedDict()
+        self._robots: OrderedDict[tuple, object] = OrderedDict()
         self._lock = threading.Lock()
 
     def _loopset(self, tuning: Tuning, scenario, q: np.ndarray):
@@ -216,18 +217,32 @@ class Workbench:
                 self._plants.popitem(last=False)
         return ls
 
+    def scenario(self, tuning: Tuning):
+        """:func:`~scaralab.studio.model.scenario_of` ``tuning``, with the robot of its payload built once and
+        kept (a gain change builds the servo, not the robot again: a tenth of the loops' time)."""
+        key = (tuning.payload_mass, tuning.payload_offset, tuning.payload_inertia)
+        with self._lock:
+            robot = self._robots.get(key)
+        scenario = scenario_of(self.session, tuning, robot=robot)
+        if robot is None:
+            with self._lock:
+                self._robots[key] = scenario.robot
+                while len(self._robots) > PLANT_CACHE_SIZE:
+                    self._robots.popitem(last=False)
+        return scenario
+
     def pose(self, tuning: Tuning, scenario=None) -> np.ndarray:
         """The analysis pose q (4): shoulder and z of the move's start, elbow and wrist of the tuning."""
-        sc = scenario_of(self.session, tuning) if scenario is None else scenario
+        sc = self.scenario(tuning) if scenario is None else scenario
         q0 = np.asarray(sc.trajectory.sample(np.array([0.0])).q[0], float)
         return np.array([q0[0], math.radians(tuning.elbow_deg), math.radians(tuning.wrist_deg), q0[3]])
 
     def loops(self, tuning: Tuning) -> LoopView:
         """The loops of ``tuning`` at its pose (module docstring)."""
-        from ..analysis.loops import _freq, _peak, stability_margins
+        from ..analysis.loops import _freq, _peaks, stability_margins_many
 
         start = time.perf_counter()
-        scenario = scenario_of(self.session, tuning)
+        scenario = self.scenario(tuning)
         q = self.pose(tuning, scenario)
         ls = self._loopset(tuning, scenario, q)
         servo = scenario.servo
@@ -238,37 +253,24 @@ class Workbench:
         sgn = np.r_[-np.ones(4), np.ones(4)]  # [e; w] from [q; w]: e = −q in the broken loop
         dg = np.zeros((cg.shape[0], bg.shape[1]))
         sc = sgn[:, None] * cg
-        single: dict[float, np.ndarray] = {}  # the refinements ask for the same frequency more than once
 
         def lmat(x):
             """L (len(x), 4, 4) broken at every command: c = N u → (q, w) → (e, w) → u; L = −K S G N."""
-            if x.size == 1 and float(x[0]) in single:
-                return single[float(x[0])]
             g = _freq((ag, bg, sc, dg), x, ts)
             k = _freq((ak, bk, ck, dk), x, ts)
-            out = -(k @ g @ n)
-            if x.size == 1:
-                single[float(x[0])] = out
-            return out
+            return -(k @ g @ n)
 
         # on the grid from the responses the LoopSet keeps (the plant side's, the law model's): no new solve
         lm_grid = -(kf @ (sgn[:, None] * ls._g[0]) @ n)
         ainv_grid = np.linalg.inv(np.eye(4) + lm_grid)
-        inv_single: dict[float, np.ndarray] = {}
+        on_grid = 1.0 / np.einsum("wjj->jw", ainv_grid) - 1.0  # (4, n_w): L_j with the other axes closed
 
-        def loop_j(j):
-            def f(x):
-                if x is w:
-                    ainv = ainv_grid
-                elif x.size == 1 and float(x[0]) in inv_single:
-                    ainv = inv_single[float(x[0])]
-                else:
-                    ainv = np.linalg.inv(np.eye(4) + lmat(x))
-                    if x.size == 1:
-                        inv_single[float(x[0])] = ainv
-                return 1.0 / ainv[:, j, j] - 1.0  # [(I + L)⁻¹]_jj = 1/(1 + L_j): the other axes closed
-
-            return f
+        def loops_at(x, i):
+            """L of axis i[k] at x[k] with the other axes closed: [(I + L)⁻¹]_jj = 1/(1 + L_j). The refinements
+            of all four axes ask together; a frequency asked for several axes is evaluated once."""
+            ux, inv = np.unique(np.asarray(x, float), return_inverse=True)
+            ainv = np.linalg.inv(np.eye(4) + lmat(ux))
+            return 1.0 / ainv[inv, i, i] - 1.0
 
         # the closed loop's poles, as LoopSet.evaluate forms them (plant side, law model, command matrix)
         top = np.hstack([ag + bg @ n @ dk @ sc, bg @ n @ ck])
@@ -276,12 +278,11 @@ class Workbench:
         ev = np.linalg.eigvals(acl)
         rho = float(np.max(np.abs(ev))) if ev.size else 0.0
         axes = []
+        sens = 1.0 / (1.0 + on_grid)
+        margins = stability_margins_many(loops_at, w, on_grid)
+        peaks = _peaks(lambda x, i: 1.0 / (1.0 + loops_at(x, i)), w, np.abs(sens))
         for j, name in enumerate(JOINT_NAMES):
-            fj = loop_j(j)
-            lj = fj(w)
-            sj = 1.0 / (1.0 + lj)
-            mar = stability_margins(fj, w)
-            ms = _peak(lambda x, fj=fj: 1.0 / (1.0 + fj(x)), w, np.abs(sj))
+            lj, sj, mar, ms = on_grid[j], sens[j], margins[j], peaks[j]
             spec = self.spec.axis(j)
             gm, pm, dm = mar.gain_margin_db, mar.phase_margin_deg, mar.delay_margin_s
             passes = {
@@ -304,7 +305,7 @@ class Workbench:
 
         start = time.perf_counter()
         bare = dataclasses.replace(tuning, payload_mass=0.0, payload_inertia=0.0)
-        scenario = scenario_of(self.session, bare)
+        scenario = self.scenario(bare)
         servo, robot, nominal, cond = scenario_parts(scenario)
         ps = self.spec.plants.model_copy(update={"inertia_errors": (0.0,)})  # the map is over pose and payload
         key = "workspace:" + _plant_key(bare, cond, np.zeros(4))
@@ -333,7 +334,7 @@ class Workbench:
         from ..sim import SimulationDiverged, simulate
 
         start = time.perf_counter()
-        scenario = scenario_of(self.session, tuning)
+        scenario = self.scenario(tuning)
         diverged = None
         try:
             res = simulate(scenario)
@@ -363,7 +364,7 @@ class Workbench:
         for k in range(draws):
             seed = k + 1
             mass = float(np.random.default_rng(seed).uniform(0.0, top))
-            sc = scenario_of(self.session, dataclasses.replace(tuning, payload_mass=mass, payload_inertia=0.0))
+            sc = self.scenario(dataclasses.replace(tuning, payload_mass=mass, payload_inertia=0.0))
             mis = sc.mismatch.model_copy(update={"random_spread": float(spread)})
             out.append((mass, dataclasses.replace(sc, mismatch=mis, seed=seed)))
         return out
@@ -396,7 +397,7 @@ class Workbench:
         from ..sim.conditions import AxisDisturbance, Disturbances
         from ..trajectory.base import Hold
 
-        sc = scenario_of(self.session, tuning)
+        sc = self.scenario(tuning)
         q = self.pose(tuning, sc)
         cond = sc.conditions if conditions is None else conditions
         duration = DISTURBANCE_STEP_TIME_S + DISTURBANCE_DURATION_S
@@ -428,7 +429,7 @@ class Workbench:
         for j, r in enumerate(runs):
             res = r.result if isinstance(r, SimulationDiverged) else r
             resp[j] = res.q[:n] - res.q_ref[:n]
-        la = loop_analysis(scenario_of(self.session, tuning), pose=self.pose(tuning), friction_check=False)
+        la = loop_analysis(self.scenario(tuning), pose=self.pose(tuning), friction_check=False)
         return DisturbanceView(t=first.t[:n], step=steps, step_time=DISTURBANCE_STEP_TIME_S, response=resp,
                                w=la.mimo.frequencies, coupling=la.mimo.coupling, seconds=time.perf_counter() - start,
                                diverged=tuple(isinstance(r, SimulationDiverged) for r in runs))  # fmt: skip

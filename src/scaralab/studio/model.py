@@ -371,9 +371,10 @@ def scenario_data(session: Session, tuning: Tuning, *, relative_to: Path | None 
     return data
 
 
-def scenario_of(session: Session, tuning: Tuning) -> Scenario:
-    """The scenario ``tuning`` makes of the session's: built from :func:`scenario_data`, as a file of it loads."""
-    return scenario_from_dict(scenario_data(session, tuning), base=session.base)
+def scenario_of(session: Session, tuning: Tuning, *, robot=None) -> Scenario:
+    """The scenario ``tuning`` makes of the session's: built from :func:`scenario_data`, as a file of it loads.
+    ``robot``: the robot with ``tuning``'s payload, where the caller has it (:meth:`Workbench.scenario`)."""
+    return scenario_from_dict(scenario_data(session, tuning), base=session.base, robot=robot)
 
 
 def save_tuning(session: Session, tuning: Tuning, path: str | os.PathLike) -> Path:

@@ -88,7 +88,8 @@ def plot_indices(n: int) -> np.ndarray:
 def bode_figure(view: LoopView) -> dict[str, Any]:
     """Bode of L (magnitude and phase), S and T (magnitude) per axis: four columns (shoulder, elbow, wrist, Z), the
     magnitude [dB] above and the phase of L [deg] below, frequency [Hz] on a log axis (:func:`plot_indices` of the
-    grid)."""
+    grid). The frequencies are sent once, as the figure's ``x``: every trace has the same (the page puts them in
+    each trace before drawing; half the answer's size)."""
     idx = plot_indices(view.w.size)
     f = np.round(view.w[idx] / (2 * math.pi), 6).tolist()
     data: list[dict[str, Any]] = []
@@ -121,7 +122,7 @@ def bode_figure(view: LoopView) -> dict[str, Any]:
                                       "y": 1.0, "yanchor": "bottom", "showarrow": False})  # fmt: skip
         for k, (label, resp) in enumerate((("L", axis.open_loop), ("S", axis.sensitivity),
                                             ("T", axis.complementary))):  # fmt: skip
-            data.append({"type": "scatter", "mode": "lines", "x": f, "y": _db(resp[idx]), "xaxis": xa, "yaxis": ya,
+            data.append({"type": "scatter", "mode": "lines", "y": _db(resp[idx]), "xaxis": xa, "yaxis": ya,
                          "name": label, "legendgroup": label, "showlegend": j == 0,
                          "line": {"color": COLOURS[k], "width": 1.5}})  # fmt: skip
         phase = np.degrees(np.unwrap(np.angle(axis.open_loop)))[idx]
@@ -132,10 +133,10 @@ def bode_figure(view: LoopView) -> dict[str, Any]:
             90.0 * math.ceil(np.max(phase) / 90.0),
         ]
         layout[f"yaxis{2 * n}"]["dtick"] = 90
-        data.append({"type": "scatter", "mode": "lines", "x": f, "y": np.round(phase, 3).tolist(), "xaxis": xb,
+        data.append({"type": "scatter", "mode": "lines", "y": np.round(phase, 3).tolist(), "xaxis": xb,
                      "yaxis": yp, "name": "∠L", "legendgroup": "L", "showlegend": False,
                      "line": {"color": COLOURS[0], "width": 1.5}})  # fmt: skip
-    return {"data": data, "layout": layout}
+    return {"x": f, "data": data, "layout": layout}
 
 
 def _scale(axis: str) -> tuple[float, str]:

@@ -126,15 +126,38 @@ def axes_statespace(blocks, ts: float, *, name: str, ff=None, output: str = "uc"
     return ct.ss(a, b, c, d, ts, inputs=inputs, outputs=[f"{output}{j}" for j in range(4)], name=name)
 
 
+#: From how many frequencies on a block-diagonal A is solved block by block (below, finding the blocks costs more than
+#: it saves: the refinements of the loop analysis ask for one frequency at a time).
+BLOCK_SOLVE_POINTS = 64
+
+
+def _state_blocks(a: np.ndarray) -> list[np.ndarray]:
+    """The states of ``a`` grouped into its decoupled diagonal blocks (the connected components of the graph of
+    its nonzero entries, up to a permutation): one group when A couples every state."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    count, label = connected_components(csr_matrix((a != 0.0) | (a.T != 0.0)), directed=False)
+    return [np.flatnonzero(label == g) for g in range(count)]
+
+
 def frequency_response(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """C (zI − A)⁻¹ B + D of a discrete state-space model at each point of ``z``: (len(z), outputs, inputs)."""
+    """C (zI − A)⁻¹ B + D of a discrete state-space model at each point of ``z``: (len(z), outputs, inputs).
+
+    A block-diagonal A (a law's per-axis controllers: four blocks of four states for the cascade) is solved block
+    by block, the same sum in another order: half the time of the 16-state solve on the studio's 700-point grid
+    (tests/test_laws.py checks the two forms equal)."""
     z = np.asarray(z)
     n = a.shape[0]
+    out = np.broadcast_to(d.astype(complex), (z.size, *d.shape)).copy()
     if n == 0:
-        return np.broadcast_to(d.astype(complex), (z.size, *d.shape)).copy()
-    lhs = z[:, None, None] * np.eye(n)[None] - a[None]
-    x = np.linalg.solve(lhs, np.broadcast_to(b.astype(complex), (z.size, *b.shape)))
-    return c[None] @ x + d[None]
+        return out
+    for idx in _state_blocks(a) if n > 4 and z.size >= BLOCK_SOLVE_POINTS else [np.arange(n)]:
+        ab = a[np.ix_(idx, idx)]
+        lhs = z[:, None, None] * np.eye(idx.size)[None] - ab[None]
+        x = np.linalg.solve(lhs, np.broadcast_to(b[idx].astype(complex), (z.size, idx.size, b.shape[1])))
+        out += c[:, idx][None] @ x
+    return out
 
 
 def safe_div(num, den) -> np.ndarray:

@@ -27,6 +27,57 @@ async function api(path, body) {
 function idOf(key) { return key.replace(/\./g, "-"); }
 function text(v) { return v === null || v === undefined ? "" : String(v); }
 
+// A gain's slider: a decade either way of the value it was last set to (its anchor), on a log scale, the position
+// p in [-1, 1] giving anchor · 10^p. Dragging writes the value into the field and redraws the loops (margins and
+// Bode) as it goes, one request at a time (the latest position wins); letting go applies it as a typed value does
+// (the move and the other views follow) and makes it the new anchor. Only a positive, non-integer gain has one.
+const SLIDER_DECADES = 1;
+const slide = { busy: false, pending: null, active: null };
+
+function hasSlider(f) { return f.axis !== null && !f.integer && typeof f.value === "number" && f.value > 0; }
+
+function sliderValue(el) {
+  return Number((Number(el.dataset.anchor) * Math.pow(10, SLIDER_DECADES * Number(el.value))).toPrecision(4));
+}
+
+function anchorSlider(key, value) {
+  const el = document.getElementById("s-" + idOf(key));
+  if (!el || slide.active === key) return;
+  if (typeof value === "number" && value > 0) { el.dataset.anchor = String(value); el.value = "0"; el.disabled = false; }
+  else el.disabled = true;
+}
+
+async function slideTo(key) {
+  if (slide.busy) { slide.pending = key; return; }
+  slide.busy = true;
+  try { await analyze(key, { loopsOnly: true }); } finally { slide.busy = false; }
+  if (slide.pending !== null) { const k = slide.pending; slide.pending = null; slideTo(k); }
+}
+
+function slider(f, field) {
+  const el = document.createElement("input");
+  el.type = "range"; el.min = "-1"; el.max = "1"; el.step = "0.01"; el.value = "0";
+  el.id = "s-" + idOf(f.key); el.className = "slider"; el.dataset.anchor = String(f.value);
+  el.setAttribute("aria-label", f.key + " slider");
+  el.title = f.key + ": " + SLIDER_DECADES + " decade either way of the value it was set to";
+  el.addEventListener("input", () => {
+    slide.active = f.key;
+    field.value = String(sliderValue(el));
+    slideTo(f.key);
+  });
+  el.addEventListener("change", async () => {
+    const v = String(sliderValue(el));
+    slide.active = f.key;
+    slide.pending = null;
+    while (slide.busy) await new Promise((done) => setTimeout(done, 10)); // the drag's last request first
+    field.value = v;
+    slide.active = null;
+    await analyze(f.key);
+    anchorSlider(f.key, Number(field.value));
+  });
+  return el;
+}
+
 function input(f) {
   const el = document.createElement("input");
   el.type = "text"; el.id = "f-" + idOf(f.key); el.dataset.key = f.key; el.value = text(f.value);
@@ -35,7 +86,9 @@ function input(f) {
   const err = document.createElement("span");
   err.className = "err"; err.id = "e-" + idOf(f.key);
   const wrap = document.createElement("div");
-  wrap.append(el, err);
+  wrap.append(el);
+  if (hasSlider(f)) wrap.append(slider(f, el));
+  wrap.append(err);
   return wrap;
 }
 
@@ -93,9 +146,10 @@ function showErrors(errors, fields) {
     const key = el.dataset.key, msg = errors[key], err = document.getElementById("e-" + idOf(key));
     err.textContent = msg || "";
     el.classList.toggle("bad", !!msg);
-    if (!msg && byKey.has(key)) {
+    if (!msg && byKey.has(key) && slide.active !== key) { // a slider being dragged keeps its field's latest text
       const v = byKey.get(key).value;
       if (Number(el.value) !== v && !(v === null && el.value.trim() === "")) el.value = text(v);
+      anchorSlider(key, v);
     }
   }
 }
@@ -124,7 +178,37 @@ function showLoops(loops) {
   }
 }
 
-async function analyze(changed) {
+// The Bode plot after a gain change: where the layout is the one drawn (the axes' ranges fixed, the same traces),
+// only the traces whose values changed get their new y values, through Plotly.animate with no redraw of the axes
+// (Plotly's fast path for scatter traces, a third of Plotly.react's time; a curve that did not change, such as
+// the decoupled Z axis' after a rotary gain change, is left as drawn: benchmarks/bench_studio.py); any other
+// change goes through Plotly.react. The zoom the user set is kept either way.
+function sameValues(a, b) {
+  if (!a || a.length !== b.length) return false;
+  for (let i = 0; i < a.length; i++) if (a[i] !== b[i]) return false;
+  return true;
+}
+
+async function drawBode(fig) {
+  const div = document.getElementById("bode");
+  for (const d of fig.data) d.x = fig.x; // the frequencies, sent once for every trace
+  const key = JSON.stringify(fig.layout) + "|" + fig.data.map((d) => d.name + d.xaxis + d.yaxis + d.x.length).join();
+  if (studio.bodeKey === key && div.data && div.data.length === fig.data.length) {
+    const changed = fig.data.map((_, i) => i).filter((i) => !sameValues(div.data[i].y, fig.data[i].y));
+    studio.bodeTraces = changed.length;
+    if (changed.length) {
+      await Plotly.animate(div, { data: changed.map((i) => ({ y: fig.data[i].y })), traces: changed },
+        { transition: { duration: 0 }, frame: { duration: 0, redraw: false }, mode: "immediate" });
+    }
+    return;
+  }
+  studio.bodeTraces = fig.data.length;
+  await Plotly.react(div, fig.data, fig.layout, { displaylogo: false, responsive: true });
+  studio.bodeKey = key;
+}
+
+async function analyze(changed, opts) {
+  const loopsOnly = !!(opts && opts.loopsOnly); // a slider being dragged: the loops only, the move when let go
   const t0 = performance.now();
   const seq = ++studio.seq;
   let r;
@@ -139,15 +223,17 @@ async function analyze(changed) {
   showErrors(r.errors, r.fields);
   showLoops(r.loops);
   const t2 = performance.now();
-  await Plotly.react("bode", r.bode.data, r.bode.layout, { displaylogo: false, responsive: true });
+  await drawBode(r.bode);
   await new Promise((done) => requestAnimationFrame(() => done()));
   const t3 = performance.now();
   studio.timings.push({
-    changed: changed || null, ms: t3 - t0, server_ms: r.loops.seconds * 1000, request_ms: t1 - t0,
+    changed: changed || null, ms: t3 - t0, server_ms: r.loops.seconds * 1000, answer_ms: r.seconds * 1000,
+    request_ms: t1 - t0, traces: studio.bodeTraces,
     table_ms: t2 - t1, plot_ms: t3 - t2,
   });
   studio.analyses += 1;
   document.body.dataset.analyses = String(studio.analyses);
+  if (loopsOnly) return;
   move();
   if (studio.workspaceOn) workspace();
   if (studio.distOn) disturbance();
