@@ -218,3 +218,17 @@ def test_cycle_time_study_picks_the_fastest_grid_scale_that_settles():
     doc = json.loads(json.dumps(study.document(res)))
     assert doc["grid"] == pytest.approx(list(GRID))
     assert doc["controllers"]["independent"]["extend_plus_retract_s"] == pytest.approx(res.time("independent"))
+    # the section's figure: one panel per move, a curve per controller through its grid errors, the pick ringed
+    figs = study.figures(rep, res)
+    fig, caption = figs["cycle_time_grid"]
+    assert "pick" in caption and any(getattr(b, "name", None) == "cycle_time_grid" for b in study.blocks(rep, res))
+    panels = fig.axes
+    assert [ax.get_title() for ax in panels] == ["extend", "retract"]
+    for ax, move in zip(panels, ("extend", "retract")):
+        for ctrl in study.controllers:
+            line = next(ln for ln in ax.lines if ln.get_label() == ctrl)
+            errs = [c.plane_error * 1e6 for c in res.candidates[(move, ctrl)]]
+            np.testing.assert_allclose(line.get_ydata(), np.maximum(errs, 1e-2))
+        rings = [ln for ln in ax.lines if ln.get_marker() == "o" and ln.get_markerfacecolor() == "none"]
+        picks = sorted(res.pick(move, c).scale for c in study.controllers)
+        assert sorted(float(r.get_xdata()[0]) for r in rings) == pytest.approx(picks)

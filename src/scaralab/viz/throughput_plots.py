@@ -15,7 +15,14 @@ from matplotlib.patches import Patch
 
 from .style import CYCLE, REFERENCE_COLOUR, colour_for, plot_style
 
-__all__ = ["plot_timeline", "plot_scan", "plot_controller_cycles", "plot_cycle_spread", "PHASE_COLOURS"]
+__all__ = [
+    "plot_timeline",
+    "plot_scan",
+    "plot_scale_grid",
+    "plot_controller_cycles",
+    "plot_cycle_spread",
+    "PHASE_COLOURS",
+]
 
 AXES = ("shoulder", "elbow", "wrist", "z")
 #: a colour per transfer phase (the timeline's and the phase breakdown's)
@@ -115,6 +122,48 @@ def plot_scan(
         ax.legend(ncol=2, fontsize=7)
         if title:
             ax.set_title(title)
+    return fig
+
+
+def plot_scale_grid(
+    series: Mapping[str, Mapping[str, tuple]],
+    *,
+    plane_tolerance: float,
+    picks: Mapping[str, Mapping[str, float | None]],
+    title: str = "",
+) -> Figure:
+    """One panel per move: per controller the wafer centre's plane error held for the dwell (µm) against the time
+    scale of a fixed grid, ``series[move][controller] = (scales, errors [m], feasible)``; feasible points filled,
+    the others crosses (any rule broken), the tolerance dashed and each controller's pick (``picks[move][ctrl]``,
+    None: none) ringed."""
+    moves = list(series)
+    with plot_style():
+        fig = Figure(figsize=(3.4 * max(len(moves), 1), 3.2), layout="constrained")
+        axes = np.atleast_1d(fig.subplots(1, max(len(moves), 1), sharey=True))
+        for ax, move in zip(axes, moves):
+            for i, (ctrl, (scales, err, ok)) in enumerate(series[move].items()):
+                k = np.asarray(scales, float)
+                e = np.asarray(err, float) * 1e6
+                ok = np.asarray(ok, bool)
+                fin = np.isfinite(e)
+                c = colour_for(ctrl, i)
+                ax.plot(k[fin], np.maximum(e[fin], 1e-2), "-", color=c, lw=0.9, label=ctrl)
+                ax.plot(k[fin & ok], np.maximum(e[fin & ok], 1e-2), "o", color=c, ms=3.5)
+                ax.plot(k[fin & ~ok], np.maximum(e[fin & ~ok], 1e-2), "x", color=c, ms=4.5)
+                pick = picks.get(move, {}).get(ctrl)
+                if pick is not None:
+                    j = int(np.argmin(np.abs(k - pick)))
+                    if fin[j]:
+                        ax.plot([k[j]], [max(e[j], 1e-2)], "o", mfc="none", mec=c, ms=9, mew=1.2)
+            ax.axhline(plane_tolerance * 1e6, color=REFERENCE_COLOUR, lw=0.8, ls="--", label="plane tolerance")
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel("time scale k (< 1 faster)")
+            ax.set_title(move, fontsize=9)
+        axes[0].set_ylabel("plane error held [µm]")
+        axes[-1].legend(fontsize=7)
+        if title:
+            fig.suptitle(title, fontsize=10)
     return fig
 
 

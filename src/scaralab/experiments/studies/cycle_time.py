@@ -178,6 +178,36 @@ class CycleTimeStudy(Study):
             f"`scaralab throughput` finds to 0.5 %. In parentheses the rule the next faster grid scale breaks.",
         )
 
+    def figures(self, rep, result: CycleTimeResult):
+        from ...viz.throughput_plots import plot_scale_grid
+
+        series = {
+            m: {
+                ctrl: (
+                    [c.scale for c in result.candidates[(m, ctrl)]],
+                    [c.plane_error for c in result.candidates[(m, ctrl)]],
+                    [c.feasible for c in result.candidates[(m, ctrl)]],
+                )
+                for ctrl in result.controllers
+            }
+            for m in result.planned
+        }
+        picks = {
+            m: {ctrl: (None if (p := result.pick(m, ctrl)) is None else p.scale) for ctrl in result.controllers}
+            for m in result.planned
+        }
+        fig = plot_scale_grid(series, plane_tolerance=SPEC.plane_tolerance, picks=picks)
+        return {
+            "cycle_time_grid": (
+                fig,
+                "The blade's extend and retract played at the grid's time scales: per controller the wafer centre's "
+                "plane error held for the dwell within the settle window, against the scale (< 1: faster than "
+                "planned); filled: the run meets every rule, crosses: it breaks one (the tolerance, the z "
+                "tolerance or a current limit); ringed: the pick, the fastest scale from which every slower one "
+                "passes. Dashed: the 50 µm tolerance.",
+            )
+        }
+
     def blocks(self, rep, result: CycleTimeResult):
         r = _station(rep.robot).stations[0].radius
         return [
@@ -195,6 +225,7 @@ class CycleTimeStudy(Study):
                 "controller tuned to one spec and certified (`docs/throughput.md`)."
             ),
             self.table(rep, result),
+            pg.FigureRef("cycle_time_grid", ""),
         ]
 
     def findings(self, rep, result: CycleTimeResult):
