@@ -135,6 +135,13 @@ def test_a_gain_change_shows_the_margins_of_loop_analysis(page):
     np.testing.assert_allclose(x, ref.axes["elbow"].frequencies[idx] / (2 * np.pi), atol=6e-7)  # 1e-6 Hz steps
     want = 20 * np.log10(np.abs(ref.axes["elbow"].open_loop[idx]))
     np.testing.assert_allclose(y, want, atol=2e-4)
+    # every curve still drawn after the fast redraw (Plotly.animate drops the curves it is not given): 16 lines
+    _set(page, "cascade.elbow.speed_p", "61")  # a gain change at the same pose: the fast path
+    _set(page, "cascade.elbow.speed_p", "60")
+    lines = page.eval_on_selector_all(
+        "#bode .scatterlayer .trace path.js-line", "ps => ps.map(p => p.getAttribute('d') || '')"
+    )
+    assert len(lines) == 16 and all(len(d) > 50 for d in lines)
     colour = page.eval_on_selector("#margins td[data-axis=elbow][data-col=gain_margin_db]", "e => e.className")
     assert colour == ("pass" if ref.axes["elbow"].margins.gain_margin_db >= 8.0 else "fail")
 

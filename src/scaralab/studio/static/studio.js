@@ -179,27 +179,18 @@ function showLoops(loops) {
 }
 
 // The Bode plot after a gain change: where the layout is the one drawn (the axes' ranges fixed, the same traces),
-// only the traces whose values changed get their new y values, through Plotly.animate with no redraw of the axes
-// (Plotly's fast path for scatter traces, a third of Plotly.react's time; a curve that did not change, such as
-// the decoupled Z axis' after a rotary gain change, is left as drawn: benchmarks/bench_studio.py); any other
-// change goes through Plotly.react. The zoom the user set is kept either way.
-function sameValues(a, b) {
-  if (!a || a.length !== b.length) return false;
-  for (let i = 0; i < a.length; i++) if (a[i] !== b[i]) return false;
-  return true;
-}
-
+// only the curves' y values are replaced, through Plotly.animate with no redraw of the axes (Plotly's fast path for
+// scatter traces, a third of Plotly.react's time: benchmarks/bench_studio.py); any other change goes through
+// Plotly.react. The zoom the user set is kept either way. Every curve is passed, changed or not: Plotly.animate
+// drops from the plot the curves of a subplot it is not given (tests/test_studio_browser.py counts them).
 async function drawBode(fig) {
   const div = document.getElementById("bode");
   for (const d of fig.data) d.x = fig.x; // the frequencies, sent once for every trace
   const key = JSON.stringify(fig.layout) + "|" + fig.data.map((d) => d.name + d.xaxis + d.yaxis + d.x.length).join();
   if (studio.bodeKey === key && div.data && div.data.length === fig.data.length) {
-    const changed = fig.data.map((_, i) => i).filter((i) => !sameValues(div.data[i].y, fig.data[i].y));
-    studio.bodeTraces = changed.length;
-    if (changed.length) {
-      await Plotly.animate(div, { data: changed.map((i) => ({ y: fig.data[i].y })), traces: changed },
-        { transition: { duration: 0 }, frame: { duration: 0, redraw: false }, mode: "immediate" });
-    }
+    studio.bodeTraces = fig.data.length;
+    await Plotly.animate(div, { data: fig.data.map((d) => ({ y: d.y })), traces: fig.data.map((_, i) => i) },
+      { transition: { duration: 0 }, frame: { duration: 0, redraw: false }, mode: "immediate" });
     return;
   }
   studio.bodeTraces = fig.data.length;
