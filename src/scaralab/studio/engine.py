@@ -6,8 +6,9 @@ every keystroke: the part of the loop that the law's gains do not change (the tr
 servo rate with its current loop, the computation delay and the velocity sensing) is the tuner's
 :class:`~scaralab.tuning.plants.LoopSet`, built once per pose, payload and current loop and kept; a gain change then
 costs only the law's own linear model and matrix algebra on the frequency grid. The margins are read by the loop
-analysis' own :func:`~scaralab.analysis.loops.stability_margins` (crossings refined on the model, not the grid) and
-the peak sensitivity by its refinement, so they equal ``loop_analysis(...)``'s to the root finder's tolerance
+analysis' own refinement, the four axes together (:func:`~scaralab.analysis.loops.stability_margins_many`:
+crossings refined on the model, not the grid; the peak sensitivity by ``_peaks``), so they equal
+``loop_analysis(...)``'s to the root finder's tolerance
 (``tests/test_studio.py`` compares them on four laws, stable and unstable). Left out, as ``friction_check=False``
 leaves it out: the second evaluation with the friction's linearisation at rest (``friction_held``).
 """
