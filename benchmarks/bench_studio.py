@@ -1,13 +1,15 @@
 """The studio's redraw, measured in the browser: from a gain change in a field to the margins and the Bode plot
 redrawn (issue 25: target < 100 ms for the three rotary axes).
 
-The page (``scaralab studio`` on the built-in paper scenario: the shoulder 0 → 180° move, Table 2's cascade) in
-headless Chromium (the system's, driven by Playwright's client, as tests/test_studio_browser.py drives it). Per
-rotary axis its speed P is changed ``N_CHANGES`` times (alternating between two values, at the move's start pose;
-one warm-up change first); each time the page's own clock (``performance.now()`` in studio.js) runs from the
-field's change event to the frame after ``Plotly.react`` has redrawn the Bode plot, the margins table redrawn before
-it: the request, the server's loop computation (the studio's path, ``server_ms``), the JSON, the table and the plot.
-The simulated move that follows each redraw is waited for before the next change (it is not part of the redraw).
+The page (``scaralab studio --no-browser`` on the built-in paper scenario, started in a process of its own as a user
+starts it: the shoulder 0 → 180° move, Table 2's cascade) in headless Chromium (the system's, driven by Playwright's
+client, as tests/test_studio_browser.py drives it). Per rotary axis its speed P is changed ``N_CHANGES`` times
+(alternating between two values, at the move's start pose; one warm-up change first, the changes ``IDLE_MS`` apart
+as a user's are, the driver polling the page every ``POLL_MS``); each time the page's own clock
+(``performance.now()`` in studio.js) runs from the field's change event to the frame after Plotly has redrawn the
+Bode plot, the margins table redrawn before it: the request, the server's loop computation (the studio's path,
+``server_ms``), the JSON, the table and the plot. The simulated move that follows each redraw is waited for before
+the next change (it is not part of the redraw).
 Reference in the same process, for a ratio that travels between machines: one ``scaralab.loop_analysis`` of the same
 tuning at the same pose (``friction_check=False``, as the page), the exact analysis the page's margins equal.
 """
@@ -46,8 +48,9 @@ class _Server:
             sock.bind(("127.0.0.1", 0))
             port = sock.getsockname()[1]
         env = {**os.environ, "PYTHONPATH": str(HERE.parent / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")}
+        self.log = tempfile.TemporaryFile()  # a file, not a pipe: a full pipe would stall the server
         self.proc = subprocess.Popen([sys.executable, "-m", "scaralab", "studio", "--no-browser", "--port", str(port)],
-                                     env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+                                     env=env, stdout=subprocess.DEVNULL, stderr=self.log)  # fmt: skip
         self.url = f"http://127.0.0.1:{port}/"
         deadline = time.monotonic() + 120.0
         while True:
@@ -56,12 +59,14 @@ class _Server:
                     return
             except OSError:
                 if self.proc.poll() is not None or time.monotonic() > deadline:
-                    raise RuntimeError("scaralab studio did not start: " + self.proc.stderr.read().decode()[-2000:])
+                    self.log.seek(0)
+                    raise RuntimeError("scaralab studio did not start: " + self.log.read().decode()[-2000:])
                 time.sleep(0.2)
 
     def shutdown(self):
         self.proc.terminate()
         self.proc.wait(timeout=30)
+        self.log.close()
 
 
 def run() -> dict:

@@ -188,12 +188,10 @@ async function drawBode(fig) {
   for (const d of fig.data) d.x = fig.x; // the frequencies, sent once for every trace
   const key = JSON.stringify(fig.layout) + "|" + fig.data.map((d) => d.name + d.xaxis + d.yaxis + d.x.length).join();
   if (studio.bodeKey === key && div.data && div.data.length === fig.data.length) {
-    studio.bodeTraces = fig.data.length;
     await Plotly.animate(div, { data: fig.data.map((d) => ({ y: d.y })), traces: fig.data.map((_, i) => i) },
       { transition: { duration: 0 }, frame: { duration: 0, redraw: false }, mode: "immediate" });
     return;
   }
-  studio.bodeTraces = fig.data.length;
   await Plotly.react(div, fig.data, fig.layout, { displaylogo: false, responsive: true });
   studio.bodeKey = key;
 }
@@ -219,7 +217,7 @@ async function analyze(changed, opts) {
   const t3 = performance.now();
   studio.timings.push({
     changed: changed || null, ms: t3 - t0, server_ms: r.loops.seconds * 1000, answer_ms: r.seconds * 1000,
-    request_ms: t1 - t0, traces: studio.bodeTraces,
+    request_ms: t1 - t0,
     table_ms: t2 - t1, plot_ms: t3 - t2,
   });
   studio.analyses += 1;
