@@ -206,6 +206,8 @@ def test_requests_answer_and_refuse(tmp_path):
     assert studio.handle("GET", "/static/../model.py")[0] == 404
     assert studio.handle("POST", "/api/analyze", b"{not json")[0] == 400
     assert studio.handle("POST", "/api/save", b"{}")[0] == 400
+    status, _, body = studio.handle("POST", "/api/tune", json.dumps({"certify": "yes"}).encode())
+    assert status == 400 and "certify = 'yes'" in json.loads(body)["error"] and not studio.tune_status()["stage"]
     status, _, body = studio.handle("POST", "/api/load", json.dumps({"path": "missing.toml"}).encode())
     assert status == 422 and "missing.toml" in json.loads(body)["error"]
     status, _, body = studio.handle(

@@ -361,4 +361,18 @@ def test_the_tuner_runs_from_the_page(page):
     page.wait_for_function(f"studio.analyses > {n}", timeout=30_000)
     assert float(page.input_value("#f-cascade-shoulder-speed_p")) == tuned.cascade.shoulder.speed_p
     assert page.studio.tuning.servo == tuned
+    # again with the certificate: the exact loop analysis at every plant and between, shown per axis with pass/fail
+    page.check("#tune-certify")
+    page.click("#tune")
+    page.wait_for_function("studio.tuned === 2", timeout=120_000)
+    cert = page.studio._tune["summary"]["certificate"]
+    assert cert is not None and cert["plants_checked"] == 4 and cert["between_grid_points"] >= 1
+    assert cert["passed"] == (not cert["failures"] and not cert["unstable"])
+    status = page.inner_text("#tune-status")
+    assert ("certificate PASSED" if cert["passed"] else "certificate FAILED") in status
+    shown = page.eval_on_selector_all("#tune-table td[data-certified]", "tds => tds.map(t => t.textContent)")
+    assert len(shown) == 4
+    for text, axis in zip(shown, cert["axes"]):
+        assert text.startswith(f"{axis['gain_margin_db']:.2f} / {axis['phase_margin_deg']:.2f} / ")
+    page.uncheck("#tune-certify")
     page.locator("#tune-table").screenshot(path=str(IMAGES / "studio-tuner.png"))

@@ -55,6 +55,36 @@ def _plotly_js() -> bytes:
     return get_plotlyjs().encode("utf-8")
 
 
+def _certificate_json(cert) -> dict[str, Any] | None:
+    """A tuning's certificate (:class:`scaralab.tuning.tune.Certificate`) for the page: pass/fail, what was
+    checked, the worst margins per axis and what failed (None: not certified)."""
+    if cert is None:
+        return None
+
+    def value(table: dict, name: str, scale: float = 1.0):
+        return None if table.get(name) is None else number(scale * table[name])
+
+    return {
+        "passed": bool(cert.passed),
+        "plants_checked": int(cert.plants_checked),
+        "between_grid_points": int(cert.between_grid_points),
+        "axes": [
+            {
+                "axis": name,
+                "gain_margin_db": value(cert.min_gain_margin_db, name),
+                "phase_margin_deg": value(cert.min_phase_margin_deg, name),
+                "delay_margin_ms": value(cert.min_delay_margin_s, name, 1e3),
+                "peak_sensitivity": value(cert.max_peak_sensitivity, name),
+            }
+            for name in JOINT_NAMES
+            if name in cert.min_gain_margin_db
+        ],
+        "unstable": list(cert.unstable),
+        "failures": list(cert.failures),
+        "seconds": float(cert.wall_s),
+    }
+
+
 class Studio:
     """One studio: the session (None: the built-in paper scenario), the margins' spec, the working folder that
     relative save and load paths start from, and the Monte-Carlo envelope's number of runs."""
@@ -194,19 +224,23 @@ class Studio:
 
     # ----------------------------------------------------------------------------------------- the tuner
 
-    def tune_start(self) -> dict[str, Any]:
+    def tune_start(self, certify: bool = False) -> dict[str, Any]:
         """Start ``scaralab.tune`` of the current tuning's scenario to the spec on a background thread (one at a
-        time; without the certificate, which ``scaralab tune`` adds); its progress is :meth:`tune_status`'s."""
+        time); ``certify``: with its certificate, as ``scaralab tune`` gives it (the exact loop analysis at every
+        plant of the set and between its grid points: about as long as the search again); its progress is
+        :meth:`tune_status`'s."""
         with self._lock:
             if self._tune.get("running"):
                 return self.tune_status()
             before = self.tuning
             self._tune = {"running": True, "stage": "starting", "done": 0, "total": 0, "error": None,
-                          "started": time.perf_counter(), "before": before, "result": None}  # fmt: skip
-        threading.Thread(target=self._tune_run, args=(before,), name="scaralab-studio-tune", daemon=True).start()
+                          "started": time.perf_counter(), "before": before, "result": None,
+                          "certify": bool(certify)}  # fmt: skip
+        threading.Thread(target=self._tune_run, args=(before, bool(certify)), name="scaralab-studio-tune",
+                         daemon=True).start()  # fmt: skip
         return self.tune_status()
 
-    def _tune_run(self, before) -> None:
+    def _tune_run(self, before, certify: bool = False) -> None:
         from ..tuning import tune
 
         def progress(stage: str, done: int, total: int) -> None:
@@ -214,8 +248,9 @@ class Studio:
                 self._tune.update(stage=stage, done=done, total=total)
 
         try:
-            result = tune(scenario_of(self.session, before), self.workbench.spec, certify_result=False,
-                          progress=progress)  # fmt: skip
+            # the certificate in this process (workers=1): forking the studio's threaded server is not safe
+            result = tune(scenario_of(self.session, before), self.workbench.spec, certify_result=certify,
+                          progress=progress, workers=1)  # fmt: skip
             after = dataclasses.replace(before, servo=result.config)
             summary = {
                 "before": loops_json(self.workbench.loops(before)),
@@ -232,6 +267,7 @@ class Studio:
                 ],  # fmt: skip
                 "evaluations": result.evaluations,
                 "plants": len(result.plants),
+                "certificate": _certificate_json(result.certificate),
                 "worst": [
                     {
                         "axis": name,
@@ -257,7 +293,7 @@ class Studio:
             job = dict(self._tune)
         if not job:
             return {"running": False, "stage": None}
-        out = {k: job.get(k) for k in ("running", "stage", "done", "total", "error")}
+        out = {k: job.get(k) for k in ("running", "stage", "done", "total", "error", "certify")}
         out["seconds"] = job.get("seconds", time.perf_counter() - job["started"])
         if job.get("summary") is not None:
             out.update(job["summary"])
@@ -345,7 +381,10 @@ class Studio:
                 if route == "/api/disturbance":
                     return _json(200, self.disturbance())
                 if route == "/api/tune":
-                    return _json(200, self.tune_start())
+                    certify = data.get("certify", False)
+                    if not isinstance(certify, bool):
+                        return _json(400, {"error": f"certify = {certify!r}: must be true or false"})
+                    return _json(200, self.tune_start(certify=certify))
                 if route == "/api/tune/status":
                     return _json(200, self.tune_status())
                 if route == "/api/tune/apply":

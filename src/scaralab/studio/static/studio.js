@@ -456,7 +456,12 @@ function tuneText(r) {
     return "tuning: " + r.stage + ", " + t;
   }
   if (r.error) return "tuner failed: " + r.error;
-  return "tuned in " + t + ": " + r.evaluations + " candidates on " + r.plants + " plants (not certified: scaralab tune certifies)";
+  const done = "tuned in " + t + ": " + r.evaluations + " candidates on " + r.plants + " plants";
+  const c = r.certificate;
+  if (!c) return done + " (not certified: tick 'certify', or scaralab tune)";
+  return done + "; certificate " + (c.passed ? "PASSED" : "FAILED") + " (the exact loop analysis at " +
+    c.plants_checked + " plants and " + c.between_grid_points + " poses between them, " + c.seconds.toFixed(1) + " s)" +
+    (c.unstable.length ? "; unstable at " + c.unstable.join(", ") : "") + (c.failures.length ? "; " + c.failures.join("; ") : "");
 }
 
 function showTuned(r) {
@@ -464,6 +469,8 @@ function showTuned(r) {
   t.replaceChildren();
   t.createTHead().insertRow().innerHTML = "<th>axis</th><th>GM before → after [dB]</th><th>PM before → after [deg]</th>" +
     "<th>M_s before → after</th><th>worst over the set: GM / PM / M_s</th><th>binding</th>";
+  const cert = r.certificate;
+  if (cert) t.tHead.rows[0].insertCell(5).outerHTML = "<th>certified: GM / PM / M_s</th>";
   r.after.axes.forEach((a, j) => {
     const b = r.before.axes[j], w = r.worst[j], bind = r.binding[j], tr = t.insertRow();
     tr.insertCell().outerHTML = "<th>" + a.name + "</th>";
@@ -471,6 +478,11 @@ function showTuned(r) {
     tr.insertCell().textContent = fmt(b.phase_margin_deg, "") + " → " + fmt(a.phase_margin_deg, "");
     tr.insertCell().textContent = fmt(b.peak_sensitivity, "peak_sensitivity") + " → " + fmt(a.peak_sensitivity, "peak_sensitivity");
     tr.insertCell().textContent = fmt(w.gain_margin_db, "") + " / " + fmt(w.phase_margin_deg, "") + " / " + fmt(w.peak_sensitivity, "peak_sensitivity");
+    if (cert) {
+      const x = cert.axes.find((e) => e.axis === a.name), td = tr.insertCell();
+      td.dataset.certified = "1";
+      td.textContent = x ? fmt(x.gain_margin_db, "") + " / " + fmt(x.phase_margin_deg, "") + " / " + fmt(x.peak_sensitivity, "peak_sensitivity") : "—";
+    }
     const c = tr.insertCell(); c.className = "hint"; c.textContent = bind.constraint + " at " + bind.plant;
   });
 }
@@ -478,7 +490,7 @@ function showTuned(r) {
 async function tune() {
   const status = document.getElementById("tune-status");
   document.getElementById("tune").disabled = true;
-  let r = await api("/api/tune", {});
+  let r = await api("/api/tune", { certify: document.getElementById("tune-certify").checked });
   status.className = "status busy";
   studio.tuneLog = [];
   while (r.running) {
