@@ -7,6 +7,7 @@ Newton–Euler and Lagrange.
 
 from __future__ import annotations
 
+import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -285,7 +286,12 @@ def test_identify_command_writes_the_robot_and_the_report(tmp_path):
     np.testing.assert_allclose(base_parameters(robot), base_parameters(TRUE), rtol=1e-6)
     for name in ("report.html", "report.md", "parameters.json", "parameters.csv", "figures/torque_fit.png"):
         assert (tmp_path / "rep" / name).is_file(), name
-    assert "Validation on a second trajectory" in (tmp_path / "rep" / "report.md").read_text()
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "Validation on a second trajectory" in md
+    # the excitation's measures beside their limits, in the page and in parameters.json
+    doc = json.loads((tmp_path / "rep" / "parameters.json").read_text())
+    assert 1.0 <= doc["condition"] < doc["condition_limit"] == 15.0
+    assert f"condition number (each column scaled to unit norm) is {doc['condition']:.3g}" in md
     res = runner.invoke(app, args)
     assert res.exit_code == 2 and "exists (--force overwrites it)" in res.output
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from .._files import atomic_write_bytes, atomic_write_text
 from ..identification import KEPT_NOMINAL, Identification, Validation
+from ..identification.estimate import POORLY_CONDITIONED, POORLY_EXCITED
 from ..model.records import JOINT_NAMES
 from ..viz.page import Bullets, FigureRef, Heading, Para, Table, to_html, to_markdown
 
@@ -63,6 +64,14 @@ def identification_blocks(ident: Identification, *, validation: Validation | Non
             "relative to max(|identified|, the value whose term is 1 % of its axis's peak torque)",
         ),
     ]
+    blocks.append(
+        Para(
+            f"Excitation: the stacked regressor's condition number (each column scaled to unit norm) is "
+            f"{ident.condition:.3g}; a log above {POORLY_CONDITIONED:g} is refused as poorly excited, and the largest "
+            f"relative standard deviation is {max(r['relative_std'] for r in ident.table()):.2g} (refused above "
+            f'{POORLY_EXCITED:g}; docs/identification.md, "Poorly excited logs").'
+        )
+    )
     for text in ident.warnings:
         blocks.append(Para(f"Warning: {text}. Accepted on request (allow_poorly_excited, --allow-poorly-excited)."))
     if ident.active_constraints:
@@ -123,6 +132,7 @@ def write_identification_report(
     rows = ident.table()
     doc = {"log": ident.log_name, "nominal_robot": ident.nominal.name, "parameters": rows,
            "active_constraints": list(ident.active_constraints), "warnings": list(ident.warnings),
+           "condition": ident.condition, "condition_limit": POORLY_CONDITIONED,
            "cutoff_hz": ident.processed.cutoff_hz,
            "periods_averaged": ident.processed.periods, "samples_per_axis": ident.samples,
            "fit": {"rms_error": ident.fit.rms_error.tolist(), "rms_torque": ident.fit.rms_torque.tolist()}}  # fmt: skip
