@@ -37,18 +37,24 @@ static inline int32_t sl_fx_sat_count(int64_t v, int32_t *over)
     return sl_fx_sat(v);
 }
 
-/* v = C x + D (e, ed) of an order-n block: kc, sc the n + 2 coefficients and shifts (C, then D); *over counts the
- * output's saturations */
-static inline int32_t sl_fx_ss_output(const int32_t *x, int n, int32_t e, int32_t ed, const int32_t *kc,
-                                      const int *sc, int32_t *over)
+/* z <- (x, e, ed): an order-n block's state and its two inputs, the vector its rows multiply */
+static inline void sl_fx_ss_stack(int32_t *z, const int32_t *x, int n, int32_t e, int32_t ed)
 {
-    int32_t z[SL_FX_SS_MAX + 2];
     int i;
     for (i = 0; i < n; ++i) {
         z[i] = x[i];
     }
     z[n] = e;
     z[n + 1] = ed;
+}
+
+/* v = C x + D (e, ed) of an order-n block: kc, sc the n + 2 coefficients and shifts (C, then D); *over counts the
+ * output's saturations */
+static inline int32_t sl_fx_ss_output(const int32_t *x, int n, int32_t e, int32_t ed, const int32_t *kc,
+                                      const int *sc, int32_t *over)
+{
+    int32_t z[SL_FX_SS_MAX + 2];
+    sl_fx_ss_stack(z, x, n, e, ed);
     return sl_fx_sat_count(sl_fx_dot(z, kc, sc, n + 2), over);
 }
 
@@ -59,11 +65,7 @@ static inline void sl_fx_ss_advance(int32_t *x, int n, int32_t e, int32_t ed, co
 {
     int32_t z[SL_FX_SS_MAX + 2];
     int i;
-    for (i = 0; i < n; ++i) {
-        z[i] = x[i];
-    }
-    z[n] = e;
-    z[n + 1] = ed;
+    sl_fx_ss_stack(z, x, n, e, ed);
     for (i = 0; i < n; ++i) {
         x[i] = sl_fx_sat_count(sl_fx_dot(z, ka + i * (n + 2), sa + i * (n + 2), n + 2), &over[i]);
     }
