@@ -19,7 +19,7 @@ from ..errors import ScaralabError
 from ..model.records import JOINT_NAMES
 from ..tuning.spec import TuningSpec
 from .engine import ENVELOPE_DRAWS, MoveView, Workbench
-from .model import Session, apply_inputs, default_session, initial_tuning, save_tuning, scenario_of, session_from_file
+from .model import Session, apply_inputs, default_session, initial_tuning, save_tuning, session_from_file
 from .views import (
     HANDOFF_TOLERANCE_UM,
     bode_figure,
@@ -249,7 +249,7 @@ class Studio:
 
         try:
             # the certificate in this process (workers=1): forking the studio's threaded server is not safe
-            result = tune(scenario_of(self.session, before), self.workbench.spec, certify_result=certify,
+            result = tune(self.workbench.scenario(before), self.workbench.spec, certify_result=certify,
                           progress=progress, workers=1)  # fmt: skip
             after = dataclasses.replace(before, servo=result.config)
             summary = {

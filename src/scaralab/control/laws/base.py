@@ -146,7 +146,7 @@ def frequency_response(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarra
 
     A block-diagonal A (a law's per-axis controllers: four blocks of four states for the cascade) is solved block
     by block, the same sum in another order: half the time of the 16-state solve on the studio's 700-point grid
-    (tests/test_laws.py checks the two forms equal)."""
+    (tests/test_loops.py checks the two forms equal)."""
     z = np.asarray(z)
     n = a.shape[0]
     out = np.broadcast_to(d.astype(complex), (z.size, *d.shape)).copy()
